@@ -1,0 +1,2 @@
+//! File formats. This layer knows formats, not science.
+pub mod cdf;

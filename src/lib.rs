@@ -1,0 +1,2 @@
+//! fgmcal: MMS FGM calibration archive processor.
+pub mod io;
