@@ -1,0 +1,253 @@
+//! Calibration-table CSV (L1 contract §4, OUTPUT contract §4), column set from
+//! `schemas/prior_cal.json`. Parsing checks syntax, columns, bounds and row order.
+
+use crate::schema;
+use crate::sensor::CalParams;
+use crate::table::{CalRow, CalTable};
+use crate::time::Tt2000;
+use crate::types::FieldRange;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What is wrong with a calibration CSV; `line` is 1-based, `column` a column name.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("{file}: line {line}: {column}: {rule}: {detail}")]
+pub struct CsvError {
+    pub file: PathBuf,
+    pub line: usize,
+    pub column: String,
+    pub rule: CsvRule,
+    pub detail: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CsvRule {
+    MissingHeaderKey,
+    BadHeaderLine,
+    MissingColumn,
+    UnknownColumn,
+    WrongFieldCount,
+    BadValue,
+    OutOfBounds,
+    Unsorted,
+    MissingRows,
+}
+
+impl std::fmt::Display for CsvRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            CsvRule::MissingHeaderKey => "missing header key (add a '# key: value' line)",
+            CsvRule::BadHeaderLine => "header line is not '# key: value'",
+            CsvRule::MissingColumn => "missing column (the header row must list all 14 columns)",
+            CsvRule::UnknownColumn => "unknown column (only the 14 contract columns are allowed)",
+            CsvRule::WrongFieldCount => "row has the wrong number of fields",
+            CsvRule::BadValue => "value does not parse",
+            CsvRule::OutOfBounds => "value out of physical bounds",
+            CsvRule::Unsorted => "rows of a range must be in strictly increasing time order",
+            CsvRule::MissingRows => "no rows for a range (both low and high are required)",
+        };
+        f.write_str(s)
+    }
+}
+
+/// Parse a calibration table. `file` is only used in error messages.
+pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
+    let spec = schema::cal_table();
+    let err = |line: usize, column: &str, rule: CsvRule, detail: String| CsvError {
+        file: file.to_path_buf(),
+        line,
+        column: column.to_string(),
+        rule,
+        detail,
+    };
+    let mut table = CalTable::default();
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    let mut header_row: Option<(usize, Vec<String>)> = None;
+    for (n, line) in lines.by_ref() {
+        let t = line.trim();
+        if t.is_empty() {
+            continue;
+        }
+        if let Some(rest) = t.strip_prefix('#') {
+            let (k, v) = rest.split_once(':').ok_or_else(|| {
+                err(n, "#", CsvRule::BadHeaderLine, format!("'{t}'"))
+            })?;
+            table
+                .header
+                .push((k.trim().to_string(), v.trim().to_string()));
+            continue;
+        }
+        header_row = Some((n, t.split(',').map(|c| c.trim().to_string()).collect()));
+        break;
+    }
+    for key in &spec.header_required {
+        if table.header_value(key).is_none() {
+            return Err(err(1, key, CsvRule::MissingHeaderKey, format!("no '# {key}:' line")));
+        }
+    }
+    let (hn, cols) = header_row
+        .ok_or_else(|| err(1, "valid_from_utc", CsvRule::MissingColumn, "no header row".into()))?;
+    for c in &cols {
+        if !spec.columns.iter().any(|s| &s.name == c) {
+            return Err(err(hn, c, CsvRule::UnknownColumn, format!("column '{c}'")));
+        }
+    }
+    // Index of each schema column in this file.
+    let mut idx = Vec::with_capacity(spec.columns.len());
+    for s in &spec.columns {
+        let i = cols.iter().position(|c| c == &s.name).ok_or_else(|| {
+            err(hn, &s.name, CsvRule::MissingColumn, format!("header row lacks '{}'", s.name))
+        })?;
+        idx.push(i);
+    }
+    for (n, line) in lines {
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = t.split(',').map(str::trim).collect();
+        if fields.len() != cols.len() {
+            return Err(err(
+                n,
+                "*",
+                CsvRule::WrongFieldCount,
+                format!("{} fields, header has {}", fields.len(), cols.len()),
+            ));
+        }
+        let field = |k: usize| fields[idx[k]];
+        let valid_from = Tt2000::parse_utc(field(0))
+            .map_err(|e| err(n, "valid_from_utc", CsvRule::BadValue, e.to_string()))?;
+        let range: FieldRange = field(1)
+            .parse()
+            .map_err(|e: String| err(n, "range", CsvRule::BadValue, e))?;
+        let mut v = [0.0f64; 12];
+        for (k, slot) in v.iter_mut().enumerate() {
+            let s = &spec.columns[k + 2];
+            let x: f64 = field(k + 2)
+                .parse()
+                .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{}'", field(k + 2))))?;
+            let lo = s.min.unwrap_or(f64::NEG_INFINITY);
+            let hi = s.max.unwrap_or(f64::INFINITY);
+            if !x.is_finite() || x < lo || x > hi {
+                return Err(err(
+                    n,
+                    &s.name,
+                    CsvRule::OutOfBounds,
+                    format!("{x} outside [{lo}, {hi}] {}", s.units),
+                ));
+            }
+            *slot = x;
+        }
+        let params = CalParams {
+            g: [v[0], v[1], v[2]],
+            dtheta: [v[3], v[4]],
+            dphi: [v[5], v[6]],
+            u3: [v[7], v[8]],
+            o: [v[9], v[10], v[11]],
+        };
+        if let Some(prev) = table.rows_of(range).last() {
+            if prev.valid_from >= valid_from {
+                return Err(err(
+                    n,
+                    "valid_from_utc",
+                    CsvRule::Unsorted,
+                    format!("{} row at {valid_from} does not follow {}", range.as_str(), prev.valid_from),
+                ));
+            }
+        }
+        table.rows.push(CalRow {
+            valid_from,
+            range,
+            params,
+        });
+    }
+    for r in [FieldRange::Low, FieldRange::High] {
+        if table.rows_of(r).next().is_none() {
+            return Err(err(
+                hn,
+                "range",
+                CsvRule::MissingRows,
+                format!("no '{}' rows", r.as_str()),
+            ));
+        }
+    }
+    Ok(table)
+}
+
+/// Read and parse a calibration CSV file.
+pub fn read(path: &Path) -> Result<CalTable, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ReadError::Io(path.to_path_buf(), e))?;
+    Ok(parse(path, &text)?)
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{0}: {1}")]
+    Io(PathBuf, std::io::Error),
+    #[error(transparent)]
+    Csv(#[from] CsvError),
+}
+
+/// The CSV text of a table: header lines, column row, rows low range first.
+/// Numbers use the shortest form that reads back to the same f64.
+pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {
+    let spec = schema::cal_table();
+    let mut s = String::new();
+    for (k, v) in &table.header {
+        let _ = writeln!(s, "# {k}: {v}");
+    }
+    let names: Vec<&str> = spec.columns.iter().map(|c| c.name.as_str()).collect();
+    let _ = writeln!(s, "{}", names.join(","));
+    for r in [FieldRange::Low, FieldRange::High] {
+        for row in table.rows_of(r) {
+            let p = &row.params;
+            let _ = write!(s, "{},{}", row.valid_from.format_utc()?, r.as_str());
+            for x in [
+                p.g[0], p.g[1], p.g[2], p.dtheta[0], p.dtheta[1], p.dphi[0], p.dphi[1], p.u3[0],
+                p.u3[1], p.o[0], p.o[1], p.o[2],
+            ] {
+                let _ = write!(s, ",{x}");
+            }
+            s.push('\n');
+        }
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PRIOR: &str = "# sc: mms3\n# inst: afg\n# version: 1.0.0\n\
+valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
+2016-01-01T00:00:00Z,low,1.0012,0.9987,1.0003,0.012,-0.008,0.021,-0.015,0.0011,-0.0007,0.10,-0.20,-1.25\n\
+2016-01-01T00:00:00Z,high,1.0020,0.9979,1.0010,0.015,-0.006,0.020,-0.013,0.0012,-0.0006,2.10,-1.40,-3.00\n";
+
+    #[test]
+    fn contract_example_parses_and_round_trips() {
+        let t = parse(Path::new("x.csv"), PRIOR).unwrap();
+        assert_eq!(t.rows.len(), 2);
+        assert_eq!(t.header_value("sc"), Some("mms3"));
+        assert_eq!(t.rows[1].params.o, [2.10, -1.40, -3.00]);
+        let again = parse(Path::new("y.csv"), &format(&t).unwrap()).unwrap();
+        assert_eq!(again, t);
+    }
+
+    #[test]
+    fn bad_tables_name_line_column_and_rule() {
+        let p = Path::new("p.csv");
+        let case = |text: String, rule: CsvRule, col: &str| {
+            let e = parse(p, &text).unwrap_err();
+            assert_eq!((e.rule, e.column.as_str()), (rule, col), "{e}");
+        };
+        case(PRIOR.replace("# version: 1.0.0\n", ""), CsvRule::MissingHeaderKey, "version");
+        case(PRIOR.replace(",O3", ",O3,X9").replace("-1.25\n", "-1.25,0\n").replace("-3.00\n", "-3.00,0\n"), CsvRule::UnknownColumn, "X9");
+        case(PRIOR.replace(",U3b", ""), CsvRule::MissingColumn, "U3b");
+        case(PRIOR.replace("1.0012", "7.5"), CsvRule::OutOfBounds, "G1");
+        case(PRIOR.replace("0.012,", "nan,"), CsvRule::OutOfBounds, "dTheta1");
+        case(PRIOR.replace("2016-01-01T00:00:00Z,high", "2016-01-01T00:00:00Z,low"), CsvRule::Unsorted, "valid_from_utc");
+        let no_high: String = PRIOR.lines().filter(|l| !l.contains(",high,")).map(|l| format!("{l}\n")).collect();
+        case(no_high, CsvRule::MissingRows, "range");
+        case(PRIOR.replace("-1.25\n", "\n"), CsvRule::WrongFieldCount, "*");
+    }
+}

@@ -1,0 +1,239 @@
+//! NetCDF-4 files driven by a [`FileSchema`]: one writer for every schema-described
+//! file (L1 from the simulator, truth, products), and typed column reads.
+
+use super::atomic::AtomicPath;
+use super::IoError;
+use crate::schema::{DType, FileSchema, VarSpec};
+use std::path::Path;
+
+/// A borrowed column of values, flattened row-major for 2-D variables.
+#[derive(Clone, Copy, Debug)]
+pub enum Column<'a> {
+    I64(&'a [i64]),
+    F32(&'a [f32]),
+    F64(&'a [f64]),
+    U8(&'a [u8]),
+    U32(&'a [u32]),
+}
+
+impl Column<'_> {
+    pub fn len(&self) -> usize {
+        match self {
+            Column::I64(v) => v.len(),
+            Column::F32(v) => v.len(),
+            Column::F64(v) => v.len(),
+            Column::U8(v) => v.len(),
+            Column::U32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn dtype(&self) -> DType {
+        match self {
+            Column::I64(_) => DType::Int64,
+            Column::F32(_) => DType::Float32,
+            Column::F64(_) => DType::Float64,
+            Column::U8(_) => DType::Uint8,
+            Column::U32(_) => DType::Uint32,
+        }
+    }
+}
+
+/// A global attribute value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Attr {
+    Str(String),
+    F64(f64),
+    I64(i64),
+}
+
+/// Chunk length along the record dimension: large enough for fast sequential I/O.
+const RECORD_CHUNK: usize = 16_384;
+
+/// Write a schema-described NetCDF-4 file through a temporary file and a rename.
+/// `column(name)` supplies each schema variable; a variable without data is an error,
+/// so a schema change cannot be silently dropped by a producer.
+pub fn write_file<'a>(
+    path: &Path,
+    schema: &FileSchema,
+    globals: &[(&str, Attr)],
+    column: &dyn Fn(&str) -> Option<Column<'a>>,
+    deflate: Option<i32>,
+) -> Result<(), IoError> {
+    let tmp = AtomicPath::new(path)?;
+    let nc_err = |e: netcdf::Error| IoError::netcdf(path, e);
+    {
+        let mut f = netcdf::create(tmp.path()).map_err(nc_err)?;
+        for (k, v) in globals {
+            match v {
+                Attr::Str(s) => f.add_attribute(k, s.as_str()),
+                Attr::F64(x) => f.add_attribute(k, *x),
+                Attr::I64(x) => f.add_attribute(k, *x),
+            }
+            .map_err(nc_err)?;
+        }
+        // Dimension lengths come from the data of the first variable that uses them.
+        for d in &schema.dimensions {
+            if d.unlimited {
+                f.add_unlimited_dimension(&d.name).map_err(nc_err)?;
+                continue;
+            }
+            let len = match d.length {
+                Some(n) => n,
+                None => dim_len_from_data(schema, &d.name, column).ok_or_else(|| {
+                    IoError::Schema(format!(
+                        "{}: no data for any variable of dimension {}",
+                        path.display(),
+                        d.name
+                    ))
+                })?,
+            };
+            f.add_dimension(&d.name, len).map_err(nc_err)?;
+        }
+        for spec in &schema.variables {
+            let data = column(&spec.name).ok_or_else(|| {
+                IoError::Schema(format!(
+                    "{}: the producer gives no data for schema variable {}",
+                    path.display(),
+                    spec.name
+                ))
+            })?;
+            if data.dtype() != spec.dtype {
+                return Err(IoError::Schema(format!(
+                    "{}: variable {} is {} in the schema but the producer gives {}",
+                    path.display(),
+                    spec.name,
+                    spec.dtype.as_str(),
+                    data.dtype().as_str()
+                )));
+            }
+            write_var(&mut f, schema, spec, data, deflate).map_err(nc_err)?;
+        }
+        f.close().map_err(nc_err)?;
+    }
+    tmp.commit()
+}
+
+fn dim_len_from_data<'a>(
+    schema: &FileSchema,
+    dim: &str,
+    column: &dyn Fn(&str) -> Option<Column<'a>>,
+) -> Option<usize> {
+    schema
+        .variables
+        .iter()
+        .find(|v| v.dims.first().map(String::as_str) == Some(dim))
+        .and_then(|v| {
+            let inner = inner_len(schema, v);
+            column(&v.name).map(|c| c.len() / inner.max(1))
+        })
+}
+
+fn inner_len(schema: &FileSchema, v: &VarSpec) -> usize {
+    v.dims
+        .iter()
+        .skip(1)
+        .map(|d| schema.dim(d).and_then(|d| d.length).unwrap_or(1))
+        .product()
+}
+
+fn write_var(
+    f: &mut netcdf::FileMut,
+    schema: &FileSchema,
+    spec: &VarSpec,
+    data: Column<'_>,
+    deflate: Option<i32>,
+) -> Result<(), netcdf::Error> {
+    let dims: Vec<&str> = spec.dims.iter().map(String::as_str).collect();
+    let inner = inner_len(schema, spec);
+    let n_rec = data.len() / inner.max(1);
+    macro_rules! put {
+        ($t:ty, $vals:expr) => {{
+            let mut var = f.add_variable::<$t>(&spec.name, &dims)?;
+            let mut chunk = vec![RECORD_CHUNK.min(n_rec.max(1))];
+            chunk.extend(spec.dims.iter().skip(1).map(|d| {
+                schema.dim(d).and_then(|d| d.length).unwrap_or(1)
+            }));
+            var.set_chunking(&chunk)?;
+            if let Some(level) = deflate {
+                var.set_compression(level, true)?;
+            }
+            if let Some(fv) = spec.fill_value {
+                let fv = fv as $t;
+                for a in &spec.fill_attributes {
+                    if a == "_FillValue" {
+                        var.set_fill_value(fv)?;
+                    } else {
+                        var.put_attribute(a, fv)?;
+                    }
+                }
+            }
+            if let Some(u) = &spec.units {
+                var.put_attribute("units", u.as_str())?;
+            }
+            for (k, v) in &spec.attributes {
+                if let Some(s) = v.as_str() {
+                    var.put_attribute(k, s)?;
+                } else if let Some(x) = v.as_f64() {
+                    var.put_attribute(k, x)?;
+                }
+            }
+            if !spec.description.is_empty() {
+                var.put_attribute("long_name", spec.description.as_str())?;
+            }
+            let mut ext: Vec<std::ops::Range<usize>> = vec![0..n_rec];
+            ext.extend(spec.dims.iter().skip(1).map(|d| {
+                0..schema.dim(d).and_then(|d| d.length).unwrap_or(1)
+            }));
+            if n_rec > 0 {
+                var.put_values($vals, ext.as_slice())?;
+            }
+        }};
+    }
+    match data {
+        Column::I64(v) => put!(i64, v),
+        Column::F32(v) => put!(f32, v),
+        Column::F64(v) => put!(f64, v),
+        Column::U8(v) => put!(u8, v),
+        Column::U32(v) => put!(u32, v),
+    }
+    Ok(())
+}
+
+/// The NetCDF type of a variable as a schema [`DType`] (None for types no schema uses).
+pub fn dtype_of(t: &netcdf::types::NcVariableType) -> Option<DType> {
+    use netcdf::types::{FloatType, IntType, NcVariableType as T};
+    Some(match t {
+        T::Int(IntType::I64) => DType::Int64,
+        T::Int(IntType::U8) => DType::Uint8,
+        T::Int(IntType::U32) => DType::Uint32,
+        T::Float(FloatType::F32) => DType::Float32,
+        T::Float(FloatType::F64) => DType::Float64,
+        T::Char => DType::Char,
+        _ => return None,
+    })
+}
+
+/// Human name of any NetCDF type, for error messages.
+pub fn type_name(t: &netcdf::types::NcVariableType) -> String {
+    use netcdf::types::{FloatType, IntType, NcVariableType as T};
+    match t {
+        T::Int(i) => match i {
+            IntType::U8 => "uint8",
+            IntType::U16 => "uint16",
+            IntType::U32 => "uint32",
+            IntType::U64 => "uint64",
+            IntType::I8 => "int8",
+            IntType::I16 => "int16",
+            IntType::I32 => "int32",
+            IntType::I64 => "int64",
+        }
+        .to_string(),
+        T::Float(FloatType::F32) => "float32".into(),
+        T::Float(FloatType::F64) => "float64".into(),
+        T::Char => "char".into(),
+        T::String => "string".into(),
+        other => format!("{other:?}"),
+    }
+}

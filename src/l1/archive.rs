@@ -1,0 +1,231 @@
+//! The L1 archive layout (contract §1): which daily files and priors there are,
+//! the highest version per day, and every other file reported as ignored.
+
+use crate::types::{Instrument, Spacecraft, Version};
+use chrono::{Datelike, NaiveDate};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The parts of an L1 file name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct L1Name {
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    pub date: NaiveDate,
+    pub version: Version,
+}
+
+impl L1Name {
+    pub fn file_name(&self) -> String {
+        format!(
+            "{}_{}_srvy_l1_{}_v{}.nc",
+            self.spacecraft,
+            self.instrument,
+            self.date.format("%Y%m%d"),
+            self.version
+        )
+    }
+    pub fn archive_path(&self, root: &Path) -> PathBuf {
+        root.join(self.spacecraft.to_string())
+            .join(self.instrument.as_str())
+            .join("srvy/l1")
+            .join(format!("{:04}", self.date.year()))
+            .join(format!("{:02}", self.date.month()))
+            .join(self.file_name())
+    }
+}
+
+/// Parse `<sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc`.
+pub fn parse_l1_name(name: &str) -> Option<L1Name> {
+    let stem = name.strip_suffix(".nc")?;
+    let mut p = stem.split('_');
+    let sc: Spacecraft = p.next()?.parse().ok()?;
+    let inst: Instrument = p.next()?.parse().ok()?;
+    if p.next()? != "srvy" || p.next()? != "l1" {
+        return None;
+    }
+    let d = p.next()?;
+    if d.len() != 8 {
+        return None;
+    }
+    let date = NaiveDate::parse_from_str(d, "%Y%m%d").ok()?;
+    let version: Version = p.next()?.strip_prefix('v')?.parse().ok()?;
+    if p.next().is_some() {
+        return None;
+    }
+    Some(L1Name {
+        spacecraft: sc,
+        instrument: inst,
+        date,
+        version,
+    })
+}
+
+/// Parse `<sc>_<inst>_prior_cal_v<X>.<Y>.<Z>.csv`.
+pub fn parse_prior_name(name: &str) -> Option<(Spacecraft, Instrument, Version)> {
+    let stem = name.strip_suffix(".csv")?;
+    let mut p = stem.split('_');
+    let sc: Spacecraft = p.next()?.parse().ok()?;
+    let inst: Instrument = p.next()?.parse().ok()?;
+    if p.next()? != "prior" || p.next()? != "cal" {
+        return None;
+    }
+    let version: Version = p.next()?.strip_prefix('v')?.parse().ok()?;
+    if p.next().is_some() {
+        return None;
+    }
+    Some((sc, inst, version))
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DayFile {
+    pub path: PathBuf,
+    pub version: Version,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Ignored {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+/// What an archive holds: for each spacecraft and instrument the chosen file of each
+/// day and the chosen prior; everything passed over, with the reason.
+#[derive(Clone, Debug, Default)]
+pub struct Archive {
+    pub root: PathBuf,
+    pub days: BTreeMap<(Spacecraft, Instrument), BTreeMap<NaiveDate, DayFile>>,
+    pub priors: BTreeMap<(Spacecraft, Instrument), DayFile>,
+    pub ignored: Vec<Ignored>,
+}
+
+impl Archive {
+    /// Scan `root`. Only I/O errors on the root itself are fatal.
+    pub fn scan(root: &Path) -> std::io::Result<Archive> {
+        let mut a = Archive {
+            root: root.to_path_buf(),
+            ..Default::default()
+        };
+        let mut files = Vec::new();
+        walk(root, &mut files)?;
+        files.sort();
+        for path in files {
+            let rel = path.strip_prefix(root).unwrap_or(&path).to_path_buf();
+            let parts: Vec<String> = rel
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .collect();
+            let name = parts.last().cloned().unwrap_or_default();
+            if let Some(n) = parse_l1_name(&name) {
+                let expect: Vec<String> = n
+                    .archive_path(Path::new(""))
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect();
+                if parts != expect {
+                    a.ignored.push(Ignored {
+                        path,
+                        reason: format!("L1 file outside its place (expected {})", expect.join("/")),
+                    });
+                    continue;
+                }
+                let days = a.days.entry((n.spacecraft, n.instrument)).or_default();
+                a.ignored.extend(choose(days, n.date, path, n.version));
+            } else if let Some((sc, inst, v)) = parse_prior_name(&name) {
+                let expect = [sc.to_string(), inst.to_string(), "cal".into(), name.clone()];
+                if parts != expect {
+                    a.ignored.push(Ignored {
+                        path,
+                        reason: format!("prior outside its place (expected {})", expect.join("/")),
+                    });
+                    continue;
+                }
+                let slot = a.priors.entry((sc, inst));
+                match slot {
+                    std::collections::btree_map::Entry::Vacant(e) => {
+                        e.insert(DayFile { path, version: v });
+                    }
+                    std::collections::btree_map::Entry::Occupied(mut e) => {
+                        let (keep, drop) = if v > e.get().version {
+                            (DayFile { path, version: v }, e.get().clone())
+                        } else {
+                            (e.get().clone(), DayFile { path, version: v })
+                        };
+                        e.insert(keep.clone());
+                        a.ignored.push(Ignored {
+                            path: drop.path,
+                            reason: format!("superseded by prior v{}", keep.version),
+                        });
+                    }
+                }
+            } else {
+                a.ignored.push(Ignored {
+                    path,
+                    reason: "not an L1 file or prior calibration of the contract layout".into(),
+                });
+            }
+        }
+        Ok(a)
+    }
+
+    /// Number of chosen daily files.
+    pub fn n_days(&self) -> usize {
+        self.days.values().map(|d| d.len()).sum()
+    }
+}
+
+fn choose(
+    days: &mut BTreeMap<NaiveDate, DayFile>,
+    date: NaiveDate,
+    path: PathBuf,
+    version: Version,
+) -> Option<Ignored> {
+    match days.get(&date) {
+        None => {
+            days.insert(date, DayFile { path, version });
+            None
+        }
+        Some(cur) if version > cur.version => {
+            let old = cur.clone();
+            days.insert(date, DayFile { path, version });
+            Some(Ignored {
+                path: old.path,
+                reason: format!("superseded by v{version}"),
+            })
+        }
+        Some(cur) => Some(Ignored {
+            path,
+            reason: format!("superseded by v{}", cur.version),
+        }),
+    }
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        let ft = e.file_type()?;
+        if ft.is_dir() {
+            // A sub-directory that cannot be read is skipped, not fatal.
+            let _ = walk(&e.path(), out);
+        } else if ft.is_file() {
+            out.push(e.path());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn names() {
+        let n = parse_l1_name("mms3_afg_srvy_l1_20160702_v1.10.0.nc").unwrap();
+        assert_eq!(n.version, Version(1, 10, 0));
+        assert_eq!(n.file_name(), "mms3_afg_srvy_l1_20160702_v1.10.0.nc");
+        assert!(parse_l1_name("mms3_afg_srvy_l1_2016072_v1.0.0.nc").is_none());
+        assert!(parse_l1_name("mms5_afg_srvy_l1_20160702_v1.0.0.nc").is_none());
+        assert!(parse_l1_name("mms3_afg_brst_l1_20160702_v1.0.0.nc").is_none());
+        assert!(parse_prior_name("mms3_afg_prior_cal_v1.0.0.csv").is_some());
+    }
+}

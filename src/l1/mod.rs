@@ -1,0 +1,101 @@
+//! L1 input (contract `../shared/contract/L1.md`): the daily file model, the archive
+//! layout, the prior calibration, and validation of every rule. Names, types, dims,
+//! units and limits come from `schemas/l1.json`.
+
+mod archive;
+mod error;
+mod read;
+
+pub use archive::{parse_l1_name, parse_prior_name, Archive, DayFile, Ignored, L1Name};
+pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
+pub use read::{check_hdf5_container, read_day, read_prior, validate_day, L1Read};
+
+use crate::io::nc::{self, Attr, Column};
+use crate::io::IoError;
+use crate::schema;
+use crate::types::{Instrument, Spacecraft, Version};
+use chrono::NaiveDate;
+use std::path::{Path, PathBuf};
+
+/// One L1 daily file in memory, as the contract defines it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct L1Day {
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    pub date: NaiveDate,
+    pub version: Version,
+    /// α: azimuth of the orthogonalised sensor axis 1 at spin phase 0, degrees.
+    pub sensor1_azimuth_deg: f64,
+    pub source: String,
+    /// TT2000 ns of each sample.
+    pub epoch: Vec<i64>,
+    /// Raw field in the 1-2-3 sensor frame, nT; `B123_FILL` marks an invalid sample.
+    pub b_123: Vec<[f32; 3]>,
+    /// 0 low, 1 high field range.
+    pub range: Vec<u8>,
+    pub hk_epoch: Vec<i64>,
+    pub temp_sensor: Vec<f32>,
+    pub temp_electronics: Vec<f32>,
+    pub sun_epoch: Vec<i64>,
+    pub state_epoch: Vec<i64>,
+    pub pos_gse: Vec<[f64; 3]>,
+    pub spin_axis_gse: Vec<[f64; 3]>,
+}
+
+/// The fill value of `b_123`.
+pub const B123_FILL: f32 = -1e31;
+
+impl L1Day {
+    /// The column of a schema variable, flattened row-major.
+    pub fn column(&self, name: &str) -> Option<Column<'_>> {
+        Some(match name {
+            "epoch" => Column::I64(&self.epoch),
+            "b_123" => Column::F32(self.b_123.as_flattened()),
+            "range" => Column::U8(&self.range),
+            "hk_epoch" => Column::I64(&self.hk_epoch),
+            "temp_sensor" => Column::F32(&self.temp_sensor),
+            "temp_electronics" => Column::F32(&self.temp_electronics),
+            "sun_epoch" => Column::I64(&self.sun_epoch),
+            "state_epoch" => Column::I64(&self.state_epoch),
+            "pos_gse" => Column::F64(self.pos_gse.as_flattened()),
+            "spin_axis_gse" => Column::F64(self.spin_axis_gse.as_flattened()),
+            _ => return None,
+        })
+    }
+
+    /// The contract file name of this day.
+    pub fn file_name(&self) -> String {
+        L1Name {
+            spacecraft: self.spacecraft,
+            instrument: self.instrument,
+            date: self.date,
+            version: self.version,
+        }
+        .file_name()
+    }
+
+    /// Path of this day inside an archive rooted at `root`.
+    pub fn archive_path(&self, root: &Path) -> PathBuf {
+        L1Name {
+            spacecraft: self.spacecraft,
+            instrument: self.instrument,
+            date: self.date,
+            version: self.version,
+        }
+        .archive_path(root)
+    }
+}
+
+/// Write an L1 day as the contract lays it out (NetCDF-4), atomically.
+/// `deflate` is the zlib level (None: uncompressed).
+pub fn write_day(path: &Path, day: &L1Day, deflate: Option<i32>) -> Result<(), IoError> {
+    let globals = [
+        ("spacecraft", Attr::Str(day.spacecraft.to_string())),
+        ("instrument", Attr::Str(day.instrument.to_string())),
+        ("data_level", Attr::Str("l1".into())),
+        ("data_version", Attr::Str(day.version.to_string())),
+        ("sensor1_azimuth_deg", Attr::F64(day.sensor1_azimuth_deg)),
+        ("source", Attr::Str(day.source.clone())),
+    ];
+    nc::write_file(path, schema::l1(), &globals, &|n| day.column(n), deflate)
+}

@@ -1,0 +1,652 @@
+//! Reading and validating one L1 daily file, and the prior calibration.
+
+use super::archive::{parse_l1_name, parse_prior_name};
+use super::error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
+use super::{L1Day, B123_FILL};
+use crate::io::calcsv;
+use crate::io::nc::{dtype_of, type_name};
+use crate::schema::{self, DType, FileSchema, VarSpec};
+use crate::table::CalTable;
+use crate::time::Tt2000;
+use netcdf::AttributeValue;
+use std::io::Read;
+use std::path::Path;
+
+/// A file that passed validation, with the warnings about what it still flags.
+#[derive(Debug)]
+pub struct L1Read {
+    pub day: L1Day,
+    pub warnings: Vec<L1Warning>,
+    /// Number of `b_123` samples with the fill value (flagged in the products).
+    pub n_fill: usize,
+}
+
+struct Ctx<'a> {
+    file: &'a Path,
+    errors: Vec<L1Error>,
+    warnings: Vec<L1Warning>,
+}
+
+impl Ctx<'_> {
+    fn err(&mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) {
+        self.errors.push(L1Error {
+            file: self.file.to_path_buf(),
+            variable: variable.to_string(),
+            rule,
+            detail: detail.into(),
+        });
+    }
+    fn warn(&mut self, variable: &str, rule: WarnRule, detail: impl Into<String>) {
+        self.warnings.push(L1Warning {
+            file: self.file.to_path_buf(),
+            variable: variable.to_string(),
+            rule,
+            detail: detail.into(),
+        });
+    }
+    fn fatal(mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) -> L1Errors {
+        self.err(variable, rule, detail);
+        L1Errors(self.errors)
+    }
+}
+
+const HDF5_SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
+
+/// Check that `path` is a complete HDF5 container before libnetcdf sees it, so that a
+/// truncated or foreign file gives a precise error instead of a library message.
+pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
+    let e = |rule, detail: String| L1Error {
+        file: path.to_path_buf(),
+        variable: "(file)".into(),
+        rule,
+        detail,
+    };
+    let mut f = std::fs::File::open(path).map_err(|x| e(L1Rule::Unreadable, x.to_string()))?;
+    let len = f
+        .metadata()
+        .map_err(|x| e(L1Rule::Unreadable, x.to_string()))?
+        .len();
+    if len == 0 {
+        return Err(e(L1Rule::Truncated, "the file is empty (0 bytes)".into()));
+    }
+    // The superblock sits at 0, 512, 1024, 2048, … bytes.
+    let mut head = vec![0u8; (len.min(1 << 16)) as usize];
+    f.read_exact(&mut head)
+        .map_err(|x| e(L1Rule::Unreadable, x.to_string()))?;
+    let mut base = None;
+    let mut off = 0usize;
+    while off + 8 <= head.len() {
+        if head[off..off + 8] == HDF5_SIGNATURE {
+            base = Some(off);
+            break;
+        }
+        off = if off == 0 { 512 } else { off * 2 };
+    }
+    let Some(sb) = base else {
+        return Err(e(
+            L1Rule::NotHdf5,
+            "no HDF5 signature: not a NetCDF-4 file (a NetCDF-3 or other file?)".into(),
+        ));
+    };
+    let b = &head[sb..];
+    let short = || e(L1Rule::Truncated, "the file ends inside the HDF5 superblock".into());
+    let version = *b.get(8).ok_or_else(short)?;
+    // Offsets of (size of offsets) and the end-of-file address per superblock version.
+    let (size_off_at, eof_at) = match version {
+        0 => (13, 24 + 2 * 8),
+        1 => (13, 28 + 2 * 8),
+        2 | 3 => (9, 12 + 2 * 8),
+        v => {
+            return Err(e(
+                L1Rule::NotHdf5,
+                format!("unknown HDF5 superblock version {v}"),
+            ))
+        }
+    };
+    let so = *b.get(size_off_at).ok_or_else(short)? as usize;
+    if so != 8 {
+        // Other offset sizes are legal HDF5 but never written by libnetcdf; skip the check.
+        return Ok(());
+    }
+    let eof_at = match version {
+        0 => 24 + 2 * so,
+        1 => 28 + 2 * so,
+        _ => 12 + 2 * so,
+    }
+    .max(eof_at - 16 + 2 * so);
+    let bytes: [u8; 8] = b
+        .get(eof_at..eof_at + 8)
+        .ok_or_else(short)?
+        .try_into()
+        .map_err(|_| short())?;
+    let eof = u64::from_le_bytes(bytes);
+    if eof != u64::MAX && (sb as u64).saturating_add(eof) > len {
+        return Err(e(
+            L1Rule::Truncated,
+            format!("{len} bytes on disk, the HDF5 superblock says {}", sb as u64 + eof),
+        ));
+    }
+    Ok(())
+}
+
+/// Read and validate an L1 daily file. All rule violations are collected.
+pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
+    let schema = schema::l1();
+    let mut cx = Ctx {
+        file: path,
+        errors: Vec::new(),
+        warnings: Vec::new(),
+    };
+    let fname = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let Some(name) = parse_l1_name(&fname) else {
+        return Err(cx.fatal(
+            "(file name)",
+            L1Rule::BadFileName,
+            format!("'{fname}' is not <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc"),
+        ));
+    };
+    check_hdf5_container(path).map_err(|e| L1Errors(vec![e]))?;
+    let file = match netcdf::open(path) {
+        Ok(f) => f,
+        Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
+    };
+
+    // Global attributes.
+    let text = |cx: &mut Ctx, key: &str| -> Option<String> {
+        match file.attribute(key).map(|a| a.value()) {
+            None => {
+                cx.err(key, L1Rule::MissingAttribute, "global attribute is missing");
+                None
+            }
+            Some(Ok(AttributeValue::Str(s))) => Some(s),
+            Some(Ok(other)) => {
+                cx.err(key, L1Rule::AttributeType, format!("expected a string, found {other:?}"));
+                None
+            }
+            Some(Err(e)) => {
+                cx.err(key, L1Rule::AttributeType, e.to_string());
+                None
+            }
+        }
+    };
+    let sc = text(&mut cx, "spacecraft");
+    let inst = text(&mut cx, "instrument");
+    let level = text(&mut cx, "data_level");
+    let ver = text(&mut cx, "data_version");
+    let source = text(&mut cx, "source").unwrap_or_default();
+    let mismatch = |cx: &mut Ctx, key: &str, got: &Option<String>, want: String| {
+        if let Some(g) = got {
+            if *g != want {
+                cx.err(key, L1Rule::AttributeMismatch, format!("'{g}' but the file name says '{want}'"));
+            }
+        }
+    };
+    mismatch(&mut cx, "spacecraft", &sc, name.spacecraft.to_string());
+    mismatch(&mut cx, "instrument", &inst, name.instrument.to_string());
+    mismatch(&mut cx, "data_version", &ver, name.version.to_string());
+    if let Some(l) = &level {
+        if l != "l1" {
+            cx.err("data_level", L1Rule::AttributeMismatch, format!("'{l}', expected 'l1'"));
+        }
+    }
+    let alpha = match file.attribute("sensor1_azimuth_deg").map(|a| a.value()) {
+        None => {
+            cx.err("sensor1_azimuth_deg", L1Rule::MissingAttribute, "global attribute is missing");
+            0.0
+        }
+        Some(Ok(AttributeValue::Double(x))) if x.is_finite() => x,
+        Some(Ok(AttributeValue::Double(x))) => {
+            cx.err("sensor1_azimuth_deg", L1Rule::NotANumber, format!("{x} is not finite"));
+            0.0
+        }
+        Some(Ok(other)) => {
+            cx.err(
+                "sensor1_azimuth_deg",
+                L1Rule::AttributeType,
+                format!("expected a double, found {other:?}"),
+            );
+            0.0
+        }
+        Some(Err(e)) => {
+            cx.err("sensor1_azimuth_deg", L1Rule::AttributeType, e.to_string());
+            0.0
+        }
+    };
+
+    // Fixed-length dimensions.
+    for d in &schema.dimensions {
+        match file.dimension(&d.name) {
+            None => cx.err(&d.name, L1Rule::MissingDimension, "dimension is missing"),
+            Some(dim) => {
+                if let Some(n) = d.length {
+                    if dim.len() != n {
+                        cx.err(&d.name, L1Rule::VariableDims, format!("length {}, expected {n}", dim.len()));
+                    }
+                }
+            }
+        }
+    }
+
+    // Variables: presence, type, dims, units; then the values.
+    let mut cols: std::collections::BTreeMap<String, Values> = Default::default();
+    for spec in &schema.variables {
+        if let Some(v) = read_var(&mut cx, &file, schema, spec) {
+            cols.insert(spec.name.clone(), v);
+        }
+    }
+    if !cx.errors.is_empty() {
+        return Err(L1Errors(cx.errors));
+    }
+    let take_i64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::I64(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_f32 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::F32(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_f64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::F64(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_u8 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::U8(v)) => v,
+        _ => Vec::new(),
+    };
+    let triples32 = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let triples64 = |v: Vec<f64>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let day = L1Day {
+        spacecraft: name.spacecraft,
+        instrument: name.instrument,
+        date: name.date,
+        version: name.version,
+        sensor1_azimuth_deg: alpha,
+        source,
+        epoch: take_i64(&mut cols, "epoch"),
+        b_123: triples32(take_f32(&mut cols, "b_123")),
+        range: take_u8(&mut cols, "range"),
+        hk_epoch: take_i64(&mut cols, "hk_epoch"),
+        temp_sensor: take_f32(&mut cols, "temp_sensor"),
+        temp_electronics: take_f32(&mut cols, "temp_electronics"),
+        sun_epoch: take_i64(&mut cols, "sun_epoch"),
+        state_epoch: take_i64(&mut cols, "state_epoch"),
+        pos_gse: triples64(take_f64(&mut cols, "pos_gse")),
+        spin_axis_gse: triples64(take_f64(&mut cols, "spin_axis_gse")),
+    };
+    drop(file);
+    let (warnings, n_fill) = validate_day(path, &day).map_err(L1Errors)?;
+    cx.warnings.extend(warnings);
+    Ok(L1Read {
+        day,
+        warnings: cx.warnings,
+        n_fill,
+    })
+}
+
+enum Values {
+    I64(Vec<i64>),
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    U8(Vec<u8>),
+}
+
+fn read_var(cx: &mut Ctx, file: &netcdf::File, schema: &FileSchema, spec: &VarSpec) -> Option<Values> {
+    let name = spec.name.as_str();
+    let Some(var) = file.variable(name) else {
+        cx.err(name, L1Rule::MissingVariable, "variable is missing");
+        return None;
+    };
+    let t = var.vartype();
+    if dtype_of(&t) != Some(spec.dtype) {
+        cx.err(
+            name,
+            L1Rule::VariableType,
+            format!("type {}, expected {}", type_name(&t), spec.dtype.as_str()),
+        );
+        return None;
+    }
+    let dims: Vec<String> = var.dimensions().iter().map(|d| d.name()).collect();
+    if dims != spec.dims {
+        cx.err(
+            name,
+            L1Rule::VariableDims,
+            format!("dims ({}), expected ({})", dims.join(", "), spec.dims.join(", ")),
+        );
+        return None;
+    }
+    for d in var.dimensions().iter().skip(1) {
+        let want = schema.dim(&d.name()).and_then(|s| s.length);
+        if want.is_some_and(|w| w != d.len()) {
+            // Already reported as a dimension error.
+            return None;
+        }
+    }
+    if let Some(u) = &spec.units {
+        match var.attribute("units").map(|a| a.value()) {
+            None => {
+                cx.err(name, L1Rule::Units, format!("no 'units' attribute, expected '{u}'"));
+                return None;
+            }
+            Some(Ok(AttributeValue::Str(s))) if s.trim() == u => {}
+            Some(Ok(other)) => {
+                cx.err(name, L1Rule::Units, format!("units {other:?}, expected '{u}'"));
+                return None;
+            }
+            Some(Err(e)) => {
+                cx.err(name, L1Rule::Units, e.to_string());
+                return None;
+            }
+        }
+    }
+    let r = match spec.dtype {
+        DType::Int64 => var.get_values::<i64, _>(..).map(Values::I64),
+        DType::Float32 => var.get_values::<f32, _>(..).map(Values::F32),
+        DType::Float64 => var.get_values::<f64, _>(..).map(Values::F64),
+        DType::Uint8 => var.get_values::<u8, _>(..).map(Values::U8),
+        DType::Uint32 | DType::Char => {
+            cx.err(name, L1Rule::VariableType, "type not used by L1");
+            return None;
+        }
+    };
+    match r {
+        Ok(v) => Some(v),
+        Err(e) => {
+            cx.err(name, L1Rule::Unreadable, format!("values cannot be read: {e}"));
+            None
+        }
+    }
+}
+
+/// Check the value rules of a day (also used on in-memory days, e.g. from the simulator).
+/// Returns the warnings and the number of filled `b_123` samples.
+pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize), Vec<L1Error>> {
+    let schema = schema::l1();
+    let mut cx = Ctx {
+        file,
+        errors: Vec::new(),
+        warnings: Vec::new(),
+    };
+    let fill_thr = schema.limit("fill_threshold");
+    let (day0, day1) = match (
+        Tt2000::from_date(day.date),
+        day.date.succ_opt().map(Tt2000::from_date),
+    ) {
+        (Ok(a), Some(Ok(b))) => (a.0, b.0),
+        _ => {
+            cx.err("epoch", L1Rule::OutsideDay, format!("date {} is outside the time table", day.date));
+            return Err(cx.errors);
+        }
+    };
+    let margin = (schema.limit("aux_margin_s") * 1e9) as i64;
+
+    // Lengths of companion series.
+    if day.b_123.len() != day.epoch.len() || day.range.len() != day.epoch.len() {
+        cx.err("b_123", L1Rule::VariableDims, "b_123, range and epoch differ in length");
+    }
+    if day.temp_sensor.len() != day.hk_epoch.len() || day.temp_electronics.len() != day.hk_epoch.len() {
+        cx.err("temp_sensor", L1Rule::VariableDims, "hk series differ in length");
+    }
+    if day.pos_gse.len() != day.state_epoch.len() || day.spin_axis_gse.len() != day.state_epoch.len() {
+        cx.err("pos_gse", L1Rule::VariableDims, "state series differ in length");
+    }
+
+    // Times.
+    let int_fill = i64::MIN;
+    for (name, t) in [
+        ("epoch", &day.epoch),
+        ("hk_epoch", &day.hk_epoch),
+        ("sun_epoch", &day.sun_epoch),
+        ("state_epoch", &day.state_epoch),
+    ] {
+        if let Some(i) = t.iter().position(|&x| x == int_fill) {
+            cx.err(name, L1Rule::FillValue, format!("fill value at index {i}"));
+            continue;
+        }
+        if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+            let what = if t[i + 1] == t[i] { "duplicate" } else { "decreasing" };
+            cx.err(
+                name,
+                L1Rule::NotIncreasing,
+                format!("{what} time at index {}: {} after {}", i + 1, Tt2000(t[i + 1]), Tt2000(t[i])),
+            );
+            continue;
+        }
+        if name == "epoch" {
+            if let Some(i) = t.iter().position(|&x| x < day0 || x >= day1) {
+                cx.err(
+                    name,
+                    L1Rule::OutsideDay,
+                    format!("sample {i} at {} is outside {}", Tt2000(t[i]), day.date),
+                );
+            }
+        } else if t.is_empty() {
+            cx.err(name, L1Rule::EmptySeries, "no samples");
+        } else {
+            let beyond = t.iter().filter(|&&x| x < day0 - margin || x >= day1 + margin).count();
+            if beyond > 0 {
+                cx.warn(
+                    name,
+                    WarnRule::AuxBeyondMargin,
+                    format!("{beyond} samples more than 10 min outside the day are ignored"),
+                );
+            }
+            if let (Some(&e0), Some(&e1)) = (day.epoch.first(), day.epoch.last()) {
+                if t[0] > e0 || *t.last().unwrap_or(&0) < e1 {
+                    cx.warn(
+                        name,
+                        WarnRule::AuxCoverage,
+                        format!(
+                            "covers {} to {}, the samples run {} to {}; samples outside are flagged",
+                            Tt2000(t[0]),
+                            Tt2000(*t.last().unwrap_or(&0)),
+                            Tt2000(e0),
+                            Tt2000(e1)
+                        ),
+                    );
+                }
+            }
+        }
+    }
+    if day.epoch.is_empty() {
+        cx.warn("epoch", WarnRule::NoSamples, "the file holds no field samples");
+    }
+
+    // Field: NaN is an error, the fill value marks an invalid sample.
+    let mut n_fill = 0;
+    for (i, b) in day.b_123.iter().enumerate() {
+        if b.iter().any(|x| x.is_nan()) {
+            cx.err("b_123", L1Rule::NotANumber, format!("NaN at sample {i} (use the fill value -1e31)"));
+            break;
+        }
+        if b.iter().any(|&x| (x as f64) <= fill_thr) {
+            n_fill += 1;
+        }
+    }
+    if n_fill > 0 {
+        cx.warn(
+            "b_123",
+            WarnRule::FilledSamples,
+            format!("{n_fill} samples carry the fill value {B123_FILL:e}; they are flagged"),
+        );
+    }
+    if let Some(i) = day.range.iter().position(|&r| r > 1) {
+        cx.err("range", L1Rule::RangeCode, format!("value {} at sample {i}", day.range[i]));
+    }
+
+    // Temperatures.
+    let (tmin, tmax) = (schema.limit("temperature_min_degC"), schema.limit("temperature_max_degC"));
+    for (name, v) in [("temp_sensor", &day.temp_sensor), ("temp_electronics", &day.temp_electronics)] {
+        check_floats(&mut cx, name, v.iter().map(|&x| x as f64), fill_thr, tmin, tmax, "degC");
+    }
+    // Ephemeris and attitude.
+    let (rmin, rmax) = (schema.limit("position_min_km"), schema.limit("position_max_km"));
+    check_floats(
+        &mut cx,
+        "pos_gse",
+        day.pos_gse.iter().flat_map(|p| p.iter().copied()),
+        fill_thr,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        "km",
+    );
+    if let Some(i) = day.pos_gse.iter().position(|p| {
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        r.is_finite() && !(rmin..=rmax).contains(&r)
+    }) {
+        let p = day.pos_gse[i];
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        cx.err("pos_gse", L1Rule::OutOfBounds, format!("|r| = {r:.1} km at index {i}, outside [{rmin}, {rmax}] km"));
+    }
+    check_floats(
+        &mut cx,
+        "spin_axis_gse",
+        day.spin_axis_gse.iter().flat_map(|p| p.iter().copied()),
+        fill_thr,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        "",
+    );
+    let tol = schema.limit("unit_vector_tolerance");
+    if let Some(i) = day.spin_axis_gse.iter().position(|p| {
+        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        n.is_finite() && (n - 1.0).abs() > tol
+    }) {
+        let p = day.spin_axis_gse[i];
+        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        cx.err("spin_axis_gse", L1Rule::SpinAxisNotUnit, format!("|axis| = {n:.6} at index {i}"));
+    }
+
+    check_sun_pulses(&mut cx, &day.sun_epoch, schema);
+
+    if cx.errors.is_empty() {
+        Ok((cx.warnings, n_fill))
+    } else {
+        Err(cx.errors)
+    }
+}
+
+fn check_floats(
+    cx: &mut Ctx,
+    name: &str,
+    values: impl Iterator<Item = f64>,
+    fill_thr: f64,
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) {
+    for (i, x) in values.enumerate() {
+        if x.is_nan() {
+            cx.err(name, L1Rule::NotANumber, format!("NaN at element {i}"));
+            return;
+        }
+        if x <= fill_thr {
+            cx.err(name, L1Rule::FillValue, format!("fill value {x:e} at element {i}"));
+            return;
+        }
+        if !(lo..=hi).contains(&x) {
+            cx.err(name, L1Rule::OutOfBounds, format!("{x} {unit} at element {i}, outside [{lo}, {hi}]"));
+            return;
+        }
+    }
+}
+
+/// Spacings must be one spin; a spacing of k spins (k ≥ 2) is k−1 missing pulses.
+fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
+    if t.len() < 3 || t.windows(2).any(|w| w[1] <= w[0]) {
+        if t.len() < 3 && !t.is_empty() {
+            cx.err("sun_epoch", L1Rule::SunPulseSpacing, format!("only {} sun pulses", t.len()));
+        }
+        return;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| (w[1] - w[0]) as f64 * 1e-9).collect();
+    let raw = d.clone();
+    d.sort_by(|a, b| a.total_cmp(b));
+    let med = d[d.len() / 2];
+    let (pmin, pmax) = (schema.limit("spin_period_min_s"), schema.limit("spin_period_max_s"));
+    if !(pmin..=pmax).contains(&med) {
+        cx.err(
+            "sun_epoch",
+            L1Rule::SunPulseSpacing,
+            format!("median spacing {med:.3} s, outside [{pmin}, {pmax}] s of the nominal 20 s spin"),
+        );
+        return;
+    }
+    let tol = schema.limit("missing_pulse_tolerance");
+    let mut missing = 0usize;
+    for (i, &s) in raw.iter().enumerate() {
+        let k = (s / med).round();
+        if (s - med).abs() <= tol * med {
+            continue;
+        }
+        if k >= 2.0 && (s - k * med).abs() <= tol * med {
+            missing += k as usize - 1;
+            continue;
+        }
+        cx.err(
+            "sun_epoch",
+            L1Rule::SunPulseSpacing,
+            format!(
+                "spacing {s:.3} s after pulse {i} at {} (median {med:.3} s)",
+                Tt2000(t[i])
+            ),
+        );
+        return;
+    }
+    if missing > 0 {
+        cx.warn(
+            "sun_epoch",
+            WarnRule::MissingSunPulses,
+            format!("{missing} sun pulses missing; the spin phase there is interpolated and flagged"),
+        );
+    }
+}
+
+/// Read and validate a prior calibration: its name, header and rows.
+pub fn read_prior(path: &Path) -> Result<CalTable, L1Error> {
+    let e = |detail: String| L1Error {
+        file: path.to_path_buf(),
+        variable: "(prior)".into(),
+        rule: L1Rule::Prior,
+        detail,
+    };
+    let fname = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let (sc, inst, version) = parse_prior_name(&fname).ok_or_else(|| L1Error {
+        file: path.to_path_buf(),
+        variable: "(file name)".into(),
+        rule: L1Rule::BadFileName,
+        detail: format!("'{fname}' is not <sc>_<inst>_prior_cal_v<X>.<Y>.<Z>.csv"),
+    })?;
+    let table = calcsv::read(path).map_err(|x| match x {
+        calcsv::ReadError::Csv(c) => L1Error {
+            file: path.to_path_buf(),
+            variable: c.column.clone(),
+            rule: L1Rule::Prior,
+            detail: format!("line {}: {}: {}", c.line, c.rule, c.detail),
+        },
+        other => e(other.to_string()),
+    })?;
+    for (k, want) in [
+        ("sc", sc.to_string()),
+        ("inst", inst.to_string()),
+        ("version", version.to_string()),
+    ] {
+        if table.header_value(k) != Some(want.as_str()) {
+            return Err(L1Error {
+                file: path.to_path_buf(),
+                variable: k.into(),
+                rule: L1Rule::Prior,
+                detail: format!(
+                    "header '{k}: {}' does not match the file name ('{want}')",
+                    table.header_value(k).unwrap_or("")
+                ),
+            });
+        }
+    }
+    Ok(table)
+}

@@ -1,0 +1,174 @@
+//! The machine-readable schemas in `schemas/`, compiled into the binary.
+//! They are the single source of truth for names, types, dims, units and attributes;
+//! readers, validators and writers take them from here.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
+
+/// Element type of a variable, as the schemas spell it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DType {
+    Int64,
+    Float32,
+    Float64,
+    Uint8,
+    Uint32,
+    Char,
+}
+
+impl DType {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DType::Int64 => "int64",
+            DType::Float32 => "float32",
+            DType::Float64 => "float64",
+            DType::Uint8 => "uint8",
+            DType::Uint32 => "uint32",
+            DType::Char => "char",
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct AttrSpec {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: String,
+    #[serde(default)]
+    pub rule: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct DimSpec {
+    pub name: String,
+    #[serde(default)]
+    pub unlimited: bool,
+    pub length: Option<usize>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct VarSpec {
+    pub name: String,
+    pub dims: Vec<String>,
+    #[serde(rename = "type")]
+    pub dtype: DType,
+    pub units: Option<String>,
+    pub fill_value: Option<f64>,
+    #[serde(default)]
+    pub fill_attributes: Vec<String>,
+    #[serde(default)]
+    pub checks: Vec<String>,
+    #[serde(default)]
+    pub description: String,
+    /// Extra attributes written as they are (truth and product schemas).
+    #[serde(default)]
+    pub attributes: BTreeMap<String, serde_json::Value>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct FileSchema {
+    pub schema: String,
+    pub version: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub global_attributes: Vec<AttrSpec>,
+    #[serde(default)]
+    pub dimensions: Vec<DimSpec>,
+    pub variables: Vec<VarSpec>,
+    #[serde(default)]
+    pub limits: BTreeMap<String, serde_json::Value>,
+}
+
+impl FileSchema {
+    pub fn var(&self, name: &str) -> Option<&VarSpec> {
+        self.variables.iter().find(|v| v.name == name)
+    }
+    pub fn dim(&self, name: &str) -> Option<&DimSpec> {
+        self.dimensions.iter().find(|d| d.name == name)
+    }
+    /// A numeric limit; the schema tests make sure every one the code asks for exists.
+    pub fn limit(&self, name: &str) -> f64 {
+        self.limits
+            .get(name)
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(|| panic!("schema {} lacks limit {name}", self.schema))
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ColumnSpec {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    #[serde(default)]
+    pub units: String,
+    #[serde(default)]
+    pub rule: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct TableSchema {
+    pub schema: String,
+    pub version: String,
+    pub header_required: Vec<String>,
+    #[serde(default)]
+    pub header_optional: Vec<String>,
+    pub columns: Vec<ColumnSpec>,
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(name: &str, text: &str) -> T {
+    // The schemas are compiled in and tested; a parse failure is a build defect.
+    serde_json::from_str(text).unwrap_or_else(|e| panic!("schemas/{name} is invalid: {e}"))
+}
+
+pub fn l1() -> &'static FileSchema {
+    static S: OnceLock<FileSchema> = OnceLock::new();
+    S.get_or_init(|| parse("l1.json", include_str!("../schemas/l1.json")))
+}
+
+pub fn truth() -> &'static FileSchema {
+    static S: OnceLock<FileSchema> = OnceLock::new();
+    S.get_or_init(|| parse("truth.json", include_str!("../schemas/truth.json")))
+}
+
+pub fn cal_table() -> &'static TableSchema {
+    static S: OnceLock<TableSchema> = OnceLock::new();
+    S.get_or_init(|| parse("prior_cal.json", include_str!("../schemas/prior_cal.json")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn schemas_parse_and_are_consistent() {
+        for s in [l1(), truth()] {
+            for v in &s.variables {
+                for d in &v.dims {
+                    assert!(s.dim(d).is_some(), "{}: {} uses unknown dim {d}", s.schema, v.name);
+                }
+            }
+        }
+        let t = cal_table();
+        assert_eq!(t.columns.len(), 14);
+        for k in [
+            "aux_margin_s",
+            "fill_threshold",
+            "nominal_spin_period_s",
+            "spin_period_min_s",
+            "spin_period_max_s",
+            "missing_pulse_tolerance",
+            "unit_vector_tolerance",
+            "temperature_min_degC",
+            "temperature_max_degC",
+            "position_min_km",
+            "position_max_km",
+        ] {
+            l1().limit(k);
+        }
+    }
+}

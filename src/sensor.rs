@@ -1,0 +1,142 @@
+//! The 12-parameter fluxgate sensor model (L1 contract §3):
+//! b_123 = M·B_OMB + O, so calibration is B_OMB = M⁻¹·(b_123 − O).
+//!
+//! Rows of M: G1·(sin θ1 cos φ1, sin θ1 sin φ1, cos θ1) with θ1 = 90° − dTheta1, φ1 = dPhi1;
+//! G2·(sin θ2 cos φ2, sin θ2 sin φ2, cos θ2) with θ2 = 90° − dTheta2, φ2 = 90° + dPhi2;
+//! G3·(a, b, √(1 − a² − b²)) with (a, b) = (U3a, U3b).
+
+use serde::{Deserialize, Serialize};
+
+pub type Mat3 = [[f64; 3]; 3];
+pub type Vec3 = [f64; 3];
+
+/// The 12 calibration parameters of one range. Angles in degrees, offsets in nT.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalParams {
+    pub g: [f64; 3],
+    pub dtheta: [f64; 2],
+    pub dphi: [f64; 2],
+    pub u3: [f64; 2],
+    pub o: [f64; 3],
+}
+
+impl CalParams {
+    /// An ideal orthogonal sensor with unit gains and no offsets.
+    pub const IDENTITY: CalParams = CalParams {
+        g: [1.0; 3],
+        dtheta: [0.0; 2],
+        dphi: [0.0; 2],
+        u3: [0.0; 2],
+        o: [0.0; 3],
+    };
+
+    /// The sensor matrix M (maps B_OMB to the non-orthogonal 1-2-3 readings).
+    pub fn matrix(&self) -> Mat3 {
+        let row = |g: f64, theta_deg: f64, phi_deg: f64| {
+            let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
+            [
+                g * t.sin() * p.cos(),
+                g * t.sin() * p.sin(),
+                g * t.cos(),
+            ]
+        };
+        let r1 = row(self.g[0], 90.0 - self.dtheta[0], self.dphi[0]);
+        let r2 = row(self.g[1], 90.0 - self.dtheta[1], 90.0 + self.dphi[1]);
+        let (a, b) = (self.u3[0], self.u3[1]);
+        let c = (1.0 - a * a - b * b).max(0.0).sqrt();
+        let r3 = [self.g[2] * a, self.g[2] * b, self.g[2] * c];
+        [r1, r2, r3]
+    }
+
+    /// M⁻¹, or None if M is singular (the prior validation keeps it far from that).
+    pub fn inverse_matrix(&self) -> Option<Mat3> {
+        invert(&self.matrix())
+    }
+
+    /// The forward model: what the sensor reads for a true field in OMB.
+    pub fn forward(&self, b_omb: Vec3) -> Vec3 {
+        let m = self.matrix();
+        let r = mat_vec(&m, b_omb);
+        [r[0] + self.o[0], r[1] + self.o[1], r[2] + self.o[2]]
+    }
+}
+
+pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+    ]
+}
+
+pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
+    let mut r = [[0.0; 3]; 3];
+    for (i, ri) in r.iter_mut().enumerate() {
+        for (j, rij) in ri.iter_mut().enumerate() {
+            *rij = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    r
+}
+
+pub fn transpose(m: &Mat3) -> Mat3 {
+    let mut r = [[0.0; 3]; 3];
+    for (i, ri) in r.iter_mut().enumerate() {
+        for (j, rij) in ri.iter_mut().enumerate() {
+            *rij = m[j][i];
+        }
+    }
+    r
+}
+
+/// Inverse by the adjugate; None where |det| is negligible against the entries.
+pub fn invert(m: &Mat3) -> Option<Mat3> {
+    let c = |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let cof = [
+        [c(1, 2, 1, 2), -c(1, 2, 0, 2), c(1, 2, 0, 1)],
+        [-c(0, 2, 1, 2), c(0, 2, 0, 2), -c(0, 2, 0, 1)],
+        [c(0, 1, 1, 2), -c(0, 1, 0, 2), c(0, 1, 0, 1)],
+    ];
+    let det = m[0][0] * cof[0][0] + m[0][1] * cof[0][1] + m[0][2] * cof[0][2];
+    let scale = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    if !det.is_finite() || det.abs() <= 1e-12 * scale.powi(3) {
+        return None;
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for (i, row) in inv.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = cof[j][i] / det;
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inverse_recovers_field() {
+        let p = CalParams {
+            g: [1.0123, 0.9871, 1.0042],
+            dtheta: [0.31, -0.22],
+            dphi: [0.45, -0.38],
+            u3: [0.011, -0.007],
+            o: [3.2, -1.7, 0.9],
+        };
+        let minv = p.inverse_matrix().unwrap();
+        let b = [31.5, -12.25, 7.125];
+        let raw = p.forward(b);
+        let d = [raw[0] - p.o[0], raw[1] - p.o[1], raw[2] - p.o[2]];
+        let back = mat_vec(&minv, d);
+        for k in 0..3 {
+            assert!((back[k] - b[k]).abs() < 1e-12, "{back:?}");
+        }
+        let id = CalParams::IDENTITY.matrix();
+        for (i, row) in id.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-15);
+            }
+        }
+    }
+}
