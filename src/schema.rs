@@ -149,7 +149,12 @@ mod tests {
         for s in [l1(), truth()] {
             for v in &s.variables {
                 for d in &v.dims {
-                    assert!(s.dim(d).is_some(), "{}: {} uses unknown dim {d}", s.schema, v.name);
+                    assert!(
+                        s.dim(d).is_some(),
+                        "{}: {} uses unknown dim {d}",
+                        s.schema,
+                        v.name
+                    );
                 }
             }
         }

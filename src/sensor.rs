@@ -34,11 +34,7 @@ impl CalParams {
     pub fn matrix(&self) -> Mat3 {
         let row = |g: f64, theta_deg: f64, phi_deg: f64| {
             let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
-            [
-                g * t.sin() * p.cos(),
-                g * t.sin() * p.sin(),
-                g * t.cos(),
-            ]
+            [g * t.sin() * p.cos(), g * t.sin() * p.sin(), g * t.cos()]
         };
         let r1 = row(self.g[0], 90.0 - self.dtheta[0], self.dphi[0]);
         let r2 = row(self.g[1], 90.0 - self.dtheta[1], 90.0 + self.dphi[1]);
@@ -91,7 +87,8 @@ pub fn transpose(m: &Mat3) -> Mat3 {
 
 /// Inverse by the adjugate; None where |det| is negligible against the entries.
 pub fn invert(m: &Mat3) -> Option<Mat3> {
-    let c = |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let c =
+        |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
     let cof = [
         [c(1, 2, 1, 2), -c(1, 2, 0, 2), c(1, 2, 0, 1)],
         [-c(0, 2, 1, 2), c(0, 2, 0, 2), -c(0, 2, 0, 1)],

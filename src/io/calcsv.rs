@@ -69,9 +69,9 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             continue;
         }
         if let Some(rest) = t.strip_prefix('#') {
-            let (k, v) = rest.split_once(':').ok_or_else(|| {
-                err(n, "#", CsvRule::BadHeaderLine, format!("'{t}'"))
-            })?;
+            let (k, v) = rest
+                .split_once(':')
+                .ok_or_else(|| err(n, "#", CsvRule::BadHeaderLine, format!("'{t}'")))?;
             table
                 .header
                 .push((k.trim().to_string(), v.trim().to_string()));
@@ -82,11 +82,22 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
     }
     for key in &spec.header_required {
         if table.header_value(key).is_none() {
-            return Err(err(1, key, CsvRule::MissingHeaderKey, format!("no '# {key}:' line")));
+            return Err(err(
+                1,
+                key,
+                CsvRule::MissingHeaderKey,
+                format!("no '# {key}:' line"),
+            ));
         }
     }
-    let (hn, cols) = header_row
-        .ok_or_else(|| err(1, "valid_from_utc", CsvRule::MissingColumn, "no header row".into()))?;
+    let (hn, cols) = header_row.ok_or_else(|| {
+        err(
+            1,
+            "valid_from_utc",
+            CsvRule::MissingColumn,
+            "no header row".into(),
+        )
+    })?;
     for c in &cols {
         if !spec.columns.iter().any(|s| &s.name == c) {
             return Err(err(hn, c, CsvRule::UnknownColumn, format!("column '{c}'")));
@@ -96,7 +107,12 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
     let mut idx = Vec::with_capacity(spec.columns.len());
     for s in &spec.columns {
         let i = cols.iter().position(|c| c == &s.name).ok_or_else(|| {
-            err(hn, &s.name, CsvRule::MissingColumn, format!("header row lacks '{}'", s.name))
+            err(
+                hn,
+                &s.name,
+                CsvRule::MissingColumn,
+                format!("header row lacks '{}'", s.name),
+            )
         })?;
         idx.push(i);
     }
@@ -151,7 +167,11 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
                     n,
                     "valid_from_utc",
                     CsvRule::Unsorted,
-                    format!("{} row at {valid_from} does not follow {}", range.as_str(), prev.valid_from),
+                    format!(
+                        "{} row at {valid_from} does not follow {}",
+                        range.as_str(),
+                        prev.valid_from
+                    ),
                 ));
             }
         }
@@ -203,8 +223,18 @@ pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {
             let p = &row.params;
             let _ = write!(s, "{},{}", row.valid_from.format_utc()?, r.as_str());
             for x in [
-                p.g[0], p.g[1], p.g[2], p.dtheta[0], p.dtheta[1], p.dphi[0], p.dphi[1], p.u3[0],
-                p.u3[1], p.o[0], p.o[1], p.o[2],
+                p.g[0],
+                p.g[1],
+                p.g[2],
+                p.dtheta[0],
+                p.dtheta[1],
+                p.dphi[0],
+                p.dphi[1],
+                p.u3[0],
+                p.u3[1],
+                p.o[0],
+                p.o[1],
+                p.o[2],
             ] {
                 let _ = write!(s, ",{x}");
             }
@@ -240,14 +270,41 @@ valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
             let e = parse(p, &text).unwrap_err();
             assert_eq!((e.rule, e.column.as_str()), (rule, col), "{e}");
         };
-        case(PRIOR.replace("# version: 1.0.0\n", ""), CsvRule::MissingHeaderKey, "version");
-        case(PRIOR.replace(",O3", ",O3,X9").replace("-1.25\n", "-1.25,0\n").replace("-3.00\n", "-3.00,0\n"), CsvRule::UnknownColumn, "X9");
+        case(
+            PRIOR.replace("# version: 1.0.0\n", ""),
+            CsvRule::MissingHeaderKey,
+            "version",
+        );
+        case(
+            PRIOR
+                .replace(",O3", ",O3,X9")
+                .replace("-1.25\n", "-1.25,0\n")
+                .replace("-3.00\n", "-3.00,0\n"),
+            CsvRule::UnknownColumn,
+            "X9",
+        );
         case(PRIOR.replace(",U3b", ""), CsvRule::MissingColumn, "U3b");
         case(PRIOR.replace("1.0012", "7.5"), CsvRule::OutOfBounds, "G1");
-        case(PRIOR.replace("0.012,", "nan,"), CsvRule::OutOfBounds, "dTheta1");
-        case(PRIOR.replace("2016-01-01T00:00:00Z,high", "2016-01-01T00:00:00Z,low"), CsvRule::Unsorted, "valid_from_utc");
-        let no_high: String = PRIOR.lines().filter(|l| !l.contains(",high,")).map(|l| format!("{l}\n")).collect();
+        case(
+            PRIOR.replace("0.012,", "nan,"),
+            CsvRule::OutOfBounds,
+            "dTheta1",
+        );
+        case(
+            PRIOR.replace("2016-01-01T00:00:00Z,high", "2016-01-01T00:00:00Z,low"),
+            CsvRule::Unsorted,
+            "valid_from_utc",
+        );
+        let no_high: String = PRIOR
+            .lines()
+            .filter(|l| !l.contains(",high,"))
+            .map(|l| format!("{l}\n"))
+            .collect();
         case(no_high, CsvRule::MissingRows, "range");
-        case(PRIOR.replace("-1.25\n", "\n"), CsvRule::WrongFieldCount, "*");
+        case(
+            PRIOR.replace(",-1.25\n", "\n"),
+            CsvRule::WrongFieldCount,
+            "*",
+        );
     }
 }

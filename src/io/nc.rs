@@ -152,9 +152,12 @@ fn write_var(
         ($t:ty, $vals:expr) => {{
             let mut var = f.add_variable::<$t>(&spec.name, &dims)?;
             let mut chunk = vec![RECORD_CHUNK.min(n_rec.max(1))];
-            chunk.extend(spec.dims.iter().skip(1).map(|d| {
-                schema.dim(d).and_then(|d| d.length).unwrap_or(1)
-            }));
+            chunk.extend(
+                spec.dims
+                    .iter()
+                    .skip(1)
+                    .map(|d| schema.dim(d).and_then(|d| d.length).unwrap_or(1)),
+            );
             var.set_chunking(&chunk)?;
             if let Some(level) = deflate {
                 var.set_compression(level, true)?;
@@ -183,9 +186,12 @@ fn write_var(
                 var.put_attribute("long_name", spec.description.as_str())?;
             }
             let mut ext: Vec<std::ops::Range<usize>> = vec![0..n_rec];
-            ext.extend(spec.dims.iter().skip(1).map(|d| {
-                0..schema.dim(d).and_then(|d| d.length).unwrap_or(1)
-            }));
+            ext.extend(
+                spec.dims
+                    .iter()
+                    .skip(1)
+                    .map(|d| 0..schema.dim(d).and_then(|d| d.length).unwrap_or(1)),
+            );
             if n_rec > 0 {
                 var.put_values($vals, ext.as_slice())?;
             }

@@ -126,7 +126,10 @@ impl Archive {
                 if parts != expect {
                     a.ignored.push(Ignored {
                         path,
-                        reason: format!("L1 file outside its place (expected {})", expect.join("/")),
+                        reason: format!(
+                            "L1 file outside its place (expected {})",
+                            expect.join("/")
+                        ),
                     });
                     continue;
                 }

@@ -66,12 +66,18 @@ impl L1Rule {
     pub fn fix(self) -> &'static str {
         match self {
             L1Rule::NotHdf5 => "supply a NetCDF-4 (HDF5-based) file",
-            L1Rule::Truncated => "the file is shorter than its HDF5 superblock says; copy it again from the producer",
-            L1Rule::Unreadable => "the file cannot be opened by libnetcdf; regenerate it as NetCDF-4",
+            L1Rule::Truncated => {
+                "the file is shorter than its HDF5 superblock says; copy it again from the producer"
+            }
+            L1Rule::Unreadable => {
+                "the file cannot be opened by libnetcdf; regenerate it as NetCDF-4"
+            }
             L1Rule::BadFileName => "name it <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc",
             L1Rule::MissingAttribute => "add the global attribute (L1 contract §2)",
             L1Rule::AttributeType => "write the attribute with the type of L1 contract §2",
-            L1Rule::AttributeMismatch => "make the attribute agree with the file name and the contract",
+            L1Rule::AttributeMismatch => {
+                "make the attribute agree with the file name and the contract"
+            }
             L1Rule::MissingDimension => "define the dimension (L1 contract §2)",
             L1Rule::MissingVariable => "add the variable (L1 contract §2)",
             L1Rule::VariableType => "write the variable with the type of L1 contract §2",
@@ -79,12 +85,20 @@ impl L1Rule {
             L1Rule::Units => "set the 'units' attribute to the contract's unit",
             L1Rule::NotIncreasing => "sort the series and remove duplicate times",
             L1Rule::OutsideDay => "put only samples of the file's UTC day into the file",
-            L1Rule::NotANumber => "replace NaN: use the fill value -1e31 in b_123, drop the sample elsewhere",
-            L1Rule::FillValue => "fill values are allowed only in b_123; drop or interpolate the sample",
+            L1Rule::NotANumber => {
+                "replace NaN: use the fill value -1e31 in b_123, drop the sample elsewhere"
+            }
+            L1Rule::FillValue => {
+                "fill values are allowed only in b_123; drop or interpolate the sample"
+            }
             L1Rule::RangeCode => "range must be 0 (low) or 1 (high)",
-            L1Rule::SunPulseSpacing => "sun pulses must be about one spin (~20 s) apart; check the sun-sensor processing",
+            L1Rule::SunPulseSpacing => {
+                "sun pulses must be about one spin (~20 s) apart; check the sun-sensor processing"
+            }
             L1Rule::SpinAxisNotUnit => "normalise spin_axis_gse to unit length",
-            L1Rule::OutOfBounds => "the value is outside physical bounds; check units and processing",
+            L1Rule::OutOfBounds => {
+                "the value is outside physical bounds; check units and processing"
+            }
             L1Rule::EmptySeries => "the series must hold samples covering the day",
             L1Rule::Prior => "correct the prior calibration CSV (L1 contract §4)",
         }
@@ -125,7 +139,9 @@ impl fmt::Display for L1Errors {
 
 impl L1Errors {
     pub fn has(&self, variable: &str, rule: L1Rule) -> bool {
-        self.0.iter().any(|e| e.variable == variable && e.rule == rule)
+        self.0
+            .iter()
+            .any(|e| e.variable == variable && e.rule == rule)
     }
 }
 
@@ -156,6 +172,12 @@ impl fmt::Display for L1Warning {
             .ok()
             .and_then(|v| v.as_str().map(String::from))
             .unwrap_or_default();
-        write!(f, "{}: {}: {r}: {}", self.file.display(), self.variable, self.detail)
+        write!(
+            f,
+            "{}: {}: {r}: {}",
+            self.file.display(),
+            self.variable,
+            self.detail
+        )
     }
 }

@@ -89,7 +89,12 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
         ));
     };
     let b = &head[sb..];
-    let short = || e(L1Rule::Truncated, "the file ends inside the HDF5 superblock".into());
+    let short = || {
+        e(
+            L1Rule::Truncated,
+            "the file ends inside the HDF5 superblock".into(),
+        )
+    };
     let version = *b.get(8).ok_or_else(short)?;
     // Offsets of (size of offsets) and the end-of-file address per superblock version.
     let (size_off_at, eof_at) = match version {
@@ -123,7 +128,10 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
     if eof != u64::MAX && (sb as u64).saturating_add(eof) > len {
         return Err(e(
             L1Rule::Truncated,
-            format!("{len} bytes on disk, the HDF5 superblock says {}", sb as u64 + eof),
+            format!(
+                "{len} bytes on disk, the HDF5 superblock says {}",
+                sb as u64 + eof
+            ),
         ));
     }
     Ok(())
@@ -163,7 +171,11 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
             }
             Some(Ok(AttributeValue::Str(s))) => Some(s),
             Some(Ok(other)) => {
-                cx.err(key, L1Rule::AttributeType, format!("expected a string, found {other:?}"));
+                cx.err(
+                    key,
+                    L1Rule::AttributeType,
+                    format!("expected a string, found {other:?}"),
+                );
                 None
             }
             Some(Err(e)) => {
@@ -180,7 +192,11 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
     let mismatch = |cx: &mut Ctx, key: &str, got: &Option<String>, want: String| {
         if let Some(g) = got {
             if *g != want {
-                cx.err(key, L1Rule::AttributeMismatch, format!("'{g}' but the file name says '{want}'"));
+                cx.err(
+                    key,
+                    L1Rule::AttributeMismatch,
+                    format!("'{g}' but the file name says '{want}'"),
+                );
             }
         }
     };
@@ -189,17 +205,29 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
     mismatch(&mut cx, "data_version", &ver, name.version.to_string());
     if let Some(l) = &level {
         if l != "l1" {
-            cx.err("data_level", L1Rule::AttributeMismatch, format!("'{l}', expected 'l1'"));
+            cx.err(
+                "data_level",
+                L1Rule::AttributeMismatch,
+                format!("'{l}', expected 'l1'"),
+            );
         }
     }
     let alpha = match file.attribute("sensor1_azimuth_deg").map(|a| a.value()) {
         None => {
-            cx.err("sensor1_azimuth_deg", L1Rule::MissingAttribute, "global attribute is missing");
+            cx.err(
+                "sensor1_azimuth_deg",
+                L1Rule::MissingAttribute,
+                "global attribute is missing",
+            );
             0.0
         }
         Some(Ok(AttributeValue::Double(x))) if x.is_finite() => x,
         Some(Ok(AttributeValue::Double(x))) => {
-            cx.err("sensor1_azimuth_deg", L1Rule::NotANumber, format!("{x} is not finite"));
+            cx.err(
+                "sensor1_azimuth_deg",
+                L1Rule::NotANumber,
+                format!("{x} is not finite"),
+            );
             0.0
         }
         Some(Ok(other)) => {
@@ -223,7 +251,11 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
             Some(dim) => {
                 if let Some(n) = d.length {
                     if dim.len() != n {
-                        cx.err(&d.name, L1Rule::VariableDims, format!("length {}, expected {n}", dim.len()));
+                        cx.err(
+                            &d.name,
+                            L1Rule::VariableDims,
+                            format!("length {}, expected {n}", dim.len()),
+                        );
                     }
                 }
             }
@@ -293,7 +325,12 @@ enum Values {
     U8(Vec<u8>),
 }
 
-fn read_var(cx: &mut Ctx, file: &netcdf::File, schema: &FileSchema, spec: &VarSpec) -> Option<Values> {
+fn read_var(
+    cx: &mut Ctx,
+    file: &netcdf::File,
+    schema: &FileSchema,
+    spec: &VarSpec,
+) -> Option<Values> {
     let name = spec.name.as_str();
     let Some(var) = file.variable(name) else {
         cx.err(name, L1Rule::MissingVariable, "variable is missing");
@@ -313,7 +350,11 @@ fn read_var(cx: &mut Ctx, file: &netcdf::File, schema: &FileSchema, spec: &VarSp
         cx.err(
             name,
             L1Rule::VariableDims,
-            format!("dims ({}), expected ({})", dims.join(", "), spec.dims.join(", ")),
+            format!(
+                "dims ({}), expected ({})",
+                dims.join(", "),
+                spec.dims.join(", ")
+            ),
         );
         return None;
     }
@@ -327,12 +368,20 @@ fn read_var(cx: &mut Ctx, file: &netcdf::File, schema: &FileSchema, spec: &VarSp
     if let Some(u) = &spec.units {
         match var.attribute("units").map(|a| a.value()) {
             None => {
-                cx.err(name, L1Rule::Units, format!("no 'units' attribute, expected '{u}'"));
+                cx.err(
+                    name,
+                    L1Rule::Units,
+                    format!("no 'units' attribute, expected '{u}'"),
+                );
                 return None;
             }
             Some(Ok(AttributeValue::Str(s))) if s.trim() == u => {}
             Some(Ok(other)) => {
-                cx.err(name, L1Rule::Units, format!("units {other:?}, expected '{u}'"));
+                cx.err(
+                    name,
+                    L1Rule::Units,
+                    format!("units {other:?}, expected '{u}'"),
+                );
                 return None;
             }
             Some(Err(e)) => {
@@ -354,7 +403,11 @@ fn read_var(cx: &mut Ctx, file: &netcdf::File, schema: &FileSchema, spec: &VarSp
     match r {
         Ok(v) => Some(v),
         Err(e) => {
-            cx.err(name, L1Rule::Unreadable, format!("values cannot be read: {e}"));
+            cx.err(
+                name,
+                L1Rule::Unreadable,
+                format!("values cannot be read: {e}"),
+            );
             None
         }
     }
@@ -376,7 +429,11 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
     ) {
         (Ok(a), Some(Ok(b))) => (a.0, b.0),
         _ => {
-            cx.err("epoch", L1Rule::OutsideDay, format!("date {} is outside the time table", day.date));
+            cx.err(
+                "epoch",
+                L1Rule::OutsideDay,
+                format!("date {} is outside the time table", day.date),
+            );
             return Err(cx.errors);
         }
     };
@@ -384,13 +441,29 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
 
     // Lengths of companion series.
     if day.b_123.len() != day.epoch.len() || day.range.len() != day.epoch.len() {
-        cx.err("b_123", L1Rule::VariableDims, "b_123, range and epoch differ in length");
+        cx.err(
+            "b_123",
+            L1Rule::VariableDims,
+            "b_123, range and epoch differ in length",
+        );
     }
-    if day.temp_sensor.len() != day.hk_epoch.len() || day.temp_electronics.len() != day.hk_epoch.len() {
-        cx.err("temp_sensor", L1Rule::VariableDims, "hk series differ in length");
+    if day.temp_sensor.len() != day.hk_epoch.len()
+        || day.temp_electronics.len() != day.hk_epoch.len()
+    {
+        cx.err(
+            "temp_sensor",
+            L1Rule::VariableDims,
+            "hk series differ in length",
+        );
     }
-    if day.pos_gse.len() != day.state_epoch.len() || day.spin_axis_gse.len() != day.state_epoch.len() {
-        cx.err("pos_gse", L1Rule::VariableDims, "state series differ in length");
+    if day.pos_gse.len() != day.state_epoch.len()
+        || day.spin_axis_gse.len() != day.state_epoch.len()
+    {
+        cx.err(
+            "pos_gse",
+            L1Rule::VariableDims,
+            "state series differ in length",
+        );
     }
 
     // Times.
@@ -406,11 +479,20 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
             continue;
         }
         if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
-            let what = if t[i + 1] == t[i] { "duplicate" } else { "decreasing" };
+            let what = if t[i + 1] == t[i] {
+                "duplicate"
+            } else {
+                "decreasing"
+            };
             cx.err(
                 name,
                 L1Rule::NotIncreasing,
-                format!("{what} time at index {}: {} after {}", i + 1, Tt2000(t[i + 1]), Tt2000(t[i])),
+                format!(
+                    "{what} time at index {}: {} after {}",
+                    i + 1,
+                    Tt2000(t[i + 1]),
+                    Tt2000(t[i])
+                ),
             );
             continue;
         }
@@ -425,7 +507,10 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
         } else if t.is_empty() {
             cx.err(name, L1Rule::EmptySeries, "no samples");
         } else {
-            let beyond = t.iter().filter(|&&x| x < day0 - margin || x >= day1 + margin).count();
+            let beyond = t
+                .iter()
+                .filter(|&&x| x < day0 - margin || x >= day1 + margin)
+                .count();
             if beyond > 0 {
                 cx.warn(
                     name,
@@ -451,14 +536,22 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
         }
     }
     if day.epoch.is_empty() {
-        cx.warn("epoch", WarnRule::NoSamples, "the file holds no field samples");
+        cx.warn(
+            "epoch",
+            WarnRule::NoSamples,
+            "the file holds no field samples",
+        );
     }
 
     // Field: NaN is an error, the fill value marks an invalid sample.
     let mut n_fill = 0;
     for (i, b) in day.b_123.iter().enumerate() {
         if b.iter().any(|x| x.is_nan()) {
-            cx.err("b_123", L1Rule::NotANumber, format!("NaN at sample {i} (use the fill value -1e31)"));
+            cx.err(
+                "b_123",
+                L1Rule::NotANumber,
+                format!("NaN at sample {i} (use the fill value -1e31)"),
+            );
             break;
         }
         if b.iter().any(|&x| (x as f64) <= fill_thr) {
@@ -473,16 +566,37 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
         );
     }
     if let Some(i) = day.range.iter().position(|&r| r > 1) {
-        cx.err("range", L1Rule::RangeCode, format!("value {} at sample {i}", day.range[i]));
+        cx.err(
+            "range",
+            L1Rule::RangeCode,
+            format!("value {} at sample {i}", day.range[i]),
+        );
     }
 
     // Temperatures.
-    let (tmin, tmax) = (schema.limit("temperature_min_degC"), schema.limit("temperature_max_degC"));
-    for (name, v) in [("temp_sensor", &day.temp_sensor), ("temp_electronics", &day.temp_electronics)] {
-        check_floats(&mut cx, name, v.iter().map(|&x| x as f64), fill_thr, tmin, tmax, "degC");
+    let (tmin, tmax) = (
+        schema.limit("temperature_min_degC"),
+        schema.limit("temperature_max_degC"),
+    );
+    for (name, v) in [
+        ("temp_sensor", &day.temp_sensor),
+        ("temp_electronics", &day.temp_electronics),
+    ] {
+        check_floats(
+            &mut cx,
+            name,
+            v.iter().map(|&x| x as f64),
+            fill_thr,
+            tmin,
+            tmax,
+            "degC",
+        );
     }
     // Ephemeris and attitude.
-    let (rmin, rmax) = (schema.limit("position_min_km"), schema.limit("position_max_km"));
+    let (rmin, rmax) = (
+        schema.limit("position_min_km"),
+        schema.limit("position_max_km"),
+    );
     check_floats(
         &mut cx,
         "pos_gse",
@@ -498,7 +612,11 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
     }) {
         let p = day.pos_gse[i];
         let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        cx.err("pos_gse", L1Rule::OutOfBounds, format!("|r| = {r:.1} km at index {i}, outside [{rmin}, {rmax}] km"));
+        cx.err(
+            "pos_gse",
+            L1Rule::OutOfBounds,
+            format!("|r| = {r:.1} km at index {i}, outside [{rmin}, {rmax}] km"),
+        );
     }
     check_floats(
         &mut cx,
@@ -516,7 +634,11 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
     }) {
         let p = day.spin_axis_gse[i];
         let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        cx.err("spin_axis_gse", L1Rule::SpinAxisNotUnit, format!("|axis| = {n:.6} at index {i}"));
+        cx.err(
+            "spin_axis_gse",
+            L1Rule::SpinAxisNotUnit,
+            format!("|axis| = {n:.6} at index {i}"),
+        );
     }
 
     check_sun_pulses(&mut cx, &day.sun_epoch, schema);
@@ -543,11 +665,19 @@ fn check_floats(
             return;
         }
         if x <= fill_thr {
-            cx.err(name, L1Rule::FillValue, format!("fill value {x:e} at element {i}"));
+            cx.err(
+                name,
+                L1Rule::FillValue,
+                format!("fill value {x:e} at element {i}"),
+            );
             return;
         }
         if !(lo..=hi).contains(&x) {
-            cx.err(name, L1Rule::OutOfBounds, format!("{x} {unit} at element {i}, outside [{lo}, {hi}]"));
+            cx.err(
+                name,
+                L1Rule::OutOfBounds,
+                format!("{x} {unit} at element {i}, outside [{lo}, {hi}]"),
+            );
             return;
         }
     }
@@ -557,7 +687,11 @@ fn check_floats(
 fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
     if t.len() < 3 || t.windows(2).any(|w| w[1] <= w[0]) {
         if t.len() < 3 && !t.is_empty() {
-            cx.err("sun_epoch", L1Rule::SunPulseSpacing, format!("only {} sun pulses", t.len()));
+            cx.err(
+                "sun_epoch",
+                L1Rule::SunPulseSpacing,
+                format!("only {} sun pulses", t.len()),
+            );
         }
         return;
     }
@@ -565,12 +699,17 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
     let raw = d.clone();
     d.sort_by(|a, b| a.total_cmp(b));
     let med = d[d.len() / 2];
-    let (pmin, pmax) = (schema.limit("spin_period_min_s"), schema.limit("spin_period_max_s"));
+    let (pmin, pmax) = (
+        schema.limit("spin_period_min_s"),
+        schema.limit("spin_period_max_s"),
+    );
     if !(pmin..=pmax).contains(&med) {
         cx.err(
             "sun_epoch",
             L1Rule::SunPulseSpacing,
-            format!("median spacing {med:.3} s, outside [{pmin}, {pmax}] s of the nominal 20 s spin"),
+            format!(
+                "median spacing {med:.3} s, outside [{pmin}, {pmax}] s of the nominal 20 s spin"
+            ),
         );
         return;
     }
@@ -599,7 +738,9 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
         cx.warn(
             "sun_epoch",
             WarnRule::MissingSunPulses,
-            format!("{missing} sun pulses missing; the spin phase there is interpolated and flagged"),
+            format!(
+                "{missing} sun pulses missing; the spin phase there is interpolated and flagged"
+            ),
         );
     }
 }

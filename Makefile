@@ -1,0 +1,68 @@
+# fgmcal: two commands on a fresh Debian 12 machine.
+#   make demo   simulate a Phase 1X week and process it (the main job)
+#   make test   the test suite (Rust and Python readers)
+# Each target installs what is missing first: Debian packages (idempotently) and,
+# for the tests, a Python venv kept outside the tree, keyed by the requirements.
+
+SHELL := /bin/bash
+CARGO ?= cargo
+APT_PKGS := libhdf5-dev libnetcdf-dev netcdf-bin pkg-config python3-venv
+REQ := tests/python/requirements.txt
+VENV ?= $(HOME)/.cache/fgmcal/venv-$(shell sha256sum $(REQ) 2>/dev/null | cut -c1-12)
+PY := $(VENV)/bin/python
+DEMO_DIR ?= build/demo
+BIN := target/release/fgmcal
+
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean
+
+all: build
+
+deps:
+	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+venv: $(VENV)/.stamp
+$(VENV)/.stamp: $(REQ) | deps
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r $(REQ)
+	touch $@
+
+build: deps
+	$(CARGO) build
+
+release: deps
+	$(CARGO) build --release
+
+lint: deps
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --all-targets -- -D warnings
+
+test-rust: deps venv
+	FGMCAL_PYTHON=$(PY) $(CARGO) test
+
+test-python: deps venv build
+	@if ls tests/python/test_*.py >/dev/null 2>&1; then \
+	  FGMCAL_BIN=$(CURDIR)/target/debug/fgmcal FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
+	else echo "no Python tests"; fi
+
+test: lint test-rust test-python
+
+demo: release
+	rm -rf $(DEMO_DIR)
+	$(BIN) simulate --out $(DEMO_DIR) --phase 1x --start 2016-07-01 --days 7 --spacecraft mms1 --instruments afg,dfg --seed 1
+	$(BIN) validate $(DEMO_DIR)/l1
+
+# The committed test archive: one instrument, 8 orbits of 1x at reduced rate.
+testdata: release
+	rm -rf testdata/sim1x
+	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 8 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 1 --rate-fast 2
+	$(BIN) validate testdata/sim1x/l1
+
+clean:
+	$(CARGO) clean
+	rm -rf build

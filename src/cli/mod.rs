@@ -1,0 +1,51 @@
+//! Command-line front end: clap parsing, progress bars, text and JSON reports.
+
+mod validate;
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use tracing_subscriber::EnvFilter;
+
+#[derive(Parser)]
+#[command(
+    name = "fgmcal",
+    version,
+    about = "MMS FGM calibration archive processor"
+)]
+struct Cli {
+    /// Log filter (tracing syntax), e.g. "info" or "fgmcal=debug".
+    #[arg(long, global = true, default_value = "warn", env = "FGMCAL_LOG")]
+    log: String,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Validate L1 files, prior calibrations, or whole archives against the L1 contract.
+    Validate(validate::Args),
+}
+
+/// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
+pub fn run() -> i32 {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(EnvFilter::try_new(&cli.log).unwrap_or_else(|_| EnvFilter::new("warn")))
+        .with_writer(std::io::stderr)
+        .init();
+    match cli.cmd {
+        Cmd::Validate(a) => validate::run(a),
+    }
+}
+
+/// A progress bar on stderr (drawn only on a terminal).
+pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {msg} ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}

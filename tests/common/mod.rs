@@ -1,0 +1,231 @@
+//! Test fixtures: a small valid L1 day built by hand (independent of the simulator),
+//! and a contract-following writer that can break one rule at a time.
+#![allow(dead_code)]
+
+use chrono::NaiveDate;
+use fgmcal::l1::L1Day;
+use fgmcal::time::Tt2000;
+use fgmcal::types::{Instrument, Spacecraft, Version};
+use std::path::{Path, PathBuf};
+
+pub const DATE: (i32, u32, u32) = (2016, 7, 2);
+
+/// A valid day: 2 h of 8 S/s data in low range, a constant field seen by a spinning
+/// sensor, sun pulses every 20 s, hk every 10 s, state every 30 s, all covering the day.
+pub fn good_day() -> L1Day {
+    let date = NaiveDate::from_ymd_opt(DATE.0, DATE.1, DATE.2).unwrap();
+    let t0 = Tt2000::from_date(date).unwrap().0;
+    let t1 = Tt2000::from_date(date.succ_opt().unwrap()).unwrap().0;
+    let ns = 1_000_000_000i64;
+    let spin = 20 * ns;
+    let margin = 300 * ns;
+    let n = 2 * 3600 * 8;
+    let start = t0 + 6 * 3600 * ns;
+    let epoch: Vec<i64> = (0..n).map(|i| start + i as i64 * ns / 8).collect();
+    let b_123 = epoch
+        .iter()
+        .map(|&t| {
+            let phi = ((t - t0) % spin) as f64 / spin as f64 * std::f64::consts::TAU;
+            [
+                (20.0 * phi.cos()) as f32,
+                (-20.0 * phi.sin()) as f32,
+                5.0f32,
+            ]
+        })
+        .collect();
+    let hk_epoch: Vec<i64> = ((t0 - margin)..(t1 + margin))
+        .step_by(10 * ns as usize)
+        .collect();
+    let sun_epoch: Vec<i64> = ((t0 - margin)..(t1 + margin))
+        .step_by(spin as usize)
+        .collect();
+    let state_epoch: Vec<i64> = ((t0 - margin)..(t1 + margin))
+        .step_by(30 * ns as usize)
+        .collect();
+    L1Day {
+        spacecraft: Spacecraft::new(1).unwrap(),
+        instrument: Instrument::Afg,
+        date,
+        version: Version(1, 0, 0),
+        sensor1_azimuth_deg: 12.5,
+        source: "fgmcal test fixture".into(),
+        range: vec![0; n],
+        epoch,
+        b_123,
+        temp_sensor: hk_epoch.iter().map(|_| 10.0).collect(),
+        temp_electronics: hk_epoch.iter().map(|_| 20.0).collect(),
+        hk_epoch,
+        sun_epoch,
+        pos_gse: state_epoch
+            .iter()
+            .map(|_| [-60000.0, 1000.0, 2000.0])
+            .collect(),
+        spin_axis_gse: state_epoch.iter().map(|_| [0.0, 0.0, 1.0]).collect(),
+        state_epoch,
+    }
+}
+
+pub fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fgmcal-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// How to break the contract when writing.
+#[derive(Default, Clone)]
+pub struct Variant {
+    pub drop_var: Option<&'static str>,
+    /// Write this float32 variable as float64 instead.
+    pub widen_var: Option<&'static str>,
+    /// Give this variable other dims (the first dim only).
+    pub flat_var: Option<&'static str>,
+    pub units: Option<(&'static str, &'static str)>,
+    pub drop_global: Option<&'static str>,
+    /// Override a global string attribute.
+    pub global_str: Option<(&'static str, &'static str)>,
+    /// Write sensor1_azimuth_deg as float32.
+    pub azimuth_f32: bool,
+}
+
+/// Write a day following the contract text, with the variant's one broken rule.
+pub fn write_variant(path: &Path, d: &L1Day, v: &Variant) {
+    let mut f = netcdf::create(path).unwrap();
+    let globals: Vec<(&str, String)> = vec![
+        ("spacecraft", d.spacecraft.to_string()),
+        ("instrument", d.instrument.to_string()),
+        ("data_level", "l1".into()),
+        ("data_version", d.version.to_string()),
+        ("source", d.source.clone()),
+    ];
+    for (k, val) in globals {
+        if v.drop_global == Some(k) {
+            continue;
+        }
+        let val = match v.global_str {
+            Some((kk, vv)) if kk == k => vv.to_string(),
+            _ => val,
+        };
+        f.add_attribute(k, val.as_str()).unwrap();
+    }
+    if v.drop_global != Some("sensor1_azimuth_deg") {
+        if v.azimuth_f32 {
+            f.add_attribute("sensor1_azimuth_deg", d.sensor1_azimuth_deg as f32)
+                .unwrap();
+        } else {
+            f.add_attribute("sensor1_azimuth_deg", d.sensor1_azimuth_deg)
+                .unwrap();
+        }
+    }
+    f.add_unlimited_dimension("time").unwrap();
+    f.add_dimension("hk_time", d.hk_epoch.len()).unwrap();
+    f.add_dimension("sun_time", d.sun_epoch.len()).unwrap();
+    f.add_dimension("state_time", d.state_epoch.len()).unwrap();
+    f.add_dimension("comp", 3).unwrap();
+    let units = |name: &str, default: &'static str| -> &'static str {
+        match v.units {
+            Some((n, u)) if n == name => u,
+            _ => default,
+        }
+    };
+    macro_rules! var {
+        ($name:expr, $t:ty, $dims:expr, $data:expr, $unit:expr) => {{
+            let name: &str = $name;
+            if v.drop_var != Some(name) {
+                let dims: Vec<&str> = if v.flat_var == Some(name) {
+                    vec![$dims[0]]
+                } else {
+                    $dims.to_vec()
+                };
+                let data: Vec<$t> = $data;
+                let n0 = if dims.len() == 2 {
+                    data.len() / 3
+                } else {
+                    data.len()
+                };
+                let data: Vec<$t> = if dims.len() == 1 && $dims.len() == 2 {
+                    data.into_iter().step_by(3).collect()
+                } else {
+                    data
+                };
+                let ext: Vec<std::ops::Range<usize>> = if dims.len() == 2 {
+                    vec![0..n0, 0..3]
+                } else {
+                    vec![0..n0]
+                };
+                if v.widen_var == Some(name) {
+                    let mut var = f.add_variable::<f64>(name, &dims).unwrap();
+                    let u: &str = units(name, $unit);
+                    if !u.is_empty() {
+                        var.put_attribute("units", u).unwrap();
+                    }
+                    let w: Vec<f64> = data.iter().map(|x| *x as f64).collect();
+                    if n0 > 0 {
+                        var.put_values(&w, ext.as_slice()).unwrap();
+                    }
+                } else {
+                    let mut var = f.add_variable::<$t>(name, &dims).unwrap();
+                    let u: &str = units(name, $unit);
+                    if !u.is_empty() {
+                        var.put_attribute("units", u).unwrap();
+                    }
+                    if n0 > 0 {
+                        var.put_values(&data, ext.as_slice()).unwrap();
+                    }
+                }
+            }
+        }};
+    }
+    var!("epoch", i64, ["time"], d.epoch.clone(), "ns");
+    var!(
+        "b_123",
+        f32,
+        ["time", "comp"],
+        d.b_123.as_flattened().to_vec(),
+        "nT"
+    );
+    var!("range", u8, ["time"], d.range.clone(), "");
+    var!("hk_epoch", i64, ["hk_time"], d.hk_epoch.clone(), "ns");
+    var!(
+        "temp_sensor",
+        f32,
+        ["hk_time"],
+        d.temp_sensor.clone(),
+        "degC"
+    );
+    var!(
+        "temp_electronics",
+        f32,
+        ["hk_time"],
+        d.temp_electronics.clone(),
+        "degC"
+    );
+    var!("sun_epoch", i64, ["sun_time"], d.sun_epoch.clone(), "ns");
+    var!(
+        "state_epoch",
+        i64,
+        ["state_time"],
+        d.state_epoch.clone(),
+        "ns"
+    );
+    var!(
+        "pos_gse",
+        f64,
+        ["state_time", "comp"],
+        d.pos_gse.as_flattened().to_vec(),
+        "km"
+    );
+    var!(
+        "spin_axis_gse",
+        f64,
+        ["state_time", "comp"],
+        d.spin_axis_gse.as_flattened().to_vec(),
+        ""
+    );
+    f.close().unwrap();
+}
+
+pub const PRIOR: &str = "# sc: mms1\n# inst: afg\n# version: 1.0.0\n\
+valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
+2016-01-01T00:00:00Z,low,1.0012,0.9987,1.0003,0.012,-0.008,0.021,-0.015,0.0011,-0.0007,0.10,-0.20,-1.25\n\
+2016-01-01T00:00:00Z,high,1.0020,0.9979,1.0010,0.015,-0.006,0.020,-0.013,0.0012,-0.0006,2.10,-1.40,-3.00\n";
