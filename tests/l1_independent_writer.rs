@@ -63,11 +63,7 @@ fn python_netcdf4_file_reads_back_identically() {
     assert_eq!(d.version.to_string(), "2.1.3");
     assert_eq!(d.sensor1_azimuth_deg, -33.25);
     same("epoch", &d.epoch, ints("epoch").as_ref());
-    same(
-        "b_123",
-        d.b_123.as_flattened(),
-        f32s("b_123").as_slice(),
-    );
+    same("b_123", d.b_123.as_flattened(), f32s("b_123").as_slice());
     same(
         "range",
         &d.range,
