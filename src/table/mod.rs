@@ -39,3 +39,162 @@ impl CalTable {
         self.rows_of(range).take_while(|r| r.valid_from <= t).last()
     }
 }
+
+/// How O1 and O2 vary between the rows of a range (the `offset_interpolation` header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OffsetInterpolation {
+    /// Each row holds until the next (preliminary tables, the prior).
+    Step,
+    /// O1, O2 linear in time between consecutive rows (final tables).
+    Linear,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TableError {
+    #[error("table {table}: the {range} row valid from {valid_from} has a singular sensor matrix")]
+    Singular {
+        table: String,
+        range: &'static str,
+        valid_from: Tt2000,
+    },
+    #[error("table {table}: offset_interpolation '{value}' is neither 'step' nor 'linear'")]
+    Interpolation { table: String, value: String },
+}
+
+impl CalTable {
+    pub fn offset_interpolation(&self) -> Result<OffsetInterpolation, TableError> {
+        match self.header_value("offset_interpolation") {
+            None | Some("step") => Ok(OffsetInterpolation::Step),
+            Some("linear") => Ok(OffsetInterpolation::Linear),
+            Some(v) => Err(TableError::Interpolation {
+                table: self.label(),
+                value: v.to_string(),
+            }),
+        }
+    }
+
+    /// `sc_inst vVERSION` for messages.
+    pub fn label(&self) -> String {
+        format!(
+            "{}_{} v{}",
+            self.header_value("sc").unwrap_or("?"),
+            self.header_value("inst").unwrap_or("?"),
+            self.header_value("version").unwrap_or("?")
+        )
+    }
+}
+
+struct RangeRows {
+    times: Vec<i64>,
+    params: Vec<CalParams>,
+    minv: Vec<crate::sensor::Mat3>,
+}
+
+/// Evaluates a table at any time without allocating: per range, the row in force
+/// (last `valid_from` ≤ t) and, for linear tables, O1/O2 between it and the next row.
+pub struct TableEval {
+    ranges: [RangeRows; 2],
+    interp: OffsetInterpolation,
+}
+
+/// What calibrating one sample needs: M⁻¹ and O.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleCal {
+    pub minv: crate::sensor::Mat3,
+    pub o: [f64; 3],
+}
+
+impl TableEval {
+    pub fn new(table: &CalTable) -> Result<Self, TableError> {
+        let interp = table.offset_interpolation()?;
+        let build = |range: FieldRange| -> Result<RangeRows, TableError> {
+            let mut r = RangeRows {
+                times: vec![],
+                params: vec![],
+                minv: vec![],
+            };
+            for row in table.rows_of(range) {
+                let minv = row
+                    .params
+                    .inverse_matrix()
+                    .ok_or_else(|| TableError::Singular {
+                        table: table.label(),
+                        range: range.as_str(),
+                        valid_from: row.valid_from,
+                    })?;
+                r.times.push(row.valid_from.0);
+                r.params.push(row.params);
+                r.minv.push(minv);
+            }
+            Ok(r)
+        };
+        Ok(TableEval {
+            ranges: [build(FieldRange::Low)?, build(FieldRange::High)?],
+            interp,
+        })
+    }
+
+    /// The calibration of a sample of `range` at `t`; None before the first row.
+    pub fn at(&self, range: FieldRange, t: i64) -> Option<SampleCal> {
+        let r = &self.ranges[range.code() as usize];
+        let k = r.times.partition_point(|&x| x <= t).checked_sub(1)?;
+        let p = &r.params[k];
+        let mut o = p.o;
+        if self.interp == OffsetInterpolation::Linear && k + 1 < r.times.len() {
+            let (ta, tb) = (r.times[k], r.times[k + 1]);
+            let w = (t - ta) as f64 / (tb - ta) as f64;
+            let q = &r.params[k + 1];
+            o[0] = p.o[0] + w * (q.o[0] - p.o[0]);
+            o[1] = p.o[1] + w * (q.o[1] - p.o[1]);
+        }
+        Some(SampleCal { minv: r.minv[k], o })
+    }
+
+    /// The parameters of the row in force (step semantics for every parameter).
+    pub fn row_params(&self, range: FieldRange, t: i64) -> Option<&CalParams> {
+        let r = &self.ranges[range.code() as usize];
+        let k = r.times.partition_point(|&x| x <= t).checked_sub(1)?;
+        Some(&r.params[k])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(t: i64, range: FieldRange, o1: f64, o2: f64) -> CalRow {
+        let mut params = CalParams::IDENTITY;
+        params.o = [o1, o2, 0.5];
+        params.g[0] = 1.0 + t as f64 * 1e-3;
+        CalRow {
+            valid_from: Tt2000(t),
+            range,
+            params,
+        }
+    }
+
+    #[test]
+    fn step_and_linear_lookup() {
+        let mut t = CalTable {
+            header: vec![("offset_interpolation".into(), "linear".into())],
+            rows: vec![
+                row(0, FieldRange::Low, 0.0, 1.0),
+                row(100, FieldRange::Low, 1.0, -1.0),
+                row(0, FieldRange::High, 5.0, 5.0),
+            ],
+        };
+        let e = TableEval::new(&t).unwrap();
+        assert!(e.at(FieldRange::Low, -1).is_none());
+        let c = e.at(FieldRange::Low, 25).unwrap();
+        assert_eq!(c.o, [0.25, 0.5, 0.5]);
+        // Gains step: the row of t=0 holds until t=100.
+        assert_eq!(e.row_params(FieldRange::Low, 99).unwrap().g[0], 1.0);
+        assert_eq!(e.at(FieldRange::Low, 150).unwrap().o, [1.0, -1.0, 0.5]);
+        assert_eq!(e.at(FieldRange::High, 50).unwrap().o, [5.0, 5.0, 0.5]);
+        t.header[0].1 = "step".into();
+        let e = TableEval::new(&t).unwrap();
+        assert_eq!(e.at(FieldRange::Low, 99).unwrap().o, [0.0, 1.0, 0.5]);
+        t.header[0].1 = "cubic".into();
+        assert!(TableEval::new(&t).is_err());
+    }
+}

@@ -138,7 +138,7 @@ pub fn write_variant(path: &Path, d: &L1Day, v: &Variant) {
                     $dims.to_vec()
                 };
                 let data: Vec<$t> = $data;
-                let n0 = if dims.len() == 2 {
+                let n0 = if $dims.len() == 2 {
                     data.len() / 3
                 } else {
                     data.len()
@@ -153,8 +153,13 @@ pub fn write_variant(path: &Path, d: &L1Day, v: &Variant) {
                 } else {
                     vec![0..n0]
                 };
+                // Chunked like a sensible producer (netCDF's default for an
+                // unlimited 2-D variable is one record per chunk, which is slow).
+                let c = n0.clamp(1, 4096);
+                let chunk: Vec<usize> = if dims.len() == 2 { vec![c, 3] } else { vec![c] };
                 if v.widen_var == Some(name) {
                     let mut var = f.add_variable::<f64>(name, &dims).unwrap();
+                    var.set_chunking(&chunk).unwrap();
                     let u: &str = units(name, $unit);
                     if !u.is_empty() {
                         var.put_attribute("units", u).unwrap();
@@ -165,6 +170,7 @@ pub fn write_variant(path: &Path, d: &L1Day, v: &Variant) {
                     }
                 } else {
                     let mut var = f.add_variable::<$t>(name, &dims).unwrap();
+                    var.set_chunking(&chunk).unwrap();
                     let u: &str = units(name, $unit);
                     if !u.is_empty() {
                         var.put_attribute("units", u).unwrap();
