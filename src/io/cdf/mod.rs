@@ -1,1 +1,11 @@
 //! NASA CDF v3 reader and writer (in-house: no Rust crate writes CDF).
+//!
+//! See `docs/cdf.md` for the implemented subset and the safety limits.
+mod error;
+mod format;
+mod read;
+mod types;
+
+pub use error::CdfError;
+pub use read::{Attribute, CdfFile, FileInfo, ReadLimits, Scope, Variable};
+pub use types::{CdfElem, CdfValues, Compression, DataType, SparseRecords};
