@@ -3,9 +3,13 @@
 //! See `docs/cdf.md` for the implemented subset and the safety limits.
 mod error;
 mod format;
+mod inspect;
 mod read;
 mod types;
+mod write;
 
 pub use error::CdfError;
+pub use inspect::inspect;
 pub use read::{Attribute, CdfFile, FileInfo, ReadLimits, Scope, Variable};
 pub use types::{CdfElem, CdfValues, Compression, DataType, SparseRecords};
+pub use write::{CdfWriter, VarId, VarSpec, WriterOptions};

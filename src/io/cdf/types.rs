@@ -171,7 +171,6 @@ macro_rules! dispatch {
         }
     };
 }
-pub(crate) use dispatch;
 
 impl CdfValues {
     pub fn data_type(&self) -> DataType {
