@@ -133,7 +133,7 @@ fn write(path: &str, nested: bool) -> Result<(), CdfError> {
             .collect();
         w.append_records(epoch, &t)?;
         let bv: Vec<f32> = (lo * 4..hi * 4)
-            .map(|k| (k as f32 * 0.37).sin() * 50.0)
+            .map(|k| ((k * 37) % 1000) as f32 * 0.125 - 60.0)
             .collect();
         w.append_records(b, &bv)?;
         let m: Vec<f64> = (lo * 6..hi * 6).map(|k| k as f64 * 0.5 - 3.0).collect();
