@@ -545,9 +545,7 @@ impl CdfFile {
                 format!("entry number {num} / element count {ne}"),
             ));
         }
-        let n = (ne as u64)
-            .checked_mul(dt.size() as u64)
-            .unwrap_or(u64::MAX);
+        let n = (ne as u64).saturating_mul(dt.size() as u64);
         let avail = r.b.len() as u64 - AEDR_FIXED;
         if n > avail {
             return Err(malformed(
@@ -622,14 +620,12 @@ impl CdfFile {
             (r_dims.to_vec(), varys)
         };
         // Record size must be representable and within limits.
-        let rec_bytes = dims
-            .iter()
+        dims.iter()
             .try_fold(ne as u64 * dt.size() as u64, |a, &d| {
                 a.checked_mul(d as u64)
             })
             .filter(|&b| b <= self.limits.max_variable_bytes)
             .ok_or_else(|| CdfError::LimitExceeded(format!("record size of variable {name:?}")))?;
-        let _ = rec_bytes;
         let pad = if flags & 2 != 0 {
             let n = ne as usize * dt.size();
             Some(decode_values(dt, r.bytes(p, n)?, self.info.big_endian))
@@ -851,13 +847,13 @@ impl CdfFile {
         let epr = phys.iter().product::<usize>() * ne; // elements per physical record
         let rec_bytes = (epr * T::SIZE) as u64;
         let full_epr = v.values_per_record() * ne;
-        let total = n_rec
+        // Bound the output before allocating it.
+        n_rec
             .checked_mul((full_epr.max(epr) * T::SIZE) as u64)
             .filter(|&b| b <= self.limits.max_variable_bytes)
             .ok_or_else(|| {
                 CdfError::LimitExceeded(format!("{n_rec} records of variable {:?}", v.name))
             })?;
-        let _ = total;
 
         let pad_vals = v
             .pad

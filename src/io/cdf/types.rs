@@ -266,18 +266,13 @@ impl CdfValues {
         if self.data_type() == dt {
             return Ok(self.clone());
         }
+        if let (CdfValues::Char(b) | CdfValues::Uchar(b), DataType::Char) = (self, dt) {
+            return Ok(CdfValues::Char(b.clone()));
+        }
+        if let (CdfValues::Char(b) | CdfValues::Uchar(b), DataType::Uchar) = (self, dt) {
+            return Ok(CdfValues::Uchar(b.clone()));
+        }
         if self.data_type().is_char() || dt.is_char() {
-            if self.data_type().is_char() && dt.is_char() {
-                let b = match self {
-                    CdfValues::Char(b) | CdfValues::Uchar(b) => b.clone(),
-                    _ => unreachable_bytes(),
-                };
-                return Ok(if dt == DataType::Char {
-                    CdfValues::Char(b)
-                } else {
-                    CdfValues::Uchar(b)
-                });
-            }
             return Err(CdfError::Usage(format!(
                 "cannot convert {} to {}",
                 self.data_type(),
@@ -390,7 +385,10 @@ impl CdfValues {
             DataType::Real8 => CdfValues::Real8(floats()),
             DataType::Double => CdfValues::Double(floats()),
             DataType::Epoch => CdfValues::Epoch(floats()),
-            DataType::Epoch16 | DataType::Char | DataType::Uchar => unreachable_values(),
+            // Excluded above; an error rather than a panic keeps this total.
+            DataType::Epoch16 | DataType::Char | DataType::Uchar => {
+                return Err(CdfError::Usage(format!("cannot convert to {dt}")))
+            }
         })
     }
 
@@ -466,14 +464,6 @@ impl CdfValues {
 enum Num {
     I(i128),
     F(f64),
-}
-
-// Arms excluded by earlier checks; kept total without panicking.
-fn unreachable_bytes() -> Vec<u8> {
-    Vec::new()
-}
-fn unreachable_values() -> CdfValues {
-    CdfValues::Char(Vec::new())
 }
 
 impl From<&str> for CdfValues {
