@@ -87,7 +87,19 @@ pub fn inspect(path: impl AsRef<Path>, n_records: usize) -> Result<String, CdfEr
                     let per = (v.values_per_record() * v.num_elems).max(1);
                     for r in 0..n as usize {
                         let rec = vals.slice(r * per, (r + 1) * per);
-                        let _ = writeln!(s, "    [{r}] {}", rec.format_all(32));
+                        let shown = if v.data_type.is_char() {
+                            // One quoted string per value.
+                            let strs: Vec<String> = (0..per / v.num_elems.max(1))
+                                .map(|k| {
+                                    rec.slice(k * v.num_elems, (k + 1) * v.num_elems)
+                                        .format_all(1)
+                                })
+                                .collect();
+                            format!("[{}]", strs.join(", "))
+                        } else {
+                            rec.format_all(32)
+                        };
+                        let _ = writeln!(s, "    [{r}] {shown}");
                     }
                 }
                 Err(e) => {
