@@ -95,6 +95,10 @@ fn write(path: &str, nested: bool) -> Result<(), CdfError> {
     w.var_attr(mat, "DEPEND_0", "Epoch".into())?;
     w.var_attr(mat, "VAR_TYPE", "data".into())?;
     let nrv = w.add_var(VarSpec::new("nrv_vec", DataType::Int4).dims(&[3]).nrv())?;
+    // No records at all (e.g. a product variable with no data that day).
+    let empty = w.add_var(VarSpec::new("empty_b", DataType::Real4).dims(&[4]).gzip(6))?;
+    w.var_attr(empty, "DEPEND_0", "Epoch".into())?;
+    w.var_attr(empty, "VAR_TYPE", "data".into())?;
     w.var_attr(nrv, "VAR_TYPE", "support_data".into())?;
 
     let mut scalars = Vec::new();

@@ -170,6 +170,8 @@ def test_sample_cdflib(sample):
     assert f.varinq("b_gse").Compress == 6
     assert f.varinq("matrix").Compress == 9
     assert f.varinq("Epoch").Compress == 0
+    assert f.varinq("empty_b").Last_Rec == -1  # zero-record variable
+    assert np.asarray(f.varget("empty_b")).shape == (0, 4)
     assert list(f.varget("label_b_gse")) == ["Bx GSE    ", "By GSE    ", "Bz GSE    ", "Bt        "]
     lab = f.varinq("label_b_gse")
     assert lab.Num_Elements == 10 and lab.Dim_Sizes == [4] and not lab.Rec_Vary
@@ -204,6 +206,7 @@ def test_sample_pycdfpp(sample):
             assert str(v.attributes["FILLVAL"].type()).endswith(t), name
     assert str(c["b_gse"].compression).endswith("gzip_compression")
     assert c["label_b_gse"].is_nrv
+    assert c["empty_b"].shape == (0, 4)
     assert [s for s in np.asarray(c["label_b_gse"].values_encoded).reshape(-1)] == [
         "Bx GSE    ", "By GSE    ", "Bz GSE    ", "Bt        "]
     for name, t in GLOBAL_TYPES.items():
