@@ -3,6 +3,19 @@ pub mod atomic;
 pub mod calcsv;
 pub mod cdf;
 pub mod nc;
+pub mod product;
+
+/// libnetcdf and HDF5 probe for optional attributes; without this HDF5 prints each
+/// miss. HDF5's error reporting is per thread, so each thread silences its own.
+pub fn quiet_hdf5() {
+    thread_local!(static DONE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) });
+    DONE.with(|d| {
+        if !d.get() {
+            hdf5::silence_errors(true);
+            d.set(true);
+        }
+    });
+}
 
 use std::path::{Path, PathBuf};
 

@@ -137,18 +137,6 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
     Ok(())
 }
 
-/// libnetcdf probes for optional attributes; without this HDF5 prints each miss.
-/// HDF5's error reporting is per thread, so each thread silences its own.
-pub(crate) fn quiet_hdf5() {
-    thread_local!(static DONE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) });
-    DONE.with(|d| {
-        if !d.get() {
-            hdf5::silence_errors(true);
-            d.set(true);
-        }
-    });
-}
-
 /// Read and validate an L1 daily file. All rule violations are collected.
 pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
     let schema = schema::l1();
@@ -169,7 +157,7 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
         ));
     };
     check_hdf5_container(path).map_err(|e| L1Errors(vec![e]))?;
-    quiet_hdf5();
+    crate::io::quiet_hdf5();
     let file = match netcdf::open(path) {
         Ok(f) => f,
         Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),

@@ -1,0 +1,198 @@
+//! The product layer: one in-memory model of a product file, written by the
+//! NetCDF-4, HDF5 and CDF writers alike. Attribute values carry their CDF type
+//! ([`CdfValues`]), so FILLVAL, VALIDMIN and VALIDMAX keep the variable's own type
+//! in every format.
+
+mod cdf_writer;
+mod h5_writer;
+mod nc_io;
+
+pub use nc_io::read_nc;
+
+use super::cdf::CdfValues;
+use super::IoError;
+use std::path::Path;
+
+/// The values of a variable, flattened row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PData {
+    Tt2000(Vec<i64>),
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    U32(Vec<u32>),
+    U8(Vec<u8>),
+    I64(Vec<i64>),
+    Str(Vec<String>),
+}
+
+impl PData {
+    pub fn len(&self) -> usize {
+        match self {
+            PData::Tt2000(v) | PData::I64(v) => v.len(),
+            PData::F32(v) => v.len(),
+            PData::F64(v) => v.len(),
+            PData::U32(v) => v.len(),
+            PData::U8(v) => v.len(),
+            PData::Str(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            PData::Tt2000(_) => "tt2000",
+            PData::I64(_) => "int64",
+            PData::F32(_) => "float32",
+            PData::F64(_) => "float64",
+            PData::U32(_) => "uint32",
+            PData::U8(_) => "uint8",
+            PData::Str(_) => "string",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PVar {
+    pub name: String,
+    /// Dimension names; the first is the record dimension for record-varying variables.
+    pub dims: Vec<String>,
+    pub data: PData,
+    pub attrs: Vec<(String, CdfValues)>,
+    /// Varies with the record (false for the ISTP label variables).
+    pub record_varying: bool,
+    /// Character width of string values in CDF (NumElements).
+    pub str_width: usize,
+}
+
+impl PVar {
+    pub fn attr(&self, name: &str) -> Option<&CdfValues> {
+        self.attrs.iter().find(|(k, _)| k == name).map(|(_, v)| v)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Product {
+    /// Global attributes; several entries where real MMS files have several (Parents).
+    pub globals: Vec<(String, Vec<CdfValues>)>,
+    /// Dimension names and lengths, in order.
+    pub dims: Vec<(String, usize)>,
+    pub vars: Vec<PVar>,
+}
+
+impl Product {
+    pub fn var(&self, name: &str) -> Option<&PVar> {
+        self.vars.iter().find(|v| v.name == name)
+    }
+    pub fn global(&self, name: &str) -> Option<&[CdfValues]> {
+        self.globals
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.as_slice())
+    }
+    /// A global attribute's entries as text, joined by newlines.
+    pub fn global_text(&self, name: &str) -> Option<String> {
+        self.global(name).map(|e| {
+            e.iter()
+                .filter_map(|v| v.as_text())
+                .collect::<Vec<_>>()
+                .join("\n")
+        })
+    }
+    pub fn dim_len(&self, name: &str) -> Option<usize> {
+        self.dims.iter().find(|(n, _)| n == name).map(|(_, l)| *l)
+    }
+    /// Number of values per record of a variable (product of its non-record dims).
+    pub fn inner_len(&self, v: &PVar) -> usize {
+        v.dims
+            .iter()
+            .skip(usize::from(v.record_varying))
+            .map(|d| self.dim_len(d).unwrap_or(1))
+            .product()
+    }
+}
+
+/// File formats of a product.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Nc,
+    H5,
+    Cdf,
+}
+
+impl Format {
+    pub fn ext(self) -> &'static str {
+        match self {
+            Format::Nc => "nc",
+            Format::H5 => "h5",
+            Format::Cdf => "cdf",
+        }
+    }
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nc" => Ok(Format::Nc),
+            "h5" => Ok(Format::H5),
+            "cdf" => Ok(Format::Cdf),
+            _ => Err(format!("'{s}' is not a product format (nc, h5 or cdf)")),
+        }
+    }
+}
+
+/// Compression settings of the writers.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WriteOptions {
+    /// zlib level for NetCDF-4 and HDF5 data variables (0 = none).
+    pub deflate: u32,
+    /// GZIP level for CDF record-varying variables (the real MMS files use 6).
+    pub cdf_gzip: u32,
+    /// Write the optional CDF MD5 checksum.
+    pub cdf_checksum: bool,
+}
+
+impl Default for WriteOptions {
+    fn default() -> Self {
+        WriteOptions {
+            deflate: 1,
+            cdf_gzip: 6,
+            cdf_checksum: true,
+        }
+    }
+}
+
+/// Write a product atomically: to a temporary sibling, then renamed into place.
+pub fn write(path: &Path, p: &Product, format: Format, opts: &WriteOptions) -> Result<(), IoError> {
+    check(p).map_err(|e| IoError::Schema(format!("{}: {e}", path.display())))?;
+    let tmp = super::atomic::AtomicPath::new(path)?;
+    match format {
+        Format::Nc => nc_io::write_nc(tmp.path(), p, opts)?,
+        Format::H5 => h5_writer::write_h5(tmp.path(), p, opts)?,
+        Format::Cdf => cdf_writer::write_cdf(tmp.path(), p, opts)?,
+    }
+    tmp.commit()
+}
+
+/// The model is consistent: every dim known, every length a whole number of records.
+fn check(p: &Product) -> Result<(), String> {
+    for v in &p.vars {
+        for d in &v.dims {
+            if p.dim_len(d).is_none() {
+                return Err(format!("variable {} uses unknown dimension {d}", v.name));
+            }
+        }
+        let expect: usize = v.dims.iter().map(|d| p.dim_len(d).unwrap_or(0)).product();
+        if v.data.len() != expect {
+            return Err(format!(
+                "variable {} holds {} values, its dims ({}) say {expect}",
+                v.name,
+                v.data.len(),
+                v.dims.join(", ")
+            ));
+        }
+    }
+    Ok(())
+}
