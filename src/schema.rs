@@ -126,6 +126,45 @@ fn parse<T: for<'de> Deserialize<'de>>(name: &str, text: &str) -> T {
     serde_json::from_str(text).unwrap_or_else(|e| panic!("schemas/{name} is invalid: {e}"))
 }
 
+/// A product variable: name template, dims, type, the data it takes, attributes.
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProductVarSpec {
+    pub name: String,
+    pub dims: Vec<String>,
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Which array of the producer fills it (record-varying variables).
+    pub source: Option<String>,
+    /// Fixed values (the label variables).
+    #[serde(default)]
+    pub values: Vec<String>,
+    /// Character width in CDF (label variables).
+    pub width: Option<usize>,
+    #[serde(default)]
+    pub attributes: serde_json::Map<String, serde_json::Value>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProductDimSpec {
+    pub name: String,
+    pub role: Option<String>,
+    pub length: Option<usize>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProductSchema {
+    pub schema: String,
+    pub version: String,
+    pub dimensions: Vec<ProductDimSpec>,
+    pub global_attributes: Vec<(String, String)>,
+    pub variables: Vec<ProductVarSpec>,
+}
+
+pub fn l2() -> &'static ProductSchema {
+    static S: OnceLock<ProductSchema> = OnceLock::new();
+    S.get_or_init(|| parse("l2.json", include_str!("../schemas/l2.json")))
+}
+
 pub fn l1() -> &'static FileSchema {
     static S: OnceLock<FileSchema> = OnceLock::new();
     S.get_or_init(|| parse("l1.json", include_str!("../schemas/l1.json")))
@@ -156,6 +195,16 @@ mod tests {
                         v.name
                     );
                 }
+            }
+        }
+        let p = l2();
+        for v in &p.variables {
+            for d in &v.dims {
+                assert!(
+                    p.dimensions.iter().any(|x| &x.name == d),
+                    "{}: dim {d}",
+                    v.name
+                );
             }
         }
         let t = cal_table();

@@ -62,6 +62,7 @@ pub fn write_file<'a>(
     deflate: Option<i32>,
 ) -> Result<(), IoError> {
     let tmp = AtomicPath::new(path)?;
+    super::quiet_hdf5();
     let nc_err = |e: netcdf::Error| IoError::netcdf(path, e);
     {
         let mut f = netcdf::create(tmp.path()).map_err(nc_err)?;

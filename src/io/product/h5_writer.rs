@@ -24,9 +24,18 @@ fn put_attr(path: &Path, loc: &hdf5::Location, name: &str, v: &CdfValues) -> Res
         ($t:ty, $x:expr) => {{
             let x: &[$t] = $x;
             if x.len() == 1 {
-                loc.new_attr::<$t>().create(name).map_err(e)?.write_scalar(&x[0]).map_err(e)?;
+                loc.new_attr::<$t>()
+                    .create(name)
+                    .map_err(e)?
+                    .write_scalar(&x[0])
+                    .map_err(e)?;
             } else {
-                loc.new_attr::<$t>().shape([x.len()]).create(name).map_err(e)?.write_raw(x).map_err(e)?;
+                loc.new_attr::<$t>()
+                    .shape([x.len()])
+                    .create(name)
+                    .map_err(e)?
+                    .write_raw(x)
+                    .map_err(e)?;
             }
         }};
     }
@@ -86,7 +95,9 @@ pub(super) fn write_h5(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
             ($t:ty, $x:expr) => {{
                 let b = f.new_dataset::<$t>().shape(shape.clone());
                 let b = if chunked {
-                    b.chunk(chunk.clone()).shuffle().deflate(opts.deflate.min(9) as u8)
+                    b.chunk(chunk.clone())
+                        .shuffle()
+                        .deflate(opts.deflate.min(9) as u8)
                 } else {
                     b
                 };
@@ -104,7 +115,8 @@ pub(super) fn write_h5(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
             PData::U32(x) => ds!(u32, x.as_slice()),
             PData::U8(x) => ds!(u8, x.as_slice()),
             PData::Str(s) => {
-                let s: Vec<VarLenUnicode> = s.iter().map(|x| vlu(path, x)).collect::<Result<_, _>>()?;
+                let s: Vec<VarLenUnicode> =
+                    s.iter().map(|x| vlu(path, x)).collect::<Result<_, _>>()?;
                 ds!(VarLenUnicode, s.as_slice())
             }
         };

@@ -19,7 +19,9 @@ pub(crate) fn to_nc_attr(v: &CdfValues) -> A {
     match v {
         CdfValues::Char(_) | CdfValues::Uchar(_) => A::Str(v.as_text().unwrap_or_default()),
         CdfValues::Real4(x) | CdfValues::Float(x) => one(x, A::Float, A::Floats),
-        CdfValues::Real8(x) | CdfValues::Double(x) | CdfValues::Epoch(x) => one(x, A::Double, A::Doubles),
+        CdfValues::Real8(x) | CdfValues::Double(x) | CdfValues::Epoch(x) => {
+            one(x, A::Double, A::Doubles)
+        }
         CdfValues::Int8(x) | CdfValues::TimeTt2000(x) => one(x, A::Longlong, A::Longlongs),
         CdfValues::Int4(x) => one(x, A::Int, A::Ints),
         CdfValues::Int2(x) => one(x, A::Short, A::Shorts),
@@ -66,7 +68,12 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
         let v = if entries.len() == 1 {
             to_nc_attr(&entries[0])
         } else {
-            A::Strs(entries.iter().map(|x| x.as_text().unwrap_or_default()).collect())
+            A::Strs(
+                entries
+                    .iter()
+                    .map(|x| x.as_text().unwrap_or_default())
+                    .collect(),
+            )
         };
         f.add_attribute(k, v).map_err(e)?;
     }
@@ -164,7 +171,9 @@ pub fn read_nc(path: &Path) -> Result<Product, IoError> {
             }
             attrs.push((a.name().to_string(), from_nc_attr(a.value().map_err(e)?)));
         }
-        let is_time = attrs.iter().any(|(k, v)| k == "TIME_BASE" && v.as_text().as_deref() == Some("J2000"));
+        let is_time = attrs
+            .iter()
+            .any(|(k, v)| k == "TIME_BASE" && v.as_text().as_deref() == Some("J2000"));
         let data = match var.vartype() {
             T::Int(IntType::I64) => {
                 let x = var.get_values::<i64, _>(..).map_err(e)?;
