@@ -5,6 +5,7 @@
 //! `sim` writes simulated archives beside the chain.
 pub mod io;
 pub mod l1;
+pub mod prelim;
 pub mod products;
 pub mod schema;
 pub mod sensor;

@@ -175,6 +175,11 @@ pub fn truth() -> &'static FileSchema {
     S.get_or_init(|| parse("truth.json", include_str!("../schemas/truth.json")))
 }
 
+pub fn offsets() -> &'static FileSchema {
+    static S: OnceLock<FileSchema> = OnceLock::new();
+    S.get_or_init(|| parse("offsets.json", include_str!("../schemas/offsets.json")))
+}
+
 pub fn cal_table() -> &'static TableSchema {
     static S: OnceLock<TableSchema> = OnceLock::new();
     S.get_or_init(|| parse("prior_cal.json", include_str!("../schemas/prior_cal.json")))
@@ -185,7 +190,7 @@ mod tests {
     use super::*;
     #[test]
     fn schemas_parse_and_are_consistent() {
-        for s in [l1(), truth()] {
+        for s in [l1(), truth(), offsets()] {
             for v in &s.variables {
                 for d in &v.dims {
                     assert!(

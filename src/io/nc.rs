@@ -244,3 +244,108 @@ pub fn type_name(t: &netcdf::types::NcVariableType) -> String {
         other => format!("{other:?}"),
     }
 }
+
+/// An owned column read back from a schema-described file.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Owned {
+    I64(Vec<i64>),
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    U8(Vec<u8>),
+    U32(Vec<u32>),
+}
+
+/// A schema-described file read back: global attributes and every schema variable.
+#[derive(Clone, Debug, Default)]
+pub struct SchemaFile {
+    pub globals: std::collections::BTreeMap<String, Attr>,
+    pub columns: std::collections::BTreeMap<String, Owned>,
+}
+
+impl SchemaFile {
+    pub fn i64(&self, k: &str) -> Option<&[i64]> {
+        match self.columns.get(k) {
+            Some(Owned::I64(v)) => Some(v),
+            _ => None,
+        }
+    }
+    pub fn f32(&self, k: &str) -> Option<&[f32]> {
+        match self.columns.get(k) {
+            Some(Owned::F32(v)) => Some(v),
+            _ => None,
+        }
+    }
+    pub fn f64(&self, k: &str) -> Option<&[f64]> {
+        match self.columns.get(k) {
+            Some(Owned::F64(v)) => Some(v),
+            _ => None,
+        }
+    }
+    pub fn u8(&self, k: &str) -> Option<&[u8]> {
+        match self.columns.get(k) {
+            Some(Owned::U8(v)) => Some(v),
+            _ => None,
+        }
+    }
+    pub fn u32(&self, k: &str) -> Option<&[u32]> {
+        match self.columns.get(k) {
+            Some(Owned::U32(v)) => Some(v),
+            _ => None,
+        }
+    }
+    pub fn text(&self, k: &str) -> Option<&str> {
+        match self.globals.get(k) {
+            Some(Attr::Str(s)) => Some(s),
+            _ => None,
+        }
+    }
+}
+
+/// Read every variable of `schema` (types checked) and the global attributes.
+pub fn read_file(path: &Path, schema: &FileSchema) -> Result<SchemaFile, IoError> {
+    use netcdf::AttributeValue as A;
+    super::quiet_hdf5();
+    let e = |x: netcdf::Error| IoError::netcdf(path, x);
+    let f = netcdf::open(path).map_err(e)?;
+    let mut out = SchemaFile::default();
+    for a in f.attributes() {
+        let v = match a.value().map_err(e)? {
+            A::Str(s) => Attr::Str(s),
+            A::Double(x) => Attr::F64(x),
+            A::Longlong(x) => Attr::I64(x),
+            A::Int(x) => Attr::I64(x as i64),
+            _ => continue,
+        };
+        out.globals.insert(a.name().to_string(), v);
+    }
+    for spec in &schema.variables {
+        let var = f.variable(&spec.name).ok_or_else(|| {
+            IoError::Schema(format!(
+                "{}: no variable {} (schema {})",
+                path.display(),
+                spec.name,
+                schema.schema
+            ))
+        })?;
+        let t = var.vartype();
+        if dtype_of(&t) != Some(spec.dtype) {
+            return Err(IoError::Schema(format!(
+                "{}: variable {} is {}, the schema says {}",
+                path.display(),
+                spec.name,
+                type_name(&t),
+                spec.dtype.as_str()
+            )));
+        }
+        let col = match spec.dtype {
+            DType::Int64 => Owned::I64(var.get_values(..).map_err(e)?),
+            DType::Float32 => Owned::F32(var.get_values(..).map_err(e)?),
+            DType::Float64 => Owned::F64(var.get_values(..).map_err(e)?),
+            DType::Uint8 => Owned::U8(var.get_values(..).map_err(e)?),
+            DType::Uint32 => Owned::U32(var.get_values(..).map_err(e)?),
+            DType::Char => continue,
+        };
+        out.columns.insert(spec.name.clone(), col);
+    }
+    Ok(out)
+}

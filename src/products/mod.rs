@@ -2,6 +2,8 @@
 //! [`Product`] whose names, dims, types and ISTP attributes come from
 //! `schemas/l2.json`. The writers in `io::product` turn it into files.
 
+pub mod dynoff;
+
 use crate::io::cdf::CdfValues;
 use crate::io::product::{PData, PVar, Product};
 use crate::schema::{self, ProductVarSpec};

@@ -1,0 +1,187 @@
+//! The dynamic-offset product: one NetCDF-4 file per instrument and orbit, one
+//! record per interval (`schemas/offsets.json`).
+
+use crate::io::nc::{self, Attr, Column};
+use crate::io::IoError;
+use crate::schema;
+use crate::types::{Instrument, Spacecraft};
+use std::path::{Path, PathBuf};
+
+/// One interval's result, as the product stores it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct IntervalRow {
+    pub t_center: i64,
+    pub t_start: i64,
+    pub t_end: i64,
+    pub o: [f64; 2],
+    pub sigma: [f64; 2],
+    pub good: bool,
+    /// 0 none; the codes are in [`OrbitOffsets::reason_codes`].
+    pub reason: u8,
+    pub temp_sensor: f64,
+    pub dtemp_dt: f64,
+    pub orbit: i64,
+    pub roi: bool,
+    pub range: u8,
+    pub n_samples: u32,
+    pub n_spins: u32,
+}
+
+/// The intervals of one orbit of one instrument.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OrbitOffsets {
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    pub orbit: i64,
+    pub orbit_start: i64,
+    pub orbit_end: i64,
+    /// `code=name` pairs separated by `;`.
+    pub reason_codes: String,
+    pub provenance: String,
+    pub rows: Vec<IntervalRow>,
+}
+
+impl OrbitOffsets {
+    pub fn file_name(&self, version: &str) -> String {
+        format!(
+            "{}_{}_offsets_orbit{:05}_v{version}.nc",
+            self.spacecraft, self.instrument, self.orbit
+        )
+    }
+}
+
+/// `<out>/<sc>/<inst>/offsets/`.
+pub fn dir(out: &Path, sc: Spacecraft, inst: Instrument) -> PathBuf {
+    out.join(sc.to_string()).join(inst.as_str()).join("offsets")
+}
+
+pub fn write(path: &Path, o: &OrbitOffsets) -> Result<(), IoError> {
+    let r = &o.rows;
+    let i64s = |f: fn(&IntervalRow) -> i64| r.iter().map(f).collect::<Vec<_>>();
+    let f64s = |f: fn(&IntervalRow) -> f64| r.iter().map(f).collect::<Vec<_>>();
+    let u8s = |f: fn(&IntervalRow) -> u8| r.iter().map(f).collect::<Vec<_>>();
+    let u32s = |f: fn(&IntervalRow) -> u32| r.iter().map(f).collect::<Vec<_>>();
+    let cols_i = [
+        ("t_center", i64s(|x| x.t_center)),
+        ("t_start", i64s(|x| x.t_start)),
+        ("t_end", i64s(|x| x.t_end)),
+        ("orbit", i64s(|x| x.orbit)),
+    ];
+    let cols_f = [
+        ("o1", f64s(|x| x.o[0])),
+        ("o2", f64s(|x| x.o[1])),
+        ("sigma1", f64s(|x| x.sigma[0])),
+        ("sigma2", f64s(|x| x.sigma[1])),
+        ("temp_sensor", f64s(|x| x.temp_sensor)),
+        ("dtemp_dt", f64s(|x| x.dtemp_dt)),
+    ];
+    let cols_u8 = [
+        ("good", u8s(|x| u8::from(x.good))),
+        ("reason", u8s(|x| x.reason)),
+        ("roi", u8s(|x| u8::from(x.roi))),
+        ("range", u8s(|x| x.range)),
+    ];
+    let cols_u32 = [
+        ("n_samples", u32s(|x| x.n_samples)),
+        ("n_spins", u32s(|x| x.n_spins)),
+    ];
+    let column = |name: &str| -> Option<Column<'_>> {
+        if let Some((_, v)) = cols_i.iter().find(|(k, _)| *k == name) {
+            return Some(Column::I64(v));
+        }
+        if let Some((_, v)) = cols_f.iter().find(|(k, _)| *k == name) {
+            return Some(Column::F64(v));
+        }
+        if let Some((_, v)) = cols_u8.iter().find(|(k, _)| *k == name) {
+            return Some(Column::U8(v));
+        }
+        cols_u32
+            .iter()
+            .find(|(k, _)| *k == name)
+            .map(|(_, v)| Column::U32(v))
+    };
+    let fmt = |t: i64| crate::time::Tt2000(t).to_string();
+    let globals = [
+        ("spacecraft", Attr::Str(o.spacecraft.to_string())),
+        ("instrument", Attr::Str(o.instrument.to_string())),
+        ("orbit", Attr::I64(o.orbit)),
+        ("orbit_start", Attr::Str(fmt(o.orbit_start))),
+        ("orbit_end", Attr::Str(fmt(o.orbit_end))),
+        ("reason_codes", Attr::Str(o.reason_codes.clone())),
+        ("fgmcal_provenance", Attr::Str(o.provenance.clone())),
+    ];
+    nc::write_file(path, schema::offsets(), &globals, &column, Some(1))
+}
+
+pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
+    let f = nc::read_file(path, schema::offsets())?;
+    let bad = |what: &str| IoError::Schema(format!("{}: {what}", path.display()));
+    let sc = f
+        .text("spacecraft")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad("no valid 'spacecraft' attribute"))?;
+    let inst = f
+        .text("instrument")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad("no valid 'instrument' attribute"))?;
+    let orbit = match f.globals.get("orbit") {
+        Some(Attr::I64(x)) => *x,
+        _ => return Err(bad("no 'orbit' attribute")),
+    };
+    let time = |k: &str| -> Result<i64, IoError> {
+        f.text(k)
+            .and_then(|s| crate::time::Tt2000::parse_utc(s).ok())
+            .map(|t| t.0)
+            .ok_or_else(|| bad(&format!("no valid '{k}' attribute")))
+    };
+    let col = |k: &str| bad(&format!("variable {k} missing or mistyped"));
+    let tc = f.i64("t_center").ok_or_else(|| col("t_center"))?;
+    let n = tc.len();
+    let get_i = |k: &str| f.i64(k).filter(|v| v.len() == n).ok_or_else(|| col(k));
+    let get_f = |k: &str| f.f64(k).filter(|v| v.len() == n).ok_or_else(|| col(k));
+    let get_u8 = |k: &str| f.u8(k).filter(|v| v.len() == n).ok_or_else(|| col(k));
+    let get_u32 = |k: &str| f.u32(k).filter(|v| v.len() == n).ok_or_else(|| col(k));
+    let (ts, te, ob) = (get_i("t_start")?, get_i("t_end")?, get_i("orbit")?);
+    let (o1, o2, s1, s2) = (
+        get_f("o1")?,
+        get_f("o2")?,
+        get_f("sigma1")?,
+        get_f("sigma2")?,
+    );
+    let (tt, dt) = (get_f("temp_sensor")?, get_f("dtemp_dt")?);
+    let (good, reason, roi, range) = (
+        get_u8("good")?,
+        get_u8("reason")?,
+        get_u8("roi")?,
+        get_u8("range")?,
+    );
+    let (ns, nsp) = (get_u32("n_samples")?, get_u32("n_spins")?);
+    let rows = (0..n)
+        .map(|i| IntervalRow {
+            t_center: tc[i],
+            t_start: ts[i],
+            t_end: te[i],
+            o: [o1[i], o2[i]],
+            sigma: [s1[i], s2[i]],
+            good: good[i] != 0,
+            reason: reason[i],
+            temp_sensor: tt[i],
+            dtemp_dt: dt[i],
+            orbit: ob[i],
+            roi: roi[i] != 0,
+            range: range[i],
+            n_samples: ns[i],
+            n_spins: nsp[i],
+        })
+        .collect();
+    Ok(OrbitOffsets {
+        spacecraft: sc,
+        instrument: inst,
+        orbit,
+        orbit_start: time("orbit_start")?,
+        orbit_end: time("orbit_end")?,
+        reason_codes: f.text("reason_codes").unwrap_or("").to_string(),
+        provenance: f.text("fgmcal_provenance").unwrap_or("").to_string(),
+        rows,
+    })
+}
