@@ -7,6 +7,7 @@ pub mod io;
 pub mod l1;
 pub mod prelim;
 pub mod products;
+pub mod provenance;
 pub mod schema;
 pub mod sensor;
 pub mod table;

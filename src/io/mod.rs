@@ -1,6 +1,7 @@
 //! File formats. This layer knows formats, not science.
 pub mod atomic;
 pub mod calcsv;
+pub mod calstore;
 pub mod cdf;
 pub mod nc;
 pub mod product;

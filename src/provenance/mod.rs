@@ -1,0 +1,150 @@
+//! Provenance: what made a product. The record names the software, every
+//! parameter that can change a number, every input with its SHA-256, every
+//! calibration table with its parents, the orbits covered, and a hash of the data.
+//! It records what the pipeline did; it never recomputes science.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::io::Read;
+use std::path::Path;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Software {
+    pub name: String,
+    pub version: String,
+    /// `git describe` of the source at build time.
+    pub revision: String,
+    pub profile: String,
+    pub command_line: Vec<String>,
+}
+
+impl Software {
+    pub fn this() -> Software {
+        Software {
+            name: env!("CARGO_PKG_NAME").into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            revision: env!("FGMCAL_SOURCE_REVISION").into(),
+            profile: if cfg!(debug_assertions) {
+                "debug"
+            } else {
+                "release"
+            }
+            .into(),
+            command_line: std::env::args().collect(),
+        }
+    }
+}
+
+/// An input file, its path relative to its archive root.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
+pub struct InputRef {
+    pub path: String,
+    pub size: u64,
+    pub sha256: String,
+    pub data_version: String,
+}
+
+/// A calibration table and what it was made from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableRef {
+    pub id: String,
+    pub version: String,
+    pub kind: String,
+    pub path: String,
+    pub sha256: String,
+    pub parents: Vec<InputRef>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    pub schema: String,
+    pub software: Software,
+    pub parameters: serde_json::Value,
+    pub inputs: Vec<InputRef>,
+    pub tables: Vec<TableRef>,
+    pub orbits: Vec<i64>,
+    /// UTC, from SOURCE_DATE_EPOCH where set.
+    pub generation_time: String,
+    /// SHA-256 over the data variables (names, types and values), format-independent.
+    pub data_sha256: String,
+}
+
+pub const RECORD_SCHEMA: &str = "fgmcal/provenance/1";
+
+/// SHA-256 and size of a file, streamed.
+pub fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut size = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        size += n as u64;
+        h.update(&buf[..n]);
+    }
+    Ok((hex(&h.finalize()), size))
+}
+
+pub fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+/// Generation time: SOURCE_DATE_EPOCH (seconds) where set, else now.
+pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
+    std::env::var("SOURCE_DATE_EPOCH")
+        .ok()
+        .and_then(|s| s.trim().parse::<i64>().ok())
+        .and_then(|s| chrono::DateTime::from_timestamp(s, 0))
+        .unwrap_or_else(chrono::Utc::now)
+}
+
+/// An input reference for `path` under `root`.
+pub fn input_ref(root: &Path, path: &Path, data_version: &str) -> std::io::Result<InputRef> {
+    let (sha256, size) = hash_file(path)?;
+    Ok(InputRef {
+        path: path
+            .strip_prefix(root)
+            .unwrap_or(path)
+            .to_string_lossy()
+            .into_owned(),
+        size,
+        sha256,
+        data_version: data_version.to_string(),
+    })
+}
+
+/// Hash of a product's data variables, independent of the file format.
+pub fn data_hash(p: &crate::io::product::Product) -> String {
+    use crate::io::product::PData;
+    let mut h = Sha256::new();
+    for v in &p.vars {
+        h.update(v.name.as_bytes());
+        h.update([0]);
+        h.update(v.data.type_name().as_bytes());
+        h.update((v.data.len() as u64).to_le_bytes());
+        // Little-endian bytes, fed in blocks (one update per value is slow).
+        fn feed<T: Copy, const N: usize>(h: &mut Sha256, x: &[T], le: fn(T) -> [u8; N]) {
+            let mut buf = Vec::with_capacity(8192 * N);
+            for c in x.chunks(8192) {
+                buf.clear();
+                c.iter().for_each(|&y| buf.extend_from_slice(&le(y)));
+                h.update(&buf);
+            }
+        }
+        match &v.data {
+            PData::Tt2000(x) | PData::I64(x) => feed(&mut h, x, i64::to_le_bytes),
+            PData::F32(x) => feed(&mut h, x, f32::to_le_bytes),
+            PData::F64(x) => feed(&mut h, x, f64::to_le_bytes),
+            PData::U32(x) => feed(&mut h, x, u32::to_le_bytes),
+            PData::U8(x) => h.update(x),
+            PData::Str(x) => x.iter().for_each(|y| {
+                h.update(y.as_bytes());
+                h.update([0]);
+            }),
+        }
+    }
+    hex(&h.finalize())
+}
