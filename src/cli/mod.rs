@@ -1,5 +1,6 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
+mod inspect;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -24,6 +25,8 @@ struct Cli {
 enum Cmd {
     /// Validate L1 files, prior calibrations, or whole archives against the L1 contract.
     Validate(validate::Args),
+    /// Dump a CDF, NetCDF-4 or HDF5 file: variables, types, dims, attributes, first records.
+    Inspect(inspect::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -35,6 +38,7 @@ pub fn run() -> i32 {
         .init();
     match cli.cmd {
         Cmd::Validate(a) => validate::run(a),
+        Cmd::Inspect(a) => inspect::run(a),
     }
 }
 

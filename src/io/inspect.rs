@@ -1,0 +1,156 @@
+//! `fgmcal inspect`: what a CDF, NetCDF-4 or HDF5 file really holds.
+
+use super::IoError;
+use std::fmt::Write as _;
+use std::io::Read;
+use std::path::Path;
+
+/// File kinds told apart by their first bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Cdf,
+    Hdf5,
+    NetCdf3,
+    Unknown,
+}
+
+pub fn kind(path: &Path) -> Result<Kind, IoError> {
+    let mut f = std::fs::File::open(path).map_err(|e| IoError::io(path, e))?;
+    let mut b = [0u8; 8];
+    let n = f.read(&mut b).map_err(|e| IoError::io(path, e))?;
+    let b = &b[..n];
+    Ok(
+        if b.starts_with(&[0xCD, 0xF3, 0x00, 0x01]) || b.starts_with(&[0xCD, 0xF2, 0x60, 0x02]) {
+            Kind::Cdf
+        } else if b.starts_with(&[0x89, b'H', b'D', b'F']) {
+            Kind::Hdf5
+        } else if b.starts_with(b"CDF") {
+            Kind::NetCdf3
+        } else {
+            Kind::Unknown
+        },
+    )
+}
+
+/// A text dump: variables, types, dims, attributes and the first `n` records.
+pub fn inspect(path: &Path, n: usize) -> Result<String, IoError> {
+    match kind(path)? {
+        Kind::Cdf => super::cdf::inspect(path, n)
+            .map_err(|e| IoError::Schema(format!("{}: {e}", path.display()))),
+        Kind::Hdf5 | Kind::NetCdf3 => dump_netcdf(path, n),
+        Kind::Unknown => Err(IoError::Schema(format!(
+            "{}: neither CDF nor NetCDF/HDF5 (unknown first bytes)",
+            path.display()
+        ))),
+    }
+}
+
+fn dump_netcdf(path: &Path, n: usize) -> Result<String, IoError> {
+    use netcdf::types::{FloatType, IntType, NcVariableType as T};
+    super::quiet_hdf5();
+    let e = |x: netcdf::Error| IoError::netcdf(path, x);
+    let f = netcdf::open(path).map_err(e)?;
+    let mut s = String::new();
+    let _ = writeln!(s, "NetCDF-4/HDF5 {}", path.display());
+    let _ = writeln!(s, "dimensions:");
+    for d in f.dimensions() {
+        let _ = writeln!(
+            s,
+            "  {} = {}{}",
+            d.name(),
+            d.len(),
+            if d.is_unlimited() { " (unlimited)" } else { "" }
+        );
+    }
+    let _ = writeln!(s, "global attributes:");
+    for a in f.attributes() {
+        let _ = writeln!(
+            s,
+            "  {} = {}",
+            a.name(),
+            short(&format!("{:?}", a.value().map_err(e)?))
+        );
+    }
+    let _ = writeln!(s, "variables:");
+    for v in f.variables() {
+        let dims: Vec<String> = v
+            .dimensions()
+            .iter()
+            .map(|d| format!("{}={}", d.name(), d.len()))
+            .collect();
+        let _ = writeln!(
+            s,
+            "  {} {} ({})",
+            super::nc::type_name(&v.vartype()),
+            v.name(),
+            dims.join(", ")
+        );
+        for a in v.attributes() {
+            let _ = writeln!(
+                s,
+                "    {} = {}",
+                a.name(),
+                short(&format!("{:?}", a.value().map_err(e)?))
+            );
+        }
+        let inner: usize = v.dimensions().iter().skip(1).map(|d| d.len()).product();
+        let rec = v.dimensions().first().map_or(1, |d| d.len()).min(n);
+        if rec == 0 {
+            continue;
+        }
+        let mut ext: Vec<std::ops::Range<usize>> = vec![0..rec];
+        ext.extend(v.dimensions().iter().skip(1).map(|d| 0..d.len()));
+        let ext = if v.dimensions().is_empty() {
+            vec![]
+        } else {
+            ext
+        };
+        let vals = match v.vartype() {
+            T::Int(IntType::I64) => {
+                format!("{:?}", v.get_values::<i64, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::Int(IntType::U32) => {
+                format!("{:?}", v.get_values::<u32, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::Int(IntType::U8) => {
+                format!("{:?}", v.get_values::<u8, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::Int(IntType::I32) => {
+                format!("{:?}", v.get_values::<i32, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::Float(FloatType::F32) => {
+                format!("{:?}", v.get_values::<f32, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::Float(FloatType::F64) => {
+                format!("{:?}", v.get_values::<f64, _>(ext.as_slice()).map_err(e)?)
+            }
+            T::String => {
+                let mut out = Vec::new();
+                for i in 0..rec {
+                    out.push(v.get_string([i]).map_err(e)?);
+                }
+                format!("{out:?}")
+            }
+            _ => "(values of this type not shown)".into(),
+        };
+        let _ = writeln!(
+            s,
+            "    first {rec} record(s) × {}: {}",
+            inner.max(1),
+            short(&vals)
+        );
+    }
+    Ok(s)
+}
+
+fn short(s: &str) -> String {
+    if s.len() > 300 {
+        let mut end = 300;
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        format!("{}…", &s[..end])
+    } else {
+        s.to_string()
+    }
+}
