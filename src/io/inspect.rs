@@ -98,8 +98,9 @@ fn dump_netcdf(path: &Path, n: usize) -> Result<String, IoError> {
         if rec == 0 {
             continue;
         }
-        let mut ext: Vec<std::ops::Range<usize>> = vec![0..rec];
-        ext.extend(v.dimensions().iter().skip(1).map(|d| 0..d.len()));
+        let ext: Vec<std::ops::Range<usize>> = std::iter::once(0..rec)
+            .chain(v.dimensions().iter().skip(1).map(|d| 0..d.len()))
+            .collect();
         let ext = if v.dimensions().is_empty() {
             vec![]
         } else {
