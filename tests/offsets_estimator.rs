@@ -523,6 +523,7 @@ fn sensor_offsets_end_to_end() {
     assert!((so.sigma_o2_nt - fit.sigma_nt[1]).abs() < 1e-15);
 }
 
+#[allow(clippy::needless_range_loop)]
 fn invert(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
         - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
