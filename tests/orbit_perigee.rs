@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-const MU: f64 = 398_600.4418; // km³/s²
+const MU: f64 = 398_600.441_8; // km³/s²
 
 struct Kepler {
     a: f64,
