@@ -386,7 +386,7 @@ pub fn estimate_interval(
     };
     let bperp_median = |d: [f64; 2]| {
         let mut m: Vec<f64> = (0..n_valid)
-            .map(|i| (bx[i] - d[0]).hypot(by[i] - d[1]))
+            .map(|i| ((bx[i] - d[0]).powi(2) + (by[i] - d[1]).powi(2)).sqrt())
             .collect();
         median(&mut m)
     };
@@ -402,7 +402,7 @@ pub fn estimate_interval(
         let ne = normal_equations(&basis, &chol, n_valid, |i| {
             let ex = bx[i] - d[0];
             let ey = by[i] - d[1];
-            let m = ex.hypot(ey);
+            let m = (ex * ex + ey * ey).sqrt();
             if m > 0.0 {
                 (ex / m, ey / m, m)
             } else {
@@ -447,7 +447,7 @@ pub fn estimate_interval(
     // corrected magnitude on the full sample grid (invalid samples interpolated)
     let mut mc = vec![f64::NAN; n_samples];
     for (k, &i) in vidx.iter().enumerate() {
-        mc[i] = (bx[k] - d[0]).hypot(by[k] - d[1]);
+        mc[i] = ((bx[k] - d[0]).powi(2) + (by[k] - d[1]).powi(2)).sqrt();
     }
     fill_invalid(&mut mc, &valid);
     let median_bperp = bperp_median(d);

@@ -180,17 +180,19 @@ pub fn tt2000_to_seconds(t: &[i64], epoch_tt2000: i64) -> Vec<f64> {
         .collect()
 }
 
-/// Median of a slice (NaN-free input; returns NaN for an empty slice).
+/// Median of a slice (NaN-free input; returns NaN for an empty slice). Reorders `v`.
 pub(crate) fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
+    let (lower, mid, _) = v.select_nth_unstable_by(n / 2, |a, b| a.total_cmp(b));
+    let mid = *mid;
     if n % 2 == 1 {
-        v[n / 2]
+        mid
     } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
+        let below = lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        0.5 * (below + mid)
     }
 }
 
