@@ -464,8 +464,8 @@ mod tests {
     fn default_anchor_is_2016_07_01_1807_utc() {
         // seconds from J2000 (2000-01-01T11:58:55.816 UTC) to 2016-07-01T18:07 UTC:
         // 6026 days + 6 h 7 min from 2000-01-01T12:00 UTC, + 64.184 s, + 4 leap seconds
-        let s = 6026.0 * 86400.0 + 6.0 * 3600.0 + 7.0 * 60.0 + 64.184 + 4.0;
-        assert_eq!(DEFAULT_ANCHOR.tt2000_ns, (s * 1e9_f64).round() as i64);
+        let s: i64 = 6026 * 86400 + 6 * 3600 + 7 * 60 + 64 + 4;
+        assert_eq!(DEFAULT_ANCHOR.tt2000_ns, s * 1_000_000_000 + 184_000_000);
     }
 
     #[test]

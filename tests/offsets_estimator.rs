@@ -181,6 +181,10 @@ fn unbiased_over_offset_alpha_and_field() {
         max_iterations: 1,
         ..EstimatorConfig::default()
     };
+    let from_zero = EstimatorConfig {
+        initial_guess: InitialGuess::Zero,
+        ..EstimatorConfig::default()
+    };
     // (label, |B| nT, elevation deg): |B⊥| = 50 nT and 3 nT
     let fields = [
         ("strong B_perp=50nT", 50.0, 0.0),
@@ -209,14 +213,25 @@ fn unbiased_over_offset_alpha_and_field() {
                 .collect();
             let res: Vec<_> = cases
                 .par_iter()
-                .map(|(c, s)| (*c, run(c, *s, &ecfg), run(c, *s, &one_step)))
+                .map(|(c, s)| {
+                    (
+                        *c,
+                        run(c, *s, &ecfg),
+                        run(c, *s, &one_step),
+                        run(c, *s, &from_zero),
+                    )
+                })
                 .collect();
             let mut sum = [0.0; 2];
             let mut s2 = [0.0; 2];
             let mut one = [0.0_f64; 2];
             let mut maxabs: f64 = 0.0;
             let mut iters = 0usize;
-            for (c, r, r1) in &res {
+            let mut zero_max: f64 = 0.0;
+            let mut zero_iters = 0usize;
+            for (c, r, r1, r0) in &res {
+                let f0 = r0.accepted().expect("zero start converges");
+                zero_iters = zero_iters.max(f0.iterations);
                 let f = r
                     .accepted()
                     .unwrap_or_else(|| panic!("{label} rejected: {:?}", r.reason));
@@ -228,6 +243,7 @@ fn unbiased_over_offset_alpha_and_field() {
                     maxabs = maxabs.max(e.abs());
                     let f1 = r1.fit.expect("one-step fit");
                     one[k] = one[k].max((f1.d_nt[k] - c.offset_nt[k]).abs());
+                    zero_max = zero_max.max((f0.d_nt[k] - c.offset_nt[k]).abs());
                 }
             }
             let n = res.len() as f64;
@@ -238,13 +254,15 @@ fn unbiased_over_offset_alpha_and_field() {
             println!(
                 "BIAS {label:20} |d|={dmag} nT, alpha 10..325 deg ({n} runs): mean error \
                  ({:+.3}, {:+.3}) pT = ({:+.2}, {:+.2}) s.e.; max |error| {:.3} pT; \
-                 max iterations {iters}; single first-order step from 0: max |error| {:.3} pT",
+                 max iterations {iters}; single first-order step from 0: max |error| {:.3} pT; \
+                 iterated from 0: max |error| {:.3} pT in <= {zero_iters} iterations",
                 1e3 * mean[0],
                 1e3 * mean[1],
                 z[0],
                 z[1],
                 1e3 * maxabs,
                 1e3 * one[0].max(one[1]),
+                1e3 * zero_max,
             );
             assert!(maxabs < 0.02, "max error {maxabs}");
         }
@@ -298,7 +316,7 @@ fn active_rejected_quiet_accepted() {
         .collect();
     let w1 = z.iter().filter(|x| x.abs() <= 1.0).count() as f64 / z.len() as f64;
     println!(
-        "ACTIVE (1-3 nT/sqrt(Hz) at f_s): {n_rej}/{} rejected SigmaTooLarge, sigma min {:.1} pT \
+        "ACTIVE (1-4.3 nT/sqrt(Hz) at f_s): {n_rej}/{} rejected SigmaTooLarge, sigma min {:.1} pT \
          median {:.1} pT, within 1σ {:.0} %; QUIET (0.03 nT/sqrt(Hz)): {n_acc}/{} accepted, \
          sigma max {:.2} pT",
         ra.len(),
@@ -583,5 +601,56 @@ fn calibration_by_spectral_shape() {
             100.0 * st.frac_within_all(2.0),
             st.z[0].len()
         );
+    }
+}
+
+/// Noise-free check of the bias of a single first-order step from d = 0:
+/// it is d |d|² / (8 |B⊥|²) along d (docs/offsets.md, "Second-order terms").
+#[test]
+fn first_step_bias_is_third_order() {
+    let one_step = EstimatorConfig {
+        initial_guess: InitialGuess::Zero,
+        max_iterations: 1,
+        ..EstimatorConfig::default()
+    };
+    for (bperp, dmag) in [(50.0, 5.0), (20.0, 2.0), (10.0, 1.0), (10.0, 3.0)] {
+        let c = SynthConfig {
+            sample_rate_hz: 8.0,
+            b_magnitude_nt: bperp,
+            b_elevation_deg: 0.0,
+            red_asd_nt: 0.0,
+            white_asd_nt: 0.0,
+            trend_amplitude_nt: 0.0,
+            spin_drift: 0.0,
+            offset_nt: [dmag * 0.6, dmag * 0.8],
+            ..SynthConfig::default()
+        };
+        let r1 = run(&c, 1, &one_step).fit.expect("fit");
+        let r = run(&c, 1, &EstimatorConfig::default()).fit.expect("fit");
+        let along = (r1.d_nt[0] - c.offset_nt[0]) * 0.6 + (r1.d_nt[1] - c.offset_nt[1]) * 0.8;
+        let mean_only = EstimatorConfig {
+            nuisance: Nuisance::PerSpinPolynomial { degree: 0 },
+            ..one_step
+        };
+        let pm = run(&c, 1, &mean_only).fit.expect("fit");
+        let along_mean = (pm.d_nt[0] - c.offset_nt[0]) * 0.6 + (pm.d_nt[1] - c.offset_nt[1]) * 0.8;
+        let predicted = dmag.powi(3) / (8.0 * bperp * bperp);
+        let it_err = (r.d_nt[0] - c.offset_nt[0]).hypot(r.d_nt[1] - c.offset_nt[1]);
+        println!(
+            "FIRSTSTEP |B_perp|={bperp} nT |d|={dmag} nT: d^3/(8 B^2) = {:.4} pT; one-step error \
+             along d: spline nuisance {:.4} pT (ratio {:.3}), per-spin means {:.4} pT (ratio {:.3}); \
+             iterated error {:.2e} pT",
+            1e3 * predicted,
+            1e3 * along,
+            along / predicted,
+            1e3 * along_mean,
+            along_mean / predicted,
+            1e3 * it_err
+        );
+        assert!((along / predicted - 1.0).abs() < 0.2);
+        if dmag / bperp <= 0.1 {
+            assert!((along_mean / predicted - 1.0).abs() < 0.02);
+        }
+        assert!(it_err < 1e-5);
     }
 }
