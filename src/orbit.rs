@@ -163,6 +163,11 @@ pub struct SampleOrbitInfo {
     pub in_roi: bool,
 }
 
+/// `b − a` in ns as `f64`, without integer overflow.
+fn span_ns(a: i64, b: i64) -> f64 {
+    (b as i128 - a as i128) as f64
+}
+
 /// `|x|` in Earth radii for each position (km).
 pub fn radius_re(pos_km: &[[f64; 3]]) -> Vec<f64> {
     pos_km
@@ -293,12 +298,12 @@ pub fn find_perigees(
             continue;
         }
         // the window must not be truncated by the data edges
-        if t[0] > t[i] - hw / 4 || t[n - 1] < t[i] + hw / 4 {
+        if t[0] > t[i].saturating_sub(hw / 4) || t[n - 1] < t[i].saturating_add(hw / 4) {
             continue;
         }
         if let Some(p) = refine(&t, &r, i, fw, cfg.min_fit_samples) {
             if out.last().is_none_or(|q| {
-                (p.tt2000_ns - q.tt2000_ns) as f64 > cfg.candidate_half_window_s * NS
+                span_ns(q.tt2000_ns, p.tt2000_ns) > cfg.candidate_half_window_s * NS
             }) {
                 out.push(p);
             }
@@ -318,19 +323,19 @@ fn refine(
     let mut centre = 0.0_f64; // s relative to t_ref
     let mut rv = r[i];
     for _ in 0..8 {
-        let lo_t = t_ref + ((centre - half_width_s) * NS) as i64;
-        let hi_t = t_ref + ((centre + half_width_s) * NS) as i64;
+        let lo_t = t_ref.saturating_add(((centre - half_width_s) * NS) as i64);
+        let hi_t = t_ref.saturating_add(((centre + half_width_s) * NS) as i64);
         let a = t.partition_point(|&x| x < lo_t);
         let b = t.partition_point(|&x| x <= hi_t);
         if b - a < min_samples {
             return None;
         }
         // need samples on both sides of the centre
-        let c_t = t_ref + (centre * NS) as i64;
+        let c_t = t_ref.saturating_add((centre * NS) as i64);
         if t[a] >= c_t || t[b - 1] <= c_t {
             return None;
         }
-        let tau: Vec<f64> = t[a..b].iter().map(|&x| (x - c_t) as f64 / NS).collect();
+        let tau: Vec<f64> = t[a..b].iter().map(|&x| span_ns(c_t, x) / NS).collect();
         let (v, rr) = parabola_vertex(&tau, &r[a..b], half_width_s)?;
         if v.abs() > half_width_s {
             return None;
@@ -342,7 +347,7 @@ fn refine(
         }
     }
     Some(Perigee {
-        tt2000_ns: t_ref + (centre * NS).round() as i64,
+        tt2000_ns: t_ref.saturating_add((centre * NS).round() as i64),
         r_km: rv,
     })
 }
@@ -361,7 +366,7 @@ pub fn number_orbits(perigees: &[Perigee], anchor: &OrbitAnchor) -> Result<Vec<O
             nearest_ns: p.first().copied(),
         });
     }
-    let sp: Vec<f64> = p.windows(2).map(|w| (w[1] - w[0]) as f64).collect();
+    let sp: Vec<f64> = p.windows(2).map(|w| span_ns(w[0], w[1])).collect();
     let local = |k: usize| -> f64 {
         let mut v: Vec<f64> = (k.saturating_sub(3)..(k + 4).min(sp.len()))
             .filter(|&j| j != k)
@@ -384,7 +389,7 @@ pub fn number_orbits(perigees: &[Perigee], anchor: &OrbitAnchor) -> Result<Vec<O
             1
         };
         steps[k] = s;
-        count[k + 1] = count[k] + s;
+        count[k + 1] = count[k].saturating_add(s);
     }
     // anchor: nearest perigee, within half an orbit
     let (ka, dist) = p
@@ -405,11 +410,11 @@ pub fn number_orbits(perigees: &[Perigee], anchor: &OrbitAnchor) -> Result<Vec<O
             nearest_ns: Some(p[ka]),
         });
     }
-    let base = anchor.number - count[ka];
+    let base = anchor.number.saturating_sub(count[ka]);
     Ok((0..sp.len())
         .filter(|&k| steps[k] == 1)
         .map(|k| Orbit {
-            number: base + count[k],
+            number: base.saturating_add(count[k]),
             start_tt2000_ns: p[k],
             end_tt2000_ns: p[k + 1],
         })
@@ -439,8 +444,8 @@ pub fn orbit_info(
                 None
             } else if t[k - 1] == ts {
                 Some(r[k - 1] / EARTH_RADIUS_KM)
-            } else if k < t.len() && t[k] - t[k - 1] <= max_gap {
-                let w = (ts - t[k - 1]) as f64 / (t[k] - t[k - 1]) as f64;
+            } else if k < t.len() && span_ns(t[k - 1], t[k]) <= max_gap as f64 {
+                let w = span_ns(t[k - 1], ts) / span_ns(t[k - 1], t[k]);
                 Some((r[k - 1] * (1.0 - w) + r[k] * w) / EARTH_RADIUS_KM)
             } else {
                 None

@@ -259,3 +259,89 @@ fn api_errors_and_edge_cases() {
         .iter()
         .all(|i| i.n_spins() == 5 && i.reason.is_none()));
 }
+
+/// Garbage input to make_intervals and estimate_interval: errors or reasons, never a
+/// panic.
+#[test]
+fn garbage_never_panics() {
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let fsp = [
+        f64::NAN,
+        f64::INFINITY,
+        -f64::INFINITY,
+        0.0,
+        1e300,
+        -1e300,
+        1e-300,
+    ];
+    let mut pick = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
+        if rng.gen_bool(0.1) {
+            fsp[rng.gen_range(0..fsp.len())]
+        } else {
+            rng.gen_range(lo..hi)
+        }
+    };
+    for _ in 0..400 {
+        let n = rng.gen_range(0..400);
+        let mut t: Vec<f64> = (0..n).map(|_| rng.gen_range(0.0..200.0)).collect();
+        if rng.gen_bool(0.7) {
+            t.sort_by(|a, b| a.total_cmp(b));
+            t.dedup();
+        }
+        let m = t.len();
+        let b: Vec<[f64; 3]> = (0..m)
+            .map(|_| {
+                [
+                    pick(&mut rng, -50.0, 50.0),
+                    pick(&mut rng, -50.0, 50.0),
+                    0.0,
+                ]
+            })
+            .collect();
+        let mut sp: Vec<f64> = (0..rng.gen_range(0..15))
+            .map(|_| pick(&mut rng, -10.0, 210.0))
+            .collect();
+        if rng.gen_bool(0.7) {
+            sp.retain(|x| x.is_finite());
+            sp.sort_by(|a, b| a.total_cmp(b));
+            sp.dedup();
+        }
+        let valid: Vec<bool> = (0..m).map(|_| rng.gen_bool(0.9)).collect();
+        let range: Vec<u8> = (0..m).map(|_| rng.gen_range(0..2)).collect();
+        let _ = make_intervals(&t, &valid, &range, &sp, &IntervalConfig::default());
+        let cfg = EstimatorConfig {
+            min_psd_bins: 1.0,
+            ..EstimatorConfig::default()
+        };
+        let _ = estimate_interval(&t, &b, &sp, &cfg);
+        let _ = estimate_interval(&t, &b, &sp, &EstimatorConfig::default());
+    }
+    // corrupted realistic data
+    let c = SynthConfig {
+        sample_rate_hz: 8.0,
+        duration_s: 300.0,
+        ..SynthConfig::default()
+    };
+    let s = generate(&c, &mut ChaCha8Rng::seed_from_u64(3));
+    for k in 0..60 {
+        let mut b = s.b_omb.clone();
+        for _ in 0..rng.gen_range(0..50) {
+            let i = rng.gen_range(0..b.len());
+            b[i][rng.gen_range(0..2)] = fsp[rng.gen_range(0..fsp.len())];
+        }
+        let j0 = rng.gen_range(0..s.spin_boundaries.len());
+        let j1 = rng.gen_range(j0..=s.spin_boundaries.len());
+        let r = estimate_interval(
+            &s.times,
+            &b,
+            &s.spin_boundaries[j0..j1],
+            &EstimatorConfig::default(),
+        )
+        .expect("valid arrays");
+        if let Some(f) = r.accepted() {
+            assert!(f.d_nt.iter().all(|x| x.is_finite()), "case {k}: {f:?}");
+            assert!(f.sigma_nt.iter().all(|x| x.is_finite() && *x > 0.0));
+        }
+    }
+}

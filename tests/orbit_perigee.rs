@@ -240,3 +240,51 @@ fn roi_mask_and_sample_info() {
     assert!(find_perigees(&ep[..10], &nan, &cfg).is_err());
     assert!(number_orbits(&[], &OrbitAnchor::default()).is_err());
 }
+
+/// Garbage input: errors or empty results, never a panic.
+#[test]
+fn garbage_never_panics() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let cfg = OrbitConfig::default();
+    let specials = [i64::MIN, i64::MAX, 0, -1, 1, 520_668_488_184_000_000];
+    let fspecial = [
+        f64::NAN,
+        f64::INFINITY,
+        -f64::INFINITY,
+        0.0,
+        1e300,
+        -1e300,
+        7000.0,
+    ];
+    for _ in 0..300 {
+        let n = rng.gen_range(0..60);
+        let ep: Vec<i64> = (0..n)
+            .map(|_| {
+                if rng.gen_bool(0.2) {
+                    specials[rng.gen_range(0..specials.len())]
+                } else {
+                    rng.gen_range(-1_000_000_000_000i64..1_000_000_000_000)
+                }
+            })
+            .collect();
+        let pos: Vec<[f64; 3]> = (0..n)
+            .map(|_| {
+                [0, 1, 2].map(|_| {
+                    if rng.gen_bool(0.2) {
+                        fspecial[rng.gen_range(0..fspecial.len())]
+                    } else {
+                        rng.gen_range(-50_000.0..50_000.0)
+                    }
+                })
+            })
+            .collect();
+        let per = find_perigees(&ep, &pos, &cfg).unwrap_or_default();
+        let anchor = OrbitAnchor {
+            tt2000_ns: specials[rng.gen_range(0..specials.len())],
+            number: if rng.gen_bool(0.5) { i64::MIN } else { 479 },
+        };
+        let orbits = number_orbits(&per, &anchor).unwrap_or_default();
+        let _ = orbit_info(&ep, &ep, &pos, &orbits, &cfg);
+        let _ = roi_mask(&radius_re(&pos), 9.0);
+    }
+}
