@@ -275,7 +275,7 @@ fn garbage_never_panics() {
         -1e300,
         1e-300,
     ];
-    let mut pick = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
+    let pick = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
         if rng.gen_bool(0.1) {
             fsp[rng.gen_range(0..fsp.len())]
         } else {
