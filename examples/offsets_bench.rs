@@ -8,6 +8,16 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
+/// CPU time (user + system) of the calling thread in seconds, from
+/// /proc/thread-self/stat (Linux; clock ticks of 10 ms). None elsewhere.
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn main() {
     let n: usize = std::env::args()
         .nth(1)
@@ -27,6 +37,7 @@ fn main() {
         })
         .collect();
     let cfg = EstimatorConfig::default();
+    let c0 = thread_cpu_s();
     let t0 = Instant::now();
     let mut accepted = 0;
     let mut iters = 0;
@@ -38,6 +49,13 @@ fn main() {
         }
     }
     let dt = t0.elapsed().as_secs_f64();
+    if let (Some(a), Some(b)) = (c0, thread_cpu_s()) {
+        let cpu = b - a;
+        println!(
+            "offsets_bench: thread CPU time {cpu:.2} s: {:.0} intervals per CPU-second",
+            n as f64 / cpu.max(0.01)
+        );
+    }
     println!(
         "offsets_bench: {n} intervals x {} samples (16 S/s, 900 s) in {dt:.3} s on one thread: \
          {:.0} intervals/s ({:.2} ms each); {accepted} accepted, mean {:.2} Gauss-Newton steps",
