@@ -5,6 +5,8 @@
 //! `sim` writes simulated archives beside the chain.
 pub mod io;
 pub mod l1;
+pub mod offsets;
+pub mod orbit;
 pub mod prelim;
 pub mod products;
 pub mod provenance;
