@@ -8,5 +8,6 @@ pub mod l1;
 pub mod schema;
 pub mod sensor;
 pub mod table;
+pub mod tempmodel;
 pub mod time;
 pub mod types;

@@ -1,6 +1,8 @@
 //! Calibration tables: rows of the 12 parameters per range, valid from a time on.
 //! The CSV form is in `io::calcsv`; lookup and compression live here.
 
+pub mod compress;
+
 use crate::sensor::CalParams;
 use crate::time::Tt2000;
 use crate::types::FieldRange;

@@ -1,0 +1,471 @@
+//! Compression of o1(t), o2(t) at every sample into table knots for linear
+//! interpolation, with a guaranteed maximum deviation (L∞) at every sample.
+//!
+//! Algorithm (connected piecewise-linear L∞ approximation, both components sharing
+//! knots, knots at sample times): a segment starting at knot time t₀ is the line
+//! v(t) = a + b (t − t₀) per component. Its feasible set is the convex polygon of (a, b)
+//! with a in the interval I reachable from the previous segment and
+//! |a + b (t_i − t₀) − y_i| ≤ ε for every sample taken so far; each new sample clips the
+//! polygon by two half-planes. When either component's polygon would become empty the
+//! segment ends at the previous sample t_e, and the next segment starts there with I =
+//! {a + b (t_e − t₀) : (a, b) in the polygon} (the full set of reachable knot values, not
+//! one chosen value as in the plain swing filter). After the last segment the knot
+//! values are chosen backwards: the last segment takes its polygon's vertex mean, every
+//! earlier one the middle of the chord of its polygon on which its end value equals the
+//! next segment's start value (non-empty because that value lies in the projection).
+//!
+//! Forced breaks (jumps, eclipse entry/exit) at tb split the samples into t < tb and
+//! t ≥ tb. The piece before ends with a knot at tb − 1 ns on its last line and the piece
+//! after starts with a knot at tb on its first line, so the table reproduces the
+//! discontinuity within 1 ns.
+//!
+//! Guarantee: every finite sample is within ε·(1 − `margin`) of the table in exact
+//! arithmetic; the result is checked with [`max_deviation`] and an error is returned
+//! if rounding ever broke the bound. Non-finite samples are skipped (not constrained).
+
+use serde::{Deserialize, Serialize};
+
+/// Settings of the table compression.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CompressConfig {
+    /// Largest deviation of the table from o(t) at any sample, nT (default 0.010).
+    pub tolerance_nt: f64,
+    /// Relative margin kept against rounding (default 1e-6).
+    pub margin: f64,
+}
+
+impl Default for CompressConfig {
+    fn default() -> Self {
+        CompressConfig {
+            tolerance_nt: 0.010,
+            margin: 1e-6,
+        }
+    }
+}
+
+/// One table row: O1, O2 at `t` (TT2000 ns), linearly interpolated between rows.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Knot {
+    pub t: i64,
+    pub o: [f64; 2],
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Compressed {
+    pub knots: Vec<Knot>,
+    /// Samples skipped for a non-finite value.
+    pub skipped: usize,
+    /// [`max_deviation`] of the result, nT.
+    pub max_deviation: f64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CompressError {
+    #[error("compress: {t} times, {o1} O1 and {o2} O2 values")]
+    Length { t: usize, o1: usize, o2: usize },
+    #[error("compress: sample times decrease at index {index}")]
+    NotSorted { index: usize },
+    #[error("compress: tolerance must be finite and > 0, margin in [0, 0.5)")]
+    Config,
+    #[error("compress: samples at the same time {t} differ by more than twice the tolerance")]
+    Infeasible { t: i64 },
+    #[error("compress: rounding broke the bound: max deviation {dev} nT > {tol} nT")]
+    Bound { dev: f64, tol: f64 },
+}
+
+type Pt = (f64, f64);
+
+/// Clips convex polygon `p` to lo ≤ a + b·tau ≤ hi into `out`.
+fn clip(p: &[Pt], tau: f64, lo: f64, hi: f64, out: &mut Vec<Pt>, tmp: &mut Vec<Pt>) {
+    let half = |src: &[Pt], dst: &mut Vec<Pt>, f: &dyn Fn(Pt) -> f64| {
+        dst.clear();
+        let n = src.len();
+        for i in 0..n {
+            let (p, q) = (src[i], src[(i + 1) % n]);
+            let (fp, fq) = (f(p), f(q));
+            if fp >= 0.0 {
+                dst.push(p);
+            }
+            if (fp >= 0.0) != (fq >= 0.0) {
+                let s = fp / (fp - fq);
+                dst.push((p.0 + s * (q.0 - p.0), p.1 + s * (q.1 - p.1)));
+            }
+        }
+        // Drop near-duplicate consecutive vertices.
+        dst.dedup_by(|b, a| (b.0 - a.0).abs() <= 1e-15 && (b.1 - a.1).abs() <= 1e-21);
+    };
+    half(p, tmp, &|v: Pt| v.0 + v.1 * tau - lo);
+    half(tmp, out, &|v: Pt| hi - v.0 - v.1 * tau);
+}
+
+fn project(p: &[Pt], tau: f64) -> (f64, f64) {
+    p.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            let x = v.0 + v.1 * tau;
+            (lo.min(x), hi.max(x))
+        })
+}
+
+/// A point of polygon `p` with a + b·tau = v (the middle of that chord).
+fn chord_point(p: &[Pt], tau: f64, v: f64) -> Pt {
+    let n = p.len();
+    let g = |q: Pt| q.0 + q.1 * tau - v;
+    let mut pts: Vec<Pt> = Vec::with_capacity(4);
+    for i in 0..n {
+        let (a, b) = (p[i], p[(i + 1) % n]);
+        let (ga, gb) = (g(a), g(b));
+        if ga == 0.0 {
+            pts.push(a);
+        }
+        if (ga < 0.0 && gb > 0.0) || (ga > 0.0 && gb < 0.0) {
+            let s = ga / (ga - gb);
+            pts.push((a.0 + s * (b.0 - a.0), a.1 + s * (b.1 - a.1)));
+        }
+    }
+    let (b_mid, found) = if pts.is_empty() {
+        // Rounding: v sits on the edge of the projection; take the nearest vertex.
+        let q = p
+            .iter()
+            .copied()
+            .min_by(|x, y| g(*x).abs().total_cmp(&g(*y).abs()))
+            .unwrap_or((v, 0.0));
+        (q.1, false)
+    } else {
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), q| {
+                (l.min(q.1), h.max(q.1))
+            });
+        (0.5 * (lo + hi), true)
+    };
+    let _ = found;
+    (v - b_mid * tau, b_mid)
+}
+
+fn centre(p: &[Pt]) -> Pt {
+    let n = p.len() as f64;
+    let s = p.iter().fold((0.0, 0.0), |s, q| (s.0 + q.0, s.1 + q.1));
+    (s.0 / n, s.1 / n)
+}
+
+/// A closed segment: start time, end time, feasible polygons (or, for a segment of
+/// samples at one time only, the feasible value intervals).
+struct Seg {
+    t0: i64,
+    t_end: i64,
+    poly: [Vec<Pt>; 2],
+    iv: [(f64, f64); 2],
+}
+
+/// Compresses one piece (no break inside) into knots appended to `out`, the first
+/// knot moved to `start` and the last to `end` along their lines.
+fn piece(
+    t: &[i64],
+    y: [&[f64]; 2],
+    idx: &[usize],
+    eps: f64,
+    start: i64,
+    end: i64,
+    out: &mut Vec<Knot>,
+) -> Result<(), CompressError> {
+    let secs = |dt: i64| dt as f64 * 1e-9;
+    let mut segs: Vec<Seg> = Vec::new();
+    let i0 = idx[0];
+    let mut t0 = t[i0];
+    let mut iv = [
+        (y[0][i0] - eps, y[0][i0] + eps),
+        (y[1][i0] - eps, y[1][i0] + eps),
+    ];
+    let mut poly: [Vec<Pt>; 2] = [Vec::with_capacity(16), Vec::with_capacity(16)];
+    let mut have_poly = false;
+    let mut t_last = t0;
+    let mut trial: [Vec<Pt>; 2] = [Vec::with_capacity(16), Vec::with_capacity(16)];
+    let mut tmp: Vec<Pt> = Vec::with_capacity(16);
+    let mut k = 1;
+    while k < idx.len() {
+        let i = idx[k];
+        let tau = secs(t[i] - t0);
+        if tau == 0.0 {
+            if have_poly {
+                // Same time as a previous sample of a segment with extent: clip too.
+                let mut ok = true;
+                for c in 0..2 {
+                    clip(
+                        &poly[c],
+                        0.0,
+                        y[c][i] - eps,
+                        y[c][i] + eps,
+                        &mut trial[c],
+                        &mut tmp,
+                    );
+                    ok &= trial[c].len() >= 1;
+                }
+                if !ok {
+                    return Err(CompressError::Infeasible { t: t[i] });
+                }
+                std::mem::swap(&mut poly, &mut trial);
+            } else {
+                for c in 0..2 {
+                    iv[c] = (iv[c].0.max(y[c][i] - eps), iv[c].1.min(y[c][i] + eps));
+                    if iv[c].0 > iv[c].1 {
+                        return Err(CompressError::Infeasible { t: t[i] });
+                    }
+                }
+            }
+            k += 1;
+            continue;
+        }
+        if !have_poly {
+            for c in 0..2 {
+                let (lo, hi) = iv[c];
+                let (ylo, yhi) = (y[c][i] - eps, y[c][i] + eps);
+                poly[c].clear();
+                poly[c].extend_from_slice(&[
+                    (lo, (ylo - lo) / tau),
+                    (hi, (ylo - hi) / tau),
+                    (hi, (yhi - hi) / tau),
+                    (lo, (yhi - lo) / tau),
+                ]);
+            }
+            have_poly = true;
+            t_last = t[i];
+            k += 1;
+            continue;
+        }
+        let mut ok = true;
+        for c in 0..2 {
+            clip(
+                &poly[c],
+                tau,
+                y[c][i] - eps,
+                y[c][i] + eps,
+                &mut trial[c],
+                &mut tmp,
+            );
+            ok &= trial[c].len() >= 3;
+        }
+        if ok {
+            std::mem::swap(&mut poly, &mut trial);
+            t_last = t[i];
+            k += 1;
+            continue;
+        }
+        // Close the segment at t_last; the next starts there.
+        let te = secs(t_last - t0);
+        let next_iv = [project(&poly[0], te), project(&poly[1], te)];
+        segs.push(Seg {
+            t0,
+            t_end: t_last,
+            poly: [std::mem::take(&mut poly[0]), std::mem::take(&mut poly[1])],
+            iv,
+        });
+        t0 = t_last;
+        iv = next_iv;
+        have_poly = false;
+        // Sample i is retried against the new segment (tau > 0 since t[i] > t_last).
+    }
+    segs.push(Seg {
+        t0,
+        t_end: t_last,
+        poly: if have_poly {
+            [std::mem::take(&mut poly[0]), std::mem::take(&mut poly[1])]
+        } else {
+            [Vec::new(), Vec::new()]
+        },
+        iv,
+    });
+    // Backward choice of the lines.
+    let mut lines: Vec<[Pt; 2]> = vec![[(0.0, 0.0); 2]; segs.len()];
+    for (j, s) in segs.iter().enumerate().rev() {
+        for c in 0..2 {
+            lines[j][c] = if s.poly[c].is_empty() {
+                (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0)
+            } else if j + 1 == segs.len() {
+                centre(&s.poly[c])
+            } else {
+                let v = lines[j + 1][c].0;
+                chord_point(&s.poly[c], secs(s.t_end - s.t0), v)
+            };
+        }
+    }
+    let val = |l: &[Pt; 2], t0: i64, t: i64| {
+        let tau = secs(t - t0);
+        [l[0].0 + l[0].1 * tau, l[1].0 + l[1].1 * tau]
+    };
+    let n0 = out.len();
+    out.push(Knot {
+        t: start,
+        o: val(&lines[0], segs[0].t0, start),
+    });
+    for j in 1..segs.len() {
+        out.push(Knot {
+            t: segs[j].t0,
+            o: [lines[j][0].0, lines[j][1].0],
+        });
+    }
+    let last = segs.len() - 1;
+    if end > out[out.len() - 1].t {
+        out.push(Knot {
+            t: end,
+            o: val(&lines[last], segs[last].t0, end),
+        });
+    }
+    // A knot moved to `start` may coincide with the next one only if every sample is at
+    // `start`; keep times strictly increasing.
+    let mut j = n0 + 1;
+    while j < out.len() {
+        if out[j].t <= out[j - 1].t {
+            out.remove(j);
+        } else {
+            j += 1;
+        }
+    }
+    Ok(())
+}
+
+/// Compresses o1(t), o2(t) (sorted sample times) into knots with max deviation ≤
+/// `cfg.tolerance_nt`, honouring the forced discontinuities `breaks` (see module text).
+pub fn compress(
+    t: &[i64],
+    o1: &[f64],
+    o2: &[f64],
+    breaks: &[i64],
+    cfg: &CompressConfig,
+) -> Result<Compressed, CompressError> {
+    if t.len() != o1.len() || t.len() != o2.len() {
+        return Err(CompressError::Length {
+            t: t.len(),
+            o1: o1.len(),
+            o2: o2.len(),
+        });
+    }
+    if !(cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0)
+        || !(cfg.margin >= 0.0 && cfg.margin < 0.5)
+    {
+        return Err(CompressError::Config);
+    }
+    if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
+        return Err(CompressError::NotSorted { index: i + 1 });
+    }
+    let eps = cfg.tolerance_nt * (1.0 - cfg.margin);
+    let mut br: Vec<i64> = breaks.to_vec();
+    br.sort_unstable();
+    br.dedup();
+    let good: Vec<usize> = (0..t.len())
+        .filter(|&i| o1[i].is_finite() && o2[i].is_finite())
+        .collect();
+    let skipped = t.len() - good.len();
+    let mut knots = Vec::new();
+    let mut b = 0;
+    let mut s = 0;
+    while s < good.len() {
+        // Piece: samples before the next break after t[good[s]].
+        while b < br.len() && br[b] <= t[good[s]] {
+            b += 1;
+        }
+        let lim = br.get(b).copied();
+        let mut e = s;
+        while e < good.len() && lim.is_none_or(|l| t[good[e]] < l) {
+            e += 1;
+        }
+        let start = if s == 0 || b == 0 {
+            t[good[s]]
+        } else {
+            br[b - 1].max(knots.last().map_or(i64::MIN, |k: &Knot| k.t + 1))
+        };
+        let end = match lim {
+            Some(l) => l - 1,
+            None => t[good[e - 1]],
+        };
+        piece(t, [o1, o2], &good[s..e], eps, start, end, &mut knots)?;
+        s = e;
+    }
+    let dev = max_deviation(&knots, t, o1, o2);
+    if dev > cfg.tolerance_nt {
+        return Err(CompressError::Bound {
+            dev,
+            tol: cfg.tolerance_nt,
+        });
+    }
+    Ok(Compressed {
+        knots,
+        skipped,
+        max_deviation: dev,
+    })
+}
+
+/// Independent check: the largest |table − o| over every finite sample and both
+/// components, the table evaluated with the contract's linear interpolation between
+/// the surrounding rows (the last row holds after the end). Infinite if a finite
+/// sample lies before the first row or the table gives a non-finite value.
+pub fn max_deviation(knots: &[Knot], t: &[i64], o1: &[f64], o2: &[f64]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for i in 0..t.len().min(o1.len()).min(o2.len()) {
+        if !(o1[i].is_finite() && o2[i].is_finite()) {
+            continue;
+        }
+        // Last row with valid_from <= t.
+        let n_le = knots.partition_point(|k| k.t <= t[i]);
+        if n_le == 0 {
+            return f64::INFINITY;
+        }
+        let r = &knots[n_le - 1];
+        let v = match knots.get(n_le) {
+            Some(q) => {
+                let f = (t[i] - r.t) as f64 / (q.t - r.t) as f64;
+                [
+                    r.o[0] + f * (q.o[0] - r.o[0]),
+                    r.o[1] + f * (q.o[1] - r.o[1]),
+                ]
+            }
+            None => r.o,
+        };
+        let d = (v[0] - o1[i]).abs().max((v[1] - o2[i]).abs());
+        if !d.is_finite() {
+            return f64::INFINITY;
+        }
+        worst = worst.max(d);
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_needs_two_knots_and_step_is_honoured() {
+        let t: Vec<i64> = (0..1000).map(|i| i * 1_000_000_000).collect();
+        let o1: Vec<f64> = t.iter().map(|&x| 1e-12 * x as f64).collect();
+        let o2: Vec<f64> = t
+            .iter()
+            .map(|&x| if x < 500_000_000_000 { 0.0 } else { 1.0 })
+            .collect();
+        let c = compress(&t, &o1, &o2, &[500_000_000_000], &CompressConfig::default()).unwrap();
+        assert_eq!(c.knots.len(), 4, "{:?}", c.knots);
+        assert_eq!(c.knots[1].t, 499_999_999_999);
+        assert!(c.max_deviation <= 0.01);
+        let none = compress(&t, &o1, &o2, &[], &CompressConfig::default()).unwrap();
+        assert!(none.max_deviation <= 0.01);
+    }
+
+    #[test]
+    fn bad_inputs() {
+        let c = CompressConfig::default();
+        assert!(compress(&[0, 1], &[0.0], &[0.0, 0.0], &[], &c).is_err());
+        assert!(matches!(
+            compress(&[1, 0], &[0.0, 0.0], &[0.0, 0.0], &[], &c),
+            Err(CompressError::NotSorted { .. })
+        ));
+        assert!(matches!(
+            compress(&[1, 1], &[0.0, 1.0], &[0.0, 0.0], &[], &c),
+            Err(CompressError::Infeasible { .. })
+        ));
+        let e = compress(&[], &[], &[], &[], &c).unwrap();
+        assert!(e.knots.is_empty());
+        let n = compress(&[0, 1, 2], &[f64::NAN, 1.0, 1.0], &[0.0; 3], &[], &c).unwrap();
+        assert_eq!(n.skipped, 1);
+        assert_eq!(max_deviation(&[], &[0], &[0.0], &[0.0]), f64::INFINITY);
+    }
+}

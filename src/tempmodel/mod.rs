@@ -1,0 +1,584 @@
+//! Temperature model of the spin-plane offsets O1, O2 (see `docs/temperature-model.md`).
+//!
+//! From the per-interval dynamic offsets ([`OffsetSample`]), the housekeeping sensor
+//! temperature and the orbit boundaries, [`fit`] builds a [`TempModel`]:
+//!
+//! - per sensor axis and per sliding window of `block_orbits` orbits, an ambient branch
+//!   o^A(T) (linear B-spline, 1 °C knots, second-difference penalty, weights 1/σ²) and,
+//!   where the window holds eclipse samples (dT/dt < threshold), an eclipse branch
+//!   o^E(T) = o^A(T) + δ(T) with δ on adaptive bins of ≥ 15 points;
+//! - discrete level jumps between consecutive orbits (free level per orbit, tested
+//!   against the level uncertainty and a minimum size), after which each segment
+//!   between jumps has its own level and all share one shape;
+//! - the time mapping o(t) = o^{A|E}(T_S(t)) + L_seg(t), the windows blended linearly in
+//!   time between their centre orbits so that no step appears where windows meet.
+//!
+//! Pure science: slices in, structs out, no I/O.
+
+pub mod fit;
+pub mod pwlin;
+pub mod synth;
+pub mod thermal;
+
+use fit::{fit_axis, AxisFit, FitFail, Obs};
+pub use pwlin::PwLinear;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+pub use thermal::{Smoothed, ThermalConfig, ThermalError};
+
+/// One dynamic-offset interval, as the offsets stage delivers it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OffsetSample {
+    /// TT2000 ns, interval centre.
+    pub t: i64,
+    pub orbit: i64,
+    /// O1, O2 in nT (sensor frame).
+    pub o: [f64; 2],
+    /// 1σ of O1, O2 in nT.
+    pub sigma: [f64; 2],
+    /// Mean T_S over the interval, °C.
+    pub temp: f64,
+    /// Smoothed dT_S/dt at the interval, °C/s.
+    pub dtdt: f64,
+    pub good: bool,
+    pub roi: bool,
+}
+
+/// Every parameter of the temperature model, with the defaults in [`Default`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TempModelConfig {
+    /// Smoothing of T_S and dT_S/dt.
+    pub thermal: ThermalConfig,
+    /// dT_S/dt below this is the eclipse branch, °C/s (default −0.0005).
+    pub dtdt_threshold: f64,
+    /// Shortest eclipse-branch stretch (and shortest gap inside one) in the time
+    /// mapping, s (default 600).
+    pub min_stretch_s: f64,
+    /// Orbits per fit window (default 7).
+    pub block_orbits: usize,
+    /// Orbits between consecutive window centres (default 1: a window per orbit).
+    /// Must be ≤ block_orbits/2 so neighbouring windows overlap where they are blended.
+    pub block_stride: usize,
+    /// Knot spacing of o^A(T), °C (default 1).
+    pub a_bin_width: f64,
+    /// Second-difference penalty of o^A, in units of the mean data weight (default 1).
+    pub a_penalty: f64,
+    /// Fewest eclipse points per adaptive bin of δ(T) (default 15).
+    pub e_min_per_bin: usize,
+    /// Fewest eclipse points for any eclipse branch (default 4; between this and
+    /// `e_min_per_bin` δ is a constant).
+    pub e_min_points: usize,
+    /// Slope-difference penalty of δ, in units of the mean data weight (default 1).
+    pub e_penalty: f64,
+    /// Points with |r|/σ > clip_nsigma·max(1, robust scale) are dropped (default 5).
+    pub clip_nsigma: f64,
+    /// Refits after clipping (default 3).
+    pub clip_iterations: usize,
+    /// Fewest usable points for a window fit (default 20).
+    pub min_window_points: usize,
+    /// Smallest jump reported, nT, on either axis (default 0.05).
+    pub jump_min_nt: f64,
+    /// Significance a jump needs on that axis, in σ of the level difference (default 5).
+    pub jump_nsigma: f64,
+}
+
+impl Default for TempModelConfig {
+    fn default() -> Self {
+        TempModelConfig {
+            thermal: ThermalConfig::default(),
+            dtdt_threshold: -0.0005,
+            min_stretch_s: 600.0,
+            block_orbits: 7,
+            block_stride: 1,
+            a_bin_width: 1.0,
+            a_penalty: 1.0,
+            e_min_per_bin: 15,
+            e_min_points: 4,
+            e_penalty: 1.0,
+            clip_nsigma: 5.0,
+            clip_iterations: 3,
+            min_window_points: 20,
+            jump_min_nt: 0.05,
+            jump_nsigma: 5.0,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TempModelError {
+    #[error("invalid temperature-model configuration: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Thermal(#[from] ThermalError),
+    #[error("no orbits given")]
+    NoOrbits,
+    #[error(
+        "orbit boundaries: orbit {orbit} starts before the previous ends or ends before it starts"
+    )]
+    Orbits { orbit: i64 },
+    #[error("no window could be fitted: {usable} usable samples (need {need} per window of {block} orbits)")]
+    NoData {
+        usable: usize,
+        need: usize,
+        block: usize,
+    },
+}
+
+impl TempModelConfig {
+    pub fn validate(&self) -> Result<(), TempModelError> {
+        self.thermal.validate()?;
+        let bad = |m: &str| Err(TempModelError::Config(m.to_string()));
+        if self.block_orbits == 0 || self.block_stride == 0 {
+            return bad("block_orbits and block_stride must be ≥ 1");
+        }
+        if self.block_stride > 1 && self.block_stride > self.block_orbits / 2 {
+            return bad("block_stride must be ≤ block_orbits/2");
+        }
+        if !(self.a_bin_width > 0.0 && self.a_bin_width.is_finite()) {
+            return bad("a_bin_width must be > 0");
+        }
+        let nonneg = [
+            self.a_penalty,
+            self.e_penalty,
+            self.jump_min_nt,
+            self.jump_nsigma,
+            self.min_stretch_s,
+        ];
+        if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return bad("penalties, jump limits and min_stretch_s must be finite and ≥ 0");
+        }
+        if !(self.clip_nsigma > 0.0) || !self.dtdt_threshold.is_finite() {
+            return bad("clip_nsigma must be > 0 and dtdt_threshold finite");
+        }
+        if self.e_min_per_bin == 0 {
+            return bad("e_min_per_bin must be ≥ 1");
+        }
+        Ok(())
+    }
+}
+
+/// A detected offset jump at an orbit boundary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Jump {
+    /// TT2000 ns: the boundary (end of `orbit_before`); the new level holds from here.
+    pub t: i64,
+    pub orbit_before: i64,
+    pub orbit_after: i64,
+    /// Level after − before, nT (O1, O2), from the segment-level fit.
+    pub d: [f64; 2],
+    /// 1σ of `d`, nT.
+    pub sigma: [f64; 2],
+}
+
+/// The level-difference test at one boundary between consecutive orbits with data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoundaryTest {
+    pub t: i64,
+    pub orbit_before: i64,
+    pub orbit_after: i64,
+    /// Per-orbit level difference (after − before), nT, and its 1σ.
+    pub d: [f64; 2],
+    pub sigma: [f64; 2],
+    pub jump: bool,
+}
+
+/// One fitted window.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowFit {
+    pub first_orbit: i64,
+    pub last_orbit: i64,
+    /// Centre of the window's centre orbit, TT2000 ns (blending node).
+    pub t_centre: i64,
+    /// o^A per axis.
+    pub a: [PwLinear; 2],
+    /// δ = o^E − o^A per axis (None: no eclipse branch in this window).
+    pub e: [Option<PwLinear>; 2],
+    /// Level per global segment (segments outside the window take the nearest one's).
+    pub levels: Vec<[f64; 2]>,
+    pub n_used: [usize; 2],
+    pub n_clipped: [usize; 2],
+    /// √(χ²/dof) per axis.
+    pub chi_red: [f64; 2],
+}
+
+impl WindowFit {
+    #[inline]
+    fn value(&self, axis: usize, temp: f64, eclipse: bool, seg: usize) -> f64 {
+        let mut v = self.a[axis].eval(temp) + self.levels[seg][axis];
+        if eclipse {
+            if let Some(e) = &self.e[axis] {
+                v += e.eval(temp);
+            }
+        }
+        v
+    }
+}
+
+/// The fitted model; evaluate it with [`TempModel::eval`].
+#[derive(Clone, Debug)]
+pub struct TempModel {
+    pub config: TempModelConfig,
+    pub smoothed: Smoothed,
+    /// Eclipse-branch stretches `[start, end)` of the time mapping.
+    pub stretches: Vec<(i64, i64)>,
+    pub jumps: Vec<Jump>,
+    pub boundary_tests: Vec<BoundaryTest>,
+    pub windows: Vec<WindowFit>,
+    /// Samples not used at all (bad, non-finite, σ ≤ 0, outside every orbit).
+    pub n_unusable: usize,
+    /// Windows that could not be fitted (too few points or singular), by centre orbit.
+    pub skipped_windows: Vec<i64>,
+}
+
+/// Number of elements of sorted `v` that are ≤ t, with a forward-moving hint.
+#[inline]
+fn count_le(v: &[i64], t: i64, hint: &mut usize) -> usize {
+    let mut k = *hint;
+    if k > v.len() || (k > 0 && v[k - 1] > t) {
+        k = v.partition_point(|&x| x <= t);
+    } else {
+        while k < v.len() && v[k] <= t {
+            k += 1;
+        }
+    }
+    *hint = k;
+    k
+}
+
+struct Prepared {
+    /// Per axis, per orbit index: observations (piece = orbit index for now).
+    obs: [Vec<Vec<Obs>>; 2],
+}
+
+fn window_range(n: usize, centre: usize, block: usize) -> (usize, usize) {
+    if n <= block {
+        return (0, n - 1);
+    }
+    let lo = centre.saturating_sub((block - 1) / 2).min(n - block);
+    (lo, lo + block - 1)
+}
+
+/// Fits both axes over orbits lo..=hi with the given piece of every orbit.
+fn fit_window(
+    prep: &Prepared,
+    lo: usize,
+    hi: usize,
+    piece_of_orbit: &dyn Fn(usize) -> usize,
+    n_pieces: usize,
+    cfg: &TempModelConfig,
+) -> Result<[AxisFit; 2], FitFail> {
+    let mut out = Vec::with_capacity(2);
+    for axis in 0..2 {
+        let mut obs = Vec::new();
+        for k in lo..=hi {
+            let p = piece_of_orbit(k);
+            obs.extend(prep.obs[axis][k].iter().map(|o| Obs { piece: p, ..*o }));
+        }
+        out.push(fit_axis(&obs, n_pieces, cfg)?);
+    }
+    let b = out.pop().unwrap();
+    let a = out.pop().unwrap();
+    Ok([a, b])
+}
+
+/// Fits the temperature model.
+///
+/// `hk_t`/`hk_temp`: the housekeeping T_S series (TT2000 ns, °C); `orbits`: (orbit
+/// number, start, end) in time order, TT2000 ns, a sample at `start` belonging to the
+/// orbit. Samples' `temp`/`dtdt` classify them; where `dtdt` is NaN the housekeeping
+/// derivative at `t` is used instead.
+pub fn fit(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[(i64, i64, i64)],
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
+    cfg.validate()?;
+    if orbits.is_empty() {
+        return Err(TempModelError::NoOrbits);
+    }
+    for (i, o) in orbits.iter().enumerate() {
+        if o.2 <= o.1 || (i > 0 && o.1 < orbits[i - 1].2) {
+            return Err(TempModelError::Orbits { orbit: o.0 });
+        }
+    }
+    let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    let stretches = smoothed.stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
+    let n = orbits.len();
+    let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
+    let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
+
+    // Usable observations per axis and orbit.
+    let mut prep = Prepared {
+        obs: [vec![Vec::new(); n], vec![Vec::new(); n]],
+    };
+    let mut n_unusable = 0;
+    let mut usable = 0;
+    for s in samples {
+        let k = index.get(&s.orbit).copied().or_else(|| {
+            let k = starts.partition_point(|&x| x <= s.t).checked_sub(1)?;
+            (s.t < orbits[k].2).then_some(k)
+        });
+        let dtdt = if s.dtdt.is_finite() {
+            s.dtdt
+        } else {
+            smoothed.dtdt_at(s.t)
+        };
+        let (Some(k), true, true, true) = (k, s.good, s.temp.is_finite(), dtdt.is_finite()) else {
+            n_unusable += 1;
+            continue;
+        };
+        let mut any = false;
+        for axis in 0..2 {
+            let (y, sg) = (s.o[axis], s.sigma[axis]);
+            if y.is_finite() && sg.is_finite() && sg > 0.0 {
+                prep.obs[axis][k].push(Obs {
+                    temp: s.temp,
+                    y,
+                    w: 1.0 / (sg * sg),
+                    eclipse: dtdt < cfg.dtdt_threshold,
+                    piece: 0,
+                });
+                any = true;
+            }
+        }
+        if any {
+            usable += 1;
+        } else {
+            n_unusable += 1;
+        }
+    }
+    let has_data: Vec<usize> = (0..n)
+        .filter(|&k| !prep.obs[0][k].is_empty() || !prep.obs[1][k].is_empty())
+        .collect();
+    let block = cfg.block_orbits;
+
+    // Pass 1: per-orbit levels, test each boundary between consecutive data orbits.
+    let mut boundary_tests = Vec::new();
+    let mut jump_after: Vec<usize> = Vec::new(); // orbit index p: jump between p and next data orbit
+    for w in has_data.windows(2) {
+        let (p, q) = (w[0], w[1]);
+        let (lo, hi) = window_range(n, p, block.max(2));
+        let (lo, hi) = (lo.min(p), hi.max(q));
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - lo, hi - lo + 1, cfg) else {
+            continue;
+        };
+        let (Some(d0), Some(d1)) = (
+            f[0].level_diff(p - lo, q - lo),
+            f[1].level_diff(p - lo, q - lo),
+        ) else {
+            continue;
+        };
+        let d = [d0.0, d1.0];
+        let sigma = [d0.1, d1.1];
+        let jump = (0..2)
+            .any(|a| d[a].abs() >= cfg.jump_min_nt && d[a].abs() > cfg.jump_nsigma * sigma[a]);
+        if jump {
+            jump_after.push(p);
+        }
+        boundary_tests.push(BoundaryTest {
+            t: orbits[p].2,
+            orbit_before: orbits[p].0,
+            orbit_after: orbits[q].0,
+            d,
+            sigma,
+            jump,
+        });
+    }
+    // Segments: orbit k is in segment (number of jumps after orbits < k).
+    let seg_of_orbit: Vec<usize> = (0..n)
+        .map(|k| jump_after.iter().filter(|&&p| p < k).count())
+        .collect();
+    let n_seg = jump_after.len() + 1;
+    let jump_times: Vec<i64> = jump_after.iter().map(|&p| orbits[p].2).collect();
+
+    // Jump sizes from a segment-level fit around each jump.
+    let mut jumps = Vec::new();
+    for &p in &jump_after {
+        let q = *has_data.iter().find(|&&k| k > p).unwrap_or(&p);
+        let (lo, hi) = window_range(n, p, block.max(2));
+        let (lo, hi) = (lo.min(p), hi.max(q));
+        let s0 = seg_of_orbit[lo];
+        let np = seg_of_orbit[hi] - s0 + 1;
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, cfg) else {
+            continue;
+        };
+        let (sp, sq) = (seg_of_orbit[p] - s0, seg_of_orbit[q] - s0);
+        let mut d = [f64::NAN; 2];
+        let mut sigma = [f64::NAN; 2];
+        for a in 0..2 {
+            if let Some((v, s)) = f[a].level_diff(sp, sq) {
+                d[a] = v;
+                sigma[a] = s;
+            }
+        }
+        jumps.push(Jump {
+            t: orbits[p].2,
+            orbit_before: orbits[p].0,
+            orbit_after: orbits[q].0,
+            d,
+            sigma,
+        });
+    }
+
+    // Final windows, centred every `block_stride` orbits, segment levels.
+    let mut centres: Vec<usize> = (0..n).step_by(cfg.block_stride).collect();
+    if *centres.last().unwrap() != n - 1 {
+        centres.push(n - 1);
+    }
+    let mut windows = Vec::new();
+    let mut skipped_windows = Vec::new();
+    for &c in &centres {
+        let (lo, hi) = window_range(n, c, block);
+        let s0 = seg_of_orbit[lo];
+        let np = seg_of_orbit[hi] - s0 + 1;
+        let f = match fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, cfg) {
+            Ok(f) => f,
+            Err(_) => {
+                skipped_windows.push(orbits[c].0);
+                continue;
+            }
+        };
+        // Level of every global segment: its own, or the nearest fitted one's.
+        let levels = (0..n_seg)
+            .map(|s| {
+                let mut out = [0.0; 2];
+                for a in 0..2 {
+                    let lv = &f[a].levels;
+                    let local = s.saturating_sub(s0).min(np - 1);
+                    let best = (0..np)
+                        .filter(|&p| lv[p].is_some())
+                        .min_by_key(|&p| p.abs_diff(local))
+                        .and_then(|p| lv[p]);
+                    out[a] = best.unwrap_or(0.0);
+                }
+                out
+            })
+            .collect();
+        let [f0, f1] = f;
+        windows.push(WindowFit {
+            first_orbit: orbits[lo].0,
+            last_orbit: orbits[hi].0,
+            t_centre: orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2,
+            n_used: [f0.n_used, f1.n_used],
+            n_clipped: [f0.n_clipped, f1.n_clipped],
+            chi_red: [f0.chi_red, f1.chi_red],
+            a: [f0.a, f1.a],
+            e: [f0.e, f1.e],
+            levels,
+        });
+    }
+    if windows.is_empty() {
+        return Err(TempModelError::NoData {
+            usable,
+            need: cfg.min_window_points,
+            block,
+        });
+    }
+    let _ = jump_times;
+    Ok(TempModel {
+        config: cfg.clone(),
+        smoothed,
+        stretches,
+        jumps,
+        boundary_tests,
+        windows,
+        n_unusable,
+        skipped_windows,
+    })
+}
+
+/// Evaluation state for increasing times (any order is still correct, just slower).
+struct EvalCursor {
+    temp: thermal::Cursor,
+    stretch: usize,
+    seg: usize,
+    win: usize,
+}
+
+impl TempModel {
+    fn jump_times(&self) -> impl Iterator<Item = i64> + '_ {
+        self.jumps.iter().map(|j| j.t)
+    }
+
+    /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered).
+    /// O(len) for sorted times.
+    pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        let jt: Vec<i64> = self.jump_times().collect();
+        let st_start: Vec<i64> = self.stretches.iter().map(|s| s.0).collect();
+        let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();
+        let mut c = EvalCursor {
+            temp: thermal::Cursor::default(),
+            stretch: 0,
+            seg: 0,
+            win: 0,
+        };
+        let mut o1 = Vec::with_capacity(t.len());
+        let mut o2 = Vec::with_capacity(t.len());
+        for &x in t {
+            let v = self.eval_one(&mut c, &jt, &st_start, &centres, x);
+            o1.push(v[0]);
+            o2.push(v[1]);
+        }
+        [o1, o2]
+    }
+
+    /// o1, o2 at one time.
+    pub fn eval_at(&self, t: i64) -> [f64; 2] {
+        let r = self.eval(&[t]);
+        [r[0][0], r[1][0]]
+    }
+
+    /// Whether the time mapping uses the eclipse branch at `t`.
+    pub fn is_eclipse(&self, t: i64) -> bool {
+        let k = self.stretches.partition_point(|s| s.0 <= t);
+        k > 0 && t < self.stretches[k - 1].1
+    }
+
+    #[inline]
+    fn eval_one(
+        &self,
+        c: &mut EvalCursor,
+        jt: &[i64],
+        st_start: &[i64],
+        centres: &[i64],
+        t: i64,
+    ) -> [f64; 2] {
+        let temp = self.smoothed.eval_with(&mut c.temp, t);
+        if temp.is_nan() {
+            return [f64::NAN; 2];
+        }
+        let k = count_le(st_start, t, &mut c.stretch);
+        let eclipse = k > 0 && t < self.stretches[k - 1].1;
+        let seg = count_le(jt, t, &mut c.seg);
+        let nc = count_le(centres, t, &mut c.win);
+        let m = self.windows.len();
+        let mut out = [0.0; 2];
+        for (axis, o) in out.iter_mut().enumerate() {
+            *o = if nc == 0 || nc == m {
+                self.windows[nc.min(m - 1)].value(axis, temp, eclipse, seg)
+            } else {
+                let (w0, w1) = (&self.windows[nc - 1], &self.windows[nc]);
+                let w = (t - w0.t_centre) as f64 / (w1.t_centre - w0.t_centre) as f64;
+                (1.0 - w) * w0.value(axis, temp, eclipse, seg)
+                    + w * w1.value(axis, temp, eclipse, seg)
+            };
+        }
+        out
+    }
+
+    /// Times of the forced discontinuities of o(t), sorted: the jumps and the eclipse
+    /// entries and exits. At such a time tb the model changes between t < tb and t ≥ tb.
+    pub fn breaks(&self) -> Vec<i64> {
+        let mut b: Vec<i64> = self.jump_times().collect();
+        for s in &self.stretches {
+            b.push(s.0);
+            b.push(s.1);
+        }
+        b.sort_unstable();
+        b.dedup();
+        b
+    }
+}
