@@ -13,5 +13,6 @@ pub mod provenance;
 pub mod schema;
 pub mod sensor;
 pub mod table;
+pub mod tempmodel;
 pub mod time;
 pub mod types;
