@@ -7,6 +7,7 @@ pub mod io;
 pub mod l1;
 pub mod offsets;
 pub mod orbit;
+pub mod pipeline;
 pub mod prelim;
 pub mod products;
 pub mod provenance;

@@ -792,3 +792,42 @@ pub fn read_prior(path: &Path) -> Result<CalTable, L1Error> {
     }
     Ok(table)
 }
+
+/// Only the ephemeris of a day (state_epoch, pos_gse), for planning the orbits
+/// without reading the field. The full validation happens when the day is read.
+pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
+    let schema = schema::l1();
+    let mut cx = Ctx {
+        file: path,
+        errors: Vec::new(),
+        warnings: Vec::new(),
+    };
+    check_hdf5_container(path).map_err(|e| L1Errors(vec![e]))?;
+    crate::io::quiet_hdf5();
+    let file = match netcdf::open(path) {
+        Ok(f) => f,
+        Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
+    };
+    let mut get = |name: &str| {
+        schema
+            .var(name)
+            .and_then(|spec| read_var(&mut cx, &file, schema, spec))
+    };
+    let t = get("state_epoch");
+    let p = get("pos_gse");
+    match (t, p) {
+        (Some(Values::I64(t)), Some(Values::F64(p))) if p.len() == 3 * t.len() => {
+            Ok((t, p.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()))
+        }
+        _ => {
+            if cx.errors.is_empty() {
+                cx.err(
+                    "pos_gse",
+                    L1Rule::VariableDims,
+                    "pos_gse and state_epoch differ in length",
+                );
+            }
+            Err(L1Errors(cx.errors))
+        }
+    }
+}

@@ -1,0 +1,99 @@
+//! The one place that knows the whole chain: it orders the stages, reads what
+//! each orbit or day needs from the archive, and hands arrays to the science
+//! modules.
+
+pub mod offsets_stage;
+pub mod plan;
+
+use crate::io::product::{Format, WriteOptions};
+use crate::offsets::{EstimatorConfig, IntervalConfig};
+use crate::orbit::{OrbitAnchor, OrbitConfig};
+use crate::prelim::PrelimConfig;
+use crate::tempmodel::thermal::ThermalConfig;
+use crate::types::Instrument;
+use serde::{Deserialize, Serialize};
+
+/// Every parameter that can change a number. Recorded in each product's provenance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Config {
+    pub orbit: OrbitConfig,
+    pub anchor: OrbitAnchor,
+    pub intervals: IntervalConfig,
+    pub estimator: EstimatorConfig,
+    pub thermal: ThermalConfig,
+    pub prelim: PrelimConfig,
+    pub products: ProductsConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            orbit: OrbitConfig::default(),
+            anchor: crate::orbit::DEFAULT_ANCHOR,
+            intervals: IntervalConfig {
+                required_range: Some(0),
+                ..IntervalConfig::default()
+            },
+            estimator: EstimatorConfig::default(),
+            thermal: ThermalConfig::default(),
+            prelim: PrelimConfig::default(),
+            products: ProductsConfig::default(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ProductsConfig {
+    pub formats: Vec<Format>,
+    /// The instrument L2 is made from.
+    pub survey_instrument: Instrument,
+    pub write: WriteOptions,
+}
+
+impl Default for ProductsConfig {
+    fn default() -> Self {
+        ProductsConfig {
+            formats: vec![Format::Nc, Format::Cdf],
+            survey_instrument: Instrument::Afg,
+            write: WriteOptions::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    L1(#[from] crate::l1::L1Errors),
+    #[error(transparent)]
+    L1One(#[from] crate::l1::L1Error),
+    #[error(transparent)]
+    Io(#[from] crate::io::IoError),
+    #[error("{context}: {source}")]
+    Orbit {
+        context: String,
+        #[source]
+        source: crate::orbit::OrbitError,
+    },
+    #[error("{context}: {source}")]
+    Offsets {
+        context: String,
+        #[source]
+        source: crate::offsets::OffsetError,
+    },
+    #[error("{context}: {source}")]
+    Thermal {
+        context: String,
+        #[source]
+        source: crate::tempmodel::thermal::ThermalError,
+    },
+    #[error("{context}: {source}")]
+    Table {
+        context: String,
+        #[source]
+        source: crate::table::TableError,
+    },
+    #[error("{0}")]
+    Plan(String),
+}

@@ -1,0 +1,78 @@
+//! Planning: which orbits an instrument's archive covers, from the ephemeris of
+//! every day (read alone, without the field data).
+
+use super::{Config, PipelineError};
+use crate::l1::{read_state, DayFile};
+use crate::orbit::{self, Orbit, Perigee};
+use chrono::NaiveDate;
+use std::collections::BTreeMap;
+
+/// The orbits of one instrument's archive, with a note where numbering needed help.
+#[derive(Clone, Debug, Default)]
+pub struct OrbitPlan {
+    pub orbits: Vec<Orbit>,
+    pub perigees: Vec<Perigee>,
+    pub notes: Vec<String>,
+}
+
+pub fn plan_orbits(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    cfg: &Config,
+) -> Result<OrbitPlan, PipelineError> {
+    let mut t = Vec::new();
+    let mut p = Vec::new();
+    for f in days.values() {
+        let (te, pe) = read_state(&f.path)?;
+        t.extend(te);
+        p.extend(pe);
+    }
+    // Days overlap by their margins: sort and keep one state per time.
+    let mut idx: Vec<usize> = (0..t.len()).collect();
+    idx.sort_by_key(|&i| t[i]);
+    idx.dedup_by_key(|i| t[*i]);
+    let t: Vec<i64> = idx.iter().map(|&i| t[i]).collect();
+    let p: Vec<[f64; 3]> = idx.iter().map(|&i| p[i]).collect();
+    let ctx = || "orbit planning".to_string();
+    let perigees = orbit::find_perigees(&t, &p, &cfg.orbit).map_err(|e| PipelineError::Orbit {
+        context: ctx(),
+        source: e,
+    })?;
+    let mut notes = Vec::new();
+    let orbits = match orbit::number_orbits(&perigees, &cfg.anchor) {
+        Ok(o) => o,
+        Err(orbit::OrbitError::AnchorNotCovered { .. }) if perigees.len() >= 2 => {
+            // The anchor lies outside this archive: count orbits from it with the
+            // mean period of the archive's own perigees.
+            let first = perigees[0].tt2000_ns;
+            let last = perigees[perigees.len() - 1].tt2000_ns;
+            let period = (last - first) as f64 / (perigees.len() - 1) as f64;
+            let k = ((first - cfg.anchor.tt2000_ns) as f64 / period).round() as i64;
+            notes.push(format!(
+                "the orbit anchor (orbit {} at TT2000 {}) is outside the archive; orbits are \
+                 numbered from it with the archive's mean period {:.1} h",
+                cfg.anchor.number,
+                cfg.anchor.tt2000_ns,
+                period / 3.6e12
+            ));
+            let shifted = orbit::OrbitAnchor {
+                tt2000_ns: first,
+                number: cfg.anchor.number + k,
+            };
+            orbit::number_orbits(&perigees, &shifted).map_err(|e| PipelineError::Orbit {
+                context: ctx(),
+                source: e,
+            })?
+        }
+        Err(e) => {
+            return Err(PipelineError::Orbit {
+                context: ctx(),
+                source: e,
+            })
+        }
+    };
+    Ok(OrbitPlan {
+        orbits,
+        perigees,
+        notes,
+    })
+}
