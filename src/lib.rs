@@ -7,6 +7,7 @@ pub mod io;
 pub mod l1;
 pub mod schema;
 pub mod sensor;
+pub mod sim;
 pub mod table;
 pub mod time;
 pub mod types;

@@ -1,0 +1,140 @@
+//! Daily truth files (`schemas/truth.json`): written with the schema-driven NetCDF
+//! writer, read back by [`read_truth_day`].
+
+use super::SimError;
+use crate::io::nc::{self, Attr, Column};
+use crate::schema;
+use crate::types::{Instrument, Spacecraft};
+use chrono::NaiveDate;
+use std::path::{Path, PathBuf};
+
+/// One truth day in memory, variable for variable as `schemas/truth.json`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TruthDay {
+    pub spacecraft: String,
+    pub instrument: String,
+    pub date: String,
+    pub seed: String,
+    pub phase: String,
+    pub epoch: Vec<i64>,
+    pub b_dmpa: Vec<[f32; 3]>,
+    pub offsets: Vec<[f32; 3]>,
+    pub range: Vec<u8>,
+    pub active: Vec<u8>,
+    pub eclipse: Vec<u8>,
+    pub sheath: Vec<u8>,
+    pub invalid: Vec<u8>,
+    pub hk_epoch: Vec<i64>,
+    pub temp_sensor_true: Vec<f64>,
+    pub dtemp_dt_true: Vec<f64>,
+    pub temp_electronics_true: Vec<f64>,
+    pub hk_eclipse: Vec<u8>,
+    pub o12_low: Vec<[f64; 2]>,
+    pub o12_adiabatic: Vec<[f64; 2]>,
+}
+
+impl TruthDay {
+    fn column(&self, name: &str) -> Option<Column<'_>> {
+        Some(match name {
+            "epoch" => Column::I64(&self.epoch),
+            "b_dmpa" => Column::F32(self.b_dmpa.as_flattened()),
+            "offsets" => Column::F32(self.offsets.as_flattened()),
+            "range" => Column::U8(&self.range),
+            "active" => Column::U8(&self.active),
+            "eclipse" => Column::U8(&self.eclipse),
+            "sheath" => Column::U8(&self.sheath),
+            "invalid" => Column::U8(&self.invalid),
+            "hk_epoch" => Column::I64(&self.hk_epoch),
+            "temp_sensor_true" => Column::F64(&self.temp_sensor_true),
+            "dtemp_dt_true" => Column::F64(&self.dtemp_dt_true),
+            "temp_electronics_true" => Column::F64(&self.temp_electronics_true),
+            "hk_eclipse" => Column::U8(&self.hk_eclipse),
+            "o12_low" => Column::F64(self.o12_low.as_flattened()),
+            "o12_adiabatic" => Column::F64(self.o12_adiabatic.as_flattened()),
+            _ => return None,
+        })
+    }
+}
+
+/// `<truth>/<sc>/<inst>/<sc>_<inst>_truth_<YYYYMMDD>.nc`
+pub fn truth_path(root: &Path, sc: Spacecraft, inst: Instrument, date: NaiveDate) -> PathBuf {
+    root.join(sc.to_string())
+        .join(inst.as_str())
+        .join(format!("{sc}_{inst}_truth_{}.nc", date.format("%Y%m%d")))
+}
+
+/// `<truth>/<sc>/<inst>/<sc>_<inst>_truth_events.json`
+pub fn events_path(root: &Path, sc: Spacecraft, inst: Instrument) -> PathBuf {
+    root.join(sc.to_string())
+        .join(inst.as_str())
+        .join(format!("{sc}_{inst}_truth_events.json"))
+}
+
+pub fn write_truth_day(path: &Path, t: &TruthDay, deflate: Option<i32>) -> Result<(), SimError> {
+    let globals = [
+        ("spacecraft", Attr::Str(t.spacecraft.clone())),
+        ("instrument", Attr::Str(t.instrument.clone())),
+        ("date", Attr::Str(t.date.clone())),
+        ("seed", Attr::Str(t.seed.clone())),
+        ("phase", Attr::Str(t.phase.clone())),
+    ];
+    nc::write_file(path, schema::truth(), &globals, &|n| t.column(n), deflate)?;
+    Ok(())
+}
+
+/// Read a daily truth file.
+pub fn read_truth_day(path: &Path) -> Result<TruthDay, SimError> {
+    let err = |detail: String| SimError::Read {
+        path: path.to_path_buf(),
+        detail,
+    };
+    let f = netcdf::open(path).map_err(|e| err(e.to_string()))?;
+    let text = |k: &str| -> Result<String, SimError> {
+        match f.attribute(k).map(|a| a.value()) {
+            Some(Ok(netcdf::AttributeValue::Str(s))) => Ok(s),
+            _ => Err(err(format!("global attribute {k} missing or not a string"))),
+        }
+    };
+    macro_rules! get {
+        ($t:ty, $name:expr) => {{
+            let v = f
+                .variable($name)
+                .ok_or_else(|| err(format!("variable {} missing", $name)))?;
+            v.get_values::<$t, _>(..)
+                .map_err(|e| err(format!("variable {}: {e}", $name)))?
+        }};
+    }
+    let triples = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let pairs = |v: Vec<f64>| v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    let t = TruthDay {
+        spacecraft: text("spacecraft")?,
+        instrument: text("instrument")?,
+        date: text("date")?,
+        seed: text("seed")?,
+        phase: text("phase")?,
+        epoch: get!(i64, "epoch"),
+        b_dmpa: triples(get!(f32, "b_dmpa")),
+        offsets: triples(get!(f32, "offsets")),
+        range: get!(u8, "range"),
+        active: get!(u8, "active"),
+        eclipse: get!(u8, "eclipse"),
+        sheath: get!(u8, "sheath"),
+        invalid: get!(u8, "invalid"),
+        hk_epoch: get!(i64, "hk_epoch"),
+        temp_sensor_true: get!(f64, "temp_sensor_true"),
+        dtemp_dt_true: get!(f64, "dtemp_dt_true"),
+        temp_electronics_true: get!(f64, "temp_electronics_true"),
+        hk_eclipse: get!(u8, "hk_eclipse"),
+        o12_low: pairs(get!(f64, "o12_low")),
+        o12_adiabatic: pairs(get!(f64, "o12_adiabatic")),
+    };
+    let n = t.epoch.len();
+    let m = t.hk_epoch.len();
+    if t.b_dmpa.len() != n || t.offsets.len() != n || t.range.len() != n || t.eclipse.len() != n {
+        return Err(err("time variables differ in length".into()));
+    }
+    if t.temp_sensor_true.len() != m || t.o12_low.len() != m || t.o12_adiabatic.len() != m {
+        return Err(err("hk variables differ in length".into()));
+    }
+    Ok(t)
+}
