@@ -13,6 +13,7 @@ pub mod products;
 pub mod provenance;
 pub mod schema;
 pub mod sensor;
+pub mod sim;
 pub mod table;
 pub mod tempmodel;
 pub mod time;
