@@ -1,6 +1,7 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
 mod inspect;
+mod simulate;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +28,8 @@ enum Cmd {
     Validate(validate::Args),
     /// Dump a CDF, NetCDF-4 or HDF5 file: variables, types, dims, attributes, first records.
     Inspect(inspect::Args),
+    /// Simulate an L1 archive with ground truth (orbits, eclipses, temperature-dependent offsets).
+    Simulate(simulate::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -39,6 +42,7 @@ pub fn run() -> i32 {
     match cli.cmd {
         Cmd::Validate(a) => validate::run(a),
         Cmd::Inspect(a) => inspect::run(a),
+        Cmd::Simulate(a) => simulate::run(a),
     }
 }
 

@@ -1,0 +1,94 @@
+//! `fgmcal simulate`: a simulated L1 archive with ground truth.
+
+use chrono::NaiveDate;
+use fgmcal::sim::{simulate, Phase, SimConfig};
+use fgmcal::types::{Instrument, Spacecraft};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output folder: the archive goes to OUT/l1, the truth to OUT/truth.
+    #[arg(long)]
+    out: PathBuf,
+    /// Mission phase: 1a (dayside apogee, no eclipses) or 1x (nightside, eclipses).
+    #[arg(long, default_value = "1x")]
+    phase: Phase,
+    /// First UTC day, YYYY-MM-DD.
+    #[arg(long, default_value = "2016-07-01")]
+    start: NaiveDate,
+    /// Number of days.
+    #[arg(long, default_value_t = 7)]
+    days: u32,
+    /// Spacecraft, comma-separated (default all four).
+    #[arg(long, value_delimiter = ',')]
+    spacecraft: Vec<Spacecraft>,
+    /// Instruments, comma-separated (default afg,dfg).
+    #[arg(long, value_delimiter = ',')]
+    instruments: Vec<Instrument>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Samples per second outside the ROI.
+    #[arg(long, default_value_t = 8.0)]
+    rate_slow: f64,
+    /// Samples per second inside the ROI.
+    #[arg(long, default_value_t = 16.0)]
+    rate_fast: f64,
+    /// zlib level of the NetCDF files (0: uncompressed).
+    #[arg(long, default_value_t = 1)]
+    deflate: i32,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> i32 {
+    let mut cfg = SimConfig::new(a.out.clone(), a.phase, a.start, a.days);
+    if !a.spacecraft.is_empty() {
+        cfg.spacecraft = a.spacecraft;
+    }
+    if !a.instruments.is_empty() {
+        cfg.instruments = a.instruments;
+    }
+    cfg.seed = a.seed;
+    cfg.rate_slow = a.rate_slow;
+    cfg.rate_fast = a.rate_fast;
+    cfg.deflate = (a.deflate > 0).then_some(a.deflate);
+    let pb = crate::cli::progress(1, "simulate");
+    let t = std::time::Instant::now();
+    let r = simulate(&cfg, &|done, total| {
+        pb.set_length(total.max(1));
+        pb.set_position(done);
+    });
+    pb.finish_and_clear();
+    match r {
+        Ok(s) => {
+            if a.json {
+                match serde_json::to_string_pretty(&s) {
+                    Ok(j) => println!("{j}"),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return 2;
+                    }
+                }
+            } else {
+                println!(
+                    "simulated {} L1 files ({} samples) and {} truth files in {:.1} s under {}",
+                    s.l1_files.len(),
+                    s.samples,
+                    s.truth_files.len(),
+                    t.elapsed().as_secs_f64(),
+                    a.out.display()
+                );
+                println!(
+                    "truth: {} eclipses, {} offset jumps, {} active periods, {} data gaps",
+                    s.eclipses, s.jumps, s.active_periods, s.gaps
+                );
+            }
+            0
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            2
+        }
+    }
+}
