@@ -187,10 +187,17 @@ const NS_PER_DAY: i64 = 86_400 * NS;
 
 /// Evaluates the GSE → GSM rotation for a run of increasing times without calling the
 /// calendar code per sample: it takes TAI − UTC from the first time and keeps it while
-/// no leap second can intervene (checked at the end of the run), caching the dipole
-/// per UTC day. The result equals [`gse_to_gsm_matrix`] to rounding.
+/// no leap second can intervene (checked at the end of the run; otherwise every
+/// sample takes the exact calendar path).
+///
+/// On the fast path (cos ψ, sin ψ) is evaluated exactly at whole UTC seconds and
+/// interpolated linearly in between, then renormalised. ψ is smooth (|ψ''| ≲ 1e-9
+/// rad/s², the daily wobble of the dipole), so the interpolation error is below
+/// ~2e-10 rad, far under the 1e-6 agreement with pySPEDAS. Both nodes use the dipole
+/// of the sample's own UTC day, so the once-a-day dipole step of `cdipdir` is kept
+/// exactly.
 pub(crate) struct GsmClock {
-    /// UTC ns since 1970 = TT2000 − `shift`, valid for t in [.., `valid_to`].
+    /// UTC ns since 1970 = TT2000 − `shift`, valid for t ≤ `valid_to`.
     shift: i64,
     valid_to: i64,
     fast: bool,
@@ -198,6 +205,9 @@ pub(crate) struct GsmClock {
     year: i32,
     doy: u32,
     dipole: Vec3,
+    /// Whole second of the day of node 0; nodes at `sec` and `sec + 1`.
+    sec: i64,
+    node: [(f64, f64); 2],
 }
 
 impl GsmClock {
@@ -224,6 +234,8 @@ impl GsmClock {
             year: 0,
             doy: 0,
             dipole: [0.0; 3],
+            sec: i64::MIN,
+            node: [(1.0, 0.0); 2],
         })
     }
 
@@ -235,7 +247,7 @@ impl GsmClock {
         }
         let unix_ns = t - self.shift;
         let day = unix_ns.div_euclid(NS_PER_DAY);
-        let sod = unix_ns.rem_euclid(NS_PER_DAY) as f64 * 1e-9;
+        let sod_ns = unix_ns.rem_euclid(NS_PER_DAY);
         if day != self.day {
             let date = chrono::DateTime::from_timestamp(day * 86_400, 0)
                 .ok_or(CalibrateError::Time(
@@ -247,8 +259,23 @@ impl GsmClock {
             self.year = date.year();
             self.doy = date.ordinal();
             self.dipole = dipole_geo(self.year, self.doy);
+            self.sec = i64::MIN;
         }
-        Ok(gsm_angle(self.year, self.doy, sod, self.dipole))
+        let sec = sod_ns / NS;
+        if sec != self.sec {
+            let at = |k: i64| gsm_angle(self.year, self.doy, k as f64, self.dipole);
+            self.node = if self.sec != i64::MIN && sec == self.sec + 1 {
+                [self.node[1], at(sec + 1)]
+            } else {
+                [at(sec), at(sec + 1)]
+            };
+            self.sec = sec;
+        }
+        let w = (sod_ns - sec * NS) as f64 * 1e-9;
+        let [(c0, s0), (c1, s1)] = self.node;
+        let (c, s) = (c0 + w * (c1 - c0), s0 + w * (s1 - s0));
+        let r = (c * c + s * s).sqrt();
+        Ok((c / r, s / r))
     }
 }
 
@@ -278,12 +305,16 @@ mod tests {
         let mut clk = GsmClock::new(t0, t1).unwrap();
         assert!(clk.fast);
         let mut t = t0;
+        let mut worst = 0.0f64;
         while t <= t1 {
             let (c, s) = clk.angle(t).unwrap();
             let m = gse_to_gsm_matrix(Tt2000(t)).unwrap();
-            assert!((c - m[1][1]).abs() < 1e-13 && (s - m[1][2]).abs() < 1e-13);
-            t += 997 * NS;
+            assert!((c - m[1][1]).abs() < 2e-10 && (s - m[1][2]).abs() < 2e-10);
+            worst = worst.max((c - m[1][1]).abs()).max((s - m[1][2]).abs());
+            t += 997_654_321;
         }
+        println!("GsmClock vs exact: max difference of cos/sin ψ {worst:.2e}");
+        assert!(worst > 0.0 || t1 == t0);
         // Across the leap second the clock falls back to the calendar path.
         let t2 = Tt2000::parse_utc("2017-01-01T00:10:00Z").unwrap().0;
         let mut clk = GsmClock::new(t0, t2).unwrap();
@@ -291,6 +322,26 @@ mod tests {
         let (c, s) = clk.angle(t2).unwrap();
         let m = gse_to_gsm_matrix(Tt2000(t2)).unwrap();
         assert_eq!((c, s), (m[1][1], m[1][2]));
+    }
+
+    #[test]
+    fn fast_clock_keeps_the_daily_dipole_step() {
+        let t0 = Tt2000::parse_utc("2017-03-04T23:59:00Z").unwrap().0;
+        let t1 = Tt2000::parse_utc("2017-03-05T00:01:00Z").unwrap().0;
+        let mut clk = GsmClock::new(t0, t1).unwrap();
+        assert!(clk.fast);
+        let mut t = t0;
+        while t <= t1 {
+            let (c, s) = clk.angle(t).unwrap();
+            let m = gse_to_gsm_matrix(Tt2000(t)).unwrap();
+            assert!(
+                (c - m[1][1]).abs() < 2e-10 && (s - m[1][2]).abs() < 2e-10,
+                "{t} {} {}",
+                c - m[1][1],
+                s - m[1][2]
+            );
+            t += NS / 16;
+        }
     }
 
     #[test]
