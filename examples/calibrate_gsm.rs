@@ -3,20 +3,26 @@
 //! Usage: `cargo run --quiet --example calibrate_gsm -- TT2000 X Y Z [TT2000 X Y Z ...]`
 //! Prints one line per vector: `TT2000 UTC Xgsm Ygsm Zgsm`, full f64 precision.
 //! With `--positions` first, the same vectors go through `calibrate::positions`
-//! (f32 output, as the products store them) instead.
+//! (f32 output, as the products store them) instead; with `--series` (times strictly
+//! increasing) through `calibrate::gse_to_gsm_series`, the interpolating clock that
+//! `calibrate` uses.
 
-use fgmcal::calibrate::{gse_to_gsm, positions};
+use fgmcal::calibrate::{gse_to_gsm, gse_to_gsm_series, positions};
 use fgmcal::time::Tt2000;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let pos_mode = args.first().map(|a| a == "--positions").unwrap_or(false);
-    if pos_mode {
+    let mode = match args.first().map(|a| a.as_str()) {
+        Some("--positions") => "positions",
+        Some("--series") => "series",
+        _ => "exact",
+    };
+    if mode != "exact" {
         args.remove(0);
     }
     if args.is_empty() || args.len() % 4 != 0 {
-        eprintln!("usage: calibrate_gsm [--positions] TT2000 X Y Z [TT2000 X Y Z ...]");
+        eprintln!("usage: calibrate_gsm [--positions|--series] TT2000 X Y Z [TT2000 X Y Z ...]");
         return ExitCode::from(2);
     }
     let mut rows = Vec::new();
@@ -31,10 +37,18 @@ fn main() -> ExitCode {
             }
         }
     }
-    let out: Vec<[f64; 3]> = if pos_mode {
-        let t: Vec<i64> = rows.iter().map(|r| r.0).collect();
-        let p: Vec<[f64; 3]> = rows.iter().map(|r| r.1).collect();
-        match positions(&t, &p) {
+    let t: Vec<i64> = rows.iter().map(|r| r.0).collect();
+    let v: Vec<[f64; 3]> = rows.iter().map(|r| r.1).collect();
+    let out: Vec<[f64; 3]> = if mode == "series" {
+        match gse_to_gsm_series(&t, &v) {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("{e}");
+                return ExitCode::from(1);
+            }
+        }
+    } else if mode == "positions" {
+        match positions(&t, &v) {
             Ok(p) => p
                 .r_gsm
                 .iter()

@@ -182,25 +182,53 @@ pub fn gse_to_gsm(t: Tt2000, v: Vec3) -> Result<Vec3, CalibrateError> {
     Ok(crate::sensor::mat_vec(&gse_to_gsm_matrix(t)?, v))
 }
 
+/// Rotate a series of GSE vectors to GSM with the clock used inside `calibrate`
+/// (see [`GsmClock`]): within 2e-10 of [`gse_to_gsm`], fastest for increasing times.
+pub fn gse_to_gsm_series(epoch: &[i64], gse: &[Vec3]) -> Result<Vec<Vec3>, CalibrateError> {
+    super::check_len("gse", gse.len(), epoch.len())?;
+    let mut out = Vec::with_capacity(epoch.len());
+    let mut clk = GsmClock::new(true);
+    for (&t, g) in epoch.iter().zip(gse) {
+        let (c, s) = clk.angle(t)?;
+        out.push([g[0], c * g[1] + s * g[2], -s * g[1] + c * g[2]]);
+    }
+    Ok(out)
+}
+
 const NS: i64 = 1_000_000_000;
 const NS_PER_DAY: i64 = 86_400 * NS;
 
-/// Evaluates the GSE → GSM rotation for a run of increasing times without calling the
-/// calendar code per sample: it takes TAI − UTC from the first time and keeps it while
-/// no leap second can intervene (checked at the end of the run; otherwise every
-/// sample takes the exact calendar path).
+/// TT2000 of the first instant of each leap-table entry (`time::LEAP_SECONDS`).
+fn leap_entry_starts() -> &'static [i64] {
+    static STARTS: std::sync::OnceLock<Vec<i64>> = std::sync::OnceLock::new();
+    STARTS.get_or_init(|| {
+        crate::time::LEAP_SECONDS
+            .iter()
+            .filter_map(|&(y, m, _)| chrono::NaiveDate::from_ymd_opt(y, m, 1))
+            .filter_map(|d| Tt2000::from_date(d).ok().map(|t| t.0))
+            .collect()
+    })
+}
+
+/// Evaluates the GSE → GSM rotation for many times without the calendar code per
+/// sample. TAI − UTC is constant between leap seconds: the clock finds, from the
+/// leap-second table, the window around a time in which it holds (ending one second
+/// before the next table entry, i.e. before a possible inserted second) and converts
+/// TT2000 to UTC by one subtraction inside it. A time inside a leap second takes the
+/// exact calendar path.
 ///
-/// On the fast path (cos ψ, sin ψ) is evaluated exactly at whole UTC seconds and
+/// With `interpolate`, (cos ψ, sin ψ) is evaluated exactly at whole UTC seconds and
 /// interpolated linearly in between, then renormalised. ψ is smooth (|ψ''| ≲ 1e-9
 /// rad/s², the daily wobble of the dipole), so the interpolation error is below
-/// ~2e-10 rad, far under the 1e-6 agreement with pySPEDAS. Both nodes use the dipole
-/// of the sample's own UTC day, so the once-a-day dipole step of `cdipdir` is kept
-/// exactly.
+/// ~2e-10, far under the 1e-6 agreement with pySPEDAS. Both nodes use the dipole of
+/// the sample's own UTC day, so the once-a-day dipole step of `cdipdir` is kept
+/// exactly. Without it every time is evaluated exactly (the better choice for sparse
+/// times such as 30-s state samples).
 pub(crate) struct GsmClock {
-    /// UTC ns since 1970 = TT2000 − `shift`, valid for t ≤ `valid_to`.
+    /// UTC ns since 1970 = TT2000 − `shift`, valid for t in [`lo`, `hi`).
     shift: i64,
-    valid_to: i64,
-    fast: bool,
+    lo: i64,
+    hi: i64,
     day: i64,
     year: i32,
     doy: u32,
@@ -208,40 +236,46 @@ pub(crate) struct GsmClock {
     /// Whole second of the day of node 0; nodes at `sec` and `sec + 1`.
     sec: i64,
     node: [(f64, f64); 2],
+    interpolate: bool,
 }
 
 impl GsmClock {
-    /// For times in [t_first, t_last].
-    pub(crate) fn new(t_first: i64, t_last: i64) -> Result<Self, CalibrateError> {
-        let shift_of = |t: i64| -> Result<Option<i64>, CalibrateError> {
-            let u = Tt2000(t).to_utc().map_err(|e| CalibrateError::Time(t, e))?;
-            if u.nanosecond() >= NS as u32 {
-                return Ok(None); // inside a leap second: take the slow path
-            }
-            let unix_ns = u.and_utc().timestamp() * NS + u.nanosecond() as i64;
-            Ok(Some(t - unix_ns))
-        };
-        let (a, b) = (shift_of(t_first)?, shift_of(t_last)?);
-        let (fast, shift) = match (a, b) {
-            (Some(a), Some(b)) if a == b => (true, a),
-            _ => (false, 0),
-        };
-        Ok(GsmClock {
-            shift,
-            valid_to: t_last,
-            fast,
+    pub(crate) fn new(interpolate: bool) -> Self {
+        GsmClock {
+            shift: 0,
+            lo: 0,
+            hi: 0,
             day: i64::MIN,
             year: 0,
             doy: 0,
             dipole: [0.0; 3],
             sec: i64::MIN,
             node: [(1.0, 0.0); 2],
-        })
+            interpolate,
+        }
+    }
+
+    /// Set the leap-free window around t; false if t is inside a leap second.
+    fn locate(&mut self, t: i64) -> Result<bool, CalibrateError> {
+        let u = Tt2000(t).to_utc().map_err(|e| CalibrateError::Time(t, e))?;
+        if u.nanosecond() >= NS as u32 {
+            return Ok(false);
+        }
+        let starts = leap_entry_starts();
+        let k = starts.partition_point(|&s| s <= t);
+        self.lo = if k == 0 { i64::MIN } else { starts[k - 1] };
+        self.hi = starts.get(k).map_or(i64::MAX, |&s| s - NS);
+        if t >= self.hi {
+            return Ok(false); // the last second before an entry: maybe inserted
+        }
+        self.shift = t - (u.and_utc().timestamp() * NS + u.nanosecond() as i64);
+        self.day = i64::MIN;
+        Ok(true)
     }
 
     /// (cos ψ, sin ψ) at TT2000 `t`.
     pub(crate) fn angle(&mut self, t: i64) -> Result<(f64, f64), CalibrateError> {
-        if !self.fast || t > self.valid_to {
+        if (t < self.lo || t >= self.hi) && !self.locate(t)? {
             let (y, d, sod) = utc_parts(Tt2000(t))?;
             return Ok(gsm_angle(y, d, sod, dipole_geo(y, d)));
         }
@@ -260,6 +294,14 @@ impl GsmClock {
             self.doy = date.ordinal();
             self.dipole = dipole_geo(self.year, self.doy);
             self.sec = i64::MIN;
+        }
+        if !self.interpolate {
+            return Ok(gsm_angle(
+                self.year,
+                self.doy,
+                sod_ns as f64 * 1e-9,
+                self.dipole,
+            ));
         }
         let sec = sod_ns / NS;
         if sec != self.sec {
@@ -302,8 +344,7 @@ mod tests {
     fn fast_clock_matches_calendar_path() {
         let t0 = Tt2000::parse_utc("2016-12-31T20:00:00Z").unwrap().0;
         let t1 = Tt2000::parse_utc("2016-12-31T23:59:50Z").unwrap().0;
-        let mut clk = GsmClock::new(t0, t1).unwrap();
-        assert!(clk.fast);
+        let mut clk = GsmClock::new(true);
         let mut t = t0;
         let mut worst = 0.0f64;
         while t <= t1 {
@@ -315,21 +356,30 @@ mod tests {
         }
         println!("GsmClock vs exact: max difference of cos/sin ψ {worst:.2e}");
         assert!(worst > 0.0 || t1 == t0);
-        // Across the leap second the clock falls back to the calendar path.
-        let t2 = Tt2000::parse_utc("2017-01-01T00:10:00Z").unwrap().0;
-        let mut clk = GsmClock::new(t0, t2).unwrap();
-        assert!(!clk.fast);
-        let (c, s) = clk.angle(t2).unwrap();
-        let m = gse_to_gsm_matrix(Tt2000(t2)).unwrap();
-        assert_eq!((c, s), (m[1][1], m[1][2]));
+        // Through the leap second: the inserted second and the one before take the
+        // calendar path, the rest the fast one; both agree with the exact matrix.
+        let t2 = Tt2000::parse_utc("2017-01-01T00:00:10Z").unwrap().0;
+        let mut t = t1;
+        while t <= t2 {
+            let (c, s) = clk.angle(t).unwrap();
+            let m = gse_to_gsm_matrix(Tt2000(t)).unwrap();
+            assert!(
+                (c - m[1][1]).abs() < 2e-10 && (s - m[1][2]).abs() < 2e-10,
+                "{t}"
+            );
+            t += NS / 16;
+        }
+        // Going back in time works too.
+        let (c, s) = clk.angle(t0).unwrap();
+        let m = gse_to_gsm_matrix(Tt2000(t0)).unwrap();
+        assert!((c - m[1][1]).abs() < 2e-10 && (s - m[1][2]).abs() < 2e-10);
     }
 
     #[test]
     fn fast_clock_keeps_the_daily_dipole_step() {
         let t0 = Tt2000::parse_utc("2017-03-04T23:59:00Z").unwrap().0;
         let t1 = Tt2000::parse_utc("2017-03-05T00:01:00Z").unwrap().0;
-        let mut clk = GsmClock::new(t0, t1).unwrap();
-        assert!(clk.fast);
+        let mut clk = GsmClock::new(true);
         let mut t = t0;
         while t <= t1 {
             let (c, s) = clk.angle(t).unwrap();

@@ -13,7 +13,9 @@ pub mod gsm;
 pub mod spin;
 
 pub use attitude::{dmpa_basis_gse, Attitude, AttitudeCursor};
-pub use gsm::{dipole_geo, gse_to_gsm, gse_to_gsm_matrix, IGRF14_DIPOLE, IGRF14_SV_2025};
+pub use gsm::{
+    dipole_geo, gse_to_gsm, gse_to_gsm_matrix, gse_to_gsm_series, IGRF14_DIPOLE, IGRF14_SV_2025,
+};
 pub use spin::{dmpa_to_omb, omb_to_dmpa, spin_phase, SpinCursor, SpinPhase};
 
 use crate::l1::L1Span;
@@ -339,7 +341,7 @@ fn run_chunk(ctx: &Ctx, start: usize, out: Out) -> Result<(), CalibrateError> {
     let epoch = &inp.epoch[start..start + n];
     let mut spin = ctx.spin.cursor();
     let mut att = ctx.att.cursor();
-    let mut clock = gsm::GsmClock::new(epoch[0], epoch[n - 1])?;
+    let mut clock = gsm::GsmClock::new(true);
     let mut win = ctx.windows.partition_point(|w| w.1 < epoch[0]);
     for (j, &t) in epoch.iter().enumerate() {
         let i = start + j;
@@ -505,7 +507,7 @@ pub fn positions(state_epoch: &[i64], pos_gse: &[[f64; 3]]) -> Result<Positions,
         .enumerate()
         .try_for_each(|(k, (gse, gsm))| -> Result<(), CalibrateError> {
             let t = &state_epoch[k * C..k * C + gse.len()];
-            let mut clock = gsm::GsmClock::new(t[0], t[t.len() - 1])?;
+            let mut clock = gsm::GsmClock::new(false);
             for (j, &ti) in t.iter().enumerate() {
                 let r = pos_gse[k * C + j];
                 let mag = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();

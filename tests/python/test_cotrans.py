@@ -63,10 +63,10 @@ def unix(e):
     return datetime(y, mo, d, h, mi, s, us, tzinfo=timezone.utc).timestamp()
 
 
-def run_rust(rows, positions=False):
+def run_rust(rows, mode=None):
     args = [CARGO, "run", "--quiet", "--example", "calibrate_gsm", "--"]
-    if positions:
-        args.append("--positions")
+    if mode:
+        args.append(mode)
     for t, v in rows:
         args += [str(t)] + [repr(float(x)) for x in v]
     out = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=900)
@@ -134,8 +134,39 @@ def test_positions_gsm_matches_cotrans():
     pos = np.array([[60000.0, -35000.0, 12000.0]] * len(epochs))
     pos[:, 1] += np.arange(len(epochs)) * 1000.0
     rows = [(tt2000(e), p) for e, p in zip(epochs, pos)]
-    ours, _ = run_rust(rows, positions=True)
+    ours, _ = run_rust(rows, mode="--positions")
     ref = subgse2gsm([unix(e) for e in epochs], pos, quiet=True)
     r = rel(ours, ref)
     print(f"max relative difference of r_gsm (f32) vs subgse2gsm: {r.max():.3e}")
     assert r.max() < TOL
+
+
+def test_dense_series_matches_subgse2gsm():
+    """The interpolating clock used inside `calibrate` (series of increasing times):
+    16 S/s-like times with sub-second offsets across a UTC midnight, plus runs on
+    other days, one of them ending just before the 2016-12-31 leap second."""
+    rng = np.random.default_rng(5)
+    starts = [
+        (2015, 8, 1, 23, 58, 0, 0),
+        (2016, 12, 31, 23, 57, 0, 0),
+        (2019, 5, 5, 11, 0, 0, 0),
+        (2025, 12, 31, 23, 59, 0, 0),
+    ]
+    rows, unix_t, data = [], [], []
+    for st in starts:
+        t_tt = tt2000(st)
+        t_ux = unix(st)
+        # ~3 minutes at 16 S/s, thinned: every 37th sample plus jitter (whole µs).
+        offs_us = np.arange(0, 179_000_000, 62_500 * 37) + rng.integers(0, 1000, 78)
+        for o in offs_us:
+            v = rng.uniform(-40000, 40000, 3)
+            rows.append((t_tt + int(o) * 1000, v))
+            unix_t.append(t_ux + o * 1e-6)
+            data.append(v)
+    ours, utc = run_rust(rows, mode="--series")
+    ref = subgse2gsm(unix_t, np.array(data), quiet=True)
+    r = rel(ours, ref)
+    print(f"max relative difference, interpolating clock vs subgse2gsm: {r.max():.3e} over {len(rows)} vectors")
+    assert r.max() < TOL
+    # None of these times falls inside the leap second (pySPEDAS cannot represent it).
+    assert not any(":60." in u for u in utc)
