@@ -14,6 +14,23 @@ use std::time::Instant;
 
 const S: i64 = 1_000_000_000;
 
+/// CPU seconds (user + system) of this process so far, from /proc/self/stat (Linux;
+/// clock ticks of 1/100 s). None elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let repeats: usize = std::env::args()
         .nth(1)
@@ -107,6 +124,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state_epoch.len(),
         table.rows.len()
     );
+    println!("load average before: {}", load_average());
     let mut one = 0.0;
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -114,36 +132,57 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .build()?;
         let mut best = f64::INFINITY;
         let mut counts = None;
+        let cpu0 = cpu_seconds();
         for _ in 0..repeats {
             let t = Instant::now();
             let fr = pool.install(|| calibrate(&input, &eval, &cfg))?;
             best = best.min(t.elapsed().as_secs_f64());
             counts = Some(fr.counts);
         }
+        let cpu = cpu0
+            .zip(cpu_seconds())
+            .map(|(a, b)| (b - a) / repeats as f64);
         let rate = n as f64 / best;
         if threads == 1 {
             one = rate;
         }
+        let speedup = if threads > 1 {
+            format!(", speed-up {:.2}x", rate / one)
+        } else {
+            String::new()
+        };
+        let cpu = cpu
+            .map(|c| {
+                format!(
+                    "{:.0} ms CPU per run = {:.2} M vectors per CPU-second",
+                    c * 1e3,
+                    n as f64 / c / 1e6
+                )
+            })
+            .unwrap_or_else(|| "CPU time unknown".into());
         println!(
-            "threads={threads}: best {:.1} ms, {:.2} M vectors/s (full chain OMB→GSM){}",
+            "threads={threads}: best wall {:.1} ms = {:.2} M vectors/s (full chain OMB->GSM){speedup}; {cpu}",
             best * 1e3,
             rate / 1e6,
-            if threads > 1 {
-                format!(", speed-up {:.2}×", rate / one)
-            } else {
-                String::new()
-            }
         );
         if threads == 2 {
             println!("flag counts: {:?}", counts.unwrap());
         }
     }
-    let t = Instant::now();
-    let p = positions(&state_epoch, &pos_gse)?;
+    println!("load average after: {}", load_average());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut best = f64::INFINITY;
+    let mut len = 0;
+    for _ in 0..20 {
+        let t = Instant::now();
+        let p = pool.install(|| positions(&state_epoch, &pos_gse))?;
+        best = best.min(t.elapsed().as_secs_f64());
+        len = p.r_gsm.len();
+    }
     println!(
-        "positions: {} state samples in {:.2} ms",
-        p.r_gsm.len(),
-        t.elapsed().as_secs_f64() * 1e3
+        "positions (GSE and GSM, exact rotation per sample, 1 thread): {len} state samples, best {:.3} ms = {:.0} ns per sample",
+        best * 1e3,
+        best * 1e9 / len as f64
     );
     Ok(())
 }

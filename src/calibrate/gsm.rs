@@ -183,7 +183,8 @@ pub fn gse_to_gsm(t: Tt2000, v: Vec3) -> Result<Vec3, CalibrateError> {
 }
 
 /// Rotate a series of GSE vectors to GSM with the clock used inside `calibrate`
-/// (see [`GsmClock`]): within 2e-10 of [`gse_to_gsm`], fastest for increasing times.
+/// (leap-free windows, ψ at whole UTC seconds interpolated): within 2e-10 of
+/// [`gse_to_gsm`], fastest for increasing times.
 pub fn gse_to_gsm_series(epoch: &[i64], gse: &[Vec3]) -> Result<Vec<Vec3>, CalibrateError> {
     super::check_len("gse", gse.len(), epoch.len())?;
     let mut out = Vec::with_capacity(epoch.len());

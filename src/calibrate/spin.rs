@@ -63,7 +63,7 @@ impl<'a> SpinPhase<'a> {
         TAU * ((t - a) as f64 / (b - a) as f64)
     }
 
-    /// Whether interval k (sun[k] .. sun[k+1]) is one whole spin.
+    /// Whether pulse interval k (from pulse k to pulse k + 1) is one whole spin.
     pub fn interval_ok(&self, k: usize) -> bool {
         let n_int = self.sun.len().saturating_sub(1);
         if k >= n_int {
