@@ -170,3 +170,22 @@ def test_dense_series_matches_subgse2gsm():
     assert r.max() < TOL
     # None of these times falls inside the leap second (pySPEDAS cannot represent it).
     assert not any(":60." in u for u in utc)
+
+
+REALDATA = ROOT.parent / "shared" / "realdata" / "mms1_fgm_brst_l2_20151016130524_v4.18.1.cdf"
+
+
+@pytest.mark.skipif(not REALDATA.exists(), reason="shared/realdata not beside the crate")
+def test_real_mms_l2_gse_to_gsm_convention():
+    """The SDC's own GSE and GSM vectors in a real L2 file: our rotation reproduces
+    its GSM to ~2e-4 relative (the SDC uses another solar ephemeris and IGRF
+    generation, ~0.01 degree); a sign or axis error would show at the 1e-1 level."""
+    c = cdflib.CDF(str(REALDATA))
+    t = c.varget("Epoch")
+    gse = c.varget("mms1_fgm_b_gse_brst_l2")[:, :3].astype(float)
+    gsm = c.varget("mms1_fgm_b_gsm_brst_l2")[:, :3].astype(float)
+    idx = np.linspace(0, len(t) - 1, 15).astype(int)
+    ours, _ = run_rust([(int(t[i]), gse[i]) for i in idx])
+    r = rel(ours, gsm[idx])
+    print(f"real L2 file: max relative difference of GSM vs the SDC's: {r.max():.3e}")
+    assert r.max() < 1e-3
