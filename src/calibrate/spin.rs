@@ -183,6 +183,20 @@ mod tests {
     }
 
     #[test]
+    fn spurious_pulse_is_refused() {
+        // An extra pulse at 150 s splits the spin 140–160 s into 10 s + 10 s.
+        let sun: Vec<i64> = [0, 20, 40, 60, 80, 100, 120, 140, 150, 160, 180, 200, 220]
+            .iter()
+            .map(|s| s * S)
+            .collect();
+        let m = SpinPhase::new(&sun, 1.5).unwrap();
+        assert!(m.phase(145 * S).is_none());
+        assert!(m.phase(155 * S).is_none());
+        assert!(m.phase(135 * S).is_some());
+        assert!(m.phase(165 * S).is_some());
+    }
+
+    #[test]
     fn despin_inverts_spin_up() {
         let b = [3.0, -4.0, 5.0];
         for k in 0..50 {
