@@ -57,10 +57,10 @@ demo: release
 	$(BIN) simulate --out $(DEMO_DIR) --phase 1x --start 2016-07-01 --days 7 --spacecraft mms1 --instruments afg,dfg --seed 1
 	$(BIN) validate $(DEMO_DIR)/l1
 
-# The committed test archive: one instrument, 8 orbits of 1x at reduced rate.
+# The committed test archive: mms1 AFG, 9 days (8 whole orbits) of 1x at 0.5/1 S/s.
 testdata: release
 	rm -rf testdata/sim1x
-	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 8 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 1 --rate-fast 2
+	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 9 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 0.5 --rate-fast 1 --deflate 9
 	$(BIN) validate testdata/sim1x/l1
 
 clean:

@@ -1,6 +1,7 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
 mod inspect;
+mod offsets;
 mod simulate;
 mod validate;
 
@@ -30,6 +31,8 @@ enum Cmd {
     Inspect(inspect::Args),
     /// Simulate an L1 archive with ground truth (orbits, eclipses, temperature-dependent offsets).
     Simulate(simulate::Args),
+    /// Dynamic spin-plane offsets per interval and the preliminary (orbit-constant) table.
+    Offsets(offsets::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -43,6 +46,7 @@ pub fn run() -> i32 {
         Cmd::Validate(a) => validate::run(a),
         Cmd::Inspect(a) => inspect::run(a),
         Cmd::Simulate(a) => simulate::run(a),
+        Cmd::Offsets(a) => offsets::run(a),
     }
 }
 

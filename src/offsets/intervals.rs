@@ -18,7 +18,8 @@ pub struct IntervalConfig {
     /// A gap is a sample spacing (or edge distance) above this multiple of the
     /// cadence (default 1.5).
     pub gap_tolerance: f64,
-    /// Sample cadence, s; `None` = median spacing of the whole stretch (default).
+    /// Sample cadence, s; `None` = each interval's own (90th percentile of its
+    /// sample spacings, so that a mix of 8 and 16 S/s is not a gap; default).
     pub cadence_s: Option<f64>,
     /// Maximum fraction of invalid samples (flag false or non-finite time)
     /// (default 0.01).
@@ -225,7 +226,20 @@ fn check_interval(
                 .max(ts[0] - start)
                 .max(end - ts[ts.len() - 1])
         };
-        if max_gap > cfg.gap_tolerance * cadence {
+        // The cadence is the interval's own: survey rates change between 8 and
+        // 16 S/s, so the whole stretch's median would call every slow spacing a
+        // gap. The 90th percentile of the spacings is the slower rate where the
+        // interval holds both.
+        let local = match cfg.cadence_s {
+            Some(c) => c,
+            None if ts.len() >= 2 => {
+                let mut d: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
+                d.sort_by(|a, b| a.total_cmp(b));
+                d[(d.len() - 1) * 9 / 10]
+            }
+            None => cadence,
+        };
+        if max_gap > cfg.gap_tolerance * local {
             return Some(RejectReason::DataGap { max_gap_s: max_gap });
         }
         // invalid samples

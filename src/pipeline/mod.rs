@@ -4,6 +4,7 @@
 
 pub mod offsets_stage;
 pub mod plan;
+pub mod run_offsets;
 
 use crate::io::product::{Format, WriteOptions};
 use crate::offsets::{EstimatorConfig, IntervalConfig};

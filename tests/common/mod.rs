@@ -2,6 +2,8 @@
 //! and a contract-following writer that can break one rule at a time.
 #![allow(dead_code)]
 
+pub mod truth;
+
 use chrono::NaiveDate;
 use fgmcal::l1::L1Day;
 use fgmcal::time::Tt2000;

@@ -1,0 +1,99 @@
+//! `fgmcal offsets`: dynamic spin-plane offsets per interval and the
+//! preliminary (orbit-constant) table, per spacecraft and instrument.
+
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::Config;
+use fgmcal::types::{Instrument, Spacecraft};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// L1 archive root.
+    #[arg(long)]
+    l1: PathBuf,
+    /// Output root.
+    #[arg(long)]
+    out: PathBuf,
+    /// Spacecraft, comma-separated (default: all in the archive).
+    #[arg(long, value_delimiter = ',')]
+    spacecraft: Vec<Spacecraft>,
+    /// Instruments, comma-separated (default: all in the archive).
+    #[arg(long, value_delimiter = ',')]
+    instruments: Vec<Instrument>,
+    /// Only these orbit numbers, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    orbits: Vec<i64>,
+    /// Machine-readable summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> i32 {
+    let archive = match Archive::scan(&a.l1) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
+            return 2;
+        }
+    };
+    let cfg = Config::default();
+    let mut summaries = Vec::new();
+    let mut rc = 0;
+    for &(sc, inst) in archive.days.keys() {
+        if (!a.spacecraft.is_empty() && !a.spacecraft.contains(&sc))
+            || (!a.instruments.is_empty() && !a.instruments.contains(&inst))
+        {
+            continue;
+        }
+        let pb = crate::cli::progress(1, &format!("{sc} {inst}"));
+        let filter = (!a.orbits.is_empty()).then_some(a.orbits.as_slice());
+        let r = run_offsets(&archive, sc, inst, &a.out, &cfg, filter, &|d, n| {
+            pb.set_length(n);
+            pb.set_position(d);
+        });
+        pb.finish_and_clear();
+        match r {
+            Ok(run) => {
+                if !a.json {
+                    let s = &run.summary;
+                    println!(
+                        "{sc} {inst}: {} orbits, {} intervals, {} good ({:.1} %), preliminary table {}",
+                        s.orbits,
+                        s.intervals,
+                        s.good,
+                        100.0 * s.good as f64 / s.intervals.max(1) as f64,
+                        run.preliminary.path.display()
+                    );
+                    for (k, v) in &s.rejected {
+                        println!("  rejected {v:5} {k}");
+                    }
+                    for n in &s.notes {
+                        println!("  note: {n}");
+                    }
+                    for v in &run.prelim_values {
+                        println!(
+                            "  orbit {:5}: O1 {:+.4} nT, O2 {:+.4} nT from {} good ROI intervals ({:?})",
+                            v.orbit, v.o[0], v.o[1], v.n_good, v.source
+                        );
+                    }
+                }
+                summaries.push(run.summary);
+            }
+            Err(e) => {
+                eprintln!("error: {sc} {inst}: {e}");
+                rc = 1;
+            }
+        }
+    }
+    if a.json {
+        match serde_json::to_string_pretty(&summaries) {
+            Ok(s) => println!("{s}"),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return 2;
+            }
+        }
+    }
+    rc
+}

@@ -1,0 +1,198 @@
+//! Stages 1 and 2 for one instrument: dynamic offsets of every orbit (parallel
+//! over orbits) and the preliminary, orbit-constant table.
+
+use super::offsets_stage::{orbit_offsets, reason_name};
+use super::plan::{plan_orbits, OrbitPlan};
+use super::{Config, PipelineError};
+use crate::io::calstore::{self, StoredTable};
+use crate::l1::{read_prior, Archive};
+use crate::prelim;
+use crate::products::dynoff::{self, OrbitOffsets};
+use crate::provenance::{self, InputRef};
+use crate::table::CalTable;
+use crate::types::{Instrument, Spacecraft};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Version of the dynamic-offset product format.
+pub const OFFSETS_VERSION: &str = "1.0.0";
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct OffsetsSummary {
+    pub spacecraft: String,
+    pub instrument: String,
+    pub orbits: usize,
+    pub intervals: usize,
+    pub good: usize,
+    /// Rejected intervals per reason.
+    pub rejected: BTreeMap<String, usize>,
+    pub files: Vec<PathBuf>,
+    pub preliminary_table: Option<PathBuf>,
+    pub notes: Vec<String>,
+}
+
+pub struct OffsetsRun {
+    pub plan: OrbitPlan,
+    pub orbits: Vec<OrbitOffsets>,
+    pub prior: CalTable,
+    pub prior_ref: InputRef,
+    pub preliminary: StoredTable,
+    pub prelim_values: Vec<prelim::OrbitConstant>,
+    pub summary: OffsetsSummary,
+}
+
+/// Run stages 1–2 for (sc, inst). `orbit_filter` keeps only the listed orbits.
+pub fn run_offsets(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    cfg: &Config,
+    orbit_filter: Option<&[i64]>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<OffsetsRun, PipelineError> {
+    let days = archive.days.get(&(sc, inst)).ok_or_else(|| {
+        PipelineError::Plan(format!(
+            "no L1 files for {sc} {inst} under {}",
+            archive.root.display()
+        ))
+    })?;
+    let prior_file = archive.priors.get(&(sc, inst)).ok_or_else(|| {
+        PipelineError::Plan(format!(
+            "no prior calibration for {sc} {inst}: expected {}/{sc}/{inst}/cal/{sc}_{inst}_prior_cal_v<X>.<Y>.<Z>.csv",
+            archive.root.display()
+        ))
+    })?;
+    let prior = read_prior(&prior_file.path)?;
+    let prior_ref = provenance::input_ref(
+        &archive.root,
+        &prior_file.path,
+        &prior_file.version.to_string(),
+    )
+    .map_err(|e| crate::io::IoError::io(&prior_file.path, e))?;
+    let mut plan = plan_orbits(days, cfg)?;
+    if let Some(f) = orbit_filter {
+        plan.orbits.retain(|o| f.contains(&o.number));
+    }
+    let n = plan.orbits.len() as u64;
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let results: Vec<Result<OrbitOffsets, PipelineError>> = plan
+        .orbits
+        .par_iter()
+        .map(|o| {
+            let r = orbit_offsets(days, &prior, o, cfg).and_then(|run| {
+                let mut off = run.offsets;
+                let inputs: Vec<InputRef> = run
+                    .sources
+                    .iter()
+                    .map(|p| {
+                        let v = crate::l1::parse_l1_name(
+                            &p.file_name().unwrap_or_default().to_string_lossy(),
+                        )
+                        .map(|n| n.version.to_string())
+                        .unwrap_or_default();
+                        provenance::input_ref(&archive.root, p, &v)
+                            .map_err(|e| crate::io::IoError::io(p, e))
+                    })
+                    .collect::<Result<_, _>>()?;
+                off.provenance = serde_json::json!({
+                    "schema": provenance::RECORD_SCHEMA,
+                    "software": provenance::Software::this(),
+                    "parameters": cfg,
+                    "inputs": inputs,
+                    "prior": &prior_ref,
+                    "orbits": [o.number],
+                })
+                .to_string();
+                let path = dynoff::dir(out, sc, inst).join(off.file_name(OFFSETS_VERSION));
+                dynoff::write(&path, &off)?;
+                Ok(off)
+            });
+            progress(
+                done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
+                n,
+            );
+            r
+        })
+        .collect();
+    let mut orbits = Vec::with_capacity(results.len());
+    for r in results {
+        orbits.push(r?);
+    }
+    let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
+    let prior_o = prior
+        .rows_of(crate::types::FieldRange::Low)
+        .next()
+        .map_or([0.0; 2], |r| [r.params.o[0], r.params.o[1]]);
+    let mut starts: Vec<(i64, i64)> = plan
+        .orbits
+        .iter()
+        .map(|o| (o.number, o.start_tt2000_ns))
+        .collect();
+    // The first row holds from the start of the archive's data, before the first perigee.
+    if let (Some(first), Some(d)) = (starts.first_mut(), days.keys().next()) {
+        if let Ok(t) = crate::time::Tt2000::from_date(*d) {
+            first.1 = first.1.min(t.0);
+        }
+    }
+    let values = prelim::orbit_constant(&starts, &rows, prior_o, &cfg.prelim);
+    let header = vec![
+        ("sc".into(), sc.to_string()),
+        ("inst".into(), inst.to_string()),
+        ("kind".into(), "preliminary".into()),
+        ("offset_interpolation".into(), "step".into()),
+        ("parents".into(), format!("{} sha256:{}", prior_ref.path, prior_ref.sha256)),
+        (
+            "method".into(),
+            "orbit-constant: mean of the good dynamic offsets in the ROI, previous orbit where fewer than min_intervals".into(),
+        ),
+        ("parameters".into(), serde_json::json!({ "prelim": cfg.prelim, "roi_min_re": cfg.orbit.roi_min_re }).to_string()),
+        ("orbits".into(), orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
+        ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
+    ];
+    let table = prelim::table(&prior, &values, header);
+    let (stored, _) = calstore::store(&calstore::cal_dir(out, sc, inst), sc, inst, table)?;
+    let mut summary = OffsetsSummary {
+        spacecraft: sc.to_string(),
+        instrument: inst.to_string(),
+        orbits: orbits.len(),
+        intervals: rows.len(),
+        good: rows.iter().filter(|r| r.good).count(),
+        files: orbits
+            .iter()
+            .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION)))
+            .collect(),
+        preliminary_table: Some(stored.path.clone()),
+        notes: plan.notes.clone(),
+        ..Default::default()
+    };
+    for r in rows.iter().filter(|r| !r.good) {
+        *summary
+            .rejected
+            .entry(reason_name(r.reason).to_string())
+            .or_default() += 1;
+    }
+    Ok(OffsetsRun {
+        plan,
+        orbits,
+        prior,
+        prior_ref,
+        preliminary: stored,
+        prelim_values: values,
+        summary,
+    })
+}
+
+/// `479-486` or `479,481` style list.
+fn orbit_list(o: &[i64]) -> String {
+    match (o.first(), o.last()) {
+        (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
+        _ => o
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+    }
+}

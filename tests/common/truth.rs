@@ -1,0 +1,78 @@
+//! Simulator truth of the committed test archive, lined up with the pipeline.
+#![allow(dead_code)]
+
+use fgmcal::sim::{read_events, read_truth_day, TruthEvents};
+use std::path::{Path, PathBuf};
+
+pub fn testdata() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/sim1x")
+}
+
+/// Per-sample truth of the whole archive, concatenated in time order.
+pub struct Truth {
+    pub epoch: Vec<i64>,
+    pub offsets: Vec<[f32; 3]>,
+    pub b_dmpa: Vec<[f32; 3]>,
+    pub range: Vec<u8>,
+    pub active: Vec<u8>,
+    pub eclipse: Vec<u8>,
+    pub events: TruthEvents,
+}
+
+pub fn load(root: &Path, sc: &str, inst: &str) -> Truth {
+    let dir = root.join("truth").join(sc).join(inst);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "nc"))
+        .collect();
+    files.sort();
+    let mut t = Truth {
+        epoch: vec![],
+        offsets: vec![],
+        b_dmpa: vec![],
+        range: vec![],
+        active: vec![],
+        eclipse: vec![],
+        events: read_events(&dir.join(format!("{sc}_{inst}_truth_events.json"))).unwrap(),
+    };
+    for f in files {
+        let d = read_truth_day(&f).unwrap();
+        t.epoch.extend(d.epoch);
+        t.offsets.extend(d.offsets);
+        t.b_dmpa.extend(d.b_dmpa);
+        t.range.extend(d.range);
+        t.active.extend(d.active);
+        t.eclipse.extend(d.eclipse);
+    }
+    t
+}
+
+impl Truth {
+    /// Sample index range of [t0, t1).
+    pub fn span(&self, t0: i64, t1: i64) -> std::ops::Range<usize> {
+        self.epoch.partition_point(|&t| t < t0)..self.epoch.partition_point(|&t| t < t1)
+    }
+    /// Mean true O1, O2 over [t0, t1).
+    pub fn mean_offsets(&self, t0: i64, t1: i64) -> [f64; 2] {
+        let r = self.span(t0, t1);
+        let n = r.len().max(1) as f64;
+        let s = self.offsets[r]
+            .iter()
+            .fold([0.0; 2], |a, o| [a[0] + o[0] as f64, a[1] + o[1] as f64]);
+        [s[0] / n, s[1] / n]
+    }
+    pub fn active_fraction(&self, t0: i64, t1: i64) -> f64 {
+        let r = self.span(t0, t1);
+        let n = r.len().max(1) as f64;
+        self.active[r].iter().filter(|&&a| a != 0).count() as f64 / n
+    }
+}
+
+pub fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}

@@ -1,0 +1,136 @@
+//! Dynamic offsets and the original method against the simulator's truth on the
+//! committed 1x test archive (mms1 AFG, 8 orbits).
+
+mod common;
+
+use common::truth::{self, percentile};
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::Config;
+use fgmcal::types::{Instrument, Spacecraft};
+
+#[test]
+fn dynamic_offsets_and_original_method_against_truth() {
+    let root = truth::testdata();
+    let archive = Archive::scan(&root.join("l1")).unwrap();
+    let out = common::tmpdir("offsets-truth");
+    let sc = Spacecraft::new(1).unwrap();
+    let run = run_offsets(
+        &archive,
+        sc,
+        Instrument::Afg,
+        &out,
+        &Config::default(),
+        None,
+        &|_, _| {},
+    )
+    .unwrap();
+    let t = truth::load(&root, "mms1", "afg");
+    let rows: Vec<_> = run.orbits.iter().flat_map(|o| o.rows.iter()).collect();
+    assert!(run.orbits.len() >= 8, "orbits: {}", run.orbits.len());
+
+    // Per-interval error of good intervals in quiet conditions.
+    let mut err = Vec::new();
+    let (mut in1, mut in2, mut n) = (0usize, 0usize, 0usize);
+    for r in rows
+        .iter()
+        .filter(|r| r.good && t.active_fraction(r.t_start, r.t_end) == 0.0)
+    {
+        let o = t.mean_offsets(r.t_start, r.t_end);
+        for k in 0..2 {
+            let e = r.o[k] - o[k];
+            err.push(e.abs());
+            n += 1;
+            in1 += usize::from(e.abs() <= r.sigma[k]);
+            in2 += usize::from(e.abs() <= 2.0 * r.sigma[k]);
+        }
+    }
+    let med = percentile(&mut err.clone(), 0.5) * 1e3;
+    let p95 = percentile(&mut err, 0.95) * 1e3;
+    let (f1, f2) = (in1 as f64 / n as f64, in2 as f64 / n as f64);
+    println!("quiet good intervals: {} components, |error| median {med:.2} pT, 95th percentile {p95:.2} pT", n);
+    println!(
+        "sigma calibration: {:.1} % within 1 sigma, {:.1} % within 2 sigma",
+        100.0 * f1,
+        100.0 * f2
+    );
+    assert!(med < 20.0, "median {med} pT");
+    assert!(
+        (0.55..=0.82).contains(&f1) && (0.88..=0.99).contains(&f2),
+        "{f1} {f2}"
+    );
+
+    // Active intervals are the ones rejected for their error.
+    let low: Vec<_> = rows
+        .iter()
+        .filter(|r| r.range == 0 && r.reason != 3)
+        .collect();
+    let active: Vec<_> = low
+        .iter()
+        .filter(|r| t.active_fraction(r.t_start, r.t_end) > 0.5)
+        .collect();
+    let quiet: Vec<_> = low
+        .iter()
+        .filter(|r| t.active_fraction(r.t_start, r.t_end) == 0.0)
+        .collect();
+    let act_rej = active.iter().filter(|r| r.reason == 12).count();
+    let quiet_rej = quiet.iter().filter(|r| r.reason == 12).count();
+    println!(
+        "active intervals rejected for sigma: {act_rej}/{}; quiet intervals rejected for sigma: {quiet_rej}/{}",
+        active.len(),
+        quiet.len()
+    );
+    assert!(!active.is_empty());
+    assert!(act_rej as f64 >= 0.9 * active.len() as f64);
+    assert!(quiet_rej as f64 <= 0.05 * quiet.len() as f64);
+
+    // The original method: orbit-constant offsets against truth in the ROI, from
+    // eclipse entry to 6 h after its exit, and elsewhere.
+    let after = |tc: i64| {
+        t.events
+            .eclipses
+            .iter()
+            .any(|e| tc >= e.start_tt2000 && tc < e.end_tt2000 + 6 * 3_600_000_000_000)
+    };
+    let (mut post, mut rest) = (Vec::new(), Vec::new());
+    println!("orbit  O1 (nT)   O2 (nT)   RMS error in ROI, eclipse to 6 h after / elsewhere (pT)");
+    for v in &run.prelim_values {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for r in rows
+            .iter()
+            .filter(|r| r.orbit == v.orbit && r.good && r.roi)
+        {
+            let o = t.mean_offsets(r.t_start, r.t_end);
+            let e = ((v.o[0] - o[0]).powi(2) + (v.o[1] - o[1]).powi(2)).sqrt();
+            if after(r.t_center) {
+                a.push(e)
+            } else {
+                b.push(e)
+            }
+        }
+        let rms =
+            |x: &[f64]| (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt() * 1e3;
+        println!(
+            "{:5} {:+9.4} {:+9.4}   {:8.1} / {:8.1}",
+            v.orbit,
+            v.o[0],
+            v.o[1],
+            rms(&a),
+            rms(&b)
+        );
+        post.extend(a);
+        rest.extend(b);
+    }
+    let rms =
+        |x: &[f64]| (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt() * 1e3;
+    println!(
+        "original method: RMS {:.1} pT from eclipse entry to 6 h after exit, {:.1} pT elsewhere",
+        rms(&post),
+        rms(&rest)
+    );
+    assert!(!post.is_empty());
+    assert!(
+        rms(&post) > 1.3 * rms(&rest),
+        "the baseline error should grow after eclipses"
+    );
+}
