@@ -152,9 +152,17 @@ pub struct ProductDimSpec {
 }
 
 #[derive(Clone, Debug, Deserialize)]
+pub struct FlagBit {
+    pub bit: u32,
+    pub name: String,
+    pub meaning: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
 pub struct ProductSchema {
     pub schema: String,
     pub version: String,
+    pub flag_bits: Vec<FlagBit>,
     pub dimensions: Vec<ProductDimSpec>,
     pub global_attributes: Vec<(String, String)>,
     pub variables: Vec<ProductVarSpec>,

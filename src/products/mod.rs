@@ -123,11 +123,15 @@ pub enum ProductError {
     },
 }
 
-/// Bit meanings of the flag variable (written into its VAR_NOTES).
-pub const FLAG_NOTES: &str =
-    "bit definitions: 0: fill (invalid L1 sample), 1: no spin phase (missing sun pulses), \
-2: user flagged, 3: no attitude or ephemeris, 4: B1 saturated, 5: B2 saturated, 6: B3 saturated, \
-7: range-change glitch, 8: no calibration row, 9-31: unused";
+/// Bit meanings of the flag variable (its VAR_NOTES), from `schemas/l2.json`.
+pub fn flag_notes() -> String {
+    let bits: Vec<String> = schema::l2()
+        .flag_bits
+        .iter()
+        .map(|b| format!("{}: {}", b.bit, b.meaning))
+        .collect();
+    format!("0 = good; bit definitions: {}; other bits unused", bits.join(", "))
+}
 
 fn substitute(template: &str, vars: &BTreeMap<&str, String>) -> String {
     let mut s = template.to_string();
@@ -252,7 +256,7 @@ against sensor temperature with separate adiabatic and eclipse branches."
         "version X=1: first fgmcal release; Y is the calibration table version used; Z the processing revision."
             .into(),
     );
-    vars.insert("flag_notes", FLAG_NOTES.into());
+    vars.insert("flag_notes", flag_notes());
     let subst = |s: &str| substitute(s, &vars);
 
     let n = data.epoch.len();
@@ -305,6 +309,29 @@ against sensor temperature with separate adiabatic and eclipse branches."
         });
     }
     Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn schema_flag_bits_are_the_calibration_flags() {
+        use crate::calibrate::flag;
+        let want = [
+            (2, flag::USER),
+            (4, flag::SAT_B1),
+            (5, flag::SAT_B2),
+            (6, flag::SAT_B3),
+            (7, flag::RANGE_CHANGE),
+            (8, flag::FILL),
+            (9, flag::NO_CALIBRATION),
+            (10, flag::NO_SPIN_PHASE),
+            (11, flag::NO_ATTITUDE),
+        ];
+        let bits: Vec<(u32, u32)> = crate::schema::l2().flag_bits.iter().map(|b| (b.bit, 1u32 << b.bit)).collect();
+        assert_eq!(bits, want.to_vec());
+        let all = bits.iter().fold(0, |a, b| a | b.1);
+        assert_eq!(all, flag::ALL);
+    }
 }
 
 fn take(spec: &ProductVarSpec, d: &mut DayData) -> Result<PData, String> {

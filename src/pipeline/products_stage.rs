@@ -1,0 +1,269 @@
+//! Products: one UTC day of one instrument calibrated with a table, written as
+//! L2pre or L2 in every configured format, with its provenance embedded.
+
+use super::{Config, PipelineError};
+use crate::calibrate::{self, CalibrateInput};
+use crate::io::calstore::StoredTable;
+use crate::io::product::{self, Format};
+use crate::l1::{load_span, DayFile, L1Span};
+use crate::products::{self, DayData, Level, ProductId, ProductMeta};
+use crate::provenance::{self, InputRef, Record, TableRef};
+use crate::table::TableEval;
+use crate::tempmodel::thermal;
+use crate::time::Tt2000;
+use crate::types::{Instrument, Spacecraft, Version};
+use chrono::NaiveDate;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// X of the products' X.Y.Z: the product format generation.
+pub const PRODUCT_FORMAT: u32 = 1;
+
+/// What a product was made from, beyond the L1 days.
+pub struct ProductInputs<'a> {
+    pub l1_root: &'a Path,
+    pub table: &'a StoredTable,
+    /// The table's own parents (the prior, the dynamic-offset products).
+    pub table_parents: Vec<InputRef>,
+    /// Orbits overlapping the day.
+    pub orbits: Vec<i64>,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DayProduct {
+    pub files: Vec<PathBuf>,
+    pub samples: usize,
+    pub flagged: usize,
+    pub record: Record,
+}
+
+/// Interpolate a series linearly onto `t` (NaN outside or across a gap > max_gap).
+fn interp(ts: &[i64], v: &[f32], t: &[i64], max_gap: i64) -> Vec<f32> {
+    let mut k = 0usize;
+    t.iter()
+        .map(|&x| {
+            while k + 1 < ts.len() && ts[k + 1] <= x {
+                k += 1;
+            }
+            if ts.is_empty() || x < ts[0] || k + 1 >= ts.len() {
+                return if ts.last() == Some(&x) { v[ts.len() - 1] } else { f32::NAN };
+            }
+            let (a, b) = (ts[k], ts[k + 1]);
+            if b - a > max_gap {
+                return f32::NAN;
+            }
+            let w = (x - a) as f64 / (b - a) as f64;
+            (v[k] as f64 * (1.0 - w) + v[k + 1] as f64 * w) as f32
+        })
+        .collect()
+}
+
+/// Sample rate in force at each sample (the actual cadence, 8 or 16 S/s in survey).
+fn mode_of(epoch: &[i64]) -> Vec<f32> {
+    let n = epoch.len();
+    (0..n)
+        .map(|i| {
+            // The shorter spacing to a neighbour: a gap does not lower the rate.
+            let before = (i > 0).then(|| epoch[i] - epoch[i - 1]);
+            let after = (i + 1 < n).then(|| epoch[i + 1] - epoch[i]);
+            match (before, after) {
+                (Some(a), Some(b)) => 1e9 / a.min(b) as f64,
+                (Some(a), None) | (None, Some(a)) => 1e9 / a as f64,
+                (None, None) => f64::NAN,
+            }
+        })
+        .map(|r| ((r * 1000.0).round() / 1000.0) as f32)
+        .collect()
+}
+
+fn fill_nan(v: &mut [[f32; 4]]) {
+    for x in v.iter_mut().flatten() {
+        if !x.is_finite() {
+            *x = -1e31;
+        }
+    }
+}
+
+/// Calibrate one day and write its product in every format of `cfg`.
+#[allow(clippy::too_many_arguments)]
+pub fn day_product(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    date: NaiveDate,
+    sc: Spacecraft,
+    inst: Instrument,
+    level: Level,
+    out: &Path,
+    inputs: &ProductInputs,
+    cfg: &Config,
+) -> Result<Option<DayProduct>, PipelineError> {
+    let ctx = || format!("{sc} {inst} {date} {}", level.as_str());
+    let (Ok(t0), Some(Ok(t1))) = (
+        Tt2000::from_date(date),
+        date.succ_opt().map(Tt2000::from_date),
+    ) else {
+        return Err(PipelineError::Plan(format!("{}: date outside the time table", ctx())));
+    };
+    if !days.contains_key(&date) {
+        return Ok(None);
+    }
+    let span: L1Span = load_span(days, t0, t1, 600.0)?;
+    let table = &inputs.table;
+    let eval = TableEval::new(&table.table).map_err(|e| PipelineError::Table {
+        context: ctx(),
+        source: e,
+    })?;
+    let frames = calibrate::calibrate(&CalibrateInput::from_span(&span), &eval, &cfg.calibrate)
+        .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
+    // Ephemeris records of the day itself.
+    let s0 = span.state_epoch.partition_point(|&t| t < t0.0);
+    let s1 = span.state_epoch.partition_point(|&t| t < t1.0);
+    let pos = calibrate::positions(&span.state_epoch[s0..s1], &span.pos_gse[s0..s1])
+        .map_err(|e| PipelineError::Plan(format!("{}: positions: {e}", ctx())))?;
+    let therm = thermal::smooth(&span.hk_epoch, &span.temp_sensor, &cfg.thermal).map_err(|e| {
+        PipelineError::Thermal {
+            context: ctx(),
+            source: e,
+        }
+    })?;
+    let stemp: Vec<f32> = therm.eval(&span.epoch).0.iter().map(|&x| x as f32).collect();
+    let etemp = interp(
+        &span.hk_epoch,
+        &span.temp_electronics,
+        &span.epoch,
+        (cfg.thermal.max_gap_s * 1e9) as i64,
+    );
+    let mode = mode_of(&span.epoch);
+    let state_epoch = span.state_epoch[s0..s1].to_vec();
+    let rdelta = {
+        let mut d: Vec<i64> = state_epoch.windows(2).map(|w| w[1] - w[0]).collect();
+        d.sort_unstable();
+        d.get(d.len() / 2).map_or(15.0, |&x| x as f32 * 0.5e-9)
+    };
+    let mut f = frames;
+    for v in [&mut f.bcs, &mut f.dmpa, &mut f.gse, &mut f.gsm] {
+        fill_nan(v);
+    }
+    let samples = span.epoch.len();
+    let flagged = f.flags.iter().filter(|&&x| x != 0).count();
+    let data = DayData {
+        b_gse: f.gse,
+        b_gsm: f.gsm,
+        b_dmpa: f.dmpa,
+        b_bcs: f.bcs,
+        flag: f.flags,
+        hirange: span.range.clone(),
+        bdeltahalf: mode.iter().map(|&m| if m > 0.0 { 0.5 / m } else { -1e31 }).collect(),
+        stemp: stemp.into_iter().map(|x| if x.is_finite() { x } else { -1e31 }).collect(),
+        etemp: etemp.into_iter().map(|x| if x.is_finite() { x } else { -1e31 }).collect(),
+        mode,
+        r_gse: pos.r_gse,
+        r_gsm: pos.r_gsm,
+        rdeltahalf: vec![rdelta; state_epoch.len()],
+        epoch_state: state_epoch,
+        epoch: span.epoch.clone(),
+    };
+    let id = ProductId {
+        spacecraft: sc,
+        instrument: inst,
+        level,
+        date,
+        version: Version(PRODUCT_FORMAT, table.version.1, 0),
+    };
+    // Provenance: every input with its hash, the table with its parents.
+    let l1_inputs: Vec<InputRef> = span
+        .sources
+        .iter()
+        .map(|p| {
+            let v = crate::l1::parse_l1_name(&p.file_name().unwrap_or_default().to_string_lossy())
+                .map(|n| n.version.to_string())
+                .unwrap_or_default();
+            provenance::input_ref(inputs.l1_root, p, &v).map_err(|e| crate::io::IoError::io(p, e))
+        })
+        .collect::<Result<_, _>>()?;
+    let table_ref = TableRef {
+        id: table.id(),
+        version: table.version.to_string(),
+        kind: table.table.header_value("kind").unwrap_or("").to_string(),
+        path: table
+            .path
+            .strip_prefix(out)
+            .unwrap_or(&table.path)
+            .to_string_lossy()
+            .into_owned(),
+        sha256: table.sha256.clone(),
+        parents: inputs.table_parents.clone(),
+    };
+    let gen = provenance::generation_time();
+    let mut record = Record {
+        schema: provenance::RECORD_SCHEMA.into(),
+        software: provenance::Software::this(),
+        parameters: serde_json::to_value(cfg).unwrap_or_default(),
+        inputs: l1_inputs,
+        tables: vec![table_ref],
+        orbits: inputs.orbits.clone(),
+        generation_time: gen.format("%Y-%m-%dT%H:%M:%SZ").to_string(),
+        data_sha256: String::new(),
+    };
+    let stem = |p: &str| {
+        Path::new(p)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let mut parents: Vec<String> = record.inputs.iter().map(|i| format!("NC>{}", stem(&i.path))).collect();
+    parents.push(format!("CSV>{}", stem(&record.tables[0].path)));
+    // The data hash is computed on the product model before the record is attached.
+    let meta0 = ProductMeta {
+        generation_date: gen.format("%Y%m%d").to_string(),
+        parents: parents.clone(),
+        extra: vec![],
+    };
+    let p0 = products::build(&id, data, &meta0).map_err(|e| PipelineError::Plan(e.to_string()))?;
+    record.data_sha256 = provenance::data_hash(&p0);
+    let mut p = p0;
+    let extra = provenance::global_attributes(&record);
+    for (k, v) in extra {
+        p.globals.push((k, vec![crate::io::cdf::CdfValues::text(&v)]));
+    }
+    let mut files = Vec::new();
+    for fmt in &cfg.products.formats {
+        let path = id.path(out, fmt.ext());
+        supersede(out, &id, *fmt)?;
+        product::write(&path, &p, *fmt, &cfg.products.write)?;
+        files.push(path);
+    }
+    Ok(Some(DayProduct {
+        files,
+        samples,
+        flagged,
+        record,
+    }))
+}
+
+/// Move older versions of the same product to `<out>/superseded/`, so that the live
+/// tree holds one version per day (OUTPUT contract §1).
+fn supersede(out: &Path, id: &ProductId, fmt: Format) -> Result<(), PipelineError> {
+    let dir = id.dir(out);
+    let Ok(rd) = std::fs::read_dir(&dir) else {
+        return Ok(());
+    };
+    let mine = id.logical_file_id();
+    let prefix = format!(
+        "{}_srvy_{}_{}_v",
+        id.prefix(),
+        id.level.as_str(),
+        id.date.format("%Y%m%d")
+    );
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with(&prefix) && name.ends_with(&format!(".{}", fmt.ext())) && !name.starts_with(&format!("{mine}.")) {
+            let rel = e.path().strip_prefix(out).map(Path::to_path_buf).unwrap_or_default();
+            let dest = out.join("superseded").join(rel);
+            if let Some(d) = dest.parent() {
+                std::fs::create_dir_all(d).map_err(|x| crate::io::IoError::io(d, x))?;
+            }
+            std::fs::rename(e.path(), &dest).map_err(|x| crate::io::IoError::io(&dest, x))?;
+        }
+    }
+    Ok(())
+}
