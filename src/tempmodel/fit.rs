@@ -7,7 +7,8 @@
 //! L_p a free level per piece (orbit or segment) with the first piece fixed at 0. The
 //! objective is Σ (y_i − ŷ_i)²/σ_i² + λ_A w̄ Σ (Δ²a)² + λ_E w̄ Σ (h̄ Δ(Δδ/h))² with w̄ the
 //! mean weight, solved through the normal equations (Cholesky), with iterated clipping
-//! of outliers.
+//! of outliers. Optionally a linear drift r·(t − t_ref) is added (segment-level fits),
+//! so that a slow drift does not bias the segment levels and the jump sizes.
 
 use super::pwlin::{PwLinear, Spd};
 use super::TempModelConfig;
@@ -20,6 +21,8 @@ pub(crate) struct Obs {
     pub w: f64,
     pub eclipse: bool,
     pub piece: usize,
+    /// Time from the window's reference, days (used with the drift term).
+    pub days: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -28,6 +31,8 @@ pub(crate) struct AxisFit {
     pub e: Option<PwLinear>,
     /// Level per piece (None: no data in that piece).
     pub levels: Vec<Option<f64>>,
+    /// Linear drift in time, nT/day (0 without the drift term).
+    pub drift: f64,
     /// Covariance of the levels (P×P, scaled by max(1, χ²/dof)); NaN where no level.
     pub level_cov: Vec<f64>,
     pub n_used: usize,
@@ -79,6 +84,7 @@ fn e_knots(mut temps: Vec<f64>, per_bin: usize, min_points: usize) -> Option<Vec
 pub(crate) fn fit_axis(
     obs: &[Obs],
     n_pieces: usize,
+    drift: bool,
     cfg: &TempModelConfig,
 ) -> Result<AxisFit, FitFail> {
     let mut active = vec![true; obs.len()];
@@ -132,6 +138,10 @@ pub(crate) fn fit_axis(
                 }
             }
         }
+        let dcol = drift.then(|| {
+            np += 1;
+            np - 1
+        });
         let mut nm = Spd::zeros(np);
         let mut rhs = vec![0.0; np];
         let mut wsum = 0.0;
@@ -156,6 +166,9 @@ pub(crate) fn fit_axis(
             }
             if let Some(c) = col[o.piece] {
                 row.push((c, 1.0));
+            }
+            if let Some(c) = dcol {
+                row.push((c, o.days));
             }
         };
         for &i in &used {
@@ -203,6 +216,9 @@ pub(crate) fn fit_axis(
         }
         for j in 0..ma {
             nm.add(j, j, 1e-9 * wbar);
+        }
+        if let Some(c) = dcol {
+            nm.add(c, c, 1e-9 * wbar);
         }
         if !nm.factor() {
             return Err(FitFail::Singular);
@@ -277,6 +293,7 @@ pub(crate) fn fit_axis(
                 coef: x[ma..ma + me].to_vec(),
             }),
             levels,
+            drift: dcol.map_or(0.0, |c| x[c]),
             level_cov: cov,
             n_used,
             n_clipped: obs.len() - n_used,

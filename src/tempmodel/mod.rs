@@ -50,11 +50,6 @@ pub struct OffsetSample {
 pub struct TempModelConfig {
     /// Smoothing of T_S and dT_S/dt.
     pub thermal: ThermalConfig,
-    /// dT_S/dt below this is the eclipse branch, °C/s (default −0.0005).
-    pub dtdt_threshold: f64,
-    /// Shortest eclipse-branch stretch (and shortest gap inside one) in the time
-    /// mapping, s (default 600).
-    pub min_stretch_s: f64,
     /// Orbits per fit window (default 7).
     pub block_orbits: usize,
     /// Orbits between consecutive window centres (default 1: a window per orbit).
@@ -81,14 +76,14 @@ pub struct TempModelConfig {
     pub jump_min_nt: f64,
     /// Significance a jump needs on that axis, in σ of the level difference (default 5).
     pub jump_nsigma: f64,
+    /// Fit a linear drift in time per window in the segment-level fits (default true).
+    pub fit_drift: bool,
 }
 
 impl Default for TempModelConfig {
     fn default() -> Self {
         TempModelConfig {
             thermal: ThermalConfig::default(),
-            dtdt_threshold: -0.0005,
-            min_stretch_s: 600.0,
             block_orbits: 7,
             block_stride: 1,
             a_bin_width: 1.0,
@@ -101,6 +96,7 @@ impl Default for TempModelConfig {
             min_window_points: 20,
             jump_min_nt: 0.05,
             jump_nsigma: 5.0,
+            fit_drift: true,
         }
     }
 }
@@ -143,13 +139,12 @@ impl TempModelConfig {
             self.e_penalty,
             self.jump_min_nt,
             self.jump_nsigma,
-            self.min_stretch_s,
         ];
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return bad("penalties, jump limits and min_stretch_s must be finite and ≥ 0");
+            return bad("penalties and jump limits must be finite and ≥ 0");
         }
-        if !(self.clip_nsigma > 0.0) || !self.dtdt_threshold.is_finite() {
-            return bad("clip_nsigma must be > 0 and dtdt_threshold finite");
+        if !(self.clip_nsigma > 0.0) {
+            return bad("clip_nsigma must be > 0");
         }
         if self.e_min_per_bin == 0 {
             return bad("e_min_per_bin must be ≥ 1");
@@ -196,6 +191,8 @@ pub struct WindowFit {
     pub e: [Option<PwLinear>; 2],
     /// Level per global segment (segments outside the window take the nearest one's).
     pub levels: Vec<[f64; 2]>,
+    /// Drift per axis, nT/day, about `t_centre`.
+    pub drift: [f64; 2],
     pub n_used: [usize; 2],
     pub n_clipped: [usize; 2],
     /// √(χ²/dof) per axis.
@@ -204,8 +201,9 @@ pub struct WindowFit {
 
 impl WindowFit {
     #[inline]
-    fn value(&self, axis: usize, temp: f64, eclipse: bool, seg: usize) -> f64 {
-        let mut v = self.a[axis].eval(temp) + self.levels[seg][axis];
+    fn value(&self, axis: usize, t: i64, temp: f64, eclipse: bool, seg: usize) -> f64 {
+        let days = (t - self.t_centre) as f64 / DAY_NS;
+        let mut v = self.a[axis].eval(temp) + self.levels[seg][axis] + self.drift[axis] * days;
         if eclipse {
             if let Some(e) = &self.e[axis] {
                 v += e.eval(temp);
@@ -220,8 +218,6 @@ impl WindowFit {
 pub struct TempModel {
     pub config: TempModelConfig,
     pub smoothed: Smoothed,
-    /// Eclipse-branch stretches `[start, end)` of the time mapping.
-    pub stretches: Vec<(i64, i64)>,
     pub jumps: Vec<Jump>,
     pub boundary_tests: Vec<BoundaryTest>,
     pub windows: Vec<WindowFit>,
@@ -230,6 +226,8 @@ pub struct TempModel {
     /// Windows that could not be fitted (too few points or singular), by centre orbit.
     pub skipped_windows: Vec<i64>,
 }
+
+const DAY_NS: f64 = 86_400e9;
 
 /// Number of elements of sorted `v` that are ≤ t, with a forward-moving hint.
 #[inline]
@@ -248,7 +246,7 @@ fn count_le(v: &[i64], t: i64, hint: &mut usize) -> usize {
 
 struct Prepared {
     /// Per axis, per orbit index: observations (piece = orbit index for now).
-    obs: [Vec<Vec<Obs>>; 2],
+    obs: [Vec<Vec<(i64, Obs)>>; 2],
 }
 
 fn window_range(n: usize, centre: usize, block: usize) -> (usize, usize) {
@@ -266,6 +264,7 @@ fn fit_window(
     hi: usize,
     piece_of_orbit: &dyn Fn(usize) -> usize,
     n_pieces: usize,
+    drift: Option<i64>,
     cfg: &TempModelConfig,
 ) -> Result<[AxisFit; 2], FitFail> {
     let mut out = Vec::with_capacity(2);
@@ -273,9 +272,13 @@ fn fit_window(
         let mut obs = Vec::new();
         for k in lo..=hi {
             let p = piece_of_orbit(k);
-            obs.extend(prep.obs[axis][k].iter().map(|o| Obs { piece: p, ..*o }));
+            obs.extend(prep.obs[axis][k].iter().map(|(t, o)| Obs {
+                piece: p,
+                days: drift.map_or(0.0, |r| (t - r) as f64 / DAY_NS),
+                ..*o
+            }));
         }
-        out.push(fit_axis(&obs, n_pieces, cfg)?);
+        out.push(fit_axis(&obs, n_pieces, drift.is_some(), cfg)?);
     }
     let b = out.pop().unwrap();
     let a = out.pop().unwrap();
@@ -305,7 +308,6 @@ pub fn fit(
         }
     }
     let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
-    let stretches = smoothed.stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
     let n = orbits.len();
     let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
     let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
@@ -334,13 +336,15 @@ pub fn fit(
         for axis in 0..2 {
             let (y, sg) = (s.o[axis], s.sigma[axis]);
             if y.is_finite() && sg.is_finite() && sg > 0.0 {
-                prep.obs[axis][k].push(Obs {
+                let o = Obs {
                     temp: s.temp,
                     y,
                     w: 1.0 / (sg * sg),
-                    eclipse: dtdt < cfg.dtdt_threshold,
+                    eclipse: dtdt < cfg.thermal.dtdt_threshold,
                     piece: 0,
-                });
+                    days: 0.0,
+                };
+                prep.obs[axis][k].push((s.t, o));
                 any = true;
             }
         }
@@ -362,7 +366,7 @@ pub fn fit(
         let (p, q) = (w[0], w[1]);
         let (lo, hi) = window_range(n, p, block.max(2));
         let (lo, hi) = (lo.min(p), hi.max(q));
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - lo, hi - lo + 1, cfg) else {
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - lo, hi - lo + 1, None, cfg) else {
             continue;
         };
         let (Some(d0), Some(d1)) = (
@@ -402,7 +406,8 @@ pub fn fit(
         let (lo, hi) = (lo.min(p), hi.max(q));
         let s0 = seg_of_orbit[lo];
         let np = seg_of_orbit[hi] - s0 + 1;
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, cfg) else {
+        let drift = cfg.fit_drift.then_some(orbits[p].2);
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, drift, cfg) else {
             continue;
         };
         let (sp, sq) = (seg_of_orbit[p] - s0, seg_of_orbit[q] - s0);
@@ -434,7 +439,9 @@ pub fn fit(
         let (lo, hi) = window_range(n, c, block);
         let s0 = seg_of_orbit[lo];
         let np = seg_of_orbit[hi] - s0 + 1;
-        let f = match fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, cfg) {
+        let t_centre = orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2;
+        let drift = cfg.fit_drift.then_some(t_centre);
+        let f = match fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, drift, cfg) {
             Ok(f) => f,
             Err(_) => {
                 skipped_windows.push(orbits[c].0);
@@ -461,7 +468,8 @@ pub fn fit(
         windows.push(WindowFit {
             first_orbit: orbits[lo].0,
             last_orbit: orbits[hi].0,
-            t_centre: orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2,
+            t_centre,
+            drift: [f0.drift, f1.drift],
             n_used: [f0.n_used, f1.n_used],
             n_clipped: [f0.n_clipped, f1.n_clipped],
             chi_red: [f0.chi_red, f1.chi_red],
@@ -481,7 +489,6 @@ pub fn fit(
     Ok(TempModel {
         config: cfg.clone(),
         smoothed,
-        stretches,
         jumps,
         boundary_tests,
         windows,
@@ -507,7 +514,7 @@ impl TempModel {
     /// O(len) for sorted times.
     pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
         let jt: Vec<i64> = self.jump_times().collect();
-        let st_start: Vec<i64> = self.stretches.iter().map(|s| s.0).collect();
+        let st_start: Vec<i64> = self.smoothed.stretches.iter().map(|s| s.0).collect();
         let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();
         let mut c = EvalCursor {
             temp: thermal::Cursor::default(),
@@ -533,8 +540,8 @@ impl TempModel {
 
     /// Whether the time mapping uses the eclipse branch at `t`.
     pub fn is_eclipse(&self, t: i64) -> bool {
-        let k = self.stretches.partition_point(|s| s.0 <= t);
-        k > 0 && t < self.stretches[k - 1].1
+        let k = self.smoothed.stretches.partition_point(|s| s.0 <= t);
+        k > 0 && t < self.smoothed.stretches[k - 1].1
     }
 
     #[inline]
@@ -551,19 +558,19 @@ impl TempModel {
             return [f64::NAN; 2];
         }
         let k = count_le(st_start, t, &mut c.stretch);
-        let eclipse = k > 0 && t < self.stretches[k - 1].1;
+        let eclipse = k > 0 && t < self.smoothed.stretches[k - 1].1;
         let seg = count_le(jt, t, &mut c.seg);
         let nc = count_le(centres, t, &mut c.win);
         let m = self.windows.len();
         let mut out = [0.0; 2];
         for (axis, o) in out.iter_mut().enumerate() {
             *o = if nc == 0 || nc == m {
-                self.windows[nc.min(m - 1)].value(axis, temp, eclipse, seg)
+                self.windows[nc.min(m - 1)].value(axis, t, temp, eclipse, seg)
             } else {
                 let (w0, w1) = (&self.windows[nc - 1], &self.windows[nc]);
                 let w = (t - w0.t_centre) as f64 / (w1.t_centre - w0.t_centre) as f64;
-                (1.0 - w) * w0.value(axis, temp, eclipse, seg)
-                    + w * w1.value(axis, temp, eclipse, seg)
+                (1.0 - w) * w0.value(axis, t, temp, eclipse, seg)
+                    + w * w1.value(axis, t, temp, eclipse, seg)
             };
         }
         out
@@ -573,7 +580,7 @@ impl TempModel {
     /// entries and exits. At such a time tb the model changes between t < tb and t ≥ tb.
     pub fn breaks(&self) -> Vec<i64> {
         let mut b: Vec<i64> = self.jump_times().collect();
-        for s in &self.stretches {
+        for s in &self.smoothed.stretches {
             b.push(s.0);
             b.push(s.1);
         }

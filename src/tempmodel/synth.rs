@@ -1,8 +1,8 @@
 //! Synthetic offset histories with known truth, for the tests and examples of the
 //! temperature model (not used by the processing chain).
 //!
-//! Temperature: T(t) = T_eq(t) + x(t), T_eq = 20 + 2 sin 2πφ + cos(4πφ + 0.5) °C with φ the
-//! orbit phase (|dT_eq/dt| ≤ 2.2e-4 °C/s); in an eclipse dT/dt = `cooling` exactly,
+//! Temperature: T(t) = T_eq(t) + x(t), T_eq = 20 + a₁ sin 2πφ + a₂ cos(4πφ + 0.5) °C with
+//! φ the orbit phase (default a = 1.2, 0.5 °C; |dT_eq/dt| ≤ 1.6e-4 °C/s); in an eclipse dT/dt = `cooling` exactly,
 //! afterwards x relaxes as exp(−Δt/τ). Offsets: o_i(t) = A_i(T) + [eclipse] Δ_i(T) +
 //! level_i(segment) + drift_i·days, with the eclipse branch while dT/dt = cooling.
 //! Housekeeping: T + N(0, hk_noise) quantised to hk_quantum, every hk_dt_s. Intervals:
@@ -19,6 +19,15 @@ use rand_distr::{Distribution, Normal};
 
 const NS: i64 = 1_000_000_000;
 
+/// Shape of the eclipse-branch difference Δ(u), u the cooling depth in [0, 1].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EShape {
+    /// Δ = amp · (0.8 u + 0.2 u²): grows with depth, gently curved.
+    Quadratic,
+    /// Δ = amp · sin(0.85 π u): a bump, largest mid-way, back to 0.45 amp at the bottom.
+    Bump,
+}
+
 #[derive(Clone, Debug)]
 pub struct SynthConfig {
     pub seed: u64,
@@ -33,8 +42,12 @@ pub struct SynthConfig {
     /// (orbit index p, [dO1, dO2]): a jump at the end of orbit p.
     pub jumps: Vec<(usize, [f64; 2])>,
     pub drift_per_day: [f64; 2],
-    /// Peak of the eclipse-branch difference Δ_i, nT.
+    /// Largest eclipse-branch difference Δ_i, nT.
     pub e_amp: [f64; 2],
+    /// Shape of Δ_i in the cooling depth u = (21 °C − T)/16 °C ∈ [0, 1].
+    pub e_shape: EShape,
+    /// Amplitudes of the first and second orbital harmonics of T_eq, °C.
+    pub sunlit_amp: [f64; 2],
     pub interval_s: f64,
     pub hk_dt_s: f64,
     pub hk_noise: f64,
@@ -59,6 +72,8 @@ impl Default for SynthConfig {
             jumps: vec![(4, [0.15, -0.12]), (10, [-0.10, 0.18])],
             drift_per_day: [0.002, -0.001],
             e_amp: [0.5, -0.35],
+            e_shape: EShape::Quadratic,
+            sunlit_amp: [1.2, 0.5],
             interval_s: 900.0,
             hk_dt_s: 10.0,
             hk_noise: 0.02,
@@ -96,9 +111,10 @@ impl SynthHistory {
     fn t_eq(&self, s: f64) -> (f64, f64) {
         let w = std::f64::consts::TAU / self.cfg.period_s;
         let ph = w * s;
+        let [a1, a2] = self.cfg.sunlit_amp;
         (
-            20.0 + 2.0 * ph.sin() + (2.0 * ph + 0.5).cos(),
-            w * (2.0 * ph.cos() - 2.0 * (2.0 * ph + 0.5).sin()),
+            20.0 + a1 * ph.sin() + a2 * (2.0 * ph + 0.5).cos(),
+            w * (a1 * ph.cos() - 2.0 * a2 * (2.0 * ph + 0.5).sin()),
         )
     }
 
@@ -138,7 +154,11 @@ impl SynthHistory {
     /// The eclipse-branch difference Δ_i(T) of the truth.
     pub fn true_delta(&self, axis: usize, temp: f64) -> f64 {
         let u = ((21.0 - temp) / 16.0).clamp(0.0, 1.0);
-        self.cfg.e_amp[axis] * (std::f64::consts::PI * 0.85 * u).sin()
+        self.cfg.e_amp[axis]
+            * match self.cfg.e_shape {
+                EShape::Quadratic => 0.8 * u + 0.2 * u * u,
+                EShape::Bump => (std::f64::consts::PI * 0.85 * u).sin(),
+            }
     }
 
     /// True level (jumps + drift) at t.

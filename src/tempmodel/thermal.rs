@@ -9,10 +9,14 @@
 //! parabola ∝ (W²/4 − s²), so a step in dT/dt (eclipse entry/exit) is smeared over ±W/2
 //! and crosses a threshold within ~0.1–0.2 W/2 of the true step.
 //!
-//! Two windows are used: `dtdt_window_s` (default 600 s) for the derivative, where the
-//! noise must be well below the −0.0005 °C/s threshold margin, and `temp_window_s`
-//! (default 120 s) for the temperature itself, which is kept short so the V at the
-//! bottom of an eclipse is not filled in.
+//! The derivative uses `dtdt_window_s` (default 600 s), so its noise stays well below
+//! the margin to the −0.0005 °C/s threshold. Its runs below the threshold, cleaned of
+//! runs and gaps shorter than `min_stretch_s`, are the eclipse-branch stretches. The
+//! temperature itself is a local *quadratic* fit over `temp_window_s` (default 3600 s)
+//! whose window never crosses a stretch edge: T_S has a kink there (dT/dt jumps from
+//! ~0 to −0.0015 °C/s and back to +0.001 °C/s), which a window across it would fill in;
+//! inside a stretch T_S is smooth, and the long window averages the quantisation out
+//! (which matters: o(t) inherits every wiggle of T_S and the table must follow it).
 //!
 //! Between housekeeping samples both are interpolated linearly; across a gap longer
 //! than `max_gap_s`, or beyond the ends by more than `max_gap_s`, they are NaN.
@@ -27,8 +31,13 @@ const NS: f64 = 1e9;
 pub struct ThermalConfig {
     /// Full width of the local-linear window for dT/dt, seconds (default 600).
     pub dtdt_window_s: f64,
-    /// Full width of the local-linear window for T_S, seconds (default 120).
+    /// Full width of the local-quadratic window for T_S, seconds (default 3600); the
+    /// window never crosses an eclipse-branch stretch edge.
     pub temp_window_s: f64,
+    /// dT_S/dt below this is the eclipse branch, °C/s (default −0.0005).
+    pub dtdt_threshold: f64,
+    /// Shortest eclipse-branch stretch, and shortest gap kept inside one, s (default 600).
+    pub min_stretch_s: f64,
     /// Fewest finite samples in a window for an estimate (default 5); else NaN.
     pub min_points: usize,
     /// Longest housekeeping gap bridged by interpolation, seconds (default 900).
@@ -39,7 +48,9 @@ impl Default for ThermalConfig {
     fn default() -> Self {
         ThermalConfig {
             dtdt_window_s: 600.0,
-            temp_window_s: 120.0,
+            temp_window_s: 3600.0,
+            dtdt_threshold: -0.0005,
+            min_stretch_s: 600.0,
             min_points: 5,
             max_gap_s: 900.0,
         }
@@ -65,6 +76,8 @@ pub struct Smoothed {
     pub t_s: Vec<f64>,
     /// Smoothed dT_S/dt, °C/s (NaN where the window held too few samples).
     pub dtdt: Vec<f64>,
+    /// Eclipse-branch stretches `[start, end)` (see [`Smoothed::find_stretches`]).
+    pub stretches: Vec<(i64, i64)>,
     max_gap_ns: i64,
 }
 
@@ -76,6 +89,11 @@ impl ThermalConfig {
                 "windows and max_gap_s must be finite and > 0".into(),
             ));
         }
+        if !self.dtdt_threshold.is_finite() || !(self.min_stretch_s >= 0.0) {
+            return Err(ThermalError::Config(
+                "dtdt_threshold must be finite and min_stretch_s ≥ 0".into(),
+            ));
+        }
         if self.min_points < 2 {
             return Err(ThermalError::Config("min_points must be ≥ 2".into()));
         }
@@ -83,12 +101,23 @@ impl ThermalConfig {
     }
 }
 
-/// Local linear regression at every sample; returns (level, slope) per sample.
-fn local_linear(t: &[i64], y: &[f64], half_ns: i64, min_points: usize) -> (Vec<f64>, Vec<f64>) {
+/// Local polynomial regression (degree 1 or 2, uniform kernel) at every sample;
+/// returns (level, slope) per sample. With `zone`, a window only uses samples of the
+/// same zone as its centre (zones are non-decreasing along the series).
+fn local_fit(
+    t: &[i64],
+    y: &[f64],
+    half_ns: i64,
+    min_points: usize,
+    degree: usize,
+    zone: Option<&[usize]>,
+) -> (Vec<f64>, Vec<f64>) {
     let n = t.len();
     let mut lev = vec![f64::NAN; n];
     let mut slo = vec![f64::NAN; n];
     let (mut lo, mut hi) = (0usize, 0usize);
+    let (mut zlo, mut zhi) = (0usize, 0usize);
+    let scale = (half_ns.max(1)) as f64;
     for i in 0..n {
         let ti = t[i];
         while t[lo] < ti - half_ns {
@@ -97,28 +126,69 @@ fn local_linear(t: &[i64], y: &[f64], half_ns: i64, min_points: usize) -> (Vec<f
         while hi < n && t[hi] <= ti + half_ns {
             hi += 1;
         }
-        let m = hi - lo;
-        if m < min_points {
+        let (a, b) = match zone {
+            Some(z) => {
+                if i >= zhi {
+                    zlo = i;
+                    zhi = i;
+                    while zhi < n && z[zhi] == z[i] {
+                        zhi += 1;
+                    }
+                }
+                (lo.max(zlo), hi.min(zhi))
+            }
+            None => (lo, hi),
+        };
+        let m = b - a;
+        if m < min_points.max(degree + 1) {
             continue;
         }
-        // Centred sums (x in s relative to t_i, y relative to y_i) for conditioning.
-        let (mut s1, mut s2, mut sy, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+        // Centred, scaled abscissa u = (t − t_i)/half, y relative to y_i.
         let y0 = y[i];
-        for j in lo..hi {
-            let x = (t[j] - ti) as f64 / NS;
+        let mut s = [0.0f64; 5];
+        let mut r = [0.0f64; 3];
+        for j in a..b {
+            let u = (t[j] - ti) as f64 / scale;
             let v = y[j] - y0;
-            s1 += x;
-            s2 += x * x;
-            sy += v;
-            sxy += x * v;
+            let u2 = u * u;
+            s[0] += 1.0;
+            s[1] += u;
+            s[2] += u2;
+            s[3] += u2 * u;
+            s[4] += u2 * u2;
+            r[0] += v;
+            r[1] += u * v;
+            r[2] += u2 * v;
         }
-        let s0 = m as f64;
-        let det = s0 * s2 - s1 * s1;
-        if det <= 0.0 || !det.is_finite() {
+        let per_s = 1e9 / scale;
+        if degree == 2 {
+            // Solve the 3×3 normal equations by Cramer's rule.
+            let m3 = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
+            let det3 = |m: &[[f64; 3]; 3]| {
+                m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+            };
+            let d = det3(&m3);
+            if d.abs() > 1e-12 * s[0].powi(3) && d.is_finite() {
+                let mut m0 = m3;
+                let mut m1 = m3;
+                for k in 0..3 {
+                    m0[k][0] = r[k];
+                    m1[k][1] = r[k];
+                }
+                lev[i] = y0 + det3(&m0) / d;
+                slo[i] = det3(&m1) / d * per_s;
+                continue;
+            }
+        }
+        let det = s[0] * s[2] - s[1] * s[1];
+        if det <= 1e-12 * s[0] * s[0] || !det.is_finite() {
+            lev[i] = y0 + r[0] / s[0];
             continue;
         }
-        slo[i] = (s0 * sxy - s1 * sy) / det;
-        lev[i] = y0 + (s2 * sy - s1 * sxy) / det;
+        slo[i] = (s[0] * r[1] - s[1] * r[0]) / det * per_s;
+        lev[i] = y0 + (s[2] * r[0] - s[1] * r[1]) / det;
     }
     (lev, slo)
 }
@@ -145,14 +215,27 @@ pub fn smooth(hk_t: &[i64], temp: &[f32], cfg: &ThermalConfig) -> Result<Smoothe
         .map(|(&t, &v)| (t, v as f64))
         .unzip();
     let half = |w: f64| (w * 0.5 * NS) as i64;
-    let (_, dtdt) = local_linear(&t, &y, half(cfg.dtdt_window_s), cfg.min_points);
-    let (t_s, _) = local_linear(&t, &y, half(cfg.temp_window_s), cfg.min_points.min(3));
-    Ok(Smoothed {
+    let max_gap_ns = (cfg.max_gap_s * NS) as i64;
+    let (_, dtdt) = local_fit(&t, &y, half(cfg.dtdt_window_s), cfg.min_points, 1, None);
+    let mut sm = Smoothed {
         t,
-        t_s,
+        t_s: Vec::new(),
         dtdt,
-        max_gap_ns: (cfg.max_gap_s * NS) as i64,
-    })
+        stretches: Vec::new(),
+        max_gap_ns,
+    };
+    sm.stretches = sm.find_stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
+    // Zones between stretch edges: the temperature window never crosses an edge,
+    // where dT/dt jumps.
+    let mut edges: Vec<i64> = sm.stretches.iter().flat_map(|s| [s.0, s.1]).collect();
+    edges.sort_unstable();
+    let zone: Vec<usize> =
+        sm.t.iter()
+            .map(|&x| edges.partition_point(|&e| e <= x))
+            .collect();
+    let (t_s, _) = local_fit(&sm.t, &y, half(cfg.temp_window_s), 3, 2, Some(&zone));
+    sm.t_s = t_s;
+    Ok(sm)
 }
 
 /// Finds the interpolation bracket of `t` in a sorted series, remembering its position
@@ -241,7 +324,7 @@ impl Smoothed {
     /// threshold does not flip the branch. Edges lie midway between the last sample of
     /// one class and the first of the other; a housekeeping gap longer than `max_gap_s`
     /// ends a run.
-    pub fn stretches(&self, threshold: f64, min_len_s: f64) -> Vec<(i64, i64)> {
+    pub fn find_stretches(&self, threshold: f64, min_len_s: f64) -> Vec<(i64, i64)> {
         let n = self.t.len();
         let min_len = (min_len_s.max(0.0) * NS) as i64;
         let below = |i: usize| self.dtdt[i] < threshold;
@@ -296,7 +379,7 @@ mod tests {
         }
         assert!((s.temp_at(t[50] + 5_000_000_000) - (20.0 - 0.505)).abs() < 1e-4);
         assert!(s.temp_at(t[199] + 10_000 * 1_000_000_000).is_nan());
-        let st = s.stretches(-0.0005, 600.0);
+        let st = s.find_stretches(-0.0005, 600.0);
         assert_eq!(st.len(), 1);
     }
 
@@ -313,7 +396,7 @@ mod tests {
         ));
         let s = smooth(&[], &[], &c).unwrap();
         assert!(s.temp_at(0).is_nan());
-        assert!(s.stretches(-0.0005, 600.0).is_empty());
+        assert!(s.find_stretches(-0.0005, 600.0).is_empty());
         let s = smooth(&[0, 1, 2], &[f32::NAN, 1.0, f32::NAN], &c).unwrap();
         assert_eq!(s.t, vec![1]);
     }
