@@ -199,7 +199,7 @@ fn piece(
                         &mut trial[c],
                         &mut tmp,
                     );
-                    ok &= trial[c].len() >= 1;
+                    ok &= !trial[c].is_empty();
                 }
                 if !ok {
                     return Err(CompressError::Infeasible { t: t[i] });
@@ -278,14 +278,12 @@ fn piece(
     // Backward choice of the lines.
     let mut lines: Vec<[Pt; 2]> = vec![[(0.0, 0.0); 2]; segs.len()];
     for (j, s) in segs.iter().enumerate().rev() {
-        for c in 0..2 {
-            lines[j][c] = if s.poly[c].is_empty() {
-                (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0)
-            } else if j + 1 == segs.len() {
-                centre(&s.poly[c])
-            } else {
-                let v = lines[j + 1][c].0;
-                chord_point(&s.poly[c], secs(s.t_end - s.t0), v)
+        let next = lines.get(j + 1).copied();
+        for (c, l) in lines[j].iter_mut().enumerate() {
+            *l = match next {
+                _ if s.poly[c].is_empty() => (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0),
+                None => centre(&s.poly[c]),
+                Some(n) => chord_point(&s.poly[c], secs(s.t_end - s.t0), n[c].0),
             };
         }
     }
@@ -340,9 +338,8 @@ pub fn compress(
             o2: o2.len(),
         });
     }
-    if !(cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0)
-        || !(cfg.margin >= 0.0 && cfg.margin < 0.5)
-    {
+    let tol_ok = cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0;
+    if !tol_ok || !(0.0..0.5).contains(&cfg.margin) {
         return Err(CompressError::Config);
     }
     if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {

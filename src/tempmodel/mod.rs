@@ -143,7 +143,7 @@ impl TempModelConfig {
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return bad("penalties and jump limits must be finite and ≥ 0");
         }
-        if !(self.clip_nsigma > 0.0) {
+        if self.clip_nsigma.is_nan() || self.clip_nsigma <= 0.0 {
             return bad("clip_nsigma must be > 0");
         }
         if self.e_min_per_bin == 0 {

@@ -66,7 +66,7 @@ impl Spd {
             for k in 0..j {
                 d -= a[j * n + k] * a[j * n + k];
             }
-            if !(d > 0.0) || !d.is_finite() {
+            if d.is_nan() || d <= 0.0 || d.is_infinite() {
                 return false;
             }
             let d = d.sqrt();

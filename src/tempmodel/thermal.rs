@@ -89,7 +89,10 @@ impl ThermalConfig {
                 "windows and max_gap_s must be finite and > 0".into(),
             ));
         }
-        if !self.dtdt_threshold.is_finite() || !(self.min_stretch_s >= 0.0) {
+        if !self.dtdt_threshold.is_finite()
+            || self.min_stretch_s.is_nan()
+            || self.min_stretch_s < 0.0
+        {
             return Err(ThermalError::Config(
                 "dtdt_threshold must be finite and min_stretch_s ≥ 0".into(),
             ));

@@ -1,0 +1,177 @@
+//! The temperature model on synthetic 14-orbit histories with known truth
+//! (`fgmcal::tempmodel::synth`). Figures are printed (run with `--nocapture`).
+#![allow(clippy::needless_range_loop)]
+use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
+use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
+use fgmcal::tempmodel::{fit, thermal, TempModel, TempModelConfig};
+
+fn history(seed: u64, jumps: bool) -> SynthHistory {
+    let mut c = SynthConfig {
+        seed,
+        ..SynthConfig::default()
+    };
+    if !jumps {
+        c.jumps.clear();
+    }
+    SynthHistory::generate(c)
+}
+
+fn model(h: &SynthHistory) -> TempModel {
+    fit(
+        &h.samples,
+        &h.hk_t,
+        &h.hk_temp,
+        &h.orbits,
+        &TempModelConfig::default(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn derivative_classifies_the_threshold() {
+    for seed in [1, 2] {
+        let h = history(seed, true);
+        let cfg = TempModelConfig::default().thermal;
+        let sm = thermal::smooth(&h.hk_t, &h.hk_temp, &cfg).unwrap();
+        let steps = h.true_breaks();
+        let w = (cfg.dtdt_window_s * 1e9) as i64;
+        let (mut n, mut ok) = (0usize, 0usize);
+        for (i, &t) in sm.t.iter().enumerate() {
+            if steps.iter().any(|&c| (t - c).abs() <= w) || !sm.dtdt[i].is_finite() {
+                continue;
+            }
+            let (_, d, _) = h.true_temp(t);
+            n += 1;
+            ok += ((d < cfg.dtdt_threshold) == (sm.dtdt[i] < cfg.dtdt_threshold)) as usize;
+        }
+        let frac = ok as f64 / n as f64;
+        println!(
+            "seed {seed}: classification right for {:.4}% of {n} hk samples > {} s from a step",
+            100.0 * frac,
+            cfg.dtdt_window_s
+        );
+        assert!(frac > 0.99);
+        // The stretches match the true eclipses within a window.
+        let spans = h.eclipse_spans();
+        assert_eq!(sm.stretches.len(), spans.len());
+        for (s, e) in sm.stretches.iter().zip(&spans) {
+            assert!(
+                (s.0 - e.0).abs() < w / 2 && (s.1 - e.1).abs() < w / 2,
+                "{s:?} {e:?}"
+            );
+        }
+    }
+}
+
+fn errors(h: &SynthHistory, m: &TempModel) -> (f64, f64) {
+    let ts: Vec<i64> = h.samples.iter().map(|s| s.t).collect();
+    let o = m.eval(&ts);
+    let mut e: Vec<f64> = Vec::new();
+    for (i, &t) in ts.iter().enumerate() {
+        let tr = h.true_offset(t);
+        e.push((o[0][i] - tr[0]).abs());
+        e.push((o[1][i] - tr[1]).abs());
+    }
+    let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+    e.sort_by(f64::total_cmp);
+    (rms, e[(0.99 * (e.len() - 1) as f64) as usize])
+}
+
+#[test]
+fn offsets_jumps_boundaries_and_table() {
+    let h = history(1, true);
+    let m = model(&h);
+    let (rms, p99) = errors(&h, &m);
+    println!(
+        "o(t) − truth at the interval times: rms {:.2} pT, p99 {:.2} pT",
+        rms * 1e3,
+        p99 * 1e3
+    );
+    assert!(rms <= 0.020 && p99 <= 0.050);
+
+    // Jumps: the injected ones, at the right boundary, within 30 pT.
+    assert_eq!(m.jumps.len(), h.cfg.jumps.len(), "{:?}", m.jumps);
+    for (j, &(p, d)) in m.jumps.iter().zip(&h.cfg.jumps) {
+        assert_eq!(j.t, h.orbits[p].2);
+        for a in 0..2 {
+            println!(
+                "jump {}: axis {} found {:+.4} ± {:.4} nT, injected {:+.3}",
+                j.t,
+                a + 1,
+                j.d[a],
+                j.sigma[a],
+                d[a]
+            );
+            assert!((j.d[a] - d[a]).abs() <= 0.030);
+        }
+    }
+
+    // Orbit (block) boundaries: the model's step equals the truth's.
+    let mut worst_plain: f64 = 0.0;
+    let mut worst_jump: f64 = 0.0;
+    for k in 1..h.orbits.len() {
+        let tb = h.orbits[k].1;
+        let v = m.eval(&[tb - 1, tb]);
+        let (ta, tb_) = (h.true_offset(tb - 1), h.true_offset(tb));
+        let is_jump = h.cfg.jumps.iter().any(|&(p, _)| p + 1 == k);
+        for a in 0..2 {
+            let s = ((v[a][1] - v[a][0]) - (tb_[a] - ta[a])).abs();
+            if is_jump {
+                worst_jump = worst_jump.max(s);
+            } else {
+                worst_plain = worst_plain.max(s);
+            }
+        }
+    }
+    println!("orbit boundaries: |model step − true step| ≤ {:.2e} nT without a jump, ≤ {:.4} nT at jumps", worst_plain, worst_jump);
+    assert!(worst_plain < 1e-6);
+    assert!(worst_jump <= 0.030);
+
+    // The table at 1 S/s: ≤ 10 pT everywhere (independent check), < 10 rows per orbit.
+    let (t0, t1) = (h.orbits[0].1, h.orbits.last().unwrap().2);
+    let st: Vec<i64> = (0..)
+        .map(|i| t0 + i * 1_000_000_000)
+        .take_while(|&t| t < t1)
+        .collect();
+    let [o1, o2] = m.eval(&st);
+    let c = compress(&st, &o1, &o2, &m.breaks(), &CompressConfig::default()).unwrap();
+    let dev = max_deviation(&c.knots, &st, &o1, &o2);
+    let per: Vec<usize> = h
+        .orbits
+        .iter()
+        .map(|o| c.knots.iter().filter(|k| k.t >= o.1 && k.t < o.2).count())
+        .collect();
+    let mean = c.knots.len() as f64 / h.orbits.len() as f64;
+    println!(
+        "table: {} rows for {} samples, per orbit mean {:.2} max {} {:?}, max deviation {:.4} pT",
+        c.knots.len(),
+        st.len(),
+        mean,
+        per.iter().max().unwrap(),
+        per,
+        dev * 1e3
+    );
+    assert!(dev <= 0.010);
+    assert!(mean < 10.0);
+    assert_eq!(c.skipped, 0);
+}
+
+#[test]
+fn no_jumps_in_jump_free_histories() {
+    let mut worst: (f64, f64) = (0.0, 0.0);
+    for seed in 100..120 {
+        let h = history(seed, false);
+        let m = model(&h);
+        assert!(m.jumps.is_empty(), "seed {seed}: {:?}", m.jumps);
+        for b in &m.boundary_tests {
+            for a in 0..2 {
+                worst.0 = worst.0.max(b.d[a].abs());
+                worst.1 = worst.1.max((b.d[a] / b.sigma[a]).abs());
+            }
+        }
+    }
+    println!(
+        "20 jump-free seeds: largest level difference {:.4} nT, largest significance {:.2} σ",
+        worst.0, worst.1
+    );
+}
