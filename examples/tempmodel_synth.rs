@@ -1,9 +1,9 @@
 //! Fits the temperature model to a synthetic 14-orbit history and prints the figures
 //! quoted in docs/temperature-model.md.
 //!
-//! cargo run --release --example tempmodel_synth -- [seed] [samples_per_s] [jumps:0|1]
+//! cargo run --release --example tempmodel_synth -- [seed] [samples_per_s] [jumps:0|1] [bump:0|1]
 use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
-use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
+use fgmcal::tempmodel::synth::{EShape, SynthConfig, SynthHistory};
 use fgmcal::tempmodel::{fit, thermal, TempModelConfig};
 use std::time::Instant;
 
@@ -18,6 +18,9 @@ fn main() {
     };
     if !with_jumps {
         sc.jumps.clear();
+    }
+    if args.get(4).is_some_and(|s| s == "1") {
+        sc.e_shape = EShape::Bump;
     }
     let h = SynthHistory::generate(sc);
     let cfg = TempModelConfig::default();

@@ -99,6 +99,27 @@ fn clip(p: &[Pt], tau: f64, lo: f64, hi: f64, out: &mut Vec<Pt>, tmp: &mut Vec<P
     half(tmp, out, &|v: Pt| hi - v.0 - v.1 * tau);
 }
 
+/// Most vertices kept per polygon. Removing a vertex of a convex polygon shrinks it, so
+/// pruning keeps every kept point feasible (it can only cost rows, never the bound);
+/// without it dense sampling (16 S/s) grows polygons of hundreds of nearly collinear
+/// vertices and the clipping cost with them.
+const MAX_VERTICES: usize = 16;
+
+/// Removes the vertices spanning the smallest triangles until `MAX_VERTICES` remain.
+fn prune(p: &mut Vec<Pt>) {
+    while p.len() > MAX_VERTICES {
+        let n = p.len();
+        let area = |i: usize| {
+            let (a, b, c) = (p[(i + n - 1) % n], p[i], p[(i + 1) % n]);
+            ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs()
+        };
+        let k = (0..n)
+            .min_by(|&i, &j| area(i).total_cmp(&area(j)))
+            .unwrap_or(0);
+        p.remove(k);
+    }
+}
+
 fn project(p: &[Pt], tau: f64) -> (f64, f64) {
     p.iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
@@ -247,6 +268,8 @@ fn piece(
         }
         if ok {
             std::mem::swap(&mut poly, &mut trial);
+            prune(&mut poly[0]);
+            prune(&mut poly[1]);
             t_last = t[i];
             k += 1;
             continue;

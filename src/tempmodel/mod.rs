@@ -200,8 +200,9 @@ pub struct WindowFit {
 }
 
 impl WindowFit {
+    /// This window's own o_axis at t for a given T_S, branch and segment (no blending).
     #[inline]
-    fn value(&self, axis: usize, t: i64, temp: f64, eclipse: bool, seg: usize) -> f64 {
+    pub fn value(&self, axis: usize, t: i64, temp: f64, eclipse: bool, seg: usize) -> f64 {
         let days = (t - self.t_centre) as f64 / DAY_NS;
         let mut v = self.a[axis].eval(temp) + self.levels[seg][axis] + self.drift[axis] * days;
         if eclipse {
@@ -506,6 +507,11 @@ struct EvalCursor {
 }
 
 impl TempModel {
+    /// The segment (number of jumps at or before t) of time t.
+    pub fn segment_at(&self, t: i64) -> usize {
+        self.jumps.iter().filter(|j| j.t <= t).count()
+    }
+
     fn jump_times(&self) -> impl Iterator<Item = i64> + '_ {
         self.jumps.iter().map(|j| j.t)
     }
