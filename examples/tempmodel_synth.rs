@@ -60,6 +60,19 @@ fn main() {
         100.0 * ok_all as f64 / n_all as f64, n_all, rms_noise
     );
 
+    let (mut d0, mut d1) = (Vec::new(), Vec::new());
+    for (s, e) in sm.stretches.iter().zip(h.eclipse_spans()) {
+        d0.push((s.0 - e.0) as f64 / 1e9);
+        d1.push((s.1 - e.1) as f64 / 1e9);
+    }
+    println!(
+        "stretches: {} found for {} eclipses; entry offsets {:?} s, exit offsets {:?} s",
+        sm.stretches.len(),
+        h.eclipse_spans().len(),
+        d0.iter().map(|x| x.round()).collect::<Vec<_>>(),
+        d1.iter().map(|x| x.round()).collect::<Vec<_>>()
+    );
+
     // 2. Fit.
     let t_fit = Instant::now();
     let m = fit(&h.samples, &h.hk_t, &h.hk_temp, &h.orbits, &cfg).unwrap();
@@ -122,6 +135,21 @@ fn main() {
     println!(
         "orbit boundaries: largest |model step − true step| {:.2} pT",
         worst_step * 1e3
+    );
+    // What a switch between neighbouring windows at the boundary would show unblended.
+    let mut naive: f64 = 0.0;
+    for wpair in m.windows.windows(2) {
+        let tb = h.orbits.iter().find(|o| o.1 > wpair[0].t_centre).unwrap().1;
+        let temp = m.smoothed.temp_at(tb);
+        let (ecl, seg) = (m.is_eclipse(tb), m.segment_at(tb));
+        for ax in 0..2 {
+            let d = wpair[1].value(ax, tb, temp, ecl, seg) - wpair[0].value(ax, tb, temp, ecl, seg);
+            naive = naive.max(d.abs());
+        }
+    }
+    println!(
+        "unblended: largest step between neighbouring windows at an orbit boundary {:.2} pT",
+        naive * 1e3
     );
 
     // 4. Compression at `rate` samples/s.
