@@ -99,6 +99,27 @@ fn clip(p: &[Pt], tau: f64, lo: f64, hi: f64, out: &mut Vec<Pt>, tmp: &mut Vec<P
     half(tmp, out, &|v: Pt| hi - v.0 - v.1 * tau);
 }
 
+/// Most vertices kept per polygon. Removing a vertex of a convex polygon shrinks it, so
+/// pruning keeps every kept point feasible (it can only cost rows, never the bound);
+/// without it dense sampling (16 S/s) grows polygons of hundreds of nearly collinear
+/// vertices and the clipping cost with them.
+const MAX_VERTICES: usize = 16;
+
+/// Removes the vertices spanning the smallest triangles until `MAX_VERTICES` remain.
+fn prune(p: &mut Vec<Pt>) {
+    while p.len() > MAX_VERTICES {
+        let n = p.len();
+        let area = |i: usize| {
+            let (a, b, c) = (p[(i + n - 1) % n], p[i], p[(i + 1) % n]);
+            ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs()
+        };
+        let k = (0..n)
+            .min_by(|&i, &j| area(i).total_cmp(&area(j)))
+            .unwrap_or(0);
+        p.remove(k);
+    }
+}
+
 fn project(p: &[Pt], tau: f64) -> (f64, f64) {
     p.iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
@@ -199,7 +220,7 @@ fn piece(
                         &mut trial[c],
                         &mut tmp,
                     );
-                    ok &= trial[c].len() >= 1;
+                    ok &= !trial[c].is_empty();
                 }
                 if !ok {
                     return Err(CompressError::Infeasible { t: t[i] });
@@ -247,6 +268,8 @@ fn piece(
         }
         if ok {
             std::mem::swap(&mut poly, &mut trial);
+            prune(&mut poly[0]);
+            prune(&mut poly[1]);
             t_last = t[i];
             k += 1;
             continue;
@@ -278,14 +301,12 @@ fn piece(
     // Backward choice of the lines.
     let mut lines: Vec<[Pt; 2]> = vec![[(0.0, 0.0); 2]; segs.len()];
     for (j, s) in segs.iter().enumerate().rev() {
-        for c in 0..2 {
-            lines[j][c] = if s.poly[c].is_empty() {
-                (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0)
-            } else if j + 1 == segs.len() {
-                centre(&s.poly[c])
-            } else {
-                let v = lines[j + 1][c].0;
-                chord_point(&s.poly[c], secs(s.t_end - s.t0), v)
+        let next = lines.get(j + 1).copied();
+        for (c, l) in lines[j].iter_mut().enumerate() {
+            *l = match next {
+                _ if s.poly[c].is_empty() => (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0),
+                None => centre(&s.poly[c]),
+                Some(n) => chord_point(&s.poly[c], secs(s.t_end - s.t0), n[c].0),
             };
         }
     }
@@ -340,9 +361,8 @@ pub fn compress(
             o2: o2.len(),
         });
     }
-    if !(cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0)
-        || !(cfg.margin >= 0.0 && cfg.margin < 0.5)
-    {
+    let tol_ok = cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0;
+    if !tol_ok || !(0.0..0.5).contains(&cfg.margin) {
         return Err(CompressError::Config);
     }
     if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
