@@ -2,7 +2,9 @@
 
 mod inspect;
 mod offsets;
+mod products;
 mod simulate;
+mod tables;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +35,10 @@ enum Cmd {
     Simulate(simulate::Args),
     /// Dynamic spin-plane offsets per interval and the preliminary (orbit-constant) table.
     Offsets(offsets::Args),
+    /// The temperature model and the final tables from the dynamic offsets.
+    Tables(tables::Args),
+    /// L2pre or L2 daily products calibrated with the newest table of the level.
+    Products(products::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -47,6 +53,8 @@ pub fn run() -> i32 {
         Cmd::Inspect(a) => inspect::run(a),
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Offsets(a) => offsets::run(a),
+        Cmd::Tables(a) => tables::run(a),
+        Cmd::Products(a) => products::run(a),
     }
 }
 

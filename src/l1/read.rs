@@ -793,9 +793,10 @@ pub fn read_prior(path: &Path) -> Result<CalTable, L1Error> {
     Ok(table)
 }
 
-/// Only the ephemeris of a day (state_epoch, pos_gse), for planning the orbits
-/// without reading the field. The full validation happens when the day is read.
-pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
+/// A few variables of a day without reading the rest (planning and fitting read
+/// the ephemeris, the housekeeping or the sample times alone; the full validation
+/// happens when the day is calibrated).
+fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
     let schema = schema::l1();
     let mut cx = Ctx {
         file: path,
@@ -808,26 +809,60 @@ pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
         Ok(f) => f,
         Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
     };
-    let mut get = |name: &str| {
-        schema
-            .var(name)
+    let mut out = Vec::with_capacity(names.len());
+    for n in names {
+        match schema
+            .var(n)
             .and_then(|spec| read_var(&mut cx, &file, schema, spec))
-    };
-    let t = get("state_epoch");
-    let p = get("pos_gse");
-    match (t, p) {
-        (Some(Values::I64(t)), Some(Values::F64(p))) if p.len() == 3 * t.len() => {
-            Ok((t, p.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()))
-        }
-        _ => {
-            if cx.errors.is_empty() {
-                cx.err(
-                    "pos_gse",
-                    L1Rule::VariableDims,
-                    "pos_gse and state_epoch differ in length",
-                );
+        {
+            Some(v) => out.push(v),
+            None => {
+                if cx.errors.is_empty() {
+                    cx.err(n, L1Rule::MissingVariable, "not in the schema");
+                }
+                return Err(L1Errors(cx.errors));
             }
-            Err(L1Errors(cx.errors))
         }
+    }
+    Ok(out)
+}
+
+fn len_mismatch(path: &Path, var: &str) -> L1Errors {
+    L1Errors(vec![L1Error {
+        file: path.to_path_buf(),
+        variable: var.into(),
+        rule: L1Rule::VariableDims,
+        detail: "length differs from its time variable".into(),
+    }])
+}
+
+/// The ephemeris of a day: state_epoch, pos_gse.
+pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
+    match read_some(path, &["state_epoch", "pos_gse"])?.as_mut_slice() {
+        [Values::I64(t), Values::F64(p)] if p.len() == 3 * t.len() => Ok((
+            std::mem::take(t),
+            p.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        )),
+        _ => Err(len_mismatch(path, "pos_gse")),
+    }
+}
+
+/// The sensor temperature of a day: hk_epoch, temp_sensor.
+pub fn read_hk(path: &Path) -> Result<(Vec<i64>, Vec<f32>), L1Errors> {
+    match read_some(path, &["hk_epoch", "temp_sensor"])?.as_mut_slice() {
+        [Values::I64(t), Values::F32(v)] if v.len() == t.len() => {
+            Ok((std::mem::take(t), std::mem::take(v)))
+        }
+        _ => Err(len_mismatch(path, "temp_sensor")),
+    }
+}
+
+/// The sample times and ranges of a day: epoch, range.
+pub fn read_epoch_range(path: &Path) -> Result<(Vec<i64>, Vec<u8>), L1Errors> {
+    match read_some(path, &["epoch", "range"])?.as_mut_slice() {
+        [Values::I64(t), Values::U8(v)] if v.len() == t.len() => {
+            Ok((std::mem::take(t), std::mem::take(v)))
+        }
+        _ => Err(len_mismatch(path, "range")),
     }
 }

@@ -4,13 +4,18 @@
 
 pub mod offsets_stage;
 pub mod plan;
+pub mod products_stage;
 pub mod run_offsets;
+pub mod run_products;
+pub mod tables_stage;
 
+use crate::calibrate::CalibrateConfig;
 use crate::io::product::{Format, WriteOptions};
 use crate::offsets::{EstimatorConfig, IntervalConfig};
 use crate::orbit::{OrbitAnchor, OrbitConfig};
 use crate::prelim::PrelimConfig;
-use crate::tempmodel::thermal::ThermalConfig;
+use crate::table::compress::CompressConfig;
+use crate::tempmodel::TempModelConfig;
 use crate::types::Instrument;
 use serde::{Deserialize, Serialize};
 
@@ -22,8 +27,10 @@ pub struct Config {
     pub anchor: OrbitAnchor,
     pub intervals: IntervalConfig,
     pub estimator: EstimatorConfig,
-    pub thermal: ThermalConfig,
+    pub tempmodel: TempModelConfig,
+    pub compress: CompressConfig,
     pub prelim: PrelimConfig,
+    pub calibrate: CalibrateConfig,
     pub products: ProductsConfig,
 }
 
@@ -37,8 +44,10 @@ impl Default for Config {
                 ..IntervalConfig::default()
             },
             estimator: EstimatorConfig::default(),
-            thermal: ThermalConfig::default(),
+            tempmodel: TempModelConfig::default(),
+            compress: CompressConfig::default(),
             prelim: PrelimConfig::default(),
+            calibrate: CalibrateConfig::default(),
             products: ProductsConfig::default(),
         }
     }
@@ -94,6 +103,18 @@ pub enum PipelineError {
         context: String,
         #[source]
         source: crate::table::TableError,
+    },
+    #[error("{context}: {source}")]
+    TempModel {
+        context: String,
+        #[source]
+        source: crate::tempmodel::TempModelError,
+    },
+    #[error("{context}: {source}")]
+    Compress {
+        context: String,
+        #[source]
+        source: crate::table::compress::CompressError,
     },
     #[error("{0}")]
     Plan(String),

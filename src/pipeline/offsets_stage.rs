@@ -123,12 +123,11 @@ pub fn orbit_offsets(
     };
     let intervals = offsets::make_intervals(&times, &valid, &span.range, &sun, &cfg.intervals)
         .map_err(off_err)?;
-    let therm = thermal::smooth(&span.hk_epoch, &span.temp_sensor, &cfg.thermal).map_err(|e| {
-        PipelineError::Thermal {
+    let therm = thermal::smooth(&span.hk_epoch, &span.temp_sensor, &cfg.tempmodel.thermal)
+        .map_err(|e| PipelineError::Thermal {
             context: ctx(),
             source: e,
-        }
-    })?;
+        })?;
     let to_ns = |s: f64| t0 + (s * 1e9).round() as i64;
     let centres: Vec<i64> = intervals.iter().map(|iv| to_ns(iv.centre_s)).collect();
     let info = orbit::orbit_info(

@@ -46,7 +46,11 @@ fn interp(ts: &[i64], v: &[f32], t: &[i64], max_gap: i64) -> Vec<f32> {
                 k += 1;
             }
             if ts.is_empty() || x < ts[0] || k + 1 >= ts.len() {
-                return if ts.last() == Some(&x) { v[ts.len() - 1] } else { f32::NAN };
+                return if ts.last() == Some(&x) {
+                    v[ts.len() - 1]
+                } else {
+                    f32::NAN
+                };
             }
             let (a, b) = (ts[k], ts[k + 1]);
             if b - a > max_gap {
@@ -101,7 +105,10 @@ pub fn day_product(
         Tt2000::from_date(date),
         date.succ_opt().map(Tt2000::from_date),
     ) else {
-        return Err(PipelineError::Plan(format!("{}: date outside the time table", ctx())));
+        return Err(PipelineError::Plan(format!(
+            "{}: date outside the time table",
+            ctx()
+        )));
     };
     if !days.contains_key(&date) {
         return Ok(None);
@@ -119,18 +126,22 @@ pub fn day_product(
     let s1 = span.state_epoch.partition_point(|&t| t < t1.0);
     let pos = calibrate::positions(&span.state_epoch[s0..s1], &span.pos_gse[s0..s1])
         .map_err(|e| PipelineError::Plan(format!("{}: positions: {e}", ctx())))?;
-    let therm = thermal::smooth(&span.hk_epoch, &span.temp_sensor, &cfg.thermal).map_err(|e| {
-        PipelineError::Thermal {
+    let therm = thermal::smooth(&span.hk_epoch, &span.temp_sensor, &cfg.tempmodel.thermal)
+        .map_err(|e| PipelineError::Thermal {
             context: ctx(),
             source: e,
-        }
-    })?;
-    let stemp: Vec<f32> = therm.eval(&span.epoch).0.iter().map(|&x| x as f32).collect();
+        })?;
+    let stemp: Vec<f32> = therm
+        .eval(&span.epoch)
+        .0
+        .iter()
+        .map(|&x| x as f32)
+        .collect();
     let etemp = interp(
         &span.hk_epoch,
         &span.temp_electronics,
         &span.epoch,
-        (cfg.thermal.max_gap_s * 1e9) as i64,
+        (cfg.tempmodel.thermal.max_gap_s * 1e9) as i64,
     );
     let mode = mode_of(&span.epoch);
     let state_epoch = span.state_epoch[s0..s1].to_vec();
@@ -152,9 +163,18 @@ pub fn day_product(
         b_bcs: f.bcs,
         flag: f.flags,
         hirange: span.range.clone(),
-        bdeltahalf: mode.iter().map(|&m| if m > 0.0 { 0.5 / m } else { -1e31 }).collect(),
-        stemp: stemp.into_iter().map(|x| if x.is_finite() { x } else { -1e31 }).collect(),
-        etemp: etemp.into_iter().map(|x| if x.is_finite() { x } else { -1e31 }).collect(),
+        bdeltahalf: mode
+            .iter()
+            .map(|&m| if m > 0.0 { 0.5 / m } else { -1e31 })
+            .collect(),
+        stemp: stemp
+            .into_iter()
+            .map(|x| if x.is_finite() { x } else { -1e31 })
+            .collect(),
+        etemp: etemp
+            .into_iter()
+            .map(|x| if x.is_finite() { x } else { -1e31 })
+            .collect(),
         mode,
         r_gse: pos.r_gse,
         r_gsm: pos.r_gsm,
@@ -210,7 +230,11 @@ pub fn day_product(
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default()
     };
-    let mut parents: Vec<String> = record.inputs.iter().map(|i| format!("NC>{}", stem(&i.path))).collect();
+    let mut parents: Vec<String> = record
+        .inputs
+        .iter()
+        .map(|i| format!("NC>{}", stem(&i.path)))
+        .collect();
     parents.push(format!("CSV>{}", stem(&record.tables[0].path)));
     // The data hash is computed on the product model before the record is attached.
     let meta0 = ProductMeta {
@@ -223,7 +247,8 @@ pub fn day_product(
     let mut p = p0;
     let extra = provenance::global_attributes(&record);
     for (k, v) in extra {
-        p.globals.push((k, vec![crate::io::cdf::CdfValues::text(&v)]));
+        p.globals
+            .push((k, vec![crate::io::cdf::CdfValues::text(&v)]));
     }
     let mut files = Vec::new();
     for fmt in &cfg.products.formats {
@@ -256,8 +281,15 @@ fn supersede(out: &Path, id: &ProductId, fmt: Format) -> Result<(), PipelineErro
     );
     for e in rd.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with(&prefix) && name.ends_with(&format!(".{}", fmt.ext())) && !name.starts_with(&format!("{mine}.")) {
-            let rel = e.path().strip_prefix(out).map(Path::to_path_buf).unwrap_or_default();
+        if name.starts_with(&prefix)
+            && name.ends_with(&format!(".{}", fmt.ext()))
+            && !name.starts_with(&format!("{mine}."))
+        {
+            let rel = e
+                .path()
+                .strip_prefix(out)
+                .map(Path::to_path_buf)
+                .unwrap_or_default();
             let dest = out.join("superseded").join(rel);
             if let Some(d) = dest.parent() {
                 std::fs::create_dir_all(d).map_err(|x| crate::io::IoError::io(d, x))?;

@@ -130,7 +130,10 @@ pub fn flag_notes() -> String {
         .iter()
         .map(|b| format!("{}: {}", b.bit, b.meaning))
         .collect();
-    format!("0 = good; bit definitions: {}; other bits unused", bits.join(", "))
+    format!(
+        "0 = good; bit definitions: {}; other bits unused",
+        bits.join(", ")
+    )
 }
 
 fn substitute(template: &str, vars: &BTreeMap<&str, String>) -> String {
@@ -311,29 +314,6 @@ against sensor temperature with separate adiabatic and eclipse branches."
     Ok(p)
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn schema_flag_bits_are_the_calibration_flags() {
-        use crate::calibrate::flag;
-        let want = [
-            (2, flag::USER),
-            (4, flag::SAT_B1),
-            (5, flag::SAT_B2),
-            (6, flag::SAT_B3),
-            (7, flag::RANGE_CHANGE),
-            (8, flag::FILL),
-            (9, flag::NO_CALIBRATION),
-            (10, flag::NO_SPIN_PHASE),
-            (11, flag::NO_ATTITUDE),
-        ];
-        let bits: Vec<(u32, u32)> = crate::schema::l2().flag_bits.iter().map(|b| (b.bit, 1u32 << b.bit)).collect();
-        assert_eq!(bits, want.to_vec());
-        let all = bits.iter().fold(0, |a, b| a | b.1);
-        assert_eq!(all, flag::ALL);
-    }
-}
-
 fn take(spec: &ProductVarSpec, d: &mut DayData) -> Result<PData, String> {
     use std::mem::take as t;
     let Some(src) = spec.source.as_deref() else {
@@ -369,4 +349,31 @@ fn take(spec: &ProductVarSpec, d: &mut DayData) -> Result<PData, String> {
         ));
     }
     Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn schema_flag_bits_are_the_calibration_flags() {
+        use crate::calibrate::flag;
+        let want = [
+            (2, flag::USER),
+            (4, flag::SAT_B1),
+            (5, flag::SAT_B2),
+            (6, flag::SAT_B3),
+            (7, flag::RANGE_CHANGE),
+            (8, flag::FILL),
+            (9, flag::NO_CALIBRATION),
+            (10, flag::NO_SPIN_PHASE),
+            (11, flag::NO_ATTITUDE),
+        ];
+        let bits: Vec<(u32, u32)> = crate::schema::l2()
+            .flag_bits
+            .iter()
+            .map(|b| (b.bit, 1u32 << b.bit))
+            .collect();
+        assert_eq!(bits, want.to_vec());
+        let all = bits.iter().fold(0, |a, b| a | b.1);
+        assert_eq!(all, flag::ALL);
+    }
 }

@@ -148,3 +148,41 @@ pub fn data_hash(p: &crate::io::product::Product) -> String {
     }
     hex(&h.finalize())
 }
+
+/// The flat global attributes of OUTPUT contract §3 (the whole record goes in
+/// `fgmcal_provenance` as JSON as well).
+pub fn global_attributes(r: &Record) -> Vec<(String, String)> {
+    let inputs: Vec<String> = r
+        .inputs
+        .iter()
+        .map(|i| format!("{} sha256:{}", i.path, i.sha256))
+        .collect();
+    let tables: Vec<String> = r
+        .tables
+        .iter()
+        .map(|t| format!("{} v{} sha256:{}", t.id, t.version, t.sha256))
+        .collect();
+    vec![
+        (
+            "fgmcal_software".into(),
+            format!("{} {}", r.software.name, r.software.version),
+        ),
+        ("fgmcal_source_revision".into(), r.software.revision.clone()),
+        ("fgmcal_inputs".into(), inputs.join("\n")),
+        ("fgmcal_tables".into(), tables.join("\n")),
+        ("fgmcal_parameters".into(), r.parameters.to_string()),
+        (
+            "fgmcal_orbits".into(),
+            r.orbits
+                .iter()
+                .map(|o| o.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        ),
+        ("fgmcal_data_sha256".into(), r.data_sha256.clone()),
+        (
+            "fgmcal_provenance".into(),
+            serde_json::to_string(r).unwrap_or_default(),
+        ),
+    ]
+}

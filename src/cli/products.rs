@@ -1,0 +1,111 @@
+//! `fgmcal products --level l2pre|l2`: calibrate every day with the newest table
+//! of the level's kind and write the products.
+
+use fgmcal::io::product::Format;
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::plan::plan_orbits;
+use fgmcal::pipeline::run_products::{latest_table, run_products};
+use fgmcal::pipeline::Config;
+use fgmcal::products::Level;
+use fgmcal::types::Spacecraft;
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum LevelArg {
+    L2pre,
+    L2,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, value_enum)]
+    level: LevelArg,
+    /// L1 archive root.
+    #[arg(long)]
+    l1: PathBuf,
+    /// Output root (also where the tables are).
+    #[arg(long)]
+    out: PathBuf,
+    /// Formats, comma-separated: nc, cdf, h5.
+    #[arg(long, value_delimiter = ',', default_value = "nc,cdf")]
+    format: Vec<Format>,
+    #[arg(long, value_delimiter = ',')]
+    spacecraft: Vec<Spacecraft>,
+}
+
+pub fn run(a: Args) -> i32 {
+    let archive = match Archive::scan(&a.l1) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
+            return 2;
+        }
+    };
+    let mut cfg = Config::default();
+    cfg.products.formats = a.format.clone();
+    let (level, kind) = match a.level {
+        LevelArg::L2pre => (Level::L2pre, "preliminary"),
+        LevelArg::L2 => (Level::L2, "final"),
+    };
+    let mut rc = 0;
+    for (&(sc, inst), days) in &archive.days {
+        if !a.spacecraft.is_empty() && !a.spacecraft.contains(&sc) {
+            continue;
+        }
+        if level == Level::L2 && inst != cfg.products.survey_instrument {
+            continue;
+        }
+        let r = (|| -> Result<_, Box<dyn std::error::Error>> {
+            let table = latest_table(&a.out, sc, inst, kind)?.ok_or_else(|| {
+                format!(
+                    "no {kind} table for {sc} {inst} under {}: run `fgmcal {}` first",
+                    a.out.display(),
+                    if kind == "final" { "tables" } else { "offsets" }
+                )
+            })?;
+            let plan = plan_orbits(days, &cfg)?;
+            let orbits: Vec<_> = plan
+                .orbits
+                .iter()
+                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
+                .collect();
+            let pb = crate::cli::progress(days.len() as u64, &format!("{sc} {}", level.as_str()));
+            let v = run_products(
+                &archive,
+                sc,
+                inst,
+                level,
+                &table,
+                &[],
+                &orbits,
+                &a.out,
+                &cfg,
+                &|d, _| pb.set_position(d),
+            )?;
+            pb.finish_and_clear();
+            Ok((table, v))
+        })();
+        match r {
+            Ok((t, v)) => {
+                let samples: usize = v.iter().map(|p| p.samples).sum();
+                let flagged: usize = v.iter().map(|p| p.flagged).sum();
+                println!(
+                    "{sc} {inst} {}: {} days, {samples} samples ({flagged} flagged), table {}",
+                    level.as_str(),
+                    v.len(),
+                    t.path.display()
+                );
+                for p in &v {
+                    for f in &p.files {
+                        println!("  {}", f.display());
+                    }
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {sc} {inst}: {e}");
+                rc = 1;
+            }
+        }
+    }
+    rc
+}

@@ -1,0 +1,103 @@
+//! `fgmcal tables`: the temperature model and the final (linear) tables, from
+//! the dynamic-offset products on disk.
+
+use fgmcal::l1::{read_prior, Archive};
+use fgmcal::pipeline::plan::plan_orbits;
+use fgmcal::pipeline::run_products::read_offsets;
+use fgmcal::pipeline::tables_stage::run_tables;
+use fgmcal::pipeline::Config;
+use fgmcal::provenance;
+use fgmcal::types::{Instrument, Spacecraft};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Root holding the dynamic-offset products (written by `fgmcal offsets`).
+    #[arg(long)]
+    offsets: PathBuf,
+    /// L1 archive root.
+    #[arg(long)]
+    l1: PathBuf,
+    /// Output root (the tables go to <out>/<sc>/<inst>/cal/).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, value_delimiter = ',')]
+    spacecraft: Vec<Spacecraft>,
+    #[arg(long, value_delimiter = ',')]
+    instruments: Vec<Instrument>,
+}
+
+pub fn run(a: Args) -> i32 {
+    let archive = match Archive::scan(&a.l1) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
+            return 2;
+        }
+    };
+    let cfg = Config::default();
+    let mut rc = 0;
+    for (&(sc, inst), days) in &archive.days {
+        if (!a.spacecraft.is_empty() && !a.spacecraft.contains(&sc))
+            || (!a.instruments.is_empty() && !a.instruments.contains(&inst))
+        {
+            continue;
+        }
+        let r = (|| -> Result<_, Box<dyn std::error::Error>> {
+            let prior_file = archive
+                .priors
+                .get(&(sc, inst))
+                .ok_or_else(|| format!("no prior calibration for {sc} {inst}"))?;
+            let prior = read_prior(&prior_file.path)?;
+            let mut parents = vec![provenance::input_ref(
+                &archive.root,
+                &prior_file.path,
+                &prior_file.version.to_string(),
+            )?];
+            let plan = plan_orbits(days, &cfg)?;
+            let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
+            parents.extend(refs);
+            Ok(run_tables(
+                days, sc, inst, &a.out, &plan, &offs, &prior, &parents, &cfg,
+            )?)
+        })();
+        match r {
+            Ok(t) => {
+                println!(
+                    "{sc} {inst}: final table {} ({} low-range rows, max deviation {:.2} pT)",
+                    t.table.path.display(),
+                    t.knots.len(),
+                    t.max_deviation_nt * 1e3
+                );
+                println!("  orbit  rows  max dev (pT)  jumps  eclipse branch");
+                for o in &t.per_orbit {
+                    println!(
+                        "  {:5} {:5} {:13.2} {:6} {:14.1} %",
+                        o.orbit,
+                        o.rows,
+                        o.max_deviation_nt * 1e3,
+                        o.jumps,
+                        100.0 * o.eclipse_fraction
+                    );
+                }
+                for j in &t.model.jumps {
+                    println!(
+                        "  jump at {} (orbit {} -> {}): dO1 {:+.1} ± {:.1} pT, dO2 {:+.1} ± {:.1} pT",
+                        fgmcal::time::Tt2000(j.t),
+                        j.orbit_before,
+                        j.orbit_after,
+                        j.d[0] * 1e3,
+                        j.sigma[0] * 1e3,
+                        j.d[1] * 1e3,
+                        j.sigma[1] * 1e3
+                    );
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {sc} {inst}: {e}");
+                rc = 1;
+            }
+        }
+    }
+    rc
+}

@@ -1,0 +1,227 @@
+//! Stages 3–4 for one instrument: the temperature model fitted to the dynamic
+//! offsets, mapped to every low-range sample, compressed into the final table.
+
+use super::plan::OrbitPlan;
+use super::{Config, PipelineError};
+use crate::io::calstore::{self, StoredTable};
+use crate::l1::{read_epoch_range, read_hk, DayFile};
+use crate::products::dynoff::OrbitOffsets;
+use crate::provenance::InputRef;
+use crate::table::compress::{self, Knot};
+use crate::table::{CalRow, CalTable};
+use crate::tempmodel::{self, Jump, OffsetSample};
+use crate::time::Tt2000;
+use crate::types::{FieldRange, Instrument, Spacecraft};
+use chrono::NaiveDate;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct OrbitTableStats {
+    pub orbit: i64,
+    pub rows: usize,
+    /// Largest |table − o(t)| over the orbit's low-range samples, nT.
+    pub max_deviation_nt: f64,
+    pub jumps: usize,
+    /// Fraction of low-range samples mapped through the eclipse branch.
+    pub eclipse_fraction: f64,
+}
+
+pub struct TablesRun {
+    pub table: StoredTable,
+    pub model: tempmodel::TempModel,
+    pub knots: Vec<Knot>,
+    pub per_orbit: Vec<OrbitTableStats>,
+    pub max_deviation_nt: f64,
+}
+
+fn jumps_text(j: &[Jump]) -> String {
+    let v: Vec<String> = j
+        .iter()
+        .map(|x| {
+            format!(
+                "{} orbit {}->{} dO1 {:+.4}±{:.4} dO2 {:+.4}±{:.4} nT",
+                Tt2000(x.t),
+                x.orbit_before,
+                x.orbit_after,
+                x.d[0],
+                x.sigma[0],
+                x.d[1],
+                x.sigma[1]
+            )
+        })
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join("; ")
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn run_tables(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    plan: &OrbitPlan,
+    offsets: &[OrbitOffsets],
+    prior: &CalTable,
+    parents: &[InputRef],
+    cfg: &Config,
+) -> Result<TablesRun, PipelineError> {
+    let ctx = || format!("{sc} {inst} temperature model");
+    let samples: Vec<OffsetSample> = offsets
+        .iter()
+        .flat_map(|o| o.rows.iter())
+        .map(|r| OffsetSample {
+            t: r.t_center,
+            orbit: r.orbit,
+            o: r.o,
+            sigma: r.sigma,
+            temp: r.temp_sensor,
+            dtdt: r.dtemp_dt,
+            good: r.good,
+            roi: r.roi,
+        })
+        .collect();
+    // Housekeeping of the whole span, one sample per time.
+    let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
+    let mut epoch = Vec::new();
+    for f in days.values() {
+        let (t, v) = read_hk(&f.path)?;
+        hk_t.extend(t);
+        hk_v.extend(v);
+        let (e, r) = read_epoch_range(&f.path)?;
+        epoch.extend(
+            e.into_iter()
+                .zip(r)
+                .filter(|(_, r)| *r == 0)
+                .map(|(t, _)| t),
+        );
+    }
+    let mut idx: Vec<usize> = (0..hk_t.len()).collect();
+    idx.sort_by_key(|&i| hk_t[i]);
+    idx.dedup_by_key(|i| hk_t[*i]);
+    let hk_t: Vec<i64> = idx.iter().map(|&i| hk_t[i]).collect();
+    let hk_v: Vec<f32> = idx.iter().map(|&i| hk_v[i]).collect();
+    epoch.sort_unstable();
+    epoch.dedup();
+    let orbits: Vec<(i64, i64, i64)> = plan
+        .orbits
+        .iter()
+        .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
+        .collect();
+    let model = tempmodel::fit(&samples, &hk_t, &hk_v, &orbits, &cfg.tempmodel).map_err(|e| {
+        PipelineError::TempModel {
+            context: ctx(),
+            source: e,
+        }
+    })?;
+    let [o1, o2] = model.eval(&epoch);
+    let c = compress::compress(&epoch, &o1, &o2, &model.breaks(), &cfg.compress).map_err(|e| {
+        PipelineError::Compress {
+            context: ctx(),
+            source: e,
+        }
+    })?;
+    let base = |t: i64| {
+        prior
+            .row_at(FieldRange::Low, Tt2000(t))
+            .or_else(|| prior.rows_of(FieldRange::Low).next())
+            .map(|r| r.params)
+            .unwrap_or(crate::sensor::CalParams::IDENTITY)
+    };
+    let mut rows: Vec<CalRow> = c
+        .knots
+        .iter()
+        .map(|k| {
+            let mut p = base(k.t);
+            p.o[0] = k.o[0];
+            p.o[1] = k.o[1];
+            CalRow {
+                valid_from: Tt2000(k.t),
+                range: FieldRange::Low,
+                params: p,
+            }
+        })
+        .collect();
+    rows.extend(prior.rows_of(FieldRange::High).cloned());
+    let parents_text: Vec<String> = parents
+        .iter()
+        .map(|p| format!("{} sha256:{}", p.path, p.sha256))
+        .collect();
+    let first = orbits.first().map_or(0, |o| o.0);
+    let last = orbits.last().map_or(0, |o| o.0);
+    let header = vec![
+        ("sc".into(), sc.to_string()),
+        ("inst".into(), inst.to_string()),
+        ("kind".into(), "final".into()),
+        ("offset_interpolation".into(), "linear".into()),
+        ("parents".into(), parents_text.join(" ")),
+        (
+            "method".into(),
+            "temperature model: adiabatic (1 degC bins) and eclipse (adaptive bins >= 15 points) branches on 7-orbit windows, jumps normalised, mapped through T_S(t), compressed to connected linear segments".into(),
+        ),
+        (
+            "parameters".into(),
+            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress}).to_string(),
+        ),
+        ("orbits".into(), format!("{first}-{last}")),
+        ("jumps".into(), jumps_text(&model.jumps)),
+        ("max_deviation_nt".into(), format!("{:.6}", c.max_deviation)),
+        (
+            "software".into(),
+            format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION")),
+        ),
+    ];
+    let (stored, _) = calstore::store(
+        &calstore::cal_dir(out, sc, inst),
+        sc,
+        inst,
+        CalTable { header, rows },
+    )?;
+    // Per-orbit figures: rows starting in the orbit, the deviation at its samples.
+    let per_orbit = orbits
+        .iter()
+        .map(|&(n, a, b)| {
+            let i0 = epoch.partition_point(|&t| t < a);
+            let i1 = epoch.partition_point(|&t| t < b);
+            let ks: Vec<Knot> = c
+                .knots
+                .iter()
+                .copied()
+                .filter(|k| k.t >= a && k.t < b)
+                .collect();
+            let dev = if i1 > i0 {
+                compress::max_deviation(&c.knots, &epoch[i0..i1], &o1[i0..i1], &o2[i0..i1])
+            } else {
+                0.0
+            };
+            let ecl = if i1 > i0 {
+                epoch[i0..i1]
+                    .iter()
+                    .filter(|&&t| model.is_eclipse(t))
+                    .count() as f64
+                    / (i1 - i0) as f64
+            } else {
+                0.0
+            };
+            OrbitTableStats {
+                orbit: n,
+                rows: ks.len(),
+                max_deviation_nt: dev,
+                jumps: model.jumps.iter().filter(|j| j.t >= a && j.t < b).count(),
+                eclipse_fraction: ecl,
+            }
+        })
+        .collect();
+    Ok(TablesRun {
+        table: stored,
+        model,
+        knots: c.knots,
+        per_orbit,
+        max_deviation_nt: c.max_deviation,
+    })
+}

@@ -1,0 +1,187 @@
+//! The whole chain on the committed 1x test archive against the simulator's
+//! truth: the final table's offsets, the original method's, and the despun L2
+//! field's residual spin tone in the ROI.
+
+mod common;
+
+use common::truth::{self, percentile};
+use fgmcal::io::product::{read_nc, PData};
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::run_products::run_products;
+use fgmcal::pipeline::tables_stage::run_tables;
+use fgmcal::pipeline::Config;
+use fgmcal::products::Level;
+use fgmcal::table::TableEval;
+use fgmcal::types::{FieldRange, Instrument, Spacecraft};
+
+fn rms(x: &[f64]) -> f64 {
+    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
+}
+
+#[test]
+fn final_table_and_l2_against_truth() {
+    let root = truth::testdata();
+    let archive = Archive::scan(&root.join("l1")).unwrap();
+    let out = common::tmpdir("chain-truth");
+    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+    let mut cfg = Config::default();
+    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
+    let off = run_offsets(&archive, sc, inst, &out, &cfg, None, &|_, _| {}).unwrap();
+    let days = &archive.days[&(sc, inst)];
+    let tab = run_tables(
+        days,
+        sc,
+        inst,
+        &out,
+        &off.plan,
+        &off.orbits,
+        &off.prior,
+        std::slice::from_ref(&off.prior_ref),
+        &cfg,
+    )
+    .unwrap();
+    let t = truth::load(&root, "mms1", "afg");
+
+    // Offsets of both tables at every low-range ROI sample, against truth.
+    let fin = TableEval::new(&tab.table.table).unwrap();
+    let pre = TableEval::new(&off.preliminary.table).unwrap();
+    let in_roi = |x: i64| {
+        t.events
+            .roi
+            .iter()
+            .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
+    };
+    let disturbed = |x: i64| {
+        t.events
+            .eclipses
+            .iter()
+            .any(|e| x >= e.start_tt2000 && x < e.end_tt2000 + 6 * 3_600_000_000_000)
+    };
+    let (mut ef, mut ep, mut ef_d, mut ep_d) = (vec![], vec![], vec![], vec![]);
+    for i in 0..t.epoch.len() {
+        let x = t.epoch[i];
+        if t.range[i] != 0 || !in_roi(x) {
+            continue;
+        }
+        let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x)) else {
+            continue;
+        };
+        for k in 0..2 {
+            let o = t.offsets[i][k] as f64;
+            ef.push(a.o[k] - o);
+            ep.push(b.o[k] - o);
+            if disturbed(x) {
+                ef_d.push(a.o[k] - o);
+                ep_d.push(b.o[k] - o);
+            }
+        }
+    }
+    let p99 = percentile(&mut ef.iter().map(|e| e.abs()).collect::<Vec<_>>(), 0.99);
+    let (ef, ep_d, ef_d) = (ef, ep_d, ef_d);
+    println!(
+        "spin-plane offset error in the ROI ({} sample components)",
+        ef.len()
+    );
+    println!(
+        "  final table:     RMS {:7.1} pT, 99th percentile {:7.1} pT",
+        rms(&ef) * 1e3,
+        p99 * 1e3
+    );
+    println!("  original method: RMS {:7.1} pT", rms(&ep) * 1e3);
+    println!(
+        "  eclipse entry to 6 h after exit: final RMS {:.1} pT, original RMS {:.1} pT (x{:.1})",
+        rms(&ef_d) * 1e3,
+        rms(&ep_d) * 1e3,
+        rms(&ep_d) / rms(&ef_d)
+    );
+    let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
+    println!(
+        "  rows per orbit: mean {:.1}, max {}",
+        rows.iter().sum::<usize>() as f64 / rows.len() as f64,
+        rows.iter().max().unwrap()
+    );
+
+    // L2 with the final table: residual spin tone of the despun field in the ROI.
+    run_products(
+        &archive,
+        sc,
+        inst,
+        Level::L2,
+        &tab.table,
+        &[],
+        &[],
+        &out,
+        &cfg,
+        &|_, _| {},
+    )
+    .unwrap();
+    let mut tones = Vec::new();
+    for f in walk(&out.join("mms1/fgm/srvy/l2")) {
+        let p = read_nc(&f).unwrap();
+        let (Some(PData::Tt2000(ep)), Some(PData::F32(b)), Some(PData::U32(fl))) = (
+            p.var("Epoch").map(|v| v.data.clone()),
+            p.var("mms1_fgm_b_dmpa_srvy_l2").map(|v| v.data.clone()),
+            p.var("mms1_fgm_flag_srvy_l2").map(|v| v.data.clone()),
+        ) else {
+            panic!("{}: missing variables", f.display());
+        };
+        // 15-min blocks in the ROI in low range without flags.
+        let mut i = 0;
+        while i < ep.len() {
+            let j = ep.partition_point(|&x| x < ep[i] + 900_000_000_000);
+            let ok = (i..j).all(|k| {
+                let ti = t.epoch.partition_point(|&x| x < ep[k]);
+                fl[k] == 0
+                    && ti < t.epoch.len()
+                    && t.epoch[ti] == ep[k]
+                    && t.range[ti] == 0
+                    && t.active[ti] == 0
+                    && in_roi(ep[k])
+            });
+            if ok && j - i > 100 {
+                // DFT of (L2 − truth) at the spin frequency from the sun pulses (≈ 1/20 s).
+                let (mut re, mut im) = ([0.0f64; 2], [0.0f64; 2]);
+                let w = 2.0 * std::f64::consts::PI / 20.0;
+                for k in i..j {
+                    let ti = t.epoch.partition_point(|&x| x < ep[k]);
+                    let s = (ep[k] - ep[i]) as f64 * 1e-9;
+                    for c in 0..2 {
+                        let d = (b[4 * k + c] - t.b_dmpa[ti][c]) as f64;
+                        re[c] += d * (w * s).cos();
+                        im[c] += d * (w * s).sin();
+                    }
+                }
+                let n = (j - i) as f64;
+                let amp = (0..2)
+                    .map(|c| 2.0 * (re[c] * re[c] + im[c] * im[c]).sqrt() / n)
+                    .fold(0.0, f64::max);
+                tones.push(amp);
+            }
+            i = j;
+        }
+    }
+    let med = percentile(&mut tones.clone(), 0.5);
+    let p95 = percentile(&mut tones, 0.95);
+    println!("residual spin tone of L2 DMPA minus truth in the ROI: median {:.1} pT, 95th percentile {:.1} pT", med * 1e3, p95 * 1e3);
+    assert!(p95 < 0.020, "spin tone {p95} nT");
+    assert!(rms(&ef) <= 0.020, "final RMS {} nT", rms(&ef));
+    assert!(p99 <= 0.050, "final p99 {p99} nT");
+    assert!(rms(&ep_d) >= 10.0 * rms(&ef_d));
+}
+
+fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(d) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                v.extend(walk(&p));
+            } else if p.extension().is_some_and(|e| e == "nc") {
+                v.push(p);
+            }
+        }
+    }
+    v.sort();
+    v
+}
