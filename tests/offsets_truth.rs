@@ -37,12 +37,12 @@ fn dynamic_offsets_and_original_method_against_truth() {
         .filter(|r| r.good && t.active_fraction(r.t_start, r.t_end) == 0.0)
     {
         let o = t.mean_offsets(r.t_start, r.t_end);
-        for k in 0..2 {
-            let e = r.o[k] - o[k];
+        for ((est, tru), sig) in r.o.iter().zip(o).zip(r.sigma) {
+            let e = est - tru;
             err.push(e.abs());
             n += 1;
-            in1 += usize::from(e.abs() <= r.sigma[k]);
-            in2 += usize::from(e.abs() <= 2.0 * r.sigma[k]);
+            in1 += usize::from(e.abs() <= sig);
+            in2 += usize::from(e.abs() <= 2.0 * sig);
         }
     }
     let med = percentile(&mut err.clone(), 0.5) * 1e3;
