@@ -170,7 +170,10 @@ fn final_table_and_l2_against_truth() {
     assert!(rms(&ef) <= 0.080, "final RMS {} nT", rms(&ef));
     assert!(p99 <= 0.350, "final p99 {p99} nT");
     assert!(rms(&ep_d) >= 3.0 * rms(&ef_d));
-    assert!(rms(&ef) * 3.0 <= rms(&ep), "the final table must beat the original method");
+    assert!(
+        rms(&ef) * 3.0 <= rms(&ep),
+        "the final table must beat the original method"
+    );
 }
 
 fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
