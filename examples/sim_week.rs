@@ -43,6 +43,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .split(',')
         .map(|s| s.parse())
         .collect::<Result<_, _>>()?;
+    if let Ok(v) = std::env::var("FGMCAL_SIM_DEFLATE") {
+        cfg.deflate = if v == "none" { None } else { Some(v.parse()?) };
+    }
     let _ = std::fs::remove_dir_all(&out);
     let t0 = Instant::now();
     let last = AtomicU64::new(0);

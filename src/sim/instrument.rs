@@ -234,9 +234,9 @@ impl InstModel {
         } + rng::uniform(&mut r, -3.0, 3.0);
         let thermal_sensor = ThermalParams {
             t_sun,
-            a1: rng::uniform(&mut r, 2.8, 3.5),
+            a1: rng::uniform(&mut r, 4.0, 4.8),
             ph1: rng::uniform(&mut r, 0.0, 2.0 * PI),
-            a2: rng::uniform(&mut r, 0.5, 0.9),
+            a2: rng::uniform(&mut r, 0.7, 1.1),
             ph2: rng::uniform(&mut r, 0.0, 2.0 * PI),
             delta_eclipse: rng::uniform(&mut r, 48.0, 52.0),
             tau_s: rng::uniform(&mut r, 19_000.0, 23_000.0),

@@ -325,10 +325,46 @@ pub fn simulate(
         .map(|p| (p.grid.len() * p.insts.len()) as u64)
         .sum();
     progress(0, run.total);
-    let outs: Vec<ScOut> = plans
-        .par_iter()
-        .map(|p| run_sc(&run, p))
-        .collect::<Result<_, _>>()?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<WriteJob>(2);
+    let deflate = cfg.deflate;
+    let (outs, written) = std::thread::scope(|scope| {
+        let writer = scope.spawn(move || -> Result<(), SimError> {
+            let (mut busy_l1, mut busy_truth) = (0.0, 0.0);
+            for job in rx {
+                let t0 = std::time::Instant::now();
+                l1::write_day(&job.l1_path, &job.l1, deflate)?;
+                let t1 = std::time::Instant::now();
+                truth::write_truth_day(&job.truth_path, &job.truth, deflate)?;
+                busy_l1 += (t1 - t0).as_secs_f64();
+                busy_truth += t1.elapsed().as_secs_f64();
+            }
+            tracing::debug!(busy_l1, busy_truth, "simulator writer");
+            if std::env::var_os("FGMCAL_SIM_TIMING").is_some() {
+                eprintln!("writer busy: l1 {busy_l1:.1} s, truth {busy_truth:.1} s");
+            }
+            Ok(())
+        });
+        // Leave one core to the writer (it is the bottleneck with compression on).
+        let n = rayon::current_num_threads();
+        let compute = || -> Result<Vec<ScOut>, SimError> {
+            plans.par_iter().map(|p| run_sc(&run, p, &tx)).collect()
+        };
+        let outs = match rayon::ThreadPoolBuilder::new()
+            .num_threads(n.saturating_sub(1).max(1))
+            .build()
+        {
+            Ok(pool) if n > 1 => pool.install(compute),
+            _ => compute(),
+        };
+        drop(tx);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(SimError::Invalid("the file writer panicked".into())));
+        (outs, written)
+    });
+    // A writer error explains a compute-side "writer stopped".
+    written?;
+    let outs = outs?;
     let mut s = SimSummary {
         l1_files: Vec::new(),
         truth_files: Vec::new(),
@@ -677,7 +713,7 @@ fn sc_day(run: &Run, p: &ScPlan, ts: &[i64], fl: &mut FluctState) -> ScDay {
     out
 }
 
-fn run_sc(run: &Run, p: &ScPlan) -> Result<ScOut, SimError> {
+fn run_sc(run: &Run, p: &ScPlan, tx: &Writer) -> Result<ScOut, SimError> {
     let mut fl = FluctState::new(run.cfg.seed, p.sc.number());
     let mut range_state: Vec<Option<bool>> = vec![None; p.insts.len()];
     let mut jump_range: Vec<Vec<u8>> = p.insts.iter().map(|i| vec![0; i.jumps.len()]).collect();
@@ -701,7 +737,7 @@ fn run_sc(run: &Run, p: &ScPlan) -> Result<ScOut, SimError> {
             .par_iter()
             .zip(range_state.par_iter_mut())
             .zip(jump_range.par_iter_mut())
-            .map(|((ip, rs), jr)| inst_day(run, p, ip, d, i0, i1, &day, rs, jr))
+            .map(|((ip, rs), jr)| inst_day(run, p, ip, (d, i0, i1), &day, rs, jr, tx))
             .collect::<Result<_, _>>()?;
         for r in res {
             out.l1_files.push(r.l1);
@@ -723,17 +759,33 @@ struct DayOut {
     samples: u64,
 }
 
+/// A finished day for the writer thread. All NetCDF writing happens on that one
+/// thread: libnetcdf serialises every call behind a global lock, so writing from the
+/// rayon workers would stall them; this way computing the next days overlaps with
+/// compressing and writing the finished ones.
+struct WriteJob {
+    l1_path: PathBuf,
+    l1: L1Day,
+    truth_path: PathBuf,
+    truth: TruthDay,
+}
+
+type Writer = std::sync::mpsc::SyncSender<WriteJob>;
+
+fn writer_gone() -> SimError {
+    SimError::Invalid("the file writer stopped".into())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn inst_day(
     run: &Run,
     p: &ScPlan,
     ip: &InstPlan,
-    d: usize,
-    i0: usize,
-    i1: usize,
+    (d, i0, i1): (usize, usize, usize),
     day: &ScDay,
     range_state: &mut Option<bool>,
     jump_range: &mut [u8],
+    tx: &Writer,
 ) -> Result<DayOut, SimError> {
     let m = &ip.model;
     let ts = &p.grid[i0..i1];
@@ -897,7 +949,6 @@ fn inst_day(
         let msg: Vec<String> = errs.iter().map(|e| e.to_string()).collect();
         return Err(SimError::Invalid(msg.join("; ")));
     }
-    l1::write_day(&l1_path, &l1day, run.cfg.deflate)?;
     let hk_true = &ip.hk_true[hk.clone()];
     let tday = TruthDay {
         spacecraft: p.sc.to_string(),
@@ -932,11 +983,18 @@ fn inst_day(
         o12_adiabatic: ip.hk_o12[hk].to_vec(),
     };
     let truth_path = truth::truth_path(&run.truth_root, p.sc, m.instrument, date);
-    truth::write_truth_day(&truth_path, &tday, run.cfg.deflate)?;
+    let n_kept = keep.len() as u64;
+    tx.send(WriteJob {
+        l1_path: l1_path.clone(),
+        l1: l1day,
+        truth_path: truth_path.clone(),
+        truth: tday,
+    })
+    .map_err(|_| writer_gone())?;
     Ok(DayOut {
         l1: l1_path,
         truth: truth_path,
-        samples: keep.len() as u64,
+        samples: n_kept,
     })
 }
 
