@@ -2,7 +2,6 @@
 //! `cargo run --example sim_inspect -- <out> <sc> <inst>`
 use fgmcal::l1::read_day;
 use fgmcal::sim::{read_events, read_truth_day, truth};
-use fgmcal::time::Tt2000;
 use fgmcal::types::{Instrument, Spacecraft};
 use std::path::PathBuf;
 
@@ -130,6 +129,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Err(e) => println!("{}: ERR {e}", f.display()),
         }
     }
-    let _ = Tt2000(0);
     Ok(())
 }
