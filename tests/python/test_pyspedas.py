@@ -37,6 +37,10 @@ def data_dir(tmp_path_factory):
     fgmcal("offsets", "--l1", sim / "l1", "--out", out)
     fgmcal("products", "--level", "l2pre", "--l1", sim / "l1", "--out", out, "--format", "cdf")
     os.environ["MMS_DATA_DIR"] = str(out)
+    # pySPEDAS reads MMS_DATA_DIR when first imported; another test may have
+    # imported it already, so set its configuration as the variable would.
+    from pyspedas.projects.mms.config import CONFIG
+    CONFIG["local_data_dir"] = str(out)
     return out
 
 
