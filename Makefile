@@ -13,7 +13,7 @@ PY := $(VENV)/bin/python
 DEMO_DIR ?= build/demo
 BIN := target/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf
 
 all: build
 
@@ -71,3 +71,8 @@ testdata: release
 clean:
 	$(CARGO) clean
 	rm -rf build
+
+# CDF codec throughput beside cdflib on the same data (not a test).
+bench-cdf: deps venv
+	$(CARGO) run --release --example cdf_bench 1382400 6 build/bench_cdf.cdf
+	$(PY) tests/python/bench_cdf_cdflib.py build/bench_cdf.cdf

@@ -1,6 +1,7 @@
 //! Throughput of the CDF codec: one day of 16 S/s data (1.4 M records of
 //! [f32; 4] plus TT2000), GZIP level 6, appended in one-hour chunks.
-//! `cargo run --release --example cdf_bench [records] [gzip level, 0 = none]`
+//! `cargo run --release --example cdf_bench [records] [gzip level, 0 = none] [keep.cdf]`
+//! (`tests/python/bench_cdf_cdflib.py` times cdflib on the kept file and the same data.)
 use fgmcal::io::cdf::{CdfFile, CdfWriter, Compression, DataType, VarSpec, WriterOptions};
 use std::fs::OpenOptions;
 use std::time::Instant;
@@ -75,5 +76,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("write  {tw:.2} s  {:.1} MB/s of payload", payload / tw);
     println!("read   {tr:.2} s  {:.1} MB/s of payload", payload / tr);
     println!("md5    {tm:.2} s  {:.1} MB/s of file", size / tm);
+    if let Some(keep) = std::env::args().nth(3) {
+        std::fs::copy(&path, keep)?;
+    }
     Ok(())
 }
