@@ -62,9 +62,9 @@ fn true_table_gives_the_true_field_within_noise() {
         if f.flags[k] != 0 || t.range[i] != 0 {
             continue;
         }
-        for c in 0..3 {
+        for (c, s) in sq.iter_mut().enumerate() {
             let d = f.dmpa[k][c] as f64 - t.b_dmpa[i][c] as f64;
-            sq[c] += d * d;
+            *s += d * d;
         }
         n += 1;
     }
