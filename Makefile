@@ -13,7 +13,7 @@ PY := $(VENV)/bin/python
 DEMO_DIR ?= build/demo
 BIN := target/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf accuracy
 
 all: build
 
@@ -76,3 +76,8 @@ clean:
 bench-cdf: deps venv
 	$(CARGO) run --release --example cdf_bench 1382400 6 build/bench_cdf.cdf
 	$(PY) tests/python/bench_cdf_cdflib.py build/bench_cdf.cdf
+
+# Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
+accuracy: release
+	$(CARGO) run --release --example accuracy_week -- 1x 7 1 2 build/accuracy-1x
+	$(CARGO) run --release --example accuracy_week -- 1a 7 1 2 build/accuracy-1a
