@@ -20,7 +20,9 @@ fn rms(x: &[f64]) -> f64 {
 fn p99(x: &[f64]) -> f64 {
     let mut v: Vec<f64> = x.iter().map(|e| e.abs()).collect();
     v.sort_by(|a, b| a.total_cmp(b));
-    v.get(((v.len().max(1) - 1) as f64 * 0.99) as usize).copied().unwrap_or(f64::NAN)
+    v.get(((v.len().max(1) - 1) as f64 * 0.99) as usize)
+        .copied()
+        .unwrap_or(f64::NAN)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -31,35 +33,68 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fast: f64 = a.get(4).map_or(Ok(2.0), |s| s.parse())?;
     let dir = PathBuf::from(a.get(5).map_or("build/accuracy", |s| s.as_str()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut sc = SimConfig::new(dir.join("sim"), phase, NaiveDate::from_ymd_opt(2016, 7, 1).ok_or("date")?, days);
+    let mut sc = SimConfig::new(
+        dir.join("sim"),
+        phase,
+        NaiveDate::from_ymd_opt(2016, 7, 1).ok_or("date")?,
+        days,
+    );
     sc.rate_slow = slow;
     sc.rate_fast = fast;
     let t = std::time::Instant::now();
     simulate(&sc, &|_, _| {})?;
-    println!("simulated {phase:?} {days} days at {slow}/{fast} S/s, all 8 instruments, in {:.0} s", t.elapsed().as_secs_f64());
+    println!(
+        "simulated {phase:?} {days} days at {slow}/{fast} S/s, all 8 instruments, in {:.0} s",
+        t.elapsed().as_secs_f64()
+    );
     let archive = Archive::scan(&dir.join("sim/l1"))?;
     let out = dir.join("out");
     let cfg = Config::default();
     println!("instrument  final RMS  final p99  original RMS  orig/final (eclipse to +6 h)  rows/orbit mean max  jumps");
     for (&(s, i), days) in &archive.days {
         let off = run_offsets(&archive, s, i, &out, &cfg, None, &|_, _| {})?;
-        let tab = run_tables(days, s, i, &out, &off.plan, &off.orbits, &off.prior, std::slice::from_ref(&off.prior_ref), &cfg)?;
+        let tab = run_tables(
+            days,
+            s,
+            i,
+            &out,
+            &off.plan,
+            &off.orbits,
+            &off.prior,
+            std::slice::from_ref(&off.prior_ref),
+            &cfg,
+        )?;
         let fin = TableEval::new(&tab.table.table)?;
         let pre = TableEval::new(&off.preliminary.table)?;
         let tdir = dir.join("sim/truth").join(s.to_string()).join(i.as_str());
         let ev = read_events(&tdir.join(format!("{s}_{i}_truth_events.json")))?;
         let (mut ef, mut ep, mut ef_d, mut ep_d) = (vec![], vec![], vec![], vec![]);
-        let mut files: Vec<_> = std::fs::read_dir(&tdir)?.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "nc")).collect();
+        let mut files: Vec<_> = std::fs::read_dir(&tdir)?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "nc"))
+            .collect();
         files.sort();
         for f in files {
             let d = read_truth_day(&f)?;
             for k in 0..d.epoch.len() {
                 let x = d.epoch[k];
-                if d.range[k] != 0 || !ev.roi.iter().any(|r| x >= r.start_tt2000 && x < r.end_tt2000) {
+                if d.range[k] != 0
+                    || !ev
+                        .roi
+                        .iter()
+                        .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
+                {
                     continue;
                 }
-                let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x)) else { continue };
-                let dist = ev.eclipses.iter().any(|e| x >= e.start_tt2000 && x < e.end_tt2000 + 6 * 3_600_000_000_000);
+                let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x))
+                else {
+                    continue;
+                };
+                let dist = ev
+                    .eclipses
+                    .iter()
+                    .any(|e| x >= e.start_tt2000 && x < e.end_tt2000 + 6 * 3_600_000_000_000);
                 for c in 0..2 {
                     let o = d.offsets[k][c] as f64;
                     ef.push(a.o[c] - o);

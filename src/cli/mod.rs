@@ -69,3 +69,21 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     pb.set_prefix(what.to_string());
     pb
 }
+
+/// Scan an L1 archive, or say why not (exit status 2).
+pub(crate) fn scan_archive(root: &std::path::Path) -> Result<fgmcal::l1::Archive, i32> {
+    fgmcal::l1::Archive::scan(root).map_err(|e| {
+        eprintln!("error: {}: cannot scan the archive: {e}", root.display());
+        2
+    })
+}
+
+/// Whether (sc, inst) passes the --spacecraft / --instruments selection (empty: all).
+pub(crate) fn selected(
+    sc: fgmcal::types::Spacecraft,
+    inst: fgmcal::types::Instrument,
+    scs: &[fgmcal::types::Spacecraft],
+    insts: &[fgmcal::types::Instrument],
+) -> bool {
+    (scs.is_empty() || scs.contains(&sc)) && (insts.is_empty() || insts.contains(&inst))
+}

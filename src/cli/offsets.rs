@@ -1,7 +1,6 @@
 //! `fgmcal offsets`: dynamic spin-plane offsets per interval and the
 //! preliminary (orbit-constant) table, per spacecraft and instrument.
 
-use fgmcal::l1::Archive;
 use fgmcal::pipeline::run_offsets::run_offsets;
 use fgmcal::pipeline::Config;
 use fgmcal::types::{Instrument, Spacecraft};
@@ -30,20 +29,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match Archive::scan(&a.l1) {
+    let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
-            return 2;
-        }
+        Err(rc) => return rc,
     };
     let cfg = Config::default();
     let mut summaries = Vec::new();
     let mut rc = 0;
     for &(sc, inst) in archive.days.keys() {
-        if (!a.spacecraft.is_empty() && !a.spacecraft.contains(&sc))
-            || (!a.instruments.is_empty() && !a.instruments.contains(&inst))
-        {
+        if !crate::cli::selected(sc, inst, &a.spacecraft, &a.instruments) {
             continue;
         }
         let pb = crate::cli::progress(1, &format!("{sc} {inst}"));

@@ -2,7 +2,6 @@
 //! of the level's kind and write the products.
 
 use fgmcal::io::product::Format;
-use fgmcal::l1::Archive;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::run_products::{latest_table, run_products};
 use fgmcal::pipeline::Config;
@@ -34,12 +33,9 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match Archive::scan(&a.l1) {
+    let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
-            return 2;
-        }
+        Err(rc) => return rc,
     };
     let mut cfg = Config::default();
     cfg.products.formats = a.format.clone();
@@ -49,7 +45,7 @@ pub fn run(a: Args) -> i32 {
     };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
-        if !a.spacecraft.is_empty() && !a.spacecraft.contains(&sc) {
+        if !crate::cli::selected(sc, inst, &a.spacecraft, &[]) {
             continue;
         }
         if level == Level::L2 && inst != cfg.products.survey_instrument {

@@ -1,7 +1,7 @@
 //! `fgmcal tables`: the temperature model and the final (linear) tables, from
 //! the dynamic-offset products on disk.
 
-use fgmcal::l1::{read_prior, Archive};
+use fgmcal::l1::read_prior;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::run_products::read_offsets;
 use fgmcal::pipeline::tables_stage::run_tables;
@@ -28,19 +28,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match Archive::scan(&a.l1) {
+    let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {}: cannot scan the archive: {e}", a.l1.display());
-            return 2;
-        }
+        Err(rc) => return rc,
     };
     let cfg = Config::default();
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
-        if (!a.spacecraft.is_empty() && !a.spacecraft.contains(&sc))
-            || (!a.instruments.is_empty() && !a.instruments.contains(&inst))
-        {
+        if !crate::cli::selected(sc, inst, &a.spacecraft, &a.instruments) {
             continue;
         }
         let r = (|| -> Result<_, Box<dyn std::error::Error>> {
