@@ -23,12 +23,17 @@ pub(crate) struct Obs {
     pub piece: usize,
     /// Time from the window's reference, days (used with the drift term).
     pub days: f64,
+    /// Seconds since the end of the last eclipse stretch for an ambient-branch
+    /// point inside the recovery span; NaN otherwise.
+    pub rec: f64,
 }
 
 #[derive(Clone, Debug)]
 pub(crate) struct AxisFit {
     pub a: PwLinear,
     pub e: Option<PwLinear>,
+    /// Post-eclipse recovery term ρ(τ), τ = s since the stretch end (last coef 0).
+    pub r: Option<PwLinear>,
     /// Level per piece (None: no data in that piece).
     pub levels: Vec<Option<f64>>,
     /// Linear drift in time, nT/day (0 without the drift term).
@@ -120,13 +125,21 @@ pub(crate) fn fit_axis(
         };
         let ma = ak.len();
         let me = ek.as_ref().map_or(0, |k| k.len());
+        // Recovery knots: only where the window holds recovery points; the last
+        // knot's value is fixed at 0 (no column).
+        let rk: Option<&[f64]> = (cfg.recovery_knots_s.len() >= 2
+            && n_a_pts > 0
+            && used.iter().any(|&i| obs[i].rec.is_finite()))
+        .then_some(&cfg.recovery_knots_s[..]);
+        let mr = rk.map_or(0, |k| k.len() - 1);
+        let r0 = ma + me;
         // Level columns: pieces with data, the first of them fixed at 0.
         let mut has = vec![false; n_pieces];
         for &i in &used {
             has[obs[i].piece] = true;
         }
         let mut col: Vec<Option<usize>> = vec![None; n_pieces];
-        let mut np = ma + me;
+        let mut np = ma + me + mr;
         let mut first = true;
         for p in 0..n_pieces {
             if has[p] {
@@ -161,6 +174,15 @@ pub(crate) fn fit_axis(
                         let (j, w) = PwLinear::basis(k, o.temp);
                         row.push((ma + j, 1.0 - w));
                         row.push((ma + j + 1, w));
+                    }
+                }
+            }
+            if let (Some(k), false) = (rk, o.eclipse) {
+                if o.rec.is_finite() && o.rec < k[mr] {
+                    let (j, w) = PwLinear::basis(k, o.rec);
+                    row.push((r0 + j, 1.0 - w));
+                    if j + 1 < mr {
+                        row.push((r0 + j + 1, w));
                     }
                 }
             }
@@ -212,6 +234,25 @@ pub(crate) fn fit_axis(
             }
             for j in 0..me {
                 nm.add(ma + j, ma + j, 1e-6 * wbar);
+            }
+        }
+        // Slope-difference penalty on ρ (non-uniform knots, the last value fixed at 0).
+        if let Some(k) = rk {
+            let lr = cfg.recovery_penalty * wbar;
+            for j in 1..k.len() - 1 {
+                let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
+                let s = 0.5 * (h0 + h1);
+                let d = [(j - 1, s / h0), (j, -s / h0 - s / h1), (j + 1, s / h1)];
+                for &(r, xr) in &d {
+                    for &(c, xc) in &d {
+                        if r < mr && c < mr {
+                            nm.add(r0 + r, r0 + c, lr * xr * xc);
+                        }
+                    }
+                }
+            }
+            for j in 0..mr {
+                nm.add(r0 + j, r0 + j, 1e-6 * wbar);
             }
         }
         for j in 0..ma {
@@ -291,6 +332,10 @@ pub(crate) fn fit_axis(
             e: ek.map(|k| PwLinear {
                 knots: k,
                 coef: x[ma..ma + me].to_vec(),
+            }),
+            r: rk.map(|k| PwLinear {
+                knots: k.to_vec(),
+                coef: x[r0..r0 + mr].iter().copied().chain([0.0]).collect(),
             }),
             levels,
             drift: dcol.map_or(0.0, |c| x[c]),

@@ -78,6 +78,12 @@ pub struct TempModelConfig {
     pub jump_nsigma: f64,
     /// Fit a linear drift in time per window in the segment-level fits (default true).
     pub fit_drift: bool,
+    /// Knots (s after the end of an eclipse stretch) of the post-eclipse recovery
+    /// term ρ(τ) added to the ambient branch; ρ = 0 from the last knot on. Empty:
+    /// no recovery term.
+    pub recovery_knots_s: Vec<f64>,
+    /// Slope-difference penalty of ρ, in units of the mean data weight (default 1).
+    pub recovery_penalty: f64,
 }
 
 impl Default for TempModelConfig {
@@ -97,6 +103,10 @@ impl Default for TempModelConfig {
             jump_min_nt: 0.05,
             jump_nsigma: 5.0,
             fit_drift: true,
+            recovery_knots_s: vec![
+                0.0, 900.0, 1800.0, 3600.0, 5400.0, 7200.0, 10800.0, 14400.0, 21600.0, 32400.0,
+            ],
+            recovery_penalty: 1.0,
         }
     }
 }
@@ -146,6 +156,17 @@ impl TempModelConfig {
         if self.clip_nsigma.is_nan() || self.clip_nsigma <= 0.0 {
             return bad("clip_nsigma must be > 0");
         }
+        let rk = &self.recovery_knots_s;
+        if rk.len() == 1
+            || rk.iter().any(|v| !v.is_finite())
+            || rk.windows(2).any(|w| w[1] <= w[0])
+            || rk.first().is_some_and(|&v| v != 0.0)
+            || !(self.recovery_penalty.is_finite() && self.recovery_penalty >= 0.0)
+        {
+            return bad(
+                "recovery_knots_s must be empty or increasing from 0, recovery_penalty ≥ 0",
+            );
+        }
         if self.e_min_per_bin == 0 {
             return bad("e_min_per_bin must be ≥ 1");
         }
@@ -189,6 +210,9 @@ pub struct WindowFit {
     pub a: [PwLinear; 2],
     /// δ = o^E − o^A per axis (None: no eclipse branch in this window).
     pub e: [Option<PwLinear>; 2],
+    /// Post-eclipse recovery ρ(τ) per axis, τ in s since the stretch end (None: none).
+    #[serde(default)]
+    pub r: [Option<PwLinear>; 2],
     /// Level per global segment (segments outside the window take the nearest one's).
     pub levels: Vec<[f64; 2]>,
     /// Drift per axis, nT/day, about `t_centre`.
@@ -200,14 +224,36 @@ pub struct WindowFit {
 }
 
 impl WindowFit {
-    /// This window's own o_axis at t for a given T_S, branch and segment (no blending).
+    /// This window's own o_axis at t for a given T_S, branch and segment (no blending),
+    /// without the recovery term.
     #[inline]
     pub fn value(&self, axis: usize, t: i64, temp: f64, eclipse: bool, seg: usize) -> f64 {
+        self.value_rec(axis, t, temp, eclipse, f64::NAN, seg)
+    }
+
+    /// As [`WindowFit::value`], with `rec` the seconds since the end of the last
+    /// eclipse stretch (NaN: none; used on the ambient branch only).
+    #[inline]
+    pub fn value_rec(
+        &self,
+        axis: usize,
+        t: i64,
+        temp: f64,
+        eclipse: bool,
+        rec: f64,
+        seg: usize,
+    ) -> f64 {
         let days = (t - self.t_centre) as f64 / DAY_NS;
         let mut v = self.a[axis].eval(temp) + self.levels[seg][axis] + self.drift[axis] * days;
         if eclipse {
             if let Some(e) = &self.e[axis] {
                 v += e.eval(temp);
+            }
+        } else if rec.is_finite() {
+            if let Some(r) = &self.r[axis] {
+                if rec < *r.knots.last().unwrap() {
+                    v += r.eval(rec);
+                }
             }
         }
         v
@@ -229,6 +275,16 @@ pub struct TempModel {
 }
 
 const DAY_NS: f64 = 86_400e9;
+
+/// Seconds from the end of the last eclipse stretch starting at or before t (0 inside
+/// it), NaN if there is none.
+fn since_exit(stretches: &[(i64, i64)], t: i64) -> f64 {
+    let k = stretches.partition_point(|s| s.0 <= t);
+    if k == 0 {
+        return f64::NAN;
+    }
+    ((t - stretches[k - 1].1).max(0)) as f64 * 1e-9
+}
 
 /// Number of elements of sorted `v` that are ≤ t, with a forward-moving hint.
 #[inline]
@@ -337,13 +393,19 @@ pub fn fit(
         for axis in 0..2 {
             let (y, sg) = (s.o[axis], s.sigma[axis]);
             if y.is_finite() && sg.is_finite() && sg > 0.0 {
+                let eclipse = dtdt < cfg.thermal.dtdt_threshold;
                 let o = Obs {
                     temp: s.temp,
                     y,
                     w: 1.0 / (sg * sg),
-                    eclipse: dtdt < cfg.thermal.dtdt_threshold,
+                    eclipse,
                     piece: 0,
                     days: 0.0,
+                    rec: if eclipse {
+                        f64::NAN
+                    } else {
+                        since_exit(&smoothed.stretches, s.t)
+                    },
                 };
                 prep.obs[axis][k].push((s.t, o));
                 any = true;
@@ -476,6 +538,7 @@ pub fn fit(
             chi_red: [f0.chi_red, f1.chi_red],
             a: [f0.a, f1.a],
             e: [f0.e, f1.e],
+            r: [f0.r, f1.r],
             levels,
         });
     }
@@ -565,18 +628,23 @@ impl TempModel {
         }
         let k = count_le(st_start, t, &mut c.stretch);
         let eclipse = k > 0 && t < self.smoothed.stretches[k - 1].1;
+        let rec = if k > 0 && !eclipse {
+            (t - self.smoothed.stretches[k - 1].1) as f64 * 1e-9
+        } else {
+            f64::NAN
+        };
         let seg = count_le(jt, t, &mut c.seg);
         let nc = count_le(centres, t, &mut c.win);
         let m = self.windows.len();
         let mut out = [0.0; 2];
         for (axis, o) in out.iter_mut().enumerate() {
             *o = if nc == 0 || nc == m {
-                self.windows[nc.min(m - 1)].value(axis, t, temp, eclipse, seg)
+                self.windows[nc.min(m - 1)].value_rec(axis, t, temp, eclipse, rec, seg)
             } else {
                 let (w0, w1) = (&self.windows[nc - 1], &self.windows[nc]);
                 let w = (t - w0.t_centre) as f64 / (w1.t_centre - w0.t_centre) as f64;
-                (1.0 - w) * w0.value(axis, t, temp, eclipse, seg)
-                    + w * w1.value(axis, t, temp, eclipse, seg)
+                (1.0 - w) * w0.value_rec(axis, t, temp, eclipse, rec, seg)
+                    + w * w1.value_rec(axis, t, temp, eclipse, rec, seg)
             };
         }
         out
