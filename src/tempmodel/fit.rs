@@ -26,6 +26,9 @@ pub(crate) struct Obs {
     /// Seconds since the end of the last eclipse stretch for an ambient-branch
     /// point inside the recovery span; NaN otherwise.
     pub rec: f64,
+    /// Seconds since the start of the eclipse stretch for an eclipse-branch point
+    /// inside the onset span; NaN otherwise.
+    pub ons: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -34,6 +37,8 @@ pub(crate) struct AxisFit {
     pub e: Option<PwLinear>,
     /// Post-eclipse recovery term ρ(τ), τ = s since the stretch end (last coef 0).
     pub r: Option<PwLinear>,
+    /// Eclipse onset term on the eclipse branch, τ = s since the stretch start (last coef 0).
+    pub s: Option<PwLinear>,
     /// Level per piece (None: no data in that piece).
     pub levels: Vec<Option<f64>>,
     /// Linear drift in time, nT/day (0 without the drift term).
@@ -133,13 +138,21 @@ pub(crate) fn fit_axis(
         .then_some(&cfg.recovery_knots_s[..]);
         let mr = rk.map_or(0, |k| k.len() - 1);
         let r0 = ma + me;
+        let sk: Option<&[f64]> = (cfg.onset_knots_s.len() >= 2
+            && ek.is_some()
+            && used
+                .iter()
+                .any(|&i| obs[i].eclipse && obs[i].ons.is_finite()))
+        .then_some(&cfg.onset_knots_s[..]);
+        let ms = sk.map_or(0, |k| k.len() - 1);
+        let s0 = r0 + mr;
         // Level columns: pieces with data, the first of them fixed at 0.
         let mut has = vec![false; n_pieces];
         for &i in &used {
             has[obs[i].piece] = true;
         }
         let mut col: Vec<Option<usize>> = vec![None; n_pieces];
-        let mut np = ma + me + mr;
+        let mut np = ma + me + mr + ms;
         let mut first = true;
         for p in 0..n_pieces {
             if has[p] {
@@ -183,6 +196,15 @@ pub(crate) fn fit_axis(
                     row.push((r0 + j, 1.0 - w));
                     if j + 1 < mr {
                         row.push((r0 + j + 1, w));
+                    }
+                }
+            }
+            if let (Some(k), true) = (sk, o.eclipse) {
+                if o.ons.is_finite() && o.ons < k[ms] {
+                    let (j, w) = PwLinear::basis(k, o.ons);
+                    row.push((s0 + j, 1.0 - w));
+                    if j + 1 < ms {
+                        row.push((s0 + j + 1, w));
                     }
                 }
             }
@@ -236,23 +258,28 @@ pub(crate) fn fit_axis(
                 nm.add(ma + j, ma + j, 1e-6 * wbar);
             }
         }
-        // Slope-difference penalty on ρ (non-uniform knots, the last value fixed at 0).
-        if let Some(k) = rk {
-            let lr = cfg.recovery_penalty * wbar;
+        // Slope-difference penalties on ρ and the onset term (non-uniform knots, the
+        // last value fixed at 0).
+        for (k, off, m, pen) in [
+            (rk, r0, mr, cfg.recovery_penalty),
+            (sk, s0, ms, cfg.onset_penalty),
+        ] {
+            let Some(k) = k else { continue };
+            let lr = pen * wbar;
             for j in 1..k.len() - 1 {
                 let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
                 let s = 0.5 * (h0 + h1);
                 let d = [(j - 1, s / h0), (j, -s / h0 - s / h1), (j + 1, s / h1)];
                 for &(r, xr) in &d {
                     for &(c, xc) in &d {
-                        if r < mr && c < mr {
-                            nm.add(r0 + r, r0 + c, lr * xr * xc);
+                        if r < m && c < m {
+                            nm.add(off + r, off + c, lr * xr * xc);
                         }
                     }
                 }
             }
-            for j in 0..mr {
-                nm.add(r0 + j, r0 + j, 1e-6 * wbar);
+            for j in 0..m {
+                nm.add(off + j, off + j, 1e-6 * wbar);
             }
         }
         for j in 0..ma {
@@ -336,6 +363,10 @@ pub(crate) fn fit_axis(
             r: rk.map(|k| PwLinear {
                 knots: k.to_vec(),
                 coef: x[r0..r0 + mr].iter().copied().chain([0.0]).collect(),
+            }),
+            s: sk.map(|k| PwLinear {
+                knots: k.to_vec(),
+                coef: x[s0..s0 + ms].iter().copied().chain([0.0]).collect(),
             }),
             levels,
             drift: dcol.map_or(0.0, |c| x[c]),

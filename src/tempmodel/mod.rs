@@ -84,6 +84,11 @@ pub struct TempModelConfig {
     pub recovery_knots_s: Vec<f64>,
     /// Slope-difference penalty of ρ, in units of the mean data weight (default 1).
     pub recovery_penalty: f64,
+    /// Knots (s after the start of an eclipse stretch) of the onset term added to the
+    /// eclipse branch; 0 from the last knot on. Empty: no onset term.
+    pub onset_knots_s: Vec<f64>,
+    /// Slope-difference penalty of the onset term (default 1).
+    pub onset_penalty: f64,
 }
 
 impl Default for TempModelConfig {
@@ -107,6 +112,8 @@ impl Default for TempModelConfig {
                 0.0, 900.0, 1800.0, 3600.0, 5400.0, 7200.0, 10800.0, 14400.0, 21600.0, 32400.0,
             ],
             recovery_penalty: 1.0,
+            onset_knots_s: vec![0.0, 600.0, 1200.0, 1800.0, 2700.0, 3600.0, 5400.0, 7200.0],
+            onset_penalty: 1.0,
         }
     }
 }
@@ -213,6 +220,9 @@ pub struct WindowFit {
     /// Post-eclipse recovery ρ(τ) per axis, τ in s since the stretch end (None: none).
     #[serde(default)]
     pub r: [Option<PwLinear>; 2],
+    /// Eclipse onset term per axis, τ in s since the stretch start (None: none).
+    #[serde(default)]
+    pub s: [Option<PwLinear>; 2],
     /// Level per global segment (segments outside the window take the nearest one's).
     pub levels: Vec<[f64; 2]>,
     /// Drift per axis, nT/day, about `t_centre`.
@@ -232,7 +242,8 @@ impl WindowFit {
     }
 
     /// As [`WindowFit::value`], with `rec` the seconds since the end of the last
-    /// eclipse stretch (NaN: none; used on the ambient branch only).
+    /// eclipse stretch on the ambient branch, since its start on the eclipse branch
+    /// (NaN: none).
     #[inline]
     pub fn value_rec(
         &self,
@@ -248,6 +259,11 @@ impl WindowFit {
         if eclipse {
             if let Some(e) = &self.e[axis] {
                 v += e.eval(temp);
+            }
+            if let (Some(s), true) = (&self.s[axis], rec.is_finite()) {
+                if rec < *s.knots.last().unwrap() {
+                    v += s.eval(rec);
+                }
             }
         } else if rec.is_finite() {
             if let Some(r) = &self.r[axis] {
@@ -284,6 +300,16 @@ fn since_exit(stretches: &[(i64, i64)], t: i64) -> f64 {
         return f64::NAN;
     }
     ((t - stretches[k - 1].1).max(0)) as f64 * 1e-9
+}
+
+/// Seconds from the start of the last eclipse stretch starting at or before t, NaN if
+/// there is none.
+fn since_entry(stretches: &[(i64, i64)], t: i64) -> f64 {
+    let k = stretches.partition_point(|s| s.0 <= t);
+    if k == 0 {
+        return f64::NAN;
+    }
+    (t - stretches[k - 1].0) as f64 * 1e-9
 }
 
 /// Number of elements of sorted `v` that are ≤ t, with a forward-moving hint.
@@ -405,6 +431,11 @@ pub fn fit(
                         f64::NAN
                     } else {
                         since_exit(&smoothed.stretches, s.t)
+                    },
+                    ons: if eclipse {
+                        since_entry(&smoothed.stretches, s.t)
+                    } else {
+                        f64::NAN
                     },
                 };
                 prep.obs[axis][k].push((s.t, o));
@@ -539,6 +570,7 @@ pub fn fit(
             a: [f0.a, f1.a],
             e: [f0.e, f1.e],
             r: [f0.r, f1.r],
+            s: [f0.s, f1.s],
             levels,
         });
     }
@@ -630,6 +662,8 @@ impl TempModel {
         let eclipse = k > 0 && t < self.smoothed.stretches[k - 1].1;
         let rec = if k > 0 && !eclipse {
             (t - self.smoothed.stretches[k - 1].1) as f64 * 1e-9
+        } else if eclipse {
+            (t - self.smoothed.stretches[k - 1].0) as f64 * 1e-9
         } else {
             f64::NAN
         };
