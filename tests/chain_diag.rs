@@ -118,7 +118,7 @@ fn diagnostics() {
     // Intervals: dynamic offset vs truth and model, by category.
     let mut ds = vec![vec![]; 7];
     let mut ms = vec![vec![]; 7];
-    let mut ecl_lab = vec![(0usize, 0usize); 7];
+    let mut ecl_lab = [(0usize, 0usize); 7];
     for o in &off.orbits {
         for r in &o.rows {
             if !r.good {
@@ -220,6 +220,24 @@ fn diagnostics() {
             j.d[0],
             j.d[1]
         );
+    }
+    for o in &off.orbits {
+        for r in &o.rows {
+            if r.t_center > 520_860_000_000_000_000 && r.t_center < 520_872_000_000_000_000 {
+                let tr = t.mean_offsets(r.t_start, r.t_end);
+                println!(
+                    "  iv {} – {} good {} reason {} o {:+.4} {:+.4} truth {:+.4} {:+.4}",
+                    fgmcal::time::Tt2000(r.t_start),
+                    fgmcal::time::Tt2000(r.t_end),
+                    r.good,
+                    r.reason,
+                    r.o[0],
+                    r.o[1],
+                    tr[0],
+                    tr[1]
+                );
+            }
+        }
     }
     for o in &tab.per_orbit {
         println!(

@@ -1,10 +1,12 @@
 //! Stages 3–4 for one instrument: the temperature model fitted to the dynamic
 //! offsets, mapped to every low-range sample, compressed into the final table.
 
+use super::offsets_stage::orbit_offsets;
 use super::plan::OrbitPlan;
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::{read_epoch_range, read_hk, DayFile};
+use crate::l1::{load_span, read_epoch_range, read_hk, DayFile};
+use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
 use crate::table::compress::{self, Knot};
@@ -72,8 +74,72 @@ pub fn run_tables(
     cfg: &Config,
 ) -> Result<TablesRun, PipelineError> {
     let ctx = || format!("{sc} {inst} temperature model");
+    // The archive's span (all ranges).
+    let (mut t_first, mut t_last) = (i64::MAX, i64::MIN);
+    for f in days.values() {
+        let (e, _) = read_epoch_range(&f.path)?;
+        if let (Some(a), Some(b)) = (e.first(), e.last()) {
+            t_first = t_first.min(*a);
+            t_last = t_last.max(*b);
+        }
+    }
+    // The partial orbits before the first and after the last perigee get their
+    // dynamic offsets here, so the model (and its jumps) covers the whole archive.
+    let mut all_orbits: Vec<Orbit> = plan.orbits.clone();
+    let mut extra: Vec<OrbitOffsets> = Vec::new();
+    const MIN_PARTIAL_NS: i64 = 3_600_000_000_000;
+    if let (Some(first), Some(last)) = (plan.orbits.first().cloned(), plan.orbits.last().cloned()) {
+        let mut parts = Vec::new();
+        if first.start_tt2000_ns - t_first > MIN_PARTIAL_NS {
+            parts.push(Orbit {
+                number: first.number - 1,
+                start_tt2000_ns: t_first,
+                end_tt2000_ns: first.start_tt2000_ns,
+            });
+        }
+        if t_last - last.end_tt2000_ns > MIN_PARTIAL_NS {
+            parts.push(Orbit {
+                number: last.number + 1,
+                start_tt2000_ns: last.end_tt2000_ns,
+                end_tt2000_ns: t_last + 1,
+            });
+        }
+        for o in parts {
+            if let Ok(run) = orbit_offsets(days, prior, &o, cfg) {
+                extra.push(run.offsets);
+                all_orbits.push(o);
+            }
+        }
+    }
+    all_orbits.sort_by_key(|o| o.start_tt2000_ns);
+    // Candidate jump times inside orbits: steps of the spin period in the sun pulses.
+    let mut candidates = Vec::new();
+    for o in &all_orbits {
+        let span = load_span(
+            days,
+            Tt2000(o.start_tt2000_ns),
+            Tt2000(o.end_tt2000_ns),
+            0.0,
+        )?;
+        let sun: Vec<i64> = span
+            .sun_epoch
+            .iter()
+            .copied()
+            .filter(|&t| t >= o.start_tt2000_ns && t < o.end_tt2000_ns)
+            .collect();
+        candidates.extend(
+            tempmodel::spin::spin_period_steps(
+                &sun,
+                cfg.tempmodel.spin_step_half,
+                cfg.tempmodel.spin_step_min_rel,
+            )
+            .into_iter()
+            .filter(|&t| t > o.start_tt2000_ns && t < o.end_tt2000_ns),
+        );
+    }
     let samples: Vec<OffsetSample> = offsets
         .iter()
+        .chain(extra.iter())
         .flat_map(|o| o.rows.iter())
         .map(|r| OffsetSample {
             t: r.t_center,
@@ -108,16 +174,21 @@ pub fn run_tables(
     let hk_v: Vec<f32> = idx.iter().map(|&i| hk_v[i]).collect();
     epoch.sort_unstable();
     epoch.dedup();
-    let orbits: Vec<(i64, i64, i64)> = plan
-        .orbits
+    let orbits: Vec<(i64, i64, i64)> = all_orbits
         .iter()
         .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
         .collect();
-    let model = tempmodel::fit(&samples, &hk_t, &hk_v, &orbits, &cfg.tempmodel).map_err(|e| {
-        PipelineError::TempModel {
-            context: ctx(),
-            source: e,
-        }
+    let model = tempmodel::fit_with_candidates(
+        &samples,
+        &hk_t,
+        &hk_v,
+        &orbits,
+        &candidates,
+        &cfg.tempmodel,
+    )
+    .map_err(|e| PipelineError::TempModel {
+        context: ctx(),
+        source: e,
     })?;
     let [o1, o2] = model.eval(&epoch);
     let c = compress::compress(&epoch, &o1, &o2, &model.breaks(), &cfg.compress).map_err(|e| {

@@ -49,6 +49,8 @@ pub(crate) struct AxisFit {
     pub n_clipped: usize,
     /// √(χ²/dof) of the used points.
     pub chi_red: f64,
+    /// χ² of the used points.
+    pub chi2: f64,
 }
 
 pub(crate) enum FitFail {
@@ -374,6 +376,7 @@ pub(crate) fn fit_axis(
             n_used,
             n_clipped: obs.len() - n_used,
             chi_red,
+            chi2,
         });
     }
 }

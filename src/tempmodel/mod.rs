@@ -17,6 +17,7 @@
 
 pub mod fit;
 pub mod pwlin;
+pub mod spin;
 pub mod synth;
 pub mod thermal;
 
@@ -89,6 +90,18 @@ pub struct TempModelConfig {
     pub onset_knots_s: Vec<f64>,
     /// Slope-difference penalty of the onset term (default 1).
     pub onset_penalty: f64,
+    /// A candidate jump time inside an orbit is placed at the best-fitting sample
+    /// boundary from this long before it (default 3600 s: a manoeuvre's spin-period
+    /// step comes at its end, the offset step at any time during it) ...
+    pub candidate_before_s: f64,
+    /// ... to this long after it (default 900 s).
+    pub candidate_after_s: f64,
+    /// Spin-period steps (candidate jump times) are sought comparing this many spins
+    /// on each side of a sun pulse (default 30) ...
+    pub spin_step_half: usize,
+    /// ... and need a relative step of at least this (default 1e-4; the period's
+    /// slow drift changes it by ~1e-5 over 30 spins).
+    pub spin_step_min_rel: f64,
 }
 
 impl Default for TempModelConfig {
@@ -114,6 +127,10 @@ impl Default for TempModelConfig {
             recovery_penalty: 1.0,
             onset_knots_s: vec![0.0, 600.0, 1200.0, 1800.0, 2700.0, 3600.0, 5400.0, 7200.0],
             onset_penalty: 1.0,
+            candidate_before_s: 3600.0,
+            candidate_after_s: 900.0,
+            spin_step_half: 30,
+            spin_step_min_rel: 1e-4,
         }
     }
 }
@@ -327,9 +344,54 @@ fn count_le(v: &[i64], t: i64, hint: &mut usize) -> usize {
     k
 }
 
+/// A piece of an orbit: the whole orbit, or the part between candidate jump times
+/// inside it.
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    orbit: usize,
+    /// End of the cell (exclusive), TT2000 ns.
+    t1: i64,
+}
+
 struct Prepared {
-    /// Per axis, per orbit index: observations (piece = orbit index for now).
+    cells: Vec<Cell>,
+    /// First cell of every orbit (and one past the last at the end).
+    first_cell: Vec<usize>,
+    /// Per axis, per cell: observations.
     obs: [Vec<Vec<(i64, Obs)>>; 2],
+}
+
+impl Prepared {
+    /// Buckets the per-orbit observations into cells split at `splits` (sorted).
+    fn new(orbits: &[(i64, i64, i64)], all: &[Vec<(i64, usize, Obs)>; 2], splits: &[i64]) -> Self {
+        let mut cells = Vec::new();
+        let mut first_cell = Vec::with_capacity(orbits.len() + 1);
+        for (k, o) in orbits.iter().enumerate() {
+            first_cell.push(cells.len());
+            for &s in splits.iter().filter(|&&s| s > o.1 && s < o.2) {
+                cells.push(Cell { orbit: k, t1: s });
+            }
+            cells.push(Cell { orbit: k, t1: o.2 });
+        }
+        first_cell.push(cells.len());
+        let mut obs = [vec![Vec::new(); cells.len()], vec![Vec::new(); cells.len()]];
+        for axis in 0..2 {
+            for &(t, k, o) in &all[axis] {
+                let c = (first_cell[k]..first_cell[k + 1])
+                    .find(|&c| t < cells[c].t1)
+                    .unwrap_or(first_cell[k + 1] - 1);
+                obs[axis][c].push((t, o));
+            }
+        }
+        Prepared {
+            cells,
+            first_cell,
+            obs,
+        }
+    }
+    fn has_data(&self, c: usize) -> bool {
+        !self.obs[0][c].is_empty() || !self.obs[1][c].is_empty()
+    }
 }
 
 fn window_range(n: usize, centre: usize, block: usize) -> (usize, usize) {
@@ -340,12 +402,12 @@ fn window_range(n: usize, centre: usize, block: usize) -> (usize, usize) {
     (lo, lo + block - 1)
 }
 
-/// Fits both axes over orbits lo..=hi with the given piece of every orbit.
+/// Fits both axes over the cells of orbits lo..=hi with the given piece of every cell.
 fn fit_window(
     prep: &Prepared,
     lo: usize,
     hi: usize,
-    piece_of_orbit: &dyn Fn(usize) -> usize,
+    piece_of_cell: &dyn Fn(usize) -> usize,
     n_pieces: usize,
     drift: Option<i64>,
     cfg: &TempModelConfig,
@@ -353,9 +415,9 @@ fn fit_window(
     let mut out = Vec::with_capacity(2);
     for axis in 0..2 {
         let mut obs = Vec::new();
-        for k in lo..=hi {
-            let p = piece_of_orbit(k);
-            obs.extend(prep.obs[axis][k].iter().map(|(t, o)| Obs {
+        for c in prep.first_cell[lo]..prep.first_cell[hi + 1] {
+            let p = piece_of_cell(c);
+            obs.extend(prep.obs[axis][c].iter().map(|(t, o)| Obs {
                 piece: p,
                 days: drift.map_or(0.0, |r| (t - r) as f64 / DAY_NS),
                 ..*o
@@ -368,7 +430,7 @@ fn fit_window(
     Ok([a, b])
 }
 
-/// Fits the temperature model.
+/// Fits the temperature model with jumps sought at orbit boundaries only.
 ///
 /// `hk_t`/`hk_temp`: the housekeeping T_S series (TT2000 ns, °C); `orbits`: (orbit
 /// number, start, end) in time order, TT2000 ns, a sample at `start` belonging to the
@@ -379,6 +441,22 @@ pub fn fit(
     hk_t: &[i64],
     hk_temp: &[f32],
     orbits: &[(i64, i64, i64)],
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
+    fit_with_candidates(samples, hk_t, hk_temp, orbits, &[], cfg)
+}
+
+/// As [`fit`], with candidate jump times inside orbits (e.g. spin-period steps at
+/// manoeuvres). Each candidate is moved to the boundary between consecutive samples
+/// within [`TempModelConfig::candidate_before_s`] before to
+/// [`TempModelConfig::candidate_after_s`] after it that fits best (least χ² with a
+/// free level on each side), then tested like an orbit boundary.
+pub fn fit_with_candidates(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[(i64, i64, i64)],
+    candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
     cfg.validate()?;
@@ -395,10 +473,8 @@ pub fn fit(
     let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
     let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
 
-    // Usable observations per axis and orbit.
-    let mut prep = Prepared {
-        obs: [vec![Vec::new(); n], vec![Vec::new(); n]],
-    };
+    // Usable observations per axis, with their orbit index.
+    let mut all: [Vec<(i64, usize, Obs)>; 2] = [Vec::new(), Vec::new()];
     let mut n_unusable = 0;
     let mut usable = 0;
     for s in samples {
@@ -416,7 +492,7 @@ pub fn fit(
             continue;
         };
         let mut any = false;
-        for axis in 0..2 {
+        for (axis, list) in all.iter_mut().enumerate() {
             let (y, sg) = (s.o[axis], s.sigma[axis]);
             if y.is_finite() && sg.is_finite() && sg > 0.0 {
                 let eclipse = dtdt < cfg.thermal.dtdt_threshold;
@@ -438,7 +514,7 @@ pub fn fit(
                         f64::NAN
                     },
                 };
-                prep.obs[axis][k].push((s.t, o));
+                list.push((s.t, k, o));
                 any = true;
             }
         }
@@ -448,24 +524,79 @@ pub fn fit(
             n_unusable += 1;
         }
     }
-    let has_data: Vec<usize> = (0..n)
-        .filter(|&k| !prep.obs[0][k].is_empty() || !prep.obs[1][k].is_empty())
-        .collect();
+    for v in all.iter_mut() {
+        v.sort_by_key(|x| x.0);
+    }
     let block = cfg.block_orbits;
 
-    // Pass 1: per-orbit levels, test each boundary between consecutive data orbits.
+    // Candidate jump times inside orbits, each moved to its best-fitting boundary.
+    let mut splits = Vec::new();
+    // Trial fits without clipping, so that their χ² are comparable (a misplaced step
+    // would otherwise be clipped away).
+    let trial_cfg = TempModelConfig {
+        clip_iterations: 0,
+        ..cfg.clone()
+    };
+    let mut cands: Vec<i64> = candidates.to_vec();
+    cands.sort_unstable();
+    for &c in &cands {
+        let Some(k) = starts.partition_point(|&x| x <= c).checked_sub(1) else {
+            continue;
+        };
+        if c >= orbits[k].2 {
+            continue;
+        }
+        let (a, b) = (
+            c - (cfg.candidate_before_s * 1e9) as i64,
+            c + (cfg.candidate_after_s * 1e9) as i64,
+        );
+        let ts: Vec<i64> = all[0].iter().filter(|x| x.1 == k).map(|x| x.0).collect();
+        let mut best: Option<(f64, i64)> = None;
+        for w in ts.windows(2) {
+            let tb = w[0] / 2 + w[1] / 2;
+            if tb < a || tb > b {
+                continue;
+            }
+            let mut sp = splits.clone();
+            sp.push(tb);
+            sp.sort_unstable();
+            let prep = Prepared::new(orbits, &all, &sp);
+            let (lo, hi) = window_range(n, k, block.max(2));
+            let c0 = prep.first_cell[lo];
+            let np = prep.first_cell[hi + 1] - c0;
+            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, &trial_cfg) else {
+                continue;
+            };
+            let chi2 = f[0].chi2 + f[1].chi2;
+            if best.is_none_or(|(x, _)| chi2 < x) {
+                best = Some((chi2, tb));
+            }
+        }
+        if let Some((_, tb)) = best {
+            splits.push(tb);
+            splits.sort_unstable();
+        }
+    }
+    let prep = Prepared::new(orbits, &all, &splits);
+    let cells = &prep.cells;
+    let nc = cells.len();
+    let has_data: Vec<usize> = (0..nc).filter(|&c| prep.has_data(c)).collect();
+
+    // Pass 1: per-cell levels, test each boundary between consecutive data cells.
     let mut boundary_tests = Vec::new();
-    let mut jump_after: Vec<usize> = Vec::new(); // orbit index p: jump between p and next data orbit
+    let mut jump_after: Vec<usize> = Vec::new(); // cell index p: jump between p and next data cell
     for w in has_data.windows(2) {
         let (p, q) = (w[0], w[1]);
-        let (lo, hi) = window_range(n, p, block.max(2));
-        let (lo, hi) = (lo.min(p), hi.max(q));
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - lo, hi - lo + 1, None, cfg) else {
+        let (lo, hi) = window_range(n, cells[p].orbit, block.max(2));
+        let (lo, hi) = (lo.min(cells[p].orbit), hi.max(cells[q].orbit));
+        let c0 = prep.first_cell[lo];
+        let np = prep.first_cell[hi + 1] - c0;
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - c0, np, None, cfg) else {
             continue;
         };
         let (Some(d0), Some(d1)) = (
-            f[0].level_diff(p - lo, q - lo),
-            f[1].level_diff(p - lo, q - lo),
+            f[0].level_diff(p - c0, q - c0),
+            f[1].level_diff(p - c0, q - c0),
         ) else {
             continue;
         };
@@ -477,34 +608,33 @@ pub fn fit(
             jump_after.push(p);
         }
         boundary_tests.push(BoundaryTest {
-            t: orbits[p].2,
-            orbit_before: orbits[p].0,
-            orbit_after: orbits[q].0,
+            t: cells[p].t1,
+            orbit_before: orbits[cells[p].orbit].0,
+            orbit_after: orbits[cells[q].orbit].0,
             d,
             sigma,
             jump,
         });
     }
-    // Segments: orbit k is in segment (number of jumps after orbits < k).
-    let seg_of_orbit: Vec<usize> = (0..n)
+    // Segments: cell k is in segment (number of jumps after cells < k).
+    let seg_of_cell: Vec<usize> = (0..nc)
         .map(|k| jump_after.iter().filter(|&&p| p < k).count())
         .collect();
     let n_seg = jump_after.len() + 1;
-    let jump_times: Vec<i64> = jump_after.iter().map(|&p| orbits[p].2).collect();
 
     // Jump sizes from a segment-level fit around each jump.
     let mut jumps = Vec::new();
     for &p in &jump_after {
         let q = *has_data.iter().find(|&&k| k > p).unwrap_or(&p);
-        let (lo, hi) = window_range(n, p, block.max(2));
-        let (lo, hi) = (lo.min(p), hi.max(q));
-        let s0 = seg_of_orbit[lo];
-        let np = seg_of_orbit[hi] - s0 + 1;
-        let drift = cfg.fit_drift.then_some(orbits[p].2);
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, drift, cfg) else {
+        let (lo, hi) = window_range(n, cells[p].orbit, block.max(2));
+        let (lo, hi) = (lo.min(cells[p].orbit), hi.max(cells[q].orbit));
+        let s0 = seg_of_cell[prep.first_cell[lo]];
+        let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
+        let drift = cfg.fit_drift.then_some(cells[p].t1);
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, cfg) else {
             continue;
         };
-        let (sp, sq) = (seg_of_orbit[p] - s0, seg_of_orbit[q] - s0);
+        let (sp, sq) = (seg_of_cell[p] - s0, seg_of_cell[q] - s0);
         let mut d = [f64::NAN; 2];
         let mut sigma = [f64::NAN; 2];
         for a in 0..2 {
@@ -514,9 +644,9 @@ pub fn fit(
             }
         }
         jumps.push(Jump {
-            t: orbits[p].2,
-            orbit_before: orbits[p].0,
-            orbit_after: orbits[q].0,
+            t: cells[p].t1,
+            orbit_before: orbits[cells[p].orbit].0,
+            orbit_after: orbits[cells[q].orbit].0,
             d,
             sigma,
         });
@@ -531,11 +661,11 @@ pub fn fit(
     let mut skipped_windows = Vec::new();
     for &c in &centres {
         let (lo, hi) = window_range(n, c, block);
-        let s0 = seg_of_orbit[lo];
-        let np = seg_of_orbit[hi] - s0 + 1;
+        let s0 = seg_of_cell[prep.first_cell[lo]];
+        let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
         let t_centre = orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2;
         let drift = cfg.fit_drift.then_some(t_centre);
-        let f = match fit_window(&prep, lo, hi, &|k| seg_of_orbit[k] - s0, np, drift, cfg) {
+        let f = match fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, cfg) {
             Ok(f) => f,
             Err(_) => {
                 skipped_windows.push(orbits[c].0);
@@ -581,7 +711,6 @@ pub fn fit(
             block,
         });
     }
-    let _ = jump_times;
     Ok(TempModel {
         config: cfg.clone(),
         smoothed,
