@@ -164,14 +164,13 @@ fn final_table_and_l2_against_truth() {
     let med = percentile(&mut tones.clone(), 0.5);
     let p95 = percentile(&mut tones, 0.95);
     println!("residual spin tone of L2 DMPA minus truth in the ROI: median {:.1} pT, 95th percentile {:.1} pT", med * 1e3, p95 * 1e3);
-    // Regression guards at the figures reached so far (docs/temperature-model.md);
-    // the targets are RMS <= 20 pT, p99 <= 50 pT, 10x after eclipses, tone < 20 pT.
-    assert!(p95 < 0.200, "spin tone {p95} nT");
-    assert!(rms(&ef) <= 0.080, "final RMS {} nT", rms(&ef));
-    assert!(p99 <= 0.350, "final p99 {p99} nT");
-    assert!(rms(&ep_d) >= 3.0 * rms(&ef_d));
+    // The targets of the temperature model (issue 4) and of L2 (issue 5).
+    assert!(p95 < 0.020, "spin tone {p95} nT");
+    assert!(rms(&ef) <= 0.020, "final RMS {} nT", rms(&ef));
+    assert!(p99 <= 0.050, "final p99 {p99} nT");
+    assert!(rms(&ep_d) >= 10.0 * rms(&ef_d));
     assert!(
-        rms(&ef) * 3.0 <= rms(&ep),
+        rms(&ef) * 10.0 <= rms(&ep),
         "the final table must beat the original method"
     );
 }
