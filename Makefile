@@ -56,10 +56,7 @@ demo: release
 	rm -rf $(DEMO_DIR)
 	$(BIN) simulate --out $(DEMO_DIR)/sim --phase 1x --start 2016-07-01 --days 7 --spacecraft mms1 --instruments afg,dfg --seed 1
 	$(BIN) validate $(DEMO_DIR)/sim/l1 | tail -n 1
-	$(BIN) offsets --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out
-	$(BIN) products --level l2pre --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out --format nc,cdf | grep -v '^  '
-	$(BIN) tables --offsets $(DEMO_DIR)/out --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out
-	$(BIN) products --level l2 --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out --format nc,cdf | grep -v '^  '
+	$(BIN) reprocess --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out
 	@echo "products under $(DEMO_DIR)/out, simulated archive and truth under $(DEMO_DIR)/sim"
 
 # The committed test archive: mms1 AFG, 9 days (8 whole orbits) of 1x at 0.5/1 S/s.

@@ -3,6 +3,7 @@
 mod inspect;
 mod offsets;
 mod products;
+mod reprocess;
 mod simulate;
 mod tables;
 mod validate;
@@ -39,6 +40,8 @@ enum Cmd {
     Tables(tables::Args),
     /// L2pre or L2 daily products calibrated with the newest table of the level.
     Products(products::Args),
+    /// The whole chain for every spacecraft and instrument: offsets, L2pre, tables, L2.
+    Reprocess(reprocess::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -55,6 +58,7 @@ pub fn run() -> i32 {
         Cmd::Offsets(a) => offsets::run(a),
         Cmd::Tables(a) => tables::run(a),
         Cmd::Products(a) => products::run(a),
+        Cmd::Reprocess(a) => reprocess::run(a),
     }
 }
 

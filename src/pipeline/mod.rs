@@ -5,6 +5,7 @@
 pub mod offsets_stage;
 pub mod plan;
 pub mod products_stage;
+pub mod reprocess;
 pub mod run_offsets;
 pub mod run_products;
 pub mod tables_stage;

@@ -32,6 +32,8 @@ pub struct ProductInputs<'a> {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct DayProduct {
     pub files: Vec<PathBuf>,
+    /// Up to date already: nothing was written.
+    pub skipped: bool,
     pub samples: usize,
     pub flagged: usize,
     pub record: Record,
@@ -113,8 +115,58 @@ pub fn day_product(
     if !days.contains_key(&date) {
         return Ok(None);
     }
-    let span: L1Span = load_span(days, t0, t1, 600.0)?;
     let table = &inputs.table;
+    // The L1 files the day reads (its neighbours lend their aux margins), hashed once.
+    let margin = 600_000_000_000i64;
+    let (d0, d1) = (
+        Tt2000(t0.0 - margin).utc_date().unwrap_or(date),
+        Tt2000(t1.0 + margin).utc_date().unwrap_or(date),
+    );
+    let l1_inputs: Vec<InputRef> = days
+        .range(d0..=d1)
+        .map(|(_, f)| {
+            provenance::input_ref(inputs.l1_root, &f.path, &f.version.to_string())
+                .map_err(|e| crate::io::IoError::io(&f.path, e))
+        })
+        .collect::<Result<_, _>>()?;
+    let id = ProductId {
+        spacecraft: sc,
+        instrument: inst,
+        level,
+        date,
+        version: Version(PRODUCT_FORMAT, table.version.1, 0),
+    };
+    let parameters = serde_json::to_value(cfg).unwrap_or_default();
+    let software = provenance::Software::this();
+    // Skip a product whose embedded record says it is up to date.
+    let targets: Vec<PathBuf> = cfg
+        .products
+        .formats
+        .iter()
+        .map(|f| id.path(out, f.ext()))
+        .collect();
+    let up_to_date = |p: &PathBuf| -> Option<Record> {
+        let r: Record =
+            serde_json::from_str(&product::read_global_text(p, "fgmcal_provenance")?).ok()?;
+        let same = r.inputs == l1_inputs
+            && r.tables.first().map(|t| &t.sha256) == Some(&table.sha256)
+            && r.parameters == parameters
+            && r.software.version == software.version
+            && r.software.revision == software.revision
+            && r.orbits == inputs.orbits;
+        same.then_some(r)
+    };
+    let existing: Vec<Option<Record>> = targets.iter().map(up_to_date).collect();
+    if !targets.is_empty() && existing.iter().all(Option::is_some) {
+        return Ok(Some(DayProduct {
+            files: targets,
+            skipped: true,
+            samples: 0,
+            flagged: 0,
+            record: existing.into_iter().flatten().next().expect("non-empty"),
+        }));
+    }
+    let span: L1Span = load_span(days, t0, t1, 600.0)?;
     let eval = TableEval::new(&table.table).map_err(|e| PipelineError::Table {
         context: ctx(),
         source: e,
@@ -182,24 +234,7 @@ pub fn day_product(
         epoch_state: state_epoch,
         epoch: span.epoch.clone(),
     };
-    let id = ProductId {
-        spacecraft: sc,
-        instrument: inst,
-        level,
-        date,
-        version: Version(PRODUCT_FORMAT, table.version.1, 0),
-    };
     // Provenance: every input with its hash, the table with its parents.
-    let l1_inputs: Vec<InputRef> = span
-        .sources
-        .iter()
-        .map(|p| {
-            let v = crate::l1::parse_l1_name(&p.file_name().unwrap_or_default().to_string_lossy())
-                .map(|n| n.version.to_string())
-                .unwrap_or_default();
-            provenance::input_ref(inputs.l1_root, p, &v).map_err(|e| crate::io::IoError::io(p, e))
-        })
-        .collect::<Result<_, _>>()?;
     let table_ref = TableRef {
         id: table.id(),
         version: table.version.to_string(),
@@ -216,8 +251,8 @@ pub fn day_product(
     let gen = provenance::generation_time();
     let mut record = Record {
         schema: provenance::RECORD_SCHEMA.into(),
-        software: provenance::Software::this(),
-        parameters: serde_json::to_value(cfg).unwrap_or_default(),
+        software,
+        parameters,
         inputs: l1_inputs,
         tables: vec![table_ref],
         orbits: inputs.orbits.clone(),
@@ -259,6 +294,7 @@ pub fn day_product(
     }
     Ok(Some(DayProduct {
         files,
+        skipped: false,
         samples,
         flagged,
         record,

@@ -30,6 +30,8 @@ pub struct OffsetsSummary {
     pub rejected: BTreeMap<String, usize>,
     pub files: Vec<PathBuf>,
     pub preliminary_table: Option<PathBuf>,
+    /// Orbit products already up to date (not recomputed).
+    pub skipped: usize,
     pub notes: Vec<String>,
 }
 
@@ -78,38 +80,63 @@ pub fn run_offsets(
     }
     let n = plan.orbits.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let results: Vec<Result<OrbitOffsets, PipelineError>> = plan
+    let software = provenance::Software::this();
+    let parameters = serde_json::to_value(cfg).unwrap_or_default();
+    let results: Vec<Result<(OrbitOffsets, bool), PipelineError>> = plan
         .orbits
         .par_iter()
         .map(|o| {
-            let r = orbit_offsets(days, &prior, o, cfg).and_then(|run| {
-                let mut off = run.offsets;
-                let inputs: Vec<InputRef> = run
-                    .sources
-                    .iter()
-                    .map(|p| {
-                        let v = crate::l1::parse_l1_name(
-                            &p.file_name().unwrap_or_default().to_string_lossy(),
-                        )
-                        .map(|n| n.version.to_string())
-                        .unwrap_or_default();
-                        provenance::input_ref(&archive.root, p, &v)
-                            .map_err(|e| crate::io::IoError::io(p, e))
+            let path = dynoff::dir(out, sc, inst).join(dynoff::file_name(
+                sc,
+                inst,
+                o.number,
+                OFFSETS_VERSION,
+            ));
+            let r = (|| -> Result<(OrbitOffsets, bool), PipelineError> {
+                // The L1 files the orbit reads, hashed once.
+                let m = 600_000_000_000i64;
+                let (Ok(d0), Ok(d1)) = (
+                    crate::time::Tt2000(o.start_tt2000_ns - m).utc_date(),
+                    crate::time::Tt2000(o.end_tt2000_ns + m).utc_date(),
+                ) else {
+                    return Err(PipelineError::Plan(format!(
+                        "orbit {}: outside the time table",
+                        o.number
+                    )));
+                };
+                let inputs: Vec<InputRef> = days
+                    .range(d0..=d1)
+                    .map(|(_, f)| {
+                        provenance::input_ref(&archive.root, &f.path, &f.version.to_string())
+                            .map_err(|e| crate::io::IoError::io(&f.path, e))
                     })
                     .collect::<Result<_, _>>()?;
-                off.provenance = serde_json::json!({
+                let record = serde_json::json!({
                     "schema": provenance::RECORD_SCHEMA,
-                    "software": provenance::Software::this(),
-                    "parameters": cfg,
+                    "software": &software,
+                    "parameters": &parameters,
                     "inputs": inputs,
                     "prior": &prior_ref,
                     "orbits": [o.number],
-                })
-                .to_string();
-                let path = dynoff::dir(out, sc, inst).join(off.file_name(OFFSETS_VERSION));
+                });
+                // Up to date: the same inputs, prior, parameters and software.
+                if let Ok(old) = dynoff::read(&path) {
+                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {
+                        let same = ["inputs", "prior", "parameters", "orbits"]
+                            .iter()
+                            .all(|k| v[k] == record[k])
+                            && v["software"]["version"] == record["software"]["version"]
+                            && v["software"]["revision"] == record["software"]["revision"];
+                        if same {
+                            return Ok((old, true));
+                        }
+                    }
+                }
+                let mut off = orbit_offsets(days, &prior, o, cfg)?.offsets;
+                off.provenance = record.to_string();
                 dynoff::write(&path, &off)?;
-                Ok(off)
-            });
+                Ok((off, false))
+            })();
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
                 n,
@@ -118,8 +145,11 @@ pub fn run_offsets(
         })
         .collect();
     let mut orbits = Vec::with_capacity(results.len());
+    let mut skipped = 0;
     for r in results {
-        orbits.push(r?);
+        let (o, skip) = r?;
+        skipped += usize::from(skip);
+        orbits.push(o);
     }
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
     let prior_o = prior
@@ -166,6 +196,7 @@ pub fn run_offsets(
             .collect(),
         preliminary_table: Some(stored.path.clone()),
         notes: plan.notes.clone(),
+        skipped,
         ..Default::default()
     };
     for r in rows.iter().filter(|r| !r.good) {

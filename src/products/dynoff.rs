@@ -43,11 +43,13 @@ pub struct OrbitOffsets {
 
 impl OrbitOffsets {
     pub fn file_name(&self, version: &str) -> String {
-        format!(
-            "{}_{}_offsets_orbit{:05}_v{version}.nc",
-            self.spacecraft, self.instrument, self.orbit
-        )
+        file_name(self.spacecraft, self.instrument, self.orbit, version)
     }
+}
+
+/// `<sc>_<inst>_offsets_orbit<NNNNN>_v<version>.nc`.
+pub fn file_name(sc: Spacecraft, inst: Instrument, orbit: i64, version: &str) -> String {
+    format!("{sc}_{inst}_offsets_orbit{orbit:05}_v{version}.nc")
 }
 
 /// `<out>/<sc>/<inst>/offsets/`.

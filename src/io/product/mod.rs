@@ -198,3 +198,26 @@ fn check(p: &Product) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// One global text attribute of a product file of any format, without reading the
+/// data (None where the file or the attribute is missing or unreadable).
+pub fn read_global_text(path: &Path, name: &str) -> Option<String> {
+    match super::inspect::kind(path).ok()? {
+        super::inspect::Kind::Cdf => {
+            let f = super::cdf::CdfFile::open(path).ok()?;
+            let a = f.global_attr(name)?;
+            let parts: Vec<String> = a.entries.iter().filter_map(|(_, v)| v.as_text()).collect();
+            Some(parts.join("\n"))
+        }
+        super::inspect::Kind::Hdf5 => {
+            super::quiet_hdf5();
+            let f = netcdf::open(path).ok()?;
+            match f.attribute(name)?.value().ok()? {
+                netcdf::AttributeValue::Str(s) => Some(s),
+                netcdf::AttributeValue::Strs(s) => Some(s.join("\n")),
+                _ => None,
+            }
+        }
+        _ => None,
+    }
+}
