@@ -54,6 +54,14 @@ fn diagnostics() {
         ha.extend(d.o12_adiabatic);
         htemp.extend(d.temp_sensor_true);
     }
+    // Days overlap at midnight: one sample per time, sorted.
+    let mut idx: Vec<usize> = (0..ht.len()).collect();
+    idx.sort_by_key(|&i| ht[i]);
+    idx.dedup_by_key(|i| ht[*i]);
+    let ht: Vec<i64> = idx.iter().map(|&i| ht[i]).collect();
+    let ho: Vec<[f64; 2]> = idx.iter().map(|&i| ho[i]).collect();
+    let ha: Vec<[f64; 2]> = idx.iter().map(|&i| ha[i]).collect();
+    let htemp: Vec<f64> = idx.iter().map(|&i| htemp[i]).collect();
     let m = &tab.model;
     let [e1, e2] = m.eval(&ht);
     let h = 3_600_000_000_000i64;
@@ -201,12 +209,29 @@ fn diagnostics() {
         }
     }
     for s in &m.smoothed.stretches {
+        let [a, b] = m.eval(&[s.0 - 1, s.0, s.1 - 1, s.1]);
         println!(
-            "stretch {} – {}",
+            "stretch {} – {}: step at entry {:+.1} {:+.1} pT, at exit {:+.1} {:+.1} pT",
             fgmcal::time::Tt2000(s.0),
-            fgmcal::time::Tt2000(s.1)
+            fgmcal::time::Tt2000(s.1),
+            (a[1] - a[0]) * 1e3,
+            (b[1] - b[0]) * 1e3,
+            (a[3] - a[2]) * 1e3,
+            (b[3] - b[2]) * 1e3
         );
     }
+    // Rows the truth itself needs at the same tolerance (hk times, breaks at the jumps).
+    let jt: Vec<i64> = t.events.jumps.iter().map(|j| j.tt2000).collect();
+    let o1t: Vec<f64> = ho.iter().map(|o| o[0]).collect();
+    let o2t: Vec<f64> = ho.iter().map(|o| o[1]).collect();
+    let ct = fgmcal::table::compress::compress(&ht, &o1t, &o2t, &jt, &cfg.compress).unwrap();
+    let cm = fgmcal::table::compress::compress(&ht, &e1, &e2, &m.breaks(), &cfg.compress).unwrap();
+    println!(
+        "rows at hk times: truth {}, model {}; final table {}",
+        ct.knots.len(),
+        cm.knots.len(),
+        tab.knots.len()
+    );
     for j in &t.events.jumps {
         println!(
             "truth jump {} {:?} d {:+.4} {:+.4}",

@@ -43,6 +43,43 @@ fn final_table_and_l2_against_truth() {
     .unwrap();
     let t = truth::load(&root, "mms1", "afg");
 
+    // Jumps: every injected jump found within one interval (~908 s) and 30 pT per axis,
+    // and none where the simulator put none.
+    for j in &t.events.jumps {
+        let m = tab
+            .model
+            .jumps
+            .iter()
+            .min_by_key(|m| (m.t - j.tt2000).abs())
+            .unwrap_or_else(|| panic!("jump {} not found", j.time));
+        println!(
+            "  jump {} ({:?}): found {} dt {:+.0} s, dO {:+.4} {:+.4} nT (true {:+.4} {:+.4})",
+            j.time,
+            j.cause,
+            fgmcal::time::Tt2000(m.t),
+            (m.t - j.tt2000) as f64 * 1e-9,
+            m.d[0],
+            m.d[1],
+            j.d_o1,
+            j.d_o2
+        );
+        assert!(
+            (m.t - j.tt2000).abs() <= 910_000_000_000,
+            "jump {} time",
+            j.time
+        );
+        assert!(
+            (m.d[0] - j.d_o1).abs() <= 0.030 && (m.d[1] - j.d_o2).abs() <= 0.030,
+            "jump {} size",
+            j.time
+        );
+    }
+    assert_eq!(
+        tab.model.jumps.len(),
+        t.events.jumps.len(),
+        "spurious jumps"
+    );
+
     // Offsets of both tables at every low-range ROI sample, against truth.
     let fin = TableEval::new(&tab.table.table).unwrap();
     let pre = TableEval::new(&off.preliminary.table).unwrap();

@@ -191,7 +191,23 @@ pub fn run_tables(
         source: e,
     })?;
     let [o1, o2] = model.eval(&epoch);
-    let c = compress::compress(&epoch, &o1, &o2, &model.breaks(), &cfg.compress).map_err(|e| {
+    // Forced breaks: every jump; a branch switch only where o(t) really steps there
+    // (the onset and recovery terms make it nearly continuous; a step the tolerance
+    // can absorb costs fewer rows than a break's two).
+    let jt: Vec<i64> = model.jumps.iter().map(|j| j.t).collect();
+    let breaks: Vec<i64> = model
+        .breaks()
+        .into_iter()
+        .filter(|&tb| {
+            if jt.contains(&tb) {
+                return true;
+            }
+            let [a, b] = model.eval(&[tb - 1, tb]);
+            let step = (a[1] - a[0]).abs().max((b[1] - b[0]).abs());
+            !(step <= 0.5 * cfg.compress.tolerance_nt)
+        })
+        .collect();
+    let c = compress::compress(&epoch, &o1, &o2, &breaks, &cfg.compress).map_err(|e| {
         PipelineError::Compress {
             context: ctx(),
             source: e,
