@@ -204,7 +204,7 @@ pub fn run_tables(
             }
             let [a, b] = model.eval(&[tb - 1, tb]);
             let step = (a[1] - a[0]).abs().max((b[1] - b[0]).abs());
-            !(step <= 0.5 * cfg.compress.tolerance_nt)
+            step.is_nan() || step > 0.5 * cfg.compress.tolerance_nt
         })
         .collect();
     let c = compress::compress(&epoch, &o1, &o2, &breaks, &cfg.compress).map_err(|e| {
