@@ -3,42 +3,20 @@
 
 mod common;
 
-use common::truth;
-use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::tables_stage::run_tables;
-use fgmcal::pipeline::Config;
+use common::truth::{self, rms};
 use fgmcal::sim::read_truth_day;
-use fgmcal::types::{Instrument, Spacecraft};
-
-fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
-}
 
 #[test]
 #[ignore]
 fn diagnostics() {
-    let root = truth::testdata();
-    let archive = Archive::scan(&root.join("l1")).unwrap();
-    let out = common::tmpdir("chain-diag");
-    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
-    let mut cfg = Config::default();
-    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
-    let off = run_offsets(&archive, sc, inst, &out, &cfg, None, &|_, _| {}).unwrap();
-    let days = &archive.days[&(sc, inst)];
-    let tab = run_tables(
-        days,
-        sc,
-        inst,
-        &out,
-        &off.plan,
-        &off.orbits,
-        &off.prior,
-        std::slice::from_ref(&off.prior_ref),
-        &cfg,
-    )
-    .unwrap();
-    let t = truth::load(&root, "mms1", "afg");
+    let truth::Chain {
+        root,
+        cfg,
+        off,
+        tab,
+        truth: t,
+        ..
+    } = truth::run_chain("chain-diag");
     let dir = root.join("truth/mms1/afg");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()

@@ -4,44 +4,25 @@
 
 mod common;
 
-use common::truth::{self, percentile};
+use common::truth::{self, percentile, rms};
 use fgmcal::io::product::{read_nc, PData};
-use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
 use fgmcal::pipeline::run_products::run_products;
-use fgmcal::pipeline::tables_stage::run_tables;
-use fgmcal::pipeline::Config;
 use fgmcal::products::Level;
 use fgmcal::table::TableEval;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 
-fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
-}
-
 #[test]
 fn final_table_and_l2_against_truth() {
-    let root = truth::testdata();
-    let archive = Archive::scan(&root.join("l1")).unwrap();
-    let out = common::tmpdir("chain-truth");
+    let truth::Chain {
+        archive,
+        out,
+        cfg,
+        off,
+        tab,
+        truth: t,
+        ..
+    } = truth::run_chain("chain-truth");
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
-    let mut cfg = Config::default();
-    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
-    let off = run_offsets(&archive, sc, inst, &out, &cfg, None, &|_, _| {}).unwrap();
-    let days = &archive.days[&(sc, inst)];
-    let tab = run_tables(
-        days,
-        sc,
-        inst,
-        &out,
-        &off.plan,
-        &off.orbits,
-        &off.prior,
-        std::slice::from_ref(&off.prior_ref),
-        &cfg,
-    )
-    .unwrap();
-    let t = truth::load(&root, "mms1", "afg");
 
     // Jumps: every injected jump found within one interval (~908 s) and 30 pT per axis,
     // and none where the simulator put none.

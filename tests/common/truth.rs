@@ -76,3 +76,61 @@ pub fn percentile(v: &mut [f64], p: f64) -> f64 {
     }
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
+
+pub fn rms(x: &[f64]) -> f64 {
+    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
+}
+
+/// Offsets and tables of the committed archive (mms1 AFG), with its truth.
+pub struct Chain {
+    pub root: PathBuf,
+    pub archive: fgmcal::l1::Archive,
+    pub out: PathBuf,
+    pub cfg: fgmcal::pipeline::Config,
+    pub off: fgmcal::pipeline::run_offsets::OffsetsRun,
+    pub tab: fgmcal::pipeline::tables_stage::TablesRun,
+    pub truth: Truth,
+}
+
+pub fn run_chain(tag: &str) -> Chain {
+    use fgmcal::types::{Instrument, Spacecraft};
+    let root = testdata();
+    let archive = fgmcal::l1::Archive::scan(&root.join("l1")).unwrap();
+    let out = super::tmpdir(tag);
+    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+    let mut cfg = fgmcal::pipeline::Config::default();
+    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
+    let off = fgmcal::pipeline::run_offsets::run_offsets(
+        &archive,
+        sc,
+        inst,
+        &out,
+        &cfg,
+        None,
+        &|_, _| {},
+    )
+    .unwrap();
+    let days = &archive.days[&(sc, inst)];
+    let tab = fgmcal::pipeline::tables_stage::run_tables(
+        days,
+        sc,
+        inst,
+        &out,
+        &off.plan,
+        &off.orbits,
+        &off.prior,
+        std::slice::from_ref(&off.prior_ref),
+        &cfg,
+    )
+    .unwrap();
+    let truth = load(&root, "mms1", "afg");
+    Chain {
+        root,
+        archive,
+        out,
+        cfg,
+        off,
+        tab,
+        truth,
+    }
+}
