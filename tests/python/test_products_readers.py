@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 import cdflib
+import cdflib.xarray
 import h5py
 import numpy as np
 import pycdfpp
@@ -111,4 +112,8 @@ def test_formats_agree(sample_products, stem, p, lvl):
                 assert (hv.decode() if isinstance(hv, bytes) else hv) == av, (n, k)
             else:
                 np.testing.assert_array_equal(np.asarray(hv), np.asarray(av), err_msg=f"h5 {n}.{k}")
+    # cdflib's xarray front end reads the same values.
+    xa = cdflib.xarray.cdf_to_xarray(str(sample_products / f"{stem}.cdf"), to_datetime=False, fillval_to_nan=False)
+    for n in (f"{p}_b_gse_srvy_{lvl}", f"{p}_flag_srvy_{lvl}", f"{p}_stemp_srvy_{lvl}"):
+        np.testing.assert_array_equal(np.asarray(xa[n].values), nc[n].values, err_msg=f"cdf_to_xarray {n}")
     assert cd.globalattsget()["Parents"] == ["NC>mms1_afg_srvy_l1_20160702_v1.0.0", "CSV>mms1_afg_cal_v1.3.0"]
