@@ -82,12 +82,25 @@ pub(crate) fn scan_archive(root: &std::path::Path) -> Result<fgmcal::l1::Archive
     })
 }
 
-/// Whether (sc, inst) passes the --spacecraft / --instruments selection (empty: all).
-pub(crate) fn selected(
-    sc: fgmcal::types::Spacecraft,
-    inst: fgmcal::types::Instrument,
-    scs: &[fgmcal::types::Spacecraft],
-    insts: &[fgmcal::types::Instrument],
-) -> bool {
-    (scs.is_empty() || scs.contains(&sc)) && (insts.is_empty() || insts.contains(&inst))
+/// The --spacecraft / --instruments selection shared by the archive commands.
+#[derive(clap::Args)]
+pub(crate) struct Selection {
+    /// Spacecraft, comma-separated (default: all in the archive).
+    #[arg(long, value_delimiter = ',')]
+    spacecraft: Vec<fgmcal::types::Spacecraft>,
+    /// Instruments, comma-separated (default: all in the archive).
+    #[arg(long, value_delimiter = ',')]
+    instruments: Vec<fgmcal::types::Instrument>,
+}
+
+impl Selection {
+    /// Whether (sc, inst) is selected (an empty list selects all).
+    pub(crate) fn matches(
+        &self,
+        sc: fgmcal::types::Spacecraft,
+        inst: fgmcal::types::Instrument,
+    ) -> bool {
+        (self.spacecraft.is_empty() || self.spacecraft.contains(&sc))
+            && (self.instruments.is_empty() || self.instruments.contains(&inst))
+    }
 }

@@ -3,7 +3,6 @@
 
 use fgmcal::pipeline::run_offsets::run_offsets;
 use fgmcal::pipeline::Config;
-use fgmcal::types::{Instrument, Spacecraft};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -14,12 +13,8 @@ pub struct Args {
     /// Output root.
     #[arg(long)]
     out: PathBuf,
-    /// Spacecraft, comma-separated (default: all in the archive).
-    #[arg(long, value_delimiter = ',')]
-    spacecraft: Vec<Spacecraft>,
-    /// Instruments, comma-separated (default: all in the archive).
-    #[arg(long, value_delimiter = ',')]
-    instruments: Vec<Instrument>,
+    #[command(flatten)]
+    select: crate::cli::Selection,
     /// Only these orbit numbers, comma-separated.
     #[arg(long, value_delimiter = ',')]
     orbits: Vec<i64>,
@@ -37,7 +32,7 @@ pub fn run(a: Args) -> i32 {
     let mut summaries = Vec::new();
     let mut rc = 0;
     for &(sc, inst) in archive.days.keys() {
-        if !crate::cli::selected(sc, inst, &a.spacecraft, &a.instruments) {
+        if !a.select.matches(sc, inst) {
             continue;
         }
         let pb = crate::cli::progress(1, &format!("{sc} {inst}"));

@@ -45,7 +45,7 @@ pub fn run(a: Args) -> i32 {
     };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
-        if !crate::cli::selected(sc, inst, &a.spacecraft, &[]) {
+        if !(a.spacecraft.is_empty() || a.spacecraft.contains(&sc)) {
             continue;
         }
         if level == Level::L2 && inst != cfg.products.survey_instrument {

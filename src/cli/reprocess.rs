@@ -4,7 +4,6 @@
 use fgmcal::io::product::Format;
 use fgmcal::pipeline::reprocess::reprocess;
 use fgmcal::pipeline::Config;
-use fgmcal::types::{Instrument, Spacecraft};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -15,10 +14,8 @@ pub struct Args {
     /// Output root.
     #[arg(long)]
     out: PathBuf,
-    #[arg(long, value_delimiter = ',')]
-    spacecraft: Vec<Spacecraft>,
-    #[arg(long, value_delimiter = ',')]
-    instruments: Vec<Instrument>,
+    #[command(flatten)]
+    select: crate::cli::Selection,
     /// Product formats, comma-separated: nc, cdf, h5.
     #[arg(long, value_delimiter = ',', default_value = "nc,cdf")]
     format: Vec<Format>,
@@ -46,7 +43,7 @@ pub fn run(a: Args) -> i32 {
     let r = reprocess(
         &archive,
         &a.out,
-        &|sc, inst| crate::cli::selected(sc, inst, &a.spacecraft, &a.instruments),
+        &|sc, inst| a.select.matches(sc, inst),
         &cfg,
         &|stage, d, n| {
             pb.set_prefix(stage.to_string());

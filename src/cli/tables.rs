@@ -7,7 +7,6 @@ use fgmcal::pipeline::run_products::read_offsets;
 use fgmcal::pipeline::tables_stage::run_tables;
 use fgmcal::pipeline::Config;
 use fgmcal::provenance;
-use fgmcal::types::{Instrument, Spacecraft};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -21,10 +20,8 @@ pub struct Args {
     /// Output root (the tables go to <out>/<sc>/<inst>/cal/).
     #[arg(long)]
     out: PathBuf,
-    #[arg(long, value_delimiter = ',')]
-    spacecraft: Vec<Spacecraft>,
-    #[arg(long, value_delimiter = ',')]
-    instruments: Vec<Instrument>,
+    #[command(flatten)]
+    select: crate::cli::Selection,
 }
 
 pub fn run(a: Args) -> i32 {
@@ -35,7 +32,7 @@ pub fn run(a: Args) -> i32 {
     let cfg = Config::default();
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
-        if !crate::cli::selected(sc, inst, &a.spacecraft, &a.instruments) {
+        if !a.select.matches(sc, inst) {
             continue;
         }
         let r = (|| -> Result<_, Box<dyn std::error::Error>> {
