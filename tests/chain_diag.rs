@@ -242,6 +242,21 @@ fn diagnostics() {
             }
         }
     }
+    // Where the final table spends its rows.
+    let mut by_cat = [0usize; 7];
+    for k in &tab.knots {
+        by_cat[cat(k.t)] += 1;
+    }
+    for c in 0..7 {
+        println!("knots {:12} {}", names[c], by_cat[c]);
+    }
+    let mut tk = [0usize; 7];
+    for k in &ct.knots {
+        tk[cat(k.t)] += 1;
+    }
+    for c in 0..7 {
+        println!("truth knots {:12} {}", names[c], tk[c]);
+    }
     for o in &tab.per_orbit {
         println!(
             "orbit {} rows {} jumps {} ecl {:.3}",

@@ -119,6 +119,20 @@ fn final_table_and_l2_against_truth() {
         rows.iter().sum::<usize>() as f64 / rows.len() as f64,
         rows.iter().max().unwrap()
     );
+    // The true offsets are continuous at eclipse edges, and so is the model (seams).
+    let mut edge_step: f64 = 0.0;
+    for s in &tab.model.smoothed.stretches {
+        for tb in [s.0, s.1] {
+            let [a, b] = tab.model.eval(&[tb - 1, tb]);
+            edge_step = edge_step.max((a[1] - a[0]).abs()).max((b[1] - b[0]).abs());
+        }
+    }
+    println!(
+        "  largest step of o(t) at an eclipse edge: {:.3} pT ({} stretches)",
+        edge_step * 1e3,
+        tab.model.smoothed.stretches.len()
+    );
+    assert!(!tab.model.smoothed.stretches.is_empty() && edge_step < 1e-4);
 
     // L2 with the final table: residual spin tone of the despun field in the ROI.
     run_products(

@@ -3,7 +3,7 @@
 #![allow(clippy::needless_range_loop)]
 use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
-use fgmcal::tempmodel::{fit, thermal, TempModel, TempModelConfig};
+use fgmcal::tempmodel::{fit_auto, thermal, TempModel, TempModelConfig};
 
 fn history(seed: u64, jumps: bool) -> SynthHistory {
     let mut c = SynthConfig {
@@ -16,15 +16,13 @@ fn history(seed: u64, jumps: bool) -> SynthHistory {
     SynthHistory::generate(c)
 }
 
+fn model_with(h: &SynthHistory, cfg: &TempModelConfig) -> TempModel {
+    fit_auto(&h.samples, &h.hk_t, &h.hk_temp, &h.orbits, &[], cfg).unwrap()
+}
+
+/// As the pipeline fits: with the residual-step candidates, no spin candidates.
 fn model(h: &SynthHistory) -> TempModel {
-    fit(
-        &h.samples,
-        &h.hk_t,
-        &h.hk_temp,
-        &h.orbits,
-        &TempModelConfig::default(),
-    )
-    .unwrap()
+    model_with(h, &TempModelConfig::default())
 }
 
 #[test]
@@ -173,5 +171,44 @@ fn no_jumps_in_jump_free_histories() {
     println!(
         "20 jump-free seeds: largest level difference {:.4} nT, largest significance {:.2} σ",
         worst.0, worst.1
+    );
+}
+
+/// A jump inside an orbit with no candidate from the spin period: the residual steps
+/// place it within one interval, and without them it is not found there.
+#[test]
+fn jump_inside_an_orbit_found_from_the_residuals() {
+    let mut h = history(7, false);
+    let (_, a, b) = h.orbits[9];
+    let tj = a + (b - a) * 3 / 5;
+    let d = [0.12, -0.08];
+    for s in h.samples.iter_mut().filter(|s| s.t >= tj) {
+        s.o[0] += d[0];
+        s.o[1] += d[1];
+    }
+    let m = model(&h);
+    assert_eq!(m.jumps.len(), 1, "{:?}", m.jumps);
+    let j = &m.jumps[0];
+    println!(
+        "in-orbit jump: found dt {:+.0} s, d {:+.4} {:+.4} nT (injected {:+.3} {:+.3})",
+        (j.t - tj) as f64 * 1e-9,
+        j.d[0],
+        j.d[1],
+        d[0],
+        d[1]
+    );
+    assert!((j.t - tj).abs() <= 910_000_000_000);
+    assert!((j.d[0] - d[0]).abs() <= 0.030 && (j.d[1] - d[1]).abs() <= 0.030);
+    let off = model_with(
+        &h,
+        &TempModelConfig {
+            residual_steps: false,
+            ..TempModelConfig::default()
+        },
+    );
+    assert!(
+        off.jumps.iter().all(|j| (j.t - tj).abs() > 910_000_000_000),
+        "{:?}",
+        off.jumps
     );
 }

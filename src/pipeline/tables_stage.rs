@@ -178,15 +178,8 @@ pub fn run_tables(
         .iter()
         .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
         .collect();
-    let model = tempmodel::fit_with_candidates(
-        &samples,
-        &hk_t,
-        &hk_v,
-        &orbits,
-        &candidates,
-        &cfg.tempmodel,
-    )
-    .map_err(|e| PipelineError::TempModel {
+    let model = tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, &candidates, &cfg.tempmodel)
+        .map_err(|e| PipelineError::TempModel {
         context: ctx(),
         source: e,
     })?;

@@ -18,6 +18,7 @@
 pub mod fit;
 pub mod pwlin;
 pub mod spin;
+pub mod steps;
 pub mod synth;
 pub mod thermal;
 
@@ -102,6 +103,13 @@ pub struct TempModelConfig {
     /// ... and need a relative step of at least this (default 1e-4; the period's
     /// slow drift changes it by ~1e-5 over 30 spins).
     pub spin_step_min_rel: f64,
+    /// The branch switch at an eclipse edge leaves a small step (the branches are
+    /// fitted separately; the true offset is continuous there). Half of it is taken
+    /// out on each side by a linear ramp this long, s (default 600; 0: keep the step).
+    pub seam_ramp_s: f64,
+    /// Refit once with candidate jump times from steps in the residuals inside orbits
+    /// (see [`steps`]), for jumps no spin-period step announced (default true).
+    pub residual_steps: bool,
 }
 
 impl Default for TempModelConfig {
@@ -131,6 +139,8 @@ impl Default for TempModelConfig {
             candidate_after_s: 900.0,
             spin_step_half: 30,
             spin_step_min_rel: 1e-4,
+            seam_ramp_s: 600.0,
+            residual_steps: true,
         }
     }
 }
@@ -193,6 +203,9 @@ impl TempModelConfig {
         }
         if self.e_min_per_bin == 0 {
             return bad("e_min_per_bin must be ≥ 1");
+        }
+        if !(self.seam_ramp_s.is_finite() && self.seam_ramp_s >= 0.0) {
+            return bad("seam_ramp_s must be finite and ≥ 0");
         }
         Ok(())
     }
@@ -305,6 +318,40 @@ pub struct TempModel {
     pub n_unusable: usize,
     /// Windows that could not be fitted (too few points or singular), by centre orbit.
     pub skipped_windows: Vec<i64>,
+    /// The ramps that make o(t) continuous at the eclipse edges, sorted by time.
+    pub seams: Vec<Seam>,
+}
+
+/// The step of the raw model at an eclipse edge `t`, taken out half on each side:
+/// +half·(1 − (t − x)/before) for x in [t − before, t), −half·(1 − (x − t)/after) for
+/// x in [t, t + after).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Seam {
+    pub t: i64,
+    /// Half the raw step o(t) − o(t − 1 ns), nT, per axis.
+    pub half: [f64; 2],
+    pub before_ns: i64,
+    pub after_ns: i64,
+}
+
+impl Seam {
+    #[inline]
+    fn correction(&self, x: i64) -> [f64; 2] {
+        let f = if x < self.t {
+            let d = self.t - x;
+            if d > self.before_ns {
+                return [0.0; 2];
+            }
+            1.0 - d as f64 / self.before_ns as f64
+        } else {
+            let d = x - self.t;
+            if d >= self.after_ns {
+                return [0.0; 2];
+            }
+            -(1.0 - d as f64 / self.after_ns as f64)
+        };
+        [f * self.half[0], f * self.half[1]]
+    }
 }
 
 const DAY_NS: f64 = 86_400e9;
@@ -444,6 +491,46 @@ pub fn fit(
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
     fit_with_candidates(samples, hk_t, hk_temp, orbits, &[], cfg)
+}
+
+/// As [`fit_with_candidates`], then, with [`TempModelConfig::residual_steps`], once
+/// more with the candidates that the residuals' steps add (those not already within
+/// the placement window of a given candidate, nor within an hour of a found jump).
+pub fn fit_auto(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[(i64, i64, i64)],
+    candidates: &[i64],
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
+    let m = fit_with_candidates(samples, hk_t, hk_temp, orbits, candidates, cfg)?;
+    if !cfg.residual_steps {
+        return Ok(m);
+    }
+    let (before, after) = (
+        (cfg.candidate_before_s * 1e9) as i64,
+        (cfg.candidate_after_s * 1e9) as i64,
+    );
+    const HOUR: i64 = 3_600_000_000_000;
+    let new: Vec<i64> =
+        steps::residual_step_candidates(&m, samples, cfg.jump_min_nt, cfg.jump_nsigma)
+            .into_iter()
+            .filter(|&c| {
+                !candidates
+                    .iter()
+                    .any(|&x| c >= x - before && c <= x + after)
+                    && !m.jumps.iter().any(|j| (j.t - c).abs() < HOUR)
+                    && !orbits
+                        .iter()
+                        .any(|o| (o.1 - c).abs() < HOUR || (o.2 - c).abs() < HOUR)
+            })
+            .collect();
+    if new.is_empty() {
+        return Ok(m);
+    }
+    let all: Vec<i64> = candidates.iter().copied().chain(new).collect();
+    fit_with_candidates(samples, hk_t, hk_temp, orbits, &all, cfg)
 }
 
 /// As [`fit`], with candidate jump times inside orbits (e.g. spin-period steps at
@@ -711,7 +798,7 @@ pub fn fit_with_candidates(
             block,
         });
     }
-    Ok(TempModel {
+    let mut model = TempModel {
         config: cfg.clone(),
         smoothed,
         jumps,
@@ -719,7 +806,10 @@ pub fn fit_with_candidates(
         windows,
         n_unusable,
         skipped_windows,
-    })
+        seams: Vec::new(),
+    };
+    model.seams = model.make_seams();
+    Ok(model)
 }
 
 /// Evaluation state for increasing times (any order is still correct, just slower).
@@ -728,12 +818,56 @@ struct EvalCursor {
     stretch: usize,
     seg: usize,
     win: usize,
+    seam: usize,
 }
 
 impl TempModel {
     /// The segment (number of jumps at or before t) of time t.
     pub fn segment_at(&self, t: i64) -> usize {
         self.jumps.iter().filter(|j| j.t <= t).count()
+    }
+
+    /// One seam per eclipse edge where the raw model steps; each ramp stays within
+    /// half the gap to the neighbouring edge or jump, so ramps never overlap and never
+    /// cross a jump.
+    fn make_seams(&self) -> Vec<Seam> {
+        let ramp = (self.config.seam_ramp_s * 1e9) as i64;
+        if ramp <= 0 {
+            return Vec::new();
+        }
+        let mut edges: Vec<i64> = self
+            .smoothed
+            .stretches
+            .iter()
+            .flat_map(|s| [s.0, s.1])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let mut fences: Vec<i64> = edges.iter().copied().chain(self.jump_times()).collect();
+        fences.sort_unstable();
+        fences.dedup();
+        let mut seams = Vec::new();
+        for &tb in &edges {
+            let k = fences.partition_point(|&f| f < tb);
+            let prev = k.checked_sub(1).map(|i| fences[i]);
+            let next = fences.get(k + 1).copied();
+            let before = prev.map_or(ramp, |p| ramp.min((tb - p) / 2));
+            let after = next.map_or(ramp, |n| ramp.min((n - tb) / 2));
+            if before <= 0 || after <= 0 {
+                continue;
+            }
+            let [a, b] = self.eval(&[tb - 1, tb]);
+            let half = [0.5 * (a[1] - a[0]), 0.5 * (b[1] - b[0])];
+            if half.iter().all(|h| h.is_finite()) {
+                seams.push(Seam {
+                    t: tb,
+                    half,
+                    before_ns: before,
+                    after_ns: after,
+                });
+            }
+        }
+        seams
     }
 
     fn jump_times(&self) -> impl Iterator<Item = i64> + '_ {
@@ -746,16 +880,27 @@ impl TempModel {
         let jt: Vec<i64> = self.jump_times().collect();
         let st_start: Vec<i64> = self.smoothed.stretches.iter().map(|s| s.0).collect();
         let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();
+        let seam_t: Vec<i64> = self.seams.iter().map(|s| s.t).collect();
         let mut c = EvalCursor {
             temp: thermal::Cursor::default(),
             stretch: 0,
             seg: 0,
             win: 0,
+            seam: 0,
         };
         let mut o1 = Vec::with_capacity(t.len());
         let mut o2 = Vec::with_capacity(t.len());
         for &x in t {
-            let v = self.eval_one(&mut c, &jt, &st_start, &centres, x);
+            let mut v = self.eval_one(&mut c, &jt, &st_start, &centres, x);
+            // Seams: the one just before x (its after-ramp) and the one after (before-ramp).
+            let k = count_le(&seam_t, x, &mut c.seam);
+            for s in [k.checked_sub(1), Some(k)].into_iter().flatten() {
+                if let Some(s) = self.seams.get(s) {
+                    let d = s.correction(x);
+                    v[0] += d[0];
+                    v[1] += d[1];
+                }
+            }
             o1.push(v[0]);
             o2.push(v[1]);
         }
@@ -814,12 +959,16 @@ impl TempModel {
     }
 
     /// Times of the forced discontinuities of o(t), sorted: the jumps and the eclipse
-    /// entries and exits. At such a time tb the model changes between t < tb and t ≥ tb.
+    /// entries and exits without a seam. At such a time tb the model changes between
+    /// t < tb and t ≥ tb.
     pub fn breaks(&self) -> Vec<i64> {
         let mut b: Vec<i64> = self.jump_times().collect();
         for s in &self.smoothed.stretches {
-            b.push(s.0);
-            b.push(s.1);
+            for e in [s.0, s.1] {
+                if !self.seams.iter().any(|x| x.t == e) {
+                    b.push(e);
+                }
+            }
         }
         b.sort_unstable();
         b.dedup();
