@@ -56,7 +56,7 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 
 #[test]
 fn same_inputs_same_bytes_and_records() {
-    let out = std::env::temp_dir().join(format!("fgmcal-determinism-{}", std::process::id()));
+    let out = common::tmpdir("determinism");
     // The only test in this binary, so setting the variable races with nothing.
     std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
     let a = run(&out);

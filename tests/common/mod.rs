@@ -67,8 +67,27 @@ pub fn good_day() -> L1Day {
     }
 }
 
+/// A fresh `fgmcal-test-{tag}-{pid}` under the temp dir. Test outputs are kept for
+/// inspection after a run, so the ones left by earlier runs (whose process is gone)
+/// are removed here, keeping /tmp from filling up over many runs.
 pub fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fgmcal-test-{tag}-{}", std::process::id()));
+    let tmp = std::env::temp_dir();
+    if let Ok(rd) = std::fs::read_dir(&tmp) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(pid) = name
+                .strip_prefix("fgmcal-test-")
+                .and_then(|r| r.rsplit('-').next())
+                .and_then(|p| p.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    let d = tmp.join(format!("fgmcal-test-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
