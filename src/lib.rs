@@ -9,6 +9,7 @@ pub mod l1;
 pub mod offsets;
 pub mod orbit;
 pub mod pipeline;
+pub mod plot;
 pub mod prelim;
 pub mod products;
 pub mod provenance;

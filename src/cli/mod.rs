@@ -2,6 +2,7 @@
 
 mod inspect;
 mod offsets;
+mod plot;
 mod products;
 mod reprocess;
 mod simulate;
@@ -42,6 +43,8 @@ enum Cmd {
     Products(products::Args),
     /// The whole chain for every spacecraft and instrument: offsets, L2pre, tables, L2.
     Reprocess(reprocess::Args),
+    /// Diagnostic figures (PNG) from the products on disk (docs/figures.md).
+    Plot(plot::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -59,6 +62,7 @@ pub fn run() -> i32 {
         Cmd::Tables(a) => tables::run(a),
         Cmd::Products(a) => products::run(a),
         Cmd::Reprocess(a) => reprocess::run(a),
+        Cmd::Plot(a) => plot::run(a),
     }
 }
 

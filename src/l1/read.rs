@@ -866,3 +866,11 @@ pub fn read_epoch_range(path: &Path) -> Result<(Vec<i64>, Vec<u8>), L1Errors> {
         _ => Err(len_mismatch(path, "range")),
     }
 }
+
+/// The sun pulses of a day: sun_epoch.
+pub fn read_sun(path: &Path) -> Result<Vec<i64>, L1Errors> {
+    match read_some(path, &["sun_epoch"])?.as_mut_slice() {
+        [Values::I64(t)] => Ok(std::mem::take(t)),
+        _ => Err(len_mismatch(path, "sun_epoch")),
+    }
+}

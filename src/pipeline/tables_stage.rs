@@ -61,18 +61,32 @@ fn jumps_text(j: &[Jump]) -> String {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn run_tables(
+/// The temperature model of one instrument as the tables stage fits it, with
+/// what went into it; [`run_tables`] compresses and stores it, `fgmcal plot`
+/// draws it.
+pub struct ModelFit {
+    pub model: tempmodel::TempModel,
+    /// Low-range sample times of the whole archive, sorted (the table is fitted there).
+    pub epoch: Vec<i64>,
+    /// (orbit number, start, end): the plan's orbits and the partial end orbits.
+    pub orbits: Vec<(i64, i64, i64)>,
+    /// Dynamic offsets of the partial orbits at the archive ends (not on disk).
+    pub extra: Vec<OrbitOffsets>,
+    /// Housekeeping T_S of the whole span, one sample per time.
+    pub hk_t: Vec<i64>,
+    pub hk_v: Vec<f32>,
+}
+
+/// Fit the temperature model to the dynamic offsets of every orbit (stage 3).
+pub fn fit_model(
     days: &BTreeMap<NaiveDate, DayFile>,
     sc: Spacecraft,
     inst: Instrument,
-    out: &Path,
     plan: &OrbitPlan,
     offsets: &[OrbitOffsets],
     prior: &CalTable,
-    parents: &[InputRef],
     cfg: &Config,
-) -> Result<TablesRun, PipelineError> {
+) -> Result<ModelFit, PipelineError> {
     let ctx = || format!("{sc} {inst} temperature model");
     // The archive's span (all ranges).
     let (mut t_first, mut t_last) = (i64::MAX, i64::MIN);
@@ -190,6 +204,35 @@ pub fn run_tables(
         context: ctx(),
         source: e,
     })?;
+    Ok(ModelFit {
+        model,
+        epoch,
+        orbits,
+        extra,
+        hk_t,
+        hk_v,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn run_tables(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    plan: &OrbitPlan,
+    offsets: &[OrbitOffsets],
+    prior: &CalTable,
+    parents: &[InputRef],
+    cfg: &Config,
+) -> Result<TablesRun, PipelineError> {
+    let ctx = || format!("{sc} {inst} temperature model");
+    let ModelFit {
+        model,
+        epoch,
+        orbits,
+        ..
+    } = fit_model(days, sc, inst, plan, offsets, prior, cfg)?;
     let [o1, o2] = model.eval(&epoch);
     // Forced breaks: every jump; a branch switch only where o(t) really steps there
     // (the onset and recovery terms make it nearly continuous; a step the tolerance

@@ -768,6 +768,17 @@ impl TempModel {
         [r[0][0], r[1][0]]
     }
 
+    /// The time a sample's switch-transient term takes, as the fit computes it: s since
+    /// the start of the last eclipse stretch for an eclipse-branch sample, since its end
+    /// otherwise (NaN: no stretch before t).
+    pub fn switch_time(&self, t: i64, eclipse: bool) -> f64 {
+        if eclipse {
+            since_entry(&self.smoothed.stretches, t)
+        } else {
+            since_exit(&self.smoothed.stretches, t)
+        }
+    }
+
     /// Whether the time mapping uses the eclipse branch at `t`.
     pub fn is_eclipse(&self, t: i64) -> bool {
         let k = self.smoothed.stretches.partition_point(|s| s.0 <= t);

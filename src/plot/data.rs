@@ -1,0 +1,468 @@
+//! What the figures read: the products of one instrument on disk, the L1
+//! housekeeping and ephemeris, the refitted temperature model and the simulator
+//! truth where given.
+
+use super::{PlotError, PlotRequest};
+use crate::io::calstore::StoredTable;
+use crate::l1::{read_hk, read_prior, read_state, DayFile};
+use crate::pipeline::plan::plan_orbits;
+use crate::pipeline::run_products::{latest_table, read_offsets};
+use crate::pipeline::tables_stage::{fit_model, ModelFit};
+use crate::pipeline::Config;
+use crate::products::dynoff::{IntervalRow, OrbitOffsets};
+use crate::table::TableEval;
+use crate::tempmodel::{thermal, Smoothed};
+use crate::time::Tt2000;
+use crate::types::{FieldRange, Instrument, Spacecraft};
+use chrono::NaiveDate;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One instrument's products and inputs.
+pub struct InstData<'a> {
+    pub sc: Spacecraft,
+    pub inst: Instrument,
+    pub days: &'a BTreeMap<NaiveDate, DayFile>,
+    /// The parameters the products were made with (from the offsets' provenance).
+    pub cfg: Config,
+    /// Every orbit's dynamic offsets on disk, by orbit.
+    pub offsets: Vec<OrbitOffsets>,
+    pub prelim: Option<StoredTable>,
+    pub final_table: Option<StoredTable>,
+    /// L1 housekeeping T_S of the whole archive, sorted, one sample per time.
+    pub hk_t: Vec<i64>,
+    pub hk_v: Vec<f32>,
+    /// T_S smoothed as the pipeline does; its `stretches` are the eclipse branch.
+    pub smoothed: Smoothed,
+    /// Region-of-interest spans [start, end) from the L1 ephemeris.
+    pub roi: Vec<(i64, i64)>,
+    pub notes: Vec<String>,
+}
+
+/// Sort by time and keep one sample per time (days overlap by their margins).
+fn sort_dedup<T: Copy>(t: Vec<i64>, v: Vec<T>) -> (Vec<i64>, Vec<T>) {
+    let mut idx: Vec<usize> = (0..t.len()).collect();
+    idx.sort_by_key(|&i| t[i]);
+    idx.dedup_by_key(|i| t[*i]);
+    (
+        idx.iter().map(|&i| t[i]).collect(),
+        idx.iter().map(|&i| v[i]).collect(),
+    )
+}
+
+impl<'a> InstData<'a> {
+    pub fn load(
+        req: &PlotRequest<'a>,
+        sc: Spacecraft,
+        inst: Instrument,
+    ) -> Result<Self, PlotError> {
+        let days = req
+            .archive
+            .days
+            .get(&(sc, inst))
+            .ok_or_else(|| PlotError::NoData(format!("no L1 files for {sc} {inst}")))?;
+        let (offsets, _) = read_offsets(req.products, sc, inst)?;
+        if offsets.is_empty() {
+            return Err(PlotError::NoData(format!(
+                "no dynamic-offset products for {sc} {inst} under {}",
+                req.products.display()
+            )));
+        }
+        let mut notes = Vec::new();
+        let mut cfg = offsets
+            .iter()
+            .find_map(|o| {
+                let v: serde_json::Value = serde_json::from_str(&o.provenance).ok()?;
+                serde_json::from_value::<Config>(v.get("parameters")?.clone()).ok()
+            })
+            .unwrap_or_else(|| {
+                notes.push("no parameters in the offsets' provenance: defaults used".into());
+                Config::default()
+            });
+        let prelim = latest_table(req.products, sc, inst, "preliminary")?;
+        let final_table = latest_table(req.products, sc, inst, "final")?;
+        // The temperature model's parameters as the final table records them.
+        if let Some(tm) = final_table
+            .as_ref()
+            .and_then(|t| t.table.header_value("parameters"))
+            .and_then(|p| serde_json::from_str::<serde_json::Value>(p).ok())
+            .and_then(|v| serde_json::from_value(v.get("tempmodel")?.clone()).ok())
+        {
+            cfg.tempmodel = tm;
+        }
+        let (mut ht, mut hv) = (Vec::new(), Vec::new());
+        let (mut st, mut sp) = (Vec::new(), Vec::new());
+        for f in days.values() {
+            let (t, v) = read_hk(&f.path).map_err(crate::pipeline::PipelineError::from)?;
+            ht.extend(t);
+            hv.extend(v);
+            let (t, p) = read_state(&f.path).map_err(crate::pipeline::PipelineError::from)?;
+            st.extend(t);
+            sp.extend(p);
+        }
+        let (hk_t, hk_v) = sort_dedup(ht, hv);
+        let (st, sp) = sort_dedup(st, sp);
+        let smoothed = thermal::smooth(&hk_t, &hk_v, &cfg.tempmodel.thermal).map_err(|e| {
+            crate::pipeline::PipelineError::Thermal {
+                context: format!("{sc} {inst} housekeeping"),
+                source: e,
+            }
+        })?;
+        let inroi = crate::orbit::roi_mask(&crate::orbit::radius_re(&sp), cfg.orbit.roi_min_re);
+        let roi = spans(&st, &inroi, 600_000_000_000);
+        Ok(InstData {
+            sc,
+            inst,
+            days,
+            cfg,
+            offsets,
+            prelim,
+            final_table,
+            hk_t,
+            hk_v,
+            smoothed,
+            roi,
+            notes,
+        })
+    }
+
+    /// The orbits on disk, or those of `want` among them (error if none).
+    pub fn orbit_numbers(&self, want: Option<&[i64]>) -> Result<Vec<i64>, PlotError> {
+        let all: Vec<i64> = self.offsets.iter().map(|o| o.orbit).collect();
+        let v: Vec<i64> = match want {
+            Some(w) => all.iter().copied().filter(|o| w.contains(o)).collect(),
+            None => all,
+        };
+        if v.is_empty() {
+            return Err(PlotError::NoData(format!(
+                "{} {}: none of the requested orbits has a dynamic-offset product",
+                self.sc, self.inst
+            )));
+        }
+        Ok(v)
+    }
+
+    /// [start, end) of the orbits listed (the first start, the last end).
+    pub fn span_of(&self, orbits: &[i64]) -> (i64, i64) {
+        let mut a = i64::MAX;
+        let mut b = i64::MIN;
+        for o in self.offsets.iter().filter(|o| orbits.contains(&o.orbit)) {
+            a = a.min(o.orbit_start);
+            b = b.max(o.orbit_end);
+        }
+        (a, b)
+    }
+
+    /// The interval rows of the listed orbits.
+    pub fn rows(&self, orbits: &[i64]) -> impl Iterator<Item = &IntervalRow> {
+        let o: Vec<i64> = orbits.to_vec();
+        self.offsets
+            .iter()
+            .filter(move |x| o.contains(&x.orbit))
+            .flat_map(|x| x.rows.iter())
+    }
+
+    /// Refit the temperature model as the tables stage does, and how far its o(t)
+    /// lies from the final table on disk (nT; NaN without a final table).
+    pub fn fit(&self, archive: &crate::l1::Archive) -> Result<(ModelFit, f64), PlotError> {
+        let prior_file = archive.priors.get(&(self.sc, self.inst)).ok_or_else(|| {
+            PlotError::NoData(format!(
+                "no prior calibration for {} {}",
+                self.sc, self.inst
+            ))
+        })?;
+        let prior = read_prior(&prior_file.path).map_err(crate::pipeline::PipelineError::from)?;
+        let plan = plan_orbits(self.days, &self.cfg)?;
+        let planned: Vec<i64> = plan.orbits.iter().map(|o| o.number).collect();
+        let offs: Vec<OrbitOffsets> = self
+            .offsets
+            .iter()
+            .filter(|o| planned.contains(&o.orbit))
+            .cloned()
+            .collect();
+        let fit = fit_model(
+            self.days, self.sc, self.inst, &plan, &offs, &prior, &self.cfg,
+        )?;
+        let dev = match &self.final_table {
+            Some(t) => table_deviation(t, &fit),
+            None => f64::NAN,
+        };
+        Ok((fit, dev))
+    }
+
+    /// A note when the refitted model is not the one the final table was made from.
+    pub fn check_fit(&self, dev: f64, notes: &mut Vec<String>) {
+        let tol = self.cfg.compress.tolerance_nt;
+        if dev.is_finite() && dev > 1.5 * tol {
+            let msg = format!(
+                "{} {}: the refitted model lies up to {:.1} pT from the final table (tolerance {:.1} pT): the products may come from other inputs or parameters",
+                self.sc,
+                self.inst,
+                dev * 1e3,
+                tol * 1e3
+            );
+            tracing::warn!("{msg}");
+            notes.push(msg);
+        }
+    }
+
+    /// Table versions for titles: "prelim v1.1.0, final v1.2.0".
+    pub fn table_label(&self) -> String {
+        let v = |t: &Option<StoredTable>| {
+            t.as_ref()
+                .map_or("none".to_string(), |t| format!("v{}", t.version))
+        };
+        format!(
+            "preliminary table {}, final table {}",
+            v(&self.prelim),
+            v(&self.final_table)
+        )
+    }
+}
+
+/// Largest |final table − model| over the low-range samples, nT.
+fn table_deviation(t: &StoredTable, fit: &ModelFit) -> f64 {
+    let Ok(eval) = TableEval::new(&t.table) else {
+        return f64::NAN;
+    };
+    let [o1, o2] = fit.model.eval(&fit.epoch);
+    let mut m: f64 = 0.0;
+    for (k, &x) in fit.epoch.iter().enumerate() {
+        if let (Some(c), true) = (eval.at(FieldRange::Low, x), o1[k].is_finite()) {
+            m = m.max((c.o[0] - o1[k]).abs()).max((c.o[1] - o2[k]).abs());
+        }
+    }
+    m
+}
+
+/// Runs of `mask` as [start, end) spans, split at gaps longer than `max_gap`.
+pub fn spans(t: &[i64], mask: &[bool], max_gap: i64) -> Vec<(i64, i64)> {
+    let mut out = Vec::new();
+    let mut cur: Option<(i64, i64)> = None;
+    for (k, (&x, &m)) in t.iter().zip(mask).enumerate() {
+        let gap = k > 0 && x - t[k - 1] > max_gap;
+        match (&mut cur, m && !gap) {
+            (Some(c), true) => c.1 = x,
+            (Some(_), false) => {
+                out.extend(cur.take());
+                if m {
+                    cur = Some((x, x));
+                }
+            }
+            (None, true) => cur = Some((x, x)),
+            (None, false) => {}
+        }
+    }
+    out.extend(cur);
+    out.retain(|s| s.1 > s.0);
+    out
+}
+
+/// The low-range rows of a table as (t, O1, O2).
+pub fn low_rows(t: &StoredTable) -> Vec<(i64, f64, f64)> {
+    t.table
+        .rows_of(FieldRange::Low)
+        .map(|r| (r.valid_from.0, r.params.o[0], r.params.o[1]))
+        .collect()
+}
+
+/// The simulator's truth directory of (sc, inst), given the simulator output root
+/// (holding `truth/`) or `truth/` itself.
+pub fn truth_dir(root: &Path, sc: Spacecraft, inst: Instrument) -> PathBuf {
+    let base = if root.join("truth").is_dir() {
+        root.join("truth")
+    } else {
+        root.to_path_buf()
+    };
+    base.join(sc.to_string()).join(inst.as_str())
+}
+
+/// The truth file of one day, if present.
+pub fn truth_day(
+    root: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    date: NaiveDate,
+) -> Option<crate::sim::TruthDay> {
+    let p =
+        truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_{}.nc", date.format("%Y%m%d")));
+    if !p.is_file() {
+        return None;
+    }
+    match crate::sim::read_truth_day(&p) {
+        Ok(d) => Some(d),
+        Err(e) => {
+            tracing::warn!("{}: {e}", p.display());
+            None
+        }
+    }
+}
+
+/// True low-range O1, O2 at the truth's hk times over [t0, t1).
+pub fn truth_offsets(
+    root: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    t0: i64,
+    t1: i64,
+) -> Vec<(i64, [f64; 2])> {
+    let (Ok(d0), Ok(d1)) = (Tt2000(t0).utc_date(), Tt2000(t1).utc_date()) else {
+        return Vec::new();
+    };
+    let mut v = Vec::new();
+    let mut d = d0;
+    while d <= d1 {
+        if let Some(t) = truth_day(root, sc, inst, d) {
+            v.extend(
+                t.hk_epoch
+                    .iter()
+                    .zip(&t.o12_low)
+                    .filter(|(&x, _)| x >= t0 && x < t1)
+                    .map(|(&x, o)| (x, *o)),
+            );
+        }
+        match d.succ_opt() {
+            Some(n) => d = n,
+            None => break,
+        }
+    }
+    v.sort_by_key(|x| x.0);
+    v.dedup_by_key(|x| x.0);
+    v
+}
+
+/// The calibrated field of one product day, as far as the figures need it.
+pub struct DayField {
+    pub epoch: Vec<i64>,
+    /// DMPA Bx, By, Bz, Bt, nT (FILLVAL where not computed).
+    pub b_dmpa: Vec<[f32; 4]>,
+    pub hirange: Vec<u8>,
+    pub flag: Vec<u32>,
+    pub epoch_state: Vec<i64>,
+    /// GSE X, Y, Z, R, km.
+    pub r_gse: Vec<[f32; 4]>,
+    /// Version of the table the product was calibrated with (its provenance).
+    pub table_version: Option<String>,
+    /// The L1 inputs named in the provenance.
+    pub inputs: Vec<String>,
+}
+
+/// The NetCDF product files of a level: (date, path), by date. `dir_inst` is the
+/// instrument directory (`afg`, `dfg`, or `fgm` for L2).
+pub fn product_files(
+    products: &Path,
+    sc: Spacecraft,
+    dir_inst: &str,
+    level: crate::products::Level,
+) -> Vec<(NaiveDate, PathBuf)> {
+    let base = products
+        .join(sc.to_string())
+        .join(dir_inst)
+        .join("srvy")
+        .join(level.as_str());
+    let prefix = format!("{sc}_{dir_inst}_srvy_{}_", level.as_str());
+    let mut out = Vec::new();
+    let mut stack = vec![base];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(rest) = name.strip_prefix(&prefix) else {
+                continue;
+            };
+            if !name.ends_with(".nc") || rest.len() < 8 {
+                continue;
+            }
+            if let Ok(date) = NaiveDate::parse_from_str(&rest[..8], "%Y%m%d") {
+                out.push((date, p));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Read the variables of a product day the figures use.
+pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, PlotError> {
+    use crate::io::product::PData;
+    let p = crate::io::product::read_nc(path)?;
+    let bad = |v: &str| {
+        PlotError::NoData(format!(
+            "{}: variable {v} missing or mistyped",
+            path.display()
+        ))
+    };
+    let name = |v: &str| format!("{prefix}_{v}_srvy_{level}");
+    let quad = |x: &[f32]| -> Vec<[f32; 4]> {
+        x.chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect()
+    };
+    let epoch = match p.var("Epoch").map(|v| &v.data) {
+        Some(PData::Tt2000(x)) | Some(PData::I64(x)) => x.clone(),
+        _ => return Err(bad("Epoch")),
+    };
+    let epoch_state = match p.var("Epoch_state").map(|v| &v.data) {
+        Some(PData::Tt2000(x)) | Some(PData::I64(x)) => x.clone(),
+        _ => return Err(bad("Epoch_state")),
+    };
+    let b_dmpa = match p.var(&name("b_dmpa")).map(|v| &v.data) {
+        Some(PData::F32(x)) if x.len() == 4 * epoch.len() => quad(x),
+        _ => return Err(bad(&name("b_dmpa"))),
+    };
+    let r_gse = match p.var(&name("r_gse")).map(|v| &v.data) {
+        Some(PData::F32(x)) if x.len() == 4 * epoch_state.len() => quad(x),
+        _ => return Err(bad(&name("r_gse"))),
+    };
+    let hirange = match p.var(&name("hirange")).map(|v| &v.data) {
+        Some(PData::U8(x)) if x.len() == epoch.len() => x.clone(),
+        _ => return Err(bad(&name("hirange"))),
+    };
+    let flag = match p.var(&name("flag")).map(|v| &v.data) {
+        Some(PData::U32(x)) if x.len() == epoch.len() => x.clone(),
+        _ => return Err(bad(&name("flag"))),
+    };
+    let rec: Option<serde_json::Value> = p
+        .global_text("fgmcal_provenance")
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let table_version = rec
+        .as_ref()
+        .and_then(|r| r["tables"][0]["version"].as_str().map(str::to_string));
+    let inputs = rec
+        .as_ref()
+        .and_then(|r| r["inputs"].as_array().cloned())
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|i| i["path"].as_str().map(str::to_string))
+        .collect();
+    Ok(DayField {
+        epoch,
+        b_dmpa,
+        hirange,
+        flag,
+        epoch_state,
+        r_gse,
+        table_version,
+        inputs,
+    })
+}
+
+/// The true umbra intervals of the simulator (events file), empty without one.
+pub fn truth_eclipses(root: &Path, sc: Spacecraft, inst: Instrument) -> Vec<(i64, i64)> {
+    let p = truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_events.json"));
+    match crate::sim::read_events(&p) {
+        Ok(ev) => ev
+            .eclipses
+            .iter()
+            .map(|e| (e.start_tt2000, e.end_tt2000))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
