@@ -1,5 +1,5 @@
 # fgmcal: two commands on a fresh Debian 12 machine.
-#   make demo   simulate a Phase 1X week and process it (the main job)
+#   make demo   simulate a Phase 1X week, process it and draw its figures (the main job)
 #   make test   the test suite (Rust and Python readers)
 # Each target installs what is missing first: Debian packages (idempotently) and,
 # for the tests, a Python venv kept outside the tree, keyed by the requirements.
@@ -58,6 +58,8 @@ demo: release
 	$(BIN) validate $(DEMO_DIR)/sim/l1 | tail -n 1
 	$(BIN) reprocess --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out
 	@echo "products under $(DEMO_DIR)/out, simulated archive and truth under $(DEMO_DIR)/sim"
+	@echo "figures (docs/figures.md):"
+	$(BIN) plot week,temperature,epoch,tables --out $(DEMO_DIR)/out --l1 $(DEMO_DIR)/sim/l1 --truth $(DEMO_DIR)/sim --out-dir $(DEMO_DIR)/figures
 
 # The committed test archive: mms1 AFG, 9 days (8 whole orbits) of 1x at 0.5/1 S/s.
 testdata: release

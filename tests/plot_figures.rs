@@ -65,6 +65,7 @@ fn every_kind_renders_with_data() {
         out_dir: &png_dir,
         select: &|_, _| true,
         orbits: None,
+        palette: false,
     };
     for kind in Kind::ALL {
         let t = std::time::Instant::now();

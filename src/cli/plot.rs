@@ -26,6 +26,9 @@ pub struct Args {
     /// 7-orbit window about the middle one for temperature, branches and epoch).
     #[arg(long)]
     orbits: Option<String>,
+    /// Indexed-colour PNG (256 colours, about half the size; docs/figures/ uses it).
+    #[arg(long)]
+    palette: bool,
     /// Machine-readable report on stdout.
     #[arg(long)]
     json: bool,
@@ -50,6 +53,7 @@ pub fn run(a: Args) -> i32 {
         out_dir: &a.out_dir,
         select: &|sc, inst| a.select.matches(sc, inst),
         orbits,
+        palette: a.palette,
     };
     let mut rc = 0;
     let mut all = plot::PlotReport::default();

@@ -72,10 +72,55 @@ impl<T, E: std::fmt::Display> OrDraw<T> for Result<T, E> {
     }
 }
 
-/// Draw a figure of `size` into `path` (PNG, RGB, 8 bit) with `f`.
+/// PNG bytes of an RGB buffer: 8-bit RGB, or with `palette` 8-bit indexed colour
+/// (the 256 most frequent colours, every other pixel mapped to the nearest: plots
+/// are mostly a few flat colours, so this costs little and halves the file).
+fn encode(rgb: &[u8], w: u32, h: u32, palette: bool) -> Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, w, h);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let data: Vec<u8> = if palette {
+        let mut count: std::collections::HashMap<[u8; 3], u64> = std::collections::HashMap::new();
+        for p in rgb.chunks_exact(3) {
+            *count.entry([p[0], p[1], p[2]]).or_default() += 1;
+        }
+        let mut by: Vec<([u8; 3], u64)> = count.into_iter().collect();
+        by.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        let pal: Vec<[u8; 3]> = by.iter().take(256).map(|x| x.0).collect();
+        let mut index: std::collections::HashMap<[u8; 3], u8> =
+            pal.iter().enumerate().map(|(i, c)| (*c, i as u8)).collect();
+        let nearest = |c: [u8; 3]| -> u8 {
+            let d =
+                |q: &[u8; 3]| -> i32 { (0..3).map(|k| (c[k] as i32 - q[k] as i32).pow(2)).sum() };
+            (0..pal.len()).min_by_key(|&i| d(&pal[i])).unwrap_or(0) as u8
+        };
+        let data = rgb
+            .chunks_exact(3)
+            .map(|p| {
+                let c = [p[0], p[1], p[2]];
+                *index.entry(c).or_insert_with(|| nearest(c))
+            })
+            .collect();
+        enc.set_color(png::ColorType::Indexed);
+        enc.set_palette(pal.concat());
+        data
+    } else {
+        enc.set_color(png::ColorType::Rgb);
+        rgb.to_vec()
+    };
+    let mut wr = enc.write_header()?;
+    wr.write_image_data(&data)?;
+    wr.finish()?;
+    Ok(out)
+}
+
+/// Draw a figure of `size` into `path` (PNG, see [`encode`]) with `f`.
 pub fn render(
     path: &Path,
     size: (u32, u32),
+    palette: bool,
     f: impl FnOnce(&Area) -> DResult<Vec<Panel>>,
 ) -> Result<Vec<Panel>, PlotError> {
     let name = path.display().to_string();
@@ -93,20 +138,10 @@ pub fn render(
         root.present().d().map_err(de)?;
         p
     };
-    let mut png_bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Best);
-        let pe = |e: png::EncodingError| PlotError::Png {
-            path: path.to_path_buf(),
-            detail: e.to_string(),
-        };
-        let mut wr = enc.write_header().map_err(pe)?;
-        wr.write_image_data(&buf).map_err(pe)?;
-        wr.finish().map_err(pe)?;
-    }
+    let png_bytes = encode(&buf, w, h, palette).map_err(|e| PlotError::Png {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     crate::io::atomic::write_bytes(path, &png_bytes)?;
     Ok(panels)
 }
@@ -418,10 +453,15 @@ impl TimeAxis {
     pub fn x(&self, t: i64) -> f64 {
         (t - self.t0) as f64 / 86_400e9
     }
-    /// `MM-DD HH:MM` (or `MM-DD`) at x.
+    /// `MM-DD HH:MM` at x; in date mode `MM-DD` at midnight and `HH:MM` between.
     pub fn label(&self, x: f64) -> String {
         let t = Tt2000(self.t0 + (x * 86_400e9).round() as i64);
-        let f = if self.dates { "%m-%d" } else { "%m-%d %H:%M" };
+        let midnight = (x - x.round()).abs() < 1e-6;
+        let f = match (self.dates, midnight) {
+            (true, true) => "%m-%d",
+            (true, false) => "%H:%M",
+            _ => "%m-%d %H:%M",
+        };
         t.to_utc()
             .map(|u| u.format(f).to_string())
             .unwrap_or_else(|_| format!("{x:.2}"))
@@ -440,7 +480,7 @@ impl TimeAxis {
             .map(|u| u.format("%Y").to_string())
             .unwrap_or_default();
         if self.dates {
-            format!("time (UTC, {d}, MM-DD at 00:00)")
+            format!("time (UTC, {d}, MM-DD at 00:00, HH:MM between)")
         } else {
             format!("time (UTC, {d}, MM-DD HH:MM)")
         }

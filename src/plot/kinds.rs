@@ -150,7 +150,7 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         orbit_text(&orbits)
     );
     let line2 = second_line(d, &notes);
-    let panels = render(&path, kind.size(), |root| {
+    let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((4, 1));
         let mut panels = Vec::new();
@@ -463,16 +463,14 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
     });
     let path = out_path(req, d, kind, &block);
     let line1 = format!(
-        "{} {} — dynamic offsets against sensor temperature, 7-orbit window {} (fit {}–{})",
+        "{} {} — dynamic offsets against sensor temperature, the model's 7-orbit window {}",
         d.sc,
         d.inst,
-        orbit_text(&block),
-        w.first_orbit,
-        w.last_orbit
+        orbit_text(&block)
     );
     let line2 = second_line(d, &notes);
     let ax_t = jump.map(|j| TimeAxis::starting(j.t, j.t));
-    let panels = render(&path, kind.size(), |root| {
+    let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
         let mut panels = Vec::new();
@@ -745,7 +743,7 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
         "points: offsets minus the window's level, drift and switch transients (recovery, onset); final tables: {}",
         if versions.is_empty() { "none".into() } else { versions.join(", ") }
     );
-    let panels = render(&path, kind.size(), |root| {
+    let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let (grid, la) = split_legend(&body, 230);
         let areas = grid.split_evenly((4, 4));
@@ -952,7 +950,7 @@ pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         .iter()
         .filter(|j| j.t > t_ref && j.t < d.span_of(&block).1)
         .count();
-    let panels = render(&path, kind.size(), |root| {
+    let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((3, 1));
         let mut panels = Vec::new();
@@ -1104,7 +1102,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
             .map(|r| data::truth_eclipses(r, d.sc, d.inst))
             .unwrap_or_default(),
     );
-    let panels = render(&path, kind.size(), |root| {
+    let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
         let tfmt = |x: &f64| ax.label(*x);

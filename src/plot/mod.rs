@@ -140,6 +140,8 @@ pub struct PlotRequest<'a> {
     pub select: &'a dyn Fn(Spacecraft, Instrument) -> bool,
     /// Orbits to show (None: the kind's default).
     pub orbits: Option<Vec<i64>>,
+    /// Write indexed-colour PNG (≤ 256 colours, about half the size) instead of RGB.
+    pub palette: bool,
 }
 
 /// One panel's plot area in pixels (x, y ranges; origin top left).
