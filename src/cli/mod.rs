@@ -93,7 +93,7 @@ pub(crate) struct Selection {
     #[arg(long, value_delimiter = ',')]
     spacecraft: Vec<fgmcal::types::Spacecraft>,
     /// Instruments, comma-separated (default: all in the archive).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', alias = "instrument")]
     instruments: Vec<fgmcal::types::Instrument>,
 }
 

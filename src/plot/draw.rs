@@ -232,6 +232,18 @@ pub fn chart<'a, 'b>(
     x: Range<f64>,
     y: Range<f64>,
 ) -> DResult<Chart<'a, 'b>> {
+    // A degenerate or non-finite range (no data) becomes a unit one: plotters needs
+    // a proper range, and the caller's panel then shows nothing.
+    let fix = |r: Range<f64>| {
+        if r.start.is_finite() && r.end.is_finite() && r.end > r.start {
+            r
+        } else if r.start.is_finite() {
+            r.start - 0.5..r.start + 0.5
+        } else {
+            0.0..1.0
+        }
+    };
+    let (x, y) = (fix(x), fix(y));
     ChartBuilder::on(area)
         .caption(caption, (FONT, 17))
         .margin(6)
@@ -429,12 +441,13 @@ pub fn panel(c: &Chart, label: &str, empty: bool) -> Panel {
     }
 }
 
-/// Time as days since midnight UTC of the first day shown.
+/// Time since midnight UTC of the first day shown, in days over three days or
+/// more (ticks at dates), in hours below (ticks at round hours).
 #[derive(Clone, Copy, Debug)]
 pub struct TimeAxis {
     pub t0: i64,
-    /// Tick labels as dates only (spans of three days or more).
     dates: bool,
+    unit_ns: f64,
 }
 
 impl TimeAxis {
@@ -445,26 +458,33 @@ impl TimeAxis {
             .ok()
             .and_then(|d| Tt2000::from_date(d).ok())
             .map_or(t, |x| x.0);
+        let dates = (t_end - t) as f64 >= 3.0 * 86_400e9;
         TimeAxis {
             t0,
-            dates: (t_end - t) as f64 >= 3.0 * 86_400e9,
+            dates,
+            unit_ns: if dates { 86_400e9 } else { 3_600e9 },
         }
     }
     pub fn x(&self, t: i64) -> f64 {
-        (t - self.t0) as f64 / 86_400e9
+        (t - self.t0) as f64 / self.unit_ns
+    }
+    /// The axis length of `ns` nanoseconds.
+    pub fn dx(&self, ns: f64) -> f64 {
+        ns / self.unit_ns
     }
     /// `MM-DD HH:MM` at x; in date mode `MM-DD` at midnight and `HH:MM` between.
     pub fn label(&self, x: f64) -> String {
-        let t = Tt2000(self.t0 + (x * 86_400e9).round() as i64);
-        let midnight = (x - x.round()).abs() < 1e-6;
+        let t = Tt2000(self.t0 + (x * self.unit_ns).round() as i64);
+        let Ok(u) = t.to_utc() else {
+            return format!("{x:.2}");
+        };
+        let midnight = u.format("%H:%M:%S").to_string() == "00:00:00";
         let f = match (self.dates, midnight) {
             (true, true) => "%m-%d",
             (true, false) => "%H:%M",
             _ => "%m-%d %H:%M",
         };
-        t.to_utc()
-            .map(|u| u.format(f).to_string())
-            .unwrap_or_else(|_| format!("{x:.2}"))
+        u.format(f).to_string()
     }
     /// `MM-DD HH:MM` at t, whatever the tick format.
     pub fn stamp(&self, t: i64) -> String {

@@ -88,7 +88,7 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let (t0, t1) = d.span_of(&orbits);
     let ax = TimeAxis::starting(t0, t1);
     let (x0, x1) = (ax.x(t0), ax.x(t1));
-    let max_dx = 1200e9 / DAY_NS;
+    let max_dx = ax.dx(1200e9);
     // |B| from the L2pre days, decimated to min/max per column by range.
     let mut pts: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
     let mut l2pre_version = None;
@@ -451,6 +451,12 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
         .into_iter()
         .filter(|r| usable(r))
         .collect();
+    if rows.is_empty() {
+        return Err(PlotError::NoData(format!(
+            "{} {}: no good dynamic offsets in orbits {}–{}",
+            d.sc, d.inst, w.first_orbit, w.last_orbit
+        )));
+    }
     // The jump nearest the block, and the window that straddles it.
     let jump = m
         .jumps
@@ -1093,7 +1099,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         second_line(d, &notes),
         fin_rows.len()
     );
-    let max_dx = 1200e9 / DAY_NS;
+    let max_dx = ax.dx(1200e9);
     let roi = xspans(&ax, &d.roi);
     let ecl = xspans(&ax, &d.smoothed.stretches);
     let umbra = xspans(

@@ -147,7 +147,7 @@ pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         let truth = req
             .truth
             .and_then(|r| data::truth_day(r, d.sc, d.inst, *date))
-            .filter(|t| t.epoch == pre.epoch);
+            .filter(|t| t.epoch == pre.epoch && t.b_dmpa.len() == t.epoch.len());
         have_truth |= truth.is_some();
         let ep = &pre.epoch;
         let good = |k: usize| -> bool {
