@@ -168,6 +168,47 @@ pub struct ProductSchema {
     pub variables: Vec<ProductVarSpec>,
 }
 
+/// A field of a record type of `schemas/provenance.json`.
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProvFieldSpec {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Ignored for the record itself, whose required fields depend on its form.
+    #[serde(default)]
+    pub required: bool,
+    #[serde(default)]
+    pub rule: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProvForm {
+    pub name: String,
+    /// The field only this form has.
+    pub selected_by: String,
+    pub required: Vec<String>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ProvenanceSchema {
+    pub schema: String,
+    pub version: String,
+    pub record_schema_id: String,
+    pub attribute: String,
+    pub forms: Vec<ProvForm>,
+    pub types: BTreeMap<String, Vec<ProvFieldSpec>>,
+}
+
+pub fn provenance() -> &'static ProvenanceSchema {
+    static S: OnceLock<ProvenanceSchema> = OnceLock::new();
+    S.get_or_init(|| {
+        parse(
+            "provenance.json",
+            include_str!("../schemas/provenance.json"),
+        )
+    })
+}
+
 pub fn l2() -> &'static ProductSchema {
     static S: OnceLock<ProductSchema> = OnceLock::new();
     S.get_or_init(|| parse("l2.json", include_str!("../schemas/l2.json")))

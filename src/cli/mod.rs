@@ -1,10 +1,13 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
+mod audit;
+mod catalogue;
 mod inspect;
 mod offsets;
 mod products;
 mod reprocess;
 mod simulate;
+mod stale;
 mod tables;
 mod validate;
 
@@ -42,6 +45,12 @@ enum Cmd {
     Products(products::Args),
     /// The whole chain for every spacecraft and instrument: offsets, L2pre, tables, L2.
     Reprocess(reprocess::Args),
+    /// Lineage of products down to the L1 files and the prior, every file hashed again.
+    Audit(audit::Args),
+    /// Current products whose inputs, tables, parameters or software are superseded.
+    Stale(stale::Args),
+    /// The SQLite catalogue of an output tree.
+    Catalogue(catalogue::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -59,6 +68,9 @@ pub fn run() -> i32 {
         Cmd::Tables(a) => tables::run(a),
         Cmd::Products(a) => products::run(a),
         Cmd::Reprocess(a) => reprocess::run(a),
+        Cmd::Audit(a) => audit::run(a),
+        Cmd::Stale(a) => stale::run(a),
+        Cmd::Catalogue(a) => catalogue::run(a),
     }
 }
 
@@ -102,5 +114,35 @@ impl Selection {
     ) -> bool {
         (self.spacecraft.is_empty() || self.spacecraft.contains(&sc))
             && (self.instruments.is_empty() || self.instruments.contains(&inst))
+    }
+}
+
+/// The catalogue of `out`, reconciled with the tree first when no run holds the
+/// tree's lock (while one does, it is read as it stands).
+pub(crate) fn refresh_catalogue(
+    out: &std::path::Path,
+) -> Result<fgmcal::catalogue::Catalogue, i32> {
+    use fgmcal::catalogue::{refresh, Catalogue};
+    if !out.is_dir() {
+        eprintln!("error: {}: not a directory", out.display());
+        return Err(2);
+    }
+    let fail = |e: &dyn std::fmt::Display| {
+        eprintln!("error: {e}");
+        2
+    };
+    match fgmcal::pipeline::reprocess::OutLock::take(out) {
+        Ok(_lock) => refresh(out).map(|(c, _)| c).map_err(|e| fail(&e)),
+        Err(e) => {
+            eprintln!("note: {e}; the catalogue is read as it stands");
+            match Catalogue::open_existing(out) {
+                Ok(Some(c)) => Ok(c),
+                Ok(None) => Err(fail(&format!(
+                    "{}: no catalogue yet",
+                    out.join(fgmcal::catalogue::FILE_NAME).display()
+                ))),
+                Err(e) => Err(fail(&e)),
+            }
+        }
     }
 }

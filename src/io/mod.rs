@@ -37,6 +37,9 @@ pub enum IoError {
     },
     #[error("{0}")]
     Schema(String),
+    /// Raised by a commit hook (the catalogue) around a rename.
+    #[error("{0}")]
+    Hook(Box<dyn std::error::Error + Send + Sync>),
 }
 
 impl IoError {

@@ -81,6 +81,8 @@ pub enum PipelineError {
     L1One(#[from] crate::l1::L1Error),
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
+    #[error(transparent)]
+    Catalogue(#[from] crate::catalogue::CatalogueError),
     #[error("{context}: {source}")]
     Orbit {
         context: String,

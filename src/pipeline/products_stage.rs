@@ -255,6 +255,7 @@ pub fn day_product(
         parameters,
         inputs: l1_inputs,
         tables: vec![table_ref],
+        prior: None,
         orbits: inputs.orbits.clone(),
         generation_time: gen.format("%Y-%m-%dT%H:%M:%SZ").to_string(),
         data_sha256: String::new(),
@@ -330,7 +331,8 @@ fn supersede(out: &Path, id: &ProductId, fmt: Format) -> Result<(), PipelineErro
             if let Some(d) = dest.parent() {
                 std::fs::create_dir_all(d).map_err(|x| crate::io::IoError::io(d, x))?;
             }
-            std::fs::rename(e.path(), &dest).map_err(|x| crate::io::IoError::io(&dest, x))?;
+            // Through io::atomic, so that the catalogue records the move.
+            crate::io::atomic::move_file(&e.path(), &dest)?;
         }
     }
     Ok(())

@@ -99,6 +99,13 @@ pub fn reprocess(
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Report, PipelineError> {
     let _lock = OutLock::take(out)?;
+    // Reconciles the catalogue with the tree, then records every file written.
+    let _catalogue = crate::catalogue::Session::start(
+        out,
+        Some(&archive.root),
+        serde_json::to_value(cfg).ok().as_ref(),
+        "reprocess",
+    )?;
     let mut report = Report::default();
     for (&(sc, inst), days) in &archive.days {
         if !select(sc, inst) {

@@ -6,7 +6,10 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+mod check;
+pub use check::{parse_record, read_record, table_parents, RecordForm};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Software {
@@ -14,7 +17,9 @@ pub struct Software {
     pub version: String,
     /// `git describe` of the source at build time.
     pub revision: String,
+    #[serde(default)]
     pub profile: String,
+    #[serde(default)]
     pub command_line: Vec<String>,
 }
 
@@ -55,18 +60,88 @@ pub struct TableRef {
     pub parents: Vec<InputRef>,
 }
 
+/// The record of a product (`schemas/provenance.json`). L2pre/L2 products fill
+/// `tables`, `generation_time` and `data_sha256`; dynamic-offset products fill
+/// `prior` instead (the "offsets" form).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     pub schema: String,
     pub software: Software,
     pub parameters: serde_json::Value,
     pub inputs: Vec<InputRef>,
+    #[serde(default)]
     pub tables: Vec<TableRef>,
+    /// Offsets form only: the prior the offsets were computed with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<InputRef>,
     pub orbits: Vec<i64>,
     /// UTC, from SOURCE_DATE_EPOCH where set.
+    #[serde(default)]
     pub generation_time: String,
     /// SHA-256 over the data variables (names, types and values), format-independent.
+    #[serde(default)]
     pub data_sha256: String,
+}
+
+impl Record {
+    pub fn form(&self) -> RecordForm {
+        if self.prior.is_some() && self.tables.is_empty() {
+            RecordForm::Offsets
+        } else {
+            RecordForm::Product
+        }
+    }
+
+    /// SHA-256 of the parameters' JSON (keys sorted: serde_json's map is ordered).
+    pub fn parameters_sha256(&self) -> String {
+        parameters_sha256(&self.parameters)
+    }
+}
+
+/// SHA-256 of a parameter set as JSON, the catalogue's and `stale`'s comparison key.
+pub fn parameters_sha256(p: &serde_json::Value) -> String {
+    hex(&Sha256::digest(p.to_string().as_bytes()))
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ProvenanceError {
+    #[error("provenance record is not JSON: {msg} (line {line}, column {column}); fix: the attribute fgmcal_provenance must hold the record fgmcal wrote (schemas/provenance.json)")]
+    Json {
+        line: usize,
+        column: usize,
+        msg: String,
+    },
+    #[error("provenance record ({form} form): field `{field}` is missing; fix: write the record with every field schemas/provenance.json requires")]
+    Missing { field: String, form: &'static str },
+    #[error("provenance record: field `{field}` is {found}, expected {expected} (schemas/provenance.json)")]
+    Type {
+        field: String,
+        expected: String,
+        found: &'static str,
+    },
+    #[error("provenance record: field `{field}`: {rule}")]
+    Rule { field: String, rule: String },
+    #[error("{}: no provenance record: the global attribute fgmcal_provenance is missing or unreadable; fix: only files written by fgmcal carry one", path.display())]
+    NoRecord { path: PathBuf },
+    #[error("{}: {source}", path.display())]
+    File {
+        path: PathBuf,
+        #[source]
+        source: Box<ProvenanceError>,
+    },
+}
+
+impl ProvenanceError {
+    /// The same error, naming the file it came from.
+    pub fn in_file(self, path: &Path) -> ProvenanceError {
+        match self {
+            e @ (ProvenanceError::File { .. } | ProvenanceError::NoRecord { .. }) => e,
+            e => ProvenanceError::File {
+                path: path.to_path_buf(),
+                source: Box::new(e),
+            },
+        }
+    }
 }
 
 pub const RECORD_SCHEMA: &str = "fgmcal/provenance/1";

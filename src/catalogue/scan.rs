@@ -1,0 +1,176 @@
+//! Reconciling the catalogue with the tree, and rebuilding it from the tree alone.
+
+use super::layout::{classify, rel_string};
+use super::{mtime_ns, read_entry, Catalogue, CatalogueError, Entry, FILE_NAME};
+use crate::io::IoError;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+/// What a reconciliation changed, by path relative to the output root.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ReconcileReport {
+    /// Files of the tree the catalogue knows (products, offsets, tables).
+    pub files: usize,
+    /// On disk, not in the catalogue: registered from their embedded records.
+    pub added: Vec<String>,
+    /// In the catalogue with another size or mtime: registered again.
+    pub updated: Vec<String>,
+    /// In the catalogue, gone from disk: rows removed.
+    pub removed: Vec<String>,
+    /// On disk but without a readable record: left out, with the reason.
+    pub unreadable: Vec<String>,
+}
+
+impl ReconcileReport {
+    pub fn changed(&self) -> bool {
+        !(self.added.is_empty() && self.updated.is_empty() && self.removed.is_empty())
+    }
+}
+
+/// Every file under `dir` with its path relative to `out`, sorted.
+fn walk(out: &Path, dir: &Path, files: &mut Vec<(String, PathBuf)>) -> Result<(), IoError> {
+    let rd = match std::fs::read_dir(dir) {
+        Ok(r) => r,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(IoError::io(dir, e)),
+    };
+    for e in rd {
+        let e = e.map_err(|x| IoError::io(dir, x))?;
+        let p = e.path();
+        let t = e.file_type().map_err(|x| IoError::io(&p, x))?;
+        if t.is_dir() {
+            walk(out, &p, files)?;
+        } else if t.is_file() {
+            if let Some(rel) = p.strip_prefix(out).ok().and_then(rel_string) {
+                files.push((rel, p));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Make the catalogue agree with the files under `out`: files missing from it are
+/// registered from their embedded records, rows whose file is gone are removed,
+/// files whose size or mtime changed are registered again. Only changed files are
+/// read, so a consistent catalogue costs one `stat` per file.
+pub fn reconcile(
+    cat: &Catalogue,
+    out: &Path,
+    run: Option<i64>,
+) -> Result<ReconcileReport, CatalogueError> {
+    let known = cat.stamps()?;
+    let mut files = Vec::new();
+    walk(out, out, &mut files)?;
+    files.sort();
+    let mut report = ReconcileReport::default();
+    let mut seen = BTreeSet::new();
+    let mut todo = Vec::new();
+    for (rel, abs) in files {
+        let Some(f) = classify(&rel) else {
+            continue;
+        };
+        report.files += 1;
+        seen.insert(rel.clone());
+        let m = std::fs::metadata(&abs).map_err(|e| IoError::io(&abs, e))?;
+        let stamp = (m.len() as i64, mtime_ns(&m));
+        match known.get(&rel) {
+            Some(s) if *s == stamp => {}
+            Some(_) => {
+                report.updated.push(rel.clone());
+                todo.push((abs, f));
+            }
+            None => {
+                report.added.push(rel.clone());
+                todo.push((abs, f));
+            }
+        }
+    }
+    let entries: Vec<(String, Result<Entry, CatalogueError>)> = todo
+        .into_par_iter()
+        .map(|(abs, f)| (f.rel.clone(), read_entry(&abs, f)))
+        .collect();
+    report.removed = known
+        .keys()
+        .filter(|k| !seen.contains(*k))
+        .cloned()
+        .collect();
+    cat.transaction(|tx| {
+        for (rel, e) in &entries {
+            match e {
+                Ok(e) => cat.put(tx, e, run)?,
+                Err(x) => {
+                    // Not a file fgmcal can vouch for; audit names it.
+                    cat.forget(tx, rel)?;
+                    report.unreadable.push(format!("{rel}: {x}"));
+                }
+            }
+        }
+        for rel in &report.removed {
+            cat.forget(tx, rel)?;
+        }
+        cat.gc(tx)
+    })?;
+    report.added.retain(|r| {
+        !report
+            .unreadable
+            .iter()
+            .any(|u| u.starts_with(&format!("{r}: ")))
+    });
+    report.updated.retain(|r| {
+        !report
+            .unreadable
+            .iter()
+            .any(|u| u.starts_with(&format!("{r}: ")))
+    });
+    Ok(report)
+}
+
+/// Rebuild `<out>/catalogue.sqlite` from the embedded records alone: a new
+/// catalogue is filled under a temporary name and renamed over the old one.
+/// The caller holds the output tree's lock.
+pub fn rebuild(out: &Path) -> Result<ReconcileReport, CatalogueError> {
+    let target = out.join(FILE_NAME);
+    let tmp = out.join(format!(".{FILE_NAME}.{}.tmp", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    let report = (|| {
+        let cat = Catalogue::open(&tmp)?;
+        let run = cat.begin_run("rebuild", out, None, None)?;
+        let r = reconcile(&cat, out, Some(run))?;
+        cat.finish_run(run, r.added.len(), Some(&r))?;
+        Ok::<_, CatalogueError>(r)
+    })();
+    let report = match report {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
+    // A journal left beside the old catalogue by a crash would be played back
+    // into the new one.
+    let journal = out.join(format!("{FILE_NAME}-journal"));
+    match std::fs::remove_file(&journal) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(IoError::io(&journal, e).into()),
+    }
+    std::fs::rename(&tmp, &target).map_err(|e| IoError::io(&target, e))?;
+    Ok(report)
+}
+
+/// Open the catalogue of `out` (creating or rebuilding it if need be) and
+/// reconcile it with the tree, outside any run. The caller holds the tree's lock.
+pub fn refresh(out: &Path) -> Result<(Catalogue, ReconcileReport), CatalogueError> {
+    let path = out.join(FILE_NAME);
+    let cat = match Catalogue::open(&path) {
+        Err(CatalogueError::Version { .. }) => {
+            rebuild(out)?;
+            Catalogue::open(&path)?
+        }
+        r => r?,
+    };
+    let r = reconcile(&cat, out, None)?;
+    Ok((cat, r))
+}

@@ -1,0 +1,69 @@
+//! `fgmcal catalogue rebuild --out ROOT`: the catalogue made again from the
+//! records embedded in the files alone.
+
+use fgmcal::catalogue::rebuild;
+use fgmcal::pipeline::reprocess::OutLock;
+use std::path::PathBuf;
+
+#[derive(clap::Subcommand)]
+pub enum Cmd {
+    /// Rebuild <out>/catalogue.sqlite from the products', offsets' and tables' own records.
+    Rebuild {
+        /// Output root.
+        #[arg(long)]
+        out: PathBuf,
+        /// Machine-readable report on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+pub fn run(a: Args) -> i32 {
+    match a.cmd {
+        Cmd::Rebuild { out, json } => {
+            if !out.is_dir() {
+                eprintln!("error: {}: not a directory", out.display());
+                return 2;
+            }
+            let _lock = match OutLock::take(&out) {
+                Ok(l) => l,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 2;
+                }
+            };
+            let r = match rebuild(&out) {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 2;
+                }
+            };
+            if json {
+                match serde_json::to_string_pretty(&r) {
+                    Ok(s) => println!("{s}"),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return 2;
+                    }
+                }
+            } else {
+                println!(
+                    "{}: rebuilt from {} files",
+                    out.join(fgmcal::catalogue::FILE_NAME).display(),
+                    r.files - r.unreadable.len()
+                );
+                for u in &r.unreadable {
+                    println!("  left out: {u}");
+                }
+            }
+            i32::from(!r.unreadable.is_empty())
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! `fgmcal stale --out ROOT`: the current products a run with the current
+//! configuration and software would make again, and why.
+
+use fgmcal::catalogue::stale::{stale, StaleOptions};
+use fgmcal::io::product::Format;
+use fgmcal::pipeline::Config;
+use fgmcal::provenance::Software;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output root.
+    #[arg(long)]
+    out: PathBuf,
+    /// L1 archive root (default: the one the catalogue recorded for its newest run).
+    #[arg(long)]
+    l1: Option<PathBuf>,
+    /// Configuration as JSON (`pipeline::Config`; missing keys take their defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Product formats the run would write, as `reprocess --format`.
+    #[arg(long, value_delimiter = ',', default_value = "nc,cdf")]
+    format: Vec<Format>,
+    /// Machine-readable report on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> i32 {
+    let mut cfg = match &a.config {
+        None => Config::default(),
+        Some(p) => {
+            let parsed = std::fs::read_to_string(p)
+                .map_err(|e| e.to_string())
+                .and_then(|t| serde_json::from_str::<Config>(&t).map_err(|e| e.to_string()));
+            match parsed {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!(
+                        "error: {}: {e} (expected pipeline::Config as JSON)",
+                        p.display()
+                    );
+                    return 2;
+                }
+            }
+        }
+    };
+    cfg.products.formats = a.format.clone();
+    let cat = match crate::cli::refresh_catalogue(&a.out) {
+        Ok(c) => c,
+        Err(rc) => return rc,
+    };
+    let report = match stale(
+        &cat,
+        &StaleOptions {
+            l1_root: a.l1.clone(),
+            parameters: serde_json::to_value(&cfg).unwrap_or_default(),
+            software: Software::this(),
+        },
+    ) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 2;
+        }
+    };
+    if a.json {
+        return match serde_json::to_string_pretty(&report) {
+            Ok(s) => {
+                println!("{s}");
+                0
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                2
+            }
+        };
+    }
+    for s in &report.stale {
+        println!("{}", s.product.path);
+        for r in &s.reasons {
+            println!("  {:<10} {}", r.rule, r.detail);
+        }
+    }
+    for n in &report.notes {
+        println!("note: {n}");
+    }
+    println!(
+        "{} of {} current products are stale",
+        report.stale.len(),
+        report.checked
+    );
+    0
+}
