@@ -98,8 +98,21 @@ fn changed_byte_fails_audit_and_names_the_file() {
 
     // Changed data in the product itself: its data no longer hash to data_sha256.
     let l2pre = t.find("mms1_afg_srvy_l2pre_20160703");
+    assert!(audit_files(&l2pre, &opts).ok);
+    {
+        let mut f = netcdf::append(&l2pre[0]).unwrap();
+        let mut v = f.variable_mut("mms1_afg_b_gse_srvy_l2pre").unwrap();
+        let x: Vec<f32> = v.get_values(..).unwrap();
+        v.put_values(&[x[0] + 1.0], [0, 0]).unwrap();
+    }
     let r = audit_files(&l2pre, &opts);
-    assert!(r.ok, "{:#?}", r.problems);
+    assert_eq!(r.problems.len(), 1, "{:#?}", r.problems);
+    assert_eq!(r.problems[0].role, "l2pre");
+    assert!(
+        r.problems[0].detail.contains("data_sha256"),
+        "{}",
+        r.problems[0].detail
+    );
 
     // Without the catalogue the L1 root must be given.
     std::fs::rename(t.out.join("catalogue.sqlite"), t.dir.join("cat.bak")).unwrap();

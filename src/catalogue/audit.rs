@@ -382,7 +382,12 @@ fn table_header_parents(f: &Path) -> Option<Result<Vec<(String, String)>, String
 }
 
 fn collect(audited: &str, n: &Node, out: &mut Vec<Problem>) {
-    if n.status != Status::Ok {
+    // A file met again in one tree (an L1 day read directly and through the
+    // offsets) is reported once.
+    let seen = out
+        .iter()
+        .any(|p| p.audited == audited && p.path == n.path && p.detail == n.detail);
+    if n.status != Status::Ok && !seen {
         out.push(Problem {
             audited: audited.to_string(),
             role: n.role.clone(),

@@ -117,6 +117,7 @@ pub fn stale(cat: &Catalogue, opts: &StaleOptions) -> Result<StaleReport, Catalo
         stale: vec![],
         notes,
     };
+    let mut found: Vec<(ProductRow, Vec<Reason>)> = Vec::new();
     for (p, record_text) in cat.products()? {
         if !p.current {
             continue;
@@ -211,13 +212,68 @@ pub fn stale(cat: &Catalogue, opts: &StaleOptions) -> Result<StaleReport, Catalo
                 ),
             });
         }
-        if !reasons.is_empty() {
-            report.stale.push(StaleProduct {
-                product: p,
-                reasons,
-            });
+        found.push((p, reasons));
+    }
+    // A table whose parents are stale or changed would come out otherwise when
+    // made again, so the products made with it are stale too.
+    let by_path: HashMap<String, (String, bool)> = cat
+        .products()?
+        .into_iter()
+        .map(|(p, _)| (p.path.clone(), (p.file_sha256.clone(), p.current)))
+        .collect();
+    let stale_paths: std::collections::HashSet<String> = found
+        .iter()
+        .filter(|(_, r)| !r.is_empty())
+        .map(|(p, _)| p.path.clone())
+        .collect();
+    let mut table_reason: HashMap<i64, Option<String>> = HashMap::new();
+    for (p, reasons) in &mut found {
+        for t in cat.tables_of(p.id)? {
+            if let std::collections::hash_map::Entry::Vacant(slot) = table_reason.entry(t.id) {
+                let mut why = None;
+                for par in cat.parents_of(t.id)? {
+                    let w = if par.root == Root::Out.as_str() {
+                        match by_path.get(&par.path) {
+                            None => Some(format!("its parent {} is gone", par.path)),
+                            Some((sha, _)) if *sha != par.sha256 => {
+                                Some(format!("its parent {} has changed since", par.path))
+                            }
+                            Some(_) if stale_paths.contains(&par.path) => {
+                                Some(format!("its parent {} is stale", par.path))
+                            }
+                            Some(_) => None,
+                        }
+                    } else if let Some(root) = &l1_root {
+                        let f = root.join(&par.path);
+                        let h = hashes
+                            .entry(f.clone())
+                            .or_insert_with(|| provenance::hash_file(&f).ok().map(|x| x.0))
+                            .clone();
+                        (h.as_deref() != Some(par.sha256.as_str()))
+                            .then(|| format!("its parent {} has changed or is gone", par.path))
+                    } else {
+                        None
+                    };
+                    if w.is_some() {
+                        why = w;
+                        break;
+                    }
+                }
+                slot.insert(why);
+            }
+            if let Some(Some(w)) = table_reason.get(&t.id) {
+                reasons.push(Reason {
+                    rule: "table",
+                    detail: format!("{}@{} ({}): {w}", t.table_id, t.version, t.kind),
+                });
+            }
         }
     }
+    report.stale = found
+        .into_iter()
+        .filter(|(_, r)| !r.is_empty())
+        .map(|(product, reasons)| StaleProduct { product, reasons })
+        .collect();
     Ok(report)
 }
 

@@ -146,3 +146,37 @@ pub(crate) fn refresh_catalogue(
         }
     }
 }
+
+/// What a command that writes into an output tree holds while it runs; the
+/// catalogue's run closes before the lock is released (fields drop in order).
+pub(crate) struct CatalogueRun {
+    _session: fgmcal::catalogue::Session,
+    _lock: fgmcal::pipeline::reprocess::OutLock,
+}
+
+/// Lock `out`, reconcile its catalogue and register every file written into it.
+pub(crate) fn catalogue_run(
+    out: &std::path::Path,
+    l1: &std::path::Path,
+    cfg: &fgmcal::pipeline::Config,
+    kind: &str,
+) -> Result<CatalogueRun, i32> {
+    let lock = fgmcal::pipeline::reprocess::OutLock::take(out).map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    let session = fgmcal::catalogue::Session::start(
+        out,
+        Some(l1),
+        serde_json::to_value(cfg).ok().as_ref(),
+        kind,
+    )
+    .map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    Ok(CatalogueRun {
+        _session: session,
+        _lock: lock,
+    })
+}

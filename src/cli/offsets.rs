@@ -29,6 +29,11 @@ pub fn run(a: Args) -> i32 {
         Err(rc) => return rc,
     };
     let cfg = Config::default();
+    // Lock the tree and record every file written in its catalogue.
+    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "offsets") {
+        Ok(x) => x,
+        Err(rc) => return rc,
+    };
     let mut summaries = Vec::new();
     let mut rc = 0;
     for &(sc, inst) in archive.days.keys() {

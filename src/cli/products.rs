@@ -39,6 +39,11 @@ pub fn run(a: Args) -> i32 {
     };
     let mut cfg = Config::default();
     cfg.products.formats = a.format.clone();
+    // Lock the tree and record every file written in its catalogue.
+    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "products") {
+        Ok(x) => x,
+        Err(rc) => return rc,
+    };
     let (level, kind) = match a.level {
         LevelArg::L2pre => (Level::L2pre, "preliminary"),
         LevelArg::L2 => (Level::L2, "final"),

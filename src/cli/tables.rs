@@ -30,6 +30,11 @@ pub fn run(a: Args) -> i32 {
         Err(rc) => return rc,
     };
     let cfg = Config::default();
+    // Lock the tree and record every file written in its catalogue.
+    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "tables") {
+        Ok(x) => x,
+        Err(rc) => return rc,
+    };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
         if !a.select.matches(sc, inst) {
