@@ -173,7 +173,7 @@ fn rebuilt_catalogue_answers_the_same() {
     let a = answers(&cat, &t);
     drop(cat);
     std::fs::remove_file(t.out.join("catalogue.sqlite")).unwrap();
-    let rep = rebuild(&t.out).unwrap();
+    let rep = rebuild(&t.out, Some(&t.l1)).unwrap();
     assert!(rep.unreadable.is_empty(), "{:?}", rep.unreadable);
     let b = answers(&t.catalogue(), &t);
     assert_eq!(a, b);

@@ -96,6 +96,10 @@ pub fn reconcile(
         .filter(|k| !seen.contains(*k))
         .cloned()
         .collect();
+    if entries.is_empty() && report.removed.is_empty() {
+        // Nothing to change: the catalogue file is not written at all.
+        return Ok(report);
+    }
     cat.transaction(|tx| {
         for (rel, e) in &entries {
             match e {
@@ -130,13 +134,20 @@ pub fn reconcile(
 /// Rebuild `<out>/catalogue.sqlite` from the embedded records alone: a new
 /// catalogue is filled under a temporary name and renamed over the old one.
 /// The caller holds the output tree's lock.
-pub fn rebuild(out: &Path) -> Result<ReconcileReport, CatalogueError> {
+pub fn rebuild(out: &Path, l1_root: Option<&Path>) -> Result<ReconcileReport, CatalogueError> {
     let target = out.join(FILE_NAME);
     let tmp = out.join(format!(".{FILE_NAME}.{}.tmp", std::process::id()));
     let _ = std::fs::remove_file(&tmp);
     let report = (|| {
         let cat = Catalogue::open(&tmp)?;
-        let run = cat.begin_run("rebuild", out, None, None)?;
+        // The run history is not in the files: kept from the old catalogue where
+        // it can be read (it tells `audit` the L1 root).
+        if target.is_file() {
+            if let Err(e) = copy_runs(&cat, &target) {
+                tracing::warn!("{}: run history not kept: {e}", target.display());
+            }
+        }
+        let run = cat.begin_run("rebuild", out, l1_root, None)?;
         let r = reconcile(&cat, out, Some(run))?;
         cat.finish_run(run, r.added.len(), Some(&r))?;
         Ok::<_, CatalogueError>(r)
@@ -166,11 +177,22 @@ pub fn refresh(out: &Path) -> Result<(Catalogue, ReconcileReport), CatalogueErro
     let path = out.join(FILE_NAME);
     let cat = match Catalogue::open(&path) {
         Err(CatalogueError::Version { .. }) => {
-            rebuild(out)?;
+            rebuild(out, None)?;
             Catalogue::open(&path)?
         }
         r => r?,
     };
     let r = reconcile(&cat, out, None)?;
     Ok((cat, r))
+}
+
+fn copy_runs(cat: &Catalogue, old: &Path) -> Result<(), CatalogueError> {
+    let c = cat.lock();
+    c.execute("ATTACH DATABASE ?1 AS old", [old.to_string_lossy()])
+        .map_err(|e| cat.sql(e))?;
+    let r = c.execute_batch(
+        "INSERT INTO runs SELECT * FROM old.runs WHERE (SELECT value FROM old.meta WHERE key='schema_version')='1'",
+    );
+    let d = c.execute_batch("DETACH DATABASE old");
+    r.and(d).map_err(|e| cat.sql(e))
 }

@@ -8,12 +8,17 @@ use crate::io::IoError;
 use rusqlite::params;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 struct Hook {
     cat: Catalogue,
     out: PathBuf,
-    run: i64,
+    /// The run's row, made at the first change so that a run that writes nothing
+    /// leaves the catalogue file untouched too.
+    run: Mutex<Option<i64>>,
+    kind: String,
+    l1_root: Option<PathBuf>,
+    parameters: Option<serde_json::Value>,
     registered: AtomicUsize,
 }
 
@@ -25,6 +30,21 @@ fn to_io(e: CatalogueError) -> IoError {
 }
 
 impl Hook {
+    fn run_id(&self) -> Result<i64, CatalogueError> {
+        let mut r = self.run.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(id) = *r {
+            return Ok(id);
+        }
+        let id = self.cat.begin_run(
+            &self.kind,
+            &self.out,
+            self.l1_root.as_deref(),
+            self.parameters.as_ref(),
+        )?;
+        *r = Some(id);
+        Ok(id)
+    }
+
     fn rel(&self, p: &Path) -> Option<String> {
         let abs = std::path::absolute(p).ok()?;
         rel_string(abs.strip_prefix(&self.out).ok()?)
@@ -44,9 +64,10 @@ impl CommitHook for Hook {
         // Hash and record are read from the finished temporary file, outside the
         // transaction; the row and the rename then commit together.
         let entry = read_entry(tmp, file).map_err(to_io)?;
+        let run = self.run_id().map_err(to_io)?;
         self.cat
             .transaction(|tx| {
-                self.cat.put(tx, &entry, Some(self.run))?;
+                self.cat.put(tx, &entry, Some(run))?;
                 rename().map_err(CatalogueError::Io)
             })
             .map_err(to_io)?;
@@ -78,10 +99,11 @@ impl CommitHook for Hook {
         } else {
             None
         };
+        let run = self.run_id().map_err(to_io)?;
         self.cat
             .transaction(|tx| {
                 match &entry {
-                    Some(e) => self.cat.put(tx, e, Some(self.run))?,
+                    Some(e) => self.cat.put(tx, e, Some(run))?,
                     None => {
                         tx.execute("DELETE FROM products WHERE path=?1", [&b.rel])
                             .map_err(|e| self.cat.sql(e))?;
@@ -120,13 +142,13 @@ impl Session {
         let cat = match Catalogue::open(&path) {
             Err(CatalogueError::Version { .. }) => {
                 tracing::warn!("{}: older catalogue schema, rebuilding", path.display());
-                super::rebuild(out)?;
+                super::rebuild(out, l1_root)?;
                 Catalogue::open(&path)?
             }
             r => r?,
         };
-        let run = cat.begin_run(kind, out, l1_root, parameters)?;
-        let reconciled = reconcile(&cat, out, Some(run))?;
+        // Rows the reconciliation adds were not written by this run: no run id.
+        let reconciled = reconcile(&cat, out, None)?;
         if reconciled.changed() {
             tracing::warn!(
                 "{}: reconciled with the tree: {} added, {} updated, {} removed",
@@ -140,9 +162,16 @@ impl Session {
         let hook = Arc::new(Hook {
             cat,
             out: out_abs,
-            run,
+            run: Mutex::new(None),
+            kind: kind.to_string(),
+            l1_root: l1_root.map(|p| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())),
+            parameters: parameters.cloned(),
             registered: AtomicUsize::new(0),
         });
+        if reconciled.changed() {
+            // Recorded with the run, so a reconciliation is never silent.
+            hook.run_id()?;
+        }
         let guard = atomic::register_hook(out, hook.clone());
         Ok(Session {
             hook,
@@ -161,9 +190,13 @@ impl Session {
             return Ok(());
         }
         let h = &self.hook;
+        let run = *h.run.lock().unwrap_or_else(|p| p.into_inner());
+        let Some(run) = run else {
+            return Ok(());
+        };
         h.cat.transaction(|tx| h.cat.gc(tx))?;
         h.cat.finish_run(
-            h.run,
+            run,
             h.registered.load(Ordering::Relaxed),
             Some(&self.reconciled),
         )

@@ -12,6 +12,10 @@ pub enum Cmd {
         /// Output root.
         #[arg(long)]
         out: PathBuf,
+        /// L1 archive root to record for `audit` and `stale` (the files do not
+        /// name it; the old catalogue's run history is kept where readable).
+        #[arg(long)]
+        l1: Option<PathBuf>,
         /// Machine-readable report on stdout.
         #[arg(long)]
         json: bool,
@@ -26,7 +30,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> i32 {
     match a.cmd {
-        Cmd::Rebuild { out, json } => {
+        Cmd::Rebuild { out, l1, json } => {
             if !out.is_dir() {
                 eprintln!("error: {}: not a directory", out.display());
                 return 2;
@@ -38,7 +42,7 @@ pub fn run(a: Args) -> i32 {
                     return 2;
                 }
             };
-            let r = match rebuild(&out) {
+            let r = match rebuild(&out, l1.as_deref()) {
                 Ok(r) => r,
                 Err(e) => {
                     eprintln!("error: {e}");
