@@ -173,3 +173,43 @@ fn mangled_text_never_panics() {
     let deep_obj = format!("{{\"parameters\":{}}}", "[".repeat(50_000));
     assert!(parse_record(&deep_obj).is_err());
 }
+
+#[test]
+fn schema_document_is_complete() {
+    // Every type a field names is a value type the checker knows or a record type
+    // the document defines; every required field of a form is a record field.
+    let s = fgmcal::schema::provenance();
+    let known = [
+        "string",
+        "uint",
+        "int",
+        "object",
+        "sha256",
+        "utc_seconds",
+        "relative_path",
+        "schema_id",
+    ];
+    for (t, fields) in &s.types {
+        for f in fields {
+            let base = f
+                .kind
+                .strip_prefix("array<")
+                .and_then(|k| k.strip_suffix('>'))
+                .unwrap_or(&f.kind);
+            assert!(
+                known.contains(&base) || s.types.contains_key(base),
+                "{t}.{}: unknown type {}",
+                f.name,
+                f.kind
+            );
+        }
+    }
+    let record = &s.types["record"];
+    for form in &s.forms {
+        assert!(record.iter().any(|f| f.name == form.selected_by));
+        for r in &form.required {
+            assert!(record.iter().any(|f| &f.name == r), "{}: {r}", form.name);
+        }
+    }
+    assert_eq!(s.record_schema_id, fgmcal::provenance::RECORD_SCHEMA);
+}

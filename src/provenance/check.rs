@@ -141,7 +141,7 @@ impl Checker<'_> {
             other => match schema::provenance().types.get(other) {
                 Some(fields) => self.object(v, other, fields, field, None),
                 // A type the schema names but does not define is a defect of the
-                // compiled-in schema; the schema test makes sure there is none.
+                // compiled-in schema; tests/provenance_record.rs makes sure there is none.
                 None => Err(Self::rule(
                     field,
                     format!("schema type {other} is undefined"),
