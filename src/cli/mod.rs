@@ -1,11 +1,14 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
+mod audit;
+mod catalogue;
 mod inspect;
 mod offsets;
 mod plot;
 mod products;
 mod reprocess;
 mod simulate;
+mod stale;
 mod tables;
 mod validate;
 
@@ -45,6 +48,12 @@ enum Cmd {
     Reprocess(reprocess::Args),
     /// Diagnostic figures (PNG) from the products on disk (docs/figures.md).
     Plot(plot::Args),
+    /// Lineage of products down to the L1 files and the prior, every file hashed again.
+    Audit(audit::Args),
+    /// Current products whose inputs, tables, parameters or software are superseded.
+    Stale(stale::Args),
+    /// The SQLite catalogue of an output tree.
+    Catalogue(catalogue::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -63,6 +72,9 @@ pub fn run() -> i32 {
         Cmd::Products(a) => products::run(a),
         Cmd::Reprocess(a) => reprocess::run(a),
         Cmd::Plot(a) => plot::run(a),
+        Cmd::Audit(a) => audit::run(a),
+        Cmd::Stale(a) => stale::run(a),
+        Cmd::Catalogue(a) => catalogue::run(a),
     }
 }
 
@@ -107,4 +119,68 @@ impl Selection {
         (self.spacecraft.is_empty() || self.spacecraft.contains(&sc))
             && (self.instruments.is_empty() || self.instruments.contains(&inst))
     }
+}
+
+/// The catalogue of `out`, reconciled with the tree first when no run holds the
+/// tree's lock (while one does, it is read as it stands).
+pub(crate) fn refresh_catalogue(
+    out: &std::path::Path,
+) -> Result<fgmcal::catalogue::Catalogue, i32> {
+    use fgmcal::catalogue::{refresh, Catalogue};
+    if !out.is_dir() {
+        eprintln!("error: {}: not a directory", out.display());
+        return Err(2);
+    }
+    let fail = |e: &dyn std::fmt::Display| {
+        eprintln!("error: {e}");
+        2
+    };
+    match fgmcal::pipeline::reprocess::OutLock::take(out) {
+        Ok(_lock) => refresh(out).map(|(c, _)| c).map_err(|e| fail(&e)),
+        Err(e) => {
+            eprintln!("note: {e}; the catalogue is read as it stands");
+            match Catalogue::open_existing(out) {
+                Ok(Some(c)) => Ok(c),
+                Ok(None) => Err(fail(&format!(
+                    "{}: no catalogue yet",
+                    out.join(fgmcal::catalogue::FILE_NAME).display()
+                ))),
+                Err(e) => Err(fail(&e)),
+            }
+        }
+    }
+}
+
+/// What a command that writes into an output tree holds while it runs; the
+/// catalogue's run closes before the lock is released (fields drop in order).
+pub(crate) struct CatalogueRun {
+    _session: fgmcal::catalogue::Session,
+    _lock: fgmcal::pipeline::reprocess::OutLock,
+}
+
+/// Lock `out`, reconcile its catalogue and register every file written into it.
+pub(crate) fn catalogue_run(
+    out: &std::path::Path,
+    l1: &std::path::Path,
+    cfg: &fgmcal::pipeline::Config,
+    kind: &str,
+) -> Result<CatalogueRun, i32> {
+    let lock = fgmcal::pipeline::reprocess::OutLock::take(out).map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    let session = fgmcal::catalogue::Session::start(
+        out,
+        Some(l1),
+        serde_json::to_value(cfg).ok().as_ref(),
+        kind,
+    )
+    .map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    Ok(CatalogueRun {
+        _session: session,
+        _lock: lock,
+    })
 }
