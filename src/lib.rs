@@ -4,6 +4,7 @@
 //! `calibrate` → `products` → `provenance`; `io` and `schema` hold every file format,
 //! `sim` writes simulated archives beside the chain.
 pub mod calibrate;
+pub mod config;
 pub mod io;
 pub mod l1;
 pub mod offsets;

@@ -1,6 +1,6 @@
 //! Table compression on random signals: the bound holds at every sample (checked by
 //! the independent evaluator), breaks are honoured, few rows.
-use fgmcal::table::compress::{compress, max_deviation, CompressConfig, Knot};
+use fgmcal::table::compress::{compress, max_deviation, CompressConfig, Compressor, Knot};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -44,6 +44,16 @@ fn bound_holds_on_random_smooth_signals_with_steps() {
             ..CompressConfig::default()
         };
         let c = compress(&t, &o1, &o2, &breaks, &cfg).unwrap();
+        // Streamed in uneven chunks (the tables stage pushes a day at a time, and a
+        // chunk may end on a break or a repeated time): the same knots.
+        let mut s = Compressor::new(&breaks, &cfg).unwrap();
+        let mut i = 0;
+        while i < n {
+            let j = (i + rng.gen_range(1..3000)).min(n);
+            s.push(&t[i..j], &o1[i..j], &o2[i..j]).unwrap();
+            i = j;
+        }
+        assert_eq!(s.finish().0, c.knots, "seed {seed}: streamed knots differ");
         let dev = max_deviation(&c.knots, &t, &o1, &o2);
         assert!(dev <= tol, "seed {seed}: {dev} > {tol}");
         assert!(c.knots.windows(2).all(|w| w[0].t < w[1].t));

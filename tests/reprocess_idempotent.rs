@@ -4,7 +4,7 @@
 mod common;
 
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::reprocess::{reprocess, OutLock};
+use fgmcal::pipeline::reprocess::{reprocess, reprocess_with, Options, OutLock};
 use fgmcal::pipeline::Config;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -29,6 +29,7 @@ fn second_run_writes_nothing() {
     assert!(r1.errors.is_empty(), "{:?}", r1.errors);
     let i1 = &r1.instruments[0];
     assert!(i1.products_written > 0 && i1.products_skipped == 0);
+    assert!(!r1.nothing_to_do);
     let mut before = BTreeMap::new();
     mtimes(&out, &mut before);
     let r2 = reprocess(&archive, &out, &|_, _| true, &cfg, &|_, _, _| {}).unwrap();
@@ -38,6 +39,11 @@ fn second_run_writes_nothing() {
         (0, i1.products_written)
     );
     assert_eq!(i2.offsets_skipped, i1.orbits);
+    assert!(
+        r2.nothing_to_do,
+        "the report must say there was nothing to do"
+    );
+    assert_eq!((i2.offsets_written, i2.tables_written), (0, 0));
     let mut after = BTreeMap::new();
     mtimes(&out, &mut after);
     assert_eq!(before, after, "the second run must not touch any file");
@@ -47,6 +53,56 @@ fn second_run_writes_nothing() {
     let r3 = reprocess(&archive, &out, &|_, _| true, &cfg2, &|_, _, _| {}).unwrap();
     assert!(r3.instruments[0].products_written > 0);
     assert_eq!(r3.instruments[0].offsets_skipped, 0);
+}
+
+#[test]
+fn from_to_limits_days_and_orbits() {
+    let archive = Archive::scan(&common::truth::testdata().join("l1")).unwrap();
+    let out = common::tmpdir("reprocess-range");
+    let d = |s: &str| chrono::NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap();
+    let opts = Options {
+        select: &|_, _| true,
+        from: Some(d("2016-07-03")),
+        to: Some(d("2016-07-05")),
+    };
+    let r = reprocess_with(&archive, &out, &opts, &Config::default(), &|_| {}).unwrap();
+    assert!(r.errors.is_empty(), "{:?}", r.errors);
+    let i = &r.instruments[0];
+    // 3 days, L2pre and L2, two formats each.
+    assert_eq!((i.days, i.products_written), (3, 12));
+    let mut m = BTreeMap::new();
+    mtimes(&out, &mut m);
+    let days: std::collections::BTreeSet<String> = m
+        .keys()
+        .filter_map(|p| {
+            let n = p.file_name()?.to_string_lossy().into_owned();
+            n.contains("_srvy_l2")
+                .then(|| n.split('_').nth(4).unwrap_or("").to_string())
+        })
+        .collect();
+    assert_eq!(
+        days.into_iter().collect::<Vec<_>>(),
+        ["20160703", "20160704", "20160705"]
+    );
+    // The orbits overlapping the days, whole: none of the archive's first or last.
+    let orbits: Vec<String> = m
+        .keys()
+        .filter_map(|p| {
+            let n = p.file_name()?.to_string_lossy().into_owned();
+            n.contains("_offsets_orbit").then_some(n)
+        })
+        .collect();
+    assert!(orbits.len() >= 3 && orbits.len() < 8, "{orbits:?}");
+    assert!(!orbits
+        .iter()
+        .any(|o| o.contains("orbit00479") || o.contains("orbit00486")));
+    let bad = Options {
+        select: &|_, _| true,
+        from: Some(d("2016-07-05")),
+        to: Some(d("2016-07-03")),
+    };
+    let e = reprocess_with(&archive, &out, &bad, &Config::default(), &|_| {}).unwrap_err();
+    assert!(e.to_string().contains("--from"), "{e}");
 }
 
 #[test]

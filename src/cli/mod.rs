@@ -1,5 +1,6 @@
 //! Command-line front end: clap parsing, progress bars, text and JSON reports.
 
+mod config;
 mod inspect;
 mod offsets;
 mod products;
@@ -42,6 +43,8 @@ enum Cmd {
     Products(products::Args),
     /// The whole chain for every spacecraft and instrument: offsets, L2pre, tables, L2.
     Reprocess(reprocess::Args),
+    /// The configuration file (TOML) of the pipeline parameters: defaults, checks.
+    Config(config::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -59,6 +62,7 @@ pub fn run() -> i32 {
         Cmd::Tables(a) => tables::run(a),
         Cmd::Products(a) => products::run(a),
         Cmd::Reprocess(a) => reprocess::run(a),
+        Cmd::Config(a) => config::run(a),
     }
 }
 

@@ -2,7 +2,6 @@
 //! preliminary (orbit-constant) table, per spacecraft and instrument.
 
 use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::Config;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -10,6 +9,9 @@ pub struct Args {
     /// L1 archive root.
     #[arg(long)]
     l1: PathBuf,
+    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Output root.
     #[arg(long)]
     out: PathBuf,
@@ -28,7 +30,10 @@ pub fn run(a: Args) -> i32 {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let cfg = Config::default();
+    let cfg = match crate::cli::config::load(a.config.as_deref()) {
+        Ok(c) => c,
+        Err(rc) => return rc,
+    };
     let mut summaries = Vec::new();
     let mut rc = 0;
     for &(sc, inst) in archive.days.keys() {

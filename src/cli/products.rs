@@ -4,7 +4,6 @@
 use fgmcal::io::product::Format;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::run_products::{latest_table, run_products};
-use fgmcal::pipeline::Config;
 use fgmcal::products::Level;
 use fgmcal::types::Spacecraft;
 use std::path::PathBuf;
@@ -22,12 +21,15 @@ pub struct Args {
     /// L1 archive root.
     #[arg(long)]
     l1: PathBuf,
+    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Output root (also where the tables are).
     #[arg(long)]
     out: PathBuf,
-    /// Formats, comma-separated: nc, cdf, h5.
-    #[arg(long, value_delimiter = ',', default_value = "nc,cdf")]
-    format: Vec<Format>,
+    /// Formats, comma-separated: nc, cdf, h5 (default: products.formats, nc,cdf).
+    #[arg(long, value_delimiter = ',')]
+    format: Option<Vec<Format>>,
     #[arg(long, value_delimiter = ',')]
     spacecraft: Vec<Spacecraft>,
 }
@@ -37,8 +39,13 @@ pub fn run(a: Args) -> i32 {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let mut cfg = Config::default();
-    cfg.products.formats = a.format.clone();
+    let mut cfg = match crate::cli::config::load(a.config.as_deref()) {
+        Ok(c) => c,
+        Err(rc) => return rc,
+    };
+    if let Some(f) = &a.format {
+        cfg.products.formats = f.clone();
+    }
     let (level, kind) = match a.level {
         LevelArg::L2pre => (Level::L2pre, "preliminary"),
         LevelArg::L2 => (Level::L2, "final"),

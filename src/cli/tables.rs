@@ -5,7 +5,6 @@ use fgmcal::l1::read_prior;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::run_products::read_offsets;
 use fgmcal::pipeline::tables_stage::run_tables;
-use fgmcal::pipeline::Config;
 use fgmcal::provenance;
 use std::path::PathBuf;
 
@@ -17,6 +16,9 @@ pub struct Args {
     /// L1 archive root.
     #[arg(long)]
     l1: PathBuf,
+    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Output root (the tables go to <out>/<sc>/<inst>/cal/).
     #[arg(long)]
     out: PathBuf,
@@ -29,7 +31,10 @@ pub fn run(a: Args) -> i32 {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let cfg = Config::default();
+    let cfg = match crate::cli::config::load(a.config.as_deref()) {
+        Ok(c) => c,
+        Err(rc) => return rc,
+    };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
         if !a.select.matches(sc, inst) {

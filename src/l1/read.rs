@@ -857,6 +857,14 @@ pub fn read_hk(path: &Path) -> Result<(Vec<i64>, Vec<f32>), L1Errors> {
     }
 }
 
+/// The sun-pulse times of a day: sun_epoch.
+pub fn read_sun(path: &Path) -> Result<Vec<i64>, L1Errors> {
+    match read_some(path, &["sun_epoch"])?.as_mut_slice() {
+        [Values::I64(t)] => Ok(std::mem::take(t)),
+        _ => Err(len_mismatch(path, "sun_epoch")),
+    }
+}
+
 /// The sample times and ranges of a day: epoch, range.
 pub fn read_epoch_range(path: &Path) -> Result<(Vec<i64>, Vec<u8>), L1Errors> {
     match read_some(path, &["epoch", "range"])?.as_mut_slice() {

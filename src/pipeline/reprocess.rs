@@ -1,15 +1,17 @@
 //! The whole chain for every spacecraft and instrument of an archive, skipping
 //! what is up to date, under a lock on the output tree.
 
-use super::plan::plan_orbits;
+use super::plan::{plan_orbits, OrbitPlan};
 use super::run_offsets::run_offsets;
-use super::run_products::run_products;
-use super::tables_stage::run_tables;
+use super::run_products::run_products_in;
+use super::tables_stage::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
 use crate::products::Level;
 use crate::provenance::InputRef;
+use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
+use chrono::{Datelike, NaiveDate};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -69,25 +71,69 @@ pub struct StageTimes {
 pub struct InstrumentReport {
     pub spacecraft: String,
     pub instrument: String,
+    /// Orbits processed (whole orbits; the partial ones at the archive ends are
+    /// fitted in the tables stage but have no offsets product).
     pub orbits: usize,
+    /// Days whose products were made or checked.
+    pub days: usize,
     pub intervals: usize,
     pub good_fraction: f64,
     pub rows_per_orbit_mean: f64,
     pub rows_per_orbit_max: usize,
     pub jumps: usize,
+    /// L1 vectors calibrated into the L2pre products written (0 when all skipped).
+    pub vectors: usize,
     pub products_written: usize,
     pub products_skipped: usize,
+    pub offsets_written: usize,
     pub offsets_skipped: usize,
+    /// Tables newly stored (an identical table already stored is not written again).
+    pub tables_written: usize,
     pub preliminary_table: String,
     pub final_table: String,
     pub times: StageTimes,
     pub notes: Vec<String>,
 }
 
+impl InstrumentReport {
+    /// Files this instrument's run wrote.
+    pub fn written(&self) -> usize {
+        self.products_written + self.offsets_written + self.tables_written
+    }
+}
+
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Report {
+    /// The requested days, inclusive (`None`: the archive's first or last).
+    pub from: Option<NaiveDate>,
+    pub to: Option<NaiveDate>,
     pub instruments: Vec<InstrumentReport>,
+    /// Temporary files of an interrupted run, removed before this one started.
+    pub removed_temp_files: Vec<String>,
+    /// Nothing was written: everything was up to date.
+    pub nothing_to_do: bool,
+    pub threads: usize,
+    pub total_s: f64,
     pub errors: Vec<String>,
+}
+
+/// Which part of the archive a run covers.
+pub struct Options<'a> {
+    pub select: &'a dyn Fn(Spacecraft, Instrument) -> bool,
+    /// First and last UTC day to make products for, inclusive. The orbits
+    /// overlapping these days are processed whole (see docs/reprocess.md).
+    pub from: Option<NaiveDate>,
+    pub to: Option<NaiveDate>,
+}
+
+/// One progress event: `done` of `total` work items of a stage.
+pub struct Progress<'a> {
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    /// `offsets`, `l2pre`, `tables` or `l2`.
+    pub stage: &'a str,
+    pub done: u64,
+    pub total: u64,
 }
 
 /// Run offsets → L2pre → tables → L2 for the selected instruments.
@@ -98,10 +144,139 @@ pub fn reprocess(
     cfg: &Config,
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Report, PipelineError> {
+    let opts = Options {
+        select,
+        from: None,
+        to: None,
+    };
+    reprocess_with(archive, out, &opts, cfg, &|p| {
+        progress(p.stage, p.done, p.total)
+    })
+}
+
+/// Temporary files (`io::atomic` names them `.<name>.<pid>.tmp`) under `dir`.
+fn temp_files(dir: &Path, found: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            temp_files(&p, found);
+        } else if is_temp_name(&e.file_name().to_string_lossy()) {
+            found.push(p);
+        }
+    }
+}
+
+/// `.<name>.<pid>.tmp`, the temporary name of `io::atomic`.
+pub fn is_temp_name(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
+        return false;
+    };
+    match rest.rsplit_once('.') {
+        Some((stem, pid)) => {
+            !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+        }
+        None => false,
+    }
+}
+
+/// The orbits of `plan` a run over the days [from, to] processes: those overlapping
+/// the days, plus the first (last) whole orbit where the days reach into the partial
+/// orbit before the first (after the last) perigee. Also the limit of the samples
+/// the tables stage models. `data`: start of the archive's first day, end of its last.
+fn select_orbits(
+    plan: &OrbitPlan,
+    data: (i64, i64),
+    from: Option<NaiveDate>,
+    to: Option<NaiveDate>,
+) -> Result<(Vec<i64>, (i64, i64)), PipelineError> {
+    let r0 = from.map_or(i64::MIN, day_start);
+    let r1 = to.map_or(i64::MAX, |d| day_start(d.succ_opt().unwrap_or(d)));
+    let (Some(first), Some(last)) = (plan.orbits.first(), plan.orbits.last()) else {
+        return Ok((Vec::new(), (i64::MIN, i64::MAX)));
+    };
+    let head = r0 < first.start_tt2000_ns && r1 > data.0;
+    let tail = r1 > last.end_tt2000_ns && r0 < data.1;
+    let n = plan.orbits.len();
+    let sel: Vec<&crate::orbit::Orbit> = plan
+        .orbits
+        .iter()
+        .enumerate()
+        .filter(|&(i, o)| {
+            (o.start_tt2000_ns < r1 && o.end_tt2000_ns > r0)
+                || (head && i == 0)
+                || (tail && i + 1 == n)
+        })
+        .map(|(_, o)| o)
+        .collect();
+    let (Some(a), Some(b)) = (sel.first(), sel.last()) else {
+        return Err(PipelineError::Plan(format!(
+            "--from {} --to {}: no orbit of the archive overlaps these days (orbits {}..{} cover {} to {}); widen the range",
+            from.map_or("-".into(), |d| d.to_string()),
+            to.map_or("-".into(), |d| d.to_string()),
+            first.number,
+            last.number,
+            Tt2000(first.start_tt2000_ns),
+            Tt2000(last.end_tt2000_ns)
+        )));
+    };
+    let lim0 = if head { i64::MIN } else { a.start_tt2000_ns };
+    let lim1 = if tail { i64::MAX } else { b.end_tt2000_ns };
+    Ok((sel.iter().map(|o| o.number).collect(), (lim0, lim1)))
+}
+
+/// TT2000 of 00:00 UTC of a day (the ends of the time table saturate).
+fn day_start(d: NaiveDate) -> i64 {
+    match Tt2000::from_date(d) {
+        Ok(t) => t.0,
+        Err(_) if d.year() < 2000 => i64::MIN,
+        Err(_) => i64::MAX,
+    }
+}
+
+/// Run offsets → L2pre → tables → L2 for the selected instruments and days.
+pub fn reprocess_with(
+    archive: &Archive,
+    out: &Path,
+    opts: &Options,
+    cfg: &Config,
+    progress: &(dyn Fn(&Progress) + Sync),
+) -> Result<Report, PipelineError> {
+    let t_run = Instant::now();
+    if let (Some(a), Some(b)) = (opts.from, opts.to) {
+        if b < a {
+            return Err(PipelineError::Plan(format!(
+                "--from {a} is after --to {b}: give the first day first"
+            )));
+        }
+    }
     let _lock = OutLock::take(out)?;
-    let mut report = Report::default();
+    let mut report = Report {
+        from: opts.from,
+        to: opts.to,
+        threads: rayon::current_num_threads(),
+        ..Default::default()
+    };
+    // We hold the lock, so every temporary file is a killed run's leftover.
+    let mut tmp = Vec::new();
+    temp_files(out, &mut tmp);
+    for p in tmp {
+        std::fs::remove_file(&p).map_err(|e| crate::io::IoError::io(&p, e))?;
+        report
+            .removed_temp_files
+            .push(p.strip_prefix(out).unwrap_or(&p).display().to_string());
+    }
+    let ranged = opts.from.is_some() || opts.to.is_some();
+    let dates = ranged.then(|| {
+        (
+            opts.from.unwrap_or(NaiveDate::MIN),
+            opts.to.unwrap_or(NaiveDate::MAX),
+        )
+    });
     for (&(sc, inst), days) in &archive.days {
-        if !select(sc, inst) {
+        if !(opts.select)(sc, inst) {
             continue;
         }
         let mut r = InstrumentReport {
@@ -109,16 +284,39 @@ pub fn reprocess(
             instrument: inst.to_string(),
             ..Default::default()
         };
+        let tell = |stage: &str, done: u64, total: u64| {
+            progress(&Progress {
+                spacecraft: sc,
+                instrument: inst,
+                stage,
+                done,
+                total,
+            })
+        };
         let res = (|| -> Result<(), PipelineError> {
+            let (filter, limit) = if ranged {
+                let data = (
+                    days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
+                    days.keys()
+                        .next_back()
+                        .map_or(i64::MAX, |&d| day_start(d.succ_opt().unwrap_or(d))),
+                );
+                let (f, l) = select_orbits(&plan_orbits(days, cfg)?, data, opts.from, opts.to)?;
+                (Some(f), Some(l))
+            } else {
+                (None, None)
+            };
+            tell("offsets", 0, 1);
             let t = Instant::now();
-            let off = run_offsets(archive, sc, inst, out, cfg, None, &|d, n| {
-                progress("offsets", d, n)
+            let off = run_offsets(archive, sc, inst, out, cfg, filter.as_deref(), &|d, n| {
+                tell("offsets", d, n)
             })?;
             r.times.offsets_s = t.elapsed().as_secs_f64();
             r.orbits = off.summary.orbits;
             r.intervals = off.summary.intervals;
             r.good_fraction = off.summary.good as f64 / off.summary.intervals.max(1) as f64;
             r.offsets_skipped = off.summary.skipped;
+            r.offsets_written = off.summary.orbits - off.summary.skipped;
             r.notes = off.summary.notes.clone();
             r.preliminary_table = off.preliminary.path.display().to_string();
             let orbits: Vec<_> = off
@@ -127,9 +325,10 @@ pub fn reprocess(
                 .iter()
                 .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
                 .collect();
+            tell("l2pre", 0, 1);
             let t = Instant::now();
             let pre_parents = vec![off.prior_ref.clone()];
-            let v = run_products(
+            let v = run_products_in(
                 archive,
                 sc,
                 inst,
@@ -137,12 +336,16 @@ pub fn reprocess(
                 &off.preliminary,
                 &pre_parents,
                 &orbits,
+                dates,
                 out,
                 cfg,
-                &|d, n| progress("l2pre", d, n),
+                &|d, n| tell("l2pre", d, n),
             )?;
             r.times.l2pre_s = t.elapsed().as_secs_f64();
+            r.days = v.len();
+            r.vectors = v.iter().map(|p| p.samples).sum();
             count(&mut r, &v);
+            tell("tables", 0, 1);
             let t = Instant::now();
             let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
             for o in &off.orbits {
@@ -158,7 +361,11 @@ pub fn reprocess(
             } else {
                 off.plan.clone()
             };
-            let tab = run_tables(
+            let topts = TablesOptions {
+                limit,
+                progress: &|d, n| tell("tables", d, n),
+            };
+            let tab = run_tables_with(
                 days,
                 sc,
                 inst,
@@ -168,16 +375,19 @@ pub fn reprocess(
                 &off.prior,
                 &parents,
                 cfg,
+                &topts,
             )?;
             r.times.tables_s = t.elapsed().as_secs_f64();
+            r.tables_written = usize::from(tab.written);
             r.final_table = tab.table.path.display().to_string();
             r.jumps = tab.model.jumps.len();
             let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
             r.rows_per_orbit_mean = rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
             r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
             if inst == cfg.products.survey_instrument {
+                tell("l2", 0, 1);
                 let t = Instant::now();
-                let v = run_products(
+                let v = run_products_in(
                     archive,
                     sc,
                     inst,
@@ -185,9 +395,10 @@ pub fn reprocess(
                     &tab.table,
                     &parents,
                     &orbits,
+                    dates,
                     out,
                     cfg,
-                    &|d, n| progress("l2", d, n),
+                    &|d, n| tell("l2", d, n),
                 )?;
                 r.times.l2_s = t.elapsed().as_secs_f64();
                 count(&mut r, &v);
@@ -199,6 +410,10 @@ pub fn reprocess(
         }
         report.instruments.push(r);
     }
+    report.nothing_to_do = report.errors.is_empty()
+        && report.removed_temp_files.is_empty()
+        && report.instruments.iter().all(|i| i.written() == 0);
+    report.total_s = t_run.elapsed().as_secs_f64();
     Ok(report)
 }
 

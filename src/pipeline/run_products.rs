@@ -10,6 +10,7 @@ use crate::products::Level;
 use crate::provenance::{self, InputRef};
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
+use chrono::NaiveDate;
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -70,11 +71,46 @@ pub fn run_products(
     cfg: &Config,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<DayProduct>, PipelineError> {
+    run_products_in(
+        archive,
+        sc,
+        inst,
+        level,
+        table,
+        table_parents,
+        orbits,
+        None,
+        out,
+        cfg,
+        progress,
+    )
+}
+
+/// [`run_products`] for the days in `dates` (inclusive) only; the neighbouring days
+/// still lend their aux margins.
+#[allow(clippy::too_many_arguments)]
+pub fn run_products_in(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+    level: Level,
+    table: &StoredTable,
+    table_parents: &[InputRef],
+    orbits: &[(i64, i64, i64)],
+    dates: Option<(NaiveDate, NaiveDate)>,
+    out: &Path,
+    cfg: &Config,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<DayProduct>, PipelineError> {
     let days = archive
         .days
         .get(&(sc, inst))
         .ok_or_else(|| PipelineError::Plan(format!("no L1 files for {sc} {inst}")))?;
-    let dates: Vec<_> = days.keys().copied().collect();
+    let dates: Vec<_> = days
+        .keys()
+        .copied()
+        .filter(|d| dates.is_none_or(|(a, b)| *d >= a && *d <= b))
+        .collect();
     let n = dates.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     let r: Vec<Result<Option<DayProduct>, PipelineError>> = dates

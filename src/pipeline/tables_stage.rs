@@ -5,7 +5,7 @@ use super::offsets_stage::orbit_offsets;
 use super::plan::OrbitPlan;
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::{load_span, read_epoch_range, read_hk, DayFile};
+use crate::l1::{read_epoch_range, read_hk, read_sun, DayFile};
 use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
@@ -32,6 +32,8 @@ pub struct OrbitTableStats {
 
 pub struct TablesRun {
     pub table: StoredTable,
+    /// A new table was written (false: an identical one was already stored).
+    pub written: bool,
     pub model: tempmodel::TempModel,
     pub knots: Vec<Knot>,
     pub per_orbit: Vec<OrbitTableStats>,
@@ -61,6 +63,15 @@ fn jumps_text(j: &[Jump]) -> String {
     }
 }
 
+/// Options of [`run_tables_with`].
+pub struct TablesOptions<'a> {
+    /// Model only the samples in [a, b) (a `--from/--to` run); `None`: the whole
+    /// archive, with the partial orbits at its ends.
+    pub limit: Option<(i64, i64)>,
+    /// (days done, days total) of the two passes over the sample times.
+    pub progress: &'a (dyn Fn(u64, u64) + Sync),
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn run_tables(
     days: &BTreeMap<NaiveDate, DayFile>,
@@ -73,14 +84,81 @@ pub fn run_tables(
     parents: &[InputRef],
     cfg: &Config,
 ) -> Result<TablesRun, PipelineError> {
+    let opts = TablesOptions {
+        limit: None,
+        progress: &|_, _| {},
+    };
+    run_tables_with(
+        days, sc, inst, out, plan, offsets, prior, parents, cfg, &opts,
+    )
+}
+
+/// The days whose files can hold samples in [a, b) (all samples lie inside their
+/// file's UTC day), with a margin of `m` ns for the aux series.
+fn days_in(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    a: i64,
+    b: i64,
+    m: i64,
+) -> impl Iterator<Item = (&NaiveDate, &DayFile)> {
+    let d0 = Tt2000(a.saturating_sub(m)).utc_date().ok();
+    let d1 = Tt2000(b.saturating_add(m)).utc_date().ok();
+    days.iter()
+        .filter(move |(d, _)| d0.is_none_or(|x| **d >= x) && d1.is_none_or(|x| **d <= x))
+}
+
+/// The sample times (both ranges) of one day inside [a, b).
+fn epochs(f: &DayFile, a: i64, b: i64) -> Result<Vec<i64>, PipelineError> {
+    let (e, _) = read_epoch_range(&f.path)?;
+    Ok(e.into_iter().filter(|&t| t >= a && t < b).collect())
+}
+
+/// The low-range sample times of one day inside [a, b).
+fn low_epochs(f: &DayFile, a: i64, b: i64) -> Result<Vec<i64>, PipelineError> {
+    let (e, r) = read_epoch_range(&f.path)?;
+    Ok(e.into_iter()
+        .zip(r)
+        .filter(|&(t, r)| r == 0 && t >= a && t < b)
+        .map(|(t, _)| t)
+        .collect())
+}
+
+/// Like [`run_tables`], restricted to `opts.limit`. Memory is bounded by one day of
+/// sample times: the archive is read a day at a time, twice (compression, then the
+/// deviation check and per-orbit figures); only the housekeeping T_S (10 s cadence)
+/// and the dynamic offsets of the span are held whole.
+#[allow(clippy::too_many_arguments)]
+pub fn run_tables_with(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    plan: &OrbitPlan,
+    offsets: &[OrbitOffsets],
+    prior: &CalTable,
+    parents: &[InputRef],
+    cfg: &Config,
+    opts: &TablesOptions,
+) -> Result<TablesRun, PipelineError> {
     let ctx = || format!("{sc} {inst} temperature model");
-    // The archive's span (all ranges).
+    let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
+    const DAY_NS: i64 = 86_400_000_000_000;
+    let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
+    // The span of the samples: the first sample of the first day with any and the
+    // last of the last (the contract keeps every sample inside its file's day).
     let (mut t_first, mut t_last) = (i64::MAX, i64::MIN);
-    for f in days.values() {
-        let (e, _) = read_epoch_range(&f.path)?;
-        if let (Some(a), Some(b)) = (e.first(), e.last()) {
-            t_first = t_first.min(*a);
-            t_last = t_last.max(*b);
+    for (_, f) in &span_days {
+        let e = epochs(f, lim0, lim1)?;
+        if let Some(&a) = e.first() {
+            t_first = a;
+            break;
+        }
+    }
+    for (_, f) in span_days.iter().rev() {
+        let e = epochs(f, lim0, lim1)?;
+        if let Some(&b) = e.last() {
+            t_last = b;
+            break;
         }
     }
     // The partial orbits before the first and after the last perigee get their
@@ -90,14 +168,14 @@ pub fn run_tables(
     const MIN_PARTIAL_NS: i64 = 3_600_000_000_000;
     if let (Some(first), Some(last)) = (plan.orbits.first().cloned(), plan.orbits.last().cloned()) {
         let mut parts = Vec::new();
-        if first.start_tt2000_ns - t_first > MIN_PARTIAL_NS {
+        if first.start_tt2000_ns.saturating_sub(t_first) > MIN_PARTIAL_NS {
             parts.push(Orbit {
                 number: first.number - 1,
                 start_tt2000_ns: t_first,
                 end_tt2000_ns: first.start_tt2000_ns,
             });
         }
-        if t_last - last.end_tt2000_ns > MIN_PARTIAL_NS {
+        if t_last.saturating_sub(last.end_tt2000_ns) > MIN_PARTIAL_NS {
             parts.push(Orbit {
                 number: last.number + 1,
                 start_tt2000_ns: last.end_tt2000_ns,
@@ -112,21 +190,17 @@ pub fn run_tables(
         }
     }
     all_orbits.sort_by_key(|o| o.start_tt2000_ns);
-    // Candidate jump times inside orbits: steps of the spin period in the sun pulses.
+    // Candidate jump times inside orbits: steps of the spin period in the sun pulses,
+    // read an orbit at a time.
     let mut candidates = Vec::new();
     for o in &all_orbits {
-        let span = load_span(
-            days,
-            Tt2000(o.start_tt2000_ns),
-            Tt2000(o.end_tt2000_ns),
-            0.0,
-        )?;
-        let sun: Vec<i64> = span
-            .sun_epoch
-            .iter()
-            .copied()
-            .filter(|&t| t >= o.start_tt2000_ns && t < o.end_tt2000_ns)
-            .collect();
+        let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
+        let mut sun = Vec::new();
+        for (_, f) in days_in(days, a, b, 0) {
+            sun.extend(read_sun(&f.path)?.into_iter().filter(|&t| t >= a && t < b));
+        }
+        sun.sort_unstable();
+        sun.dedup();
         candidates.extend(
             tempmodel::spin::spin_period_steps(
                 &sun,
@@ -134,7 +208,7 @@ pub fn run_tables(
                 cfg.tempmodel.spin_step_min_rel,
             )
             .into_iter()
-            .filter(|&t| t > o.start_tt2000_ns && t < o.end_tt2000_ns),
+            .filter(|&t| t > a && t < b),
         );
     }
     let samples: Vec<OffsetSample> = offsets
@@ -152,28 +226,20 @@ pub fn run_tables(
             roi: r.roi,
         })
         .collect();
-    // Housekeeping of the whole span, one sample per time.
+    // Housekeeping of the span (and a day around it for the smoothing windows), one
+    // sample per time: 10 s cadence, small beside the samples.
     let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
-    let mut epoch = Vec::new();
-    for f in days.values() {
+    for (_, f) in days_in(days, lim0, lim1, DAY_NS) {
         let (t, v) = read_hk(&f.path)?;
         hk_t.extend(t);
         hk_v.extend(v);
-        let (e, r) = read_epoch_range(&f.path)?;
-        epoch.extend(
-            e.into_iter()
-                .zip(r)
-                .filter(|(_, r)| *r == 0)
-                .map(|(t, _)| t),
-        );
     }
     let mut idx: Vec<usize> = (0..hk_t.len()).collect();
     idx.sort_by_key(|&i| hk_t[i]);
     idx.dedup_by_key(|i| hk_t[*i]);
     let hk_t: Vec<i64> = idx.iter().map(|&i| hk_t[i]).collect();
     let hk_v: Vec<f32> = idx.iter().map(|&i| hk_v[i]).collect();
-    epoch.sort_unstable();
-    epoch.dedup();
+    drop(idx);
     let orbits: Vec<(i64, i64, i64)> = all_orbits
         .iter()
         .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
@@ -190,7 +256,6 @@ pub fn run_tables(
         context: ctx(),
         source: e,
     })?;
-    let [o1, o2] = model.eval(&epoch);
     // Forced breaks: every jump; a branch switch only where o(t) really steps there
     // (the onset and recovery terms make it nearly continuous; a step the tolerance
     // can absorb costs fewer rows than a break's two).
@@ -207,12 +272,52 @@ pub fn run_tables(
             step.is_nan() || step > 0.5 * cfg.compress.tolerance_nt
         })
         .collect();
-    let c = compress::compress(&epoch, &o1, &o2, &breaks, &cfg.compress).map_err(|e| {
-        PipelineError::Compress {
-            context: ctx(),
-            source: e,
+    let cerr = |e| PipelineError::Compress {
+        context: ctx(),
+        source: e,
+    };
+    // Pass 1: o(t) at every low-range sample, a day at a time, into the compressor.
+    let n_days = 2 * span_days.len() as u64;
+    let mut done = 0;
+    let mut comp = compress::Compressor::new(&breaks, &cfg.compress).map_err(cerr)?;
+    for (_, f) in &span_days {
+        let epoch = low_epochs(f, lim0, lim1)?;
+        let [o1, o2] = model.eval(&epoch);
+        comp.push(&epoch, &o1, &o2).map_err(cerr)?;
+        done += 1;
+        (opts.progress)(done, n_days);
+    }
+    let (knots, _) = comp.finish();
+    // Pass 2: the deviation of the table at every sample, overall and per orbit, and
+    // the eclipse-branch fraction per orbit.
+    let mut max_dev: f64 = 0.0;
+    // (samples, eclipse samples, max deviation) per orbit.
+    let mut acc = vec![(0usize, 0usize, 0.0f64); orbits.len()];
+    for (_, f) in &span_days {
+        let epoch = low_epochs(f, lim0, lim1)?;
+        let [o1, o2] = model.eval(&epoch);
+        max_dev = max_dev.max(compress::max_deviation(&knots, &epoch, &o1, &o2));
+        for (k, &(_, a, b)) in orbits.iter().enumerate() {
+            let i0 = epoch.partition_point(|&t| t < a);
+            let i1 = epoch.partition_point(|&t| t < b);
+            if i1 > i0 {
+                let d = compress::max_deviation(&knots, &epoch[i0..i1], &o1[i0..i1], &o2[i0..i1]);
+                let ecl = epoch[i0..i1]
+                    .iter()
+                    .filter(|&&t| model.is_eclipse(t))
+                    .count();
+                acc[k] = (acc[k].0 + i1 - i0, acc[k].1 + ecl, acc[k].2.max(d));
+            }
         }
-    })?;
+        done += 1;
+        (opts.progress)(done, n_days);
+    }
+    if max_dev > cfg.compress.tolerance_nt {
+        return Err(cerr(compress::CompressError::Bound {
+            dev: max_dev,
+            tol: cfg.compress.tolerance_nt,
+        }));
+    }
     let base = |t: i64| {
         prior
             .row_at(FieldRange::Low, Tt2000(t))
@@ -220,8 +325,7 @@ pub fn run_tables(
             .map(|r| r.params)
             .unwrap_or(crate::sensor::CalParams::IDENTITY)
     };
-    let mut rows: Vec<CalRow> = c
-        .knots
+    let mut rows: Vec<CalRow> = knots
         .iter()
         .map(|k| {
             let mut p = base(k.t);
@@ -257,13 +361,13 @@ pub fn run_tables(
         ),
         ("orbits".into(), format!("{first}-{last}")),
         ("jumps".into(), jumps_text(&model.jumps)),
-        ("max_deviation_nt".into(), format!("{:.6}", c.max_deviation)),
+        ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
         (
             "software".into(),
             format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION")),
         ),
     ];
-    let (stored, _) = calstore::store(
+    let (stored, written) = calstore::store(
         &calstore::cal_dir(out, sc, inst),
         sc,
         inst,
@@ -272,43 +376,21 @@ pub fn run_tables(
     // Per-orbit figures: rows starting in the orbit, the deviation at its samples.
     let per_orbit = orbits
         .iter()
-        .map(|&(n, a, b)| {
-            let i0 = epoch.partition_point(|&t| t < a);
-            let i1 = epoch.partition_point(|&t| t < b);
-            let ks: Vec<Knot> = c
-                .knots
-                .iter()
-                .copied()
-                .filter(|k| k.t >= a && k.t < b)
-                .collect();
-            let dev = if i1 > i0 {
-                compress::max_deviation(&c.knots, &epoch[i0..i1], &o1[i0..i1], &o2[i0..i1])
-            } else {
-                0.0
-            };
-            let ecl = if i1 > i0 {
-                epoch[i0..i1]
-                    .iter()
-                    .filter(|&&t| model.is_eclipse(t))
-                    .count() as f64
-                    / (i1 - i0) as f64
-            } else {
-                0.0
-            };
-            OrbitTableStats {
-                orbit: n,
-                rows: ks.len(),
-                max_deviation_nt: dev,
-                jumps: model.jumps.iter().filter(|j| j.t >= a && j.t < b).count(),
-                eclipse_fraction: ecl,
-            }
+        .zip(&acc)
+        .map(|(&(n, a, b), &(ns, ne, dev))| OrbitTableStats {
+            orbit: n,
+            rows: knots.iter().filter(|k| k.t >= a && k.t < b).count(),
+            max_deviation_nt: dev,
+            jumps: model.jumps.iter().filter(|j| j.t >= a && j.t < b).count(),
+            eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
         })
         .collect();
     Ok(TablesRun {
         table: stored,
+        written,
         model,
-        knots: c.knots,
+        knots,
         per_orbit,
-        max_deviation_nt: c.max_deviation,
+        max_deviation_nt: max_dev,
     })
 }

@@ -179,170 +179,294 @@ struct Seg {
     iv: [(f64, f64); 2],
 }
 
-/// Compresses one piece (no break inside) into knots appended to `out`, the first
-/// knot moved to `start` and the last to `end` along their lines.
-fn piece(
-    t: &[i64],
-    y: [&[f64]; 2],
-    idx: &[usize],
-    eps: f64,
+/// The piece being compressed: samples since the last forced break, the closed
+/// segments and the open one.
+struct Piece {
+    segs: Vec<Seg>,
+    t0: i64,
+    iv: [(f64, f64); 2],
+    poly: [Vec<Pt>; 2],
+    have_poly: bool,
+    t_last: i64,
+    trial: [Vec<Pt>; 2],
+    tmp: Vec<Pt>,
+    /// Time of the first knot (the previous break, or the first sample).
     start: i64,
-    end: i64,
-    out: &mut Vec<Knot>,
-) -> Result<(), CompressError> {
-    let secs = |dt: i64| dt as f64 * 1e-9;
-    let mut segs: Vec<Seg> = Vec::new();
-    let i0 = idx[0];
-    let mut t0 = t[i0];
-    let mut iv = [
-        (y[0][i0] - eps, y[0][i0] + eps),
-        (y[1][i0] - eps, y[1][i0] + eps),
-    ];
-    let mut poly: [Vec<Pt>; 2] = [Vec::with_capacity(16), Vec::with_capacity(16)];
-    let mut have_poly = false;
-    let mut t_last = t0;
-    let mut trial: [Vec<Pt>; 2] = [Vec::with_capacity(16), Vec::with_capacity(16)];
-    let mut tmp: Vec<Pt> = Vec::with_capacity(16);
-    let mut k = 1;
-    while k < idx.len() {
-        let i = idx[k];
-        let tau = secs(t[i] - t0);
-        if tau == 0.0 {
-            if have_poly {
-                // Same time as a previous sample of a segment with extent: clip too.
-                let mut ok = true;
-                for c in 0..2 {
-                    clip(
-                        &poly[c],
-                        0.0,
-                        y[c][i] - eps,
-                        y[c][i] + eps,
-                        &mut trial[c],
-                        &mut tmp,
-                    );
-                    ok &= !trial[c].is_empty();
-                }
-                if !ok {
-                    return Err(CompressError::Infeasible { t: t[i] });
-                }
-                std::mem::swap(&mut poly, &mut trial);
-            } else {
-                for c in 0..2 {
-                    iv[c] = (iv[c].0.max(y[c][i] - eps), iv[c].1.min(y[c][i] + eps));
-                    if iv[c].0 > iv[c].1 {
-                        return Err(CompressError::Infeasible { t: t[i] });
+    /// The next forced break, if any: the piece ends before it.
+    lim: Option<i64>,
+    /// Time of the last sample taken.
+    t_end_sample: i64,
+}
+
+fn secs(dt: i64) -> f64 {
+    dt as f64 * 1e-9
+}
+
+impl Piece {
+    fn new(t: i64, y: [f64; 2], eps: f64, start: i64, lim: Option<i64>) -> Piece {
+        Piece {
+            segs: Vec::new(),
+            t0: t,
+            iv: [(y[0] - eps, y[0] + eps), (y[1] - eps, y[1] + eps)],
+            poly: [Vec::with_capacity(16), Vec::with_capacity(16)],
+            have_poly: false,
+            t_last: t,
+            trial: [Vec::with_capacity(16), Vec::with_capacity(16)],
+            tmp: Vec::with_capacity(16),
+            start,
+            lim,
+            t_end_sample: t,
+        }
+    }
+
+    /// Takes one more sample (time not before the previous one).
+    fn push(&mut self, t: i64, y: [f64; 2], eps: f64) -> Result<(), CompressError> {
+        self.t_end_sample = t;
+        let Piece {
+            segs,
+            t0,
+            iv,
+            poly,
+            have_poly,
+            t_last,
+            trial,
+            tmp,
+            ..
+        } = self;
+        loop {
+            let tau = secs(t - *t0);
+            if tau == 0.0 {
+                if *have_poly {
+                    // Same time as a previous sample of a segment with extent: clip too.
+                    let mut ok = true;
+                    for c in 0..2 {
+                        clip(&poly[c], 0.0, y[c] - eps, y[c] + eps, &mut trial[c], tmp);
+                        ok &= !trial[c].is_empty();
+                    }
+                    if !ok {
+                        return Err(CompressError::Infeasible { t });
+                    }
+                    std::mem::swap(poly, trial);
+                } else {
+                    for c in 0..2 {
+                        iv[c] = (iv[c].0.max(y[c] - eps), iv[c].1.min(y[c] + eps));
+                        if iv[c].0 > iv[c].1 {
+                            return Err(CompressError::Infeasible { t });
+                        }
                     }
                 }
+                return Ok(());
             }
-            k += 1;
-            continue;
-        }
-        if !have_poly {
+            if !*have_poly {
+                for c in 0..2 {
+                    let (lo, hi) = iv[c];
+                    let (ylo, yhi) = (y[c] - eps, y[c] + eps);
+                    poly[c].clear();
+                    poly[c].extend_from_slice(&[
+                        (lo, (ylo - lo) / tau),
+                        (hi, (ylo - hi) / tau),
+                        (hi, (yhi - hi) / tau),
+                        (lo, (yhi - lo) / tau),
+                    ]);
+                }
+                *have_poly = true;
+                *t_last = t;
+                return Ok(());
+            }
+            let mut ok = true;
             for c in 0..2 {
-                let (lo, hi) = iv[c];
-                let (ylo, yhi) = (y[c][i] - eps, y[c][i] + eps);
-                poly[c].clear();
-                poly[c].extend_from_slice(&[
-                    (lo, (ylo - lo) / tau),
-                    (hi, (ylo - hi) / tau),
-                    (hi, (yhi - hi) / tau),
-                    (lo, (yhi - lo) / tau),
-                ]);
+                clip(&poly[c], tau, y[c] - eps, y[c] + eps, &mut trial[c], tmp);
+                ok &= trial[c].len() >= 3;
             }
-            have_poly = true;
-            t_last = t[i];
-            k += 1;
-            continue;
+            if ok {
+                std::mem::swap(poly, trial);
+                prune(&mut poly[0]);
+                prune(&mut poly[1]);
+                *t_last = t;
+                return Ok(());
+            }
+            // Close the segment at t_last; the next starts there.
+            let te = secs(*t_last - *t0);
+            let next_iv = [project(&poly[0], te), project(&poly[1], te)];
+            segs.push(Seg {
+                t0: *t0,
+                t_end: *t_last,
+                poly: [std::mem::take(&mut poly[0]), std::mem::take(&mut poly[1])],
+                iv: *iv,
+            });
+            *t0 = *t_last;
+            *iv = next_iv;
+            *have_poly = false;
+            // The sample is retried against the new segment (tau > 0 since t > t_last).
         }
-        let mut ok = true;
-        for c in 0..2 {
-            clip(
-                &poly[c],
-                tau,
-                y[c][i] - eps,
-                y[c][i] + eps,
-                &mut trial[c],
-                &mut tmp,
-            );
-            ok &= trial[c].len() >= 3;
-        }
-        if ok {
-            std::mem::swap(&mut poly, &mut trial);
-            prune(&mut poly[0]);
-            prune(&mut poly[1]);
-            t_last = t[i];
-            k += 1;
-            continue;
-        }
-        // Close the segment at t_last; the next starts there.
-        let te = secs(t_last - t0);
-        let next_iv = [project(&poly[0], te), project(&poly[1], te)];
+    }
+
+    /// Closes the piece: knots appended to `out`, the first moved to `start` and the
+    /// last to the piece's end along their lines.
+    fn finish(mut self, out: &mut Vec<Knot>) {
+        let end = match self.lim {
+            Some(l) => l - 1,
+            None => self.t_end_sample,
+        };
+        let start = self.start;
+        let mut segs = std::mem::take(&mut self.segs);
         segs.push(Seg {
-            t0,
-            t_end: t_last,
-            poly: [std::mem::take(&mut poly[0]), std::mem::take(&mut poly[1])],
-            iv,
+            t0: self.t0,
+            t_end: self.t_last,
+            poly: if self.have_poly {
+                [
+                    std::mem::take(&mut self.poly[0]),
+                    std::mem::take(&mut self.poly[1]),
+                ]
+            } else {
+                [Vec::new(), Vec::new()]
+            },
+            iv: self.iv,
         });
-        t0 = t_last;
-        iv = next_iv;
-        have_poly = false;
-        // Sample i is retried against the new segment (tau > 0 since t[i] > t_last).
-    }
-    segs.push(Seg {
-        t0,
-        t_end: t_last,
-        poly: if have_poly {
-            [std::mem::take(&mut poly[0]), std::mem::take(&mut poly[1])]
-        } else {
-            [Vec::new(), Vec::new()]
-        },
-        iv,
-    });
-    // Backward choice of the lines.
-    let mut lines: Vec<[Pt; 2]> = vec![[(0.0, 0.0); 2]; segs.len()];
-    for (j, s) in segs.iter().enumerate().rev() {
-        let next = lines.get(j + 1).copied();
-        for (c, l) in lines[j].iter_mut().enumerate() {
-            *l = match next {
-                _ if s.poly[c].is_empty() => (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0),
-                None => centre(&s.poly[c]),
-                Some(n) => chord_point(&s.poly[c], secs(s.t_end - s.t0), n[c].0),
-            };
+        // Backward choice of the lines.
+        let mut lines: Vec<[Pt; 2]> = vec![[(0.0, 0.0); 2]; segs.len()];
+        for (j, s) in segs.iter().enumerate().rev() {
+            let next = lines.get(j + 1).copied();
+            for (c, l) in lines[j].iter_mut().enumerate() {
+                *l = match next {
+                    _ if s.poly[c].is_empty() => (0.5 * (s.iv[c].0 + s.iv[c].1), 0.0),
+                    None => centre(&s.poly[c]),
+                    Some(n) => chord_point(&s.poly[c], secs(s.t_end - s.t0), n[c].0),
+                };
+            }
+        }
+        let val = |l: &[Pt; 2], t0: i64, t: i64| {
+            let tau = secs(t - t0);
+            [l[0].0 + l[0].1 * tau, l[1].0 + l[1].1 * tau]
+        };
+        let n0 = out.len();
+        out.push(Knot {
+            t: start,
+            o: val(&lines[0], segs[0].t0, start),
+        });
+        for j in 1..segs.len() {
+            out.push(Knot {
+                t: segs[j].t0,
+                o: [lines[j][0].0, lines[j][1].0],
+            });
+        }
+        let last = segs.len() - 1;
+        if end > out[out.len() - 1].t {
+            out.push(Knot {
+                t: end,
+                o: val(&lines[last], segs[last].t0, end),
+            });
+        }
+        // A knot moved to `start` may coincide with the next one only if every sample is
+        // at `start`; keep times strictly increasing.
+        let mut j = n0 + 1;
+        while j < out.len() {
+            if out[j].t <= out[j - 1].t {
+                out.remove(j);
+            } else {
+                j += 1;
+            }
         }
     }
-    let val = |l: &[Pt; 2], t0: i64, t: i64| {
-        let tau = secs(t - t0);
-        [l[0].0 + l[0].1 * tau, l[1].0 + l[1].1 * tau]
-    };
-    let n0 = out.len();
-    out.push(Knot {
-        t: start,
-        o: val(&lines[0], segs[0].t0, start),
-    });
-    for j in 1..segs.len() {
-        out.push(Knot {
-            t: segs[j].t0,
-            o: [lines[j][0].0, lines[j][1].0],
-        });
-    }
-    let last = segs.len() - 1;
-    if end > out[out.len() - 1].t {
-        out.push(Knot {
-            t: end,
-            o: val(&lines[last], segs[last].t0, end),
-        });
-    }
-    // A knot moved to `start` may coincide with the next one only if every sample is at
-    // `start`; keep times strictly increasing.
-    let mut j = n0 + 1;
-    while j < out.len() {
-        if out[j].t <= out[j - 1].t {
-            out.remove(j);
-        } else {
-            j += 1;
+}
+
+/// Streaming form of [`compress`]: samples are pushed in time order, in chunks of
+/// any size (a day at a time), and only the open piece's segments are held, so the
+/// memory is bounded by the knots, not by the samples. The knots are the same as
+/// [`compress`] gives on the concatenated samples.
+pub struct Compressor {
+    eps: f64,
+    breaks: Vec<i64>,
+    /// Index of the first break after the open piece's first sample.
+    b: usize,
+    piece: Option<Piece>,
+    /// No piece was started yet.
+    first: bool,
+    knots: Vec<Knot>,
+    skipped: usize,
+    seen: usize,
+    last_t: Option<i64>,
+}
+
+impl Compressor {
+    pub fn new(breaks: &[i64], cfg: &CompressConfig) -> Result<Compressor, CompressError> {
+        let tol_ok = cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0;
+        if !tol_ok || !(0.0..0.5).contains(&cfg.margin) {
+            return Err(CompressError::Config);
         }
+        let mut br: Vec<i64> = breaks.to_vec();
+        br.sort_unstable();
+        br.dedup();
+        Ok(Compressor {
+            eps: cfg.tolerance_nt * (1.0 - cfg.margin),
+            breaks: br,
+            b: 0,
+            piece: None,
+            first: true,
+            knots: Vec::new(),
+            skipped: 0,
+            seen: 0,
+            last_t: None,
+        })
     }
-    Ok(())
+
+    /// Takes the next samples (times sorted, and not before the previous chunk's).
+    pub fn push(&mut self, t: &[i64], o1: &[f64], o2: &[f64]) -> Result<(), CompressError> {
+        if t.len() != o1.len() || t.len() != o2.len() {
+            return Err(CompressError::Length {
+                t: t.len(),
+                o1: o1.len(),
+                o2: o2.len(),
+            });
+        }
+        for i in 0..t.len() {
+            if self.last_t.is_some_and(|p| t[i] < p) {
+                return Err(CompressError::NotSorted {
+                    index: self.seen + i,
+                });
+            }
+            self.last_t = Some(t[i]);
+            if !(o1[i].is_finite() && o2[i].is_finite()) {
+                self.skipped += 1;
+                continue;
+            }
+            self.sample(t[i], [o1[i], o2[i]])?;
+        }
+        self.seen += t.len();
+        Ok(())
+    }
+
+    fn sample(&mut self, t: i64, y: [f64; 2]) -> Result<(), CompressError> {
+        if let Some(p) = self.piece.as_mut() {
+            if p.lim.is_none_or(|l| t < l) {
+                return p.push(t, y, self.eps);
+            }
+        }
+        // A new piece: the first sample, or the first at or after the open one's break.
+        if let Some(p) = self.piece.take() {
+            p.finish(&mut self.knots);
+        }
+        let br = &self.breaks;
+        while self.b < br.len() && br[self.b] <= t {
+            self.b += 1;
+        }
+        let start = if self.first || self.b == 0 {
+            t
+        } else {
+            br[self.b - 1].max(self.knots.last().map_or(i64::MIN, |k| k.t + 1))
+        };
+        self.first = false;
+        self.piece = Some(Piece::new(t, y, self.eps, start, br.get(self.b).copied()));
+        Ok(())
+    }
+
+    /// The knots, and the number of samples skipped for a non-finite value.
+    pub fn finish(mut self) -> (Vec<Knot>, usize) {
+        if let Some(p) = self.piece.take() {
+            p.finish(&mut self.knots);
+        }
+        (self.knots, self.skipped)
+    }
 }
 
 /// Compresses o1(t), o2(t) (sorted sample times) into knots with max deviation ≤
@@ -361,46 +485,12 @@ pub fn compress(
             o2: o2.len(),
         });
     }
-    let tol_ok = cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0;
-    if !tol_ok || !(0.0..0.5).contains(&cfg.margin) {
-        return Err(CompressError::Config);
-    }
+    let mut c = Compressor::new(breaks, cfg)?;
     if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
         return Err(CompressError::NotSorted { index: i + 1 });
     }
-    let eps = cfg.tolerance_nt * (1.0 - cfg.margin);
-    let mut br: Vec<i64> = breaks.to_vec();
-    br.sort_unstable();
-    br.dedup();
-    let good: Vec<usize> = (0..t.len())
-        .filter(|&i| o1[i].is_finite() && o2[i].is_finite())
-        .collect();
-    let skipped = t.len() - good.len();
-    let mut knots = Vec::new();
-    let mut b = 0;
-    let mut s = 0;
-    while s < good.len() {
-        // Piece: samples before the next break after t[good[s]].
-        while b < br.len() && br[b] <= t[good[s]] {
-            b += 1;
-        }
-        let lim = br.get(b).copied();
-        let mut e = s;
-        while e < good.len() && lim.is_none_or(|l| t[good[e]] < l) {
-            e += 1;
-        }
-        let start = if s == 0 || b == 0 {
-            t[good[s]]
-        } else {
-            br[b - 1].max(knots.last().map_or(i64::MIN, |k: &Knot| k.t + 1))
-        };
-        let end = match lim {
-            Some(l) => l - 1,
-            None => t[good[e - 1]],
-        };
-        piece(t, [o1, o2], &good[s..e], eps, start, end, &mut knots)?;
-        s = e;
-    }
+    c.push(t, o1, o2)?;
+    let (knots, skipped) = c.finish();
     let dev = max_deviation(&knots, t, o1, o2);
     if dev > cfg.tolerance_nt {
         return Err(CompressError::Bound {

@@ -1,0 +1,178 @@
+//! A reprocess killed part-way (SIGKILL, after some products exist) and run again
+//! gives the same bytes as an uninterrupted run, and leaves no temporary file, no
+//! lock and no partial product; a further run has nothing to do and says so.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
+
+fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+    for e in std::fs::read_dir(d).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            files(&p, root, out);
+        } else {
+            out.insert(
+                p.strip_prefix(root).unwrap().to_path_buf(),
+                std::fs::read(&p).unwrap(),
+            );
+        }
+    }
+}
+
+/// The temporary name `io::atomic` gives: `.<name>.<pid>.tmp`.
+fn is_temp(p: &Path) -> bool {
+    let n = p.file_name().unwrap().to_string_lossy();
+    n.starts_with('.') && n.ends_with(".tmp")
+}
+
+fn cmd(l1: &Path, out: &Path) -> Command {
+    let mut c = Command::new(BIN);
+    c.args(["reprocess", "--jobs", "2", "--l1"])
+        .arg(l1)
+        .arg("--out")
+        .arg(out)
+        .env("SOURCE_DATE_EPOCH", "1780000000")
+        .env_remove("FGMCAL_LOG");
+    c
+}
+
+fn run(l1: &Path, out: &Path) -> String {
+    let o = cmd(l1, out).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    text
+}
+
+/// Names only: files come and go (temporary names renamed) while the run goes on.
+fn names(d: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(d) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            names(&p, out);
+        } else {
+            out.push(p);
+        }
+    }
+}
+
+fn products(out: &Path) -> usize {
+    let mut v = Vec::new();
+    names(out, &mut v);
+    v.iter()
+        .filter(|p| !is_temp(p) && p.to_string_lossy().contains("/srvy/l2pre/"))
+        .count()
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_bytes() {
+    // A four-day subset of the committed archive.
+    let src = common::truth::testdata().join("l1");
+    let root = common::tmpdir("kill");
+    let l1 = root.join("l1");
+    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
+    std::fs::create_dir_all(l1.join(rel)).unwrap();
+    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
+    for d in 1..=4 {
+        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
+        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
+    }
+    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
+    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+
+    // Both runs write to the same path: the records hold the command line.
+    let cut = root.join("out");
+    let t = Instant::now();
+    run(&l1, &cut);
+    let t_whole = t.elapsed();
+    let whole = root.join("whole");
+    std::fs::rename(&cut, &whole).unwrap();
+
+    // Kill as soon as the first products are in place.
+    let mut child = cmd(&l1, &cut)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let mut finished = false;
+    while products(&cut) < 2 {
+        if child.try_wait().unwrap().is_some() {
+            finished = true;
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(300),
+            "no product appeared"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(!finished, "the run ended before it could be killed");
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let mut left = BTreeMap::new();
+    files(&cut, &cut, &mut left);
+    assert!(
+        left.contains_key(Path::new(".fgmcal.lock")),
+        "the killed run's lock is left behind"
+    );
+    // A leftover of an older killed run, wherever products go.
+    let stale =
+        cut.join("mms1/afg/srvy/l2pre/2016/07/.mms1_afg_srvy_l2pre_20160703_v1.1.0.nc.4194305.tmp");
+    std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
+    std::fs::write(&stale, b"partial").unwrap();
+
+    let text = run(&l1, &cut);
+    assert!(
+        text.contains("temporary file(s) left by an interrupted run"),
+        "{text}"
+    );
+    let (mut a, mut b) = (BTreeMap::new(), BTreeMap::new());
+    files(&whole, &whole, &mut a);
+    files(&cut, &cut, &mut b);
+    let temps: Vec<_> = b.keys().filter(|p| is_temp(p)).collect();
+    assert!(temps.is_empty(), "temporary files left: {temps:?}");
+    assert!(!b.contains_key(Path::new(".fgmcal.lock")));
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "the resumed run made other files"
+    );
+    assert!(a.len() > 15, "{} files", a.len());
+    for (k, v) in &a {
+        assert!(
+            v == &b[k],
+            "{} differs from the uninterrupted run (kept under {})",
+            k.display(),
+            root.display()
+        );
+    }
+
+    // Once more: nothing to do, and the report says so.
+    let text = run(&l1, &cut);
+    assert!(text.contains("nothing to do"), "{text}");
+    assert!(text.contains("0 products written") || text.contains("products skipped"));
+    let mut c = BTreeMap::new();
+    files(&cut, &cut, &mut c);
+    assert_eq!(b, c, "a run with nothing to do changed files");
+    eprintln!(
+        "uninterrupted run {:.1} s; killed after {} products",
+        t_whole.as_secs_f64(),
+        left.keys()
+            .filter(|p| p.to_string_lossy().contains("/srvy/"))
+            .count()
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
