@@ -6,14 +6,14 @@
 
 SHELL := /bin/bash
 CARGO ?= cargo
-APT_PKGS := libhdf5-dev libnetcdf-dev netcdf-bin pkg-config python3-venv
+APT_PKGS := libhdf5-dev libnetcdf-dev netcdf-bin pkg-config python3-venv time
 REQ := tests/python/requirements.txt
 VENV ?= $(HOME)/.cache/fgmcal/venv-$(shell sha256sum $(REQ) 2>/dev/null | cut -c1-12)
 PY := $(VENV)/bin/python
 DEMO_DIR ?= build/demo
 BIN := target/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf accuracy
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy
 
 all: build
 
@@ -73,6 +73,13 @@ clean:
 bench-cdf: deps venv
 	$(CARGO) run --release --example cdf_bench 1382400 6 build/bench_cdf.cdf
 	$(PY) tests/python/bench_cdf_cdflib.py build/bench_cdf.cdf
+
+# Reprocessing throughput, peak RSS, 1 vs 2 threads, the nccopy I/O floor, 4 vs 8
+# days, on a simulated Phase 1X week of all 8 instruments at 8/16 S/s, cached under
+# BENCH_CACHE (not a test; figures in docs/bench.md).
+BENCH_CACHE ?= $(HOME)/.cache/fgmcal/bench
+bench: release
+	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench.sh $(BIN)
 
 # Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
 accuracy: release

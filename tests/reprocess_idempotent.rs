@@ -64,6 +64,7 @@ fn from_to_limits_days_and_orbits() {
         select: &|_, _| true,
         from: Some(d("2016-07-03")),
         to: Some(d("2016-07-05")),
+        worker_of: None,
     };
     let r = reprocess_with(&archive, &out, &opts, &Config::default(), &|_| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
@@ -100,6 +101,7 @@ fn from_to_limits_days_and_orbits() {
         select: &|_, _| true,
         from: Some(d("2016-07-05")),
         to: Some(d("2016-07-03")),
+        worker_of: None,
     };
     let e = reprocess_with(&archive, &out, &bad, &Config::default(), &|_| {}).unwrap_err();
     assert!(e.to_string().contains("--from"), "{e}");

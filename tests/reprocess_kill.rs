@@ -76,32 +76,19 @@ fn products(out: &Path) -> usize {
         .count()
 }
 
-#[test]
-fn killed_run_resumes_to_the_same_bytes() {
-    // A four-day subset of the committed archive.
-    let src = common::truth::testdata().join("l1");
-    let root = common::tmpdir("kill");
-    let l1 = root.join("l1");
-    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
-    std::fs::create_dir_all(l1.join(rel)).unwrap();
-    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
-    for d in 1..=4 {
-        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
-        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
-    }
-    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
-    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
-
+/// Run uninterrupted, then killed after two products and run again, into the same
+/// path (the records hold the command line); compare every file. `--jobs 2`.
+fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     // Both runs write to the same path: the records hold the command line.
     let cut = root.join("out");
     let t = Instant::now();
-    run(&l1, &cut);
+    run(l1, &cut);
     let t_whole = t.elapsed();
     let whole = root.join("whole");
     std::fs::rename(&cut, &whole).unwrap();
 
     // Kill as soon as the first products are in place.
-    let mut child = cmd(&l1, &cut)
+    let mut child = cmd(l1, &cut)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -134,7 +121,7 @@ fn killed_run_resumes_to_the_same_bytes() {
     std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
     std::fs::write(&stale, b"partial").unwrap();
 
-    let text = run(&l1, &cut);
+    let text = run(l1, &cut);
     assert!(
         text.contains("temporary file(s) left by an interrupted run"),
         "{text}"
@@ -150,7 +137,7 @@ fn killed_run_resumes_to_the_same_bytes() {
         b.keys().collect::<Vec<_>>(),
         "the resumed run made other files"
     );
-    assert!(a.len() > 15, "{} files", a.len());
+    assert!(a.len() > n_products, "{} files", a.len());
     for (k, v) in &a {
         assert!(
             v == &b[k],
@@ -161,7 +148,7 @@ fn killed_run_resumes_to_the_same_bytes() {
     }
 
     // Once more: nothing to do, and the report says so.
-    let text = run(&l1, &cut);
+    let text = run(l1, &cut);
     assert!(text.contains("nothing to do"), "{text}");
     assert!(text.contains("0 products written") || text.contains("products skipped"));
     let mut c = BTreeMap::new();
@@ -174,5 +161,46 @@ fn killed_run_resumes_to_the_same_bytes() {
             .filter(|p| p.to_string_lossy().contains("/srvy/"))
             .count()
     );
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_bytes() {
+    // A four-day subset of the committed archive: one instrument, one process.
+    let src = common::truth::testdata().join("l1");
+    let root = common::tmpdir("kill");
+    let l1 = root.join("l1");
+    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
+    std::fs::create_dir_all(l1.join(rel)).unwrap();
+    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
+    for d in 1..=4 {
+        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
+        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
+    }
+    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
+    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+    kill_and_resume(&root, &l1, 16);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn killed_worker_pool_resumes_to_the_same_bytes() {
+    // Two instruments: `--jobs 2` runs one worker process each; killing the parent
+    // kills the workers (PR_SET_PDEATHSIG).
+    let root = common::tmpdir("kill-pool");
+    let mut c = fgmcal::sim::SimConfig::new(
+        root.join("sim"),
+        fgmcal::sim::Phase::P1x,
+        chrono::NaiveDate::from_ymd_opt(2016, 7, 1).unwrap(),
+        3,
+    );
+    c.spacecraft = vec![fgmcal::types::Spacecraft::new(1).unwrap()];
+    c.instruments = vec![
+        fgmcal::types::Instrument::Afg,
+        fgmcal::types::Instrument::Dfg,
+    ];
+    c.rate_slow = 0.5;
+    c.rate_fast = 1.0;
+    fgmcal::sim::simulate(&c, &|_, _| {}).unwrap();
+    kill_and_resume(&root, &root.join("sim/l1"), 20);
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -3,10 +3,16 @@
 
 use chrono::NaiveDate;
 use fgmcal::io::product::Format;
-use fgmcal::pipeline::reprocess::{reprocess_with, Options, Progress, Report};
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget};
+use fgmcal::pipeline::reprocess::{
+    reprocess_with, sweep_temp_files, Options, OutLock, Progress, Report,
+};
+use fgmcal::types::{Instrument, Spacecraft};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
+use std::io::IsTerminal;
+use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 
 #[derive(clap::Args)]
@@ -33,12 +39,22 @@ pub struct Args {
     /// the configuration, nc,cdf).
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<Format>>,
-    /// Worker threads (default: all cores).
+    /// Parallel work (default: all cores). With several instruments, up to this many
+    /// worker processes each take one instrument at a time (libnetcdf serialises the
+    /// file I/O of a process); a single instrument runs on this many threads.
     #[arg(long)]
     jobs: Option<usize>,
     /// Machine-readable report on stdout.
     #[arg(long)]
     json: bool,
+    /// Run as a worker of the reprocess with this process id (internal; from the
+    /// environment, so that the command line the products record is the same in
+    /// every run).
+    #[arg(long, hide = true, value_name = "PID", env = "FGMCAL_WORKER_OF")]
+    worker_of: Option<u32>,
+    /// Only these spacecraft:instrument pairs (internal, for workers).
+    #[arg(long, hide = true, value_delimiter = ',')]
+    only: Vec<String>,
 }
 
 /// One bar per instrument and stage, kept on screen when done.
@@ -66,7 +82,15 @@ impl Bars {
                 "tables" => "day passes",
                 _ => "days",
             };
-            let pb = self.multi.add(crate::cli::progress(p.total.max(1), &key));
+            let pb = self.multi.add(ProgressBar::new(p.total.max(1)));
+            pb.set_style(
+                ProgressStyle::with_template(
+                    "{prefix:<17} [{bar:40}] {pos}/{len} {msg} {elapsed_precise} (eta {eta})",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            pb.set_prefix(key.clone());
             pb.set_message(unit);
             pb
         });
@@ -77,12 +101,25 @@ impl Bars {
         }
     }
 
+    /// A line above the bars (plain stderr when they are hidden).
+    fn println(&self, line: &str) {
+        if self.multi.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            let _ = self.multi.println(line);
+        }
+    }
+
     fn finish(&self) {
         if let Ok(bars) = self.bars.lock() {
             for b in bars.values() {
                 if !b.is_finished() {
                     b.finish();
                 }
+            }
+            // The bars end without a newline; the report starts on its own line.
+            if !bars.is_empty() && std::io::stderr().is_terminal() {
+                eprintln!();
             }
         }
     }
@@ -141,12 +178,189 @@ fn print_report(r: &Report) {
     }
 }
 
-pub fn run(a: Args) -> i32 {
-    if let Some(n) = a.jobs {
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build_global();
+/// Progress events of a worker, one line each on its stderr.
+const EVENT: &str = "@fgmcal-progress ";
+
+fn pair_name(sc: Spacecraft, inst: Instrument) -> String {
+    format!("{sc}:{inst}")
+}
+
+/// The worker processes of a run over several instruments: at most `procs` at a
+/// time, each given one instrument and `threads` threads; their reports merged.
+fn run_pool(
+    a: &Args,
+    pairs: Vec<(Spacecraft, Instrument)>,
+    procs: usize,
+    threads: usize,
+    bars: &Bars,
+) -> Result<Report, String> {
+    let t0 = std::time::Instant::now();
+    let _lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
+    let removed = sweep_temp_files(&a.out).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
+    let me = std::process::id();
+    let mut queue: std::collections::VecDeque<_> = pairs.into_iter().collect();
+    let mut reports: Vec<((Spacecraft, Instrument), Result<Report, String>)> = Vec::new();
+    std::thread::scope(|scope| {
+        let mut running = Vec::new();
+        loop {
+            while running.len() < procs {
+                let Some((sc, inst)) = queue.pop_front() else {
+                    break;
+                };
+                let mut c = Command::new(&exe);
+                c.arg("reprocess")
+                    .arg("--l1")
+                    .arg(&a.l1)
+                    .arg("--out")
+                    .arg(&a.out)
+                    .args(["--json", "--jobs", &threads.to_string()])
+                    .env("FGMCAL_WORKER_OF", me.to_string())
+                    .args(["--only", &pair_name(sc, inst)])
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::piped());
+                if let Some(p) = &a.config {
+                    c.arg("--config").arg(p);
+                }
+                if let Some(d) = a.from {
+                    c.args(["--from", &d.to_string()]);
+                }
+                if let Some(d) = a.to {
+                    c.args(["--to", &d.to_string()]);
+                }
+                if let Some(f) = &a.format {
+                    let v: Vec<&str> = f.iter().map(|x| x.ext()).collect();
+                    c.args(["--format", &v.join(",")]);
+                }
+                die_with_parent(&mut c);
+                let mut child = match c.spawn() {
+                    Ok(ch) => ch,
+                    Err(e) => {
+                        reports.push(((sc, inst), Err(format!("cannot start a worker: {e}"))));
+                        continue;
+                    }
+                };
+                let (Some(out), Some(err)) = (child.stdout.take(), child.stderr.take()) else {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    reports.push(((sc, inst), Err("worker without pipes".into())));
+                    continue;
+                };
+                let stdout = scope.spawn(move || {
+                    let mut s = String::new();
+                    let _ = BufReader::new(out).read_to_string(&mut s);
+                    s
+                });
+                // Progress events drive the bars; anything else is the worker's log.
+                let stderr = scope.spawn(move || {
+                    let mut tail: Vec<String> = Vec::new();
+                    for line in BufReader::new(err).lines().map_while(Result::ok) {
+                        if let Some(ev) = line.strip_prefix(EVENT) {
+                            let f: Vec<&str> = ev.split(' ').collect();
+                            if let [s, i, stage, d, n] = f[..] {
+                                if let (Ok(s), Ok(i), Ok(d), Ok(n)) =
+                                    (s.parse(), i.parse(), d.parse(), n.parse())
+                                {
+                                    bars.update(&Progress {
+                                        spacecraft: s,
+                                        instrument: i,
+                                        stage,
+                                        done: d,
+                                        total: n,
+                                    });
+                                }
+                            }
+                        } else {
+                            bars.println(&line);
+                            tail.push(line);
+                        }
+                    }
+                    tail
+                });
+                running.push(((sc, inst), child, stdout, stderr));
+            }
+            if running.is_empty() {
+                break;
+            }
+            // Reap whichever worker ended (children are waited for on this thread:
+            // PR_SET_PDEATHSIG follows the thread that started them).
+            let mut k = 0;
+            while k < running.len() {
+                match running[k].1.try_wait() {
+                    Ok(None) => k += 1,
+                    Ok(Some(status)) => {
+                        let (pair, _, out, err) = running.swap_remove(k);
+                        let out = out.join().unwrap_or_default();
+                        let tail = err.join().unwrap_or_default();
+                        let r = serde_json::from_str::<Report>(&out).map_err(|_| {
+                            format!(
+                                "worker ended ({status}) without a report: {}",
+                                tail.last().map_or("no message", |s| s.as_str())
+                            )
+                        });
+                        reports.push((pair, r));
+                    }
+                    Err(e) => {
+                        let (pair, mut ch, _, _) = running.swap_remove(k);
+                        let _ = ch.kill();
+                        let _ = ch.wait();
+                        reports.push((pair, Err(format!("cannot wait for the worker: {e}"))));
+                    }
+                }
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    });
+    reports.sort_by_key(|r| r.0);
+    let mut report = Report {
+        from: a.from,
+        to: a.to,
+        removed_temp_files: removed,
+        threads: procs * threads,
+        ..Default::default()
+    };
+    for ((sc, inst), r) in reports {
+        match r {
+            Ok(r) => {
+                report.instruments.extend(r.instruments);
+                report.errors.extend(r.errors);
+            }
+            Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
+        }
     }
+    report.nothing_to_do = report.errors.is_empty()
+        && report.removed_temp_files.is_empty()
+        && report.instruments.iter().all(|i| i.written() == 0);
+    report.total_s = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// A worker dies with its parent (SIGKILL included), so no orphan writes into an
+/// output tree whose lock is gone.
+fn die_with_parent(c: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; the closure allocates nothing.
+        unsafe {
+            c.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = c;
+}
+
+pub fn run(a: Args) -> i32 {
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
     let mut cfg = match crate::cli::config::load(a.config.as_deref()) {
         Ok(c) => c,
         Err(rc) => return rc,
@@ -158,13 +372,51 @@ pub fn run(a: Args) -> i32 {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let bars = Bars::new();
-    let opts = Options {
-        select: &|sc, inst| a.select.matches(sc, inst),
-        from: a.from,
-        to: a.to,
+    let selected = |sc: Spacecraft, inst: Instrument| {
+        a.select.matches(sc, inst) && (a.only.is_empty() || a.only.contains(&pair_name(sc, inst)))
     };
-    let r = reprocess_with(&archive, &a.out, &opts, &cfg, &|p| bars.update(p));
+    let pairs: Vec<_> = archive
+        .days
+        .keys()
+        .copied()
+        .filter(|&(s, i)| selected(s, i))
+        .collect();
+    let procs = jobs.min(pairs.len());
+    let bars = Bars::new();
+    let r = if a.worker_of.is_none() && procs > 1 {
+        // Threads beyond one per worker go to the workers.
+        let threads = (jobs / procs).max(1);
+        run_pool(&a, pairs, procs, threads, &bars)
+    } else {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(jobs)
+            .build_global();
+        if let Some(pid) = a.worker_of {
+            // The parent may have died before PR_SET_PDEATHSIG took effect.
+            if std::os::unix::process::parent_id() != pid {
+                eprintln!("error: the reprocess process {pid} that started this worker is gone");
+                return 2;
+            }
+        }
+        let opts = Options {
+            select: &selected,
+            from: a.from,
+            to: a.to,
+            worker_of: a.worker_of,
+        };
+        let worker = a.worker_of.is_some();
+        reprocess_with(&archive, &a.out, &opts, &cfg, &|p| {
+            if worker {
+                eprintln!(
+                    "{EVENT}{} {} {} {} {}",
+                    p.spacecraft, p.instrument, p.stage, p.done, p.total
+                );
+            } else {
+                bars.update(p)
+            }
+        })
+        .map_err(|e| e.to_string())
+    };
     bars.finish();
     let report = match r {
         Ok(r) => r,
@@ -173,7 +425,7 @@ pub fn run(a: Args) -> i32 {
             return 2;
         }
     };
-    if a.json {
+    if a.json || a.worker_of.is_some() {
         match serde_json::to_string_pretty(&report) {
             Ok(s) => println!("{s}"),
             Err(e) => {

@@ -12,7 +12,7 @@ use crate::provenance::InputRef;
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::{Datelike, NaiveDate};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -53,13 +53,31 @@ impl OutLock {
     }
 }
 
+impl OutLock {
+    /// Check that `<out>/.fgmcal.lock` is held by process `pid` (a worker runs under
+    /// its parent's lock).
+    pub fn check_held_by(out: &Path, pid: u32) -> Result<(), PipelineError> {
+        let path = out.join(".fgmcal.lock");
+        let held = std::fs::read_to_string(&path).unwrap_or_default();
+        if held.trim() == pid.to_string() {
+            Ok(())
+        } else {
+            Err(PipelineError::Plan(format!(
+                "{}: not held by process {pid} (it holds {:?}): a worker runs only under its parent's lock",
+                path.display(),
+                held.trim()
+            )))
+        }
+    }
+}
+
 impl Drop for OutLock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
     }
 }
 
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct StageTimes {
     pub offsets_s: f64,
     pub l2pre_s: f64,
@@ -67,7 +85,7 @@ pub struct StageTimes {
     pub l2_s: f64,
 }
 
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct InstrumentReport {
     pub spacecraft: String,
     pub instrument: String,
@@ -102,7 +120,7 @@ impl InstrumentReport {
     }
 }
 
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Report {
     /// The requested days, inclusive (`None`: the archive's first or last).
     pub from: Option<NaiveDate>,
@@ -124,6 +142,9 @@ pub struct Options<'a> {
     /// overlapping these days are processed whole (see docs/reprocess.md).
     pub from: Option<NaiveDate>,
     pub to: Option<NaiveDate>,
+    /// Run as a worker of this process, which holds the lock on `<out>` and has
+    /// swept it: take no lock, remove no temporary file (other workers' are live).
+    pub worker_of: Option<u32>,
 }
 
 /// One progress event: `done` of `total` work items of a stage.
@@ -148,10 +169,24 @@ pub fn reprocess(
         select,
         from: None,
         to: None,
+        worker_of: None,
     };
     reprocess_with(archive, out, &opts, cfg, &|p| {
         progress(p.stage, p.done, p.total)
     })
+}
+
+/// Remove every temporary file under `out` (call it holding the lock: they are then
+/// a killed run's leftovers); their paths relative to `out`.
+pub fn sweep_temp_files(out: &Path) -> Result<Vec<String>, PipelineError> {
+    let mut tmp = Vec::new();
+    temp_files(out, &mut tmp);
+    let mut removed = Vec::new();
+    for p in tmp {
+        std::fs::remove_file(&p).map_err(|e| crate::io::IoError::io(&p, e))?;
+        removed.push(p.strip_prefix(out).unwrap_or(&p).display().to_string());
+    }
+    Ok(removed)
 }
 
 /// Temporary files (`io::atomic` names them `.<name>.<pid>.tmp`) under `dir`.
@@ -252,22 +287,24 @@ pub fn reprocess_with(
             )));
         }
     }
-    let _lock = OutLock::take(out)?;
     let mut report = Report {
         from: opts.from,
         to: opts.to,
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
-    // We hold the lock, so every temporary file is a killed run's leftover.
-    let mut tmp = Vec::new();
-    temp_files(out, &mut tmp);
-    for p in tmp {
-        std::fs::remove_file(&p).map_err(|e| crate::io::IoError::io(&p, e))?;
-        report
-            .removed_temp_files
-            .push(p.strip_prefix(out).unwrap_or(&p).display().to_string());
-    }
+    let _lock = match opts.worker_of {
+        Some(pid) => {
+            OutLock::check_held_by(out, pid)?;
+            None
+        }
+        None => {
+            let l = OutLock::take(out)?;
+            // We hold the lock, so every temporary file is a killed run's leftover.
+            report.removed_temp_files = sweep_temp_files(out)?;
+            Some(l)
+        }
+    };
     let ranged = opts.from.is_some() || opts.to.is_some();
     let dates = ranged.then(|| {
         (
