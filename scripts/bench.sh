@@ -52,19 +52,24 @@ echo "archive: $SIM ($(du -sh "$SIM/l1" | cut -f1))"
   echo "sim=$SIM"
 } >"$WORK/machine.txt"
 
-# Load average sampled every 5 s while a step runs.
+# Load average every 5 s while a step runs, and every second the summed RSS (KiB)
+# of this binary's processes (/usr/bin/time gives the largest single process; the
+# worker processes of --jobs 2 add up).
 watch_load() {
+  local i=0
   while :; do
-    cut -d' ' -f1 /proc/loadavg >>"$1"
-    sleep 5
+    if [ $((i % 5)) = 0 ]; then cut -d' ' -f1 /proc/loadavg >>"$1"; fi
+    ps -eo rss=,args= | awk -v b="$BIN" 'index($2, b) == 1 { s += $1 } END { print s + 0 }' >>"$2"
+    i=$((i + 1))
+    sleep 1
   done
 }
 
 step() { # name, command...
   local name=$1
   shift
-  rm -f "$WORK/$name.loadavg"
-  watch_load "$WORK/$name.loadavg" &
+  rm -f "$WORK/$name.loadavg" "$WORK/$name.rss"
+  watch_load "$WORK/$name.loadavg" "$WORK/$name.rss" &
   local w=$!
   "$TIME" -v -o "$WORK/$name.time" "$@"
   kill "$w" 2>/dev/null || true

@@ -37,6 +37,13 @@ def load(name):
     return (sum(v) / len(v), max(v)) if v else (float("nan"), float("nan"))
 
 
+def tree_rss(name):
+    """Largest summed RSS (MiB) of the binary's processes, sampled every second."""
+    p = work / f"{name}.rss"
+    v = [int(x) for x in p.read_text().split()] if p.exists() else []
+    return max(v) / 1024 if v else float("nan")
+
+
 m = machine()
 print(f"machine: {m['nproc']} cores, {m['cpu']}, {int(m['mem_kb']) / 2**20:.1f} GiB RAM")
 print(f"load average before {m['load_before']}, after {m.get('load_after', '?')}")
@@ -45,16 +52,18 @@ print()
 fw, frss, fcpu = gnu_time("nccopy")
 fl = load("nccopy")
 fbytes = int((work / "nccopy.bytes").read_text())
-print("| step | wall s | CPU s | peak RSS MiB | vectors | vectors/s | load mean/max |")
+print("| step | wall s | CPU s | peak RSS MiB (largest process / all processes) | vectors | vectors/s | load mean/max |")
 print("|---|---|---|---|---|---|---|")
 rows = {}
 for name in ["jobs1", "jobs2", "days4"]:
     r = json.loads((work / f"{name}.json").read_text())
     wall, rss, cpu = gnu_time(name)
     vec = sum(i["vectors"] for i in r["instruments"])
-    rows[name] = (r, wall, rss, vec)
     lm, lx = load(name)
-    print(f"| reprocess {name} | {wall:.1f} | {cpu:.1f} | {rss:.0f} | {vec} | {vec / wall:,.0f} | {lm:.1f}/{lx:.1f} |")
+    rows[name] = (r, wall, rss, vec, tree_rss(name))
+    print(
+        f"| reprocess {name} | {wall:.1f} | {cpu:.1f} | {rss:.0f} / {tree_rss(name):.0f} | {vec} | {vec / wall:,.0f} | {lm:.1f}/{lx:.1f} |"
+    )
 vec8 = rows["jobs2"][3]
 print(f"| nccopy L1 (I/O floor) | {fw:.1f} | {fcpu:.1f} | {frss:.0f} | {vec8} | {vec8 / fw:,.0f} | {fl[0]:.1f}/{fl[1]:.1f} |")
 print()
@@ -62,7 +71,7 @@ print("per stage (summed over instruments), vectors/s of the L1 vectors processe
 print()
 print("| run | offsets s | l2pre s | tables s | l2 s | offsets v/s | l2pre v/s | tables v/s | l2 v/s |")
 print("|---|---|---|---|---|---|---|---|---|")
-for name, (r, wall, rss, vec) in rows.items():
+for name, (r, wall, rss, vec, _) in rows.items():
     st = {k: sum(i["times"][k] for i in r["instruments"]) for k in ["offsets_s", "l2pre_s", "tables_s", "l2_s"]}
     # L2 is made from AFG alone.
     vl2 = sum(i["vectors"] for i in r["instruments"] if i["instrument"] == "afg")
@@ -79,9 +88,10 @@ ratio = j2[1] / fw
 print(f"end-to-end (2 threads) / I/O floor: {ratio:.2f} (goal <= 1.5): {'met' if ratio <= 1.5 else 'NOT met'}")
 print(f"speed-up 2 threads / 1 thread: {speed:.2f} (goal >= 1.8): {'met' if speed >= 1.8 else 'NOT met'}")
 print(
-    f"peak RSS 8 days {j2[2]:.0f} MiB, 4 days {d4[2]:.0f} MiB (goal: 8 days no larger): "
+    f"peak RSS 8 days {j2[2]:.0f} MiB (all processes {j2[4]:.0f}), 4 days {d4[2]:.0f} MiB "
+    f"(all processes {d4[4]:.0f}) (goal: 8 days no larger): "
     + ("met" if j2[2] <= d4[2] * 1.05 else "NOT met")
-    + " (5 % allowance for allocator noise)"
+    + " (largest process, 5 % allowance for allocator noise)"
 )
 print(f"bytes: L1 copy {fbytes / 2**20:.0f} MiB, products of the 8-day run {int((work / 'jobs2.bytes').read_text()) / 2**20:.0f} MiB")
 errs = [e for r in (j1[0], j2[0], d4[0]) for e in r["errors"]]
