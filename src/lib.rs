@@ -5,6 +5,7 @@
 //! `sim` writes simulated archives beside the chain.
 pub mod calibrate;
 pub mod catalogue;
+pub mod config;
 pub mod io;
 pub mod l1;
 pub mod offsets;

@@ -138,6 +138,28 @@ impl Session {
         parameters: Option<&serde_json::Value>,
         kind: &str,
     ) -> Result<Session, CatalogueError> {
+        Self::open_session(out, l1_root, parameters, kind, true)
+    }
+
+    /// As [`Session::start`] without the reconciliation: for a worker process of a
+    /// run whose parent reconciled and holds the lock (other workers write at the
+    /// same time; SQLite's locking orders their transactions).
+    pub fn join(
+        out: &Path,
+        l1_root: Option<&Path>,
+        parameters: Option<&serde_json::Value>,
+        kind: &str,
+    ) -> Result<Session, CatalogueError> {
+        Self::open_session(out, l1_root, parameters, kind, false)
+    }
+
+    fn open_session(
+        out: &Path,
+        l1_root: Option<&Path>,
+        parameters: Option<&serde_json::Value>,
+        kind: &str,
+        reconcile_first: bool,
+    ) -> Result<Session, CatalogueError> {
         let path = out.join(FILE_NAME);
         let cat = match Catalogue::open(&path) {
             Err(CatalogueError::Version { .. }) => {
@@ -148,7 +170,11 @@ impl Session {
             r => r?,
         };
         // Rows the reconciliation adds were not written by this run: no run id.
-        let reconciled = reconcile(&cat, out, None)?;
+        let reconciled = if reconcile_first {
+            reconcile(&cat, out, None)?
+        } else {
+            ReconcileReport::default()
+        };
         if reconciled.changed() {
             tracing::warn!(
                 "{}: reconciled with the tree: {} added, {} updated, {} removed",

@@ -2,6 +2,7 @@
 
 mod audit;
 mod catalogue;
+mod config;
 mod inspect;
 mod offsets;
 mod plot;
@@ -54,6 +55,8 @@ enum Cmd {
     Stale(stale::Args),
     /// The SQLite catalogue of an output tree.
     Catalogue(catalogue::Args),
+    /// The configuration file (TOML) of the pipeline parameters: defaults, checks.
+    Config(config::Args),
 }
 
 /// Exit status: 0 success, 1 the input broke a rule, 2 usage or I/O failure.
@@ -75,6 +78,7 @@ pub fn run() -> i32 {
         Cmd::Audit(a) => audit::run(a),
         Cmd::Stale(a) => stale::run(a),
         Cmd::Catalogue(a) => catalogue::run(a),
+        Cmd::Config(a) => config::run(a),
     }
 }
 
