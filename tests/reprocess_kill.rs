@@ -16,6 +16,11 @@ fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
         let p = e.path();
         if p.is_dir() {
             files(&p, root, out);
+        } else if p
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("catalogue.sqlite"))
+        {
+            // The catalogue records its runs; it is compared by what it says (below).
         } else {
             out.insert(
                 p.strip_prefix(root).unwrap().to_path_buf(),
@@ -146,6 +151,21 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
             root.display()
         );
     }
+    // The catalogue of the resumed run says what the uninterrupted one says.
+    let dump = |d: &Path| {
+        fgmcal::catalogue::Catalogue::open_existing(d)
+            .unwrap()
+            .expect("catalogue.sqlite")
+            .dump()
+            .unwrap()
+    };
+    let (da, db) = (dump(&whole), dump(&cut));
+    assert!(!da.products.is_empty());
+    assert!(
+        da == db,
+        "the catalogues differ (kept under {})",
+        root.display()
+    );
 
     // Once more: nothing to do, and the report says so.
     let text = run(l1, &cut);
