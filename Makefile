@@ -13,7 +13,7 @@ PY := $(VENV)/bin/python
 DEMO_DIR ?= build/demo
 BIN := target/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf accuracy
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf accuracy test-fuzz fuzz-build
 
 all: build
 
@@ -78,3 +78,24 @@ bench-cdf: deps venv
 accuracy: release
 	$(CARGO) run --release --example accuracy_week -- 1x 7 1 2 build/accuracy-1x
 	$(CARGO) run --release --example accuracy_week -- 1a 7 1 2 build/accuracy-1a
+
+# Fuzzing (not a test, not in CI): each target of fuzz/ for FUZZ_SECONDS (60 by
+# default) on one core, new inputs kept in fuzz/corpus/, crashes in fuzz/artifacts/.
+# The machine's stable toolchain with RUSTC_BOOTSTRAP=1 lets cargo-fuzz pass its -Z
+# flags (AddressSanitizer); `FUZZ_SANITIZER=none` builds without it. See docs/reliability.md.
+FUZZ_SECONDS ?= 60
+FUZZ_SANITIZER ?= address
+FUZZ_TARGETS := cdf_read table_csv prior_csv provenance_json l1_validate
+FUZZ := RUSTC_BOOTSTRAP=1 $(CARGO) fuzz
+
+fuzz-build: deps
+	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
+	$(FUZZ) build -O -s $(FUZZ_SANITIZER)
+
+test-fuzz: fuzz-build
+	@set -e; for t in $(FUZZ_TARGETS); do \
+	  mkdir -p fuzz/corpus/$$t; \
+	  echo "== $$t: $(FUZZ_SECONDS) s"; \
+	  $(FUZZ) run -O -s $(FUZZ_SANITIZER) $$t fuzz/corpus/$$t fuzz/seeds/$$t -- \
+	    -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -timeout=10 -print_final_stats=1; \
+	done

@@ -250,7 +250,7 @@ impl FlagCounts {
             .reduce(FlagCounts::default, |a, b| a.add(&b))
     }
 
-    fn add(&self, o: &FlagCounts) -> FlagCounts {
+    pub fn add(&self, o: &FlagCounts) -> FlagCounts {
         FlagCounts {
             samples: self.samples + o.samples,
             good: self.good + o.good,

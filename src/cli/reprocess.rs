@@ -90,6 +90,21 @@ pub fn run(a: Args) -> i32 {
             for n in &i.notes {
                 println!("  note: {n}");
             }
+            for w in &i.inputs.warnings {
+                println!("  warning: {w}");
+            }
+            for a in &i.accounting {
+                println!(
+                    "  {}: {} samples read, {} written, {} in up-to-date products, dropped {:?}, {} flagged{}",
+                    a.level,
+                    a.samples_read,
+                    a.samples_written,
+                    a.samples_unchanged,
+                    a.dropped,
+                    a.flagged_any,
+                    if a.balanced { "" } else { " (NOT BALANCED)" }
+                );
+            }
         }
         let written: usize = report.instruments.iter().map(|i| i.products_written).sum();
         if written == 0 && report.errors.is_empty() {

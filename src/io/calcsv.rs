@@ -26,11 +26,13 @@ pub enum CsvRule {
     BadHeaderLine,
     MissingColumn,
     UnknownColumn,
+    DuplicateColumn,
     WrongFieldCount,
     BadValue,
     OutOfBounds,
     Unsorted,
     MissingRows,
+    DataHash,
 }
 
 impl std::fmt::Display for CsvRule {
@@ -40,18 +42,67 @@ impl std::fmt::Display for CsvRule {
             CsvRule::BadHeaderLine => "header line is not '# key: value'",
             CsvRule::MissingColumn => "missing column (the header row must list all 14 columns)",
             CsvRule::UnknownColumn => "unknown column (only the 14 contract columns are allowed)",
+            CsvRule::DuplicateColumn => "a column appears twice (list each of the 14 once)",
             CsvRule::WrongFieldCount => "row has the wrong number of fields",
             CsvRule::BadValue => "value does not parse",
             CsvRule::OutOfBounds => "value out of physical bounds",
             CsvRule::Unsorted => "rows of a range must be in strictly increasing time order",
             CsvRule::MissingRows => "no rows for a range (both low and high are required)",
+            CsvRule::DataHash => {
+                "the rows differ from the header's data_sha256: the table was changed after it \
+                 was written (tables are never edited; restore it, or move it away so that a new \
+                 version is written)"
+            }
         };
         f.write_str(s)
     }
 }
 
-/// Parse a calibration table. `file` is only used in error messages.
+/// Header key of the SHA-256 of the rows section, written by `calstore`.
+pub const DATA_HASH_KEY: &str = "data_sha256";
+
+/// The rows section of a table's text: from the column row to the end.
+pub fn rows_section(text: &str) -> &str {
+    let mut at = 0;
+    for line in text.split_inclusive('\n') {
+        let t = line.trim();
+        if !t.is_empty() && !t.starts_with('#') {
+            break;
+        }
+        at += line.len();
+    }
+    &text[at..]
+}
+
+/// SHA-256 (hex) of the rows section of `text`.
+pub fn data_hash(text: &str) -> String {
+    super::calstore::sha256_hex(rows_section(text).as_bytes())
+}
+
+/// Parse a calibration table. `file` is only used in error messages. A
+/// `data_sha256` header line, where present, must match the rows.
 pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
+    let table = parse_rows(file, text)?;
+    if let Some(want) = table.header_value(DATA_HASH_KEY) {
+        let got = data_hash(text);
+        if got != want {
+            let line = text
+                .lines()
+                .position(|l| l.trim_start_matches('#').trim().starts_with(DATA_HASH_KEY))
+                .map_or(1, |i| i + 1);
+            return Err(CsvError {
+                file: file.to_path_buf(),
+                line,
+                column: DATA_HASH_KEY.into(),
+                rule: CsvRule::DataHash,
+                detail: format!("header {want}, rows {got}"),
+            });
+        }
+    }
+    Ok(table)
+}
+
+fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
     let spec = schema::cal_table();
     let err = |line: usize, column: &str, rule: CsvRule, detail: String| CsvError {
         file: file.to_path_buf(),
@@ -98,9 +149,18 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             "no header row".into(),
         )
     })?;
-    for c in &cols {
+    for (i, c) in cols.iter().enumerate() {
         if !spec.columns.iter().any(|s| &s.name == c) {
             return Err(err(hn, c, CsvRule::UnknownColumn, format!("column '{c}'")));
+        }
+        // Two columns of one name: which one holds the value would be a guess.
+        if cols[..i].contains(c) {
+            return Err(err(
+                hn,
+                c,
+                CsvRule::DuplicateColumn,
+                format!("column '{c}' appears twice"),
+            ));
         }
     }
     // Index of each schema column in this file.
@@ -306,5 +366,19 @@ valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
             CsvRule::WrongFieldCount,
             "*",
         );
+    }
+
+    #[test]
+    fn data_hash_finds_a_changed_row() {
+        let p = Path::new("t.csv");
+        let with = format!("# data_sha256: {}\n{PRIOR}", data_hash(PRIOR));
+        parse(p, &with).unwrap();
+        let e = parse(p, &with.replace("0.10,-0.20", "0.11,-0.20")).unwrap_err();
+        assert_eq!(
+            (e.rule, e.column.as_str(), e.line),
+            (CsvRule::DataHash, "data_sha256", 1)
+        );
+        // The header may change (it is not hashed); a row may not.
+        parse(p, &with.replace("# inst: afg", "# inst: afg ")).unwrap();
     }
 }

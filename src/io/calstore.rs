@@ -99,6 +99,14 @@ pub fn store(
 ) -> Result<(StoredTable, bool), IoError> {
     table.header.retain(|(k, _)| k != "version");
     let existing = list(dir, sc, inst)?;
+    // The rows' hash goes into the header, so that a changed row is found on reading.
+    let mut bare = table.clone();
+    bare.header.clear();
+    let rows = calcsv::format(&bare).map_err(|e| IoError::Schema(e.to_string()))?;
+    table.header.retain(|(k, _)| k != calcsv::DATA_HASH_KEY);
+    table
+        .header
+        .push((calcsv::DATA_HASH_KEY.into(), sha256_hex(rows.as_bytes())));
     let draft = |v: Version, t: &CalTable| -> Result<String, IoError> {
         let mut t = t.clone();
         // `version` sits after sc and inst, as in the contract's example.

@@ -34,6 +34,9 @@ pub fn kind(path: &Path) -> Result<Kind, IoError> {
 
 /// A text dump: variables, types, dims, attributes and the first `n` records.
 pub fn inspect(path: &Path, n: usize) -> Result<String, IoError> {
+    if path.extension().is_some_and(|e| e == "csv") {
+        return dump_table(path, n);
+    }
     match kind(path)? {
         Kind::Cdf => super::cdf::inspect(path, n)
             .map_err(|e| IoError::Schema(format!("{}: {e}", path.display()))),
@@ -139,6 +142,32 @@ fn dump_netcdf(path: &Path, n: usize) -> Result<String, IoError> {
             "    first {rec} record(s) × {}: {}",
             inner.max(1),
             short(&vals)
+        );
+    }
+    Ok(s)
+}
+
+/// A calibration table or prior: parsed and checked (bounds, order, data hash).
+fn dump_table(path: &Path, n: usize) -> Result<String, IoError> {
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+    let t = super::calcsv::parse(path, &text).map_err(|e| IoError::Schema(e.to_string()))?;
+    let mut s = String::new();
+    let _ = writeln!(s, "calibration table {}", path.display());
+    for (k, v) in &t.header {
+        let _ = writeln!(s, "  {k}: {}", short(v));
+    }
+    let hash = match t.header_value(super::calcsv::DATA_HASH_KEY) {
+        Some(_) => "data_sha256 matches the rows",
+        None => "no data_sha256 line (rows not checked against a hash)",
+    };
+    let _ = writeln!(s, "  {} rows; {hash}", t.rows.len());
+    for r in t.rows.iter().take(n) {
+        let _ = writeln!(
+            s,
+            "  {} {} O = {:?}",
+            r.valid_from,
+            r.range.as_str(),
+            r.params.o
         );
     }
     Ok(s)

@@ -6,8 +6,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 /// The contract rule an input breaks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum L1Rule {
     NotHdf5,
     Truncated,
@@ -105,6 +104,13 @@ impl L1Rule {
     }
 }
 
+// `--json` gives the stable id (not the variant's snake case: `nan`, not `not_a_number`).
+impl Serialize for L1Rule {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.id())
+    }
+}
+
 impl fmt::Display for L1Rule {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.id())
@@ -153,6 +159,8 @@ pub enum WarnRule {
     AuxBeyondMargin,
     AuxCoverage,
     FilledSamples,
+    StuckValues,
+    NeighbourMismatch,
     NoSamples,
     IgnoredFile,
     SupersededVersion,

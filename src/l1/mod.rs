@@ -10,10 +10,10 @@ mod span;
 pub use archive::{parse_l1_name, parse_prior_name, Archive, DayFile, Ignored, L1Name};
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 pub use read::{
-    check_hdf5_container, read_day, read_epoch_range, read_hk, read_prior, read_state,
+    check_hdf5_container, parse_prior, read_day, read_epoch_range, read_hk, read_prior, read_state,
     validate_day, L1Read,
 };
-pub use span::{load_span, L1Span};
+pub use span::{load_span, AuxFilter, L1Span};
 
 use crate::io::nc::{self, Attr, Column};
 use crate::io::IoError;

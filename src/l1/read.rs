@@ -512,6 +512,21 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
                 .iter()
                 .filter(|&&x| x < day0 - margin || x >= day1 + margin)
                 .count();
+            // Time tags of another day: nothing of the series is usable for this day.
+            if beyond == t.len() {
+                cx.err(
+                    name,
+                    L1Rule::OutsideDay,
+                    format!(
+                        "all {} samples ({} to {}) lie more than 10 min outside {}",
+                        t.len(),
+                        Tt2000(t[0]),
+                        Tt2000(t[t.len() - 1]),
+                        day.date
+                    ),
+                );
+                continue;
+            }
             if beyond > 0 {
                 cx.warn(
                     name,
@@ -547,11 +562,11 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
     // Field: NaN is an error, the fill value marks an invalid sample.
     let mut n_fill = 0;
     for (i, b) in day.b_123.iter().enumerate() {
-        if b.iter().any(|x| x.is_nan()) {
+        if let Some(x) = b.iter().find(|x| !x.is_finite()) {
             cx.err(
                 "b_123",
                 L1Rule::NotANumber,
-                format!("NaN at sample {i} (use the fill value -1e31)"),
+                format!("{x} at sample {i} (use the fill value -1e31)"),
             );
             break;
         }
@@ -592,6 +607,9 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
             tmax,
             "degC",
         );
+        if v.len() == day.hk_epoch.len() {
+            check_stuck(&mut cx, name, &day.hk_epoch, v, schema.limit("stuck_run_s"));
+        }
     }
     // Ephemeris and attitude.
     let (rmin, rmax) = (
@@ -661,8 +679,8 @@ fn check_floats(
     unit: &str,
 ) {
     for (i, x) in values.enumerate() {
-        if x.is_nan() {
-            cx.err(name, L1Rule::NotANumber, format!("NaN at element {i}"));
+        if !x.is_finite() {
+            cx.err(name, L1Rule::NotANumber, format!("{x} at element {i}"));
             return;
         }
         if x <= fill_thr {
@@ -684,7 +702,47 @@ fn check_floats(
     }
 }
 
-/// Spacings must be one spin; a spacing of k spins (k ≥ 2) is k−1 missing pulses.
+/// A pulse gap of at least this many spins is a gap, not a count of missing pulses:
+/// over many spins the spacing drifts off a whole number of periods.
+const LONG_GAP_SPINS: f64 = 10.0;
+
+/// A quantised, noisy temperature that keeps one value for hours is a stuck
+/// reading: usable, but the temperature model sees no variation there.
+fn check_stuck(cx: &mut Ctx, name: &str, t: &[i64], v: &[f32], max_run_s: f64) {
+    // Times may hold fill values or be unsorted here (reported elsewhere): no overflow.
+    let span = |a: usize, b: usize| t[b].saturating_sub(t[a]);
+    let (mut start, mut longest) = (0usize, (0usize, 0usize));
+    for i in 1..=v.len() {
+        if i == v.len() || v[i] != v[start] {
+            if span(start, i - 1) > span(longest.0, longest.1) {
+                longest = (start, i - 1);
+            }
+            start = i;
+        }
+    }
+    if v.is_empty() {
+        return;
+    }
+    let run_s = span(longest.0, longest.1) as f64 * 1e-9;
+    if run_s >= max_run_s {
+        cx.warn(
+            name,
+            WarnRule::StuckValues,
+            format!(
+                "{} degC without change for {:.1} h from {} (a stuck sensor reading?)",
+                v[longest.0],
+                run_s / 3600.0,
+                Tt2000(t[longest.0])
+            ),
+        );
+    }
+}
+
+/// Spacings must be one spin of the local spin period (the median of the seven
+/// spacings around, as the spin phase uses it), so that a spin-rate step within
+/// the period limits is accepted; a spacing of k local spins (k ≥ 2) is k−1
+/// missing pulses, and a gap longer than `LONG_GAP_SPINS` is a gap in the pulses
+/// whatever its length (its phase is never used).
 fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
     if t.len() < 3 || t.windows(2).any(|w| w[1] <= w[0]) {
         if t.len() < 3 && !t.is_empty() {
@@ -696,15 +754,27 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
         }
         return;
     }
-    let mut d: Vec<f64> = t.windows(2).map(|w| (w[1] - w[0]) as f64 * 1e-9).collect();
-    let raw = d.clone();
-    d.sort_by(|a, b| a.total_cmp(b));
-    let med = d[d.len() / 2];
+    let raw: Vec<f64> = t
+        .windows(2)
+        .map(|w| (w[1] as i128 - w[0] as i128) as f64 * 1e-9)
+        .collect();
     let (pmin, pmax) = (
         schema.limit("spin_period_min_s"),
         schema.limit("spin_period_max_s"),
     );
-    if !(pmin..=pmax).contains(&med) {
+    let tol = schema.limit("missing_pulse_tolerance");
+    // The local period: median of the spacings around that are one spin long by
+    // the period limits (missing pulses and long gaps left out).
+    let single: Vec<(usize, f64)> = raw
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|&(_, s)| s >= pmin * (1.0 - tol) && s <= pmax * (1.0 + tol))
+        .collect();
+    if single.len() * 2 < raw.len() {
+        let mut d = raw.clone();
+        d.sort_by(|a, b| a.total_cmp(b));
+        let med = d[d.len() / 2];
         cx.err(
             "sun_epoch",
             L1Rule::SunPulseSpacing,
@@ -714,14 +784,33 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
         );
         return;
     }
-    let tol = schema.limit("missing_pulse_tolerance");
+    let local = |i: usize| -> f64 {
+        let k = single.partition_point(|&(j, _)| j < i);
+        let lo = k.saturating_sub(3);
+        let hi = (k + 4).min(single.len());
+        let mut w: Vec<f64> = single[lo..hi].iter().map(|&(_, s)| s).collect();
+        w.sort_by(|a, b| a.total_cmp(b));
+        w[w.len() / 2]
+    };
     let mut missing = 0usize;
     for (i, &s) in raw.iter().enumerate() {
-        let k = (s / med).round();
-        if (s - med).abs() <= tol * med {
+        let p = local(i);
+        if !(pmin..=pmax).contains(&p) {
+            cx.err(
+                "sun_epoch",
+                L1Rule::SunPulseSpacing,
+                format!(
+                    "spin period {p:.3} s around pulse {i} at {}, outside [{pmin}, {pmax}] s of the nominal 20 s spin",
+                    Tt2000(t[i])
+                ),
+            );
+            return;
+        }
+        if (s - p).abs() <= tol * p {
             continue;
         }
-        if k >= 2.0 && (s - k * med).abs() <= tol * med {
+        let k = (s / p).round();
+        if k >= LONG_GAP_SPINS || (k >= 2.0 && (s - k * p).abs() <= tol * p) {
             missing += k as usize - 1;
             continue;
         }
@@ -729,7 +818,7 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
             "sun_epoch",
             L1Rule::SunPulseSpacing,
             format!(
-                "spacing {s:.3} s after pulse {i} at {} (median {med:.3} s)",
+                "spacing {s:.3} s after pulse {i} at {} (local spin period {p:.3} s)",
                 Tt2000(t[i])
             ),
         );
@@ -748,12 +837,24 @@ fn check_sun_pulses(cx: &mut Ctx, t: &[i64], schema: &FileSchema) {
 
 /// Read and validate a prior calibration: its name, header and rows.
 pub fn read_prior(path: &Path) -> Result<CalTable, L1Error> {
-    let e = |detail: String| L1Error {
+    let bytes = std::fs::read(path).map_err(|x| L1Error {
         file: path.to_path_buf(),
         variable: "(prior)".into(),
         rule: L1Rule::Prior,
-        detail,
-    };
+        detail: x.to_string(),
+    })?;
+    let text = std::str::from_utf8(&bytes).map_err(|x| L1Error {
+        file: path.to_path_buf(),
+        variable: "(prior)".into(),
+        rule: L1Rule::Prior,
+        detail: format!("not UTF-8 text: {x}"),
+    })?;
+    parse_prior(path, text)
+}
+
+/// Validate the text of a prior calibration named `path` (its name is checked,
+/// the file is not read).
+pub fn parse_prior(path: &Path, text: &str) -> Result<CalTable, L1Error> {
     let fname = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -764,14 +865,11 @@ pub fn read_prior(path: &Path) -> Result<CalTable, L1Error> {
         rule: L1Rule::BadFileName,
         detail: format!("'{fname}' is not <sc>_<inst>_prior_cal_v<X>.<Y>.<Z>.csv"),
     })?;
-    let table = calcsv::read(path).map_err(|x| match x {
-        calcsv::ReadError::Csv(c) => L1Error {
-            file: path.to_path_buf(),
-            variable: c.column.clone(),
-            rule: L1Rule::Prior,
-            detail: format!("line {}: {}: {}", c.line, c.rule, c.detail),
-        },
-        other => e(other.to_string()),
+    let table = calcsv::parse(path, text).map_err(|c| L1Error {
+        file: path.to_path_buf(),
+        variable: c.column.clone(),
+        rule: L1Rule::Prior,
+        detail: format!("line {}: {}: {}", c.line, c.rule, c.detail),
     })?;
     for (k, want) in [
         ("sc", sc.to_string()),

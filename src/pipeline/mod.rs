@@ -8,6 +8,7 @@ pub mod products_stage;
 pub mod reprocess;
 pub mod run_offsets;
 pub mod run_products;
+pub mod screen;
 pub mod tables_stage;
 
 use crate::calibrate::CalibrateConfig;

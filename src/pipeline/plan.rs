@@ -2,7 +2,7 @@
 //! every day (read alone, without the field data).
 
 use super::{Config, PipelineError};
-use crate::l1::{read_state, DayFile};
+use crate::l1::{read_state, AuxFilter, DayFile};
 use crate::orbit::{self, Orbit, Perigee};
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
@@ -21,10 +21,17 @@ pub fn plan_orbits(
 ) -> Result<OrbitPlan, PipelineError> {
     let mut t = Vec::new();
     let mut p = Vec::new();
-    for f in days.values() {
+    // Each day's own samples, and margins only where a neighbour has no file (as
+    // load_span takes them); samples beyond the 10 min margin are ignored.
+    for (date, f) in days {
         let (te, pe) = read_state(&f.path)?;
-        t.extend(te);
-        p.extend(pe);
+        let keep = AuxFilter::new(days, *date, 600_000_000_000);
+        for (x, q) in te.into_iter().zip(pe) {
+            if keep.keep(x) {
+                t.push(x);
+                p.push(q);
+            }
+        }
     }
     // Days overlap by their margins: sort and keep one state per time.
     let mut idx: Vec<usize> = (0..t.len()).collect();

@@ -31,11 +31,19 @@ pub struct ProductInputs<'a> {
 
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct DayProduct {
+    pub date: NaiveDate,
     pub files: Vec<PathBuf>,
     /// Up to date already: nothing was written.
     pub skipped: bool,
+    /// Records written.
     pub samples: usize,
     pub flagged: usize,
+    /// Field samples in the day's L1 file, and those of them left out (outside the day).
+    pub read: usize,
+    pub dropped_outside: usize,
+    pub flags: crate::calibrate::FlagCounts,
+    /// What only the whole span shows (files that disagree at a day boundary).
+    pub warnings: Vec<crate::l1::L1Warning>,
     pub record: Record,
 }
 
@@ -146,6 +154,10 @@ pub fn day_product(
         .map(|f| id.path(out, f.ext()))
         .collect();
     let up_to_date = |p: &PathBuf| -> Option<Record> {
+        // A damaged file (CDF checksum) is rewritten whatever its record says.
+        if !product::intact(p) {
+            return None;
+        }
         let r: Record =
             serde_json::from_str(&product::read_global_text(p, "fgmcal_provenance")?).ok()?;
         let same = r.inputs == l1_inputs
@@ -159,10 +171,15 @@ pub fn day_product(
     let existing: Vec<Option<Record>> = targets.iter().map(up_to_date).collect();
     if !targets.is_empty() && existing.iter().all(Option::is_some) {
         return Ok(Some(DayProduct {
+            date,
             files: targets,
             skipped: true,
             samples: 0,
             flagged: 0,
+            read: 0,
+            dropped_outside: 0,
+            flags: Default::default(),
+            warnings: vec![],
             record: existing.into_iter().flatten().next().expect("non-empty"),
         }));
     }
@@ -208,6 +225,7 @@ pub fn day_product(
     }
     let samples = span.epoch.len();
     let flagged = f.flags.iter().filter(|&&x| x != 0).count();
+    let flags = f.counts;
     let data = DayData {
         b_gse: f.gse,
         b_gsm: f.gsm,
@@ -293,10 +311,20 @@ pub fn day_product(
         files.push(path);
     }
     Ok(Some(DayProduct {
+        date,
         files,
         skipped: false,
         samples,
         flagged,
+        read: span.own_samples,
+        dropped_outside: span.dropped_outside,
+        flags,
+        warnings: span
+            .warnings
+            .iter()
+            .filter(|w| w.rule == crate::l1::WarnRule::NeighbourMismatch)
+            .cloned()
+            .collect(),
         record,
     }))
 }

@@ -82,6 +82,10 @@ pub struct InstrumentReport {
     pub final_table: String,
     pub times: StageTimes,
     pub notes: Vec<String>,
+    /// The L1 files checked before the run: refused ones, warnings.
+    pub inputs: super::screen::InputCheck,
+    /// Per product level, where every L1 sample went.
+    pub accounting: Vec<super::screen::SampleAccounting>,
 }
 
 #[derive(Clone, Debug, Default, Serialize)]
@@ -109,7 +113,20 @@ pub fn reprocess(
             instrument: inst.to_string(),
             ..Default::default()
         };
+        // A file that breaks a rule is left out and reported; its day is a gap.
+        let (screened, mut input) = super::screen::screen(archive, sc, inst);
+        let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        for f in &input.rejected {
+            report
+                .errors
+                .extend(f.errors.iter().map(|e| format!("{sc} {inst}: {e}")));
+        }
         let res = (|| -> Result<(), PipelineError> {
+            if days.is_empty() {
+                return Err(PipelineError::Plan(
+                    "no L1 file passed validation: nothing to process".into(),
+                ));
+            }
             let t = Instant::now();
             let off = run_offsets(archive, sc, inst, out, cfg, None, &|d, n| {
                 progress("offsets", d, n)
@@ -143,6 +160,9 @@ pub fn reprocess(
             )?;
             r.times.l2pre_s = t.elapsed().as_secs_f64();
             count(&mut r, &v);
+            input.add_span_warnings(&v);
+            r.accounting
+                .push(super::screen::SampleAccounting::of("l2pre", &input, &v));
             let t = Instant::now();
             let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
             for o in &off.orbits {
@@ -191,12 +211,15 @@ pub fn reprocess(
                 )?;
                 r.times.l2_s = t.elapsed().as_secs_f64();
                 count(&mut r, &v);
+                r.accounting
+                    .push(super::screen::SampleAccounting::of("l2", &input, &v));
             }
             Ok(())
         })();
         if let Err(e) = res {
             report.errors.push(format!("{sc} {inst}: {e}"));
         }
+        r.inputs = input;
         report.instruments.push(r);
     }
     Ok(report)

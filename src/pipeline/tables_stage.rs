@@ -5,7 +5,7 @@ use super::offsets_stage::orbit_offsets;
 use super::plan::OrbitPlan;
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::{load_span, read_epoch_range, read_hk, DayFile};
+use crate::l1::{load_span, read_epoch_range, read_hk, AuxFilter, DayFile};
 use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
@@ -155,10 +155,16 @@ pub fn run_tables(
     // Housekeeping of the whole span, one sample per time.
     let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
     let mut epoch = Vec::new();
-    for f in days.values() {
+    for (date, f) in days {
         let (t, v) = read_hk(&f.path)?;
-        hk_t.extend(t);
-        hk_v.extend(v);
+        // As load_span takes them: a neighbour's margin never interleaves a day's own.
+        let keep = AuxFilter::new(days, *date, 600_000_000_000);
+        for (x, y) in t.into_iter().zip(v) {
+            if keep.keep(x) {
+                hk_t.push(x);
+                hk_v.push(y);
+            }
+        }
         let (e, r) = read_epoch_range(&f.path)?;
         epoch.extend(
             e.into_iter()

@@ -54,8 +54,13 @@ pub fn good_day() -> L1Day {
         range: vec![0; n],
         epoch,
         b_123,
-        temp_sensor: hk_epoch.iter().map(|_| 10.0).collect(),
-        temp_electronics: hk_epoch.iter().map(|_| 20.0).collect(),
+        // Quantised readings that move (a value held for hours is a stuck sensor).
+        temp_sensor: (0..hk_epoch.len())
+            .map(|i| 10.0 + 0.1 * ((i / 6) % 5) as f32)
+            .collect(),
+        temp_electronics: (0..hk_epoch.len())
+            .map(|i| 20.0 + 0.1 * ((i / 9) % 4) as f32)
+            .collect(),
         hk_epoch,
         sun_epoch,
         pos_gse: state_epoch

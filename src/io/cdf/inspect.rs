@@ -11,6 +11,10 @@ pub fn inspect(path: impl AsRef<Path>, n_records: usize) -> Result<String, CdfEr
     let path = path.as_ref();
     let f = CdfFile::open(path)?;
     let i = f.info();
+    // A damaged file is an error, not a dump of wrong values.
+    if i.md5 && !i.file_compressed {
+        f.verify_checksum()?;
+    }
     let mut s = String::new();
     let _ = writeln!(s, "CDF {}", path.display());
     let _ = writeln!(
@@ -25,7 +29,7 @@ pub fn inspect(path: impl AsRef<Path>, n_records: usize) -> Result<String, CdfEr
         } else {
             "column-major"
         },
-        if i.md5 { "MD5" } else { "none" },
+        if i.md5 { "MD5 (verified)" } else { "none" },
         if i.file_compressed {
             ", whole file compressed"
         } else {

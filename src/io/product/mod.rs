@@ -199,6 +199,23 @@ fn check(p: &Product) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether a product file is whole: a CDF with an MD5 checksum must match it.
+/// NetCDF-4 and HDF5 products carry no checksum (their data hash is in the
+/// provenance record); they pass.
+pub fn intact(path: &Path) -> bool {
+    match super::inspect::kind(path) {
+        Ok(super::inspect::Kind::Cdf) => match super::cdf::CdfFile::open(path) {
+            Ok(f) => !matches!(
+                f.verify_checksum(),
+                Err(e) if !matches!(e, super::cdf::CdfError::NoChecksum)
+            ),
+            Err(_) => false,
+        },
+        Ok(_) => true,
+        Err(_) => false,
+    }
+}
+
 /// One global text attribute of a product file of any format, without reading the
 /// data (None where the file or the attribute is missing or unreadable).
 pub fn read_global_text(path: &Path, name: &str) -> Option<String> {
