@@ -92,10 +92,14 @@ fuzz-build: deps
 	@command -v cargo-fuzz >/dev/null || $(CARGO) install cargo-fuzz --locked
 	$(FUZZ) build -O -s $(FUZZ_SANITIZER)
 
+# The built targets are run directly (`cargo fuzz run` would check the build again
+# before each target).
+FUZZ_BIN = fuzz/target/$(shell rustc -vV | sed -n 's/^host: //p')/release
+
 test-fuzz: fuzz-build
 	@set -e; for t in $(FUZZ_TARGETS); do \
-	  mkdir -p fuzz/corpus/$$t; \
+	  mkdir -p fuzz/corpus/$$t fuzz/artifacts/$$t; \
 	  echo "== $$t: $(FUZZ_SECONDS) s"; \
-	  $(FUZZ) run -O -s $(FUZZ_SANITIZER) $$t fuzz/corpus/$$t fuzz/seeds/$$t -- \
-	    -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -timeout=10 -print_final_stats=1; \
+	  $(FUZZ_BIN)/$$t -artifact_prefix=fuzz/artifacts/$$t/ -max_total_time=$(FUZZ_SECONDS) \
+	    -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 fuzz/corpus/$$t fuzz/seeds/$$t; \
 	done
