@@ -662,7 +662,13 @@ impl CdfFile {
             dims,
             dim_varys,
             record_vary: flags & 1 != 0,
-            num_records: (max_rec as i64 + 1) as u64,
+            // A non-record-varying variable has one record whatever MaxRec says (a
+            // corrupted MaxRec must not make millions of pad copies: fuzz finding).
+            num_records: if flags & 1 != 0 {
+                (max_rec as i64 + 1) as u64
+            } else {
+                (max_rec as i64 + 1).min(1) as u64
+            },
             compression,
             blocking_factor,
             sparse,
