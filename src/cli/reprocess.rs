@@ -151,6 +151,21 @@ fn print_report(r: &Report) {
         for n in &i.notes {
             println!("  note: {n}");
         }
+        for w in &i.inputs.warnings {
+            println!("  warning: {w}");
+        }
+        for a in &i.accounting {
+            println!(
+                "  {}: {} samples read, {} written, {} in up-to-date products, dropped {:?}, {} flagged{}",
+                a.level,
+                a.samples_read,
+                a.samples_written,
+                a.samples_unchanged,
+                a.dropped,
+                a.flagged_any,
+                if a.balanced { "" } else { " (NOT BALANCED)" }
+            );
+        }
     }
     if !r.removed_temp_files.is_empty() {
         println!(

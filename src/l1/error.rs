@@ -1,13 +1,12 @@
 //! Typed L1 errors and warnings. Each names the file, the variable and the rule,
 //! and says how to fix the input.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::PathBuf;
 
 /// The contract rule an input breaks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum L1Rule {
     NotHdf5,
     Truncated,
@@ -105,6 +104,51 @@ impl L1Rule {
     }
 }
 
+// `--json` gives the stable id (not the variant's snake case: `nan`, not `not_a_number`).
+impl Serialize for L1Rule {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.id())
+    }
+}
+
+impl L1Rule {
+    pub const ALL: [L1Rule; 22] = [
+        L1Rule::NotHdf5,
+        L1Rule::Truncated,
+        L1Rule::Unreadable,
+        L1Rule::BadFileName,
+        L1Rule::MissingAttribute,
+        L1Rule::AttributeType,
+        L1Rule::AttributeMismatch,
+        L1Rule::MissingDimension,
+        L1Rule::MissingVariable,
+        L1Rule::VariableType,
+        L1Rule::VariableDims,
+        L1Rule::Units,
+        L1Rule::NotIncreasing,
+        L1Rule::OutsideDay,
+        L1Rule::NotANumber,
+        L1Rule::FillValue,
+        L1Rule::RangeCode,
+        L1Rule::SunPulseSpacing,
+        L1Rule::SpinAxisNotUnit,
+        L1Rule::OutOfBounds,
+        L1Rule::EmptySeries,
+        L1Rule::Prior,
+    ];
+}
+
+// Worker processes send their reports to the parent as JSON.
+impl<'de> Deserialize<'de> for L1Rule {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let id = String::deserialize(d)?;
+        L1Rule::ALL
+            .into_iter()
+            .find(|r| r.id() == id)
+            .ok_or_else(|| serde::de::Error::custom(format!("unknown L1 rule id {id:?}")))
+    }
+}
+
 impl fmt::Display for L1Rule {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.id())
@@ -112,7 +156,7 @@ impl fmt::Display for L1Rule {
 }
 
 /// One broken rule.
-#[derive(Clone, Debug, PartialEq, Serialize, thiserror::Error)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, thiserror::Error)]
 #[error("{}: {variable}: {rule}: {detail} (fix: {})", file.display(), rule.fix())]
 pub struct L1Error {
     pub file: PathBuf,
@@ -146,19 +190,21 @@ impl L1Errors {
 }
 
 /// Usable input that the products will flag.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WarnRule {
     MissingSunPulses,
     AuxBeyondMargin,
     AuxCoverage,
     FilledSamples,
+    StuckValues,
+    NeighbourMismatch,
     NoSamples,
     IgnoredFile,
     SupersededVersion,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct L1Warning {
     pub file: PathBuf,
     pub variable: String,
@@ -179,5 +225,23 @@ impl fmt::Display for L1Warning {
             self.variable,
             self.detail
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rule_ids_round_trip_through_json() {
+        let mut ids: Vec<&str> = L1Rule::ALL.iter().map(|r| r.id()).collect();
+        for r in L1Rule::ALL {
+            let j = serde_json::to_string(&r).unwrap();
+            assert_eq!(serde_json::from_str::<L1Rule>(&j).unwrap(), r);
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), L1Rule::ALL.len());
+        assert!(serde_json::from_str::<L1Rule>("\"no_such_rule\"").is_err());
     }
 }

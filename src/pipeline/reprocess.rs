@@ -111,6 +111,10 @@ pub struct InstrumentReport {
     pub final_table: String,
     pub times: StageTimes,
     pub notes: Vec<String>,
+    /// The L1 files checked before the run: refused ones, warnings.
+    pub inputs: super::screen::InputCheck,
+    /// Per product level, where every L1 sample went.
+    pub accounting: Vec<super::screen::SampleAccounting>,
 }
 
 impl InstrumentReport {
@@ -329,6 +333,14 @@ pub fn reprocess_with(
             instrument: inst.to_string(),
             ..Default::default()
         };
+        // A file that breaks a rule is left out and reported; its day is a gap.
+        let (screened, mut input) = super::screen::screen(archive, sc, inst);
+        let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        for f in &input.rejected {
+            report
+                .errors
+                .extend(f.errors.iter().map(|e| format!("{sc} {inst}: {e}")));
+        }
         let tell = |stage: &str, done: u64, total: u64| {
             progress(&Progress {
                 spacecraft: sc,
@@ -339,6 +351,11 @@ pub fn reprocess_with(
             })
         };
         let res = (|| -> Result<(), PipelineError> {
+            if days.is_empty() {
+                return Err(PipelineError::Plan(
+                    "no L1 file passed validation: nothing to process".into(),
+                ));
+            }
             let (filter, limit) = if ranged {
                 let data = (
                     days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
@@ -390,6 +407,9 @@ pub fn reprocess_with(
             r.days = v.len();
             r.vectors = v.iter().map(|p| p.samples).sum();
             count(&mut r, &v);
+            input.add_span_warnings(&v);
+            r.accounting
+                .push(super::screen::SampleAccounting::of("l2pre", &input, &v));
             tell("tables", 0, 1);
             let t = Instant::now();
             let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
@@ -447,12 +467,15 @@ pub fn reprocess_with(
                 )?;
                 r.times.l2_s = t.elapsed().as_secs_f64();
                 count(&mut r, &v);
+                r.accounting
+                    .push(super::screen::SampleAccounting::of("l2", &input, &v));
             }
             Ok(())
         })();
         if let Err(e) = res {
             report.errors.push(format!("{sc} {inst}: {e}"));
         }
+        r.inputs = input;
         report.instruments.push(r);
     }
     report.nothing_to_do = report.errors.is_empty()

@@ -5,7 +5,7 @@ use super::offsets_stage::orbit_offsets;
 use super::plan::OrbitPlan;
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::{read_epoch_range, read_hk, read_sun, DayFile};
+use crate::l1::{read_epoch_range, read_hk, read_sun, AuxFilter, DayFile};
 use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
@@ -422,10 +422,16 @@ fn fit_model_in(
     // Housekeeping of the span (and a day around it for the smoothing windows), one
     // sample per time: 10 s cadence, small beside the samples.
     let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
-    for (_, f) in days_in(days, lim0, lim1, DAY_NS) {
+    for (date, f) in days_in(days, lim0, lim1, DAY_NS) {
         let (t, v) = read_hk(&f.path)?;
-        hk_t.extend(t);
-        hk_v.extend(v);
+        // As load_span takes them: a neighbour's margin never interleaves a day's own.
+        let keep = AuxFilter::new(days, *date, 600_000_000_000);
+        for (x, y) in t.into_iter().zip(v) {
+            if keep.keep(x) {
+                hk_t.push(x);
+                hk_v.push(y);
+            }
+        }
     }
     let mut idx: Vec<usize> = (0..hk_t.len()).collect();
     idx.sort_by_key(|&i| hk_t[i]);
