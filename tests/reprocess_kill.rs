@@ -224,3 +224,115 @@ fn killed_worker_pool_resumes_to_the_same_bytes() {
     kill_and_resume(&root, &root.join("sim/l1"), 20);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Issue 10's crash test: SIGKILL at 20 moments drawn with a fixed seed over the
+/// length of an uninterrupted run. After each kill no partial product is visible
+/// (every product on disk equals the uninterrupted run's file) and every product row
+/// of the catalogue names a file on disk with that SHA-256; the run is then
+/// finished and must end with the uninterrupted run's files and catalogue.
+#[test]
+fn twenty_kills_at_seeded_moments() {
+    use rand::{Rng, SeedableRng};
+    let src = common::truth::testdata().join("l1");
+    let root = common::tmpdir("kill20");
+    let l1 = root.join("l1");
+    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
+    std::fs::create_dir_all(l1.join(rel)).unwrap();
+    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
+    for d in 1..=3 {
+        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
+        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
+    }
+    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
+    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+
+    let cut = root.join("out");
+    let t = Instant::now();
+    run(&l1, &cut);
+    let t_whole = t.elapsed();
+    let whole = root.join("whole");
+    std::fs::rename(&cut, &whole).unwrap();
+    let mut a = BTreeMap::new();
+    files(&whole, &whole, &mut a);
+    let cat = |d: &Path| {
+        fgmcal::catalogue::Catalogue::open_existing(d)
+            .unwrap()
+            .map(|c| c.dump().unwrap())
+    };
+    let dump_whole = cat(&whole).expect("catalogue of the uninterrupted run");
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+    let (mut killed, mut rows_checked) = (0, 0);
+    for k in 0..20 {
+        // A run that ended before its moment (the machine got faster) is tried again
+        // from scratch with half the delay, so that every kill hits a running process.
+        let mut at = t_whole.mul_f64(rng.gen_range(0.02..0.98));
+        loop {
+            let _ = std::fs::remove_dir_all(&cut);
+            let mut child = cmd(&l1, &cut)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            std::thread::sleep(at);
+            let running = child.try_wait().unwrap().is_none();
+            child.kill().unwrap(); // SIGKILL
+            child.wait().unwrap();
+            if running {
+                killed += 1;
+                break;
+            }
+            assert!(
+                at > Duration::from_millis(20),
+                "kill {k}: the run is too short"
+            );
+            at /= 2;
+        }
+        // No partial product: what is visible is the uninterrupted run's file.
+        let mut left = BTreeMap::new();
+        files(&cut, &cut, &mut left);
+        for (p, v) in &left {
+            if is_temp(p) || p == Path::new(".fgmcal.lock") {
+                continue;
+            }
+            assert!(
+                a.get(p) == Some(v),
+                "kill {k} at {at:?}: {} is not the uninterrupted run's",
+                p.display()
+            );
+        }
+        // The catalogue never names a file that is not there as it says.
+        if let Some(d) = cat(&cut) {
+            for (row, _) in &d.products {
+                let f = cut.join(&row.path);
+                let bytes = std::fs::read(&f)
+                    .unwrap_or_else(|_| panic!("kill {k}: catalogue row {} has no file", row.path));
+                let sha = fgmcal::provenance::hash_file(&f).unwrap().0;
+                assert_eq!(sha, row.file_sha256, "kill {k}: {}", row.path);
+                assert!(!bytes.is_empty());
+                rows_checked += 1;
+            }
+        }
+        run(&l1, &cut);
+        let mut b = BTreeMap::new();
+        files(&cut, &cut, &mut b);
+        assert_eq!(
+            a.keys().collect::<Vec<_>>(),
+            b.keys().collect::<Vec<_>>(),
+            "kill {k} at {at:?}: the resumed run made other files"
+        );
+        for (p, v) in &a {
+            assert!(v == &b[p], "kill {k} at {at:?}: {} differs", p.display());
+        }
+        assert!(
+            cat(&cut).as_ref() == Some(&dump_whole),
+            "kill {k}: catalogue differs"
+        );
+    }
+    eprintln!(
+        "20 kills over a {:.1} s run: {killed} hit a running process, {rows_checked} catalogue rows checked after the kills; all 20 resumed to the same bytes",
+        t_whole.as_secs_f64()
+    );
+    assert_eq!(killed, 20);
+    let _ = std::fs::remove_dir_all(&root);
+}
