@@ -15,7 +15,7 @@ pub struct Args {
     /// L1 archive root (default: the one the catalogue recorded for its newest run).
     #[arg(long)]
     l1: Option<PathBuf>,
-    /// Configuration as JSON (`pipeline::Config`; missing keys take their defaults).
+    /// Configuration file (TOML, as `reprocess --config`; missing keys take their defaults).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Product formats the run would write, as `reprocess --format`.
@@ -27,23 +27,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> i32 {
-    let mut cfg = match &a.config {
-        None => Config::default(),
-        Some(p) => {
-            let parsed = std::fs::read_to_string(p)
-                .map_err(|e| e.to_string())
-                .and_then(|t| serde_json::from_str::<Config>(&t).map_err(|e| e.to_string()));
-            match parsed {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!(
-                        "error: {}: {e} (expected pipeline::Config as JSON)",
-                        p.display()
-                    );
-                    return 2;
-                }
-            }
-        }
+    // The same TOML file `reprocess --config` reads, so the parameters compare.
+    let mut cfg = match crate::cli::config::load(a.config.as_deref()) {
+        Ok(c) => c,
+        Err(rc) => return rc,
     };
     cfg.products.formats = a.format.clone();
     let cat = match crate::cli::refresh_catalogue(&a.out) {
