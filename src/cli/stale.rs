@@ -3,7 +3,6 @@
 
 use fgmcal::catalogue::stale::{stale, StaleOptions};
 use fgmcal::io::product::Format;
-use fgmcal::pipeline::Config;
 use fgmcal::provenance::Software;
 use std::path::PathBuf;
 
