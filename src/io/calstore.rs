@@ -80,10 +80,12 @@ pub fn list(dir: &Path, sc: Spacecraft, inst: Instrument) -> Result<Vec<StoredTa
 }
 
 /// The text that decides whether two tables are the same: everything but the
-/// version line.
+/// version line and the data hash (so that a table written before the hash line
+/// existed is found again, not written anew).
 fn identity(text: &str) -> String {
+    let hash = format!("# {}:", calcsv::DATA_HASH_KEY);
     text.lines()
-        .filter(|l| !l.starts_with("# version:"))
+        .filter(|l| !l.starts_with("# version:") && !l.starts_with(&hash))
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -152,4 +154,39 @@ pub fn store(
         },
         true,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> CalTable {
+        let text = "# sc: mms1\n# inst: afg\n# version: 1.0.0\n# kind: final\n\
+valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
+2016-01-01T00:00:00Z,low,1.0012,0.9987,1.0003,0.012,-0.008,0.021,-0.015,0.0011,-0.0007,0.10,-0.20,-1.25\n\
+2016-01-01T00:00:00Z,high,1.0020,0.9979,1.0010,0.015,-0.006,0.020,-0.013,0.0012,-0.0006,2.10,-1.40,-3.00\n";
+        calcsv::parse(Path::new("t.csv"), text).unwrap()
+    }
+
+    #[test]
+    fn rows_are_hashed_and_a_changed_row_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+        let (s, new) = store(dir.path(), sc, inst, table()).unwrap();
+        assert!(new && s.table.header_value(calcsv::DATA_HASH_KEY).is_some());
+        let text = std::fs::read_to_string(&s.path).unwrap();
+        // A table of before the hash line, with the same rows, is found again.
+        let old: String = text
+            .lines()
+            .filter(|l| !l.starts_with("# data_sha256"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        std::fs::write(&s.path, &old).unwrap();
+        let (again, new) = store(dir.path(), sc, inst, table()).unwrap();
+        assert_eq!((again.version, new), (s.version, false));
+        // A changed row under the hash line is refused on reading.
+        std::fs::write(&s.path, text.replace("-1.25", "-1.26")).unwrap();
+        let e = list(dir.path(), sc, inst).unwrap_err().to_string();
+        assert!(e.contains("data_sha256"), "{e}");
+    }
 }
