@@ -323,7 +323,12 @@ impl Catalogue {
         f: impl FnOnce(&rusqlite::Transaction) -> Result<T, CatalogueError>,
     ) -> Result<T, CatalogueError> {
         let mut c = self.lock();
-        let tx = c.transaction().map_err(|e| self.sql(e))?;
+        // IMMEDIATE takes the write lock at BEGIN, waiting under the busy timeout: a
+        // deferred transaction that reads first fails at once with "database is
+        // locked" when another process (a worker of the same run) writes meanwhile.
+        let tx = c
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+            .map_err(|e| self.sql(e))?;
         let v = f(&tx)?;
         tx.commit().map_err(|e| self.sql(e))?;
         Ok(v)
