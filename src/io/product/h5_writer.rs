@@ -102,7 +102,15 @@ pub(super) fn write_h5(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
                     b
                 };
                 let ds = b.create(v.name.as_str()).map_err(e)?;
-                if !$x.is_empty() {
+                if chunked && super::chunks::applies(&v.data) {
+                    let d = super::chunks::Deferred {
+                        name: &v.name,
+                        data: &v.data,
+                        inner: p.inner_len(v),
+                        chunk_rows: chunk[0],
+                    };
+                    super::chunks::store(path, &ds, &d, opts.deflate.min(9))?;
+                } else if !$x.is_empty() {
                     ds.write_raw($x).map_err(e)?;
                 }
                 ds

@@ -4,6 +4,7 @@
 //! in every format.
 
 mod cdf_writer;
+mod chunks;
 mod h5_writer;
 mod nc_io;
 

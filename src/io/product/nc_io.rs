@@ -1,5 +1,6 @@
 //! NetCDF-4 form of a product, and reading one back into the model.
 
+use super::chunks::{self, Deferred};
 use super::{PData, PVar, Product, WriteOptions};
 use crate::io::cdf::CdfValues;
 use crate::io::IoError;
@@ -64,6 +65,8 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
     let e = |x: netcdf::Error| IoError::netcdf(path, x);
     crate::io::quiet_hdf5();
     let mut f = netcdf::create(path).map_err(e)?;
+    // Chunked, deflated variables: defined here, their chunks stored after close.
+    let mut deferred: Vec<Deferred> = Vec::new();
     for (k, entries) in &p.globals {
         let v = if entries.len() == 1 {
             to_nc_attr(&entries[0])
@@ -106,12 +109,14 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
         macro_rules! put {
             ($t:ty, $vals:expr, $float:expr) => {{
                 let mut var = f.add_variable::<$t>(&v.name, &dims).map_err(e)?;
+                let mut defer = false;
                 if n_rec > 0 && v.record_varying {
                     let mut chunk = vec![CHUNK.min(n_rec)];
                     chunk.extend(v.dims.iter().skip(1).map(|d| p.dim_len(d).unwrap_or(1)));
                     var.set_chunking(&chunk).map_err(e)?;
                     if opts.deflate > 0 {
                         var.set_compression(opts.deflate as i32, true).map_err(e)?;
+                        defer = chunks::applies(&v.data);
                     }
                 }
                 // xarray masks float fill values through _FillValue; integer variables
@@ -126,7 +131,14 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
                 for (k, a) in &v.attrs {
                     var.put_attribute(k, to_nc_attr(a)).map_err(e)?;
                 }
-                if !$vals.is_empty() {
+                if defer {
+                    deferred.push(Deferred {
+                        name: &v.name,
+                        data: &v.data,
+                        inner,
+                        chunk_rows: CHUNK.min(n_rec),
+                    });
+                } else if !$vals.is_empty() {
                     var.put_values($vals, ext.as_slice()).map_err(e)?;
                 }
             }};
@@ -140,7 +152,8 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
             PData::Str(_) => {}
         }
     }
-    f.close().map_err(e)
+    f.close().map_err(e)?;
+    chunks::store_all(path, &deferred, opts.deflate)
 }
 
 /// Read a NetCDF-4 product (or any NetCDF-4 file of such variables) into the model.
