@@ -10,7 +10,6 @@
 use super::PData;
 use crate::io::IoError;
 use rayon::prelude::*;
-use std::io::Write;
 use std::path::Path;
 
 /// One chunked, filtered variable whose data the writer left for this module.
@@ -54,7 +53,7 @@ fn put_le(d: &PData, a: usize, b: usize, out: &mut Vec<u8>) {
 
 /// One chunk as HDF5's shuffle + deflate filters would store it. An edge chunk is
 /// padded with zeros to the full chunk shape, as HDF5 stores edge chunks whole.
-fn encode_chunk(v: &Deferred, k: usize, level: u32) -> Result<Vec<u8>, std::io::Error> {
+fn encode_chunk(v: &Deferred, k: usize, level: u32) -> Result<Vec<u8>, flate2::CompressError> {
     let es = elem_size(v.data);
     let per_chunk = v.chunk_rows * v.inner;
     let a = k * per_chunk;
@@ -74,12 +73,85 @@ fn encode_chunk(v: &Deferred, k: usize, level: u32) -> Result<Vec<u8>, std::io::
     } else {
         raw
     };
-    let mut z = flate2::write::ZlibEncoder::new(
-        Vec::with_capacity(shuffled.len() / 2),
-        flate2::Compression::new(level.min(9)),
-    );
-    z.write_all(&shuffled)?;
-    z.finish()
+    zlib_by_plane(
+        &shuffled,
+        if es > 1 { per_chunk } else { shuffled.len() },
+        level,
+    )
+}
+
+/// Bytes of a plane tried before deciding how to store it.
+const SAMPLE: usize = 4096;
+
+/// A zlib stream of `data`, whose byte planes (runs of `plane` bytes: after the
+/// shuffle, byte j of every element) are deflated or, where a sample of the plane
+/// does not compress, kept as stored blocks. The low mantissa bytes of measured
+/// float32 values are noise: deflate spends half its time on them and gains
+/// nothing. Any zlib decoder reads the result; back-references never cross a
+/// plane left stored, since each deflated run is a compressor of its own.
+fn zlib_by_plane(data: &[u8], plane: usize, level: u32) -> Result<Vec<u8>, flate2::CompressError> {
+    let level = flate2::Compression::new(level.clamp(1, 9));
+    let mut out = Vec::with_capacity(data.len() / 2 + 64);
+    // CMF 0x78 (deflate, 32 KiB window), FLG 0x01 (fastest, FCHECK valid).
+    out.extend([0x78, 0x01]);
+    let plane = plane.max(1);
+    let keep = |p: &[u8]| p.len() >= 4 * SAMPLE && !pays(&p[..SAMPLE], level);
+    let mut i = 0;
+    while i < data.len() {
+        // A run of planes that take the same decision.
+        let stored = keep(&data[i..(i + plane).min(data.len())]);
+        let mut j = (i + plane).min(data.len());
+        while j < data.len() && keep(&data[j..(j + plane).min(data.len())]) == stored {
+            j = (j + plane).min(data.len());
+        }
+        if stored {
+            for b in data[i..j].chunks(65_535) {
+                let n = b.len() as u16;
+                out.push(0x00); // BFINAL 0, BTYPE 00 (stored); byte-aligned here
+                out.extend(n.to_le_bytes());
+                out.extend((!n).to_le_bytes());
+                out.extend_from_slice(b);
+            }
+        } else {
+            deflate_sync(&data[i..j], level, &mut out)?;
+        }
+        i = j;
+    }
+    // An empty final stored block ends the stream; then the Adler-32 of all data.
+    out.extend([0x01, 0x00, 0x00, 0xff, 0xff]);
+    out.extend(adler2::adler32_slice(data).to_be_bytes());
+    Ok(out)
+}
+
+/// Whether deflate shrinks `sample` by at least 3 %.
+fn pays(sample: &[u8], level: flate2::Compression) -> bool {
+    let mut c = flate2::Compress::new(level, false);
+    let mut out = Vec::with_capacity(sample.len() + 64);
+    match c.compress_vec(sample, &mut out, flate2::FlushCompress::Finish) {
+        Ok(flate2::Status::StreamEnd) => out.len() * 100 < sample.len() * 97,
+        _ => false,
+    }
+}
+
+/// Raw deflate blocks of `data`, ended by a sync flush (non-final, byte-aligned),
+/// appended to `out`.
+fn deflate_sync(
+    data: &[u8],
+    level: flate2::Compression,
+    out: &mut Vec<u8>,
+) -> Result<(), flate2::CompressError> {
+    let mut c = flate2::Compress::new(level, false);
+    let mut pos = 0usize;
+    loop {
+        out.reserve(data.len() - pos + data.len() / 64 + 64);
+        let before = c.total_in();
+        c.compress_vec(&data[pos..], out, flate2::FlushCompress::Sync)?;
+        pos += (c.total_in() - before) as usize;
+        // The flush is complete once all input is taken and output room is left.
+        if pos >= data.len() && out.len() < out.capacity() {
+            return Ok(());
+        }
+    }
 }
 
 /// Compress every chunk of `v` in parallel and store them in dataset `ds`, whose
@@ -144,4 +216,50 @@ pub(super) fn store_all(path: &Path, vars: &[Deferred], level: u32) -> Result<()
         store(path, &ds, v, level)?;
     }
     f.close().map_err(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Read;
+
+    fn inflate(z: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        flate2::read::ZlibDecoder::new(z)
+            .read_to_end(&mut out)
+            .unwrap();
+        out
+    }
+
+    /// Planes of noise, of a constant, and of a short period, in every order, so
+    /// that stored and deflated runs alternate; each stream must decode (with its
+    /// Adler-32 checked) to the input.
+    #[test]
+    fn mixed_planes_decode_to_the_input() {
+        let plane = 5 * SAMPLE;
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 24) as u8
+        };
+        let kinds: Vec<Vec<u8>> = vec![
+            (0..plane).map(|_| noise()).collect(),
+            vec![0x42; plane],
+            (0..plane).map(|i| (i % 16) as u8 * 17).collect(),
+        ];
+        for order in [[0, 1, 2, 0], [1, 0, 0, 2], [2, 2, 1, 1], [0, 0, 0, 0]] {
+            let data: Vec<u8> = order.iter().flat_map(|&k| kinds[k].clone()).collect();
+            let z = zlib_by_plane(&data, plane, 1).unwrap();
+            assert_eq!(inflate(&z), data, "order {order:?}");
+            let noisy = order.iter().filter(|&&k| k == 0).count();
+            // Noise planes are stored (5 bytes per 64 KiB block), the rest shrinks.
+            assert!(z.len() < noisy * (plane + 10) + (4 - noisy) * plane / 20 + 64);
+        }
+        // Shorter than a plane's sample threshold, and empty.
+        for data in [kinds[0][..100].to_vec(), Vec::new()] {
+            assert_eq!(inflate(&zlib_by_plane(&data, 4, 1).unwrap()), data);
+        }
+    }
 }
