@@ -30,6 +30,7 @@ fn second_run_writes_nothing() {
     let i1 = &r1.instruments[0];
     assert!(i1.products_written > 0 && i1.products_skipped == 0);
     assert!(!r1.nothing_to_do);
+    assert!(!i1.tables_reused && i1.tables_written == 1);
     let mut before = BTreeMap::new();
     mtimes(&out, &mut before);
     let r2 = reprocess(&archive, &out, &|_, _| true, &cfg, &|_, _, _| {}).unwrap();
@@ -44,6 +45,14 @@ fn second_run_writes_nothing() {
         "the report must say there was nothing to do"
     );
     assert_eq!((i2.offsets_written, i2.tables_written), (0, 0));
+    // The final table is taken from the store, not fitted again, with the same
+    // figures in the report.
+    assert!(i2.tables_reused, "the stored final table must be reused");
+    assert_eq!(
+        (&i2.final_table, i2.jumps, i2.rows_per_orbit_max),
+        (&i1.final_table, i1.jumps, i1.rows_per_orbit_max)
+    );
+    assert_eq!(i2.rows_per_orbit_mean, i1.rows_per_orbit_mean);
     let mut after = BTreeMap::new();
     mtimes(&out, &mut after);
     assert_eq!(before, after, "the second run must not touch any file");
@@ -53,6 +62,30 @@ fn second_run_writes_nothing() {
     let r3 = reprocess(&archive, &out, &|_, _| true, &cfg2, &|_, _, _| {}).unwrap();
     assert!(r3.instruments[0].products_written > 0);
     assert_eq!(r3.instruments[0].offsets_skipped, 0);
+    assert!(
+        !r3.instruments[0].tables_reused,
+        "new offsets: the model is fitted again"
+    );
+    // A model parameter refits (the offsets products, whose records hold every
+    // parameter, are rewritten too).
+    let mut cfg4 = cfg2.clone();
+    cfg4.compress.tolerance_nt *= 0.5;
+    let r4 = reprocess(&archive, &out, &|_, _| true, &cfg4, &|_, _, _| {}).unwrap();
+    let i4 = &r4.instruments[0];
+    assert!(!i4.tables_reused && i4.tables_written == 1);
+    assert_ne!(i4.final_table, r3.instruments[0].final_table);
+    // A stored table whose software line differs from this build's is not taken.
+    let text = std::fs::read_to_string(&i4.final_table).unwrap();
+    let line = text.lines().find(|l| l.starts_with("# software:")).unwrap();
+    std::fs::write(
+        &i4.final_table,
+        text.replace(line, "# software: fgmcal 0.0.0 other"),
+    )
+    .unwrap();
+    let r5 = reprocess(&archive, &out, &|_, _| true, &cfg4, &|_, _, _| {}).unwrap();
+    let i5 = &r5.instruments[0];
+    assert!(!i5.tables_reused && i5.tables_written == 1);
+    assert_ne!(i5.final_table, i4.final_table);
 }
 
 #[test]

@@ -148,6 +148,17 @@ fn print_report(r: &Report) {
             i.times.tables_s,
             i.times.l2_s
         );
+        println!(
+            "  final table {} ({})",
+            i.final_table,
+            if i.tables_reused {
+                "stored, up to date: not fitted again"
+            } else if i.tables_written > 0 {
+                "new"
+            } else {
+                "fitted; an identical table was stored"
+            }
+        );
         for n in &i.notes {
             println!("  note: {n}");
         }

@@ -107,6 +107,10 @@ pub struct InstrumentReport {
     pub offsets_skipped: usize,
     /// Tables newly stored (an identical table already stored is not written again).
     pub tables_written: usize,
+    /// The final table was taken from the store without fitting again: a stored one
+    /// has this run's inputs, parameters, software and span.
+    #[serde(default)]
+    pub tables_reused: bool,
     pub preliminary_table: String,
     pub final_table: String,
     pub times: StageTimes,
@@ -426,27 +430,40 @@ pub fn reprocess_with(
             } else {
                 off.plan.clone()
             };
-            let topts = TablesOptions {
-                limit,
-                progress: &|d, n| tell("tables", d, n),
-            };
-            let tab = run_tables_with(
-                days,
-                sc,
-                inst,
-                out,
-                &plan,
-                &off.orbits,
-                &off.prior,
-                &parents,
-                cfg,
-                &topts,
-            )?;
+            // A stored final table with this run's inputs, parameters, software and
+            // span is what the fit would give again: take it.
+            let (table, jumps, per_orbit) =
+                match super::tables_stage::reuse(out, sc, inst, &plan, &parents, cfg, limit)? {
+                    Some(u) => {
+                        tell("tables", 1, 1);
+                        r.tables_reused = true;
+                        (u.table, u.jumps, u.per_orbit)
+                    }
+                    None => {
+                        let topts = TablesOptions {
+                            limit,
+                            progress: &|d, n| tell("tables", d, n),
+                        };
+                        let tab = run_tables_with(
+                            days,
+                            sc,
+                            inst,
+                            out,
+                            &plan,
+                            &off.orbits,
+                            &off.prior,
+                            &parents,
+                            cfg,
+                            &topts,
+                        )?;
+                        r.tables_written = usize::from(tab.written);
+                        (tab.table, tab.model.jumps.len(), tab.per_orbit)
+                    }
+                };
             r.times.tables_s = t.elapsed().as_secs_f64();
-            r.tables_written = usize::from(tab.written);
-            r.final_table = tab.table.path.display().to_string();
-            r.jumps = tab.model.jumps.len();
-            let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
+            r.final_table = table.path.display().to_string();
+            r.jumps = jumps;
+            let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
             r.rows_per_orbit_mean = rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
             r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
             if inst == cfg.products.survey_instrument {
@@ -457,7 +474,7 @@ pub fn reprocess_with(
                     sc,
                     inst,
                     Level::L2,
-                    &tab.table,
+                    &table,
                     &parents,
                     &orbits,
                     dates,

@@ -15,11 +15,11 @@ use crate::tempmodel::{self, Jump, OffsetSample};
 use crate::time::Tt2000;
 use crate::types::{FieldRange, Instrument, Spacecraft};
 use chrono::NaiveDate;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OrbitTableStats {
     pub orbit: i64,
     pub rows: usize,
@@ -61,6 +61,99 @@ fn jumps_text(j: &[Jump]) -> String {
     } else {
         v.join("; ")
     }
+}
+
+/// Header keys whose values decide a final table: its inputs (the prior and the
+/// dynamic offsets products, whose own records carry the L1 hashes), the
+/// parameters, the software, and the span modelled. Equal values give an equal
+/// table, which [`reuse`] then takes instead of fitting again.
+fn key_lines(
+    parents: &[InputRef],
+    plan: &OrbitPlan,
+    limit: Option<(i64, i64)>,
+    cfg: &Config,
+) -> Vec<(String, String)> {
+    let parents_text: Vec<String> = parents
+        .iter()
+        .map(|p| format!("{} sha256:{}", p.path, p.sha256))
+        .collect();
+    let orbits = match (plan.orbits.first(), plan.orbits.last()) {
+        (Some(a), Some(b)) => format!("orbits {}-{}", a.number, b.number),
+        _ => "no orbits".into(),
+    };
+    let span = match limit {
+        Some((a, b)) => format!("{orbits}, samples in [{}, {})", Tt2000(a), Tt2000(b)),
+        None => format!("{orbits}, the whole archive"),
+    };
+    vec![
+        ("parents".into(), parents_text.join(" ")),
+        (
+            "parameters".into(),
+            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress}).to_string(),
+        ),
+        ("span".into(), span),
+        (
+            "software".into(),
+            format!(
+                "fgmcal {} {}",
+                env!("CARGO_PKG_VERSION"),
+                env!("FGMCAL_SOURCE_REVISION")
+            ),
+        ),
+    ]
+}
+
+/// Header key of the per-orbit figures (JSON), read back by [`reuse`].
+const ORBIT_STATS_KEY: &str = "orbit_stats";
+
+/// A stored final table that [`run_tables_with`] would write again unchanged.
+pub struct ReusedTable {
+    pub table: StoredTable,
+    pub jumps: usize,
+    pub per_orbit: Vec<OrbitTableStats>,
+}
+
+/// The newest stored final table whose key lines ([`key_lines`]) equal this run's,
+/// if any: the fit is deterministic, so fitting again would store the same table.
+pub fn reuse(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    plan: &OrbitPlan,
+    parents: &[InputRef],
+    cfg: &Config,
+    limit: Option<(i64, i64)>,
+) -> Result<Option<ReusedTable>, PipelineError> {
+    let key = key_lines(parents, plan, limit, cfg);
+    let mut found: Vec<StoredTable> = calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?
+        .into_iter()
+        .filter(|s| {
+            s.table.header_value("kind") == Some("final")
+                && key
+                    .iter()
+                    .all(|(k, v)| s.table.header_value(k) == Some(v.as_str()))
+        })
+        .collect();
+    found.sort_by_key(|s| s.version);
+    let Some(table) = found.pop() else {
+        return Ok(None);
+    };
+    let Some(per_orbit) = table
+        .table
+        .header_value(ORBIT_STATS_KEY)
+        .and_then(|v| serde_json::from_str::<Vec<OrbitTableStats>>(v).ok())
+    else {
+        return Ok(None);
+    };
+    let jumps = match table.table.header_value("jumps") {
+        None | Some("none") => 0,
+        Some(v) => v.split("; ").count(),
+    };
+    Ok(Some(ReusedTable {
+        table,
+        jumps,
+        per_orbit,
+    }))
 }
 
 /// Options of [`run_tables_with`].
@@ -228,42 +321,10 @@ pub fn run_tables_with(
         })
         .collect();
     rows.extend(prior.rows_of(FieldRange::High).cloned());
-    let parents_text: Vec<String> = parents
-        .iter()
-        .map(|p| format!("{} sha256:{}", p.path, p.sha256))
-        .collect();
     let first = orbits.first().map_or(0, |o| o.0);
     let last = orbits.last().map_or(0, |o| o.0);
-    let header = vec![
-        ("sc".into(), sc.to_string()),
-        ("inst".into(), inst.to_string()),
-        ("kind".into(), "final".into()),
-        ("offset_interpolation".into(), "linear".into()),
-        ("parents".into(), parents_text.join(" ")),
-        (
-            "method".into(),
-            "temperature model: adiabatic (1 degC bins) and eclipse (adaptive bins >= 15 points) branches on 7-orbit windows, jumps normalised, mapped through T_S(t), compressed to connected linear segments".into(),
-        ),
-        (
-            "parameters".into(),
-            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress}).to_string(),
-        ),
-        ("orbits".into(), format!("{first}-{last}")),
-        ("jumps".into(), jumps_text(&model.jumps)),
-        ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
-        (
-            "software".into(),
-            format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION")),
-        ),
-    ];
-    let (stored, written) = calstore::store(
-        &calstore::cal_dir(out, sc, inst),
-        sc,
-        inst,
-        CalTable { header, rows },
-    )?;
     // Per-orbit figures: rows starting in the orbit, the deviation at its samples.
-    let per_orbit = orbits
+    let per_orbit: Vec<OrbitTableStats> = orbits
         .iter()
         .zip(&acc)
         .map(|(&(n, a, b), &(ns, ne, dev))| OrbitTableStats {
@@ -274,6 +335,34 @@ pub fn run_tables_with(
             eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
         })
         .collect();
+    let stats = serde_json::to_string(&per_orbit)
+        .map_err(|e| PipelineError::Plan(format!("{}: per-orbit figures: {e}", ctx())))?;
+    // parents, parameters, span, software: the lines that decide reuse; parents
+    // where the contract's example has it.
+    let mut key = key_lines(parents, plan, opts.limit, cfg);
+    let parents_line = key.remove(0);
+    let mut header: Vec<(String, String)> = vec![
+        ("sc".into(), sc.to_string()),
+        ("inst".into(), inst.to_string()),
+        ("kind".into(), "final".into()),
+        ("offset_interpolation".into(), "linear".into()),
+        parents_line,
+        (
+            "method".into(),
+            "temperature model: adiabatic (1 degC bins) and eclipse (adaptive bins >= 15 points) branches on 7-orbit windows, jumps normalised, mapped through T_S(t), compressed to connected linear segments".into(),
+        ),
+        ("orbits".into(), format!("{first}-{last}")),
+        ("jumps".into(), jumps_text(&model.jumps)),
+        ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
+        (ORBIT_STATS_KEY.into(), stats),
+    ];
+    header.extend(key);
+    let (stored, written) = calstore::store(
+        &calstore::cal_dir(out, sc, inst),
+        sc,
+        inst,
+        CalTable { header, rows },
+    )?;
     Ok(TablesRun {
         table: stored,
         written,
