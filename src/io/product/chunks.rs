@@ -28,56 +28,43 @@ pub(super) fn applies(data: &PData) -> bool {
     cfg!(target_endian = "little") && !matches!(data, PData::Str(_)) && !data.is_empty()
 }
 
-fn elem_size(d: &PData) -> usize {
-    match d {
-        PData::Tt2000(_) | PData::I64(_) | PData::F64(_) => 8,
-        PData::F32(_) | PData::U32(_) => 4,
-        PData::U8(_) => 1,
-        PData::Str(_) => 0,
+/// Values `a..b` as HDF5's shuffle filter lays them out in a chunk of `n` values:
+/// plane j holds byte j (little-endian) of every value; values past `b - a` (an edge
+/// chunk, stored whole by HDF5) are zero.
+fn shuffled_le(d: &PData, a: usize, b: usize, n: usize) -> Vec<u8> {
+    macro_rules! planes {
+        ($x:expr, $es:expr) => {{
+            let x = &$x[a..b];
+            let mut s = vec![0u8; n * $es];
+            for (j, plane) in s.chunks_exact_mut(n).enumerate() {
+                for (o, v) in plane.iter_mut().zip(x) {
+                    *o = v.to_le_bytes()[j];
+                }
+            }
+            s
+        }};
     }
-}
-
-/// Little-endian bytes of values `a..b` appended to `out`.
-fn put_le(d: &PData, a: usize, b: usize, out: &mut Vec<u8>) {
     match d {
-        PData::Tt2000(x) | PData::I64(x) => {
-            x[a..b].iter().for_each(|v| out.extend(v.to_le_bytes()))
+        PData::Tt2000(x) | PData::I64(x) => planes!(x, 8),
+        PData::F64(x) => planes!(x, 8),
+        PData::F32(x) => planes!(x, 4),
+        PData::U32(x) => planes!(x, 4),
+        PData::U8(x) => {
+            let mut s = x[a..b].to_vec();
+            s.resize(n, 0);
+            s
         }
-        PData::F64(x) => x[a..b].iter().for_each(|v| out.extend(v.to_le_bytes())),
-        PData::F32(x) => x[a..b].iter().for_each(|v| out.extend(v.to_le_bytes())),
-        PData::U32(x) => x[a..b].iter().for_each(|v| out.extend(v.to_le_bytes())),
-        PData::U8(x) => out.extend_from_slice(&x[a..b]),
-        PData::Str(_) => {}
+        PData::Str(_) => Vec::new(),
     }
 }
 
-/// One chunk as HDF5's shuffle + deflate filters would store it. An edge chunk is
-/// padded with zeros to the full chunk shape, as HDF5 stores edge chunks whole.
+/// One chunk as HDF5's shuffle + deflate filters would store it.
 fn encode_chunk(v: &Deferred, k: usize, level: u32) -> Result<Vec<u8>, flate2::CompressError> {
-    let es = elem_size(v.data);
     let per_chunk = v.chunk_rows * v.inner;
     let a = k * per_chunk;
     let b = (a + per_chunk).min(v.data.len());
-    let mut raw = Vec::with_capacity(per_chunk * es);
-    put_le(v.data, a, b, &mut raw);
-    raw.resize(per_chunk * es, 0);
-    // Shuffle: byte j of every element together (a no-op for 1-byte elements).
-    let shuffled = if es > 1 {
-        let mut s = vec![0u8; raw.len()];
-        for (i, e) in raw.chunks_exact(es).enumerate() {
-            for (j, &byte) in e.iter().enumerate() {
-                s[j * per_chunk + i] = byte;
-            }
-        }
-        s
-    } else {
-        raw
-    };
-    zlib_by_plane(
-        &shuffled,
-        if es > 1 { per_chunk } else { shuffled.len() },
-        level,
-    )
+    let shuffled = shuffled_le(v.data, a, b, per_chunk);
+    zlib_by_plane(&shuffled, per_chunk, level)
 }
 
 /// Bytes of a plane tried before deciding how to store it.
