@@ -176,9 +176,54 @@ pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
         .unwrap_or_else(chrono::Utc::now)
 }
 
+/// What identifies one state of a file's content: device, inode, size, and the
+/// modification and status-change times to the nanosecond (a rewrite, a rename
+/// onto it or a touch changes one of them).
+type FileStamp = (u64, u64, u64, i64, i64, i64, i64);
+
+fn stamp(path: &Path) -> Option<FileStamp> {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::metadata(path).ok()?;
+    Some((
+        m.dev(),
+        m.ino(),
+        m.size(),
+        m.mtime(),
+        m.mtime_nsec(),
+        m.ctime(),
+        m.ctime_nsec(),
+    ))
+}
+
+/// [`hash_file`], remembered for the process while the file's stamp holds: each
+/// L1 file is an input of its orbits' offsets, of three days' products per level
+/// (its own and, for the aux margins, its neighbours'), and of the tables stage.
+/// `audit` always hashes again.
+fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    type Cache = Mutex<HashMap<std::path::PathBuf, (FileStamp, String, u64)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let cache = CACHE.get_or_init(Default::default);
+    let before = stamp(path);
+    if let (Some(st), Ok(c)) = (before, cache.lock()) {
+        if let Some((s, h, n)) = c.get(path) {
+            if *s == st {
+                return Ok((h.clone(), *n));
+            }
+        }
+    }
+    let (h, n) = hash_file(path)?;
+    // Remembered only if the file did not change while it was read.
+    if let (Some(st), true, Ok(mut c)) = (before, before == stamp(path), cache.lock()) {
+        c.insert(path.to_path_buf(), (st, h.clone(), n));
+    }
+    Ok((h, n))
+}
+
 /// An input reference for `path` under `root`.
 pub fn input_ref(root: &Path, path: &Path, data_version: &str) -> std::io::Result<InputRef> {
-    let (sha256, size) = hash_file(path)?;
+    let (sha256, size) = hash_input(path)?;
     Ok(InputRef {
         path: path
             .strip_prefix(root)
@@ -260,4 +305,33 @@ pub fn global_attributes(r: &Record) -> Vec<(String, String)> {
             serde_json::to_string(r).unwrap_or_default(),
         ),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The remembered hash follows the file: rewriting it with other bytes of the
+    /// same size, at once, gives the new hash.
+    #[test]
+    fn remembered_hash_follows_a_rewrite() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("l1.nc");
+        std::fs::write(&p, b"first content").unwrap();
+        let a = input_ref(dir.path(), &p, "1.0.0").unwrap();
+        assert_eq!(a.sha256, hash_file(&p).unwrap().0);
+        assert_eq!(input_ref(dir.path(), &p, "1.0.0").unwrap(), a);
+        std::fs::write(&p, b"other content").unwrap();
+        let b = input_ref(dir.path(), &p, "1.0.0").unwrap();
+        assert_eq!((b.size, b.sha256.clone()), (13, hash_file(&p).unwrap().0));
+        assert_ne!(b.sha256, a.sha256);
+        // Replaced by a rename (as the atomic writers do).
+        let q = dir.path().join("new");
+        std::fs::write(&q, b"third content").unwrap();
+        std::fs::rename(&q, &p).unwrap();
+        assert_eq!(
+            input_ref(dir.path(), &p, "1.0.0").unwrap().sha256,
+            hash_file(&p).unwrap().0
+        );
+    }
 }
