@@ -6,6 +6,7 @@ pub mod cdf;
 pub mod inspect;
 pub mod nc;
 pub mod product;
+pub mod stamp;
 
 /// libnetcdf and HDF5 probe for optional attributes; without this HDF5 prints each
 /// miss. HDF5's error reporting is per thread, so each thread silences its own.

@@ -176,25 +176,6 @@ pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
         .unwrap_or_else(chrono::Utc::now)
 }
 
-/// What identifies one state of a file's content: device, inode, size, and the
-/// modification and status-change times to the nanosecond (a rewrite, a rename
-/// onto it or a touch changes one of them).
-type FileStamp = (u64, u64, u64, i64, i64, i64, i64);
-
-fn stamp(path: &Path) -> Option<FileStamp> {
-    use std::os::unix::fs::MetadataExt;
-    let m = std::fs::metadata(path).ok()?;
-    Some((
-        m.dev(),
-        m.ino(),
-        m.size(),
-        m.mtime(),
-        m.mtime_nsec(),
-        m.ctime(),
-        m.ctime_nsec(),
-    ))
-}
-
 /// [`hash_file`], remembered for the process while the file's stamp holds: each
 /// L1 file is an input of its orbits' offsets, of three days' products per level
 /// (its own and, for the aux margins, its neighbours'), and of the tables stage.
@@ -202,6 +183,7 @@ fn stamp(path: &Path) -> Option<FileStamp> {
 fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
+    use crate::io::stamp::{stamp, FileStamp};
     type Cache = Mutex<HashMap<std::path::PathBuf, (FileStamp, String, u64)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
