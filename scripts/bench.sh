@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `make bench`: throughput of `fgmcal reprocess` on a simulated Phase 1X archive of
 # all 8 instruments (mms1-4 x afg, dfg) at 8/16 S/s. Measures, in one run:
-#   - the I/O floor: nccopy of every L1 file of the archive;
+#   - the I/O floor: nccopy of every L1 file of the archive, and, for scale, nccopy
+#     of every product the 8-day run writes;
 #   - end-to-end and per-stage throughput (vectors/s) and peak RSS on 1 and 2 threads;
 #   - peak RSS for 4 days against 8 days of the same archive (--from/--to).
 # The simulated archive is cached outside git, keyed by the simulator's arguments
@@ -92,6 +93,16 @@ step nccopy bash -c "copy_all $WORK/nccopy"
 du -sb "$WORK/nccopy" | cut -f1 >"$WORK/nccopy.bytes"
 rm -rf "$WORK/nccopy"
 
+# The same floor for the bytes the run writes: nccopy of every product of the 8-day
+# run (each copy deleted at once; the products are 10x the L1 bytes).
+copy_products() {
+  find "$1" -name '*_l2*.nc' | sort | while read -r f; do
+    nccopy "$f" "$2/copy.nc"
+    rm -f "$2/copy.nc"
+  done
+}
+export -f copy_products
+
 run() { # name, reprocess arguments...
   local name=$1
   shift
@@ -99,6 +110,11 @@ run() { # name, reprocess arguments...
   echo "reprocess $name: $*"
   step "$name" "$BIN" reprocess --l1 "$SIM/l1" --out "$WORK/out" --format "$FORMATS" --json "$@" >"$WORK/$name.json"
   du -sb "$WORK/out" | cut -f1 >"$WORK/$name.bytes"
+  if [ "$name" = jobs2 ] && [ "$FORMATS" = nc ]; then
+    echo "nccopy of the products of $name"
+    find "$WORK/out" -name '*_l2*.nc' -print0 | du -cb --files0-from=- | tail -1 | cut -f1 >"$WORK/nccopy_products.bytes"
+    step nccopy_products bash -c "copy_products $WORK/out $WORK"
+  fi
   rm -rf "$WORK/out"
 }
 run jobs1 --jobs 1

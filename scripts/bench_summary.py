@@ -94,6 +94,13 @@ print(
     + " (largest process, 5 % allowance for allocator noise)"
 )
 print(f"bytes: L1 copy {fbytes / 2**20:.0f} MiB, products of the 8-day run {int((work / 'jobs2.bytes').read_text()) / 2**20:.0f} MiB")
+if (work / "nccopy_products.time").exists():
+    pw, _, pcpu = gnu_time("nccopy_products")
+    pbytes = int((work / "nccopy_products.bytes").read_text())
+    print(
+        f"for scale: nccopy of the 8-day run's L2pre/L2 products ({pbytes / 2**20:.0f} MiB) took {pw:.1f} s "
+        f"({pcpu:.1f} CPU s); L1 + products copied: {fw + pw:.1f} s, the 2-thread run / that: {j2[1] / (fw + pw):.2f}"
+    )
 errs = [e for r in (j1[0], j2[0], d4[0]) for e in r["errors"]]
 if errs:
     print("errors:", errs)
