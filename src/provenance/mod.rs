@@ -181,9 +181,9 @@ pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
 /// (its own and, for the aux margins, its neighbours'), and of the tables stage.
 /// `audit` always hashes again.
 fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
+    use crate::io::stamp::{stamp, FileStamp};
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    use crate::io::stamp::{stamp, FileStamp};
     type Cache = Mutex<HashMap<std::path::PathBuf, (FileStamp, String, u64)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
