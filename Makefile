@@ -11,7 +11,9 @@ REQ := tests/python/requirements.txt
 VENV ?= $(HOME)/.cache/fgmcal/venv-$(shell sha256sum $(REQ) 2>/dev/null | cut -c1-12)
 PY := $(VENV)/bin/python
 DEMO_DIR ?= build/demo
-BIN := target/release/fgmcal
+# Cargo's output directory (CARGO_TARGET_DIR where set, as cargo itself does).
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
+BIN := $(TARGET_DIR)/release/fgmcal
 
 .PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build
 
@@ -47,7 +49,7 @@ test-rust: deps venv
 
 test-python: deps venv build
 	@if ls tests/python/test_*.py >/dev/null 2>&1; then \
-	  FGMCAL_BIN=$(CURDIR)/target/debug/fgmcal FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
+	  FGMCAL_BIN=$(abspath $(TARGET_DIR))/debug/fgmcal FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
 	else echo "no Python tests"; fi
 
 test: lint test-rust test-python
