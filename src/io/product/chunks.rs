@@ -82,16 +82,20 @@ fn zlib_by_plane(data: &[u8], plane: usize, level: u32) -> Result<Vec<u8>, flate
     // CMF 0x78 (deflate, 32 KiB window), FLG 0x01 (fastest, FCHECK valid).
     out.extend([0x78, 0x01]);
     let plane = plane.max(1);
-    let keep = |p: &[u8]| p.len() >= 4 * SAMPLE && !pays(&p[..SAMPLE], level);
-    let mut i = 0;
-    while i < data.len() {
+    // Each plane's decision, sampled once.
+    let stored: Vec<bool> = data
+        .chunks(plane)
+        .map(|p| p.len() >= 4 * SAMPLE && !pays(&p[..SAMPLE], level))
+        .collect();
+    let mut k = 0;
+    while k < stored.len() {
         // A run of planes that take the same decision.
-        let stored = keep(&data[i..(i + plane).min(data.len())]);
-        let mut j = (i + plane).min(data.len());
-        while j < data.len() && keep(&data[j..(j + plane).min(data.len())]) == stored {
-            j = (j + plane).min(data.len());
+        let mut e = k + 1;
+        while e < stored.len() && stored[e] == stored[k] {
+            e += 1;
         }
-        if stored {
+        let (i, j) = (k * plane, (e * plane).min(data.len()));
+        if stored[k] {
             for b in data[i..j].chunks(65_535) {
                 let n = b.len() as u16;
                 out.push(0x00); // BFINAL 0, BTYPE 00 (stored); byte-aligned here
@@ -102,7 +106,7 @@ fn zlib_by_plane(data: &[u8], plane: usize, level: u32) -> Result<Vec<u8>, flate
         } else {
             deflate_sync(&data[i..j], level, &mut out)?;
         }
-        i = j;
+        k = e;
     }
     // An empty final stored block ends the stream; then the Adler-32 of all data.
     out.extend([0x01, 0x00, 0x00, 0xff, 0xff]);
