@@ -4,6 +4,7 @@
 //! superseded products stay in the catalogue, no longer current.
 
 mod prov_common;
+mod spawn;
 
 use fgmcal::catalogue::stale::{stale, StaleOptions};
 use fgmcal::catalogue::{rebuild, refresh, Catalogue};
@@ -86,7 +87,7 @@ fn new_table_version_makes_exactly_its_products_stale() {
         assert!(s.reasons[0].detail.contains(&new.version.to_string()));
     }
     // Through the command line too (JSON), the same list.
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fgmcal"))
+    let o = spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
         .args(["stale", "--json", "--format", "nc", "--out"])
         .arg(&t.out)
         .output()

@@ -2,9 +2,9 @@
 //! contract text) is accepted by the reader with identical values.
 
 mod common;
+mod spawn;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// The test venv's Python (made by `make test`); this test cannot pass without it.
 fn python() -> PathBuf {
@@ -23,7 +23,7 @@ fn python() -> PathBuf {
 fn python_netcdf4_file_reads_back_identically() {
     let dir = common::tmpdir("pywriter");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/write_l1_contract.py");
-    let out = Command::new(python())
+    let out = spawn::command(python())
         .arg(&script)
         .arg(&dir)
         .output()

@@ -3,13 +3,13 @@
 //! the audit pass again. Through the library and through the command line.
 
 mod prov_common;
+mod spawn;
 
 use fgmcal::catalogue::audit::{audit_files, AuditOptions, Status};
 use std::path::Path;
-use std::process::Command;
 
 fn cli_audit(file: &Path, extra: &[&str]) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_fgmcal"))
+    let o = spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
         .arg("audit")
         .arg(file)
         .args(extra)

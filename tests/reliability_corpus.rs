@@ -18,13 +18,14 @@
 //! from one gap run's output tree and must find everything up to date.
 
 mod corpus;
+mod spawn;
 
 use corpus::{Case, Expect, Place};
 use fgmcal::provenance::Record;
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -87,7 +88,7 @@ fn run(args: &[&str]) -> Result<Run, String> {
     // Spawned under the HDF5 lock: a child forked while another worker has an HDF5
     // file open would inherit its descriptor and its file lock.
     let mut child = h5(|| {
-        Command::new(BIN)
+        spawn::command(BIN)
             .args(args)
             .env("SOURCE_DATE_EPOCH", "1500000000")
             .env("RUST_BACKTRACE", "0")

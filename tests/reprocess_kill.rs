@@ -3,6 +3,7 @@
 //! lock and no partial product; a further run has nothing to do and says so.
 
 mod common;
+mod spawn;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -37,7 +38,7 @@ fn is_temp(p: &Path) -> bool {
 }
 
 fn cmd(l1: &Path, out: &Path) -> Command {
-    let mut c = Command::new(BIN);
+    let mut c = spawn::command(BIN);
     c.args(["reprocess", "--jobs", "2", "--l1"])
         .arg(l1)
         .arg("--out")
