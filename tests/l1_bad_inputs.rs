@@ -372,3 +372,54 @@ fn archive_picks_highest_version_and_reports_others() {
     );
     assert_eq!(a.ignored.len(), 3, "{:?}", a.ignored);
 }
+
+/// A neighbouring day read for its aux margins alone: its field series are not
+/// read (so a bad field does not stop the span), every aux rule still applies.
+#[test]
+fn aux_only_read_checks_the_aux_and_skips_the_field() {
+    let d = good_day();
+    let p = path_for("aux-good", &d);
+    write_variant(&p, &d, &Variant::default());
+    let r = l1::read_day_aux(&p).unwrap();
+    assert!(r.day.epoch.is_empty() && r.day.b_123.is_empty() && r.day.range.is_empty());
+    assert_eq!(r.day.hk_epoch, d.hk_epoch);
+    assert_eq!(r.day.temp_sensor, d.temp_sensor);
+    assert_eq!(r.day.sun_epoch, d.sun_epoch);
+    assert_eq!(r.day.pos_gse, d.pos_gse);
+    assert_eq!(r.day.spin_axis_gse, d.spin_axis_gse);
+    assert_eq!(r.day.sensor1_azimuth_deg, d.sensor1_azimuth_deg);
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    // A NaN field sample: the full read refuses the file, the aux read does not.
+    let mut bad_field = good_day();
+    bad_field.b_123[10][1] = f32::NAN;
+    let p = path_for("aux-nan-b", &bad_field);
+    write_variant(&p, &bad_field, &Variant::default());
+    assert!(l1::read_day(&p).is_err());
+    assert_eq!(l1::read_day_aux(&p).unwrap().day.sun_epoch, d.sun_epoch);
+    // Bad aux: refused by both, with the same rule.
+    let mut bad_aux = good_day();
+    bad_aux.spin_axis_gse[11] = [0.0, 0.1, 1.0];
+    let p = path_for("aux-axis", &bad_aux);
+    write_variant(&p, &bad_aux, &Variant::default());
+    let e = l1::read_day_aux(&p).expect_err("a non-unit spin axis is refused");
+    assert!(e.has("spin_axis_gse", L1Rule::SpinAxisNotUnit), "{e}");
+    let mut bad_hk = good_day();
+    bad_hk.hk_epoch[5] = bad_hk.hk_epoch[4];
+    let p = path_for("aux-dup-hk", &bad_hk);
+    write_variant(&p, &bad_hk, &Variant::default());
+    let e = l1::read_day_aux(&p).expect_err("a duplicate hk time is refused");
+    assert!(e.has("hk_epoch", L1Rule::NotIncreasing), "{e}");
+    // A missing aux variable is refused; a missing field variable is not read.
+    for (var, refused) in [("sun_epoch", true), ("b_123", false)] {
+        let p = path_for(&format!("aux-missing-{var}"), &d);
+        write_variant(
+            &p,
+            &d,
+            &Variant {
+                drop_var: Some(var),
+                ..Default::default()
+            },
+        );
+        assert_eq!(l1::read_day_aux(&p).is_err(), refused, "{var}");
+    }
+}

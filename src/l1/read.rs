@@ -137,8 +137,33 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
     Ok(())
 }
 
+/// Which variables of a day are read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Part {
+    All,
+    /// The aux series alone (hk, sun pulses, state), for a neighbouring day whose
+    /// 10 min margins a span needs: its field samples lie outside the span.
+    Aux,
+}
+
+/// Field series: the variables on the `time` dimension (epoch, b_123, range).
+fn is_field(spec: &VarSpec) -> bool {
+    spec.dims.first().is_some_and(|d| d == "time")
+}
+
 /// Read and validate an L1 daily file. All rule violations are collected.
 pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
+    read_day_part(path, Part::All)
+}
+
+/// [`read_day`] without the field series: the day's aux series and attributes,
+/// checked by every rule that applies to them. `epoch`, `b_123` and `range` are
+/// left empty and `n_fill` is 0.
+pub fn read_day_aux(path: &Path) -> Result<L1Read, L1Errors> {
+    read_day_part(path, Part::Aux)
+}
+
+fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
     let schema = schema::l1();
     let mut cx = Ctx {
         file: path,
@@ -266,6 +291,9 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
     // Variables: presence, type, dims, units; then the values.
     let mut cols: std::collections::BTreeMap<String, Values> = Default::default();
     for spec in &schema.variables {
+        if part == Part::Aux && is_field(spec) {
+            continue;
+        }
         if let Some(v) = read_var(&mut cx, &file, schema, spec) {
             cols.insert(spec.name.clone(), v);
         }
@@ -310,7 +338,7 @@ pub fn read_day(path: &Path) -> Result<L1Read, L1Errors> {
         spin_axis_gse: triples64(take_f64(&mut cols, "spin_axis_gse")),
     };
     drop(file);
-    let (warnings, n_fill) = validate_day(path, &day).map_err(L1Errors)?;
+    let (warnings, n_fill) = validate(path, &day, part).map_err(L1Errors)?;
     cx.warnings.extend(warnings);
     Ok(L1Read {
         day,
@@ -417,6 +445,11 @@ fn read_var(
 /// Check the value rules of a day (also used on in-memory days, e.g. from the simulator).
 /// Returns the warnings and the number of filled `b_123` samples.
 pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize), Vec<L1Error>> {
+    validate(file, day, Part::All)
+}
+
+fn validate(file: &Path, day: &L1Day, part: Part) -> Result<(Vec<L1Warning>, usize), Vec<L1Error>> {
+    let field = part == Part::All;
     let schema = schema::l1();
     let mut cx = Ctx {
         file,
@@ -441,7 +474,7 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
     let margin = (schema.limit("aux_margin_s") * 1e9) as i64;
 
     // Lengths of companion series.
-    if day.b_123.len() != day.epoch.len() || day.range.len() != day.epoch.len() {
+    if field && (day.b_123.len() != day.epoch.len() || day.range.len() != day.epoch.len()) {
         cx.err(
             "b_123",
             L1Rule::VariableDims,
@@ -475,6 +508,9 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
         ("sun_epoch", &day.sun_epoch),
         ("state_epoch", &day.state_epoch),
     ] {
+        if !field && name == "epoch" {
+            continue;
+        }
         if let Some(i) = t.iter().position(|&x| x == int_fill) {
             cx.err(name, L1Rule::FillValue, format!("fill value at index {i}"));
             continue;
@@ -551,7 +587,7 @@ pub fn validate_day(file: &Path, day: &L1Day) -> Result<(Vec<L1Warning>, usize),
             }
         }
     }
-    if day.epoch.is_empty() {
+    if field && day.epoch.is_empty() {
         cx.warn(
             "epoch",
             WarnRule::NoSamples,

@@ -1,7 +1,7 @@
 //! A stretch of L1 data across day boundaries: an orbit needs samples from two or
 //! three daily files, and its aux series from every day that reaches into it.
 
-use super::{read_day, DayFile, L1Errors, L1Warning};
+use super::{read_day, read_day_aux, DayFile, L1Errors, L1Warning};
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
@@ -139,14 +139,20 @@ pub fn load_span(
     // Per file: its day's start, its own pulses, its margin pulses (boundary check).
     let mut pulses: Vec<(i64, Vec<i64>, Vec<i64>, PathBuf)> = Vec::new();
     for (date, f) in days.range(d0..=d1) {
-        let r = read_day(&f.path)?;
-        let d = r.day;
         let own0 = Tt2000::from_date(*date).map(|t| t.0).unwrap_or(i64::MIN);
         let own1 = date
             .succ_opt()
             .and_then(|n| Tt2000::from_date(n).ok())
             .map(|t| t.0)
             .unwrap_or(i64::MAX);
+        // A day that only the aux margins reach: its field samples (all inside its
+        // own day once validated) are not needed, and are most of the file.
+        let r = if own1 <= t0.0 || own0 >= t1.0 {
+            read_day_aux(&f.path)?
+        } else {
+            read_day(&f.path)?
+        };
+        let d = r.day;
         let own = |t: i64| t >= own0 && t < own1;
         s.spacecraft = Some(d.spacecraft);
         s.instrument = Some(d.instrument);

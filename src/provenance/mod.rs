@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use zerocopy::IntoBytes;
 
 mod check;
 pub use check::{parse_record, read_record, table_parents, RecordForm};
@@ -227,8 +228,17 @@ pub fn data_hash(p: &crate::io::product::Product) -> String {
         h.update([0]);
         h.update(v.data.type_name().as_bytes());
         h.update((v.data.len() as u64).to_le_bytes());
-        // Little-endian bytes, fed in blocks (one update per value is slow).
-        fn feed<T: Copy, const N: usize>(h: &mut Sha256, x: &[T], le: fn(T) -> [u8; N]) {
+        // Little-endian bytes: the values' own memory on a little-endian machine,
+        // else converted in blocks (one update per value is slow).
+        fn feed<T: Copy + zerocopy::IntoBytes + zerocopy::Immutable, const N: usize>(
+            h: &mut Sha256,
+            x: &[T],
+            le: fn(T) -> [u8; N],
+        ) {
+            if cfg!(target_endian = "little") {
+                h.update(x.as_bytes());
+                return;
+            }
             let mut buf = Vec::with_capacity(8192 * N);
             for c in x.chunks(8192) {
                 buf.clear();
