@@ -423,3 +423,42 @@ fn aux_only_read_checks_the_aux_and_skips_the_field() {
         assert_eq!(l1::read_day_aux(&p).is_err(), refused, "{var}");
     }
 }
+
+/// Spans read through a day cache equal spans read without it, and a file
+/// rewritten after it was cached is read again.
+#[test]
+fn day_cache_gives_the_same_span_and_notices_a_rewrite() {
+    use fgmcal::l1::{load_span, load_span_cached, DayCache, DayFile};
+    use fgmcal::time::Tt2000;
+    let d = good_day();
+    let p = path_for("cache", &d);
+    write_variant(&p, &d, &Variant::default());
+    let days: std::collections::BTreeMap<_, _> = [(
+        d.date,
+        DayFile {
+            path: p.clone(),
+            version: d.version,
+        },
+    )]
+    .into();
+    let t0 = Tt2000::from_date(d.date).unwrap();
+    let t1 = Tt2000(t0.0 + 7 * 3_600_000_000_000);
+    let cache = DayCache::new(2);
+    let plain = load_span(&days, t0, t1, 600.0).unwrap();
+    assert!(!plain.epoch.is_empty());
+    let a = load_span_cached(&days, t0, t1, 600.0, Some(&cache)).unwrap();
+    let b = load_span_cached(&days, t0, t1, 600.0, Some(&cache)).unwrap();
+    for s in [&a, &b] {
+        assert_eq!(s.epoch, plain.epoch);
+        assert_eq!(s.b_123, plain.b_123);
+        assert_eq!(s.sun_epoch, plain.sun_epoch);
+        assert_eq!(s.temp_sensor, plain.temp_sensor);
+    }
+    // Rewritten with other field values: the cache must not hand back the old day.
+    let mut e = good_day();
+    e.b_123.iter_mut().for_each(|b| b[0] += 1.0);
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    write_variant(&p, &e, &Variant::default());
+    let c = load_span_cached(&days, t0, t1, 600.0, Some(&cache)).unwrap();
+    assert_eq!(c.b_123[0][0], a.b_123[0][0] + 1.0);
+}

@@ -13,7 +13,7 @@ pub use read::{
     check_hdf5_container, parse_prior, read_day, read_day_aux, read_epoch_range, read_hk,
     read_prior, read_state, read_sun, validate_day, L1Read,
 };
-pub use span::{load_span, AuxFilter, L1Span};
+pub use span::{load_span, load_span_cached, AuxFilter, DayCache, L1Span};
 
 use crate::io::nc::{self, Attr, Column};
 use crate::io::IoError;

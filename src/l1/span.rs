@@ -1,12 +1,15 @@
 //! A stretch of L1 data across day boundaries: an orbit needs samples from two or
 //! three daily files, and its aux series from every day that reaches into it.
 
-use super::{read_day, read_day_aux, DayFile, L1Errors, L1Warning};
+use super::{read_day, read_day_aux, DayFile, L1Errors, L1Read, L1Warning};
+use crate::io::stamp::{stamp, FileStamp};
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// L1 samples in [t0, t1) and aux samples in [t0 − margin, t1 + margin).
 #[derive(Clone, Debug, Default)]
@@ -112,6 +115,50 @@ fn mismatch(margin: &[i64], own: &[i64]) -> Option<i64> {
 /// Two files' copies of one sun pulse agree to within this (1 % of a spin).
 const PULSE_MATCH_NS: i64 = 200_000_000;
 
+/// Recently read whole days, shared by the spans of one stage: consecutive orbits
+/// share the day their boundary falls in, and each would read it again. Entries
+/// are keyed by path and [`stamp`](crate::io::stamp::stamp), so a file rewritten
+/// since is read afresh; at most `capacity` days are held, the least recently
+/// used leaving first.
+pub struct DayCache {
+    capacity: usize,
+    entries: Mutex<VecDeque<(PathBuf, FileStamp, Arc<L1Read>)>>,
+}
+
+impl DayCache {
+    pub fn new(capacity: usize) -> DayCache {
+        DayCache {
+            capacity,
+            entries: Mutex::new(VecDeque::new()),
+        }
+    }
+
+    /// The validated day at `path`, from the cache or read (and then kept).
+    fn read(&self, path: &Path) -> Result<Arc<L1Read>, L1Errors> {
+        let before = stamp(path);
+        if let (Some(st), Ok(mut e)) = (before, self.entries.lock()) {
+            if let Some(i) = e.iter().position(|(p, s, _)| p == path && *s == st) {
+                let hit = e.remove(i).expect("index from position");
+                let r = Arc::clone(&hit.2);
+                e.push_back(hit);
+                return Ok(r);
+            }
+        }
+        let r = Arc::new(read_day(path)?);
+        // Kept only if the file did not change while it was read.
+        if let (Some(st), true, Ok(mut e)) = (before, before == stamp(path), self.entries.lock()) {
+            if self.capacity > 0 {
+                e.retain(|(p, _, _)| p != path);
+                while e.len() >= self.capacity {
+                    e.pop_front();
+                }
+                e.push_back((path.to_path_buf(), st, Arc::clone(&r)));
+            }
+        }
+        Ok(r)
+    }
+}
+
 /// Load [t0, t1) from the chosen daily files of one spacecraft and instrument.
 /// Days without a file are gaps, not errors; a file that fails validation is an error.
 pub fn load_span(
@@ -119,6 +166,17 @@ pub fn load_span(
     t0: Tt2000,
     t1: Tt2000,
     aux_margin_s: f64,
+) -> Result<L1Span, L1Errors> {
+    load_span_cached(days, t0, t1, aux_margin_s, None)
+}
+
+/// [`load_span`], taking whole days from `cache` where it holds them.
+pub fn load_span_cached(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    t0: Tt2000,
+    t1: Tt2000,
+    aux_margin_s: f64,
+    cache: Option<&DayCache>,
 ) -> Result<L1Span, L1Errors> {
     let margin = (aux_margin_s * 1e9) as i64;
     let mut s = L1Span {
@@ -148,11 +206,13 @@ pub fn load_span(
         // A day that only the aux margins reach: its field samples (all inside its
         // own day once validated) are not needed, and are most of the file.
         let r = if own1 <= t0.0 || own0 >= t1.0 {
-            read_day_aux(&f.path)?
+            Arc::new(read_day_aux(&f.path)?)
+        } else if let Some(c) = cache {
+            c.read(&f.path)?
         } else {
-            read_day(&f.path)?
+            Arc::new(read_day(&f.path)?)
         };
-        let d = r.day;
+        let d = &r.day;
         let own = |t: i64| t >= own0 && t < own1;
         s.spacecraft = Some(d.spacecraft);
         s.instrument = Some(d.instrument);
@@ -203,7 +263,7 @@ pub fn load_span(
                 st.push((t, own(t), (d.pos_gse[i], d.spin_axis_gse[i])));
             }
         }
-        s.warnings.extend(r.warnings);
+        s.warnings.extend(r.warnings.iter().cloned());
         s.sources.push(f.path.clone());
     }
     s.sensor1_azimuth_deg = alpha.unwrap_or(0.0);

@@ -1,7 +1,7 @@
 //! Stage 1: dynamic spin-plane offsets of one orbit of one instrument.
 
 use super::{Config, PipelineError};
-use crate::l1::{load_span, DayFile, B123_FILL};
+use crate::l1::{load_span_cached, DayCache, DayFile, B123_FILL};
 use crate::offsets::{self, RejectReason};
 use crate::orbit::{self, Orbit};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
@@ -71,19 +71,22 @@ pub struct OrbitOffsetsRun {
     pub sources: Vec<PathBuf>,
 }
 
-/// Estimate the dynamic offsets of every interval of `orbit`.
+/// Estimate the dynamic offsets of every interval of `orbit`; whole L1 days come
+/// from `cache` where it holds them.
 pub fn orbit_offsets(
     days: &BTreeMap<NaiveDate, DayFile>,
     prior: &CalTable,
     orbit: &Orbit,
     cfg: &Config,
+    cache: Option<&DayCache>,
 ) -> Result<OrbitOffsetsRun, PipelineError> {
     let ctx = || format!("orbit {}", orbit.number);
-    let span = load_span(
+    let span = load_span_cached(
         days,
         Tt2000(orbit.start_tt2000_ns),
         Tt2000(orbit.end_tt2000_ns),
         600.0,
+        cache,
     )?;
     let (Some(sc), Some(inst)) = (span.spacecraft, span.instrument) else {
         return Err(PipelineError::Plan(format!("{}: no L1 data", ctx())));

@@ -5,7 +5,7 @@ use super::offsets_stage::{orbit_offsets, reason_name};
 use super::plan::{plan_orbits, OrbitPlan};
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::{read_prior, Archive};
+use crate::l1::{read_prior, Archive, DayCache};
 use crate::prelim;
 use crate::products::dynoff::{self, OrbitOffsets};
 use crate::provenance::{self, InputRef};
@@ -82,6 +82,8 @@ pub fn run_offsets(
     let done = std::sync::atomic::AtomicU64::new(0);
     let software = provenance::Software::this();
     let parameters = serde_json::to_value(cfg).unwrap_or_default();
+    // Consecutive orbits share a boundary day: one day per thread, and one more.
+    let cache = DayCache::new(rayon::current_num_threads() + 1);
     let results: Vec<Result<(OrbitOffsets, bool), PipelineError>> = plan
         .orbits
         .par_iter()
@@ -132,7 +134,7 @@ pub fn run_offsets(
                         }
                     }
                 }
-                let mut off = orbit_offsets(days, &prior, o, cfg)?.offsets;
+                let mut off = orbit_offsets(days, &prior, o, cfg, Some(&cache))?.offsets;
                 off.provenance = record.to_string();
                 dynoff::write(&path, &off)?;
                 Ok((off, false))

@@ -465,7 +465,7 @@ fn fit_model_in(
             });
         }
         for o in parts {
-            if let Ok(run) = orbit_offsets(days, prior, &o, cfg) {
+            if let Ok(run) = orbit_offsets(days, prior, &o, cfg, None) {
                 extra.push(run.offsets);
                 all_orbits.push(o);
             }
