@@ -20,3 +20,15 @@ pub fn stamp(path: &Path) -> Option<FileStamp> {
         m.ctime_nsec(),
     ))
 }
+
+/// `read()` of the file at `path`, with the stamp under which its result may be
+/// remembered: the file's stamp, where it was the same before and after the read
+/// (`None` if it changed meanwhile or cannot be stamped).
+pub fn read_stable<T, E>(
+    path: &Path,
+    read: impl FnOnce() -> Result<T, E>,
+) -> Result<(T, Option<FileStamp>), E> {
+    let before = stamp(path);
+    let r = read()?;
+    Ok((r, before.filter(|s| stamp(path).as_ref() == Some(s))))
+}

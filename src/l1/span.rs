@@ -2,7 +2,7 @@
 //! three daily files, and its aux series from every day that reaches into it.
 
 use super::{read_day, read_day_aux, DayFile, L1Errors, L1Read, L1Warning};
-use crate::io::stamp::{stamp, FileStamp};
+use crate::io::stamp::{read_stable, stamp, FileStamp};
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
@@ -135,8 +135,7 @@ impl DayCache {
 
     /// The validated day at `path`, from the cache or read (and then kept).
     fn read(&self, path: &Path) -> Result<Arc<L1Read>, L1Errors> {
-        let before = stamp(path);
-        if let (Some(st), Ok(mut e)) = (before, self.entries.lock()) {
+        if let (Some(st), Ok(mut e)) = (stamp(path), self.entries.lock()) {
             if let Some(i) = e.iter().position(|(p, s, _)| p == path && *s == st) {
                 let hit = e.remove(i).expect("index from position");
                 let r = Arc::clone(&hit.2);
@@ -144,9 +143,8 @@ impl DayCache {
                 return Ok(r);
             }
         }
-        let r = Arc::new(read_day(path)?);
-        // Kept only if the file did not change while it was read.
-        if let (Some(st), true, Ok(mut e)) = (before, before == stamp(path), self.entries.lock()) {
+        let (r, st) = read_stable(path, || read_day(path).map(Arc::new))?;
+        if let (Some(st), Ok(mut e)) = (st, self.entries.lock()) {
             if self.capacity > 0 {
                 e.retain(|(p, _, _)| p != path);
                 while e.len() >= self.capacity {

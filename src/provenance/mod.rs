@@ -182,23 +182,21 @@ pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
 /// (its own and, for the aux margins, its neighbours'), and of the tables stage.
 /// `audit` always hashes again.
 fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
-    use crate::io::stamp::{stamp, FileStamp};
+    use crate::io::stamp::{read_stable, stamp, FileStamp};
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
     type Cache = Mutex<HashMap<std::path::PathBuf, (FileStamp, String, u64)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
-    let before = stamp(path);
-    if let (Some(st), Ok(c)) = (before, cache.lock()) {
+    if let (Some(st), Ok(c)) = (stamp(path), cache.lock()) {
         if let Some((s, h, n)) = c.get(path) {
             if *s == st {
                 return Ok((h.clone(), *n));
             }
         }
     }
-    let (h, n) = hash_file(path)?;
-    // Remembered only if the file did not change while it was read.
-    if let (Some(st), true, Ok(mut c)) = (before, before == stamp(path), cache.lock()) {
+    let ((h, n), st) = read_stable(path, || hash_file(path))?;
+    if let (Some(st), Ok(mut c)) = (st, cache.lock()) {
         c.insert(path.to_path_buf(), (st, h.clone(), n));
     }
     Ok((h, n))
