@@ -1,28 +1,81 @@
-//! Accuracy of the final tables against truth on a simulated week, for every
-//! instrument, beside the original method (`make accuracy`; not a test).
+//! Accuracy of the final tables and of L2 against the simulator's truth on a simulated
+//! week, for every instrument (`make accuracy`; not a test).
 //!
-//! `accuracy_week PHASE DAYS RATE_SLOW RATE_FAST OUTDIR`, e.g. `1x 7 1 2 build/acc`.
+//! `accuracy_week PHASE DAYS RATE_SLOW RATE_FAST OUTDIR [REALISM]`, e.g.
+//! `1x 7 1 2 build/acc hard`. Per instrument: the final table − true O1, O2 at every
+//! low-range sample (both components) in the sunlit ROI (rms, p99, max), in the 30 min
+//! after each eclipse exit and the 30 min around each entry (the worst edge), inside
+//! the eclipses; rows per orbit of the table beside the rows the true offsets need at
+//! the same tolerance (breaks at the true jumps); the largest spin-tone amplitude of
+//! L2 − true field (DMPA x, y) over the ROI hours; the jumps found; the eclipse edges
+//! from the ephemeris against the simulator's. The goals of issue 18 are checked at the
+//! end. ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments.
 
 use chrono::NaiveDate;
+use fgmcal::io::product::{read_nc, Format, PData};
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::run_products::run_products;
 use fgmcal::pipeline::tables_stage::run_tables;
 use fgmcal::pipeline::Config;
-use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, SimConfig};
+use fgmcal::products::Level;
+use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
+use fgmcal::table::compress::{compress, CompressConfig};
 use fgmcal::table::TableEval;
 use fgmcal::types::FieldRange;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+const MIN: i64 = 60_000_000_000;
+const HOUR: i64 = 60 * MIN;
 
 fn rms(x: &[f64]) -> f64 {
     (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
 }
 
-fn p99(x: &[f64]) -> f64 {
+fn pct(x: &[f64], p: f64) -> f64 {
     let mut v: Vec<f64> = x.iter().map(|e| e.abs()).collect();
     v.sort_by(|a, b| a.total_cmp(b));
-    v.get(((v.len().max(1) - 1) as f64 * 0.99) as usize)
+    v.get(((v.len().max(1) - 1) as f64 * p) as usize)
         .copied()
         .unwrap_or(f64::NAN)
+}
+
+fn walk(d: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(d) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                v.extend(walk(&p, ext));
+            } else if p.extension().is_some_and(|e| e == ext) {
+                v.push(p);
+            }
+        }
+    }
+    v.sort();
+    v
+}
+
+/// One instrument's figures (nT, rows per orbit).
+#[derive(Default, serde::Serialize)]
+struct Figures {
+    instrument: String,
+    sunlit_rms: f64,
+    sunlit_p99: f64,
+    sunlit_max: f64,
+    /// Worst rms over the 30 min after one exit / the 30 min around one entry.
+    after_exit_rms: f64,
+    around_entry_rms: f64,
+    eclipse_rms: f64,
+    rows_per_orbit: f64,
+    rows_max: usize,
+    truth_rows_per_orbit: f64,
+    l2_tone_max: f64,
+    jumps_found: usize,
+    jumps_true: usize,
+    jump_dt_max_s: f64,
+    edge_dt_max_s: f64,
+    eclipses: usize,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -32,13 +85,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let slow: f64 = a.get(3).map_or(Ok(1.0), |s| s.parse())?;
     let fast: f64 = a.get(4).map_or(Ok(2.0), |s| s.parse())?;
     let dir = PathBuf::from(a.get(5).map_or("build/accuracy", |s| s.as_str()));
-    // ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments.
+    let realism: Realism = a.get(6).map_or("hard", |s| s.as_str()).parse()?;
     let reuse = std::env::var("ACC_REUSE").is_ok() && dir.join("sim/l1").is_dir();
     let only = std::env::var("ACC_ONLY").ok();
     if !reuse {
         let _ = std::fs::remove_dir_all(&dir);
     }
-    let _ = std::fs::remove_dir_all(dir.join("out"));
     let mut sc = SimConfig::new(
         dir.join("sim"),
         phase,
@@ -47,22 +99,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     sc.rate_slow = slow;
     sc.rate_fast = fast;
+    sc.realism = realism;
     let t = std::time::Instant::now();
     if !reuse {
         simulate(&sc, &|_, _| {})?;
     }
     println!(
-        "simulated {phase:?} {days} days at {slow}/{fast} S/s, all 8 instruments, in {:.0} s",
+        "simulated {phase} {days} days at {slow}/{fast} S/s, realism {realism}, all 8 instruments, in {:.0} s",
         t.elapsed().as_secs_f64()
     );
     let archive = Archive::scan(&dir.join("sim/l1"))?;
-    let out = dir.join("out");
-    let cfg = Config::default();
-    println!("instrument  final RMS  final p99  original RMS  orig/final (eclipse to +6 h)  rows/orbit mean max  jumps");
+    let mut cfg = Config::default();
+    cfg.products.formats = vec![Format::Nc];
+    let mut all: Vec<Figures> = Vec::new();
     for (&(s, i), days) in &archive.days {
         if only.as_ref().is_some_and(|o| *o != format!("{s}:{i}")) {
             continue;
         }
+        let t0 = std::time::Instant::now();
+        let out = dir.join(format!("out-{s}-{i}"));
+        let _ = std::fs::remove_dir_all(&out);
         let off = run_offsets(&archive, s, i, &out, &cfg, None, &|_, _| {})?;
         let tab = run_tables(
             days,
@@ -76,145 +132,262 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &cfg,
         )?;
         let fin = TableEval::new(&tab.table.table)?;
-        let pre = TableEval::new(&off.preliminary.table)?;
         let tdir = dir.join("sim/truth").join(s.to_string()).join(i.as_str());
         let ev = read_events(&tdir.join(format!("{s}_{i}_truth_events.json")))?;
-        let (mut ef, mut ep, mut ef_d, mut ep_d) = (vec![], vec![], vec![], vec![]);
-        let mut files: Vec<_> = std::fs::read_dir(&tdir)?
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "nc"))
-            .collect();
-        files.sort();
-        for f in files {
-            let d = read_truth_day(&f)?;
+        let roi = |x: i64| ev.roi.iter().any(|r| x >= r.start_tt2000 && x < r.end_tt2000);
+        let in_ecl = |x: i64| ev.eclipses.iter().any(|e| x >= e.start_tt2000 && x < e.end_tt2000);
+        let mut f = Figures {
+            instrument: format!("{s} {i}"),
+            eclipses: ev.eclipses.len(),
+            ..Default::default()
+        };
+        // Per-sample truth, in time order.
+        let (mut tt, mut to, mut tb, mut tr) = (vec![], vec![], vec![], vec![]);
+        for p in walk(&tdir, "nc") {
+            let d = read_truth_day(&p)?;
             for k in 0..d.epoch.len() {
-                let x = d.epoch[k];
-                if d.range[k] != 0
-                    || !ev
-                        .roi
-                        .iter()
-                        .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
-                {
-                    continue;
-                }
-                let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x))
-                else {
-                    continue;
-                };
-                let dist = ev
-                    .eclipses
-                    .iter()
-                    .any(|e| x >= e.start_tt2000 && x < e.end_tt2000 + 6 * 3_600_000_000_000);
-                for c in 0..2 {
-                    let o = d.offsets[k][c] as f64;
-                    ef.push(a.o[c] - o);
-                    ep.push(b.o[c] - o);
-                    if dist {
-                        ef_d.push(a.o[c] - o);
-                        ep_d.push(b.o[c] - o);
-                    }
+                if tt.last().is_none_or(|&l| d.epoch[k] > l) {
+                    tt.push(d.epoch[k]);
+                    to.push([d.offsets[k][0] as f64, d.offsets[k][1] as f64]);
+                    tb.push(d.b_dmpa[k]);
+                    tr.push(d.range[k]);
                 }
             }
         }
-        // Jumps: matched within one interval (910 s) and 30 pT per axis.
-        let mut matched = vec![false; tab.model.jumps.len()];
+        let (mut sun, mut ecl) = (vec![], vec![]);
+        let mut exits: Vec<Vec<f64>> = vec![vec![]; ev.eclipses.len()];
+        let mut entries: Vec<Vec<f64>> = vec![vec![]; ev.eclipses.len()];
+        for k in 0..tt.len() {
+            let x = tt[k];
+            if tr[k] != 0 {
+                continue;
+            }
+            let Some(c) = fin.at(FieldRange::Low, x) else {
+                continue;
+            };
+            let e = [c.o[0] - to[k][0], c.o[1] - to[k][1]];
+            if in_ecl(x) {
+                ecl.extend(e);
+            } else if roi(x) {
+                sun.extend(e);
+            }
+            for (j, w) in ev.eclipses.iter().enumerate() {
+                if x >= w.end_tt2000 && x < w.end_tt2000 + 30 * MIN {
+                    exits[j].extend(e);
+                }
+                if (x - w.start_tt2000).abs() < 15 * MIN {
+                    entries[j].extend(e);
+                }
+            }
+        }
+        f.sunlit_rms = rms(&sun);
+        f.sunlit_p99 = pct(&sun, 0.99);
+        f.sunlit_max = pct(&sun, 1.0);
+        f.eclipse_rms = rms(&ecl);
+        let worst = |v: &[Vec<f64>]| {
+            v.iter()
+                .filter(|x| x.len() > 20)
+                .map(|x| rms(x))
+                .fold(0.0, f64::max)
+        };
+        f.after_exit_rms = worst(&exits);
+        f.around_entry_rms = worst(&entries);
+        // Rows per orbit: the table's, and what the true offsets need at the same
+        // tolerance (low-range samples, breaks at the true jumps).
+        let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
+        let n_orb = rows.len().max(1) as f64;
+        f.rows_per_orbit = rows.iter().sum::<usize>() as f64 / n_orb;
+        f.rows_max = rows.iter().copied().max().unwrap_or(0);
+        let (mut lt, mut l1, mut l2) = (vec![], vec![], vec![]);
+        for k in 0..tt.len() {
+            if tr[k] == 0 {
+                lt.push(tt[k]);
+                l1.push(to[k][0]);
+                l2.push(to[k][1]);
+            }
+        }
+        let jt: Vec<i64> = ev.jumps.iter().map(|j| j.tt2000).collect();
+        let cc = CompressConfig::default();
+        f.truth_rows_per_orbit = compress(&lt, &l1, &l2, &jt, &cc)?.knots.len() as f64 / n_orb;
+        // Jumps: matched within 910 s and 30 pT per axis.
+        f.jumps_true = ev.jumps.len();
         for j in &ev.jumps {
             let best = tab
                 .model
                 .jumps
                 .iter()
-                .enumerate()
-                .min_by_key(|(_, m)| (m.t - j.tt2000).abs());
-            let ok = best.is_some_and(|(k, m)| {
-                let hit = (m.t - j.tt2000).abs() <= 910_000_000_000
+                .min_by_key(|m| (m.t - j.tt2000).abs());
+            if let Some(m) = best {
+                let dt = (m.t - j.tt2000) as f64 * 1e-9;
+                let ok = dt.abs() <= 910.0
                     && (m.d[0] - j.d_o1).abs() <= 0.030
                     && (m.d[1] - j.d_o2).abs() <= 0.030;
-                if hit {
-                    matched[k] = true;
-                }
-                hit
-            });
-            if !ok {
-                println!(
-                    "   missed jump {} {:?} d {:+.4} {:+.4}{}",
-                    j.time,
-                    j.cause,
-                    j.d_o1,
-                    j.d_o2,
-                    best.map_or(String::new(), |(_, m)| format!(
-                        " (nearest found {} d {:+.4} {:+.4})",
+                if ok {
+                    f.jumps_found += 1;
+                    // Only jumps in low range have a time that matters.
+                    if j.range == 0 {
+                        f.jump_dt_max_s = f.jump_dt_max_s.max(dt.abs());
+                    }
+                } else {
+                    println!(
+                        "   missed jump {} {:?} d {:+.4} {:+.4} (nearest found {} d {:+.4} {:+.4})",
+                        j.time,
+                        j.cause,
+                        j.d_o1,
+                        j.d_o2,
                         fgmcal::time::Tt2000(m.t),
                         m.d[0],
                         m.d[1]
-                    ))
-                );
-            }
-        }
-        for (k, m) in tab.model.jumps.iter().enumerate() {
-            if !matched[k] {
-                println!(
-                    "   unmatched found jump {} d {:+.4} {:+.4}",
-                    fgmcal::time::Tt2000(m.t),
-                    m.d[0],
-                    m.d[1]
-                );
-            }
-        }
-        // Rows per orbit that the model and the truth itself need at other tolerances
-        // (low-range ROI-or-not truth samples, the jumps as breaks).
-        let (mut tt, mut to1, mut to2) = (vec![], vec![], vec![]);
-        let mut tfiles: Vec<_> = std::fs::read_dir(&tdir)?
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "nc"))
-            .collect();
-        tfiles.sort();
-        for f in tfiles {
-            let d = read_truth_day(&f)?;
-            for k in 0..d.epoch.len() {
-                if d.range[k] == 0 && tt.last().is_none_or(|&l| d.epoch[k] > l) {
-                    tt.push(d.epoch[k]);
-                    to1.push(d.offsets[k][0] as f64);
-                    to2.push(d.offsets[k][1] as f64);
+                    );
                 }
             }
         }
-        let n_orb = tab.per_orbit.len().max(1) as f64;
-        let jt: Vec<i64> = ev.jumps.iter().map(|j| j.tt2000).collect();
-        let [m1, m2] = tab.model.eval(&tt);
-        let mut floor = String::new();
-        for tol in [0.010, 0.015, 0.020, 0.030] {
-            let c = fgmcal::table::compress::CompressConfig {
-                tolerance_nt: tol,
-                ..Default::default()
-            };
-            let nt = fgmcal::table::compress::compress(&tt, &to1, &to2, &jt, &c)?
-                .knots
-                .len();
-            let nm = fgmcal::table::compress::compress(&tt, &m1, &m2, &tab.model.breaks(), &c)?
-                .knots
-                .len();
-            floor += &format!(
-                "  {:.0} pT: model {:.1} truth {:.1}",
-                tol * 1e3,
-                nm as f64 / n_orb,
-                nt as f64 / n_orb
+        if tab.model.jumps.len() > f.jumps_found {
+            println!(
+                "   {} found jumps without a true one",
+                tab.model.jumps.len() - f.jumps_found
             );
         }
-        println!("   rows/orbit at{floor}");
-        let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
+        // Eclipse edges: the model's (ephemeris) against the simulator's.
+        for w in &ev.eclipses {
+            let m = tab
+                .model
+                .eclipses
+                .iter()
+                .min_by_key(|e| (e.shadow.start - w.start_tt2000).abs());
+            if let Some(m) = m {
+                let d = ((m.shadow.start - w.start_tt2000).abs())
+                    .max((m.shadow.end - w.end_tt2000).abs());
+                f.edge_dt_max_s = f.edge_dt_max_s.max(d as f64 * 1e-9);
+            }
+        }
+        // L2 with the final table: the spin tone of L2 − truth per ROI hour.
+        run_products(
+            &archive,
+            s,
+            i,
+            Level::L2,
+            &tab.table,
+            &[],
+            &[],
+            &out,
+            &cfg,
+            &|_, _| {},
+        )?;
+        let pulses: Vec<i64> = {
+            let mut v = Vec::new();
+            for d in days.values() {
+                v.extend(fgmcal::l1::read_sun(&d.path)?);
+            }
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        let phase_at = |x: i64| {
+            let k = pulses.partition_point(|&p| p <= x);
+            if k == 0 || k >= pulses.len() {
+                return f64::NAN;
+            }
+            let (a, b) = (pulses[k - 1], pulses[k]);
+            std::f64::consts::TAU * (x - a) as f64 / (b - a) as f64
+        };
+        let sname = s.to_string();
+        for p in walk(&out.join(&sname).join("fgm/srvy/l2"), "nc") {
+            let prod = read_nc(&p)?;
+            let (Some(PData::Tt2000(ep)), Some(PData::F32(b)), Some(PData::U32(fl))) = (
+                prod.var("Epoch").map(|v| v.data.clone()),
+                prod.var(&format!("{sname}_fgm_b_dmpa_srvy_l2"))
+                    .map(|v| v.data.clone()),
+                prod.var(&format!("{sname}_fgm_flag_srvy_l2"))
+                    .map(|v| v.data.clone()),
+            ) else {
+                return Err(format!("{}: missing variables", p.display()).into());
+            };
+            let mut k = 0;
+            while k < ep.len() {
+                let h0 = ep[k] - ep[k].rem_euclid(HOUR);
+                let k1 = ep.partition_point(|&x| x < h0 + HOUR);
+                let (mut re, mut im, mut n) = ([0.0f64; 2], [0.0f64; 2], 0usize);
+                for q in k..k1 {
+                    let ti = tt.partition_point(|&x| x < ep[q]);
+                    if fl[q] != 0 || ti >= tt.len() || tt[ti] != ep[q] || tr[ti] != 0 {
+                        continue;
+                    }
+                    if !roi(ep[q]) {
+                        continue;
+                    }
+                    let ph = phase_at(ep[q]);
+                    if !ph.is_finite() {
+                        continue;
+                    }
+                    for c in 0..2 {
+                        let d = (b[4 * q + c] - tb[ti][c]) as f64;
+                        re[c] += d * ph.cos();
+                        im[c] += d * ph.sin();
+                    }
+                    n += 1;
+                }
+                if n > 600 {
+                    for c in 0..2 {
+                        let amp = 2.0 * re[c].hypot(im[c]) / n as f64;
+                        f.l2_tone_max = f.l2_tone_max.max(amp);
+                    }
+                }
+                k = k1;
+            }
+        }
         println!(
-            "{s} {i}   {:7.1} pT {:7.1} pT   {:8.1} pT   {:>10}   {:8.1} {:3}   {} found / {} in truth",
-            rms(&ef) * 1e3,
-            p99(&ef) * 1e3,
-            rms(&ep) * 1e3,
-            if ef_d.is_empty() { "no eclipse".to_string() } else { format!("x{:.1}", rms(&ep_d) / rms(&ef_d)) },
-            rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64,
-            rows.iter().max().copied().unwrap_or(0),
-            tab.model.jumps.len(),
-            ev.jumps.len()
+            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
+            f.instrument,
+            f.sunlit_rms * 1e3,
+            f.sunlit_p99 * 1e3,
+            f.sunlit_max * 1e3,
+            f.after_exit_rms * 1e3,
+            f.around_entry_rms * 1e3,
+            f.eclipse_rms * 1e3,
+            f.rows_per_orbit,
+            f.rows_max,
+            f.truth_rows_per_orbit,
+            f.l2_tone_max * 1e3,
+            f.jumps_found,
+            f.jumps_true,
+            f.jump_dt_max_s,
+            f.edge_dt_max_s,
+            t0.elapsed().as_secs_f64()
         );
+        all.push(f);
+    }
+    // Goals (issue 18), every instrument.
+    let mut fails = Vec::new();
+    for f in &all {
+        let mut chk = |ok: bool, what: String| {
+            if !ok {
+                fails.push(format!("{}: {what}", f.instrument));
+            }
+        };
+        chk(f.sunlit_rms <= 0.010, format!("sunlit rms {:.1} pT > 10", f.sunlit_rms * 1e3));
+        chk(f.sunlit_p99 <= 0.030, format!("sunlit p99 {:.1} pT > 30", f.sunlit_p99 * 1e3));
+        let edge = f.after_exit_rms.max(f.around_entry_rms);
+        chk(edge <= 0.020, format!("edge rms {:.1} pT > 20", edge * 1e3));
+        chk(f.eclipse_rms <= 0.030, format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3));
+        chk(
+            f.rows_per_orbit <= f.truth_rows_per_orbit + 1e-9,
+            format!(
+                "rows/orbit {:.1} > truth {:.1}",
+                f.rows_per_orbit, f.truth_rows_per_orbit
+            ),
+        );
+        chk(f.l2_tone_max <= 0.020, format!("L2 tone {:.1} pT > 20", f.l2_tone_max * 1e3));
+    }
+    let json = serde_json::to_string_pretty(&all)?;
+    std::fs::write(dir.join("accuracy.json"), json)?;
+    if fails.is_empty() {
+        println!("goals: all met for {} instruments", all.len());
+    } else {
+        println!("goals not met ({}):", fails.len());
+        for x in &fails {
+            println!("  {x}");
+        }
     }
     Ok(())
 }

@@ -141,9 +141,10 @@ fn main() {
     for wpair in m.windows.windows(2) {
         let tb = h.orbits.iter().find(|o| o.1 > wpair[0].t_centre).unwrap().1;
         let temp = m.smoothed.temp_at(tb);
-        let (ecl, seg) = (m.is_eclipse(tb), m.segment_at(tb));
+        let seg = m.segment_at(tb);
         for ax in 0..2 {
-            let d = wpair[1].value(ax, tb, temp, ecl, seg) - wpair[0].value(ax, tb, temp, ecl, seg);
+            let (x, s) = m.drive_at(ax, tb);
+            let d = wpair[1].value(ax, tb, temp, seg, &x, s) - wpair[0].value(ax, tb, temp, seg, &x, s);
             naive = naive.max(d.abs());
         }
     }

@@ -1,6 +1,6 @@
 //! fgmcal: MMS FGM calibration archive processor.
 //!
-//! Data flows one way: `l1` → `orbit` → `offsets` → `tempmodel` → `table` →
+//! Data flows one way: `l1` → `orbit` (and `shadow`, the eclipses) → `offsets` → `tempmodel` → `table` →
 //! `calibrate` → `products` → `provenance`; `io` and `schema` hold every file format,
 //! `sim` writes simulated archives beside the chain.
 pub mod calibrate;
@@ -17,6 +17,7 @@ pub mod products;
 pub mod provenance;
 pub mod schema;
 pub mod sensor;
+pub mod shadow;
 pub mod sim;
 pub mod table;
 pub mod tempmodel;

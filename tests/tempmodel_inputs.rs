@@ -84,7 +84,7 @@ fn single_orbit_without_eclipse_and_junk_samples() {
     )
     .unwrap();
     assert!(m.jumps.is_empty() && m.smoothed.stretches.is_empty());
-    assert!(m.windows.iter().all(|w| w.e[0].is_none()));
+    assert!(m.windows.iter().all(|w| w.c[0].is_empty() && w.step[0].is_none()));
     let ts: Vec<i64> = h
         .samples
         .iter()

@@ -3,7 +3,7 @@
 #![allow(clippy::needless_range_loop)]
 use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
-use fgmcal::tempmodel::{fit_auto, thermal, TempModel, TempModelConfig};
+use fgmcal::tempmodel::{fit_auto, thermal, FitInputs, TempModel, TempModelConfig};
 
 fn history(seed: u64, jumps: bool) -> SynthHistory {
     let mut c = SynthConfig {
@@ -17,7 +17,15 @@ fn history(seed: u64, jumps: bool) -> SynthHistory {
 }
 
 fn model_with(h: &SynthHistory, cfg: &TempModelConfig) -> TempModel {
-    fit_auto(&h.samples, &h.hk_t, &h.hk_temp, &h.orbits, &[], cfg).unwrap()
+    fit_auto(
+        &h.samples,
+        &h.hk_t,
+        &h.hk_temp,
+        &h.orbits,
+        &FitInputs::default(),
+        cfg,
+    )
+    .unwrap()
 }
 
 /// As the pipeline fits: with the residual-step candidates, no spin candidates.

@@ -1,7 +1,7 @@
 //! `fgmcal simulate`: a simulated L1 archive with ground truth.
 
 use chrono::NaiveDate;
-use fgmcal::sim::{simulate, Phase, SimConfig};
+use fgmcal::sim::{simulate, Phase, Realism, SimConfig};
 use fgmcal::types::{Instrument, Spacecraft};
 use std::path::PathBuf;
 
@@ -27,6 +27,11 @@ pub struct Args {
     instruments: Vec<Instrument>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// How hard the simulated sky is: easy (default), hard (every item), or a
+    /// comma-separated list of prior_errors, pulse_jitter, penumbra, albedo, waves,
+    /// long_eclipses (docs/simulator.md).
+    #[arg(long, default_value = "easy")]
+    realism: Realism,
     /// Samples per second outside the ROI.
     #[arg(long, default_value_t = 8.0)]
     rate_slow: f64,
@@ -50,6 +55,7 @@ pub fn run(a: Args) -> i32 {
         cfg.instruments = a.instruments;
     }
     cfg.seed = a.seed;
+    cfg.realism = a.realism;
     cfg.rate_slow = a.rate_slow;
     cfg.rate_fast = a.rate_fast;
     cfg.deflate = (a.deflate > 0).then_some(a.deflate);

@@ -981,6 +981,18 @@ pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
     }
 }
 
+/// The field of a day: epoch, b_123 (the fill value kept), range.
+pub fn read_field(path: &Path) -> Result<(Vec<i64>, Vec<[f32; 3]>, Vec<u8>), L1Errors> {
+    match read_some(path, &["epoch", "b_123", "range"])?.as_mut_slice() {
+        [Values::I64(t), Values::F32(b), Values::U8(r)] if b.len() == 3 * t.len() && r.len() == t.len() => Ok((
+            std::mem::take(t),
+            b.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            std::mem::take(r),
+        )),
+        _ => Err(len_mismatch(path, "b_123")),
+    }
+}
+
 /// The sensor temperature of a day: hk_epoch, temp_sensor.
 pub fn read_hk(path: &Path) -> Result<(Vec<i64>, Vec<f32>), L1Errors> {
     match read_some(path, &["hk_epoch", "temp_sensor"])?.as_mut_slice() {

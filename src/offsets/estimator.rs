@@ -33,6 +33,7 @@ pub enum InitialGuess {
 
 /// Configuration of [`estimate_interval`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EstimatorConfig {
     /// Nuisance model (default [`Nuisance::CubicSpline`]).
     pub nuisance: Nuisance,
@@ -59,6 +60,13 @@ pub struct EstimatorConfig {
     pub psd_band_outer: f64,
     /// Minimum number of independent frequency bins per band (default 4).
     pub min_psd_bins: f64,
+    /// Reject a spin-frequency line the offset cannot make: the despun field's
+    /// counter-rotating component at f_s (the 2 f_s side band in the spinning frame,
+    /// which a linearly polarised wave near f_s has and an offset has not) above this
+    /// many σ (default 4; 0: no check) ...
+    pub line_nsigma: f64,
+    /// ... and above this, nT (default 0.005).
+    pub line_min_nt: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -76,6 +84,8 @@ impl Default for EstimatorConfig {
             psd_band_inner: 1.08,
             psd_band_outer: 1.8,
             min_psd_bins: 4.0,
+            line_nsigma: 4.0,
+            line_min_nt: 0.005,
         }
     }
 }
@@ -109,6 +119,9 @@ impl EstimatorConfig {
         }
         if !(self.min_psd_bins >= 1.0) {
             return bad("min_psd_bins must be ≥ 1");
+        }
+        if !(self.line_nsigma >= 0.0 && self.line_min_nt >= 0.0) {
+            return bad("line_nsigma and line_min_nt must be ≥ 0");
         }
         if let Nuisance::PerSpinPolynomial { degree } = self.nuisance {
             if degree > 5 {
@@ -146,6 +159,10 @@ pub struct SpinFit {
     pub duration_s: f64,
     /// Median corrected `|B⊥|`, nT.
     pub median_bperp_nt: f64,
+    /// Amplitude of the despun field's counter-rotating line at f_s, nT (an offset
+    /// makes none; a linearly polarised wave as much as its co-rotating part).
+    #[serde(default)]
+    pub counter_rotating_nt: f64,
 }
 
 /// Outcome of [`estimate_interval`].
@@ -475,6 +492,28 @@ pub fn estimate_interval(
         [white * ainv[1][0], white * ainv[1][1]],
     ];
     let sigma = [cov[0][0].sqrt(), cov[1][1].sqrt()];
+    // The counter-rotating line: fit Re and Im of the despun corrected field with
+    // (cos φ, sin φ) after the nuisance, w = C₊ e^{iφ} + C₋ e^{−iφ}.
+    let phase = |i: usize| std::f64::consts::TAU * (spin_index[i] as f64 + frac[i]);
+    let despun = |i: usize| {
+        let (ex, ey) = (bx[i] - d[0], by[i] - d[1]);
+        let (s, c) = phase(i).sin_cos();
+        (c * ex - s * ey, s * ex + c * ey)
+    };
+    let fit_re = normal_equations(&basis, &chol, n_valid, |i| {
+        let (s, c) = phase(i).sin_cos();
+        (c, s, despun(i).0)
+    })
+    .solve();
+    let fit_im = normal_equations(&basis, &chol, n_valid, |i| {
+        let (s, c) = phase(i).sin_cos();
+        (c, s, despun(i).1)
+    })
+    .solve();
+    let counter = match (fit_re, fit_im) {
+        (Some([ar, br]), Some([ai, bi])) => 0.5 * (ar - bi).hypot(ai + br),
+        _ => f64::NAN,
+    };
     let fit = SpinFit {
         d_nt: d,
         sigma_nt: sigma,
@@ -488,6 +527,7 @@ pub fn estimate_interval(
         sample_rate_hz: sample_rate,
         duration_s: duration,
         median_bperp_nt: median_bperp,
+        counter_rotating_nt: counter,
     };
     let reason = if !converged {
         Some(RejectReason::NotConverged { iterations })
@@ -499,10 +539,24 @@ pub fn estimate_interval(
         Some(RejectReason::InsufficientSpectrum)
     } else {
         let smax = sigma[0].max(sigma[1]);
-        (!(smax <= cfg.sigma_threshold_nt)).then_some(RejectReason::SigmaTooLarge {
-            sigma_nt: smax,
-            threshold_nt: cfg.sigma_threshold_nt,
-        })
+        // σ of each component of C₋ is about σ_d/√2 (half the sum of two amplitudes).
+        let sc = smax / std::f64::consts::SQRT_2;
+        if !(smax <= cfg.sigma_threshold_nt) {
+            Some(RejectReason::SigmaTooLarge {
+                sigma_nt: smax,
+                threshold_nt: cfg.sigma_threshold_nt,
+            })
+        } else if cfg.line_nsigma > 0.0
+            && counter > cfg.line_min_nt
+            && counter > cfg.line_nsigma * sc
+        {
+            Some(RejectReason::SpinLineNotOffset {
+                counter_nt: counter,
+                sigma_nt: sc,
+            })
+        } else {
+            None
+        }
     };
     Ok(OffsetEstimate {
         fit: Some(fit),

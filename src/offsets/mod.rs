@@ -27,6 +27,7 @@ mod estimator;
 mod intervals;
 mod sensor;
 mod spectrum;
+pub mod spintone;
 pub mod synth;
 
 pub use estimator::{
@@ -128,6 +129,14 @@ pub enum RejectReason {
         /// Configured threshold, nT.
         threshold_nt: f64,
     },
+    /// The despun field has a counter-rotating line at the spin frequency: the tone
+    /// comes (at least partly) from a wave near f_s, not from an offset.
+    SpinLineNotOffset {
+        /// Amplitude of the counter-rotating line, nT.
+        counter_nt: f64,
+        /// Its 1σ per component, nT.
+        sigma_nt: f64,
+    },
 }
 
 impl std::fmt::Display for RejectReason {
@@ -166,6 +175,15 @@ impl std::fmt::Display for RejectReason {
                 "error estimate {:.1} pT exceeds threshold {:.1} pT",
                 1e3 * sigma_nt,
                 1e3 * threshold_nt
+            ),
+            RejectReason::SpinLineNotOffset {
+                counter_nt,
+                sigma_nt,
+            } => write!(
+                f,
+                "counter-rotating spin line of {:.1} pT (σ {:.1} pT): a wave near the spin frequency",
+                1e3 * counter_nt,
+                1e3 * sigma_nt
             ),
         }
     }

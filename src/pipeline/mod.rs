@@ -2,6 +2,7 @@
 //! each orbit or day needs from the archive, and hands arrays to the science
 //! modules.
 
+pub mod edges;
 pub mod offsets_stage;
 pub mod plan;
 pub mod products_stage;

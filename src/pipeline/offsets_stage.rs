@@ -30,6 +30,7 @@ pub const REASON_CODES: &[(u8, &str)] = &[
     (12, "sigma_too_large"),
     (13, "no_temperature"),
     (14, "no_calibration"),
+    (15, "spin_line_not_offset"),
 ];
 
 pub fn reason_code(r: &RejectReason) -> u8 {
@@ -46,6 +47,7 @@ pub fn reason_code(r: &RejectReason) -> u8 {
         RejectReason::DegenerateGeometry => 10,
         RejectReason::InsufficientSpectrum => 11,
         RejectReason::SigmaTooLarge { .. } => 12,
+        RejectReason::SpinLineNotOffset { .. } => 15,
     }
 }
 

@@ -313,6 +313,10 @@ pub fn run_tables_with(
             let mut p = base(k.t);
             p.o[0] = k.o[0];
             p.o[1] = k.o[1];
+            // The spin-axis coupling the model found, as a correction of dTheta.
+            let dth = model.dtheta_correction_deg([p.g[0], p.g[1]]);
+            p.dtheta[0] += dth[0];
+            p.dtheta[1] += dth[1];
             CalRow {
                 valid_from: Tt2000(k.t),
                 range: FieldRange::Low,
@@ -377,6 +381,8 @@ pub fn run_tables_with(
 /// went into it; [`run_tables_with`] compresses and stores it, `fgmcal plot` draws it.
 pub struct ModelFit {
     pub model: tempmodel::TempModel,
+    /// The eclipses along the ephemeris (every one, also those the model ignores).
+    pub eclipses: Vec<crate::shadow::Eclipse>,
     /// Low-range sample times of the whole archive, sorted: filled by [`fit_model`]
     /// only (the tables stage streams them a day at a time instead).
     pub epoch: Vec<i64>,
@@ -493,12 +499,14 @@ fn fit_model_in(
             .filter(|&t| t > a && t < b),
         );
     }
-    let samples: Vec<OffsetSample> = offsets
+    let mut samples: Vec<OffsetSample> = offsets
         .iter()
         .chain(extra.iter())
         .flat_map(|o| o.rows.iter())
         .map(|r| OffsetSample {
             t: r.t_center,
+            t_start: r.t_start,
+            t_end: r.t_end,
             orbit: r.orbit,
             o: r.o,
             sigma: r.sigma,
@@ -506,8 +514,10 @@ fn fit_model_in(
             dtdt: r.dtemp_dt,
             good: r.good,
             roi: r.roi,
+            bz: f64::NAN,
         })
         .collect();
+    super::edges::fill_bz(days, prior, &mut samples)?;
     // Housekeeping of the span (and a day around it for the smoothing windows), one
     // sample per time: 10 s cadence, small beside the samples.
     let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
@@ -532,13 +542,32 @@ fn fit_model_in(
         .iter()
         .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
         .collect();
-    let model = tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, &candidates, &cfg.tempmodel)
-        .map_err(|e| PipelineError::TempModel {
-        context: ctx(),
-        source: e,
-    })?;
+    // Eclipse edges from the ephemeris; in-orbit jumps placed to a spin, then refitted.
+    let eclipses = super::edges::eclipses_in(days, t_first, t_last, cfg)?;
+    let mut inputs = tempmodel::FitInputs {
+        candidates: &candidates,
+        eclipses: Some(&eclipses),
+        placed_jumps: &[],
+        tau_s: None,
+    };
+    let fit = |inputs: &tempmodel::FitInputs| {
+        tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, inputs, &cfg.tempmodel).map_err(|e| {
+            PipelineError::TempModel {
+                context: ctx(),
+                source: e,
+            }
+        })
+    };
+    let mut model = fit(&inputs)?;
+    let placed = super::edges::place_jumps(days, prior, &model, &orbits, cfg)?;
+    if !placed.is_empty() {
+        inputs.placed_jumps = &placed;
+        inputs.tau_s = Some(model.tau_s);
+        model = fit(&inputs)?;
+    }
     Ok(ModelFit {
         model,
+        eclipses,
         epoch: Vec::new(),
         orbits,
         extra,

@@ -380,20 +380,13 @@ fn minmax(v: impl Iterator<Item = f64>) -> (f64, f64) {
         })
 }
 
-/// o^A(T) (+ δ(T) on the eclipse branch) + `shift` over the temperatures of `pts`.
-fn curve(w: &WindowFit, axis: usize, eclipse: bool, temps: &[f64], shift: f64) -> Vec<(f64, f64)> {
+/// o^A(T) + `shift` over the temperatures of `pts` (the eclipse branch adds the
+/// time-dependent response H(t), which is no curve in T).
+fn curve(w: &WindowFit, axis: usize, temps: &[f64], shift: f64) -> Vec<(f64, f64)> {
     let (a, b) = minmax(temps.iter().copied());
     tgrid(a, b)
         .into_iter()
-        .map(|t| {
-            let mut v = w.a[axis].eval(t) + shift;
-            if eclipse {
-                if let Some(e) = &w.e[axis] {
-                    v += e.eval(t);
-                }
-            }
-            (t, v)
-        })
+        .map(|t| (t, w.a[axis].eval(t) + shift))
         .collect()
 }
 
@@ -419,17 +412,12 @@ fn trajectory(
     out
 }
 
-/// The switch-transient part of the window's value for a sample (recovery after an
-/// eclipse on the ambient branch, onset on the eclipse branch).
-fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow, eclipse: bool) -> f64 {
-    let seg = m
-        .segment_at(r.t_center)
-        .min(w.levels.len().saturating_sub(1));
-    let rec = m.switch_time(r.t_center, eclipse);
-    let with = w.value_rec(axis, r.t_center, r.temp_sensor, eclipse, rec, seg);
-    let without = w.value(axis, r.t_center, r.temp_sensor, eclipse, seg);
-    if (with - without).is_finite() {
-        with - without
+/// The window's eclipse response H at a sample (what the model adds to o^A there).
+fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 {
+    let (x, s) = m.drive_at(axis, r.t_center);
+    let v = w.response(axis, &x, s);
+    if v.is_finite() {
+        v
     } else {
         0.0
     }
@@ -517,7 +505,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
             let ta: Vec<f64> = rows.iter().map(|r| r.temp_sensor).collect();
             line(
                 &mut c,
-                &curve(w, axis, false, &ta, lv_c),
+                &curve(w, axis, &ta, lv_c),
                 f64::INFINITY,
                 GREY.stroke_width(2),
             )?;
@@ -696,15 +684,13 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
                             let e = is_eclipse(r, &d);
                             let v = r.o[axis]
                                 - level_at(&fit.model, &w, axis, r.t_center)
-                                - transient(&fit.model, &w, axis, r, e);
+                                - transient(&fit.model, &w, axis, r);
                             o[usize::from(e)].push((r.temp_sensor, v));
                         }
                         let ta: Vec<f64> = o[0].iter().map(|p| p.0).collect();
                         let te: Vec<f64> = o[1].iter().map(|p| p.0).collect();
-                        o[2] = curve(&w, axis, false, &ta, 0.0);
-                        if w.e[axis].is_some() {
-                            o[3] = curve(&w, axis, true, &te, 0.0);
-                        }
+                        o[2] = curve(&w, axis, &ta, 0.0);
+                        let _ = te;
                     }
                     let version = d
                         .final_table

@@ -6,6 +6,7 @@
 
 pub mod data;
 mod draw;
+mod edges;
 mod kinds;
 mod spintone;
 
@@ -33,7 +34,7 @@ pub enum PlotError {
     Png { path: PathBuf, detail: String },
     #[error("invalid orbit list '{0}': expected N, N-M or a comma-separated list of them")]
     Orbits(String),
-    #[error("unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone)")]
+    #[error("unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone, edges)")]
     Kind(String),
 }
 
@@ -52,16 +53,19 @@ pub enum Kind {
     Tables,
     /// Spectrum of the despun field about the spin frequency, L2pre and L2.
     Spintone,
+    /// Eclipse edges from the ephemeris beside those of the dT_S/dt criterion.
+    Edges,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 6] = [
+    pub const ALL: [Kind; 7] = [
         Kind::Week,
         Kind::Temperature,
         Kind::Branches,
         Kind::Epoch,
         Kind::Tables,
         Kind::Spintone,
+        Kind::Edges,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -72,6 +76,7 @@ impl Kind {
             Kind::Epoch => "epoch",
             Kind::Tables => "tables",
             Kind::Spintone => "spintone",
+            Kind::Edges => "edges",
         }
     }
 
@@ -84,6 +89,7 @@ impl Kind {
             Kind::Epoch => (1600, 1200),
             Kind::Tables => (1600, 1000),
             Kind::Spintone => (1600, 900),
+            Kind::Edges => (1600, 800),
         }
     }
 }
@@ -200,6 +206,7 @@ pub fn plot(kind: Kind, req: &PlotRequest) -> Result<PlotReport, PlotError> {
                 Kind::Epoch => kinds::epoch(req, &d),
                 Kind::Tables => kinds::tables(req, &d),
                 Kind::Spintone => spintone::spintone(req, &d),
+                Kind::Edges => edges::edges(req, &d),
                 Kind::Branches => Err(PlotError::Kind("branches".into())),
             }
         })();

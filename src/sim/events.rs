@@ -2,6 +2,8 @@
 
 use super::attitude::Attitude;
 use super::field::FieldModel;
+use super::fluct::WavePacket;
+use super::realism::Realism;
 use super::instrument::{InstModel, JumpCause};
 use super::orbit::{OrbitDesign, Tetra};
 use super::SimError;
@@ -10,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 pub const EVENTS_SCHEMA: &str = "fgmcal/sim-events";
-pub const EVENTS_VERSION: &str = "1.0.0";
+pub const EVENTS_VERSION: &str = "1.1.0";
 
 /// A time interval [start, end), TT2000 ns with ISO 8601 UTC for reading.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -84,6 +86,9 @@ pub struct SimParameters {
     pub rate_slow: f64,
     pub rate_fast: f64,
     pub deflate: Option<i32>,
+    /// Hard-realism items of the run (absent before 1.1.0: none).
+    #[serde(default)]
+    pub realism: Realism,
     pub software: String,
     pub orbit: OrbitDesign,
     pub tetra: Tetra,
@@ -104,7 +109,12 @@ pub struct TruthEvents {
     /// noise, quantisation, ranging, prior.
     pub instrument_model: InstModel,
     pub jumps: Vec<JumpEvent>,
+    /// Shadow passages, first loss of sunlight to full sunlight (with the sharp umbra,
+    /// the umbra itself).
     pub eclipses: Vec<Interval>,
+    /// The umbra inside each passage, in the same order (None: a penumbral eclipse).
+    #[serde(default)]
+    pub umbrae: Vec<Option<Interval>>,
     pub manoeuvres: Vec<ManoeuvreEvent>,
     pub perigees: Vec<PerigeeEvent>,
     pub active_periods: Vec<ActiveEvent>,
@@ -112,6 +122,12 @@ pub struct TruthEvents {
     pub gaps: Vec<Interval>,
     /// Fast-survey intervals (r ≥ 9 RE).
     pub roi: Vec<Interval>,
+    /// True times of the sun pulses missing from L1 (`pulse_jitter`), TT2000 ns.
+    #[serde(default)]
+    pub missing_pulses: Vec<i64>,
+    /// Compressional wave packets overlapping the run (`waves`).
+    #[serde(default)]
+    pub waves: Vec<WavePacket>,
 }
 
 /// Read an events file.

@@ -192,3 +192,68 @@ pub fn active_periods(seed: u64, t_day0: i64, first_day: i64, last_day: i64) -> 
     out.sort_by_key(|p| p.start_tt2000);
     out
 }
+
+/// A narrow-band compressional wave packet (Pc3–Pc4): δB = A·w(t)·cos(2πf(t − t_c) + φ)
+/// along the background field, w a Hann window over [t_c − D/2, t_c + D/2].
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct WavePacket {
+    pub centre_tt2000: i64,
+    pub duration_s: f64,
+    pub freq_hz: f64,
+    pub amp_nt: f64,
+    pub phase: f64,
+}
+
+impl WavePacket {
+    pub fn start(&self) -> i64 {
+        self.centre_tt2000 - (self.duration_s * 0.5e9) as i64
+    }
+    pub fn end(&self) -> i64 {
+        self.centre_tt2000 + (self.duration_s * 0.5e9) as i64
+    }
+    /// The compressional amplitude at t, nT.
+    pub fn at(&self, t: i64) -> f64 {
+        let s = (t - self.centre_tt2000) as f64 * 1e-9;
+        let x = s / self.duration_s;
+        if x.abs() >= 0.5 {
+            return 0.0;
+        }
+        let w = 0.5 * (1.0 + (2.0 * std::f64::consts::PI * x).cos());
+        self.amp_nt * w * (2.0 * std::f64::consts::PI * self.freq_hz * s + self.phase).cos()
+    }
+}
+
+/// Probability that a packet's frequency lies within ±5 mHz of the 50 mHz spin line.
+pub const WAVE_NEAR_SPIN_PROB: f64 = 0.4;
+
+/// Wave packets around the active periods (Pc3–Pc4 occur during and after activity):
+/// 1–3 per period, centred from 1 h before its start to 2 h after its end, lasting
+/// 15–90 min (log-uniform), amplitude 0.05–0.6 nT (log-uniform), frequency within
+/// 45–55 mHz with probability `WAVE_NEAR_SPIN_PROB`, else log-uniform in 10–80 mHz.
+/// Each period draws from its own stream (keyed by its start), so the packets are
+/// shared by the four spacecraft and do not depend on the run length.
+pub fn wave_packets(seed: u64, actives: &[ActivePeriod]) -> Vec<WavePacket> {
+    let mut out = Vec::new();
+    for a in actives {
+        let mut r = rng::stream(seed, &[tag::WAVES, a.start_tt2000 as u64]);
+        let n = r.gen_range(1..4);
+        for _ in 0..n {
+            let span = (a.end_tt2000 - a.start_tt2000) as f64 * 1e-9 + 3.0 * 3600.0;
+            let c = a.start_tt2000 - 3_600_000_000_000 + (r.gen::<f64>() * span * 1e9) as i64;
+            let freq = if r.gen::<f64>() < WAVE_NEAR_SPIN_PROB {
+                rng::uniform(&mut r, 0.045, 0.055)
+            } else {
+                rng::log_uniform(&mut r, 0.010, 0.080)
+            };
+            out.push(WavePacket {
+                centre_tt2000: c,
+                duration_s: rng::log_uniform(&mut r, 900.0, 5400.0),
+                freq_hz: freq,
+                amp_nt: rng::log_uniform(&mut r, 0.05, 0.6),
+                phase: rng::uniform(&mut r, 0.0, 2.0 * std::f64::consts::PI),
+            });
+        }
+    }
+    out.sort_by_key(|w| w.centre_tt2000);
+    out
+}

@@ -201,6 +201,12 @@ pub struct InstModel {
     /// Prior O1, O2 per range (true value at the reference plus an error of 0.1–0.5 nT).
     pub prior_o_low: [f64; 2],
     pub prior_o_high: [f64; 2],
+    /// The prior's non-offset parameters per range where they differ from the truth
+    /// (hard realism `prior_errors`); None: the prior carries the true ones.
+    #[serde(default)]
+    pub prior_cal_low: Option<CalParams>,
+    #[serde(default)]
+    pub prior_cal_high: Option<CalParams>,
 }
 
 fn round6(x: f64) -> f64 {
@@ -240,6 +246,7 @@ impl InstModel {
             ph2: rng::uniform(&mut r, 0.0, 2.0 * PI),
             delta_eclipse: rng::uniform(&mut r, 48.0, 52.0),
             tau_s: rng::uniform(&mut r, 19_000.0, 23_000.0),
+            albedo_degc: 0.0,
         };
         let thermal_electronics = ThermalParams {
             t_sun: 26.0 + rng::uniform(&mut r, -3.0, 3.0),
@@ -249,6 +256,7 @@ impl InstModel {
             ph2: rng::uniform(&mut r, 0.0, 2.0 * PI),
             delta_eclipse: rng::uniform(&mut r, 6.0, 9.0),
             tau_s: rng::uniform(&mut r, 6_000.0, 9_000.0),
+            albedo_degc: 0.0,
         };
         let tc = t_sun - T_CENTER_BELOW_SUN;
         let sensor = |axis: u8, r: &mut rand_chacha::ChaCha8Rng| {
@@ -344,7 +352,39 @@ impl InstModel {
             hk_offset_s,
             prior_o_low,
             prior_o_high,
+            prior_cal_low: None,
+            prior_cal_high: None,
         }
+    }
+
+    /// Gives the prior errors in its ten non-offset parameters (hard realism): gains
+    /// off by 0.5–1.5·10⁻³, dTheta and dPhi by 0.01–0.05°, U3a and U3b by the sines
+    /// of 0.01–0.05°, each with a random sign, from its own stream.
+    pub fn perturb_prior(&mut self, seed: u64) {
+        let ii = match self.instrument {
+            Instrument::Afg => 0u64,
+            Instrument::Dfg => 1,
+        };
+        let mut r = rng::stream(
+            seed,
+            &[tag::PRIOR_ERR, self.spacecraft.number() as u64, ii],
+        );
+        let mut draw = |p: &CalParams| {
+            let mut q = *p;
+            let mut e = |lo: f64, hi: f64| rng::sign(&mut r) * rng::uniform(&mut r, lo, hi);
+            for g in q.g.iter_mut() {
+                *g = round6(*g * (1.0 + e(0.5e-3, 1.5e-3)));
+            }
+            for a in q.dtheta.iter_mut().chain(q.dphi.iter_mut()) {
+                *a = round6(*a + e(0.01, 0.05));
+            }
+            for u in q.u3.iter_mut() {
+                *u = round6(*u + e(0.01, 0.05).to_radians().sin());
+            }
+            q
+        };
+        self.prior_cal_low = Some(draw(&self.cal_low));
+        self.prior_cal_high = Some(draw(&self.cal_high));
     }
 
     /// The true sensor-model parameters of a range with the given offsets.
@@ -354,8 +394,22 @@ impl InstModel {
         p
     }
 
-    /// The prior calibration's parameters (ten exact, O1/O2 first guesses).
+    /// The prior calibration's parameters (ten exact unless `perturb_prior` was
+    /// called, O1/O2 first guesses).
     pub fn prior_params(&self, high: bool) -> CalParams {
+        let mut p = self.prior_params_exact(high);
+        let other = if high {
+            self.prior_cal_high
+        } else {
+            self.prior_cal_low
+        };
+        if let Some(q) = other {
+            p = CalParams { o: p.o, ..q };
+        }
+        p
+    }
+
+    fn prior_params_exact(&self, high: bool) -> CalParams {
         if high {
             self.params(
                 true,

@@ -19,11 +19,13 @@ pub mod fluct;
 pub mod geo;
 pub mod instrument;
 pub mod orbit;
+pub mod realism;
 mod rng;
 pub mod thermal;
 pub mod truth;
 
 pub use events::{read_events, TruthEvents};
+pub use realism::Realism;
 pub use truth::{read_truth_day, TruthDay};
 
 use crate::io::{atomic, calcsv, IoError};
@@ -36,7 +38,7 @@ use attitude::{Attitude, Manoeuvre};
 use chrono::NaiveDate;
 use events::{ActiveEvent, Interval, JumpEvent, ManoeuvreEvent, PerigeeEvent, SimParameters};
 use field::FieldModel;
-use fluct::{ActivePeriod, FluctState};
+use fluct::{ActivePeriod, FluctState, WavePacket};
 use geo::{Frames, RE_KM, V3};
 use instrument::{InstModel, Jump, JumpCause, JumpTable};
 use orbit::{Orbit, OrbitDesign, Orientation};
@@ -48,7 +50,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
-use thermal::{in_intervals, ThermalGrid};
+use thermal::{in_intervals, Shade, ThermalGrid};
 
 /// Mission phase: 1a dayside apogee (no eclipses), 1x nightside apogee (eclipse season).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -89,6 +91,8 @@ pub struct SimConfig {
     pub spacecraft: Vec<Spacecraft>,
     pub instruments: Vec<Instrument>,
     pub seed: u64,
+    /// Hard-realism items (default: none, the easy sky).
+    pub realism: Realism,
     /// S/s outside the ROI.
     pub rate_slow: f64,
     /// S/s inside the ROI (r ≥ 9 RE).
@@ -108,6 +112,7 @@ impl SimConfig {
             spacecraft: Spacecraft::ALL.to_vec(),
             instruments: Instrument::ALL.to_vec(),
             seed: 1,
+            realism: Realism::default(),
             rate_slow: 8.0,
             rate_fast: 16.0,
             deflate: Some(1),
@@ -162,6 +167,12 @@ const WARMUP_DAYS: i64 = 3;
 /// perigees without a jump (the next one is forced).
 pub const PERIGEE_JUMP_PROB: f64 = 0.3;
 pub const MAX_PERIGEES_WITHOUT_JUMP: usize = 5;
+/// Hard realism: σ of the sun-pulse jitter, s, and the chance that a pulse is missing.
+pub const PULSE_JITTER_S: f64 = 0.003;
+pub const PULSE_MISSING_PROB: f64 = 1.0 / 2000.0;
+/// Hard realism: range of the perigee heating amplitude, °C (its after-cooling peaks
+/// near the −0.0005 °C/s eclipse threshold).
+pub const ALBEDO_DEGC: (f64, f64) = (90.0, 135.0);
 /// Samples per noise chunk (its own random stream).
 const CHUNK: usize = 16_384;
 pub const VERSION: Version = Version(1, 0, 0);
@@ -202,13 +213,19 @@ struct ScPlan {
     sc: Spacecraft,
     orbit: Orbit,
     attitude: Attitude,
+    /// Shadow passages (any shadow), and how the shadow is modelled.
     eclipses: Vec<(i64, i64)>,
+    shade: Shade,
     roi: Vec<(i64, i64)>,
     grid: Vec<i64>,
     fast: Vec<bool>,
     /// Grid index range of each day.
     day_idx: Vec<(usize, usize)>,
+    /// The true sun pulses (the spin phase) and the ones L1 carries (jittered, some
+    /// missing with `pulse_jitter`; else the same).
     pulses: Vec<i64>,
+    pulses_l1: Vec<i64>,
+    missing_pulses: Vec<i64>,
     state_t: Vec<i64>,
     state_pos: Vec<V3>,
     state_axis: Vec<V3>,
@@ -242,6 +259,7 @@ struct Run<'a> {
     design: OrbitDesign,
     field: FieldModel,
     actives: Vec<ActivePeriod>,
+    waves: Vec<WavePacket>,
     total: u64,
     done: AtomicU64,
     progress: &'a (dyn Fn(u64, u64) + Sync),
@@ -291,7 +309,8 @@ pub fn simulate(
         Phase::P1a => Orientation::Dayside,
         Phase::P1x => Orientation::Nightside,
     };
-    let design = orbit::design(orientation, t_ref, horizon).ok_or_else(|| SimError::Design {
+    let long = cfg.realism.long_eclipses.then_some(orbit::LONG_ECLIPSES);
+    let design = orbit::design_with(orientation, t_ref, horizon, long).ok_or_else(|| SimError::Design {
         phase: cfg.phase,
         start: cfg.start,
         detail: "no apogee direction within the 28° inclination keeps the track out of the umbra"
@@ -299,6 +318,11 @@ pub fn simulate(
     })?;
     let field = FieldModel::generate(cfg.seed, t_start);
     let actives = fluct::active_periods(cfg.seed, t_start, -1, cfg.days as i64 + 1);
+    let waves = if cfg.realism.waves {
+        fluct::wave_packets(cfg.seed, &actives)
+    } else {
+        Vec::new()
+    };
     let mut run = Run {
         cfg,
         l1_root: cfg.out.join("l1"),
@@ -311,6 +335,7 @@ pub fn simulate(
         design,
         field,
         actives,
+        waves,
         total: 0,
         done: AtomicU64::new(0),
         progress,
@@ -442,7 +467,12 @@ fn plan_sc(run: &Run, sc: Spacecraft, insts: &[Instrument], sched: &[(i64, i64)]
     );
     let margin = (AUX_MARGIN_S * 1e9) as i64;
     let warm = run.t_start - WARMUP_DAYS * DAY_NS;
-    let eclipses = orbit::eclipses(&orbit, warm, run.t_end + DAY_NS);
+    let shade = if cfg.realism.penumbra {
+        Shade::Cone(orbit::shadow_passes(&orbit, warm, run.t_end + DAY_NS))
+    } else {
+        Shade::Sharp(orbit::eclipses(&orbit, warm, run.t_end + DAY_NS))
+    };
+    let eclipses = shade.spans();
     let roi = orbit.roi(run.t_start - DAY_NS, run.t_end + DAY_NS);
     // Sample grid: spacing 1/rate, the rate chosen at each sample from the ROI.
     let dt_slow = (1e9 / cfg.rate_slow).round() as i64;
@@ -469,6 +499,11 @@ fn plan_sc(run: &Run, sc: Spacecraft, insts: &[Instrument], sched: &[(i64, i64)]
         })
         .collect();
     let pulses = attitude.sun_pulses(run.t_start - margin - 60 * NS, run.t_end + margin + 60 * NS);
+    let (pulses_l1, missing_pulses) = if cfg.realism.pulse_jitter {
+        jitter_pulses(cfg.seed, n, &pulses)
+    } else {
+        (pulses.clone(), Vec::new())
+    };
     let st = (STATE_CADENCE_S * 1e9) as i64;
     let state_t: Vec<i64> = (0..)
         .map(|k| run.t_start - 15 * st + k * st)
@@ -483,18 +518,21 @@ fn plan_sc(run: &Run, sc: Spacecraft, insts: &[Instrument], sched: &[(i64, i64)]
         .unzip();
     let insts = insts
         .par_iter()
-        .map(|&inst| plan_inst(run, sc, inst, &orbit, &eclipses, &manoeuvres))
+        .map(|&inst| plan_inst(run, sc, inst, &orbit, &shade, &manoeuvres))
         .collect();
     ScPlan {
         sc,
         orbit,
         attitude,
         eclipses,
+        shade,
         roi,
         grid,
         fast,
         day_idx,
         pulses,
+        pulses_l1,
+        missing_pulses,
         state_t,
         state_pos,
         state_axis,
@@ -510,17 +548,47 @@ fn inst_id(inst: Instrument) -> u64 {
     }
 }
 
+/// Sun pulses as the spacecraft reports them: each jittered by N(0, `PULSE_JITTER_S`)
+/// and missing with probability `PULSE_MISSING_PROB` (never two in a row). Returns
+/// (reported pulses, the true times of the missing ones).
+fn jitter_pulses(seed: u64, sc: u8, pulses: &[i64]) -> (Vec<i64>, Vec<i64>) {
+    let mut r = rng::stream(seed, &[rng::tag::PULSE, sc as u64]);
+    let mut out = Vec::with_capacity(pulses.len());
+    let mut missing = Vec::new();
+    let n = pulses.len();
+    for (k, &t) in pulses.iter().enumerate() {
+        let e: f64 = r.sample(StandardNormal);
+        let gone = r.gen::<f64>() < PULSE_MISSING_PROB;
+        let prev_gone = missing.last().is_some_and(|&m| k > 0 && m == pulses[k - 1]);
+        // Keep the first and last pulses (the series must cover the span).
+        if gone && !prev_gone && k > 2 && k + 3 < n {
+            missing.push(t);
+            continue;
+        }
+        out.push(t + (e * PULSE_JITTER_S * 1e9).round() as i64);
+    }
+    (out, missing)
+}
+
 fn plan_inst(
     run: &Run,
     sc: Spacecraft,
     inst: Instrument,
     orbit: &Orbit,
-    eclipses: &[(i64, i64)],
+    shade: &Shade,
     manoeuvres: &[(i64, Manoeuvre)],
 ) -> InstPlan {
     let seed = run.cfg.seed;
     let (n, ii) = (sc.number() as u64, inst_id(inst));
-    let model = InstModel::generate(seed, sc, inst, run.t_start);
+    let mut model = InstModel::generate(seed, sc, inst, run.t_start);
+    if run.cfg.realism.prior_errors {
+        model.perturb_prior(seed);
+    }
+    if run.cfg.realism.albedo {
+        let mut r = rng::stream(seed, &[rng::tag::ALBEDO, n, ii]);
+        model.thermal_sensor.albedo_degc = rng::uniform(&mut r, ALBEDO_DEGC.0, ALBEDO_DEGC.1);
+        model.thermal_electronics.albedo_degc = 0.2 * model.thermal_sensor.albedo_degc;
+    }
     let margin = (AUX_MARGIN_S * 1e9) as i64;
     let warm = run.t_start - WARMUP_DAYS * DAY_NS;
     let hyst = [
@@ -532,7 +600,7 @@ fn plan_inst(
         model.thermal_electronics,
         hyst,
         orbit,
-        eclipses,
+        shade.clone(),
         warm,
         run.t_end + margin + 60 * NS,
     );
@@ -686,7 +754,13 @@ fn sc_day(run: &Run, p: &ScPlan, ts: &[i64], fl: &mut FluctState) -> ScDay {
     };
     let acts = &run.actives;
     let mut a0 = 0;
+    // Packets (sorted by centre) last at most 90 min.
+    const HALF_MAX: i64 = 2_700 * NS;
+    let mut w0 = 0;
     for (&t, g) in ts.iter().zip(&g) {
+        while w0 < run.waves.len() && run.waves[w0].centre_tt2000 + HALF_MAX < t {
+            w0 += 1;
+        }
         while a0 < acts.len() && acts[a0].end_tt2000 < t - DAY_NS {
             a0 += 1;
         }
@@ -701,7 +775,17 @@ fn sc_day(run: &Run, p: &ScPlan, ts: &[i64], fl: &mut FluctState) -> ScDay {
                 env = env.max(a.envelope(t));
             }
         }
-        let d = fl.next(t, g.b, g.s, env);
+        let mut d = fl.next(t, g.b, g.s, env);
+        // Compressional wave packets: along the background field.
+        let w: f64 = run.waves[w0..]
+            .iter()
+            .take_while(|w| w.centre_tt2000 - HALF_MAX <= t)
+            .filter(|w| w.start() <= t && t < w.end())
+            .map(|w| w.at(t))
+            .sum();
+        if w != 0.0 {
+            d = geo::add(d, geo::scale(geo::unit(g.b), w));
+        }
         let b = geo::add(g.b, d);
         let (x, y, z) = attitude::dmpa_axes(g.z);
         out.b_dmpa
@@ -909,7 +993,7 @@ fn inst_day(
     let margin = (AUX_MARGIN_S * 1e9) as i64;
     let (lo, hi) = (run.day_t[d] - margin, run.day_t[d + 1] + margin);
     let hk = slice(&ip.hk_t, lo, hi);
-    let sun = slice(&p.pulses, lo, hi);
+    let sun = slice(&p.pulses_l1, lo, hi);
     let st = slice(&p.state_t, lo, hi);
     let date = run.dates[d];
     let l1day = L1Day {
@@ -939,7 +1023,7 @@ fn inst_day(
         hk_epoch: ip.hk_t[hk.clone()].to_vec(),
         temp_sensor: ip.hk_temp[hk.clone()].to_vec(),
         temp_electronics: ip.hk_temp_e[hk.clone()].to_vec(),
-        sun_epoch: p.pulses[sun].to_vec(),
+        sun_epoch: p.pulses_l1[sun].to_vec(),
         state_epoch: p.state_t[st.clone()].to_vec(),
         pos_gse: p.state_pos[st.clone()].to_vec(),
         spin_axis_gse: p.state_axis[st].to_vec(),
@@ -1064,6 +1148,7 @@ fn write_inst_files(
             rate_slow: run.cfg.rate_slow,
             rate_fast: run.cfg.rate_fast,
             deflate: run.cfg.deflate,
+            realism: run.cfg.realism,
             software: format!("fgmcal {}", env!("CARGO_PKG_VERSION")),
             orbit: run.design,
             tetra: orbit::tetra(sc.number()),
@@ -1091,6 +1176,18 @@ fn write_inst_files(
             .filter(|e| overl(e.0, e.1))
             .map(|e| Interval::new(e.0, e.1))
             .collect(),
+        umbrae: match &p.shade {
+            Shade::Sharp(v) => v
+                .iter()
+                .filter(|e| overl(e.0, e.1))
+                .map(|e| Some(Interval::new(e.0, e.1)))
+                .collect(),
+            Shade::Cone(v) => v
+                .iter()
+                .filter(|e| overl(e.start, e.end))
+                .map(|e| e.umbra.map(|u| Interval::new(u.0, u.1)))
+                .collect(),
+        },
         manoeuvres: p
             .manoeuvres
             .iter()
@@ -1125,6 +1222,18 @@ fn write_inst_files(
             .iter()
             .filter(|r| overl(r.0, r.1))
             .map(|r| Interval::new(r.0, r.1))
+            .collect(),
+        missing_pulses: p
+            .missing_pulses
+            .iter()
+            .copied()
+            .filter(|&t| t >= lo && t < hi)
+            .collect(),
+        waves: run
+            .waves
+            .iter()
+            .filter(|w| overl(w.start(), w.end()))
+            .copied()
             .collect(),
     };
     let json = serde_json::to_vec_pretty(&ev).map_err(|e| SimError::Invalid(e.to_string()))?;

@@ -25,6 +25,32 @@ pub const ANCHOR_ORBIT: i64 = 479;
 pub const ECLIPSE_MISS_FRACTION: f64 = 0.6;
 /// 1a: minimum clearance of the track from the umbra, RE.
 pub const SHADOW_CLEARANCE_RE: f64 = 0.05;
+/// The 1x geometry with long eclipses that move toward apogee through the run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LongEclipses {
+    /// Cross-track displacement of the apogee from the anti-Sun line when they align,
+    /// as a signed fraction of the umbra radius.
+    pub miss_fraction: f64,
+    /// The apogee points (nearly) at the anti-Sun direction this long after the
+    /// reference instant (3.5 days after the start), days.
+    pub apogee_after_ref_days: f64,
+    /// Take the orbit normal whose track at apogee is the more inclined to the
+    /// ecliptic: the shadow then moves across the track through the run, and the
+    /// eclipses grow.
+    pub steep: bool,
+}
+
+/// The hard-realism 1x geometry (`long_eclipses`).
+/// From 2016-07-01 (mms1): a penumbral eclipse of 1.5 h, then umbrae of 1.2 h growing
+/// to 3.4 h (3.8 h from first to last loss of light) on day 9, their centre moving from
+/// 2.1 h before to 0.5 h after apogee (`examples/sim_eclipses.rs 0.45 3.5 1`).
+pub const LONG_ECLIPSES: LongEclipses = LongEclipses {
+    miss_fraction: 0.45,
+    apogee_after_ref_days: 3.5,
+    steep: true,
+};
+/// Penumbra model: the effective height of the absorbing atmosphere above RE, km.
+pub const ATMOSPHERE_KM: f64 = 80.0;
 
 /// Orbit shape and orientation shared by the four spacecraft (those of mms1).
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -199,6 +225,126 @@ pub fn umbra_depth(pos_gse_km: V3) -> f64 {
     1.0 - x.abs() * tanf - rho
 }
 
+/// Earth–Sun distance at TT2000 t, km (the Sun's mean anomaly of `geo`).
+pub fn sun_distance_km(t: i64) -> f64 {
+    let m = (357.528 + 0.985_600_3 * geo::d_tt(t)).to_radians();
+    geo::AU_KM * (1.000_14 - 0.016_71 * m.cos() - 0.000_14 * (2.0 * m).cos())
+}
+
+/// The conical shadow of the Earth and its atmosphere (radius RE + `ATMOSPHERE_KM`)
+/// at a GSE position, TT2000 t: (penumbra margin, umbra margin, illuminated fraction).
+/// The margins are angles (rad) between the apparent centres of the solar and the
+/// terrestrial disc minus the sum (penumbra) or the difference (umbra) of their
+/// apparent radii: negative inside. ν is the visible fraction of the solar disc.
+pub fn shadow(pos_gse_km: V3, t: i64) -> (f64, f64, f64) {
+    let to_sun = geo::sub([sun_distance_km(t), 0.0, 0.0], pos_gse_km);
+    let (ds, dr) = (norm(to_sun), norm(pos_gse_km));
+    let occ = RE_KM + ATMOSPHERE_KM;
+    if dr <= occ {
+        return (-1.0, -1.0, 0.0);
+    }
+    let rs = (geo::R_SUN_KM / ds).asin();
+    let re = (occ / dr).asin();
+    // Angle between the directions to the Sun and to the Earth's centre.
+    let sep = geo::norm(cross(to_sun, pos_gse_km)).atan2(-dot(to_sun, pos_gse_km));
+    let (pen, umb) = (sep - (rs + re), sep - (re - rs));
+    let nu = if pen >= 0.0 {
+        1.0
+    } else if umb <= 0.0 {
+        0.0
+    } else {
+        // Area of the lens where the two discs overlap (circle–circle intersection).
+        let d1 = (sep * sep + rs * rs - re * re) / (2.0 * sep);
+        let d2 = sep - d1;
+        let seg = |r: f64, d: f64| r * r * (d / r).clamp(-1.0, 1.0).acos() - d * (r * r - d * d).max(0.0).sqrt();
+        (1.0 - (seg(rs, d1) + seg(re, d2)) / (PI * rs * rs)).clamp(0.0, 1.0)
+    };
+    (pen, umb, nu)
+}
+
+/// A passage through the Earth's shadow (penumbra model): first loss of light to full
+/// light, and the umbra inside it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadowPass {
+    pub start: i64,
+    pub end: i64,
+    pub umbra: Option<(i64, i64)>,
+}
+
+/// Shadow passages overlapping [from, to) with the penumbra model, edges by bisection
+/// to 1 ms on a 20-s scan (cut at `from` and `to`).
+pub fn shadow_passes(orbit: &Orbit, from: i64, to: i64) -> Vec<ShadowPass> {
+    const STEP: i64 = 20_000_000_000;
+    let at = |t: i64| shadow(orbit.pos_gse(t), t);
+    let edge = |mut a: i64, mut b: i64, umbra: bool| {
+        let f = |t: i64| {
+            let s = at(t);
+            if umbra {
+                s.1 < 0.0
+            } else {
+                s.0 < 0.0
+            }
+        };
+        let sa = f(a);
+        while b - a > 1_000_000 {
+            let m = a + (b - a) / 2;
+            if f(m) == sa {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        b
+    };
+    let mut out = Vec::new();
+    let s0 = at(from);
+    let (mut in_pen, mut in_umb) = (s0.0 < 0.0, s0.1 < 0.0);
+    let mut cur = in_pen.then_some(ShadowPass {
+        start: from,
+        end: from,
+        umbra: None,
+    });
+    let mut umb_start = in_umb.then_some(from);
+    let mut t = from;
+    while t < to {
+        let t2 = (t + STEP).min(to);
+        let s = at(t2);
+        let (pen, umb) = (s.0 < 0.0, s.1 < 0.0);
+        if umb != in_umb {
+            let e = edge(t, t2, true);
+            if umb {
+                umb_start = Some(e);
+            } else if let (Some(a), Some(c)) = (umb_start.take(), cur.as_mut()) {
+                c.umbra = Some((a, e));
+            }
+            in_umb = umb;
+        }
+        if pen != in_pen {
+            let e = edge(t, t2, false);
+            if pen {
+                cur = Some(ShadowPass {
+                    start: e,
+                    end: e,
+                    umbra: None,
+                });
+            } else if let Some(mut c) = cur.take() {
+                c.end = e;
+                out.push(c);
+            }
+            in_pen = pen;
+        }
+        t = t2;
+    }
+    if let Some(mut c) = cur {
+        c.end = to;
+        if let Some(a) = umb_start {
+            c.umbra = Some((a, to));
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// Eclipse (umbra) intervals [start, end) overlapping [from, to), edges found by
 /// bisection to 1 ms. An interval cut by `from` or `to` starts or ends there.
 pub fn eclipses(orbit: &Orbit, from: i64, to: i64) -> Vec<(i64, i64)> {
@@ -283,6 +429,19 @@ fn design_from(u: V3, h: V3, a: f64, e: f64, period: f64, anchor: i64, sun: V3) 
 /// Choose the orbit orientation for a phase. `t_ref` is the reference instant (3.5 days
 /// after the start); `horizon` the span the dayside orbit must keep out of the umbra.
 pub fn design(orientation: Orientation, t_ref: i64, horizon: (i64, i64)) -> Option<OrbitDesign> {
+    design_with(orientation, t_ref, horizon, None)
+}
+
+/// As [`design`]; with `long` the nightside apogee points at the anti-Sun direction
+/// `apogee_after_ref_days` after `t_ref`, displaced across the track by
+/// `miss_fraction` umbra radii: the eclipses then grow toward ~3.5 h and move toward
+/// apogee through the run.
+pub fn design_with(
+    orientation: Orientation,
+    t_ref: i64,
+    horizon: (i64, i64),
+    long: Option<LongEclipses>,
+) -> Option<OrbitDesign> {
     let (a, e, period) = shape();
     let anchor = Tt2000::parse_utc(ANCHOR_UTC).ok()?.0;
     // Apogee time nearest t_ref.
@@ -293,6 +452,14 @@ pub fn design(orientation: Orientation, t_ref: i64, horizon: (i64, i64)) -> Opti
     let sun = axes.x;
     match orientation {
         Orientation::Nightside => {
+            let (axes, miss_fraction, steep) = match long {
+                Some(l) => {
+                    let shift = (l.apogee_after_ref_days * geo::DAY_S * 1e9) as i64;
+                    (GseAxes::at(geo::d_tt(t_apo + shift)), l.miss_fraction, l.steep)
+                }
+                None => (axes, ECLIPSE_MISS_FRACTION, false),
+            };
+            let sun = axes.x;
             let u0 = scale(sun, -1.0);
             // Of the two solutions take the one whose track at apogee runs closest to
             // the ecliptic: the shadow then drifts slowly across it (a long season).
@@ -301,7 +468,10 @@ pub fn design(orientation: Orientation, t_ref: i64, horizon: (i64, i64)) -> Opti
             for sign in [1.0, -1.0] {
                 if let Some(h) = normal_for(u0, sign) {
                     let track = cross(h, u0);
-                    let par = dot(unit(track), tangent).abs();
+                    let mut par = dot(unit(track), tangent).abs();
+                    if steep {
+                        par = -par;
+                    }
                     if best.is_none_or(|(p, _)| par > p) {
                         best = Some((par, sign));
                     }
@@ -309,8 +479,7 @@ pub fn design(orientation: Orientation, t_ref: i64, horizon: (i64, i64)) -> Opti
             }
             let (_, sign) = best?;
             let h0 = normal_for(u0, sign)?;
-            let miss =
-                ECLIPSE_MISS_FRACTION * (1.0 - APOGEE_RE * (geo::R_SUN_KM - RE_KM) / geo::AU_KM);
+            let miss = miss_fraction * (1.0 - APOGEE_RE * (geo::R_SUN_KM - RE_KM) / geo::AU_KM);
             let th = (miss / APOGEE_RE).asin();
             let u = unit(geo::add(scale(u0, th.cos()), scale(h0, th.sin())));
             let h = normal_for(u, sign)?;

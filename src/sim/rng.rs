@@ -19,6 +19,11 @@ pub mod tag {
     pub const PERIGEE_JUMP: u64 = 9;
     pub const MANOEUVRE: u64 = 10;
     pub const FIELD: u64 = 11;
+    // Hard realism (new streams, so the default run is unchanged).
+    pub const PRIOR_ERR: u64 = 12;
+    pub const PULSE: u64 = 13;
+    pub const ALBEDO: u64 = 14;
+    pub const WAVES: u64 = 15;
 }
 
 fn splitmix(mut z: u64) -> u64 {

@@ -2,16 +2,79 @@
 //! illumination-dependent equilibrium) and the eclipse-branch offset term h(t),
 //! integrated together on a 2-s grid (RK4, steps split at the eclipse edges).
 //!
-//! dT/dt = (T_eq(t) − T)/τ, T_eq = T_sun + A1 cos(M − φ1) + A2 cos(2M − φ2) − ΔE·[umbra],
-//! M the mean anomaly. The same for the electronics with its own parameters.
+//! dT/dt = (T_eq(t) − T)/τ, T_eq = T_sun + A1 cos(M − φ1) + A2 cos(2M − φ2) − ΔE·(1 − ν)
+//! + A_alb·exp(−((r − r_p)/w)²), M the mean anomaly, ν the illuminated fraction (0 or 1
+//! with the sharp umbra, continuous through the penumbra with the cone model) and the
+//! last term the Earth's IR and albedo heating near perigee (hard realism only). The
+//! same for the electronics with its own parameters.
 //! dh_i/dt = (k_i(T)·g(−dT/dt) − h_i)/τ_h,i with g(r) = max(0, (r − r0)/(r1 − r0)), so
 //! h = 0 exactly while the cooling rate stays below r0 (the whole adiabatic pattern).
 
-use super::orbit::Orbit;
+use super::geo::RE_KM;
+use super::orbit::{self, Orbit, ShadowPass};
 use serde::{Deserialize, Serialize};
 
 /// Grid step of the thermal integration, s.
 pub const GRID_S: f64 = 2.0;
+/// Radial e-folding width of the perigee heating, RE.
+pub const ALBEDO_WIDTH_RE: f64 = 0.6;
+
+/// How the spacecraft is shadowed.
+#[derive(Clone, Debug)]
+pub enum Shade {
+    /// Umbra intervals, sharp edges (ν is 0 or 1).
+    Sharp(Vec<(i64, i64)>),
+    /// The conical shadow with its penumbra (`orbit::shadow`).
+    Cone(Vec<ShadowPass>),
+}
+
+impl Shade {
+    /// Intervals of any shadow (ν < 1), sorted.
+    pub fn spans(&self) -> Vec<(i64, i64)> {
+        match self {
+            Shade::Sharp(v) => v.clone(),
+            Shade::Cone(v) => v.iter().map(|p| (p.start, p.end)).collect(),
+        }
+    }
+    /// Times where ν has a kink or a step.
+    fn edges(&self) -> Vec<i64> {
+        let mut e: Vec<i64> = match self {
+            Shade::Sharp(v) => v.iter().flat_map(|x| [x.0, x.1]).collect(),
+            Shade::Cone(v) => v
+                .iter()
+                .flat_map(|p| {
+                    let u = p.umbra.map_or([p.start, p.end], |u| [u.0, u.1]);
+                    [p.start, u[0], u[1], p.end]
+                })
+                .collect(),
+        };
+        e.sort_unstable();
+        e.dedup();
+        e
+    }
+    /// Illuminated fraction at t.
+    pub fn illumination(&self, orbit: &Orbit, t: i64) -> f64 {
+        match self {
+            Shade::Sharp(v) => {
+                if in_intervals(v, t) {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
+            Shade::Cone(v) => {
+                let i = v.partition_point(|p| p.start <= t);
+                if i == 0 || t >= v[i - 1].end {
+                    return 1.0;
+                }
+                if v[i - 1].umbra.is_some_and(|(a, b)| t >= a && t < b) {
+                    return 0.0;
+                }
+                orbit::shadow(orbit.pos_gse(t), t).2
+            }
+        }
+    }
+}
 
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct ThermalParams {
@@ -23,16 +86,17 @@ pub struct ThermalParams {
     pub ph2: f64,
     pub delta_eclipse: f64,
     pub tau_s: f64,
+    /// Peak equilibrium rise from the Earth's IR and albedo at perigee, °C (0: none).
+    #[serde(default)]
+    pub albedo_degc: f64,
 }
 
 impl ThermalParams {
-    pub fn t_eq(&self, m: f64, lit: bool) -> f64 {
-        let mut t =
-            self.t_sun + self.a1 * (m - self.ph1).cos() + self.a2 * (2.0 * m - self.ph2).cos();
-        if !lit {
-            t -= self.delta_eclipse;
-        }
-        t
+    /// The equilibrium at mean anomaly m, illuminated fraction ν and perigee-heating
+    /// weight `alb` (exp(−((r − r_p)/w)²)).
+    pub fn t_eq(&self, m: f64, nu: f64, alb: f64) -> f64 {
+        let t = self.t_sun + self.a1 * (m - self.ph1).cos() + self.a2 * (2.0 * m - self.ph2).cos();
+        t - self.delta_eclipse * (1.0 - nu) + self.albedo_degc * alb
     }
 }
 
@@ -66,7 +130,8 @@ pub struct ThermalGrid {
     temp_e: Vec<f64>,
     h: Vec<[f64; 2]>,
     orbit: Orbit,
-    eclipses: Vec<(i64, i64)>,
+    shade: Shade,
+    spans: Vec<(i64, i64)>,
 }
 
 /// The state at one instant.
@@ -77,6 +142,15 @@ pub struct ThermalAt {
     pub temp_e: f64,
     pub h: [f64; 2],
     pub eclipse: bool,
+}
+
+/// Weight of the perigee heating at t: exp(−((r − r_p)/w)²), w = `ALBEDO_WIDTH_RE`.
+pub fn albedo_weight(orbit: &Orbit, t: i64) -> f64 {
+    let ea = orbit::ecc_anomaly(orbit.mean_anomaly(t), orbit.e);
+    let r = orbit.a_km * (1.0 - orbit.e * ea.cos());
+    let rp = orbit.a_km * (1.0 - orbit.e);
+    let x = (r - rp) / (ALBEDO_WIDTH_RE * RE_KM);
+    (-x * x).exp()
 }
 
 /// Is `t` inside one of the sorted intervals?
@@ -92,17 +166,33 @@ impl ThermalGrid {
         electronics: ThermalParams,
         hyst: [HystParams; 2],
         orbit: &Orbit,
-        eclipses: &[(i64, i64)],
+        shade: Shade,
         from: i64,
         to: i64,
     ) -> Self {
         let step = (GRID_S * 1e9) as i64;
         let n = ((to - from) / step + 2) as usize;
         let m_at = |t: i64| orbit.mean_anomaly(t);
-        let deriv = |t: i64, y: &[f64; 4], lit: bool| -> [f64; 4] {
+        let alb_on = sensor.albedo_degc != 0.0 || electronics.albedo_degc != 0.0;
+        let alb_at = |t: i64| if alb_on { albedo_weight(orbit, t) } else { 0.0 };
+        let spans = shade.spans();
+        // ν for a step starting at t: with the sharp umbra the value at the step's
+        // middle for the whole step (edges split the steps); with the cone ν at
+        // every RK4 stage.
+        let cone = matches!(shade, Shade::Cone(_));
+        let nu_at = |t: i64| {
+            if cone {
+                shade.illumination(orbit, t)
+            } else {
+                f64::NAN
+            }
+        };
+        let deriv = |t: i64, y: &[f64; 4], nu_sharp: f64| -> [f64; 4] {
             let m = m_at(t);
-            let dt = (sensor.t_eq(m, lit) - y[0]) / sensor.tau_s;
-            let dte = (electronics.t_eq(m, lit) - y[1]) / electronics.tau_s;
+            let nu = if cone { nu_at(t) } else { nu_sharp };
+            let alb = alb_at(t);
+            let dt = (sensor.t_eq(m, nu, alb) - y[0]) / sensor.tau_s;
+            let dte = (electronics.t_eq(m, nu, alb) - y[1]) / electronics.tau_s;
             [
                 dt,
                 dte,
@@ -110,21 +200,27 @@ impl ThermalGrid {
                 (hyst[1].drive(y[0], dt) - y[3]) / hyst[1].tau_s,
             ]
         };
-        let rk4 = |t: i64, y: [f64; 4], h_ns: i64, lit: bool| -> [f64; 4] {
+        let rk4 = |t: i64, y: [f64; 4], h_ns: i64, nu: f64| -> [f64; 4] {
             let h = h_ns as f64 * 1e-9;
             let mid = t + h_ns / 2;
-            let k1 = deriv(t, &y, lit);
+            let k1 = deriv(t, &y, nu);
             let y2: [f64; 4] = std::array::from_fn(|i| y[i] + 0.5 * h * k1[i]);
-            let k2 = deriv(mid, &y2, lit);
+            let k2 = deriv(mid, &y2, nu);
             let y3: [f64; 4] = std::array::from_fn(|i| y[i] + 0.5 * h * k2[i]);
-            let k3 = deriv(mid, &y3, lit);
+            let k3 = deriv(mid, &y3, nu);
             let y4: [f64; 4] = std::array::from_fn(|i| y[i] + h * k3[i]);
-            let k4 = deriv(t + h_ns, &y4, lit);
+            let k4 = deriv(t + h_ns, &y4, nu);
             std::array::from_fn(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
         };
-        let lit0 = !in_intervals(eclipses, from);
-        let m0 = m_at(from);
-        let mut y = [sensor.t_eq(m0, lit0), electronics.t_eq(m0, lit0), 0.0, 0.0];
+        let nu0 = shade.illumination(orbit, from);
+        let (m0, a0) = (m_at(from), alb_at(from));
+        let mut y = [
+            sensor.t_eq(m0, nu0, a0),
+            electronics.t_eq(m0, nu0, a0),
+            0.0,
+            0.0,
+        ];
+        let all_edges = shade.edges();
         let mut temp = Vec::with_capacity(n);
         let mut temp_e = Vec::with_capacity(n);
         let mut h = Vec::with_capacity(n);
@@ -134,24 +230,24 @@ impl ThermalGrid {
             h.push([y[2], y[3]]);
             let a = from + k as i64 * step;
             let b = a + step;
-            // Split the step at eclipse edges inside (a, b).
-            let mut edges: Vec<i64> = Vec::new();
-            let i0 = eclipses.partition_point(|&(_, e)| e <= a);
-            for &(s, e) in &eclipses[i0..] {
-                if s >= b {
-                    break;
-                }
-                for x in [s, e] {
-                    if x > a && x < b {
-                        edges.push(x);
-                    }
-                }
-            }
+            // Split the step at shadow edges inside (a, b).
+            let i0 = all_edges.partition_point(|&e| e <= a);
+            let mut edges: Vec<i64> = all_edges[i0..]
+                .iter()
+                .copied()
+                .take_while(|&e| e < b)
+                .collect();
             let mut t = a;
             edges.push(b);
             for &x in &edges {
-                let lit = !in_intervals(eclipses, t + (x - t) / 2);
-                y = rk4(t, y, x - t, lit);
+                let nu = if cone {
+                    f64::NAN
+                } else if in_intervals(&spans, t + (x - t) / 2) {
+                    0.0
+                } else {
+                    1.0
+                };
+                y = rk4(t, y, x - t, nu);
                 t = x;
             }
         }
@@ -163,8 +259,14 @@ impl ThermalGrid {
             temp_e,
             h,
             orbit: *orbit,
-            eclipses: eclipses.to_vec(),
+            shade,
+            spans,
         }
+    }
+
+    /// Intervals of any shadow (ν < 1).
+    pub fn shadow_spans(&self) -> &[(i64, i64)] {
+        &self.spans
     }
 
     /// The state at `t` (linear interpolation of the grid; dT/dt from the model
@@ -180,9 +282,19 @@ impl ThermalGrid {
             lerp(self.h[k][0], self.h[k + 1][0]),
             lerp(self.h[k][1], self.h[k + 1][1]),
         ];
-        let eclipse = in_intervals(&self.eclipses, t);
+        let eclipse = in_intervals(&self.spans, t);
         let m = self.orbit.mean_anomaly(t);
-        let dtemp_dt = (self.sensor.t_eq(m, !eclipse) - temp) / self.sensor.tau_s;
+        let nu = if eclipse {
+            self.shade.illumination(&self.orbit, t)
+        } else {
+            1.0
+        };
+        let alb = if self.sensor.albedo_degc != 0.0 {
+            albedo_weight(&self.orbit, t)
+        } else {
+            0.0
+        };
+        let dtemp_dt = (self.sensor.t_eq(m, nu, alb) - temp) / self.sensor.tau_s;
         ThermalAt {
             temp,
             dtemp_dt,

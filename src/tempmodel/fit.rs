@@ -1,44 +1,60 @@
 //! The penalised least-squares fit of one window of orbits, one sensor axis:
 //!
-//! y_i = A(T_i) + e_i·δ(T_i) + L_{p(i)} + noise(σ_i),
+//! y_i = ⟨A(T)⟩_i + Σ_p c_p ⟨x_p⟩_i + c_s ⟨s⟩_i + L_{p(i)} + r·days_i + noise(σ_i),
 //!
-//! A a linear B-spline on knots every `a_bin_width` °C, δ a linear B-spline on adaptive
-//! knots (bins of ≥ `e_min_per_bin` eclipse points), e_i = 1 for eclipse-branch points,
-//! L_p a free level per piece (orbit or segment) with the first piece fixed at 0. The
-//! objective is Σ (y_i − ŷ_i)²/σ_i² + λ_A w̄ Σ (Δ²a)² + λ_E w̄ Σ (h̄ Δ(Δδ/h))² with w̄ the
-//! mean weight, solved through the normal equations (Cholesky), with iterated clipping
-//! of outliers. Optionally a linear drift r·(t − t_ref) is added (segment-level fits),
-//! so that a slow drift does not bias the segment levels and the jump sizes.
+//! ⟨·⟩_i the mean over the sample's interval (its dynamic offset is a mean over it),
+//! A a linear B-spline on knots every `a_bin_width` °C, x_p the lagged eclipse drive
+//! terms ([`super::response`]), s the shadowed fraction (the optional step term), L_p
+//! a free level per piece (orbit or segment) with the first piece fixed at 0, r an
+//! optional drift. The objective is Σ (y_i − ŷ_i)²/σ_i² + λ_A w̄ Σ (Δ²a)² + small
+//! ridges, w̄ the mean weight, solved through the normal equations (Cholesky), with
+//! iterated clipping of outliers.
 
 use super::pwlin::{PwLinear, Spd};
+use super::response::MAX_TERMS;
 use super::TempModelConfig;
+
+/// Points per interval at which T_S and the drive are averaged.
+pub const NSUB: usize = 8;
 
 /// One usable offset sample, one axis.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Obs {
-    pub temp: f64,
+    /// T_S at the interval's sub-points (`nsub` of them).
+    pub temps: [f64; NSUB],
+    pub nsub: usize,
     pub y: f64,
     pub w: f64,
-    pub eclipse: bool,
     pub piece: usize,
     /// Time from the window's reference, days (used with the drift term).
     pub days: f64,
-    /// Seconds since the end of the last eclipse stretch for an ambient-branch
-    /// point inside the recovery span; NaN otherwise.
-    pub rec: f64,
-    /// Seconds since the start of the eclipse stretch for an eclipse-branch point
-    /// inside the onset span; NaN otherwise.
-    pub ons: f64,
+    /// Interval means of the lagged drive terms and of the shadowed fraction.
+    pub x: [f64; MAX_TERMS],
+    pub s: f64,
+    /// Mean spin-axis field over the interval, nT (0 where unknown).
+    pub bz: f64,
+}
+
+/// What the window's design holds besides A, levels and drift.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Terms {
+    /// Lagged drive terms (0: no eclipse response).
+    pub response: usize,
+    /// The direct step term c_s·s(t).
+    pub step: bool,
+    /// The spin-axis coupling κ·B_z.
+    pub coupling: bool,
 }
 
 #[derive(Clone, Debug)]
 pub(crate) struct AxisFit {
     pub a: PwLinear,
-    pub e: Option<PwLinear>,
-    /// Post-eclipse recovery term ρ(τ), τ = s since the stretch end (last coef 0).
-    pub r: Option<PwLinear>,
-    /// Eclipse onset term on the eclipse branch, τ = s since the stretch start (last coef 0).
-    pub s: Option<PwLinear>,
+    /// Coefficients of the lagged drive terms, nT (empty: none).
+    pub c: Vec<f64>,
+    /// The step term and its 1σ, nT (None: not fitted).
+    pub step: Option<(f64, f64)>,
+    /// The spin-axis coupling κ and its 1σ (None: not fitted).
+    pub coupling: Option<(f64, f64)>,
     /// Level per piece (None: no data in that piece).
     pub levels: Vec<Option<f64>>,
     /// Linear drift in time, nT/day (0 without the drift term).
@@ -51,6 +67,9 @@ pub(crate) struct AxisFit {
     pub chi_red: f64,
     /// χ² of the used points.
     pub chi2: f64,
+    /// Σ min(z², clip_nsigma²) over every point: comparable between fits whatever
+    /// they clipped (used to choose τ).
+    pub loss: f64,
 }
 
 pub(crate) enum FitFail {
@@ -73,30 +92,11 @@ fn a_knots(temps: impl Iterator<Item = f64>, h: f64) -> Vec<f64> {
     (0..m).map(|j| (k0 + j as f64) * h).collect()
 }
 
-/// Adaptive knots for δ: bin edges at quantiles so every bin holds ≥ `per_bin` points.
-fn e_knots(mut temps: Vec<f64>, per_bin: usize, min_points: usize) -> Option<Vec<f64>> {
-    let n = temps.len();
-    if n < min_points.max(1) {
-        return None;
-    }
-    temps.sort_by(f64::total_cmp);
-    let nb = n / per_bin.max(1);
-    if nb == 0 {
-        // Fewer than one full bin: a constant difference.
-        return Some(vec![temps[n / 2]]);
-    }
-    let mut k: Vec<f64> = (0..=nb).map(|b| temps[(b * (n - 1)) / nb]).collect();
-    k.dedup_by(|b, a| *b <= *a + 1e-9);
-    if k.len() < 2 {
-        return Some(vec![temps[n / 2]]);
-    }
-    Some(k)
-}
-
 pub(crate) fn fit_axis(
     obs: &[Obs],
     n_pieces: usize,
     drift: bool,
+    terms: Terms,
     cfg: &TempModelConfig,
 ) -> Result<AxisFit, FitFail> {
     let mut active = vec![true; obs.len()];
@@ -106,55 +106,27 @@ pub(crate) fn fit_axis(
         if used.len() < cfg.min_window_points.max(3) {
             return Err(FitFail::TooFew);
         }
-        let n_a_pts = used.iter().filter(|&&i| !obs[i].eclipse).count();
-        let ak = if n_a_pts > 0 {
-            a_knots(
-                used.iter()
-                    .filter(|&&i| !obs[i].eclipse)
-                    .map(|&i| obs[i].temp),
-                cfg.a_bin_width,
-            )
-        } else {
-            // Only eclipse points: A carries them, δ is not identifiable.
-            a_knots(used.iter().map(|&i| obs[i].temp), cfg.a_bin_width)
-        };
-        let ek = if n_a_pts > 0 {
-            e_knots(
-                used.iter()
-                    .filter(|&&i| obs[i].eclipse)
-                    .map(|&i| obs[i].temp)
-                    .collect(),
-                cfg.e_min_per_bin,
-                cfg.e_min_points,
-            )
-        } else {
-            None
-        };
+        let ak = a_knots(
+            used.iter()
+                .flat_map(|&i| obs[i].temps[..obs[i].nsub].iter().copied()),
+            cfg.a_bin_width,
+        );
         let ma = ak.len();
-        let me = ek.as_ref().map_or(0, |k| k.len());
-        // Recovery knots: only where the window holds recovery points; the last
-        // knot's value is fixed at 0 (no column).
-        let rk: Option<&[f64]> = (cfg.recovery_knots_s.len() >= 2
-            && n_a_pts > 0
-            && used.iter().any(|&i| obs[i].rec.is_finite()))
-        .then_some(&cfg.recovery_knots_s[..]);
-        let mr = rk.map_or(0, |k| k.len() - 1);
-        let r0 = ma + me;
-        let sk: Option<&[f64]> = (cfg.onset_knots_s.len() >= 2
-            && ek.is_some()
-            && used
-                .iter()
-                .any(|&i| obs[i].eclipse && obs[i].ons.is_finite()))
-        .then_some(&cfg.onset_knots_s[..]);
-        let ms = sk.map_or(0, |k| k.len() - 1);
+        // Response columns only where the window's samples feel an eclipse.
+        let felt = used.iter().any(|&i| obs[i].x[0].abs() > 1e-6);
+        let mr = if felt { terms.response } else { 0 };
+        let ms = usize::from(terms.step && used.iter().any(|&i| obs[i].s > 1e-6));
+        let mk = usize::from(terms.coupling && used.iter().any(|&i| obs[i].bz != 0.0));
+        let r0 = ma;
         let s0 = r0 + mr;
+        let k0 = s0 + ms;
         // Level columns: pieces with data, the first of them fixed at 0.
         let mut has = vec![false; n_pieces];
         for &i in &used {
             has[obs[i].piece] = true;
         }
         let mut col: Vec<Option<usize>> = vec![None; n_pieces];
-        let mut np = ma + me + mr + ms;
+        let mut np = ma + mr + ms + mk;
         let mut first = true;
         for p in 0..n_pieces {
             if has[p] {
@@ -173,42 +145,35 @@ pub(crate) fn fit_axis(
         let mut nm = Spd::zeros(np);
         let mut rhs = vec![0.0; np];
         let mut wsum = 0.0;
-        let mut row: Vec<(usize, f64)> = Vec::with_capacity(5);
+        let mut row: Vec<(usize, f64)> = Vec::with_capacity(2 * NSUB + 8);
         let design = |o: &Obs, row: &mut Vec<(usize, f64)>| {
             row.clear();
-            let (j, w) = PwLinear::basis(&ak, o.temp);
-            row.push((j, 1.0 - w));
-            if ma > 1 {
-                row.push((j + 1, w));
-            }
-            if o.eclipse {
-                if let Some(k) = &ek {
-                    if k.len() == 1 {
-                        row.push((ma, 1.0));
-                    } else {
-                        let (j, w) = PwLinear::basis(k, o.temp);
-                        row.push((ma + j, 1.0 - w));
-                        row.push((ma + j + 1, w));
-                    }
+            let f = 1.0 / o.nsub as f64;
+            for &tt in &o.temps[..o.nsub] {
+                let (j, w) = PwLinear::basis(&ak, tt);
+                row.push((j, f * (1.0 - w)));
+                if ma > 1 {
+                    row.push((j + 1, f * w));
                 }
             }
-            if let (Some(k), false) = (rk, o.eclipse) {
-                if o.rec.is_finite() && o.rec < k[mr] {
-                    let (j, w) = PwLinear::basis(k, o.rec);
-                    row.push((r0 + j, 1.0 - w));
-                    if j + 1 < mr {
-                        row.push((r0 + j + 1, w));
-                    }
+            // Merge the A entries (same column from several sub-points).
+            row.sort_unstable_by_key(|e| e.0);
+            row.dedup_by(|b, a| {
+                if a.0 == b.0 {
+                    a.1 += b.1;
+                    true
+                } else {
+                    false
                 }
+            });
+            for p in 0..mr {
+                row.push((r0 + p, o.x[p]));
             }
-            if let (Some(k), true) = (sk, o.eclipse) {
-                if o.ons.is_finite() && o.ons < k[ms] {
-                    let (j, w) = PwLinear::basis(k, o.ons);
-                    row.push((s0 + j, 1.0 - w));
-                    if j + 1 < ms {
-                        row.push((s0 + j + 1, w));
-                    }
-                }
+            if ms == 1 {
+                row.push((s0, o.s));
+            }
+            if mk == 1 {
+                row.push((k0, o.bz));
             }
             if let Some(c) = col[o.piece] {
                 row.push((c, 1.0));
@@ -239,53 +204,11 @@ pub(crate) fn fit_axis(
                 }
             }
         }
-        // Slope-difference penalty on δ (non-uniform knots), scaled to a second difference.
-        if let Some(k) = &ek {
-            let le = cfg.e_penalty * wbar;
-            for j in 1..me.saturating_sub(1) {
-                let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
-                let s = 0.5 * (h0 + h1);
-                let d = [
-                    (ma + j - 1, s / h0),
-                    (ma + j, -s / h0 - s / h1),
-                    (ma + j + 1, s / h1),
-                ];
-                for &(r, xr) in &d {
-                    for &(c, xc) in &d {
-                        nm.add(r, c, le * xr * xc);
-                    }
-                }
-            }
-            for j in 0..me {
-                nm.add(ma + j, ma + j, 1e-6 * wbar);
-            }
-        }
-        // Slope-difference penalties on ρ and the onset term (non-uniform knots, the
-        // last value fixed at 0).
-        for (k, off, m, pen) in [
-            (rk, r0, mr, cfg.recovery_penalty),
-            (sk, s0, ms, cfg.onset_penalty),
-        ] {
-            let Some(k) = k else { continue };
-            let lr = pen * wbar;
-            for j in 1..k.len() - 1 {
-                let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
-                let s = 0.5 * (h0 + h1);
-                let d = [(j - 1, s / h0), (j, -s / h0 - s / h1), (j + 1, s / h1)];
-                for &(r, xr) in &d {
-                    for &(c, xc) in &d {
-                        if r < m && c < m {
-                            nm.add(off + r, off + c, lr * xr * xc);
-                        }
-                    }
-                }
-            }
-            for j in 0..m {
-                nm.add(off + j, off + j, 1e-6 * wbar);
-            }
-        }
         for j in 0..ma {
             nm.add(j, j, 1e-9 * wbar);
+        }
+        for j in r0..r0 + mr + ms + mk {
+            nm.add(j, j, cfg.response_ridge * wbar);
         }
         if let Some(c) = dcol {
             nm.add(c, c, 1e-9 * wbar);
@@ -321,17 +244,20 @@ pub(crate) fn fit_axis(
             iter += 1;
             continue;
         }
-        // Level covariance: N⁻¹ columns of the level parameters.
+        // Covariances: N⁻¹ columns of the level parameters (and of the step).
         let s2 = chi_red.max(1.0).powi(2);
+        let inv_col = |c: usize| {
+            let mut e = vec![0.0; np];
+            e[c] = 1.0;
+            nm.solve(&e)
+        };
         let mut cov = vec![f64::NAN; n_pieces * n_pieces];
         let cols: Vec<(usize, usize)> = (0..n_pieces)
             .filter_map(|p| col[p].map(|c| (p, c)))
             .collect();
         let fixed = (0..n_pieces).find(|&p| has[p] && col[p].is_none());
         for &(p, c) in &cols {
-            let mut e = vec![0.0; np];
-            e[c] = 1.0;
-            let v = nm.solve(&e);
+            let v = inv_col(c);
             for &(q, d) in &cols {
                 cov[p * n_pieces + q] = v[d] * s2;
             }
@@ -343,6 +269,8 @@ pub(crate) fn fit_axis(
         if let Some(f) = fixed {
             cov[f * n_pieces + f] = 0.0;
         }
+        let step = (ms == 1).then(|| (x[s0], (inv_col(s0)[s0] * s2).max(0.0).sqrt()));
+        let coupling = (mk == 1).then(|| (x[k0], (inv_col(k0)[k0] * s2).max(0.0).sqrt()));
         let levels = (0..n_pieces)
             .map(|p| {
                 if !has[p] {
@@ -353,23 +281,20 @@ pub(crate) fn fit_axis(
             })
             .collect();
         let n_used = used.len();
+        let cap = cfg.clip_nsigma * cfg.clip_nsigma;
+        let loss = z.iter().map(|v| (v * v).min(cap)).sum();
+        let mut c = x[r0..r0 + mr].to_vec();
+        if mr == 0 && felt {
+            c.clear();
+        }
         return Ok(AxisFit {
             a: PwLinear {
                 knots: ak,
                 coef: x[..ma].to_vec(),
             },
-            e: ek.map(|k| PwLinear {
-                knots: k,
-                coef: x[ma..ma + me].to_vec(),
-            }),
-            r: rk.map(|k| PwLinear {
-                knots: k.to_vec(),
-                coef: x[r0..r0 + mr].iter().copied().chain([0.0]).collect(),
-            }),
-            s: sk.map(|k| PwLinear {
-                knots: k.to_vec(),
-                coef: x[s0..s0 + ms].iter().copied().chain([0.0]).collect(),
-            }),
+            c,
+            step,
+            coupling,
             levels,
             drift: dcol.map_or(0.0, |c| x[c]),
             level_cov: cov,
@@ -377,6 +302,7 @@ pub(crate) fn fit_axis(
             n_clipped: obs.len() - n_used,
             chi_red,
             chi2,
+            loss,
         });
     }
 }

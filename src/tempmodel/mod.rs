@@ -1,29 +1,38 @@
 //! Temperature model of the spin-plane offsets O1, O2 (see `docs/temperature-model.md`).
 //!
 //! From the per-interval dynamic offsets ([`OffsetSample`]), the housekeeping sensor
-//! temperature and the orbit boundaries, [`fit`] builds a [`TempModel`]:
+//! temperature, the orbit boundaries and (where the ephemeris gives them) the eclipses,
+//! [`fit_auto`] builds a [`TempModel`]:
 //!
 //! - per sensor axis and per sliding window of `block_orbits` orbits, an ambient branch
-//!   o^A(T) (linear B-spline, 1 °C knots, second-difference penalty, weights 1/σ²) and,
-//!   where the window holds eclipse samples (dT/dt < threshold), an eclipse branch
-//!   o^E(T) = o^A(T) + δ(T) with δ on adaptive bins of ≥ 15 points;
+//!   o^A(T) (linear B-spline, 1 °C knots, second-difference penalty, weights 1/σ²);
+//! - the eclipse response H(t): a first-order lag (one time constant τ per axis) of the
+//!   cooling drive s(t)·((T_S − T_ref)/10)^p that each eclipse's shadow s = 1 − ν
+//!   imposes ([`response`]), so that o^E = o^A + H is continuous at entry and exit
+//!   and kinks exactly at the ephemeris edges; a direct step term c_s·s(t) where the
+//!   data ask for one;
 //! - discrete level jumps between consecutive orbits (free level per orbit, tested
 //!   against the level uncertainty and a minimum size), after which each segment
 //!   between jumps has its own level and all share one shape;
-//! - the time mapping o(t) = o^{A|E}(T_S(t)) + L_seg(t), the windows blended linearly in
-//!   time between their centre orbits so that no step appears where windows meet.
+//! - the time mapping o(t) = o^A(T_S(t)) + H(t) + L_seg(t) + drift, the windows blended
+//!   linearly in time between their centre orbits so that no step appears where
+//!   windows meet.
 //!
-//! Pure science: slices in, structs out, no I/O.
+//! Every sample is compared with the model's mean over its interval, as the dynamic
+//! offset is one. Pure science: slices in, structs out, no I/O.
 
 pub mod fit;
 pub mod pwlin;
+pub mod response;
 pub mod spin;
 pub mod steps;
 pub mod synth;
 pub mod thermal;
 
-use fit::{fit_axis, AxisFit, FitFail, Obs};
+use crate::shadow::{Eclipse, ShadowConfig};
+use fit::{fit_axis, AxisFit, FitFail, Obs, Terms, NSUB};
 pub use pwlin::PwLinear;
+use response::{Drive, Lagged, MAX_TERMS};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 pub use thermal::{Smoothed, ThermalConfig, ThermalError};
@@ -33,6 +42,12 @@ pub use thermal::{Smoothed, ThermalConfig, ThermalError};
 pub struct OffsetSample {
     /// TT2000 ns, interval centre.
     pub t: i64,
+    /// The interval [t_start, t_end), TT2000 ns; t_end ≤ t_start: unknown (the model
+    /// then compares the sample with its value at `t`).
+    #[serde(default)]
+    pub t_start: i64,
+    #[serde(default)]
+    pub t_end: i64,
     pub orbit: i64,
     /// O1, O2 in nT (sensor frame).
     pub o: [f64; 2],
@@ -44,6 +59,14 @@ pub struct OffsetSample {
     pub dtdt: f64,
     pub good: bool,
     pub roi: bool,
+    /// Mean spin-axis field (OMB/DMPA z) over the interval, nT (NaN: unknown). It
+    /// leaks into the spin-plane sensors through the error of the prior's dTheta.
+    #[serde(default = "nan")]
+    pub bz: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// Every parameter of the temperature model, with the defaults in [`Default`].
@@ -52,6 +75,8 @@ pub struct OffsetSample {
 pub struct TempModelConfig {
     /// Smoothing of T_S and dT_S/dt.
     pub thermal: ThermalConfig,
+    /// The Earth's shadow (eclipses from the ephemeris, [`crate::shadow`]).
+    pub shadow: ShadowConfig,
     /// Orbits per fit window (default 7).
     pub block_orbits: usize,
     /// Orbits between consecutive window centres (default 1: a window per orbit).
@@ -61,13 +86,29 @@ pub struct TempModelConfig {
     pub a_bin_width: f64,
     /// Second-difference penalty of o^A, in units of the mean data weight (default 1).
     pub a_penalty: f64,
-    /// Fewest eclipse points per adaptive bin of δ(T) (default 15).
-    pub e_min_per_bin: usize,
-    /// Fewest eclipse points for any eclipse branch (default 4; between this and
-    /// `e_min_per_bin` δ is a constant).
-    pub e_min_points: usize,
-    /// Slope-difference penalty of δ, in units of the mean data weight (default 1).
-    pub e_penalty: f64,
+    /// Terms of the eclipse drive, s·((T_S − T_ref)/10 °C)^p for p < this (default 3;
+    /// 0: no eclipse response, at most 4).
+    pub response_terms: usize,
+    /// The response time constant τ is chosen per axis from this range, s ...
+    pub response_tau_min_s: f64,
+    pub response_tau_max_s: f64,
+    /// ... on this many log-spaced values, then refined between the best neighbours
+    /// (default 600–14400 s, 12).
+    pub response_tau_steps: usize,
+    /// Ridge on the response coefficients, in mean data weights (default 1e-6).
+    pub response_ridge: f64,
+    /// Offer a direct step term c_s·s(t) at the eclipse edges, kept in a window only
+    /// where |c_s| ≥ `edge_step_min_nt` and > `edge_step_nsigma` σ (default true).
+    pub edge_step: bool,
+    pub edge_step_min_nt: f64,
+    pub edge_step_nsigma: f64,
+    /// A geometric eclipse drives the response when a dT_S/dt stretch overlaps it
+    /// widened by this on each side, s (default 1800).
+    pub eclipse_match_s: f64,
+    /// Fit the spin-axis coupling κ_i of each spin-plane sensor (the apparent offset
+    /// κ_i·B_z that an error of the prior's dTheta_i leaves), one per axis for the
+    /// whole history, and take it out of the offsets (default true).
+    pub coupling: bool,
     /// Points with |r|/σ > clip_nsigma·max(1, robust scale) are dropped (default 5).
     pub clip_nsigma: f64,
     /// Refits after clipping (default 3).
@@ -80,17 +121,6 @@ pub struct TempModelConfig {
     pub jump_nsigma: f64,
     /// Fit a linear drift in time per window in the segment-level fits (default true).
     pub fit_drift: bool,
-    /// Knots (s after the end of an eclipse stretch) of the post-eclipse recovery
-    /// term ρ(τ) added to the ambient branch; ρ = 0 from the last knot on. Empty:
-    /// no recovery term.
-    pub recovery_knots_s: Vec<f64>,
-    /// Slope-difference penalty of ρ, in units of the mean data weight (default 1).
-    pub recovery_penalty: f64,
-    /// Knots (s after the start of an eclipse stretch) of the onset term added to the
-    /// eclipse branch; 0 from the last knot on. Empty: no onset term.
-    pub onset_knots_s: Vec<f64>,
-    /// Slope-difference penalty of the onset term (default 1).
-    pub onset_penalty: f64,
     /// A candidate jump time inside an orbit is placed at the best-fitting sample
     /// boundary from this long before it (default 3600 s: a manoeuvre's spin-period
     /// step comes at its end, the offset step at any time during it) ...
@@ -103,10 +133,6 @@ pub struct TempModelConfig {
     /// ... and need a relative step of at least this (default 1e-4; the period's
     /// slow drift changes it by ~1e-5 over 30 spins).
     pub spin_step_min_rel: f64,
-    /// The branch switch at an eclipse edge leaves a small step (the branches are
-    /// fitted separately; the true offset is continuous there). Half of it is taken
-    /// out on each side by a linear ramp this long, s (default 600; 0: keep the step).
-    pub seam_ramp_s: f64,
     /// Refit once with candidate jump times from steps in the residuals inside orbits
     /// (see [`steps`]), for jumps no spin-period step announced (default true).
     pub residual_steps: bool,
@@ -116,30 +142,31 @@ impl Default for TempModelConfig {
     fn default() -> Self {
         TempModelConfig {
             thermal: ThermalConfig::default(),
+            shadow: ShadowConfig::default(),
             block_orbits: 7,
             block_stride: 1,
             a_bin_width: 1.0,
             a_penalty: 1.0,
-            e_min_per_bin: 15,
-            e_min_points: 4,
-            e_penalty: 1.0,
+            response_terms: 3,
+            response_tau_min_s: 600.0,
+            response_tau_max_s: 14_400.0,
+            response_tau_steps: 12,
+            response_ridge: 1e-6,
+            edge_step: true,
+            edge_step_min_nt: 0.005,
+            edge_step_nsigma: 5.0,
+            eclipse_match_s: 1800.0,
+            coupling: true,
             clip_nsigma: 5.0,
             clip_iterations: 3,
             min_window_points: 20,
             jump_min_nt: 0.05,
             jump_nsigma: 5.0,
             fit_drift: true,
-            recovery_knots_s: vec![
-                0.0, 900.0, 1800.0, 3600.0, 5400.0, 7200.0, 10800.0, 14400.0, 21600.0, 32400.0,
-            ],
-            recovery_penalty: 1.0,
-            onset_knots_s: vec![0.0, 600.0, 1200.0, 1800.0, 2700.0, 3600.0, 5400.0, 7200.0],
-            onset_penalty: 1.0,
             candidate_before_s: 3600.0,
             candidate_after_s: 900.0,
             spin_step_half: 30,
             spin_step_min_rel: 1e-4,
-            seam_ramp_s: 600.0,
             residual_steps: true,
         }
     }
@@ -180,41 +207,35 @@ impl TempModelConfig {
         }
         let nonneg = [
             self.a_penalty,
-            self.e_penalty,
             self.jump_min_nt,
             self.jump_nsigma,
+            self.response_ridge,
+            self.edge_step_min_nt,
+            self.edge_step_nsigma,
+            self.eclipse_match_s,
         ];
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return bad("penalties and jump limits must be finite and ≥ 0");
+            return bad("penalties, ridges, jump and step limits, eclipse_match_s must be finite and ≥ 0");
         }
         if self.clip_nsigma.is_nan() || self.clip_nsigma <= 0.0 {
             return bad("clip_nsigma must be > 0");
         }
-        let rk = &self.recovery_knots_s;
-        if rk.len() == 1
-            || rk.iter().any(|v| !v.is_finite())
-            || rk.windows(2).any(|w| w[1] <= w[0])
-            || rk.first().is_some_and(|&v| v != 0.0)
-            || !(self.recovery_penalty.is_finite() && self.recovery_penalty >= 0.0)
+        if self.response_terms > MAX_TERMS {
+            return bad("response_terms must be ≤ 4");
+        }
+        let (a, b) = (self.response_tau_min_s, self.response_tau_max_s);
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) || self.response_tau_steps == 0
         {
-            return bad(
-                "recovery_knots_s must be empty or increasing from 0, recovery_penalty ≥ 0",
-            );
-        }
-        if self.e_min_per_bin == 0 {
-            return bad("e_min_per_bin must be ≥ 1");
-        }
-        if !(self.seam_ramp_s.is_finite() && self.seam_ramp_s >= 0.0) {
-            return bad("seam_ramp_s must be finite and ≥ 0");
+            return bad("response_tau_min_s ≤ response_tau_max_s, both > 0, and response_tau_steps ≥ 1");
         }
         Ok(())
     }
 }
 
-/// A detected offset jump at an orbit boundary.
+/// A detected offset jump at an orbit boundary or inside an orbit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Jump {
-    /// TT2000 ns: the boundary (end of `orbit_before`); the new level holds from here.
+    /// TT2000 ns: the new level holds from here.
     pub t: i64,
     pub orbit_before: i64,
     pub orbit_after: i64,
@@ -245,14 +266,10 @@ pub struct WindowFit {
     pub t_centre: i64,
     /// o^A per axis.
     pub a: [PwLinear; 2],
-    /// δ = o^E − o^A per axis (None: no eclipse branch in this window).
-    pub e: [Option<PwLinear>; 2],
-    /// Post-eclipse recovery ρ(τ) per axis, τ in s since the stretch end (None: none).
-    #[serde(default)]
-    pub r: [Option<PwLinear>; 2],
-    /// Eclipse onset term per axis, τ in s since the stretch start (None: none).
-    #[serde(default)]
-    pub s: [Option<PwLinear>; 2],
+    /// Coefficients of the lagged drive terms per axis, nT (empty: no response).
+    pub c: [Vec<f64>; 2],
+    /// Direct step term per axis, nT (None: not kept).
+    pub step: [Option<f64>; 2],
     /// Level per global segment (segments outside the window take the nearest one's).
     pub levels: Vec<[f64; 2]>,
     /// Drift per axis, nT/day, about `t_centre`.
@@ -264,46 +281,61 @@ pub struct WindowFit {
 }
 
 impl WindowFit {
-    /// This window's own o_axis at t for a given T_S, branch and segment (no blending),
-    /// without the recovery term.
+    /// This window's own o_axis at t (no blending) for T_S `temp`, segment `seg`, the
+    /// lagged drive terms `x` and the shadowed fraction `s` at t.
     #[inline]
-    pub fn value(&self, axis: usize, t: i64, temp: f64, eclipse: bool, seg: usize) -> f64 {
-        self.value_rec(axis, t, temp, eclipse, f64::NAN, seg)
+    pub fn value(&self, axis: usize, t: i64, temp: f64, seg: usize, x: &[f64], s: f64) -> f64 {
+        self.ambient(axis, t, temp, seg) + self.response(axis, x, s)
     }
 
-    /// As [`WindowFit::value`], with `rec` the seconds since the end of the last
-    /// eclipse stretch on the ambient branch, since its start on the eclipse branch
-    /// (NaN: none).
+    /// o^A(T) + level + drift: the window's value without the eclipse response.
     #[inline]
-    pub fn value_rec(
-        &self,
-        axis: usize,
-        t: i64,
-        temp: f64,
-        eclipse: bool,
-        rec: f64,
-        seg: usize,
-    ) -> f64 {
+    pub fn ambient(&self, axis: usize, t: i64, temp: f64, seg: usize) -> f64 {
         let days = (t - self.t_centre) as f64 / DAY_NS;
-        let mut v = self.a[axis].eval(temp) + self.levels[seg][axis] + self.drift[axis] * days;
-        if eclipse {
-            if let Some(e) = &self.e[axis] {
-                v += e.eval(temp);
-            }
-            if let (Some(s), true) = (&self.s[axis], rec.is_finite()) {
-                if rec < *s.knots.last().unwrap() {
-                    v += s.eval(rec);
-                }
-            }
-        } else if rec.is_finite() {
-            if let Some(r) = &self.r[axis] {
-                if rec < *r.knots.last().unwrap() {
-                    v += r.eval(rec);
-                }
-            }
+        let seg = seg.min(self.levels.len().saturating_sub(1));
+        self.a[axis].eval(temp)
+            + self.levels.get(seg).map_or(0.0, |l| l[axis])
+            + self.drift[axis] * days
+    }
+
+    /// The eclipse response H for the drive terms `x` and the shadowed fraction `s`.
+    #[inline]
+    pub fn response(&self, axis: usize, x: &[f64], s: f64) -> f64 {
+        let mut v: f64 = self.c[axis].iter().zip(x).map(|(c, x)| c * x).sum();
+        if let Some(c) = self.step[axis] {
+            v += c * s;
         }
         v
     }
+}
+
+/// An eclipse as the model uses it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelEclipse {
+    /// The shadow passage (from the ephemeris, or a sharp one from a dT_S/dt stretch).
+    pub shadow: Eclipse,
+    /// The dT_S/dt stretch that overlaps it, if any.
+    pub stretch: Option<(i64, i64)>,
+    /// Whether it drives the response (a stretch overlaps it).
+    pub thermal: bool,
+    /// Whether its edges come from the ephemeris.
+    pub from_ephemeris: bool,
+}
+
+/// What the fit takes besides the samples, the housekeeping and the orbits.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FitInputs<'a> {
+    /// Candidate jump times inside orbits (spin-period steps), placed by the fit.
+    pub candidates: &'a [i64],
+    /// The eclipses from the ephemeris ([`crate::shadow::eclipses`]); None: sharp
+    /// eclipses at the dT_S/dt stretch edges.
+    pub eclipses: Option<&'a [Eclipse]>,
+    /// Jump times already placed (e.g. to a spin from the spin tone): orbits are split
+    /// exactly there and samples whose interval holds one are left out.
+    pub placed_jumps: &'a [i64],
+    /// The response time constants per axis, s, where a previous fit of the same data
+    /// chose them (skips the search; NaN or None: search).
+    pub tau_s: Option<[f64; 2]>,
 }
 
 /// The fitted model; evaluate it with [`TempModel::eval`].
@@ -314,67 +346,27 @@ pub struct TempModel {
     pub jumps: Vec<Jump>,
     pub boundary_tests: Vec<BoundaryTest>,
     pub windows: Vec<WindowFit>,
-    /// Samples not used at all (bad, non-finite, σ ≤ 0, outside every orbit).
+    /// Samples not used at all (bad, non-finite, σ ≤ 0, outside every orbit, holding
+    /// a placed jump).
     pub n_unusable: usize,
     /// Windows that could not be fitted (too few points or singular), by centre orbit.
     pub skipped_windows: Vec<i64>,
-    /// The ramps that make o(t) continuous at the eclipse edges, sorted by time.
-    pub seams: Vec<Seam>,
-}
-
-/// The step of the raw model at an eclipse edge `t`, taken out half on each side:
-/// +half·(1 − (t − x)/before) for x in [t − before, t), −half·(1 − (x − t)/after) for
-/// x in [t, t + after).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Seam {
-    pub t: i64,
-    /// Half the raw step o(t) − o(t − 1 ns), nT, per axis.
-    pub half: [f64; 2],
-    pub before_ns: i64,
-    pub after_ns: i64,
-}
-
-impl Seam {
-    #[inline]
-    fn correction(&self, x: i64) -> [f64; 2] {
-        let f = if x < self.t {
-            let d = self.t - x;
-            if d > self.before_ns {
-                return [0.0; 2];
-            }
-            1.0 - d as f64 / self.before_ns as f64
-        } else {
-            let d = x - self.t;
-            if d >= self.after_ns {
-                return [0.0; 2];
-            }
-            -(1.0 - d as f64 / self.after_ns as f64)
-        };
-        [f * self.half[0], f * self.half[1]]
-    }
+    /// Every eclipse and whether it drives the response, sorted.
+    pub eclipses: Vec<ModelEclipse>,
+    /// dT_S/dt stretches that no geometric eclipse explains (not eclipse-branch data).
+    pub unmatched_stretches: Vec<(i64, i64)>,
+    /// The response time constant per axis, s (NaN: no response).
+    pub tau_s: [f64; 2],
+    /// The spin-axis coupling per axis, nT per nT of B_z (0: not fitted), and its 1σ.
+    /// The dynamic offsets are O_i + κ_i·B_z; o(t) is O_i. The prior's dTheta_i is
+    /// off by asin(κ_i/G_i) (see [`TempModel::dtheta_correction_deg`]).
+    pub coupling: [f64; 2],
+    pub coupling_sigma: [f64; 2],
+    drive: Drive,
+    lagged: [Option<Lagged>; 2],
 }
 
 const DAY_NS: f64 = 86_400e9;
-
-/// Seconds from the end of the last eclipse stretch starting at or before t (0 inside
-/// it), NaN if there is none.
-fn since_exit(stretches: &[(i64, i64)], t: i64) -> f64 {
-    let k = stretches.partition_point(|s| s.0 <= t);
-    if k == 0 {
-        return f64::NAN;
-    }
-    ((t - stretches[k - 1].1).max(0)) as f64 * 1e-9
-}
-
-/// Seconds from the start of the last eclipse stretch starting at or before t, NaN if
-/// there is none.
-fn since_entry(stretches: &[(i64, i64)], t: i64) -> f64 {
-    let k = stretches.partition_point(|s| s.0 <= t);
-    if k == 0 {
-        return f64::NAN;
-    }
-    (t - stretches[k - 1].0) as f64 * 1e-9
-}
 
 /// Number of elements of sorted `v` that are ≤ t, with a forward-moving hint.
 #[inline]
@@ -457,6 +449,7 @@ fn fit_window(
     piece_of_cell: &dyn Fn(usize) -> usize,
     n_pieces: usize,
     drift: Option<i64>,
+    terms: [Terms; 2],
     cfg: &TempModelConfig,
 ) -> Result<[AxisFit; 2], FitFail> {
     let mut out = Vec::with_capacity(2);
@@ -470,19 +463,19 @@ fn fit_window(
                 ..*o
             }));
         }
-        out.push(fit_axis(&obs, n_pieces, drift.is_some(), cfg)?);
+        out.push(fit_axis(&obs, n_pieces, drift.is_some(), terms[axis], cfg)?);
     }
     let b = out.pop().unwrap();
     let a = out.pop().unwrap();
     Ok([a, b])
 }
 
-/// Fits the temperature model with jumps sought at orbit boundaries only.
+/// Fits the temperature model with jumps sought at orbit boundaries only, sharp
+/// eclipses at the dT_S/dt stretches.
 ///
 /// `hk_t`/`hk_temp`: the housekeeping T_S series (TT2000 ns, °C); `orbits`: (orbit
 /// number, start, end) in time order, TT2000 ns, a sample at `start` belonging to the
-/// orbit. Samples' `temp`/`dtdt` classify them; where `dtdt` is NaN the housekeeping
-/// derivative at `t` is used instead.
+/// orbit.
 pub fn fit(
     samples: &[OffsetSample],
     hk_t: &[i64],
@@ -490,47 +483,7 @@ pub fn fit(
     orbits: &[(i64, i64, i64)],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
-    fit_with_candidates(samples, hk_t, hk_temp, orbits, &[], cfg)
-}
-
-/// As [`fit_with_candidates`], then, with [`TempModelConfig::residual_steps`], once
-/// more with the candidates that the residuals' steps add (those not already within
-/// the placement window of a given candidate, nor within an hour of a found jump).
-pub fn fit_auto(
-    samples: &[OffsetSample],
-    hk_t: &[i64],
-    hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
-    candidates: &[i64],
-    cfg: &TempModelConfig,
-) -> Result<TempModel, TempModelError> {
-    let m = fit_with_candidates(samples, hk_t, hk_temp, orbits, candidates, cfg)?;
-    if !cfg.residual_steps {
-        return Ok(m);
-    }
-    let (before, after) = (
-        (cfg.candidate_before_s * 1e9) as i64,
-        (cfg.candidate_after_s * 1e9) as i64,
-    );
-    const HOUR: i64 = 3_600_000_000_000;
-    let new: Vec<i64> =
-        steps::residual_step_candidates(&m, samples, cfg.jump_min_nt, cfg.jump_nsigma)
-            .into_iter()
-            .filter(|&c| {
-                !candidates
-                    .iter()
-                    .any(|&x| c >= x - before && c <= x + after)
-                    && !m.jumps.iter().any(|j| (j.t - c).abs() < HOUR)
-                    && !orbits
-                        .iter()
-                        .any(|o| (o.1 - c).abs() < HOUR || (o.2 - c).abs() < HOUR)
-            })
-            .collect();
-    if new.is_empty() {
-        return Ok(m);
-    }
-    let all: Vec<i64> = candidates.iter().copied().chain(new).collect();
-    fit_with_candidates(samples, hk_t, hk_temp, orbits, &all, cfg)
+    fit_with(samples, hk_t, hk_temp, orbits, &FitInputs::default(), cfg)
 }
 
 /// As [`fit`], with candidate jump times inside orbits (e.g. spin-period steps at
@@ -546,6 +499,163 @@ pub fn fit_with_candidates(
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
+    let inputs = FitInputs {
+        candidates,
+        ..Default::default()
+    };
+    fit_with(samples, hk_t, hk_temp, orbits, &inputs, cfg)
+}
+
+/// The chain's fit: [`fit_with`], then, with [`TempModelConfig::residual_steps`], once
+/// more with the candidates that the residuals' steps add (those not already within
+/// the placement window of a given candidate or a placed jump, nor within an hour of
+/// a found jump or an orbit boundary).
+pub fn fit_auto(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[(i64, i64, i64)],
+    inputs: &FitInputs,
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
+    let m = fit_with(samples, hk_t, hk_temp, orbits, inputs, cfg)?;
+    if !cfg.residual_steps {
+        return Ok(m);
+    }
+    let (before, after) = (
+        (cfg.candidate_before_s * 1e9) as i64,
+        (cfg.candidate_after_s * 1e9) as i64,
+    );
+    const HOUR: i64 = 3_600_000_000_000;
+    let new: Vec<i64> =
+        steps::residual_step_candidates(&m, samples, cfg.jump_min_nt, cfg.jump_nsigma)
+            .into_iter()
+            .filter(|&c| {
+                !inputs
+                    .candidates
+                    .iter()
+                    .any(|&x| c >= x - before && c <= x + after)
+                    && !inputs.placed_jumps.iter().any(|&x| (x - c).abs() < HOUR)
+                    && !m.jumps.iter().any(|j| (j.t - c).abs() < HOUR)
+                    && !orbits
+                        .iter()
+                        .any(|o| (o.1 - c).abs() < HOUR || (o.2 - c).abs() < HOUR)
+            })
+            .collect();
+    if new.is_empty() {
+        return Ok(m);
+    }
+    let all: Vec<i64> = inputs.candidates.iter().copied().chain(new).collect();
+    let again = FitInputs {
+        candidates: &all,
+        tau_s: inputs.tau_s.or(Some(m.tau_s)),
+        ..*inputs
+    };
+    fit_with(samples, hk_t, hk_temp, orbits, &again, cfg)
+}
+
+/// The eclipses the model uses: the geometric ones, each marked thermal when a
+/// dT_S/dt stretch overlaps it (widened by `match_s`), and the stretches no eclipse
+/// explains; without an ephemeris, a sharp eclipse per stretch.
+fn model_eclipses(
+    geo: Option<&[Eclipse]>,
+    stretches: &[(i64, i64)],
+    match_s: f64,
+) -> (Vec<ModelEclipse>, Vec<(i64, i64)>) {
+    let Some(geo) = geo else {
+        let e = stretches
+            .iter()
+            .map(|&(a, b)| ModelEclipse {
+                shadow: Eclipse {
+                    start: a,
+                    end: b,
+                    umbra: Some((a, b)),
+                    min_illumination: 0.0,
+                    profile: vec![(a, 1.0), (a, 0.0), (b, 0.0), (b, 1.0)],
+                    truncated: false,
+                },
+                stretch: Some((a, b)),
+                thermal: true,
+                from_ephemeris: false,
+            })
+            .collect();
+        return (e, Vec::new());
+    };
+    let m = (match_s * 1e9) as i64;
+    let mut used = vec![false; stretches.len()];
+    let mut out: Vec<ModelEclipse> = geo
+        .iter()
+        .map(|g| {
+            let k = stretches
+                .iter()
+                .position(|s| s.0 < g.end + m && s.1 > g.start - m);
+            if let Some(k) = k {
+                used[k] = true;
+            }
+            ModelEclipse {
+                shadow: g.clone(),
+                stretch: k.map(|k| stretches[k]),
+                thermal: k.is_some(),
+                from_ephemeris: true,
+            }
+        })
+        .collect();
+    out.sort_by_key(|e| e.shadow.start);
+    let unmatched = stretches
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| !**u)
+        .map(|(s, _)| *s)
+        .collect();
+    (out, unmatched)
+}
+
+/// Fills each observation's interval means of the lagged drive and the shadow.
+fn fill_response(
+    all: &mut [Vec<(i64, usize, Obs)>; 2],
+    spans: &[Vec<(i64, i64)>; 2],
+    drive: &Drive,
+    lagged: [Option<&Lagged>; 2],
+) {
+    for (axis, list) in all.iter_mut().enumerate() {
+        for (o, &(a, b)) in list.iter_mut().zip(&spans[axis]) {
+            let (mut x, mut s) = ([0.0; MAX_TERMS], 0.0);
+            if let Some(lg) = lagged[axis] {
+                let n = o.2.nsub;
+                for i in 0..n {
+                    let t = sub_time(a, b, o.0, i, n);
+                    let (xi, si) = drive.at(lg, t);
+                    for p in 0..MAX_TERMS {
+                        x[p] += xi[p] / n as f64;
+                    }
+                    s += si / n as f64;
+                }
+            }
+            o.2.x = x;
+            o.2.s = s;
+        }
+    }
+}
+
+/// Sub-point i of n of the interval [a, b) (its centre t where the span is unknown).
+#[inline]
+fn sub_time(a: i64, b: i64, t: i64, i: usize, n: usize) -> i64 {
+    if b <= a || n <= 1 {
+        return t;
+    }
+    a + ((b - a) as f64 * (i as f64 + 0.5) / n as f64) as i64
+}
+
+/// The full fit: eclipses, T_S, the response's τ per axis, jump candidates, jump tests,
+/// segment levels and the final windows.
+pub fn fit_with(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[(i64, i64, i64)],
+    inputs: &FitInputs,
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
     cfg.validate()?;
     if orbits.is_empty() {
         return Err(TempModelError::NoOrbits);
@@ -555,13 +665,43 @@ pub fn fit_with_candidates(
             return Err(TempModelError::Orbits { orbit: o.0 });
         }
     }
-    let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    // The dT_S/dt stretches (the poster's criterion), then the eclipses they confirm;
+    // T_S is smoothed again with its window cut at those eclipses' edges.
+    let first = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    let (eclipses, unmatched_stretches) =
+        model_eclipses(inputs.eclipses, &first.stretches, cfg.eclipse_match_s);
+    let thermal_ecl: Vec<Eclipse> = eclipses
+        .iter()
+        .filter(|e| e.thermal)
+        .map(|e| e.shadow.clone())
+        .collect();
+    let mut zone_edges: Vec<i64> = thermal_ecl
+        .iter()
+        .flat_map(|e| [e.half_light_entry(), e.half_light_exit()])
+        .collect();
+    zone_edges.sort_unstable();
+    let smoothed = if inputs.eclipses.is_some() {
+        let mut sm = thermal::smooth_zoned(hk_t, hk_temp, &cfg.thermal, Some(&zone_edges))?;
+        sm.stretches = first.stretches.clone();
+        sm
+    } else {
+        first
+    };
+    let finite: Vec<f64> = smoothed.t_s.iter().copied().filter(|v| v.is_finite()).collect();
+    let t_ref = if finite.is_empty() {
+        0.0
+    } else {
+        (finite.iter().sum::<f64>() / finite.len() as f64 * 10.0).round() / 10.0
+    };
+    let drive = Drive::new(&thermal_ecl, &smoothed, cfg.response_terms, t_ref);
+    let with_response = cfg.response_terms > 0 && !drive.is_empty();
     let n = orbits.len();
     let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
     let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
 
-    // Usable observations per axis, with their orbit index.
+    // Usable observations per axis, with their orbit index and interval.
     let mut all: [Vec<(i64, usize, Obs)>; 2] = [Vec::new(), Vec::new()];
+    let mut spans: [Vec<(i64, i64)>; 2] = [Vec::new(), Vec::new()];
     let mut n_unusable = 0;
     let mut usable = 0;
     for s in samples {
@@ -574,34 +714,49 @@ pub fn fit_with_candidates(
         } else {
             smoothed.dtdt_at(s.t)
         };
-        let (Some(k), true, true, true) = (k, s.good, s.temp.is_finite(), dtdt.is_finite()) else {
+        let (a, b) = if s.t_end > s.t_start {
+            (s.t_start, s.t_end)
+        } else {
+            (s.t, s.t)
+        };
+        let holds_placed = inputs.placed_jumps.iter().any(|&j| j > a && j < b);
+        let (Some(k), true, true, true, false) = (
+            k,
+            s.good,
+            s.temp.is_finite(),
+            dtdt.is_finite(),
+            holds_placed,
+        ) else {
             n_unusable += 1;
             continue;
         };
+        // T_S at the interval's sub-points as the model maps it (the interval mean
+        // where housekeeping is missing).
+        let nsub = if b > a { NSUB } else { 1 };
+        let mut temps = [s.temp; NSUB];
+        for (i, tt) in temps.iter_mut().enumerate().take(nsub) {
+            let v = smoothed.temp_at(sub_time(a, b, s.t, i, nsub));
+            if v.is_finite() {
+                *tt = v;
+            }
+        }
         let mut any = false;
         for (axis, list) in all.iter_mut().enumerate() {
             let (y, sg) = (s.o[axis], s.sigma[axis]);
             if y.is_finite() && sg.is_finite() && sg > 0.0 {
-                let eclipse = dtdt < cfg.thermal.dtdt_threshold;
                 let o = Obs {
-                    temp: s.temp,
+                    temps,
+                    nsub,
                     y,
                     w: 1.0 / (sg * sg),
-                    eclipse,
                     piece: 0,
                     days: 0.0,
-                    rec: if eclipse {
-                        f64::NAN
-                    } else {
-                        since_exit(&smoothed.stretches, s.t)
-                    },
-                    ons: if eclipse {
-                        since_entry(&smoothed.stretches, s.t)
-                    } else {
-                        f64::NAN
-                    },
+                    x: [0.0; MAX_TERMS],
+                    s: 0.0,
+                    bz: if s.bz.is_finite() { s.bz } else { 0.0 },
                 };
                 list.push((s.t, k, o));
+                spans[axis].push((a, b));
                 any = true;
             }
         }
@@ -611,21 +766,182 @@ pub fn fit_with_candidates(
             n_unusable += 1;
         }
     }
-    for v in all.iter_mut() {
-        v.sort_by_key(|x| x.0);
+    for axis in 0..2 {
+        let mut idx: Vec<usize> = (0..all[axis].len()).collect();
+        idx.sort_by_key(|&i| all[axis][i].0);
+        all[axis] = idx.iter().map(|&i| all[axis][i]).collect();
+        spans[axis] = idx.iter().map(|&i| spans[axis][i]).collect();
     }
     let block = cfg.block_orbits;
+    let resp_terms = if with_response { cfg.response_terms } else { 0 };
+    let with_coupling = cfg.coupling && samples.iter().any(|s| s.good && s.bz.is_finite());
+    let terms0 = [Terms {
+        response: resp_terms,
+        step: false,
+        coupling: false,
+    }; 2];
+    let terms_k = [Terms {
+        coupling: with_coupling,
+        ..terms0[0]
+    }; 2];
 
-    // Candidate jump times inside orbits, each moved to its best-fitting boundary.
-    let mut splits = Vec::new();
+    // The response's τ per axis: the least truncated loss of per-orbit-level window
+    // fits over a log grid, refined by golden section between the best neighbours.
+    let mut tau_s = [f64::NAN; 2];
+    let mut lagged: [Option<Lagged>; 2] = [None, None];
+    let given = inputs.tau_s.filter(|t| t.iter().all(|v| v.is_finite() && *v > 0.0));
+    if let (true, Some(t)) = (with_response, given) {
+        tau_s = t;
+        lagged = [Some(drive.lag(t[0])), Some(drive.lag(t[1]))];
+        let (l0, l1) = (lagged[0].as_ref(), lagged[1].as_ref());
+        fill_response(&mut all, &spans, &drive, [l0, l1]);
+    } else if with_response {
+        let centres: Vec<usize> = (0..n).step_by(cfg.block_stride.max(1)).collect();
+        let no_split: Vec<i64> = inputs.placed_jumps.to_vec();
+        let loss_at = |tau: f64, all: &mut [Vec<(i64, usize, Obs)>; 2], axes: [bool; 2]| -> [f64; 2] {
+            let lg = drive.lag(tau);
+            fill_response(all, &spans, &drive, [Some(&lg), Some(&lg)]);
+            let prep = Prepared::new(orbits, all, &no_split);
+            let mut loss = [0.0; 2];
+            for &c in &centres {
+                let (lo, hi) = window_range(n, c, block);
+                let c0 = prep.first_cell[lo];
+                let np = prep.first_cell[hi + 1] - c0;
+                for axis in (0..2).filter(|&a| axes[a]) {
+                    let mut obs = Vec::new();
+                    for cell in c0..prep.first_cell[hi + 1] {
+                        obs.extend(prep.obs[axis][cell].iter().map(|(_, o)| Obs {
+                            piece: cell - c0,
+                            ..*o
+                        }));
+                    }
+                    if let Ok(f) = fit_axis(&obs, np, false, terms_k[axis], cfg) {
+                        loss[axis] += f.loss;
+                    } else {
+                        loss[axis] += 1e30;
+                    }
+                }
+            }
+            loss
+        };
+        let (a, b) = (cfg.response_tau_min_s.ln(), cfg.response_tau_max_s.ln());
+        let m = cfg.response_tau_steps.max(1);
+        let grid: Vec<f64> = (0..m)
+            .map(|k| {
+                if m == 1 {
+                    a
+                } else {
+                    a + (b - a) * k as f64 / (m - 1) as f64
+                }
+            })
+            .collect();
+        let losses: Vec<[f64; 2]> = grid
+            .iter()
+            .map(|&g| loss_at(g.exp(), &mut all, [true, true]))
+            .collect();
+        for axis in 0..2 {
+            let k = (0..m)
+                .min_by(|&i, &j| losses[i][axis].total_cmp(&losses[j][axis]))
+                .unwrap_or(0);
+            let (mut lo, mut hi) = (grid[k.saturating_sub(1)], grid[(k + 1).min(m - 1)]);
+            let gr = 0.381_966_011_250_105;
+            let mut x1 = lo + gr * (hi - lo);
+            let mut x2 = hi - gr * (hi - lo);
+            let mut ax = [false; 2];
+            ax[axis] = true;
+            let mut f1 = loss_at(x1.exp(), &mut all, ax)[axis];
+            let mut f2 = loss_at(x2.exp(), &mut all, ax)[axis];
+            for _ in 0..6 {
+                if f1 <= f2 {
+                    hi = x2;
+                    x2 = x1;
+                    f2 = f1;
+                    x1 = lo + gr * (hi - lo);
+                    f1 = loss_at(x1.exp(), &mut all, ax)[axis];
+                } else {
+                    lo = x1;
+                    x1 = x2;
+                    f1 = f2;
+                    x2 = hi - gr * (hi - lo);
+                    f2 = loss_at(x2.exp(), &mut all, ax)[axis];
+                }
+            }
+            let best = if f1 <= f2 { x1 } else { x2 };
+            let best = if losses[k][axis] < f1.min(f2) {
+                grid[k]
+            } else {
+                best
+            };
+            tau_s[axis] = best.exp();
+        }
+        lagged = [Some(drive.lag(tau_s[0])), Some(drive.lag(tau_s[1]))];
+        let (l0, l1) = (lagged[0].as_ref(), lagged[1].as_ref());
+        fill_response(&mut all, &spans, &drive, [l0, l1]);
+    }
+
+    // The spin-axis coupling: κ per window (per-orbit levels, the chosen τ), their
+    // weighted mean per axis (κ is a constant of the sensor), then taken out of every
+    // observation: the model describes O, not O + κ·B_z.
+    let mut coupling = [0.0; 2];
+    let mut coupling_sigma = [0.0; 2];
+    if with_coupling {
+        let prep = Prepared::new(orbits, &all, inputs.placed_jumps);
+        let mut acc = [(0.0, 0.0, 0usize); 2];
+        for c in (0..n).step_by(cfg.block_stride.max(1)) {
+            let (lo, hi) = window_range(n, c, block);
+            let c0 = prep.first_cell[lo];
+            let np = prep.first_cell[hi + 1] - c0;
+            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, terms_k, cfg) else {
+                continue;
+            };
+            for axis in 0..2 {
+                if let Some((k, sg)) = f[axis].coupling {
+                    if sg > 0.0 && sg.is_finite() {
+                        let w = 1.0 / (sg * sg);
+                        acc[axis].0 += w * k;
+                        acc[axis].1 += w;
+                        acc[axis].2 += 1;
+                    }
+                }
+            }
+        }
+        for axis in 0..2 {
+            let (sw, w, m) = acc[axis];
+            if w > 0.0 {
+                coupling[axis] = sw / w;
+                // The windows overlap: about block_orbits/stride of them share data.
+                let share = (block / cfg.block_stride.max(1)).max(1).min(m.max(1)) as f64;
+                coupling_sigma[axis] = (share / w).sqrt();
+            }
+            for o in all[axis].iter_mut() {
+                o.2.y -= coupling[axis] * o.2.bz;
+            }
+        }
+    }
+
+    // Candidate jump times inside orbits, each moved to its best-fitting boundary;
+    // placed jumps split their orbits exactly.
+    let mut splits: Vec<i64> = inputs.placed_jumps.to_vec();
+    splits.sort_unstable();
+    splits.dedup();
     // Trial fits without clipping, so that their χ² are comparable (a misplaced step
     // would otherwise be clipped away).
     let trial_cfg = TempModelConfig {
         clip_iterations: 0,
         ..cfg.clone()
     };
-    let mut cands: Vec<i64> = candidates.to_vec();
+    let mut cands: Vec<i64> = inputs.candidates.to_vec();
     cands.sort_unstable();
+    let (before_ns, after_ns) = (
+        (cfg.candidate_before_s * 1e9) as i64,
+        (cfg.candidate_after_s * 1e9) as i64,
+    );
+    cands.retain(|&c| {
+        !inputs
+            .placed_jumps
+            .iter()
+            .any(|&p| p >= c - before_ns && p <= c + after_ns)
+    });
     for &c in &cands {
         let Some(k) = starts.partition_point(|&x| x <= c).checked_sub(1) else {
             continue;
@@ -633,10 +949,7 @@ pub fn fit_with_candidates(
         if c >= orbits[k].2 {
             continue;
         }
-        let (a, b) = (
-            c - (cfg.candidate_before_s * 1e9) as i64,
-            c + (cfg.candidate_after_s * 1e9) as i64,
-        );
+        let (a, b) = (c - before_ns, c + after_ns);
         let ts: Vec<i64> = all[0].iter().filter(|x| x.1 == k).map(|x| x.0).collect();
         let mut best: Option<(f64, i64)> = None;
         for w in ts.windows(2) {
@@ -651,7 +964,8 @@ pub fn fit_with_candidates(
             let (lo, hi) = window_range(n, k, block.max(2));
             let c0 = prep.first_cell[lo];
             let np = prep.first_cell[hi + 1] - c0;
-            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, &trial_cfg) else {
+            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, terms0, &trial_cfg)
+            else {
                 continue;
             };
             let chi2 = f[0].chi2 + f[1].chi2;
@@ -678,7 +992,7 @@ pub fn fit_with_candidates(
         let (lo, hi) = (lo.min(cells[p].orbit), hi.max(cells[q].orbit));
         let c0 = prep.first_cell[lo];
         let np = prep.first_cell[hi + 1] - c0;
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - c0, np, None, cfg) else {
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| k - c0, np, None, terms0, cfg) else {
             continue;
         };
         let (Some(d0), Some(d1)) = (
@@ -718,7 +1032,8 @@ pub fn fit_with_candidates(
         let s0 = seg_of_cell[prep.first_cell[lo]];
         let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
         let drift = cfg.fit_drift.then_some(cells[p].t1);
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, cfg) else {
+        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, terms0, cfg)
+        else {
             continue;
         };
         let (sp, sq) = (seg_of_cell[p] - s0, seg_of_cell[q] - s0);
@@ -752,11 +1067,45 @@ pub fn fit_with_candidates(
         let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
         let t_centre = orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2;
         let drift = cfg.fit_drift.then_some(t_centre);
-        let f = match fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, cfg) {
+        let piece = |k: usize| seg_of_cell[k] - s0;
+        let with_step = [Terms {
+            response: resp_terms,
+            step: cfg.edge_step && with_response,
+            coupling: false,
+        }; 2];
+        let f = match fit_window(&prep, lo, hi, &piece, np, drift, with_step, cfg) {
             Ok(f) => f,
             Err(_) => {
                 skipped_windows.push(orbits[c].0);
                 continue;
+            }
+        };
+        // Keep the step term on an axis only where the data ask for it.
+        let keep = |a: &AxisFit| {
+            a.step.is_some_and(|(v, sg)| {
+                v.abs() >= cfg.edge_step_min_nt && v.abs() > cfg.edge_step_nsigma * sg
+            })
+        };
+        let ask = [keep(&f[0]), keep(&f[1])];
+        let f = if ask == [true, true] || f.iter().all(|a| a.step.is_none()) {
+            f
+        } else {
+            let t2 = [
+                Terms {
+                    step: ask[0],
+                    ..with_step[0]
+                },
+                Terms {
+                    step: ask[1],
+                    ..with_step[1]
+                },
+            ];
+            match fit_window(&prep, lo, hi, &piece, np, drift, t2, cfg) {
+                Ok(f) => f,
+                Err(_) => {
+                    skipped_windows.push(orbits[c].0);
+                    continue;
+                }
             }
         };
         // Level of every global segment: its own, or the nearest fitted one's.
@@ -785,9 +1134,8 @@ pub fn fit_with_candidates(
             n_clipped: [f0.n_clipped, f1.n_clipped],
             chi_red: [f0.chi_red, f1.chi_red],
             a: [f0.a, f1.a],
-            e: [f0.e, f1.e],
-            r: [f0.r, f1.r],
-            s: [f0.s, f1.s],
+            c: [f0.c, f1.c],
+            step: [f0.step.map(|x| x.0), f1.step.map(|x| x.0)],
             levels,
         });
     }
@@ -798,7 +1146,7 @@ pub fn fit_with_candidates(
             block,
         });
     }
-    let mut model = TempModel {
+    Ok(TempModel {
         config: cfg.clone(),
         smoothed,
         jumps,
@@ -806,19 +1154,21 @@ pub fn fit_with_candidates(
         windows,
         n_unusable,
         skipped_windows,
-        seams: Vec::new(),
-    };
-    model.seams = model.make_seams();
-    Ok(model)
+        eclipses,
+        unmatched_stretches,
+        tau_s,
+        coupling,
+        coupling_sigma,
+        drive,
+        lagged,
+    })
 }
 
 /// Evaluation state for increasing times (any order is still correct, just slower).
 struct EvalCursor {
     temp: thermal::Cursor,
-    stretch: usize,
     seg: usize,
     win: usize,
-    seam: usize,
 }
 
 impl TempModel {
@@ -827,80 +1177,33 @@ impl TempModel {
         self.jumps.iter().filter(|j| j.t <= t).count()
     }
 
-    /// One seam per eclipse edge where the raw model steps; each ramp stays within
-    /// half the gap to the neighbouring edge or jump, so ramps never overlap and never
-    /// cross a jump.
-    fn make_seams(&self) -> Vec<Seam> {
-        let ramp = (self.config.seam_ramp_s * 1e9) as i64;
-        if ramp <= 0 {
-            return Vec::new();
-        }
-        let mut edges: Vec<i64> = self
-            .smoothed
-            .stretches
-            .iter()
-            .flat_map(|s| [s.0, s.1])
-            .collect();
-        edges.sort_unstable();
-        edges.dedup();
-        let mut fences: Vec<i64> = edges.iter().copied().chain(self.jump_times()).collect();
-        fences.sort_unstable();
-        fences.dedup();
-        let mut seams = Vec::new();
-        for &tb in &edges {
-            let k = fences.partition_point(|&f| f < tb);
-            let prev = k.checked_sub(1).map(|i| fences[i]);
-            let next = fences.get(k + 1).copied();
-            let before = prev.map_or(ramp, |p| ramp.min((tb - p) / 2));
-            let after = next.map_or(ramp, |n| ramp.min((n - tb) / 2));
-            if before <= 0 || after <= 0 {
-                continue;
-            }
-            let [a, b] = self.eval(&[tb - 1, tb]);
-            let half = [0.5 * (a[1] - a[0]), 0.5 * (b[1] - b[0])];
-            if half.iter().all(|h| h.is_finite()) {
-                seams.push(Seam {
-                    t: tb,
-                    half,
-                    before_ns: before,
-                    after_ns: after,
-                });
-            }
-        }
-        seams
-    }
-
     fn jump_times(&self) -> impl Iterator<Item = i64> + '_ {
         self.jumps.iter().map(|j| j.t)
+    }
+
+    /// The lagged drive terms and the shadowed fraction at t for one axis (zeros
+    /// without a response).
+    pub fn drive_at(&self, axis: usize, t: i64) -> ([f64; MAX_TERMS], f64) {
+        match &self.lagged[axis] {
+            Some(lg) => self.drive.at(lg, t),
+            None => ([0.0; MAX_TERMS], 0.0),
+        }
     }
 
     /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered).
     /// O(len) for sorted times.
     pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
         let jt: Vec<i64> = self.jump_times().collect();
-        let st_start: Vec<i64> = self.smoothed.stretches.iter().map(|s| s.0).collect();
         let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();
-        let seam_t: Vec<i64> = self.seams.iter().map(|s| s.t).collect();
         let mut c = EvalCursor {
             temp: thermal::Cursor::default(),
-            stretch: 0,
             seg: 0,
             win: 0,
-            seam: 0,
         };
         let mut o1 = Vec::with_capacity(t.len());
         let mut o2 = Vec::with_capacity(t.len());
         for &x in t {
-            let mut v = self.eval_one(&mut c, &jt, &st_start, &centres, x);
-            // Seams: the one just before x (its after-ramp) and the one after (before-ramp).
-            let k = count_le(&seam_t, x, &mut c.seam);
-            for s in [k.checked_sub(1), Some(k)].into_iter().flatten() {
-                if let Some(s) = self.seams.get(s) {
-                    let d = s.correction(x);
-                    v[0] += d[0];
-                    v[1] += d[1];
-                }
-            }
+            let v = self.eval_one(&mut c, &jt, &centres, x);
             o1.push(v[0]);
             o2.push(v[1]);
         }
@@ -913,76 +1216,110 @@ impl TempModel {
         [r[0][0], r[1][0]]
     }
 
-    /// The time a sample's switch-transient term takes, as the fit computes it: s since
-    /// the start of the last eclipse stretch for an eclipse-branch sample, since its end
-    /// otherwise (NaN: no stretch before t).
-    pub fn switch_time(&self, t: i64, eclipse: bool) -> f64 {
-        if eclipse {
-            since_entry(&self.smoothed.stretches, t)
-        } else {
-            since_exit(&self.smoothed.stretches, t)
-        }
-    }
-
-    /// Whether the time mapping uses the eclipse branch at `t`.
-    pub fn is_eclipse(&self, t: i64) -> bool {
-        let k = self.smoothed.stretches.partition_point(|s| s.0 <= t);
-        k > 0 && t < self.smoothed.stretches[k - 1].1
-    }
-
-    #[inline]
-    fn eval_one(
-        &self,
-        c: &mut EvalCursor,
-        jt: &[i64],
-        st_start: &[i64],
-        centres: &[i64],
-        t: i64,
-    ) -> [f64; 2] {
-        let temp = self.smoothed.eval_with(&mut c.temp, t);
-        if temp.is_nan() {
-            return [f64::NAN; 2];
-        }
-        let k = count_le(st_start, t, &mut c.stretch);
-        let eclipse = k > 0 && t < self.smoothed.stretches[k - 1].1;
-        let rec = if k > 0 && !eclipse {
-            (t - self.smoothed.stretches[k - 1].1) as f64 * 1e-9
-        } else if eclipse {
-            (t - self.smoothed.stretches[k - 1].0) as f64 * 1e-9
-        } else {
-            f64::NAN
-        };
-        let seg = count_le(jt, t, &mut c.seg);
-        let nc = count_le(centres, t, &mut c.win);
-        let m = self.windows.len();
+    /// The eclipse response H(t) per axis (blended like o(t)), nT.
+    pub fn response_at(&self, t: i64) -> [f64; 2] {
         let mut out = [0.0; 2];
+        if self.windows.is_empty() {
+            return out;
+        }
+        let nc = self.windows.partition_point(|w| w.t_centre <= t);
         for (axis, o) in out.iter_mut().enumerate() {
-            *o = if nc == 0 || nc == m {
-                self.windows[nc.min(m - 1)].value_rec(axis, t, temp, eclipse, rec, seg)
-            } else {
-                let (w0, w1) = (&self.windows[nc - 1], &self.windows[nc]);
-                let w = (t - w0.t_centre) as f64 / (w1.t_centre - w0.t_centre) as f64;
-                (1.0 - w) * w0.value_rec(axis, t, temp, eclipse, rec, seg)
-                    + w * w1.value_rec(axis, t, temp, eclipse, rec, seg)
-            };
+            let (x, s) = self.drive_at(axis, t);
+            *o = self.blend(nc, t, |w| w.response(axis, &x, s));
         }
         out
     }
 
-    /// Times of the forced discontinuities of o(t), sorted: the jumps and the eclipse
-    /// entries and exits without a seam. At such a time tb the model changes between
-    /// t < tb and t ≥ tb.
+    /// Whether t lies in a thermal eclipse between its half-light entry and exit (the
+    /// eclipse branch o^E = o^A + H; the response itself acts from the first loss of
+    /// light on and decays after the eclipse).
+    pub fn is_eclipse(&self, t: i64) -> bool {
+        self.eclipses.iter().any(|e| {
+            e.thermal && t >= e.shadow.half_light_entry() && t < e.shadow.half_light_exit()
+        })
+    }
+
+    #[inline]
+    fn blend(&self, nc: usize, t: i64, f: impl Fn(&WindowFit) -> f64) -> f64 {
+        let m = self.windows.len();
+        if nc == 0 || nc == m {
+            f(&self.windows[nc.min(m - 1)])
+        } else {
+            let (w0, w1) = (&self.windows[nc - 1], &self.windows[nc]);
+            let w = (t - w0.t_centre) as f64 / (w1.t_centre - w0.t_centre) as f64;
+            (1.0 - w) * f(w0) + w * f(w1)
+        }
+    }
+
+    #[inline]
+    fn eval_one(&self, c: &mut EvalCursor, jt: &[i64], centres: &[i64], t: i64) -> [f64; 2] {
+        let temp = self.smoothed.eval_with(&mut c.temp, t);
+        if temp.is_nan() {
+            return [f64::NAN; 2];
+        }
+        let seg = count_le(jt, t, &mut c.seg);
+        let nc = count_le(centres, t, &mut c.win);
+        let mut out = [0.0; 2];
+        for (axis, o) in out.iter_mut().enumerate() {
+            let (x, s) = self.drive_at(axis, t);
+            *o = self.blend(nc, t, |w| w.value(axis, t, temp, seg, &x, s));
+        }
+        out
+    }
+
+    /// Times of the forced discontinuities of o(t), sorted: the jumps, and the edges
+    /// of a sharp thermal eclipse (no penumbra) where a window keeps a step term. At
+    /// such a time tb the model changes between t < tb and t ≥ tb; everywhere else
+    /// o(t) is continuous.
     pub fn breaks(&self) -> Vec<i64> {
         let mut b: Vec<i64> = self.jump_times().collect();
-        for s in &self.smoothed.stretches {
-            for e in [s.0, s.1] {
-                if !self.seams.iter().any(|x| x.t == e) {
-                    b.push(e);
+        let stepped = self.windows.iter().any(|w| w.step.iter().any(|s| s.is_some()));
+        if stepped {
+            for e in self.eclipses.iter().filter(|e| e.thermal) {
+                let sh = &e.shadow;
+                if let Some((u0, u1)) = sh.umbra {
+                    if u0 == sh.start {
+                        b.push(sh.start);
+                    }
+                    if u1 == sh.end {
+                        b.push(sh.end);
+                    }
                 }
             }
         }
         b.sort_unstable();
         b.dedup();
         b
+    }
+
+    /// What to add to the prior's dTheta_1, dTheta_2 (degrees) so that the spin-axis
+    /// field no longer leaks into the spin-plane sensors, for their gains `g`.
+    pub fn dtheta_correction_deg(&self, g: [f64; 2]) -> [f64; 2] {
+        let f = |k: f64, g: f64| {
+            if k == 0.0 || !(g > 0.0) {
+                0.0
+            } else {
+                (k / g).clamp(-1.0, 1.0).asin().to_degrees()
+            }
+        };
+        [f(self.coupling[0], g[0]), f(self.coupling[1], g[1])]
+    }
+
+    /// Times where o(t) may kink besides T_S's housekeeping samples: the edges of the
+    /// thermal eclipses (first loss of light, umbra entry and exit, full light), sorted.
+    pub fn kinks(&self) -> Vec<i64> {
+        let mut k: Vec<i64> = self
+            .eclipses
+            .iter()
+            .filter(|e| e.thermal)
+            .flat_map(|e| {
+                let s = &e.shadow;
+                let u = s.umbra.unwrap_or((s.start, s.end));
+                [s.start, u.0, u.1, s.end]
+            })
+            .collect();
+        k.sort_unstable();
+        k.dedup();
+        k
     }
 }

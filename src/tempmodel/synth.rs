@@ -3,11 +3,12 @@
 //!
 //! Temperature: T(t) = T_eq(t) + x(t), T_eq = 20 + a₁ sin 2πφ + a₂ cos(4πφ + 0.5) °C with
 //! φ the orbit phase (default a = 1.2, 0.5 °C; |dT_eq/dt| ≤ 1.6e-4 °C/s); in an eclipse dT/dt = `cooling` exactly,
-//! afterwards x relaxes as exp(−Δt/τ). Offsets: o_i(t) = A_i(T) + [eclipse] Δ_i(T) +
-//! level_i(segment) + drift_i·days, with the eclipse branch while dT/dt = cooling.
+//! afterwards x relaxes as exp(−Δt/τ). Offsets: o_i(t) = A_i(T) + h_i(t) +
+//! level_i(segment) + drift_i·days, h_i the first-order lag (time constant `e_tau_s`)
+//! of the eclipse drive Δ_i(T) (0 outside eclipses): continuous, kinked at the edges.
 //! Housekeeping: T + N(0, hk_noise) quantised to hk_quantum, every hk_dt_s. Intervals:
-//! every interval_s from orbit start + interval_s/2, value = truth at the centre +
-//! N(0, σ), σ ~ U(σ_min, σ_max) per axis; a fraction is flagged bad (and given a
+//! every interval_s from orbit start + interval_s/2, value = the truth's mean over the
+//! interval + N(0, σ), σ ~ U(σ_min, σ_max) per axis; a fraction is flagged bad (and given a
 //! gross error); `temp`/`dtdt` filled from [`super::thermal::smooth`] of the
 //! housekeeping, as the pipeline does.
 
@@ -19,7 +20,7 @@ use rand_distr::{Distribution, Normal};
 
 const NS: i64 = 1_000_000_000;
 
-/// Shape of the eclipse-branch difference Δ(u), u the cooling depth in [0, 1].
+/// Shape of the eclipse drive Δ(u), u the cooling depth in [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EShape {
     /// Δ = amp · (0.8 u + 0.2 u²): grows with depth, gently curved.
@@ -42,8 +43,10 @@ pub struct SynthConfig {
     /// (orbit index p, [dO1, dO2]): a jump at the end of orbit p.
     pub jumps: Vec<(usize, [f64; 2])>,
     pub drift_per_day: [f64; 2],
-    /// Largest eclipse-branch difference Δ_i, nT.
+    /// Largest eclipse drive Δ_i, nT.
     pub e_amp: [f64; 2],
+    /// Time constant of the lagged eclipse response, s.
+    pub e_tau_s: f64,
     /// Shape of Δ_i in the cooling depth u = (21 °C − T)/16 °C ∈ [0, 1].
     pub e_shape: EShape,
     /// Amplitudes of the first and second orbital harmonics of T_eq, °C.
@@ -72,6 +75,7 @@ impl Default for SynthConfig {
             jumps: vec![(4, [0.15, -0.12]), (10, [-0.10, 0.18])],
             drift_per_day: [0.002, -0.001],
             e_amp: [0.5, -0.35],
+            e_tau_s: 2400.0,
             e_shape: EShape::Quadratic,
             sunlit_amp: [1.2, 0.5],
             interval_s: 900.0,
@@ -101,7 +105,12 @@ pub struct SynthHistory {
     pub hk_temp: Vec<f32>,
     pub samples: Vec<OffsetSample>,
     eclipses: Vec<Eclipse>,
+    /// The lagged response h_i on a 10-s grid from t0.
+    h: Vec<[f64; 2]>,
 }
+
+/// Grid step of the synthetic eclipse response, s.
+const H_STEP_S: f64 = 10.0;
 
 impl SynthHistory {
     fn secs(&self, t: i64) -> f64 {
@@ -151,7 +160,7 @@ impl SynthHistory {
         }
     }
 
-    /// The eclipse-branch difference Δ_i(T) of the truth.
+    /// The eclipse drive Δ_i(T) of the truth (its lag is the response).
     pub fn true_delta(&self, axis: usize, temp: f64) -> f64 {
         let u = ((21.0 - temp) / 16.0).clamp(0.0, 1.0);
         self.cfg.e_amp[axis]
@@ -172,20 +181,33 @@ impl SynthHistory {
         l
     }
 
+    /// The lagged eclipse response h_i at t.
+    pub fn true_response(&self, t: i64) -> [f64; 2] {
+        let x = self.secs(t) / H_STEP_S;
+        if x <= 0.0 || self.h.is_empty() {
+            return [0.0; 2];
+        }
+        let k = (x.floor() as usize).min(self.h.len() - 1);
+        let k1 = (k + 1).min(self.h.len() - 1);
+        let f = x - k as f64;
+        [
+            self.h[k][0] + f * (self.h[k1][0] - self.h[k][0]),
+            self.h[k][1] + f * (self.h[k1][1] - self.h[k][1]),
+        ]
+    }
+
     /// True o1, o2 at t.
     pub fn true_offset(&self, t: i64) -> [f64; 2] {
-        let (temp, _, ecl) = self.true_temp(t);
+        let (temp, _, _) = self.true_temp(t);
+        let h = self.true_response(t);
         let mut o = [0.0; 2];
         for (a, v) in o.iter_mut().enumerate() {
-            *v = Self::true_a(a, temp) + self.true_level(a, t);
-            if ecl {
-                *v += self.true_delta(a, temp);
-            }
+            *v = Self::true_a(a, temp) + self.true_level(a, t) + h[a];
         }
         o
     }
 
-    /// Times of the truth's discontinuities (eclipse entries/exits, jumps).
+    /// Times of the truth's discontinuities (the jumps; o is continuous elsewhere).
     pub fn true_breaks(&self) -> Vec<i64> {
         let mut b: Vec<i64> = self
             .cfg
@@ -193,10 +215,6 @@ impl SynthHistory {
             .iter()
             .map(|&(p, _)| self.orbits[p].2)
             .collect();
-        for e in &self.eclipses {
-            b.push(self.cfg.t0 + (e.t0 * 1e9) as i64);
-            b.push(self.cfg.t0 + (e.t1 * 1e9) as i64);
-        }
         b.sort_unstable();
         b
     }
@@ -230,6 +248,7 @@ impl SynthHistory {
             hk_temp: vec![],
             samples: vec![],
             eclipses: vec![],
+            h: vec![],
         };
         let mut ecl = cfg.eclipses.clone();
         ecl.sort_by_key(|e| e.0);
@@ -241,6 +260,30 @@ impl SynthHistory {
             h.eclipses.push(Eclipse { t0, t1, x0, x1 });
         }
         let total = cfg.n_orbits as f64 * cfg.period_s;
+        // The response: dh/dt = (Δ(T)·[eclipse] − h)/τ, exact for a drive linear over
+        // each grid step.
+        let n_h = (total / H_STEP_S) as usize + 2;
+        let drive = |h: &SynthHistory, k: usize| -> [f64; 2] {
+            let t = cfg.t0 + (k as f64 * H_STEP_S * 1e9) as i64;
+            let (temp, _, ecl) = h.true_temp(t);
+            if ecl {
+                [h.true_delta(0, temp), h.true_delta(1, temp)]
+            } else {
+                [0.0; 2]
+            }
+        };
+        let a = (-H_STEP_S / cfg.e_tau_s).exp();
+        let mut hv = vec![[0.0; 2]; n_h];
+        let mut u0 = drive(&h, 0);
+        for k in 1..n_h {
+            let u1 = drive(&h, k);
+            for i in 0..2 {
+                let sl = (u1[i] - u0[i]) / H_STEP_S;
+                hv[k][i] = a * hv[k - 1][i] + (1.0 - a) * (u0[i] - sl * cfg.e_tau_s) + sl * H_STEP_S;
+            }
+            u0 = u1;
+        }
+        h.h = hv;
         let hk_n = (total / cfg.hk_dt_s) as usize + 1;
         let noise = Normal::new(0.0, cfg.hk_noise.max(1e-12)).unwrap();
         for i in 0..hk_n {
@@ -258,9 +301,16 @@ impl SynthHistory {
             .expect("synthetic housekeeping is valid");
         let std = Normal::new(0.0, 1.0).unwrap();
         for &(orbit, start, end) in &h.orbits.clone() {
-            let mut t = start + (cfg.interval_s * 0.5e9) as i64;
+            let half = (cfg.interval_s * 0.5e9) as i64;
+            let mut t = start + half;
             while t < end {
-                let truth = h.true_offset(t);
+                // The dynamic offset is a mean over its interval.
+                let mut truth = [0.0; 2];
+                for i in 0..9 {
+                    let x = h.true_offset(t - half + (2 * i + 1) * half / 9);
+                    truth[0] += x[0] / 9.0;
+                    truth[1] += x[1] / 9.0;
+                }
                 let mut o = [0.0; 2];
                 let mut sigma = [0.0; 2];
                 let good = rng.gen::<f64>() >= cfg.bad_fraction;
@@ -273,6 +323,8 @@ impl SynthHistory {
                 }
                 h.samples.push(OffsetSample {
                     t,
+                    t_start: t - half,
+                    t_end: t + half,
                     orbit,
                     o,
                     sigma,
@@ -280,6 +332,7 @@ impl SynthHistory {
                     dtdt: sm.dtdt_at(t),
                     good,
                     roi: false,
+                    bz: f64::NAN,
                 });
                 t += (cfg.interval_s * 1e9) as i64;
             }

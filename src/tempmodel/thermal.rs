@@ -201,6 +201,18 @@ fn local_fit(
 /// Non-finite temperatures are dropped. An empty series gives an empty [`Smoothed`]
 /// whose evaluations are NaN.
 pub fn smooth(hk_t: &[i64], temp: &[f32], cfg: &ThermalConfig) -> Result<Smoothed, ThermalError> {
+    smooth_zoned(hk_t, temp, cfg, None)
+}
+
+/// As [`smooth`], with the temperature window cut at `edges` (sorted) instead of at
+/// the stretch edges: the model passes the eclipse edges from the ephemeris, where
+/// T_S has its kinks.
+pub fn smooth_zoned(
+    hk_t: &[i64],
+    temp: &[f32],
+    cfg: &ThermalConfig,
+    edges: Option<&[i64]>,
+) -> Result<Smoothed, ThermalError> {
     cfg.validate()?;
     if hk_t.len() != temp.len() {
         return Err(ThermalError::Length {
@@ -230,7 +242,10 @@ pub fn smooth(hk_t: &[i64], temp: &[f32], cfg: &ThermalConfig) -> Result<Smoothe
     sm.stretches = sm.find_stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
     // Zones between stretch edges: the temperature window never crosses an edge,
     // where dT/dt jumps.
-    let mut edges: Vec<i64> = sm.stretches.iter().flat_map(|s| [s.0, s.1]).collect();
+    let mut edges: Vec<i64> = match edges {
+        Some(e) => e.to_vec(),
+        None => sm.stretches.iter().flat_map(|s| [s.0, s.1]).collect(),
+    };
     edges.sort_unstable();
     let zone: Vec<usize> =
         sm.t.iter()

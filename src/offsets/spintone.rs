@@ -1,0 +1,227 @@
+//! The spin tone spin by spin, and the time of a step in it (docs/offsets.md §14).
+//!
+//! Within one spin [t_k, t_{k+1}) the spin-plane magnitude is, to first order,
+//! m(t) = |B⊥| + d_x cos θ + d_y sin θ (θ the azimuth of the measured spin-plane field
+//! in OMB): a least-squares fit of m = α + β (t − t_mid) + d_x cos θ + d_y sin θ gives
+//! the spin's tone d_k, the offset error of the spin-plane field in OMB. An offset
+//! jump steps d_k by the jump (in OMB) between two spins; [`locate_step`] finds that
+//! spin boundary by least squares: the two-level model d_k = μ + γ (t_k − t_c) + Δ·[k ≥
+//! j] (a common trend for the slow, temperature-driven change) is fitted for every
+//! split j, and the split of least residual wins. With a 0.1–0.2 nT jump and the
+//! ~50 pT per-spin scatter of quiet lobe fluctuations, the split is right to a spin or
+//! two.
+
+/// The tone of one spin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpinTone {
+    /// Start and end of the spin (its sun pulses), s.
+    pub start_s: f64,
+    pub end_s: f64,
+    /// In-phase and quadrature amplitude of the spin-frequency line of |B⊥| (the
+    /// residual spin-plane offset in OMB), nT.
+    pub d: [f64; 2],
+    /// Samples used.
+    pub n: usize,
+}
+
+/// Solves the small symmetric system `a x = b` (Gaussian elimination, partial pivot).
+fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
+    for c in 0..N {
+        let p = (c..N).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..N {
+            let f = a[r][c] / a[c][c];
+            for k in c..N {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = [0.0; N];
+    for c in (0..N).rev() {
+        let s: f64 = (c + 1..N).map(|k| a[c][k] * x[k]).sum();
+        x[c] = (b[c] - s) / a[c][c];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// The tone of every whole spin between consecutive `sun` pulses (s) in the samples
+/// `times` (s, increasing) with the spin-plane field `b_omb` (OMB, nT; non-finite
+/// samples skipped). A spin with fewer than 8 samples, or longer than 1.5 times the
+/// median spin (a missing pulse), is left out.
+pub fn per_spin_tones(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64]) -> Vec<SpinTone> {
+    let mut periods: Vec<f64> = sun.windows(2).map(|w| w[1] - w[0]).collect();
+    periods.sort_by(f64::total_cmp);
+    let med = periods.get(periods.len() / 2).copied().unwrap_or(f64::NAN);
+    let mut out = Vec::new();
+    for w in sun.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if !(b - a < 1.5 * med) {
+            continue;
+        }
+        let i0 = times.partition_point(|&t| t < a);
+        let i1 = times.partition_point(|&t| t < b);
+        let mid = 0.5 * (a + b);
+        let mut ata = [[0.0; 4]; 4];
+        let mut atb = [0.0; 4];
+        let mut n = 0;
+        for i in i0..i1.min(b_omb.len()) {
+            let v = b_omb[i];
+            if !(v[0].is_finite() && v[1].is_finite()) {
+                continue;
+            }
+            let m = v[0].hypot(v[1]);
+            if m <= 0.0 {
+                continue;
+            }
+            let row = [1.0, times[i] - mid, v[0] / m, v[1] / m];
+            for r in 0..4 {
+                atb[r] += row[r] * m;
+                for c in 0..4 {
+                    ata[r][c] += row[r] * row[c];
+                }
+            }
+            n += 1;
+        }
+        if n < 8 {
+            continue;
+        }
+        if let Some(x) = solve(ata, atb) {
+            out.push(SpinTone {
+                start_s: a,
+                end_s: b,
+                d: [x[2], x[3]],
+                n,
+            });
+        }
+    }
+    out
+}
+
+/// A located step of the spin tone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToneStep {
+    /// The spin boundary where the step lies (the start of the first spin after it), s.
+    pub t_s: f64,
+    /// The step Δ (after − before), OMB, nT.
+    pub d: [f64; 2],
+    /// |Δ| over its standard error (from the residual scatter).
+    pub significance: f64,
+}
+
+/// The spin boundary in (lo_s, hi_s) at which the tones step (see the module text),
+/// with at least `min_side` spins on each side; None with too few spins.
+pub fn locate_step(tones: &[SpinTone], lo_s: f64, hi_s: f64, min_side: usize) -> Option<ToneStep> {
+    let n = tones.len();
+    let min_side = min_side.max(2);
+    if n < 2 * min_side + 3 {
+        return None;
+    }
+    let tc = 0.5 * (tones[0].start_s + tones[n - 1].end_s);
+    let x: Vec<f64> = tones.iter().map(|s| 0.5 * (s.start_s + s.end_s) - tc).collect();
+    // For split j (first spin after the step) fit both components with (1, x, [k ≥ j]).
+    let mut best: Option<(f64, usize, [f64; 2])> = None;
+    for j in min_side..=n - min_side {
+        let tb = tones[j].start_s;
+        if tb <= lo_s || tb >= hi_s {
+            continue;
+        }
+        let mut ata = [[0.0; 3]; 3];
+        let mut atb = [[0.0; 3]; 2];
+        for (k, s) in tones.iter().enumerate() {
+            let row = [1.0, x[k], if k >= j { 1.0 } else { 0.0 }];
+            for r in 0..3 {
+                for c in 0..3 {
+                    ata[r][c] += row[r] * row[c];
+                }
+                for comp in 0..2 {
+                    atb[comp][r] += row[r] * s.d[comp];
+                }
+            }
+        }
+        let (Some(p0), Some(p1)) = (solve(ata, atb[0]), solve(ata, atb[1])) else {
+            continue;
+        };
+        let rss: f64 = tones
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let step = if k >= j { 1.0 } else { 0.0 };
+                let r0 = s.d[0] - (p0[0] + p0[1] * x[k] + p0[2] * step);
+                let r1 = s.d[1] - (p1[0] + p1[1] * x[k] + p1[2] * step);
+                r0 * r0 + r1 * r1
+            })
+            .sum();
+        if best.is_none_or(|b| rss < b.0) {
+            best = Some((rss, j, [p0[2], p1[2]]));
+        }
+    }
+    let (rss, j, d) = best?;
+    // Standard error of Δ for a step with j before and n − j after, per component.
+    let s2 = rss / (2.0 * (n as f64 - 3.0)).max(1.0);
+    let se = (s2 * (1.0 / j as f64 + 1.0 / (n - j) as f64)).sqrt();
+    Some(ToneStep {
+        t_s: tones[j].start_s,
+        d,
+        significance: d[0].hypot(d[1]) / se.max(1e-300),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+
+    /// A rotating 30 nT spin-plane field with an offset error that steps at `t_jump`.
+    fn data(t_jump: f64, step: [f64; 2], noise: f64) -> (Vec<f64>, Vec<[f64; 3]>, Vec<f64>) {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let p = 20.0;
+        let sun: Vec<f64> = (0..=180).map(|k| k as f64 * p).collect();
+        let times: Vec<f64> = (0..(180.0 * p * 4.0) as usize).map(|i| i as f64 * 0.25).collect();
+        let mut spin_noise = [0.0; 2];
+        let b = times
+            .iter()
+            .map(|&t| {
+                if (t / p).fract() < 1e-9 {
+                    spin_noise = [
+                        noise * r.sample::<f64, _>(StandardNormal),
+                        noise * r.sample::<f64, _>(StandardNormal),
+                    ];
+                }
+                let ph = std::f64::consts::TAU * t / p;
+                let mut d = [0.02, -0.01];
+                if t >= t_jump {
+                    d[0] += step[0];
+                    d[1] += step[1];
+                }
+                [
+                    30.0 * ph.cos() + d[0] + spin_noise[0],
+                    -30.0 * ph.sin() + d[1] + spin_noise[1],
+                    5.0,
+                ]
+            })
+            .collect();
+        (times, b, sun)
+    }
+
+    #[test]
+    fn a_jump_is_placed_to_a_spin() {
+        let (t, b, sun) = data(1234.0, [0.1, -0.08], 0.05);
+        let tones = per_spin_tones(&t, &b, &sun);
+        assert_eq!(tones.len(), 180);
+        let s = locate_step(&tones, 0.0, 1e9, 5).unwrap();
+        // The jump lies in the spin [1220, 1240): its boundary is 1220 or 1240.
+        assert!((s.t_s - 1234.0).abs() <= 2.0 * 20.0, "{s:?}");
+        assert!((s.d[0] - 0.1).abs() < 0.03 && (s.d[1] + 0.08).abs() < 0.03, "{s:?}");
+        assert!(s.significance > 5.0);
+        // No step: the best split is not significant.
+        let (t, b, sun) = data(1e9, [0.0, 0.0], 0.05);
+        let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();
+        assert!(s.significance < 5.0, "{s:?}");
+    }
+}

@@ -1,0 +1,247 @@
+//! The eclipse response: the offsets' lagged reaction to the cooling an eclipse
+//! drives (docs/temperature-model.md §2a).
+//!
+//! Inside eclipse j the shadowed fraction s(t) = 1 − ν(t) (0 in sunlight, 1 in the
+//! umbra, in between through the penumbra) drives
+//!
+//!   u_p(t) = s(t)·((T_S(t) − T_ref)/10 °C)^p,   p = 0 … P−1,
+//!
+//! and the response is the first-order lag of each input with one time constant τ:
+//!
+//!   dx_p/dt = (u_p − x_p)/τ,   H(t) = Σ_p c_p x_p(t)  (+ c_s s(t), the step term).
+//!
+//! x_p is continuous at every edge and its slope jumps there: the model kinks exactly
+//! at the ephemeris edges and steps only through the optional direct term c_s s(t).
+//! Between the eclipse's nodes (housekeeping times, penumbra profile points and every
+//! minute) the inputs are linear, and the lag is integrated exactly from the last node
+//! (also between nodes); after the eclipse each x_p decays as e^{−(t − t_end)/τ}.
+//! Eclipses superpose.
+
+use super::thermal::Smoothed;
+use crate::shadow::Eclipse;
+
+/// Most drive terms (polynomial order + 1).
+pub const MAX_TERMS: usize = 4;
+/// Beyond this many τ after its end an eclipse's response is taken as 0
+/// (e^{−25} < 1.4·10⁻¹¹ of its value at exit).
+const DECAY_CUT: f64 = 25.0;
+
+/// One thermal eclipse on its node grid.
+#[derive(Clone, Debug)]
+struct Grid {
+    start: i64,
+    end: i64,
+    t: Vec<i64>,
+    /// Shadowed fraction s at the nodes.
+    s: Vec<f64>,
+    /// Inputs u_p at the nodes.
+    u: Vec<[f64; MAX_TERMS]>,
+}
+
+/// The drive of every thermal eclipse, independent of τ.
+#[derive(Clone, Debug, Default)]
+pub struct Drive {
+    grids: Vec<Grid>,
+    pub terms: usize,
+    pub t_ref: f64,
+}
+
+impl Drive {
+    /// The inputs of `eclipses` (sorted, not overlapping) from the smoothed T_S, with
+    /// `terms` polynomial terms about `t_ref` °C.
+    pub fn new(eclipses: &[Eclipse], sm: &Smoothed, terms: usize, t_ref: f64) -> Self {
+        let terms = terms.clamp(1, MAX_TERMS);
+        let mut grids = Vec::new();
+        for e in eclipses {
+            let mut t: Vec<i64> = e.profile.iter().map(|p| p.0).collect();
+            let i0 = sm.t.partition_point(|&x| x <= e.start);
+            let i1 = sm.t.partition_point(|&x| x < e.end);
+            t.extend_from_slice(&sm.t[i0..i1]);
+            t.push(e.start);
+            t.push(e.end);
+            // A node every minute besides (housekeeping gaps).
+            let mut x = e.start;
+            while x < e.end {
+                t.push(x);
+                x += 60 * 1_000_000_000;
+            }
+            t.sort_unstable();
+            t.dedup();
+            let temps: Vec<f64> = t.iter().map(|&x| sm.temp_at(x)).collect();
+            // Fill temperatures missing in housekeeping gaps from the nearest known one.
+            let mut last = temps.iter().copied().find(|v| v.is_finite()).unwrap_or(t_ref);
+            let temps: Vec<f64> = temps
+                .into_iter()
+                .map(|v| {
+                    if v.is_finite() {
+                        last = v;
+                    }
+                    last
+                })
+                .collect();
+            // At the two ends the values just inside the eclipse (a sharp edge is a
+            // step of the input there; the lag starts from 0 at `start`).
+            let s: Vec<f64> = t
+                .iter()
+                .map(|&x| {
+                    let x = if x == e.start {
+                        x + 1
+                    } else if x == e.end {
+                        x - 1
+                    } else {
+                        x
+                    };
+                    1.0 - e.illumination(x)
+                })
+                .collect();
+            let u = s
+                .iter()
+                .zip(&temps)
+                .map(|(&s, &tt)| {
+                    let z = (tt - t_ref) / 10.0;
+                    let mut v = [0.0; MAX_TERMS];
+                    let mut zp = 1.0;
+                    for x in v.iter_mut().take(terms) {
+                        *x = s * zp;
+                        zp *= z;
+                    }
+                    v
+                })
+                .collect();
+            grids.push(Grid {
+                start: e.start,
+                end: e.end,
+                t,
+                s,
+                u,
+            });
+        }
+        grids.sort_by_key(|g| g.start);
+        Drive {
+            grids,
+            terms,
+            t_ref,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.grids.is_empty()
+    }
+
+    /// The lag of every input with time constant `tau_s`.
+    pub fn lag(&self, tau_s: f64) -> Lagged {
+        let mut x = Vec::with_capacity(self.grids.len());
+        for g in &self.grids {
+            let mut v = vec![[0.0; MAX_TERMS]; g.t.len()];
+            for k in 1..g.t.len() {
+                let d = (g.t[k] - g.t[k - 1]) as f64 * 1e-9;
+                let a = (-d / tau_s).exp();
+                for p in 0..self.terms {
+                    let (u0, u1) = (g.u[k - 1][p], g.u[k][p]);
+                    let sl = (u1 - u0) / d;
+                    v[k][p] = a * v[k - 1][p] + (1.0 - a) * (u0 - sl * tau_s) + sl * d;
+                }
+            }
+            x.push(v);
+        }
+        Lagged { tau_s, x }
+    }
+
+    /// (Σ_j x_p(t), s(t)) for the lagged inputs `lg`.
+    pub fn at(&self, lg: &Lagged, t: i64) -> ([f64; MAX_TERMS], f64) {
+        let mut out = [0.0; MAX_TERMS];
+        let mut s_now = 0.0;
+        let k = self.grids.partition_point(|g| g.start <= t);
+        let cut = (DECAY_CUT * lg.tau_s * 1e9) as i64;
+        for j in (0..k).rev() {
+            let g = &self.grids[j];
+            let xv = &lg.x[j];
+            if t <= g.end {
+                let i = g.t.partition_point(|&x| x <= t);
+                let (v, s) = if i >= g.t.len() {
+                    (xv[g.t.len() - 1], g.s[g.t.len() - 1])
+                } else if i == 0 {
+                    ([0.0; MAX_TERMS], 0.0)
+                } else {
+                    // The exact lag from node i − 1 with the input linear up to t.
+                    let (t0, t1) = (g.t[i - 1], g.t[i]);
+                    let span = (t1 - t0) as f64 * 1e-9;
+                    let d = (t - t0) as f64 * 1e-9;
+                    let a = (-d / lg.tau_s).exp();
+                    let mut v = [0.0; MAX_TERMS];
+                    for p in 0..self.terms {
+                        let (u0, u1) = (g.u[i - 1][p], g.u[i][p]);
+                        let sl = (u1 - u0) / span;
+                        v[p] = a * xv[i - 1][p] + (1.0 - a) * (u0 - sl * lg.tau_s) + sl * d;
+                    }
+                    (v, g.s[i - 1] + (g.s[i] - g.s[i - 1]) * d / span)
+                };
+                for p in 0..self.terms {
+                    out[p] += v[p];
+                }
+                s_now += s;
+            } else {
+                if t - g.end > cut {
+                    // Earlier eclipses ended earlier still.
+                    break;
+                }
+                let a = (-((t - g.end) as f64 * 1e-9) / lg.tau_s).exp();
+                let xe = xv[g.t.len() - 1];
+                for p in 0..self.terms {
+                    out[p] += a * xe[p];
+                }
+            }
+        }
+        (out, s_now)
+    }
+
+    /// Times where the response kinks (the grids' ends and starts) within [a, b].
+    pub fn edges(&self) -> Vec<i64> {
+        self.grids.iter().flat_map(|g| [g.start, g.end]).collect()
+    }
+}
+
+/// The lagged inputs for one τ, at the nodes of every eclipse.
+#[derive(Clone, Debug)]
+pub struct Lagged {
+    pub tau_s: f64,
+    x: Vec<Vec<[f64; MAX_TERMS]>>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lag_of_a_sharp_eclipse_is_exact() {
+        let ns = 1_000_000_000i64;
+        let e = Eclipse {
+            start: 1000 * ns,
+            end: 5000 * ns,
+            umbra: Some((1000 * ns, 5000 * ns)),
+            min_illumination: 0.0,
+            profile: vec![
+                (1000 * ns, 1.0),
+                (1000 * ns, 0.0),
+                (5000 * ns, 0.0),
+                (5000 * ns, 1.0),
+            ],
+            truncated: false,
+        };
+        let sm = Smoothed::default();
+        let d = Drive::new(std::slice::from_ref(&e), &sm, 1, 0.0);
+        let lg = d.lag(1000.0);
+        for s in [500.0f64, 1000.0, 2000.0, 4999.0, 5000.0, 6000.0, 9000.0] {
+            let t = (s * 1e9) as i64;
+            let want = if s < 1000.0 {
+                0.0
+            } else if s <= 5000.0 {
+                1.0 - (-(s - 1000.0) / 1000.0).exp()
+            } else {
+                (1.0 - (-4.0f64).exp()) * (-(s - 5000.0) / 1000.0).exp()
+            };
+            let (x, _) = d.at(&lg, t);
+            assert!((x[0] - want).abs() < 1e-9, "{s}: {} vs {want}", x[0]);
+        }
+    }
+}
