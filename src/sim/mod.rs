@@ -170,9 +170,12 @@ pub const MAX_PERIGEES_WITHOUT_JUMP: usize = 5;
 /// Hard realism: σ of the sun-pulse jitter, s, and the chance that a pulse is missing.
 pub const PULSE_JITTER_S: f64 = 0.003;
 pub const PULSE_MISSING_PROB: f64 = 1.0 / 2000.0;
-/// Hard realism: range of the perigee heating amplitude, °C (its after-cooling peaks
-/// near the −0.0005 °C/s eclipse threshold).
-pub const ALBEDO_DEGC: (f64, f64) = (90.0, 135.0);
+/// Hard realism: the perigee heating's amplitude is set per instrument so that the
+/// fastest cooling after perigee (adiabatic pattern included) is this fraction of the
+/// −0.0005 °C/s eclipse threshold, drawn uniformly.
+pub const ALBEDO_PEAK_OF_THRESHOLD: (f64, f64) = (0.85, 1.05);
+/// The eclipse-branch threshold the heating is scaled against, °C/s.
+pub const ECLIPSE_THRESHOLD_DEGC_S: f64 = -0.0005;
 /// Samples per noise chunk (its own random stream).
 const CHUNK: usize = 16_384;
 pub const VERSION: Version = Version(1, 0, 0);
@@ -584,13 +587,22 @@ fn plan_inst(
     if run.cfg.realism.prior_errors {
         model.perturb_prior(seed);
     }
-    if run.cfg.realism.albedo {
-        let mut r = rng::stream(seed, &[rng::tag::ALBEDO, n, ii]);
-        model.thermal_sensor.albedo_degc = rng::uniform(&mut r, ALBEDO_DEGC.0, ALBEDO_DEGC.1);
-        model.thermal_electronics.albedo_degc = 0.2 * model.thermal_sensor.albedo_degc;
-    }
     let margin = (AUX_MARGIN_S * 1e9) as i64;
     let warm = run.t_start - WARMUP_DAYS * DAY_NS;
+    if run.cfg.realism.albedo {
+        let mut r = rng::stream(seed, &[rng::tag::ALBEDO, n, ii]);
+        let frac = rng::uniform(&mut r, ALBEDO_PEAK_OF_THRESHOLD.0, ALBEDO_PEAK_OF_THRESHOLD.1);
+        let a = thermal::albedo_for_peak_cooling(
+            &model.thermal_sensor,
+            orbit,
+            shade,
+            warm,
+            run.t_start,
+            -frac * ECLIPSE_THRESHOLD_DEGC_S,
+        );
+        model.thermal_sensor.albedo_degc = a;
+        model.thermal_electronics.albedo_degc = 0.2 * a;
+    }
     let hyst = [
         model.offsets.low[0].hysteresis,
         model.offsets.low[1].hysteresis,

@@ -144,6 +144,70 @@ pub struct ThermalAt {
     pub eclipse: bool,
 }
 
+/// The perigee-heating amplitude (°C) for which the fastest cooling in the 6 h after
+/// the first perigee at or after `t0` is `peak` °C/s (positive), with the adiabatic
+/// pattern and the shade of `sensor`: T is linear in T_eq, so the rate is
+/// r_base(t) + A·r_unit(t), and A follows by bisection.
+pub fn albedo_for_peak_cooling(
+    sensor: &ThermalParams,
+    orbit: &Orbit,
+    shade: &Shade,
+    from: i64,
+    t0: i64,
+    peak: f64,
+) -> f64 {
+    let k = orbit.orbit_number(t0);
+    let mut tp = orbit.perigee_time(k);
+    if tp < t0 {
+        tp = orbit.perigee_time(k + 1);
+    }
+    let end = tp + 6 * 3_600_000_000_000;
+    let hyst = HystParams {
+        k0_nt: 0.0,
+        k1_nt: 0.0,
+        t_center_degc: 0.0,
+        tau_s: 1000.0,
+        rate0: 1.0,
+        rate1: 2.0,
+    };
+    let base = ThermalParams {
+        albedo_degc: 0.0,
+        ..*sensor
+    };
+    let unit = ThermalParams {
+        t_sun: 0.0,
+        a1: 0.0,
+        a2: 0.0,
+        delta_eclipse: 0.0,
+        albedo_degc: 1.0,
+        ..*sensor
+    };
+    let gb = ThermalGrid::build(base, base, [hyst; 2], orbit, shade.clone(), from, end);
+    let gu = ThermalGrid::build(unit, unit, [hyst; 2], orbit, Shade::Sharp(Vec::new()), from, end);
+    let ts: Vec<i64> = (tp..end).step_by(20_000_000_000).collect();
+    let rb: Vec<f64> = ts.iter().map(|&t| gb.at(t).dtemp_dt).collect();
+    let ru: Vec<f64> = ts.iter().map(|&t| gu.at(t).dtemp_dt).collect();
+    let fastest = |a: f64| -> f64 {
+        rb.iter()
+            .zip(&ru)
+            .map(|(b, u)| -(b + a * u))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let (mut lo, mut hi) = (0.0, 1000.0);
+    if fastest(lo) >= peak {
+        return 0.0;
+    }
+    for _ in 0..60 {
+        let m = 0.5 * (lo + hi);
+        if fastest(m) < peak {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Weight of the perigee heating at t: exp(−((r − r_p)/w)²), w = `ALBEDO_WIDTH_RE`.
 pub fn albedo_weight(orbit: &Orbit, t: i64) -> f64 {
     let ea = orbit::ecc_anomaly(orbit.mean_anomaly(t), orbit.e);

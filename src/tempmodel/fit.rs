@@ -112,9 +112,11 @@ pub(crate) fn fit_axis(
             cfg.a_bin_width,
         );
         let ma = ak.len();
-        // Response columns only where the window's samples feel an eclipse.
-        let felt = used.iter().any(|&i| obs[i].x[0].abs() > 1e-6);
-        let mr = if felt { terms.response } else { 0 };
+        // Response columns only for the terms the window's samples feel.
+        let active_r: Vec<usize> = (0..terms.response)
+            .filter(|&p| used.iter().any(|&i| obs[i].x[p].abs() > 1e-9))
+            .collect();
+        let mr = active_r.len();
         let ms = usize::from(terms.step && used.iter().any(|&i| obs[i].s > 1e-6));
         let mk = usize::from(terms.coupling && used.iter().any(|&i| obs[i].bz != 0.0));
         let r0 = ma;
@@ -166,8 +168,8 @@ pub(crate) fn fit_axis(
                     false
                 }
             });
-            for p in 0..mr {
-                row.push((r0 + p, o.x[p]));
+            for (j, &p) in active_r.iter().enumerate() {
+                row.push((r0 + j, o.x[p]));
             }
             if ms == 1 {
                 row.push((s0, o.s));
@@ -283,9 +285,9 @@ pub(crate) fn fit_axis(
         let n_used = used.len();
         let cap = cfg.clip_nsigma * cfg.clip_nsigma;
         let loss = z.iter().map(|v| (v * v).min(cap)).sum();
-        let mut c = x[r0..r0 + mr].to_vec();
-        if mr == 0 && felt {
-            c.clear();
+        let mut c = vec![0.0; if mr == 0 { 0 } else { terms.response }];
+        for (j, &p) in active_r.iter().enumerate() {
+            c[p] = x[r0 + j];
         }
         return Ok(AxisFit {
             a: PwLinear {

@@ -32,7 +32,7 @@ pub mod thermal;
 use crate::shadow::{Eclipse, ShadowConfig};
 use fit::{fit_axis, AxisFit, FitFail, Obs, Terms, NSUB};
 pub use pwlin::PwLinear;
-use response::{Drive, Lagged, MAX_TERMS};
+use response::{Drive, DriveSpec, Lagged, MAX_TERMS};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 pub use thermal::{Smoothed, ThermalConfig, ThermalError};
@@ -97,6 +97,11 @@ pub struct TempModelConfig {
     pub response_tau_steps: usize,
     /// Ridge on the response coefficients, in mean data weights (default 1e-6).
     pub response_ridge: f64,
+    /// Sunlit cooling faster than each of these drives the response too, °C/s
+    /// (hinge terms; default 2e-4, 3e-4, 4e-4; empty: no cooling drive) ...
+    pub cooling_hinges_degc_s: Vec<f64>,
+    /// ... except within this of an eclipse, s (default 900).
+    pub cooling_margin_s: f64,
     /// Offer a direct step term c_s·s(t) at the eclipse edges, kept in a window only
     /// where |c_s| ≥ `edge_step_min_nt` and > `edge_step_nsigma` σ (default true).
     pub edge_step: bool,
@@ -152,6 +157,8 @@ impl Default for TempModelConfig {
             response_tau_max_s: 14_400.0,
             response_tau_steps: 12,
             response_ridge: 1e-6,
+            cooling_hinges_degc_s: vec![2e-4, 3e-4, 4e-4],
+            cooling_margin_s: 900.0,
             edge_step: true,
             edge_step_min_nt: 0.005,
             edge_step_nsigma: 5.0,
@@ -220,8 +227,15 @@ impl TempModelConfig {
         if self.clip_nsigma.is_nan() || self.clip_nsigma <= 0.0 {
             return bad("clip_nsigma must be > 0");
         }
-        if self.response_terms > MAX_TERMS {
+        if self.response_terms > 4 {
             return bad("response_terms must be ≤ 4");
+        }
+        let h = &self.cooling_hinges_degc_s;
+        if h.len() + self.response_terms > MAX_TERMS
+            || h.iter().any(|v| !(v.is_finite() && *v > 0.0))
+            || !(self.cooling_margin_s.is_finite() && self.cooling_margin_s >= 0.0)
+        {
+            return bad("cooling_hinges_degc_s: at most 8 − response_terms values > 0; cooling_margin_s ≥ 0");
         }
         let (a, b) = (self.response_tau_min_s, self.response_tau_max_s);
         if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) || self.response_tau_steps == 0
@@ -693,8 +707,23 @@ pub fn fit_with(
     } else {
         (finite.iter().sum::<f64>() / finite.len() as f64 * 10.0).round() / 10.0
     };
-    let drive = Drive::new(&thermal_ecl, &smoothed, cfg.response_terms, t_ref);
-    let with_response = cfg.response_terms > 0 && !drive.is_empty();
+    let thermal_st: Vec<Option<(i64, i64)>> = eclipses
+        .iter()
+        .filter(|e| e.thermal)
+        .map(|e| if e.from_ephemeris { e.stretch } else { None })
+        .collect();
+    let drive = Drive::with(
+        &thermal_ecl,
+        &thermal_st,
+        &smoothed,
+        &DriveSpec {
+            eclipse_terms: cfg.response_terms,
+            t_ref,
+            hinges: cfg.cooling_hinges_degc_s.clone(),
+            margin_s: cfg.cooling_margin_s,
+        },
+    );
+    let with_response = drive.terms > 0 && !drive.is_empty();
     let n = orbits.len();
     let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
     let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
@@ -773,7 +802,7 @@ pub fn fit_with(
         spans[axis] = idx.iter().map(|&i| spans[axis][i]).collect();
     }
     let block = cfg.block_orbits;
-    let resp_terms = if with_response { cfg.response_terms } else { 0 };
+    let resp_terms = if with_response { drive.terms } else { 0 };
     let with_coupling = cfg.coupling && samples.iter().any(|s| s.good && s.bz.is_finite());
     let terms0 = [Terms {
         response: resp_terms,

@@ -4,7 +4,15 @@
 //! Inside eclipse j the shadowed fraction s(t) = 1 − ν(t) (0 in sunlight, 1 in the
 //! umbra, in between through the penumbra) drives
 //!
-//!   u_p(t) = s(t)·((T_S(t) − T_ref)/10 °C)^p,   p = 0 … P−1,
+//!   u_p(t) = s_eff(t)·((T_S(t) − T_ref)/10 °C)^p,   p = 0 … P−1,
+//!
+//! s_eff = max(0, s − s*)/(1 − s*): the cooling drives the transient only while it is
+//! fast, so in each penumbra the drive starts (entry) or ends (exit) where the dT_S/dt
+//! stretch does (the poster's criterion): s* is the shadowed fraction at the stretch
+//! edge when that lies inside the penumbra, else 0, and goes linearly from its entry
+//! value to its exit value between the two stretch edges. At the exit T_S is cold and
+//! its equilibrium half-lit already near it, so the cooling stops well before full
+//! light (s* ≈ 0.7 measured on the hard 1x archive), at the entry near s* ≈ 0.1–0.2.
 //!
 //! and the response is the first-order lag of each input with one time constant τ:
 //!
@@ -12,6 +20,11 @@
 //!
 //! x_p is continuous at every edge and its slope jumps there: the model kinks exactly
 //! at the ephemeris edges and steps only through the optional direct term c_s s(t).
+//!
+//! Fast cooling in sunlight (the Earth's IR and albedo heating fading after perigee)
+//! drives the same response: outside the eclipses (by `cooling_margin_s`) the smoothed
+//! cooling rate feeds hinge terms v_j(t) = max(0, −dT_S/dt − r_j)/10⁻⁴ °C/s, lagged with
+//! the same τ (the offsets' thermal gradients do not care what cools the sensor).
 //! Between the eclipse's nodes (housekeeping times, penumbra profile points and every
 //! minute) the inputs are linear, and the lag is integrated exactly from the last node
 //! (also between nodes); after the eclipse each x_p decays as e^{−(t − t_end)/τ}.
@@ -20,8 +33,8 @@
 use super::thermal::Smoothed;
 use crate::shadow::Eclipse;
 
-/// Most drive terms (polynomial order + 1).
-pub const MAX_TERMS: usize = 4;
+/// Most drive terms (eclipse polynomial terms + cooling hinges).
+pub const MAX_TERMS: usize = 8;
 /// Beyond this many τ after its end an eclipse's response is taken as 0
 /// (e^{−25} < 1.4·10⁻¹¹ of its value at exit).
 const DECAY_CUT: f64 = 25.0;
@@ -38,22 +51,83 @@ struct Grid {
     u: Vec<[f64; MAX_TERMS]>,
 }
 
-/// The drive of every thermal eclipse, independent of τ.
+/// What drives the response.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DriveSpec {
+    /// Eclipse polynomial terms s·((T_S − T_ref)/10)^p, p < this.
+    pub eclipse_terms: usize,
+    pub t_ref: f64,
+    /// Cooling-rate hinges r_j, °C/s (positive: cooling faster than r_j drives).
+    pub hinges: Vec<f64>,
+    /// The cooling drive is off within this of an eclipse, s.
+    pub margin_s: f64,
+}
+
+/// The drive of every thermal eclipse and sunlit cooling spell, independent of τ.
 #[derive(Clone, Debug, Default)]
 pub struct Drive {
     grids: Vec<Grid>,
+    /// Eclipse terms first, then the hinges.
     pub terms: usize,
+    pub eclipse_terms: usize,
     pub t_ref: f64,
 }
 
 impl Drive {
     /// The inputs of `eclipses` (sorted, not overlapping) from the smoothed T_S, with
-    /// `terms` polynomial terms about `t_ref` °C.
+    /// `terms` polynomial terms about `t_ref` °C, no stretch cuts and no cooling drive.
     pub fn new(eclipses: &[Eclipse], sm: &Smoothed, terms: usize, t_ref: f64) -> Self {
-        let terms = terms.clamp(1, MAX_TERMS);
+        Self::with(
+            eclipses,
+            &vec![None; eclipses.len()],
+            sm,
+            &DriveSpec {
+                eclipse_terms: terms,
+                t_ref,
+                hinges: Vec::new(),
+                margin_s: 0.0,
+            },
+        )
+    }
+
+    /// The inputs of `eclipses`, each cut at its dT_S/dt stretch (`stretches`, the
+    /// same order; None: no cut), and of the sunlit cooling spells.
+    pub fn with(
+        eclipses: &[Eclipse],
+        stretches: &[Option<(i64, i64)>],
+        sm: &Smoothed,
+        spec: &DriveSpec,
+    ) -> Self {
+        let et = spec.eclipse_terms.min(MAX_TERMS);
+        let nh = spec.hinges.len().min(MAX_TERMS - et);
+        let terms = et + nh;
+        let t_ref = spec.t_ref;
         let mut grids = Vec::new();
-        for e in eclipses {
+        for (e, st) in eclipses.iter().zip(stretches) {
             let mut t: Vec<i64> = e.profile.iter().map(|p| p.0).collect();
+            // The cut: s* at the stretch edges that lie inside the penumbrae.
+            // The umbra, or the darkest instant of a penumbral eclipse.
+            let (u0, u1) = e.umbra.unwrap_or_else(|| {
+                let m = e
+                    .profile
+                    .iter()
+                    .min_by(|p, q| p.1.total_cmp(&q.1))
+                    .map_or(e.start, |p| p.0);
+                (m, m)
+            });
+            let shade = |x: i64| 1.0 - e.illumination(x);
+            let cut = st.map(|(a, b)| {
+                let sa = if a > e.start && a < u0 { shade(a) } else { 0.0 };
+                let sb = if b > u1 && b < e.end { shade(b) } else { 0.0 };
+                (a, b, sa.min(0.95), sb.min(0.95))
+            });
+            if let Some((a, b, _, _)) = cut {
+                for x in [a, b] {
+                    if x > e.start && x < e.end {
+                        t.push(x);
+                    }
+                }
+            }
             let i0 = sm.t.partition_point(|&x| x <= e.start);
             let i1 = sm.t.partition_point(|&x| x < e.end);
             t.extend_from_slice(&sm.t[i0..i1]);
@@ -97,11 +171,25 @@ impl Drive {
             let u = s
                 .iter()
                 .zip(&temps)
-                .map(|(&s, &tt)| {
+                .zip(&t)
+                .map(|((&s, &tt), &x)| {
+                    let s = match cut {
+                        Some((a, b, sa, sb)) => {
+                            let c = if x <= a {
+                                sa
+                            } else if x >= b {
+                                sb
+                            } else {
+                                sa + (sb - sa) * (x - a) as f64 / (b - a) as f64
+                            };
+                            (s - c).max(0.0) / (1.0 - c)
+                        }
+                        None => s,
+                    };
                     let z = (tt - t_ref) / 10.0;
                     let mut v = [0.0; MAX_TERMS];
                     let mut zp = 1.0;
-                    for x in v.iter_mut().take(terms) {
+                    for x in v.iter_mut().take(et) {
                         *x = s * zp;
                         zp *= z;
                     }
@@ -116,10 +204,69 @@ impl Drive {
                 u,
             });
         }
+        // Sunlit cooling spells: runs of housekeeping samples away from the eclipses
+        // where the cooling exceeds the lowest hinge, with one quiet sample each side.
+        if nh > 0 {
+            let margin = (spec.margin_s * 1e9) as i64;
+            let rmin = spec.hinges[..nh].iter().copied().fold(f64::INFINITY, f64::min);
+            let near = |t: i64| {
+                eclipses
+                    .iter()
+                    .any(|e| t >= e.start - margin && t < e.end + margin)
+            };
+            let hot = |k: usize| {
+                let d = sm.dtdt[k];
+                d.is_finite() && -d > rmin && !near(sm.t[k])
+            };
+            let n = sm.t.len();
+            let mut k = 0;
+            while k < n {
+                if !hot(k) {
+                    k += 1;
+                    continue;
+                }
+                let a = k.saturating_sub(1);
+                let mut b = k;
+                // Join runs less than 10 min apart.
+                loop {
+                    while b + 1 < n && hot(b + 1) {
+                        b += 1;
+                    }
+                    let next = (b + 1..n).take_while(|&j| sm.t[j] - sm.t[b] < 600_000_000_000).find(|&j| hot(j));
+                    match next {
+                        Some(j) => b = j,
+                        None => break,
+                    }
+                }
+                let b = (b + 1).min(n - 1);
+                let t: Vec<i64> = sm.t[a..=b].to_vec();
+                let u: Vec<[f64; MAX_TERMS]> = (a..=b)
+                    .map(|j| {
+                        let mut v = [0.0; MAX_TERMS];
+                        let d = sm.dtdt[j];
+                        if d.is_finite() && !near(sm.t[j]) && j != a && j != b {
+                            for (h, x) in spec.hinges[..nh].iter().zip(v[et..].iter_mut()) {
+                                *x = (-d - h).max(0.0) / 1e-4;
+                            }
+                        }
+                        v
+                    })
+                    .collect();
+                grids.push(Grid {
+                    start: t[0],
+                    end: *t.last().unwrap_or(&t[0]),
+                    s: vec![0.0; t.len()],
+                    t,
+                    u,
+                });
+                k = b + 1;
+            }
+        }
         grids.sort_by_key(|g| g.start);
         Drive {
             grids,
             terms,
+            eclipse_terms: et,
             t_ref,
         }
     }
