@@ -9,7 +9,8 @@
 //! the same tolerance (breaks at the true jumps); the largest spin-tone amplitude of
 //! L2 − true field (DMPA x, y) over the ROI hours; the jumps found; the eclipse edges
 //! from the ephemeris against the simulator's. The goals of issue 18 are checked at the
-//! end. ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments.
+//! end. ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments;
+//! ACC_TEMPMODEL (JSON) sets temperature-model parameters.
 
 use chrono::NaiveDate;
 use fgmcal::io::product::{read_nc, Format, PData};
@@ -111,6 +112,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let archive = Archive::scan(&dir.join("sim/l1"))?;
     let mut cfg = Config::default();
     cfg.products.formats = vec![Format::Nc];
+    // ACC_TEMPMODEL='{"cooling_hinges_degc_s": []}' changes temperature-model parameters.
+    if let Ok(j) = std::env::var("ACC_TEMPMODEL") {
+        cfg.tempmodel = serde_json::from_str(&j)?;
+    }
     let mut all: Vec<Figures> = Vec::new();
     for (&(s, i), days) in &archive.days {
         if only.as_ref().is_some_and(|o| *o != format!("{s}:{i}")) {
@@ -208,7 +213,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let jt: Vec<i64> = ev.jumps.iter().map(|j| j.tt2000).collect();
         let cc = CompressConfig::default();
-        f.truth_rows_per_orbit = compress(&lt, &l1, &l2, &jt, &cc)?.knots.len() as f64 / n_orb;
+        let truth_knots = compress(&lt, &l1, &l2, &jt, &cc)?.knots;
+        f.truth_rows_per_orbit = truth_knots.len() as f64 / n_orb;
+        if std::env::var("ACC_ROWS").is_ok() {
+            let per: Vec<String> = tab
+                .per_orbit
+                .iter()
+                .map(|o| {
+                    let (a, b) = off
+                        .plan
+                        .orbits
+                        .iter()
+                        .find(|x| x.number == o.orbit)
+                        .map_or((i64::MIN, i64::MIN), |x| (x.start_tt2000_ns, x.end_tt2000_ns));
+                    let nt = truth_knots.iter().filter(|k| k.t >= a && k.t < b).count();
+                    format!("{}:{}/{}", o.orbit, o.rows, nt)
+                })
+                .collect();
+            println!("   rows model/truth per orbit: {}", per.join(" "));
+            if let Ok(o) = std::env::var("ACC_ROWS").map(|v| v.parse::<i64>().unwrap_or(0)) {
+                if let Some(x) = off.plan.orbits.iter().find(|x| x.number == o) {
+                    let (a, b) = (x.start_tt2000_ns, x.end_tt2000_ns);
+                    let e0 = ev.eclipses.iter().find(|e| e.start_tt2000 >= a && e.start_tt2000 < b);
+                    let rel = |t: i64| {
+                        e0.map_or((t - a) as f64 / 3.6e12, |e| (t - e.start_tt2000) as f64 / 3.6e12)
+                    };
+                    let m: Vec<String> = tab.knots.iter().filter(|k| k.t >= a && k.t < b).map(|k| format!("{:.2}", rel(k.t))).collect();
+                    let tr: Vec<String> = truth_knots.iter().filter(|k| k.t >= a && k.t < b).map(|k| format!("{:.2}", rel(k.t))).collect();
+                    println!("   orbit {o} rows (h from eclipse start): model {}", m.join(" "));
+                    println!("   orbit {o} rows (h from eclipse start): truth {}", tr.join(" "));
+                }
+            }
+        }
         // Jumps: matched within 910 s and 30 pT per axis.
         f.jumps_true = ev.jumps.len();
         for j in &ev.jumps {
@@ -227,6 +263,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     // Only jumps in low range have a time that matters.
                     if j.range == 0 {
                         f.jump_dt_max_s = f.jump_dt_max_s.max(dt.abs());
+                        println!("   low-range jump {} {:?} placed {:+.0} s", j.time, j.cause, dt);
                     }
                 } else {
                     println!(
@@ -292,6 +329,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std::f64::consts::TAU * (x - a) as f64 / (b - a) as f64
         };
         let sname = s.to_string();
+        let mut tone_hour = 0i64;
         for p in walk(&out.join(&sname).join("fgm/srvy/l2"), "nc") {
             let prod = read_nc(&p)?;
             let (Some(PData::Tt2000(ep)), Some(PData::F32(b)), Some(PData::U32(fl))) = (
@@ -330,12 +368,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 if n > 600 {
                     for c in 0..2 {
                         let amp = 2.0 * re[c].hypot(im[c]) / n as f64;
-                        f.l2_tone_max = f.l2_tone_max.max(amp);
+                        if amp > f.l2_tone_max {
+                            f.l2_tone_max = amp;
+                            tone_hour = h0;
+                        }
                     }
                 }
                 k = k1;
             }
         }
+        println!(
+            "   largest L2 tone in the hour from {}",
+            fgmcal::time::Tt2000(tone_hour)
+        );
+        // The spin-axis coupling found against the prior's true dTheta error.
+        let im = &ev.instrument_model;
+        let truek: Vec<String> = (0..2)
+            .map(|a| match im.prior_cal_low {
+                Some(p) => format!(
+                    "{:+.2e}",
+                    im.cal_low.g[a]
+                        * ((im.cal_low.dtheta[a]).to_radians().sin()
+                            - (p.dtheta[a]).to_radians().sin())
+                ),
+                None => "0".into(),
+            })
+            .collect();
+        println!(
+            "   spin-axis coupling κ: found {:+.2e} ± {:.1e}, {:+.2e} ± {:.1e}; true {}, {}; τ {:.0} s, {:.0} s",
+            tab.model.coupling[0],
+            tab.model.coupling_sigma[0],
+            tab.model.coupling[1],
+            tab.model.coupling_sigma[1],
+            truek[0],
+            truek[1],
+            tab.model.tau_s[0],
+            tab.model.tau_s[1]
+        );
         println!(
             "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
             f.instrument,

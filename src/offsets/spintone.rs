@@ -109,13 +109,40 @@ pub struct ToneStep {
     pub t_s: f64,
     /// The step Δ (after − before), OMB, nT.
     pub d: [f64; 2],
+    /// The tone just before the step (trend included), OMB, nT.
+    pub before: [f64; 2],
     /// |Δ| over its standard error (from the residual scatter).
     pub significance: f64,
 }
 
 /// The spin boundary in (lo_s, hi_s) at which the tones step (see the module text),
-/// with at least `min_side` spins on each side; None with too few spins.
+/// with at least `min_side` spins on each side; None with too few spins. Spins are
+/// weighted down where they scatter (Huber weights from the residuals of a first
+/// pass, k = 2 robust σ), so a burst of activity does not pull the split.
 pub fn locate_step(tones: &[SpinTone], lo_s: f64, hi_s: f64, min_side: usize) -> Option<ToneStep> {
+    let mut w = vec![1.0; tones.len()];
+    let first = locate_weighted(tones, &w, lo_s, hi_s, min_side)?;
+    // Huber weights from the first pass's residuals.
+    let mut r: Vec<f64> = first.1.iter().map(|v| v.abs()).collect();
+    r.sort_by(f64::total_cmp);
+    let scale = 1.4826 * r[r.len() / 2] / std::f64::consts::SQRT_2;
+    if scale > 0.0 {
+        for (wi, ri) in w.iter_mut().zip(&first.1) {
+            let z = ri.abs() / (2.0 * scale);
+            *wi = if z > 1.0 { 1.0 / z } else { 1.0 };
+        }
+    }
+    Some(locate_weighted(tones, &w, lo_s, hi_s, min_side)?.0)
+}
+
+/// The weighted least-squares split, with each spin's residual length.
+fn locate_weighted(
+    tones: &[SpinTone],
+    wt: &[f64],
+    lo_s: f64,
+    hi_s: f64,
+    min_side: usize,
+) -> Option<(ToneStep, Vec<f64>)> {
     let n = tones.len();
     let min_side = min_side.max(2);
     if n < 2 * min_side + 3 {
@@ -124,7 +151,7 @@ pub fn locate_step(tones: &[SpinTone], lo_s: f64, hi_s: f64, min_side: usize) ->
     let tc = 0.5 * (tones[0].start_s + tones[n - 1].end_s);
     let x: Vec<f64> = tones.iter().map(|s| 0.5 * (s.start_s + s.end_s) - tc).collect();
     // For split j (first spin after the step) fit both components with (1, x, [k ≥ j]).
-    let mut best: Option<(f64, usize, [f64; 2])> = None;
+    let mut best: Option<(f64, usize, [f64; 2], Vec<f64>, [f64; 2])> = None;
     for j in min_side..=n - min_side {
         let tb = tones[j].start_s;
         if tb <= lo_s || tb >= hi_s {
@@ -136,39 +163,130 @@ pub fn locate_step(tones: &[SpinTone], lo_s: f64, hi_s: f64, min_side: usize) ->
             let row = [1.0, x[k], if k >= j { 1.0 } else { 0.0 }];
             for r in 0..3 {
                 for c in 0..3 {
-                    ata[r][c] += row[r] * row[c];
+                    ata[r][c] += wt[k] * row[r] * row[c];
                 }
                 for comp in 0..2 {
-                    atb[comp][r] += row[r] * s.d[comp];
+                    atb[comp][r] += wt[k] * row[r] * s.d[comp];
                 }
             }
         }
         let (Some(p0), Some(p1)) = (solve(ata, atb[0]), solve(ata, atb[1])) else {
             continue;
         };
-        let rss: f64 = tones
+        let res: Vec<f64> = tones
             .iter()
             .enumerate()
             .map(|(k, s)| {
                 let step = if k >= j { 1.0 } else { 0.0 };
                 let r0 = s.d[0] - (p0[0] + p0[1] * x[k] + p0[2] * step);
                 let r1 = s.d[1] - (p1[0] + p1[1] * x[k] + p1[2] * step);
-                r0 * r0 + r1 * r1
+                r0.hypot(r1)
             })
-            .sum();
-        if best.is_none_or(|b| rss < b.0) {
-            best = Some((rss, j, [p0[2], p1[2]]));
+            .collect();
+        let rss: f64 = res.iter().zip(wt).map(|(r, w)| w * r * r).sum();
+        if best.as_ref().is_none_or(|b| rss < b.0) {
+            let xb = tones[j].start_s - tc;
+            let before = [p0[0] + p0[1] * xb, p1[0] + p1[1] * xb];
+            best = Some((rss, j, [p0[2], p1[2]], res, before));
         }
     }
-    let (rss, j, d) = best?;
-    // Standard error of Δ for a step with j before and n − j after, per component.
-    let s2 = rss / (2.0 * (n as f64 - 3.0)).max(1.0);
-    let se = (s2 * (1.0 / j as f64 + 1.0 / (n - j) as f64)).sqrt();
-    Some(ToneStep {
-        t_s: tones[j].start_s,
-        d,
-        significance: d[0].hypot(d[1]) / se.max(1e-300),
-    })
+    let (rss, j, d, res, before) = best?;
+    // Standard error of Δ for a step with j before and n − j after, per component
+    // (weighted counts).
+    let wsum: f64 = wt.iter().sum();
+    let (wb, wa) = (wt[..j].iter().sum::<f64>(), wt[j..].iter().sum::<f64>());
+    let s2 = rss / (2.0 * (wsum - 3.0)).max(1.0);
+    let se = (s2 * (1.0 / wb.max(1e-9) + 1.0 / wa.max(1e-9))).sqrt();
+    Some((
+        ToneStep {
+            t_s: tones[j].start_s,
+            d,
+            before,
+            significance: d[0].hypot(d[1]) / se.max(1e-300),
+        },
+        res,
+    ))
+}
+
+/// Spins searched on each side of the split by [`refine_step`].
+pub const REFINE_SPINS: usize = 3;
+
+/// The step time to a sample: inside the `REFINE_SPINS` spins either side of
+/// `step.t_s` (the spin boundaries `sun`), the sample after which the tone is
+/// `before + d` instead of `before` that fits m(t) = α_k + β_k (t − t_k) + tone(t)·û(t)
+/// best, with a line per spin for the slow field. Returns `step.t_s` where the spins
+/// are missing.
+pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneStep) -> f64 {
+    let k = sun.partition_point(|&x| x < step.t_s - 1e-6);
+    if k < REFINE_SPINS || k + REFINE_SPINS >= sun.len() {
+        return step.t_s;
+    }
+    let spins: Vec<(f64, f64)> = (k - REFINE_SPINS..k + REFINE_SPINS)
+        .map(|i| (sun[i], sun[i + 1]))
+        .collect();
+    // Per sample: spin index, t, m, û.
+    let mut pts: Vec<(usize, f64, f64, [f64; 2])> = Vec::new();
+    for (si, &(a, b)) in spins.iter().enumerate() {
+        let i0 = times.partition_point(|&t| t < a);
+        let i1 = times.partition_point(|&t| t < b);
+        for i in i0..i1.min(b_omb.len()) {
+            let v = b_omb[i];
+            let m = v[0].hypot(v[1]);
+            if m > 0.0 && m.is_finite() {
+                pts.push((si, times[i] - 0.5 * (a + b), m, [v[0] / m, v[1] / m]));
+            }
+        }
+    }
+    if pts.len() < 16 {
+        return step.t_s;
+    }
+    // RSS of the two per-spin lines fitted to y = m − tone·û.
+    let rss_for = |ts: f64, ti: &[f64]| -> f64 {
+        let mut total = 0.0;
+        for si in 0..spins.len() {
+            let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            for (p, &t) in pts.iter().zip(ti) {
+                if p.0 != si {
+                    continue;
+                }
+                let after = t >= ts;
+                let d = [
+                    step.before[0] + if after { step.d[0] } else { 0.0 },
+                    step.before[1] + if after { step.d[1] } else { 0.0 },
+                ];
+                let y = p.2 - (d[0] * p.3[0] + d[1] * p.3[1]);
+                n += 1.0;
+                sx += p.1;
+                sy += y;
+                sxx += p.1 * p.1;
+                sxy += p.1 * y;
+                syy += y * y;
+            }
+            if n < 3.0 {
+                continue;
+            }
+            let det = n * sxx - sx * sx;
+            let (a, b) = if det.abs() > 1e-12 {
+                ((sy * sxx - sx * sxy) / det, (n * sxy - sx * sy) / det)
+            } else {
+                (sy / n, 0.0)
+            };
+            total += syy - a * sy - b * sxy;
+        }
+        total
+    };
+    let ti: Vec<f64> = pts
+        .iter()
+        .map(|p| p.1 + 0.5 * (spins[p.0].0 + spins[p.0].1))
+        .collect();
+    let mut best = (rss_for(step.t_s, &ti), step.t_s);
+    for &t in &ti {
+        let r = rss_for(t, &ti);
+        if r < best.0 {
+            best = (r, t);
+        }
+    }
+    best.1
 }
 
 #[cfg(test)]
@@ -219,6 +337,8 @@ mod tests {
         assert!((s.t_s - 1234.0).abs() <= 2.0 * 20.0, "{s:?}");
         assert!((s.d[0] - 0.1).abs() < 0.03 && (s.d[1] + 0.08).abs() < 0.03, "{s:?}");
         assert!(s.significance > 5.0);
+        let r = refine_step(&t, &b, &sun, &s);
+        assert!((r - 1234.0).abs() <= 2.0, "refined {r}");
         // No step: the best split is not significant.
         let (t, b, sun) = data(1e9, [0.0, 0.0], 0.05);
         let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();

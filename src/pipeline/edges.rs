@@ -5,7 +5,7 @@
 
 use super::{Config, PipelineError};
 use crate::l1::{load_span, read_state, DayFile, B123_FILL};
-use crate::offsets::spintone::{locate_step, per_spin_tones};
+use crate::offsets::spintone::{locate_step, per_spin_tones, refine_step};
 use crate::sensor::mat_vec;
 use crate::shadow::{self, Eclipse};
 use crate::table::{CalTable, TableEval};
@@ -43,9 +43,12 @@ pub fn eclipses_in(
         .map_err(|e| PipelineError::Plan(format!("eclipses from the ephemeris: {e}")))
 }
 
-/// Half width of the span searched around a jump the model placed between two
-/// dynamic-offset intervals, s.
+/// Half width of the span read around a jump the model placed between two
+/// dynamic-offset intervals, s ...
 const PLACE_HALF_S: f64 = 1_800.0;
+/// ... and of the span the step is sought in (the model's jump lies between two
+/// interval centres, ~900 s apart), s.
+const SEARCH_HALF_S: f64 = 1_000.0;
 
 /// Each jump of `model` that lies inside an orbit (not at an orbit boundary), moved to
 /// the spin boundary where the spin tone of the L1 field steps, when that step is
@@ -98,7 +101,8 @@ pub fn place_jumps(
         let times: Vec<f64> = span.epoch.iter().map(|&t| sec(t)).collect();
         let sun: Vec<f64> = span.sun_epoch.iter().map(|&t| sec(t)).collect();
         let tones = per_spin_tones(&times, &b_omb, &sun);
-        let Some(step) = locate_step(&tones, 0.0, sec(b), 5) else {
+        let (s0, s1) = (sec(j.t) - SEARCH_HALF_S, sec(j.t) + SEARCH_HALF_S);
+        let Some(step) = locate_step(&tones, s0, s1, 5) else {
             continue;
         };
         // The step in OMB that the fitted jump makes (sensor frame → OMB: the
@@ -111,8 +115,20 @@ pub fn place_jumps(
             let n = v[0].hypot(v[1]) * step.d[0].hypot(step.d[1]);
             n > 0.0 && (v[0] * step.d[0] + v[1] * step.d[1]) / n > 0.7
         });
+        if std::env::var_os("FGMCAL_DEBUG_PLACE").is_some() {
+            eprintln!(
+                "place {}: step at {:+.0} s, d {:?}, significance {:.1}, jump dir {:?}, tones {}",
+                Tt2000(j.t),
+                step.t_s - sec(j.t),
+                step.d,
+                step.significance,
+                dir,
+                tones.len()
+            );
+        }
         if step.significance >= cfg.tempmodel.jump_nsigma && agrees {
-            out.push(a + (step.t_s * 1e9).round() as i64);
+            let ts = refine_step(&times, &b_omb, &sun, &step);
+            out.push(a + (ts * 1e9).round() as i64);
         }
     }
     out.sort_unstable();

@@ -22,9 +22,11 @@
 //! at the ephemeris edges and steps only through the optional direct term c_s s(t).
 //!
 //! Fast cooling in sunlight (the Earth's IR and albedo heating fading after perigee)
-//! drives the same response: outside the eclipses (by `cooling_margin_s`) the smoothed
-//! cooling rate feeds hinge terms v_j(t) = max(0, −dT_S/dt − r_j)/10⁻⁴ °C/s, lagged with
-//! the same τ (the offsets' thermal gradients do not care what cools the sensor).
+//! drives the same response: outside the eclipses (by `cooling_margin_s`) the cooling
+//! rate feeds hinge terms v_j(t) = max(0, −dT_S/dt − r_j)/10⁻⁴ °C/s, lagged with the
+//! same τ (the offsets' thermal gradients do not care what cools the sensor). The rate
+//! here is the slope of T_S's long quadratic fit (`Smoothed::dtdt_slow`): these spells
+//! last hours, and the 600-s derivative's noise would put wiggles into o(t).
 //! Between the eclipse's nodes (housekeeping times, penumbra profile points and every
 //! minute) the inputs are linear, and the lag is integrated exactly from the last node
 //! (also between nodes); after the eclipse each x_p decays as e^{−(t − t_end)/τ}.
@@ -214,8 +216,9 @@ impl Drive {
                     .iter()
                     .any(|e| t >= e.start - margin && t < e.end + margin)
             };
+            let rate = |k: usize| sm.dtdt_slow.get(k).copied().unwrap_or(f64::NAN);
             let hot = |k: usize| {
-                let d = sm.dtdt[k];
+                let d = rate(k);
                 d.is_finite() && -d > rmin && !near(sm.t[k])
             };
             let n = sm.t.len();
@@ -243,7 +246,7 @@ impl Drive {
                 let u: Vec<[f64; MAX_TERMS]> = (a..=b)
                     .map(|j| {
                         let mut v = [0.0; MAX_TERMS];
-                        let d = sm.dtdt[j];
+                        let d = rate(j);
                         if d.is_finite() && !near(sm.t[j]) && j != a && j != b {
                             for (h, x) in spec.hinges[..nh].iter().zip(v[et..].iter_mut()) {
                                 *x = (-d - h).max(0.0) / 1e-4;

@@ -78,6 +78,9 @@ pub struct Smoothed {
     pub dtdt: Vec<f64>,
     /// Eclipse-branch stretches `[start, end)` (see [`Smoothed::find_stretches`]).
     pub stretches: Vec<(i64, i64)>,
+    /// The slope of the temperature's local quadratic fit (`temp_window_s`), °C/s:
+    /// a slower but much quieter dT_S/dt (its noise ~2e-6 °C/s against ~4e-5).
+    pub dtdt_slow: Vec<f64>,
     max_gap_ns: i64,
 }
 
@@ -237,6 +240,7 @@ pub fn smooth_zoned(
         t_s: Vec::new(),
         dtdt,
         stretches: Vec::new(),
+        dtdt_slow: Vec::new(),
         max_gap_ns,
     };
     sm.stretches = sm.find_stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
@@ -251,8 +255,9 @@ pub fn smooth_zoned(
         sm.t.iter()
             .map(|&x| edges.partition_point(|&e| e <= x))
             .collect();
-    let (t_s, _) = local_fit(&sm.t, &y, half(cfg.temp_window_s), 3, 2, Some(&zone));
+    let (t_s, slow) = local_fit(&sm.t, &y, half(cfg.temp_window_s), 3, 2, Some(&zone));
     sm.t_s = t_s;
+    sm.dtdt_slow = slow;
     Ok(sm)
 }
 
