@@ -3,14 +3,13 @@
 
 mod cli;
 
+// mimalloc keeps freed day-sized buffers for the next day instead of giving them
+// back to the kernel and faulting them in again (glibc with a fixed mmap threshold
+// spent a quarter of the offsets stage in page faults), and returns what stays
+// unused, so the peak RSS does not creep up with the days processed (docs/bench.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
-    // Day-sized buffers straight from mmap and back to the system on free: glibc's
-    // adaptive threshold keeps them in the heap instead, and the peak RSS then
-    // creeps up with the days processed (measured in docs/bench.md).
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: called first, before any other thread or allocation of ours.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
-    }
     std::process::exit(cli::run());
 }

@@ -65,6 +65,9 @@ pub struct VarSpec {
     /// Extra attributes written as they are (truth and product schemas).
     #[serde(default)]
     pub attributes: BTreeMap<String, serde_json::Value>,
+    /// Readers accept a file without this variable (one written before it existed).
+    #[serde(default)]
+    pub optional: bool,
 }
 
 #[derive(Clone, Debug, Deserialize)]

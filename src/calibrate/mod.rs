@@ -319,7 +319,7 @@ fn range_change_windows(epoch: &[i64], range: &[u8], w_ns: i64) -> Vec<(i64, i64
 
 struct Ctx<'a> {
     inp: &'a CalibrateInput<'a>,
-    eval: &'a TableEval,
+    evals: &'a [&'a TableEval],
     spin: SpinPhase<'a>,
     att: Attitude<'a>,
     windows: Vec<(i64, i64)>,
@@ -335,8 +335,12 @@ struct Out<'o> {
     flags: &'o mut [u32],
 }
 
-fn run_chunk(ctx: &Ctx, start: usize, out: Out) -> Result<(), CalibrateError> {
-    let n = out.flags.len();
+/// One chunk of samples through the chain, once per table: the spin phase, the
+/// attitude and the GSM angle of a sample are found once and used for every table.
+fn run_chunk(ctx: &Ctx, start: usize, outs: &mut [Out]) -> Result<(), CalibrateError> {
+    let Some(n) = outs.first().map(|o| o.flags.len()) else {
+        return Ok(());
+    };
     let inp = ctx.inp;
     let epoch = &inp.epoch[start..start + n];
     let mut spin = ctx.spin.cursor();
@@ -345,26 +349,24 @@ fn run_chunk(ctx: &Ctx, start: usize, out: Out) -> Result<(), CalibrateError> {
     let mut win = ctx.windows.partition_point(|w| w.1 < epoch[0]);
     for (j, &t) in epoch.iter().enumerate() {
         let i = start + j;
-        let mut f = 0u32;
+        let mut f0 = 0u32;
         while win < ctx.windows.len() && ctx.windows[win].1 < t {
             win += 1;
         }
         if win < ctx.windows.len() && ctx.windows[win].0 <= t {
-            f |= flag::RANGE_CHANGE;
+            f0 |= flag::RANGE_CHANGE;
         }
         let b = &inp.b_123[i];
-        let (bcs, dmpa, gse, gsm) = (
-            &mut out.bcs[j],
-            &mut out.dmpa[j],
-            &mut out.gse[j],
-            &mut out.gsm[j],
-        );
-        *bcs = NAN4;
-        *dmpa = NAN4;
-        *gse = NAN4;
-        *gsm = NAN4;
+        for o in outs.iter_mut() {
+            o.bcs[j] = NAN4;
+            o.dmpa[j] = NAN4;
+            o.gse[j] = NAN4;
+            o.gsm[j] = NAN4;
+        }
         if is_fill(b) {
-            out.flags[j] = f | flag::FILL;
+            for o in outs.iter_mut() {
+                o.flags[j] = f0 | flag::FILL;
+            }
             continue;
         }
         // Range codes were checked up front.
@@ -376,35 +378,46 @@ fn run_chunk(ctx: &Ctx, start: usize, out: Out) -> Result<(), CalibrateError> {
         let lim = ctx.sat[range.code() as usize];
         for (k, &x) in b.iter().enumerate() {
             if (x as f64).abs() >= lim {
-                f |= flag::SAT[k];
+                f0 |= flag::SAT[k];
             }
         }
-        let Some(cal) = ctx.eval.at(range, t) else {
-            out.flags[j] = f | flag::NO_CALIBRATION;
-            continue;
-        };
-        let omb = calibrate_sample(&cal, [b[0] as f64, b[1] as f64, b[2] as f64]);
-        let mag = (omb[0] * omb[0] + omb[1] * omb[1] + omb[2] * omb[2]).sqrt();
-        *bcs = with_mag(omb, mag);
-        let axis = att.axis_at(t);
-        let basis = axis.and_then(dmpa_basis_gse);
-        if basis.is_none() {
-            f |= flag::NO_ATTITUDE;
+        // The geometry of the sample, found when a table first needs it.
+        let mut geometry: Option<(Option<[[f64; 3]; 3]>, Option<f64>)> = None;
+        let mut angle: Option<(f64, f64)> = None;
+        for (eval, o) in ctx.evals.iter().zip(outs.iter_mut()) {
+            let mut f = f0;
+            let Some(cal) = eval.at(range, t) else {
+                o.flags[j] = f | flag::NO_CALIBRATION;
+                continue;
+            };
+            let omb = calibrate_sample(&cal, [b[0] as f64, b[1] as f64, b[2] as f64]);
+            let mag = (omb[0] * omb[0] + omb[1] * omb[1] + omb[2] * omb[2]).sqrt();
+            o.bcs[j] = with_mag(omb, mag);
+            let (basis, phi) = *geometry.get_or_insert_with(|| {
+                let basis = att.axis_at(t).and_then(dmpa_basis_gse);
+                (basis, spin.phase(t))
+            });
+            if basis.is_none() {
+                f |= flag::NO_ATTITUDE;
+            }
+            let Some(phi) = phi else {
+                o.flags[j] = f | flag::NO_SPIN_PHASE;
+                continue;
+            };
+            let d = omb_to_dmpa(omb, phi + ctx.alpha);
+            o.dmpa[j] = with_mag(d, mag);
+            o.flags[j] = f;
+            let Some(m) = basis else {
+                continue;
+            };
+            let g = mat_vec(&m, d);
+            o.gse[j] = with_mag(g, mag);
+            let (c, s) = match angle {
+                Some(a) => a,
+                None => *angle.insert(clock.angle(t)?),
+            };
+            o.gsm[j] = with_mag([g[0], c * g[1] + s * g[2], -s * g[1] + c * g[2]], mag);
         }
-        let Some(phi) = spin.phase(t) else {
-            out.flags[j] = f | flag::NO_SPIN_PHASE;
-            continue;
-        };
-        let d = omb_to_dmpa(omb, phi + ctx.alpha);
-        *dmpa = with_mag(d, mag);
-        out.flags[j] = f;
-        let Some(m) = basis else {
-            continue;
-        };
-        let g = mat_vec(&m, d);
-        *gse = with_mag(g, mag);
-        let (c, s) = clock.angle(t)?;
-        *gsm = with_mag([g[0], c * g[1] + s * g[2], -s * g[1] + c * g[2]], mag);
     }
     Ok(())
 }
@@ -418,6 +431,18 @@ pub fn calibrate(
     eval: &TableEval,
     cfg: &CalibrateConfig,
 ) -> Result<Frames, CalibrateError> {
+    let mut v = calibrate_many(input, &[eval], cfg)?;
+    Ok(v.pop().unwrap_or_default())
+}
+
+/// [`calibrate`] with several tables at once (L2pre and L2 of one day): the frames
+/// of each table, equal value for value to [`calibrate`] with that table alone; the
+/// spin phase, attitude and GSM rotation of each sample are computed once.
+pub fn calibrate_many(
+    input: &CalibrateInput,
+    evals: &[&TableEval],
+    cfg: &CalibrateConfig,
+) -> Result<Vec<Frames>, CalibrateError> {
     cfg.validate()?;
     let n = input.epoch.len();
     check_len("b_123", input.b_123.len(), n)?;
@@ -440,7 +465,7 @@ pub fn calibrate(
     let w_ns = (cfg.range_change_window_s * 1e9).min(i64::MAX as f64) as i64;
     let ctx = Ctx {
         inp: input,
-        eval,
+        evals,
         spin,
         att,
         windows: range_change_windows(input.epoch, input.range, w_ns),
@@ -450,37 +475,48 @@ pub fn calibrate(
         ],
         alpha: input.sensor1_azimuth_deg.to_radians(),
     };
-    let mut fr = Frames {
-        bcs: vec![[0.0; 4]; n],
-        dmpa: vec![[0.0; 4]; n],
-        gse: vec![[0.0; 4]; n],
-        gsm: vec![[0.0; 4]; n],
-        flags: vec![0; n],
-        counts: FlagCounts::default(),
-    };
+    let mut frames: Vec<Frames> = evals
+        .iter()
+        .map(|_| Frames {
+            bcs: vec![[0.0; 4]; n],
+            dmpa: vec![[0.0; 4]; n],
+            gse: vec![[0.0; 4]; n],
+            gsm: vec![[0.0; 4]; n],
+            flags: vec![0; n],
+            counts: FlagCounts::default(),
+        })
+        .collect();
     let c = cfg.chunk_len;
-    fr.bcs
-        .par_chunks_mut(c)
-        .zip(fr.dmpa.par_chunks_mut(c))
-        .zip(fr.gse.par_chunks_mut(c))
-        .zip(fr.gsm.par_chunks_mut(c))
-        .zip(fr.flags.par_chunks_mut(c))
-        .enumerate()
-        .try_for_each(|(k, ((((bcs, dmpa), gse), gsm), flags))| {
-            run_chunk(
-                &ctx,
-                k * c,
-                Out {
+    {
+        // Per chunk of samples, its slice of every table's frames.
+        let mut chunks: Vec<Vec<Out>> = (0..n.div_ceil(c)).map(|_| Vec::new()).collect();
+        for fr in frames.iter_mut() {
+            let parts = fr
+                .bcs
+                .chunks_mut(c)
+                .zip(fr.dmpa.chunks_mut(c))
+                .zip(fr.gse.chunks_mut(c))
+                .zip(fr.gsm.chunks_mut(c))
+                .zip(fr.flags.chunks_mut(c));
+            for (k, ((((bcs, dmpa), gse), gsm), flags)) in parts.enumerate() {
+                chunks[k].push(Out {
                     bcs,
                     dmpa,
                     gse,
                     gsm,
                     flags,
-                },
-            )
-        })?;
-    fr.counts = FlagCounts::of(&fr.flags);
-    Ok(fr)
+                });
+            }
+        }
+        chunks
+            .into_par_iter()
+            .enumerate()
+            .try_for_each(|(k, mut outs)| run_chunk(&ctx, k * c, &mut outs))?;
+    }
+    for fr in frames.iter_mut() {
+        fr.counts = FlagCounts::of(&fr.flags);
+    }
+    Ok(frames)
 }
 
 /// Spacecraft positions on the state times: [X, Y, Z, R] in km.

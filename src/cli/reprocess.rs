@@ -79,7 +79,7 @@ impl Bars {
         let pb = bars.entry(key.clone()).or_insert_with(|| {
             let unit = match p.stage {
                 "offsets" => "orbits",
-                "tables" => "day passes",
+                "tables" => "steps",
                 _ => "days",
             };
             let pb = self.multi.add(ProgressBar::new(p.total.max(1)));
@@ -127,10 +127,10 @@ impl Bars {
 
 fn print_report(r: &Report) {
     // Columns as in the rows below; w/s: written/skipped.
-    println!("instrument orbits intervals   good rows/orbit jumps  products w/s offsets w/s  vectors  time offsets/l2pre/tables/l2 (s)");
+    println!("instrument orbits intervals   good rows/orbit jumps  products w/s offsets w/s  vectors  time offsets/tables/products (s)");
     for i in &r.instruments {
         println!(
-            "{:<10} {:>6} {:>9} {:>5.1}% {:>5.1}/{:<4} {:>5} {:>6}/{:<6} {:>4}/{:<4} {:>8}  {:.1} / {:.1} / {:.1} / {:.1}",
+            "{:<10} {:>6} {:>9} {:>5.1}% {:>5.1}/{:<4} {:>5} {:>6}/{:<6} {:>4}/{:<4} {:>8}  {:.1} / {:.1} / {:.1}",
             format!("{} {}", i.spacecraft, i.instrument),
             i.orbits,
             i.intervals,
@@ -144,9 +144,8 @@ fn print_report(r: &Report) {
             i.offsets_skipped,
             i.vectors,
             i.times.offsets_s,
-            i.times.l2pre_s,
             i.times.tables_s,
-            i.times.l2_s
+            i.times.products_s
         );
         println!(
             "  final table {} ({})",

@@ -319,6 +319,9 @@ pub fn read_file(path: &Path, schema: &FileSchema) -> Result<SchemaFile, IoError
         out.globals.insert(a.name().to_string(), v);
     }
     for spec in &schema.variables {
+        if spec.optional && f.variable(&spec.name).is_none() {
+            continue;
+        }
         let var = f.variable(&spec.name).ok_or_else(|| {
             IoError::Schema(format!(
                 "{}: no variable {} (schema {})",

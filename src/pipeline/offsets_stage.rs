@@ -207,6 +207,11 @@ pub fn orbit_offsets(
             reason_codes: reason_codes_text(),
             provenance: String::new(),
             rows,
+            low_runs: Some(crate::table::coverage::sample_runs(
+                &span.epoch,
+                &span.range,
+                0,
+            )),
         },
         sources: span.sources,
     })

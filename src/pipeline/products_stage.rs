@@ -110,7 +110,33 @@ pub fn day_product(
     inputs: &ProductInputs,
     cfg: &Config,
 ) -> Result<Option<DayProduct>, PipelineError> {
-    let ctx = || format!("{sc} {inst} {date} {}", level.as_str());
+    let mut v = day_products(days, date, sc, inst, &[(level, inputs)], out, cfg)?;
+    Ok(v.pop().flatten())
+}
+
+/// What one level of one day needs: its id, its L1 inputs, its target files and,
+/// where they are all up to date, their record.
+struct LevelPlan {
+    id: ProductId,
+    targets: Vec<PathBuf>,
+    up_to_date: Option<Record>,
+}
+
+/// The products of one day at several levels (L2pre and L2) from one read of the
+/// L1 span: the despin, attitude and frame rotations are computed once and each
+/// level differs only in its table (`calibrate::calibrate_many`). Each level's
+/// files equal those [`day_product`] writes for it alone. None where the day has
+/// no L1 file.
+pub fn day_products(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    date: NaiveDate,
+    sc: Spacecraft,
+    inst: Instrument,
+    levels: &[(Level, &ProductInputs)],
+    out: &Path,
+    cfg: &Config,
+) -> Result<Vec<Option<DayProduct>>, PipelineError> {
+    let ctx = || format!("{sc} {inst} {date}");
     let (Ok(t0), Some(Ok(t1))) = (
         Tt2000::from_date(date),
         date.succ_opt().map(Tt2000::from_date),
@@ -121,76 +147,114 @@ pub fn day_product(
         )));
     };
     if !days.contains_key(&date) {
-        return Ok(None);
+        return Ok(levels.iter().map(|_| None).collect());
     }
-    let table = &inputs.table;
     // The L1 files the day reads (its neighbours lend their aux margins), hashed once.
     let margin = 600_000_000_000i64;
     let (d0, d1) = (
         Tt2000(t0.0 - margin).utc_date().unwrap_or(date),
         Tt2000(t1.0 + margin).utc_date().unwrap_or(date),
     );
+    let Some(l1_root) = levels.first().map(|l| l.1.l1_root) else {
+        return Ok(Vec::new());
+    };
     let l1_inputs: Vec<InputRef> = days
         .range(d0..=d1)
         .map(|(_, f)| {
-            provenance::input_ref(inputs.l1_root, &f.path, &f.version.to_string())
+            provenance::input_ref(l1_root, &f.path, &f.version.to_string())
                 .map_err(|e| crate::io::IoError::io(&f.path, e))
         })
         .collect::<Result<_, _>>()?;
-    let id = ProductId {
-        spacecraft: sc,
-        instrument: inst,
-        level,
-        date,
-        version: Version(PRODUCT_FORMAT, table.version.1, 0),
-    };
     let parameters = serde_json::to_value(cfg).unwrap_or_default();
     let software = provenance::Software::this();
-    // Skip a product whose embedded record says it is up to date.
-    let targets: Vec<PathBuf> = cfg
-        .products
-        .formats
+    let plans: Vec<LevelPlan> = levels
         .iter()
-        .map(|f| id.path(out, f.ext()))
+        .map(|&(level, inputs)| {
+            let table = inputs.table;
+            let id = ProductId {
+                spacecraft: sc,
+                instrument: inst,
+                level,
+                date,
+                version: Version(PRODUCT_FORMAT, table.version.1, 0),
+            };
+            let targets: Vec<PathBuf> = cfg
+                .products
+                .formats
+                .iter()
+                .map(|f| id.path(out, f.ext()))
+                .collect();
+            // Skip a product whose embedded record says it is up to date.
+            let current = |p: &PathBuf| -> Option<Record> {
+                // A damaged file (CDF checksum) is rewritten whatever its record says.
+                if !product::intact(p) {
+                    return None;
+                }
+                let r: Record =
+                    serde_json::from_str(&product::read_global_text(p, "fgmcal_provenance")?)
+                        .ok()?;
+                let same = r.inputs == l1_inputs
+                    && r.tables.first().map(|t| &t.sha256) == Some(&table.sha256)
+                    && r.parameters == parameters
+                    && r.software.version == software.version
+                    && r.software.revision == software.revision
+                    && r.orbits == inputs.orbits;
+                same.then_some(r)
+            };
+            let existing: Vec<Option<Record>> = targets.iter().map(current).collect();
+            let up_to_date = (!targets.is_empty() && existing.iter().all(Option::is_some))
+                .then(|| existing.into_iter().flatten().next())
+                .flatten();
+            LevelPlan {
+                id,
+                targets,
+                up_to_date,
+            }
+        })
         .collect();
-    let up_to_date = |p: &PathBuf| -> Option<Record> {
-        // A damaged file (CDF checksum) is rewritten whatever its record says.
-        if !product::intact(p) {
-            return None;
-        }
-        let r: Record =
-            serde_json::from_str(&product::read_global_text(p, "fgmcal_provenance")?).ok()?;
-        let same = r.inputs == l1_inputs
-            && r.tables.first().map(|t| &t.sha256) == Some(&table.sha256)
-            && r.parameters == parameters
-            && r.software.version == software.version
-            && r.software.revision == software.revision
-            && r.orbits == inputs.orbits;
-        same.then_some(r)
-    };
-    let existing: Vec<Option<Record>> = targets.iter().map(up_to_date).collect();
-    if !targets.is_empty() && existing.iter().all(Option::is_some) {
-        return Ok(Some(DayProduct {
-            date,
-            files: targets,
-            skipped: true,
-            samples: 0,
-            flagged: 0,
-            read: 0,
-            dropped_outside: 0,
-            flags: Default::default(),
-            warnings: vec![],
-            record: existing.into_iter().flatten().next().expect("non-empty"),
-        }));
+    let mut result: Vec<Option<DayProduct>> = plans
+        .iter()
+        .map(|p| {
+            p.up_to_date.as_ref().map(|r| DayProduct {
+                date,
+                files: p.targets.clone(),
+                skipped: true,
+                samples: 0,
+                flagged: 0,
+                read: 0,
+                dropped_outside: 0,
+                flags: Default::default(),
+                warnings: vec![],
+                record: r.clone(),
+            })
+        })
+        .collect();
+    let todo: Vec<usize> = (0..plans.len())
+        .filter(|&k| plans[k].up_to_date.is_none())
+        .collect();
+    if todo.is_empty() {
+        return Ok(result);
     }
     let span: L1Span = load_span(days, t0, t1, 600.0)?;
-    let eval = TableEval::new(&table.table).map_err(|e| PipelineError::Table {
-        context: ctx(),
-        source: e,
-    })?;
-    let frames = calibrate::calibrate(&CalibrateInput::from_span(&span), &eval, &cfg.calibrate)
-        .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
-    // Ephemeris records of the day itself.
+    let evals: Vec<TableEval> = todo
+        .iter()
+        .map(|&k| {
+            TableEval::new(&levels[k].1.table.table).map_err(|e| PipelineError::Table {
+                context: format!("{} {}", ctx(), levels[k].0.as_str()),
+                source: e,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let eval_refs: Vec<&TableEval> = evals.iter().collect();
+    let frames = calibrate::calibrate_many(
+        &CalibrateInput::from_span(&span),
+        &eval_refs,
+        &cfg.calibrate,
+    )
+    .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
+    drop(evals);
+    // What every level shares: the ephemeris records of the day itself, the
+    // temperatures, the sample rate.
     let s0 = span.state_epoch.partition_point(|&t| t < t0.0);
     let s1 = span.state_epoch.partition_point(|&t| t < t1.0);
     let pos = calibrate::positions(&span.state_epoch[s0..s1], &span.pos_gse[s0..s1])
@@ -205,13 +269,17 @@ pub fn day_product(
         .0
         .iter()
         .map(|&x| x as f32)
+        .map(|x| if x.is_finite() { x } else { -1e31 })
         .collect();
-    let etemp = interp(
+    let etemp: Vec<f32> = interp(
         &span.hk_epoch,
         &span.temp_electronics,
         &span.epoch,
         (cfg.tempmodel.thermal.max_gap_s * 1e9) as i64,
-    );
+    )
+    .into_iter()
+    .map(|x| if x.is_finite() { x } else { -1e31 })
+    .collect();
     let mode = mode_of(&span.epoch);
     let state_epoch = span.state_epoch[s0..s1].to_vec();
     let rdelta = {
@@ -219,39 +287,97 @@ pub fn day_product(
         d.sort_unstable();
         d.get(d.len() / 2).map_or(15.0, |&x| x as f32 * 0.5e-9)
     };
-    let mut f = frames;
-    for v in [&mut f.bcs, &mut f.dmpa, &mut f.gse, &mut f.gsm] {
-        fill_nan(v);
-    }
-    let samples = span.epoch.len();
-    let flagged = f.flags.iter().filter(|&&x| x != 0).count();
-    let flags = f.counts;
-    let data = DayData {
-        b_gse: f.gse,
-        b_gsm: f.gsm,
-        b_dmpa: f.dmpa,
-        b_bcs: f.bcs,
-        flag: f.flags,
+    let mut shared = Some(DayData {
         hirange: span.range.clone(),
         bdeltahalf: mode
             .iter()
             .map(|&m| if m > 0.0 { 0.5 / m } else { -1e31 })
             .collect(),
-        stemp: stemp
-            .into_iter()
-            .map(|x| if x.is_finite() { x } else { -1e31 })
-            .collect(),
-        etemp: etemp
-            .into_iter()
-            .map(|x| if x.is_finite() { x } else { -1e31 })
-            .collect(),
+        stemp,
+        etemp,
         mode,
         r_gse: pos.r_gse,
         r_gsm: pos.r_gsm,
         rdeltahalf: vec![rdelta; state_epoch.len()],
         epoch_state: state_epoch,
         epoch: span.epoch.clone(),
-    };
+        ..Default::default()
+    });
+    let n_todo = todo.len();
+    for (j, (k, mut f)) in todo.into_iter().zip(frames).enumerate() {
+        for v in [&mut f.bcs, &mut f.dmpa, &mut f.gse, &mut f.gsm] {
+            fill_nan(v);
+        }
+        let samples = span.epoch.len();
+        let flagged = f.flags.iter().filter(|&&x| x != 0).count();
+        let flags = f.counts;
+        // The last level takes the shared arrays, the others a copy.
+        let base = if j + 1 == n_todo {
+            shared.take().unwrap_or_default()
+        } else {
+            shared.clone().unwrap_or_default()
+        };
+        let data = DayData {
+            b_gse: f.gse,
+            b_gsm: f.gsm,
+            b_dmpa: f.dmpa,
+            b_bcs: f.bcs,
+            flag: f.flags,
+            ..base
+        };
+        let (level, inputs) = levels[k];
+        let id = &plans[k].id;
+        let record = write_level(
+            id,
+            data,
+            inputs,
+            &l1_inputs,
+            &parameters,
+            &software,
+            out,
+            cfg,
+        )
+        .map_err(|e| match e {
+            PipelineError::Plan(m) => {
+                PipelineError::Plan(format!("{} {}: {m}", ctx(), level.as_str()))
+            }
+            e => e,
+        })?;
+        result[k] = Some(DayProduct {
+            date,
+            files: plans[k].targets.clone(),
+            skipped: false,
+            samples,
+            flagged,
+            read: span.own_samples,
+            dropped_outside: span.dropped_outside,
+            flags,
+            warnings: span
+                .warnings
+                .iter()
+                .filter(|w| w.rule == crate::l1::WarnRule::NeighbourMismatch)
+                .cloned()
+                .collect(),
+            record,
+        });
+    }
+    Ok(result)
+}
+
+/// Build the product of one level from its data, attach its provenance and write
+/// it in every format of `cfg`; its record.
+#[allow(clippy::too_many_arguments)]
+fn write_level(
+    id: &ProductId,
+    data: DayData,
+    inputs: &ProductInputs,
+    l1_inputs: &[InputRef],
+    parameters: &serde_json::Value,
+    software: &provenance::Software,
+    out: &Path,
+    cfg: &Config,
+) -> Result<Record, PipelineError> {
+    let table = inputs.table;
     // Provenance: every input with its hash, the table with its parents.
     let table_ref = TableRef {
         id: table.id(),
@@ -269,9 +395,9 @@ pub fn day_product(
     let gen = provenance::generation_time();
     let mut record = Record {
         schema: provenance::RECORD_SCHEMA.into(),
-        software,
-        parameters,
-        inputs: l1_inputs,
+        software: software.clone(),
+        parameters: parameters.clone(),
+        inputs: l1_inputs.to_vec(),
         tables: vec![table_ref],
         prior: None,
         orbits: inputs.orbits.clone(),
@@ -293,10 +419,10 @@ pub fn day_product(
     // The data hash is computed on the product model before the record is attached.
     let meta0 = ProductMeta {
         generation_date: gen.format("%Y%m%d").to_string(),
-        parents: parents.clone(),
+        parents,
         extra: vec![],
     };
-    let p0 = products::build(&id, data, &meta0).map_err(|e| PipelineError::Plan(e.to_string()))?;
+    let p0 = products::build(id, data, &meta0).map_err(|e| PipelineError::Plan(e.to_string()))?;
     record.data_sha256 = provenance::data_hash(&p0);
     let mut p = p0;
     let extra = provenance::global_attributes(&record);
@@ -304,30 +430,12 @@ pub fn day_product(
         p.globals
             .push((k, vec![crate::io::cdf::CdfValues::text(&v)]));
     }
-    let mut files = Vec::new();
     for fmt in &cfg.products.formats {
         let path = id.path(out, fmt.ext());
-        supersede(out, &id, *fmt)?;
+        supersede(out, id, *fmt)?;
         product::write(&path, &p, *fmt, &cfg.products.write)?;
-        files.push(path);
     }
-    Ok(Some(DayProduct {
-        date,
-        files,
-        skipped: false,
-        samples,
-        flagged,
-        read: span.own_samples,
-        dropped_outside: span.dropped_outside,
-        flags,
-        warnings: span
-            .warnings
-            .iter()
-            .filter(|w| w.rule == crate::l1::WarnRule::NeighbourMismatch)
-            .cloned()
-            .collect(),
-        record,
-    }))
+    Ok(record)
 }
 
 /// Move older versions of the same product to `<out>/superseded/`, so that the live

@@ -2,8 +2,7 @@
 //! what is up to date, under a lock on the output tree.
 
 use super::plan::{plan_orbits, OrbitPlan};
-use super::run_offsets::run_offsets;
-use super::run_products::run_products_in;
+use super::run_products::{run_levels, LevelJob};
 use super::tables_stage::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
@@ -77,12 +76,17 @@ impl Drop for OutLock {
     }
 }
 
+/// Wall time of each stage of one instrument, s.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct StageTimes {
+    /// Dynamic offsets and the preliminary table.
     pub offsets_s: f64,
-    pub l2pre_s: f64,
+    /// Temperature model and the final table.
     pub tables_s: f64,
-    pub l2_s: f64,
+    /// The products pass: L2pre and, for the survey instrument, L2 of each day
+    /// from one read of its L1.
+    pub products_s: f64,
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -159,7 +163,7 @@ pub struct Options<'a> {
 pub struct Progress<'a> {
     pub spacecraft: Spacecraft,
     pub instrument: Instrument,
-    /// `offsets`, `l2pre`, `tables` or `l2`.
+    /// `offsets`, `tables` or `products`.
     pub stage: &'a str,
     pub done: u64,
     pub total: u64,
@@ -374,9 +378,12 @@ pub fn reprocess_with(
             };
             tell("offsets", 0, 1);
             let t = Instant::now();
-            let off = run_offsets(archive, sc, inst, out, cfg, filter.as_deref(), &|d, n| {
-                tell("offsets", d, n)
-            })?;
+            let oopts = super::run_offsets::OffsetsOptions {
+                orbit_filter: filter.as_deref(),
+                partial: Some(limit),
+                progress: &|d, n| tell("offsets", d, n),
+            };
+            let off = super::run_offsets::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
             r.times.offsets_s = t.elapsed().as_secs_f64();
             r.orbits = off.summary.orbits;
             r.intervals = off.summary.intervals;
@@ -391,29 +398,6 @@ pub fn reprocess_with(
                 .iter()
                 .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
                 .collect();
-            tell("l2pre", 0, 1);
-            let t = Instant::now();
-            let pre_parents = vec![off.prior_ref.clone()];
-            let v = run_products_in(
-                archive,
-                sc,
-                inst,
-                Level::L2pre,
-                &off.preliminary,
-                &pre_parents,
-                &orbits,
-                dates,
-                out,
-                cfg,
-                &|d, n| tell("l2pre", d, n),
-            )?;
-            r.times.l2pre_s = t.elapsed().as_secs_f64();
-            r.days = v.len();
-            r.vectors = v.iter().map(|p| p.samples).sum();
-            count(&mut r, &v);
-            input.add_span_warnings(&v);
-            r.accounting
-                .push(super::screen::SampleAccounting::of("l2pre", &input, &v));
             tell("tables", 0, 1);
             let t = Instant::now();
             let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
@@ -431,61 +415,97 @@ pub fn reprocess_with(
                 off.plan.clone()
             };
             // A stored final table with this run's inputs, parameters, software and
-            // span is what the fit would give again: take it.
-            let (table, jumps, per_orbit) =
-                match super::tables_stage::reuse(out, sc, inst, &plan, &parents, cfg, limit)? {
-                    Some(u) => {
-                        tell("tables", 1, 1);
-                        r.tables_reused = true;
-                        (u.table, u.jumps, u.per_orbit)
-                    }
-                    None => {
-                        let topts = TablesOptions {
-                            limit,
-                            progress: &|d, n| tell("tables", d, n),
-                        };
-                        let tab = run_tables_with(
-                            days,
-                            sc,
-                            inst,
-                            out,
-                            &plan,
-                            &off.orbits,
-                            &off.prior,
-                            &parents,
-                            cfg,
-                            &topts,
-                        )?;
-                        r.tables_written = usize::from(tab.written);
-                        (tab.table, tab.model.jumps.len(), tab.per_orbit)
-                    }
+            // span is what the fit would give again: take it. A table that cannot be
+            // made leaves L2pre alone to the products pass, and the error reported.
+            let fitted = (|| -> Result<_, PipelineError> {
+                if let Some(u) =
+                    super::tables_stage::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
+                {
+                    tell("tables", 1, 1);
+                    r.tables_reused = true;
+                    return Ok((u.table, u.jumps, u.per_orbit));
+                }
+                let topts = TablesOptions {
+                    limit,
+                    progress: &|d, n| tell("tables", d, n),
+                    extra: Some(&off.partial),
                 };
-            r.times.tables_s = t.elapsed().as_secs_f64();
-            r.final_table = table.path.display().to_string();
-            r.jumps = jumps;
-            let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
-            r.rows_per_orbit_mean = rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
-            r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
-            if inst == cfg.products.survey_instrument {
-                tell("l2", 0, 1);
-                let t = Instant::now();
-                let v = run_products_in(
-                    archive,
+                let tab = run_tables_with(
+                    days,
                     sc,
                     inst,
-                    Level::L2,
-                    &table,
-                    &parents,
-                    &orbits,
-                    dates,
                     out,
+                    &plan,
+                    &off.orbits,
+                    &off.prior,
+                    &parents,
                     cfg,
-                    &|d, n| tell("l2", d, n),
+                    &topts,
                 )?;
-                r.times.l2_s = t.elapsed().as_secs_f64();
-                count(&mut r, &v);
-                r.accounting
-                    .push(super::screen::SampleAccounting::of("l2", &input, &v));
+                r.tables_written = usize::from(tab.written);
+                Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
+            })();
+            r.times.tables_s = t.elapsed().as_secs_f64();
+            let final_table = match fitted {
+                Ok((table, jumps, per_orbit)) => {
+                    r.final_table = table.path.display().to_string();
+                    r.jumps = jumps;
+                    let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
+                    r.rows_per_orbit_mean =
+                        rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
+                    r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
+                    Some(table)
+                }
+                Err(e) => {
+                    report.errors.push(format!(
+                        "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
+                    ));
+                    None
+                }
+            };
+            // One products pass: L2pre with the preliminary table and, for the survey
+            // instrument, L2 with the final one.
+            tell("products", 0, 1);
+            let t = Instant::now();
+            let pre_parents = vec![off.prior_ref.clone()];
+            let mut jobs = vec![LevelJob {
+                level: Level::L2pre,
+                table: &off.preliminary,
+                table_parents: &pre_parents,
+            }];
+            if inst == cfg.products.survey_instrument {
+                if let Some(table) = &final_table {
+                    jobs.push(LevelJob {
+                        level: Level::L2,
+                        table,
+                        table_parents: &parents,
+                    });
+                }
+            }
+            let per_level = run_levels(
+                archive,
+                sc,
+                inst,
+                &jobs,
+                &orbits,
+                dates,
+                out,
+                cfg,
+                &|d, n| tell("products", d, n),
+            )?;
+            r.times.products_s = t.elapsed().as_secs_f64();
+            for (job, v) in jobs.iter().zip(&per_level) {
+                count(&mut r, v);
+                if job.level == Level::L2pre {
+                    r.days = v.len();
+                    r.vectors = v.iter().map(|p| p.samples).sum();
+                    input.add_span_warnings(v);
+                }
+                r.accounting.push(super::screen::SampleAccounting::of(
+                    job.level.as_str(),
+                    &input,
+                    v,
+                ));
             }
             Ok(())
         })();

@@ -38,11 +38,26 @@ pub struct OffsetsSummary {
 pub struct OffsetsRun {
     pub plan: OrbitPlan,
     pub orbits: Vec<OrbitOffsets>,
+    /// Dynamic offsets of the partial orbits at the span's ends, where
+    /// [`OffsetsOptions::partial`] asked for them (no product is written for them;
+    /// the tables stage models them).
+    pub partial: Vec<OrbitOffsets>,
     pub prior: CalTable,
     pub prior_ref: InputRef,
     pub preliminary: StoredTable,
     pub prelim_values: Vec<prelim::OrbitConstant>,
     pub summary: OffsetsSummary,
+}
+
+/// Options of [`run_offsets_with`].
+pub struct OffsetsOptions<'a> {
+    /// Keep only the listed orbits.
+    pub orbit_filter: Option<&'a [i64]>,
+    /// Also the partial orbits at the ends of the span with this sample limit (as
+    /// `tables_stage::TablesOptions::limit`), from the same read of L1.
+    pub partial: Option<Option<(i64, i64)>>,
+    /// (orbits done, orbits total).
+    pub progress: &'a (dyn Fn(u64, u64) + Sync),
 }
 
 /// Run stages 1–2 for (sc, inst). `orbit_filter` keeps only the listed orbits.
@@ -55,6 +70,24 @@ pub fn run_offsets(
     orbit_filter: Option<&[i64]>,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<OffsetsRun, PipelineError> {
+    let opts = OffsetsOptions {
+        orbit_filter,
+        partial: None,
+        progress,
+    };
+    run_offsets_with(archive, sc, inst, out, cfg, &opts)
+}
+
+/// [`run_offsets`] with [`OffsetsOptions`].
+pub fn run_offsets_with(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    cfg: &Config,
+    opts: &OffsetsOptions,
+) -> Result<OffsetsRun, PipelineError> {
+    let (orbit_filter, progress) = (opts.orbit_filter, opts.progress);
     let days = archive.days.get(&(sc, inst)).ok_or_else(|| {
         PipelineError::Plan(format!(
             "no L1 files for {sc} {inst} under {}",
@@ -78,23 +111,43 @@ pub fn run_offsets(
     if let Some(f) = orbit_filter {
         plan.orbits.retain(|o| f.contains(&o.number));
     }
-    let n = plan.orbits.len() as u64;
+    let parts = match opts.partial {
+        Some(limit) => super::tables_stage::partial_orbits(days, &plan, limit)?,
+        None => Vec::new(),
+    };
+    // Whole orbits (written) and partial ones (kept in memory), in time order so
+    // that consecutive ones share their boundary day through the cache.
+    let mut jobs: Vec<(&crate::orbit::Orbit, bool)> = plan
+        .orbits
+        .iter()
+        .map(|o| (o, true))
+        .chain(parts.iter().map(|o| (o, false)))
+        .collect();
+    jobs.sort_by_key(|(o, _)| o.start_tt2000_ns);
+    let n = jobs.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     let software = provenance::Software::this();
     let parameters = serde_json::to_value(cfg).unwrap_or_default();
     // Consecutive orbits share a boundary day: one day per thread, and one more.
     let cache = DayCache::new(rayon::current_num_threads() + 1);
-    let results: Vec<Result<(OrbitOffsets, bool), PipelineError>> = plan
-        .orbits
+    // (offsets, up to date already, whole orbit); None: a partial orbit that could
+    // not be estimated, left out as the tables stage does.
+    type Done = Option<(OrbitOffsets, bool, bool)>;
+    let results: Vec<Result<Done, PipelineError>> = jobs
         .par_iter()
-        .map(|o| {
+        .map(|&(o, whole)| {
             let path = dynoff::dir(out, sc, inst).join(dynoff::file_name(
                 sc,
                 inst,
                 o.number,
                 OFFSETS_VERSION,
             ));
-            let r = (|| -> Result<(OrbitOffsets, bool), PipelineError> {
+            let r = (|| -> Result<Done, PipelineError> {
+                if !whole {
+                    return Ok(orbit_offsets(days, &prior, o, cfg, Some(&cache))
+                        .ok()
+                        .map(|run| (run.offsets, false, false)));
+                }
                 // The L1 files the orbit reads, hashed once.
                 let m = 600_000_000_000i64;
                 let (Ok(d0), Ok(d1)) = (
@@ -130,14 +183,14 @@ pub fn run_offsets(
                             && v["software"]["version"] == record["software"]["version"]
                             && v["software"]["revision"] == record["software"]["revision"];
                         if same {
-                            return Ok((old, true));
+                            return Ok(Some((old, true, true)));
                         }
                     }
                 }
                 let mut off = orbit_offsets(days, &prior, o, cfg, Some(&cache))?.offsets;
                 off.provenance = record.to_string();
                 dynoff::write(&path, &off)?;
-                Ok((off, false))
+                Ok(Some((off, false, true)))
             })();
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
@@ -147,9 +200,16 @@ pub fn run_offsets(
         })
         .collect();
     let mut orbits = Vec::with_capacity(results.len());
+    let mut partial = Vec::new();
     let mut skipped = 0;
     for r in results {
-        let (o, skip) = r?;
+        let Some((o, skip, whole)) = r? else {
+            continue;
+        };
+        if !whole {
+            partial.push(o);
+            continue;
+        }
         skipped += usize::from(skip);
         orbits.push(o);
     }
@@ -210,6 +270,7 @@ pub fn run_offsets(
     Ok(OffsetsRun {
         plan,
         orbits,
+        partial,
         prior,
         prior_ref,
         preliminary: stored,

@@ -1,7 +1,7 @@
 //! Product runs over an archive: every day of an instrument with one table, days
 //! in parallel; and the look-ups the CLI needs (latest table, offsets on disk).
 
-use super::products_stage::{day_product, DayProduct, ProductInputs};
+use super::products_stage::{day_products, DayProduct, ProductInputs};
 use super::{Config, PipelineError};
 use crate::io::calstore::{self, StoredTable};
 use crate::l1::Archive;
@@ -102,6 +102,39 @@ pub fn run_products_in(
     cfg: &Config,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<DayProduct>, PipelineError> {
+    let job = LevelJob {
+        level,
+        table,
+        table_parents,
+    };
+    let mut v = run_levels(archive, sc, inst, &[job], orbits, dates, out, cfg, progress)?;
+    Ok(v.pop().unwrap_or_default())
+}
+
+/// One product level of a products pass, with its table.
+#[derive(Clone, Copy)]
+pub struct LevelJob<'a> {
+    pub level: Level,
+    pub table: &'a StoredTable,
+    /// The table's own parents (the prior, the dynamic-offset products).
+    pub table_parents: &'a [InputRef],
+}
+
+/// The products of every day of (sc, inst) in `dates` at each level of `jobs`, in
+/// one pass: each day's L1 is read and despun once for all levels
+/// (`products_stage::day_products`). The products of each level, by day.
+#[allow(clippy::too_many_arguments)]
+pub fn run_levels(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+    jobs: &[LevelJob],
+    orbits: &[(i64, i64, i64)],
+    dates: Option<(NaiveDate, NaiveDate)>,
+    out: &Path,
+    cfg: &Config,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<Vec<DayProduct>>, PipelineError> {
     let days = archive
         .days
         .get(&(sc, inst))
@@ -113,7 +146,7 @@ pub fn run_products_in(
         .collect();
     let n = dates.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let r: Vec<Result<Option<DayProduct>, PipelineError>> = dates
+    let r: Vec<Result<Vec<Option<DayProduct>>, PipelineError>> = dates
         .par_iter()
         .map(|&d| {
             let t0 = Tt2000::from_date(d).map(|t| t.0).unwrap_or(i64::MIN);
@@ -121,17 +154,23 @@ pub fn run_products_in(
                 .succ_opt()
                 .and_then(|x| Tt2000::from_date(x).ok())
                 .map_or(i64::MAX, |t| t.0);
-            let inputs = ProductInputs {
-                l1_root: &archive.root,
-                table,
-                table_parents: table_parents.to_vec(),
-                orbits: orbits
-                    .iter()
-                    .filter(|o| o.1 < t1 && o.2 > t0)
-                    .map(|o| o.0)
-                    .collect(),
-            };
-            let r = day_product(days, d, sc, inst, level, out, &inputs, cfg);
+            let day_orbits: Vec<i64> = orbits
+                .iter()
+                .filter(|o| o.1 < t1 && o.2 > t0)
+                .map(|o| o.0)
+                .collect();
+            let inputs: Vec<ProductInputs> = jobs
+                .iter()
+                .map(|j| ProductInputs {
+                    l1_root: &archive.root,
+                    table: j.table,
+                    table_parents: j.table_parents.to_vec(),
+                    orbits: day_orbits.clone(),
+                })
+                .collect();
+            let levels: Vec<(Level, &ProductInputs)> =
+                jobs.iter().map(|j| j.level).zip(inputs.iter()).collect();
+            let r = day_products(days, d, sc, inst, &levels, out, cfg);
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
                 n,
@@ -139,10 +178,12 @@ pub fn run_products_in(
             r
         })
         .collect();
-    let mut v = Vec::new();
+    let mut v: Vec<Vec<DayProduct>> = jobs.iter().map(|_| Vec::new()).collect();
     for x in r {
-        if let Some(p) = x? {
-            v.push(p);
+        for (k, p) in x?.into_iter().enumerate() {
+            if let Some(p) = p {
+                v[k].push(p);
+            }
         }
     }
     Ok(v)

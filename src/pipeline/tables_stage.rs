@@ -10,6 +10,7 @@ use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
 use crate::table::compress::{self, Knot};
+use crate::table::coverage::{sample_runs, SampleRun};
 use crate::table::{CalRow, CalTable};
 use crate::tempmodel::{self, Jump, OffsetSample};
 use crate::time::Tt2000;
@@ -161,8 +162,12 @@ pub struct TablesOptions<'a> {
     /// Model only the samples in [a, b) (a `--from/--to` run); `None`: the whole
     /// archive, with the partial orbits at its ends.
     pub limit: Option<(i64, i64)>,
-    /// (days done, days total) of the two passes over the sample times.
+    /// (steps done, steps total): coverage, compression, check.
     pub progress: &'a (dyn Fn(u64, u64) + Sync),
+    /// The dynamic offsets of the partial orbits at the span's ends, where the
+    /// caller has them already (the offsets stage of `reprocess`); None: computed
+    /// here from L1.
+    pub extra: Option<&'a [OrbitOffsets]>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -180,6 +185,7 @@ pub fn run_tables(
     let opts = TablesOptions {
         limit: None,
         progress: &|_, _| {},
+        extra: None,
     };
     run_tables_with(
         days, sc, inst, out, plan, offsets, prior, parents, cfg, &opts,
@@ -216,6 +222,76 @@ fn low_epochs(f: &DayFile, a: i64, b: i64) -> Result<Vec<i64>, PipelineError> {
         .collect())
 }
 
+/// The runs of low-range samples of `span_days` inside [a, b): those the orbits'
+/// offsets recorded, and, for the times no orbit with runs covers (the ends of the
+/// span, products written before runs were recorded), from the L1 files.
+fn low_range_runs(
+    span_days: &[(&NaiveDate, &DayFile)],
+    offsets: &[OrbitOffsets],
+    extra: &[OrbitOffsets],
+    a: i64,
+    b: i64,
+) -> Result<Vec<SampleRun>, PipelineError> {
+    let mut runs: Vec<SampleRun> = Vec::new();
+    let mut covered: Vec<(i64, i64)> = Vec::new();
+    for o in offsets.iter().chain(extra) {
+        if let Some(r) = &o.low_runs {
+            covered.push((o.orbit_start, o.orbit_end));
+            runs.extend(r.iter().filter(|r| r.first >= a && r.last < b));
+        }
+    }
+    covered.sort_unstable();
+    let inside = |t: i64| {
+        let k = covered.partition_point(|c| c.0 <= t);
+        k > 0 && t < covered[k - 1].1
+    };
+    for (d, f) in span_days {
+        let (day0, day1) = day_bounds(**d);
+        // A day wholly inside orbits with runs needs no read.
+        let whole = {
+            let k = covered.partition_point(|c| c.0 <= day0.max(a));
+            k > 0 && covered[k - 1].1 >= day1.min(b)
+        };
+        if whole || (covered.len() > 1 && all_covered(&covered, day0.max(a), day1.min(b))) {
+            continue;
+        }
+        let (e, r) = read_epoch_range(&f.path)?;
+        let (e, r): (Vec<i64>, Vec<u8>) = e
+            .into_iter()
+            .zip(r)
+            .filter(|&(t, _)| t >= a && t < b && !inside(t))
+            .unzip();
+        runs.extend(sample_runs(&e, &r, 0));
+    }
+    runs.sort_by_key(|r| r.first);
+    Ok(runs)
+}
+
+/// Whether the union of the sorted, disjoint intervals covers [a, b).
+fn all_covered(c: &[(i64, i64)], a: i64, b: i64) -> bool {
+    let mut t = a;
+    for &(x, y) in c {
+        if x > t {
+            break;
+        }
+        t = t.max(y);
+        if t >= b {
+            return true;
+        }
+    }
+    t >= b
+}
+
+/// TT2000 of the start of a day and of the next.
+fn day_bounds(d: NaiveDate) -> (i64, i64) {
+    let a = Tt2000::from_date(d).map_or(i64::MIN, |t| t.0);
+    let b = d
+        .succ_opt()
+        .and_then(|x| Tt2000::from_date(x).ok())
+        .map_or(i64::MAX, |t| t.0);
+    (a, b)
+}
+
 /// Like [`run_tables`], restricted to `opts.limit`. Memory is bounded by one day of
 /// sample times: the archive is read a day at a time, twice (compression, then the
 /// deviation check and per-orbit figures); only the housekeeping T_S (10 s cadence)
@@ -236,8 +312,14 @@ pub fn run_tables_with(
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
-    let ModelFit { model, orbits, .. } =
-        fit_model_in(days, sc, inst, plan, offsets, prior, cfg, opts.limit)?;
+    let ModelFit {
+        model,
+        orbits,
+        extra,
+        ..
+    } = fit_model_in(
+        days, sc, inst, plan, offsets, prior, cfg, opts.limit, opts.extra,
+    )?;
     // Forced breaks: every jump; a branch switch only where o(t) really steps there
     // (the onset and recovery terms make it nearly continuous; a step the tolerance
     // can absorb costs fewer rows than a break's two).
@@ -258,42 +340,57 @@ pub fn run_tables_with(
         context: ctx(),
         source: e,
     };
-    // Pass 1: o(t) at every low-range sample, a day at a time, into the compressor.
-    let n_days = 2 * span_days.len() as u64;
-    let mut done = 0;
-    let mut comp = compress::Compressor::new(&breaks, &cfg.compress).map_err(cerr)?;
-    for (_, f) in &span_days {
-        let epoch = low_epochs(f, lim0, lim1)?;
-        let [o1, o2] = model.eval(&epoch);
-        comp.push(&epoch, &o1, &o2).map_err(cerr)?;
-        done += 1;
-        (opts.progress)(done, n_days);
-    }
-    let (knots, _) = comp.finish();
-    // Pass 2: the deviation of the table at every sample, overall and per orbit, and
-    // the eclipse-branch fraction per orbit.
-    let mut max_dev: f64 = 0.0;
-    // (samples, eclipse samples, max deviation) per orbit.
-    let mut acc = vec![(0usize, 0usize, 0.0f64); orbits.len()];
-    for (_, f) in &span_days {
-        let epoch = low_epochs(f, lim0, lim1)?;
-        let [o1, o2] = model.eval(&epoch);
-        max_dev = max_dev.max(compress::max_deviation(&knots, &epoch, &o1, &o2));
-        for (k, &(_, a, b)) in orbits.iter().enumerate() {
-            let i0 = epoch.partition_point(|&t| t < a);
-            let i1 = epoch.partition_point(|&t| t < b);
-            if i1 > i0 {
-                let d = compress::max_deviation(&knots, &epoch[i0..i1], &o1[i0..i1], &o2[i0..i1]);
-                let ecl = epoch[i0..i1]
-                    .iter()
-                    .filter(|&&t| model.is_eclipse(t))
-                    .count();
-                acc[k] = (acc[k].0 + i1 - i0, acc[k].1 + ecl, acc[k].2.max(d));
-            }
+    // Where the table must hold: the runs of low-range samples of the span, from
+    // the offsets of each orbit, read from L1 only where no orbit recorded them.
+    let runs = low_range_runs(&span_days, offsets, &extra, lim0, lim1)?;
+    (opts.progress)(1, 3);
+    // The points: every node of o(t) inside a run and the run's ends. o(t) is
+    // linear between consecutive nodes, and the table between consecutive points,
+    // so the bound at the points holds at every time of every run (tempmodel::grid).
+    let mut pt: Vec<i64> = Vec::with_capacity(model.grid.t.len() + 2 * runs.len());
+    for r in &runs {
+        pt.push(r.first);
+        let k = model.grid.range(r.first, r.last);
+        pt.extend(
+            model.grid.t[k]
+                .iter()
+                .filter(|&&t| t > r.first && t < r.last),
+        );
+        if r.last > r.first {
+            pt.push(r.last);
         }
-        done += 1;
-        (opts.progress)(done, n_days);
     }
+    let [o1, o2] = model.eval(&pt);
+    let mut comp = compress::Compressor::new(&breaks, &cfg.compress).map_err(cerr)?;
+    comp.push(&pt, &o1, &o2).map_err(cerr)?;
+    let (knots, _) = comp.finish();
+    (opts.progress)(2, 3);
+    // The deviation of the table at the points, overall and per orbit, and the
+    // eclipse-branch fraction of the low-range samples per orbit.
+    let max_dev = compress::max_deviation(&knots, &pt, &o1, &o2);
+    // (samples, eclipse samples, max deviation) per orbit.
+    let acc: Vec<(u64, u64, f64)> = orbits
+        .iter()
+        .map(|&(_, a, b)| {
+            let i0 = pt.partition_point(|&t| t < a);
+            let i1 = pt.partition_point(|&t| t < b);
+            let dev = if i1 > i0 {
+                compress::max_deviation(&knots, &pt[i0..i1], &o1[i0..i1], &o2[i0..i1])
+            } else {
+                0.0
+            };
+            let mut ns = 0;
+            let mut ne = 0;
+            for r in runs.iter().filter(|r| r.last >= a && r.first < b) {
+                ns += r.count_in(a, b);
+                for s in &model.smoothed.stretches {
+                    ne += r.count_in(a.max(s.0), b.min(s.1));
+                }
+            }
+            (ns, ne, dev)
+        })
+        .collect();
+    (opts.progress)(3, 3);
     if max_dev > cfg.compress.tolerance_nt {
         return Err(cerr(compress::CompressError::Bound {
             dev: max_dev,
@@ -400,13 +497,60 @@ pub fn fit_model(
     prior: &CalTable,
     cfg: &Config,
 ) -> Result<ModelFit, PipelineError> {
-    let mut f = fit_model_in(days, sc, inst, plan, offsets, prior, cfg, None)?;
+    let mut f = fit_model_in(days, sc, inst, plan, offsets, prior, cfg, None, None)?;
     for d in days.values() {
         f.epoch.extend(low_epochs(d, i64::MIN, i64::MAX)?);
     }
     f.epoch.sort_unstable();
     f.epoch.dedup();
     Ok(f)
+}
+
+/// The partial orbits of the span before the first and after the last whole orbit
+/// of `plan`, where they hold more than an hour of samples: from the first sample of
+/// the span to the first perigee, from the last perigee to the last sample.
+pub fn partial_orbits(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    plan: &OrbitPlan,
+    limit: Option<(i64, i64)>,
+) -> Result<Vec<Orbit>, PipelineError> {
+    let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+    let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
+    let (Some(first), Some(last)) = (plan.orbits.first(), plan.orbits.last()) else {
+        return Ok(Vec::new());
+    };
+    // The span of the samples: the first sample of the first day with any and the
+    // last of the last (the contract keeps every sample inside its file's day).
+    let (mut t_first, mut t_last) = (i64::MAX, i64::MIN);
+    for (_, f) in &span_days {
+        if let Some(&a) = epochs(f, lim0, lim1)?.first() {
+            t_first = a;
+            break;
+        }
+    }
+    for (_, f) in span_days.iter().rev() {
+        if let Some(&b) = epochs(f, lim0, lim1)?.last() {
+            t_last = b;
+            break;
+        }
+    }
+    const MIN_PARTIAL_NS: i64 = 3_600_000_000_000;
+    let mut parts = Vec::new();
+    if first.start_tt2000_ns.saturating_sub(t_first) > MIN_PARTIAL_NS {
+        parts.push(Orbit {
+            number: first.number - 1,
+            start_tt2000_ns: t_first,
+            end_tt2000_ns: first.start_tt2000_ns,
+        });
+    }
+    if t_last.saturating_sub(last.end_tt2000_ns) > MIN_PARTIAL_NS {
+        parts.push(Orbit {
+            number: last.number + 1,
+            start_tt2000_ns: last.end_tt2000_ns,
+            end_tt2000_ns: t_last + 1,
+        });
+    }
+    Ok(parts)
 }
 
 /// The model fit on the samples in `limit` (None: the whole archive and its partial
@@ -421,56 +565,27 @@ fn fit_model_in(
     prior: &CalTable,
     cfg: &Config,
     limit: Option<(i64, i64)>,
+    given_extra: Option<&[OrbitOffsets]>,
 ) -> Result<ModelFit, PipelineError> {
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
     const DAY_NS: i64 = 86_400_000_000_000;
-    let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
-    // The span of the samples: the first sample of the first day with any and the
-    // last of the last (the contract keeps every sample inside its file's day).
-    let (mut t_first, mut t_last) = (i64::MAX, i64::MIN);
-    for (_, f) in &span_days {
-        let e = epochs(f, lim0, lim1)?;
-        if let Some(&a) = e.first() {
-            t_first = a;
-            break;
-        }
-    }
-    for (_, f) in span_days.iter().rev() {
-        let e = epochs(f, lim0, lim1)?;
-        if let Some(&b) = e.last() {
-            t_last = b;
-            break;
-        }
-    }
     // The partial orbits before the first and after the last perigee get their
-    // dynamic offsets here, so the model (and its jumps) covers the whole archive.
+    // dynamic offsets too, so the model (and its jumps) covers the whole archive.
     let mut all_orbits: Vec<Orbit> = plan.orbits.clone();
-    let mut extra: Vec<OrbitOffsets> = Vec::new();
-    const MIN_PARTIAL_NS: i64 = 3_600_000_000_000;
-    if let (Some(first), Some(last)) = (plan.orbits.first().cloned(), plan.orbits.last().cloned()) {
-        let mut parts = Vec::new();
-        if first.start_tt2000_ns.saturating_sub(t_first) > MIN_PARTIAL_NS {
-            parts.push(Orbit {
-                number: first.number - 1,
-                start_tt2000_ns: t_first,
-                end_tt2000_ns: first.start_tt2000_ns,
-            });
-        }
-        if t_last.saturating_sub(last.end_tt2000_ns) > MIN_PARTIAL_NS {
-            parts.push(Orbit {
-                number: last.number + 1,
-                start_tt2000_ns: last.end_tt2000_ns,
-                end_tt2000_ns: t_last + 1,
-            });
-        }
-        for o in parts {
-            if let Ok(run) = orbit_offsets(days, prior, &o, cfg, None) {
-                extra.push(run.offsets);
-                all_orbits.push(o);
-            }
-        }
-    }
+    let extra: Vec<OrbitOffsets> = match given_extra {
+        Some(x) => x.to_vec(),
+        None => partial_orbits(days, plan, limit)?
+            .iter()
+            .filter_map(|o| orbit_offsets(days, prior, o, cfg, None).ok())
+            .map(|run| run.offsets)
+            .collect(),
+    };
+    all_orbits.extend(extra.iter().map(|x| Orbit {
+        number: x.orbit,
+        start_tt2000_ns: x.orbit_start,
+        end_tt2000_ns: x.orbit_end,
+    }));
     all_orbits.sort_by_key(|o| o.start_tt2000_ns);
     // Candidate jump times inside orbits: steps of the spin period in the sun pulses,
     // read an orbit at a time.

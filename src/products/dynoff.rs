@@ -4,6 +4,7 @@
 use crate::io::nc::{self, Attr, Column};
 use crate::io::IoError;
 use crate::schema;
+use crate::table::coverage::SampleRun;
 use crate::types::{Instrument, Spacecraft};
 use std::path::{Path, PathBuf};
 
@@ -39,6 +40,9 @@ pub struct OrbitOffsets {
     pub reason_codes: String,
     pub provenance: String,
     pub rows: Vec<IntervalRow>,
+    /// The runs of low-range samples in the orbit (None: a product written before
+    /// they were recorded).
+    pub low_runs: Option<Vec<SampleRun>>,
 }
 
 impl OrbitOffsets {
@@ -63,11 +67,15 @@ pub fn write(path: &Path, o: &OrbitOffsets) -> Result<(), IoError> {
     let f64s = |f: fn(&IntervalRow) -> f64| r.iter().map(f).collect::<Vec<_>>();
     let u8s = |f: fn(&IntervalRow) -> u8| r.iter().map(f).collect::<Vec<_>>();
     let u32s = |f: fn(&IntervalRow) -> u32| r.iter().map(f).collect::<Vec<_>>();
+    let runs = o.low_runs.as_deref().unwrap_or(&[]);
     let cols_i = [
         ("t_center", i64s(|x| x.t_center)),
         ("t_start", i64s(|x| x.t_start)),
         ("t_end", i64s(|x| x.t_end)),
         ("orbit", i64s(|x| x.orbit)),
+        ("low_run_first", runs.iter().map(|r| r.first).collect()),
+        ("low_run_last", runs.iter().map(|r| r.last).collect()),
+        ("low_run_n", runs.iter().map(|r| r.n as i64).collect()),
     ];
     let cols_f = [
         ("o1", f64s(|x| x.o[0])),
@@ -158,6 +166,29 @@ pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
         get_u8("range")?,
     );
     let (ns, nsp) = (get_u32("n_samples")?, get_u32("n_spins")?);
+    let low_runs = match (
+        f.i64("low_run_first"),
+        f.i64("low_run_last"),
+        f.i64("low_run_n"),
+    ) {
+        (None, None, None) => None,
+        (Some(a), Some(b), Some(c)) if a.len() == b.len() && a.len() == c.len() => Some(
+            a.iter()
+                .zip(b)
+                .zip(c)
+                .map(|((&first, &last), &n)| SampleRun {
+                    first,
+                    last,
+                    n: n.max(0) as u64,
+                })
+                .collect(),
+        ),
+        _ => {
+            return Err(bad(
+                "low_run_first, low_run_last and low_run_n must come together, of one length",
+            ))
+        }
+    };
     let rows = (0..n)
         .map(|i| IntervalRow {
             t_center: tc[i],
@@ -185,5 +216,6 @@ pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
         reason_codes: f.text("reason_codes").unwrap_or("").to_string(),
         provenance: f.text("fgmcal_provenance").unwrap_or("").to_string(),
         rows,
+        low_runs,
     })
 }

@@ -2,6 +2,7 @@
 //! The CSV form is in `io::calcsv`; lookup and compression live here.
 
 pub mod compress;
+pub mod coverage;
 
 use crate::sensor::CalParams;
 use crate::time::Tt2000;

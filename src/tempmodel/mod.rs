@@ -16,6 +16,7 @@
 //! Pure science: slices in, structs out, no I/O.
 
 pub mod fit;
+pub mod grid;
 pub mod pwlin;
 pub mod spin;
 pub mod steps;
@@ -320,6 +321,8 @@ pub struct TempModel {
     pub skipped_windows: Vec<i64>,
     /// The ramps that make o(t) continuous at the eclipse edges, sorted by time.
     pub seams: Vec<Seam>,
+    /// o(t) at its nodes: what [`TempModel::eval`] interpolates.
+    pub grid: grid::NodeGrid,
 }
 
 /// The step of the raw model at an eclipse edge `t`, taken out half on each side:
@@ -807,8 +810,10 @@ pub fn fit_with_candidates(
         n_unusable,
         skipped_windows,
         seams: Vec::new(),
+        grid: grid::NodeGrid::default(),
     };
     model.seams = model.make_seams();
+    model.grid = model.build_grid();
     Ok(model)
 }
 
@@ -856,7 +861,7 @@ impl TempModel {
             if before <= 0 || after <= 0 {
                 continue;
             }
-            let [a, b] = self.eval(&[tb - 1, tb]);
+            let [a, b] = self.eval_exact(&[tb - 1, tb]);
             let half = [0.5 * (a[1] - a[0]), 0.5 * (b[1] - b[0])];
             if half.iter().all(|h| h.is_finite()) {
                 seams.push(Seam {
@@ -874,9 +879,16 @@ impl TempModel {
         self.jumps.iter().map(|j| j.t)
     }
 
-    /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered).
-    /// O(len) for sorted times.
+    /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered): the
+    /// model at its nodes, linear in between ([`grid`]). O(len) for sorted times.
     pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        self.grid.eval(t)
+    }
+
+    /// The model itself at the given times (the branches of T_S(t), the time terms,
+    /// the blend of the windows), not through its nodes; [`TempModel::eval`] differs
+    /// from it by the blend's curvature between nodes only. O(len) for sorted times.
+    pub fn eval_exact(&self, t: &[i64]) -> [Vec<f64>; 2] {
         let jt: Vec<i64> = self.jump_times().collect();
         let st_start: Vec<i64> = self.smoothed.stretches.iter().map(|s| s.0).collect();
         let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();

@@ -286,6 +286,11 @@ fn lerp(v: &[f64], i: usize, w: f64) -> f64 {
 }
 
 impl Smoothed {
+    /// Longest housekeeping gap interpolated across, and the reach beyond the ends, ns.
+    pub fn max_gap_ns(&self) -> i64 {
+        self.max_gap_ns
+    }
+
     /// Smoothed T_S at any time (NaN where not covered).
     pub fn temp_at(&self, t: i64) -> f64 {
         match Cursor::default().locate(&self.t, t, self.max_gap_ns) {

@@ -5,6 +5,7 @@ use super::error::CdfError;
 use super::format::*;
 use super::read::Scope;
 use super::types::{CdfElem, CdfValues, Compression, DataType};
+use rayon::prelude::*;
 use std::io::{Read, Seek, SeekFrom, Write};
 
 const COPYRIGHT: &str = "\nCommon Data Format (CDF)\nhttps://cdf.gsfc.nasa.gov\n\
@@ -355,7 +356,11 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
     /// Appends whole records, row-major and flattened: `values.len()` must be a
     /// multiple of the elements per record. `T` must store the variable's
     /// type (f32 for CDF_REAL4, i64 for CDF_TIME_TT2000, u8 for CDF_CHAR, ...).
-    pub fn append_records<T: CdfElem>(&mut self, var: VarId, values: &[T]) -> Result<(), CdfError> {
+    pub fn append_records<T: CdfElem + Sync>(
+        &mut self,
+        var: VarId,
+        values: &[T],
+    ) -> Result<(), CdfError> {
         self.check_open()?;
         let v = self
             .vars
@@ -394,6 +399,32 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
         while !rest.is_empty() {
             let v = &mut self.vars[var.0];
             let have = v.buf.len() / v.rec_bytes;
+            if have == 0 && rest.len() >= 2 * v.bf * v.epr {
+                // Whole blocks from here: encoded and compressed on all cores, then
+                // written in order (the file is the same as block by block).
+                let per = v.bf * v.epr;
+                let whole = rest.len() / per * per;
+                let (now, later) = rest.split_at(whole);
+                let compression = v.spec.compression;
+                let recs: Vec<Vec<u8>> = now
+                    .par_chunks(per)
+                    .map(|c| {
+                        let mut raw = Vec::with_capacity(c.len() * T::SIZE);
+                        T::encode_slice(c, &mut raw);
+                        block_record(&raw, compression)
+                    })
+                    .collect::<Result<_, _>>()?;
+                for rec in recs {
+                    let v = &mut self.vars[var.0];
+                    let first = v.records;
+                    v.records += v.bf as u64;
+                    let last = v.records - 1;
+                    let off = self.write_at_end(&rec)?;
+                    self.vars[var.0].blocks.push((first, last, off));
+                }
+                rest = later;
+                continue;
+            }
             let take = (v.bf - have).min(rest.len() / v.epr);
             let (now, later) = rest.split_at(take * v.epr);
             T::encode_slice(now, &mut v.buf);
@@ -667,34 +698,8 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
         }
         let n = (v.buf.len() / v.rec_bytes) as u64;
         let first = v.records - n;
-        let raw = std::mem::take(&mut v.buf);
-        let mut rec = Vec::new();
-        let mut compressed = None;
-        if let Compression::Gzip(level) = v.spec.compression {
-            let mut enc =
-                flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::new(level));
-            enc.write_all(&raw)?;
-            let c = enc.finish()?;
-            // Keep raw data when compression does not pay (as the CDF library does).
-            if c.len() as u64 + CVVR_HEADER < raw.len() as u64 + VVR_HEADER {
-                compressed = Some(c);
-            }
-        }
-        match compressed {
-            Some(c) => {
-                put_i64(&mut rec, (CVVR_HEADER + c.len() as u64) as i64);
-                put_i32(&mut rec, REC_CVVR);
-                put_i32(&mut rec, 0);
-                put_i64(&mut rec, c.len() as i64);
-                rec.extend_from_slice(&c);
-            }
-            None => {
-                put_i64(&mut rec, (VVR_HEADER + raw.len() as u64) as i64);
-                put_i32(&mut rec, REC_VVR);
-                rec.extend_from_slice(&raw);
-            }
-        }
-        let mut raw = raw;
+        let mut raw = std::mem::take(&mut v.buf);
+        let rec = block_record(&raw, v.spec.compression)?;
         raw.clear();
         self.vars[vi].buf = raw; // reuse the allocation
         let off = self.write_at_end(&rec)?;
@@ -791,6 +796,38 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
         self.out.flush()?;
         Ok(self.out)
     }
+}
+
+/// One block of raw records as its VVR, or as a CVVR where GZIP pays (as the CDF
+/// library decides). GZIP by libdeflate: the stream any gzip decoder reads, 3–7×
+/// faster than miniz_oxide at level 6 on product variables (docs/bench.md).
+fn block_record(raw: &[u8], compression: Compression) -> Result<Vec<u8>, CdfError> {
+    let mut rec = Vec::new();
+    if let Compression::Gzip(level) = compression {
+        let lvl = libdeflater::CompressionLvl::new(level as i32)
+            .map_err(|_| CdfError::Usage(format!("GZIP level {level} out of range")))?;
+        let mut c = libdeflater::Compressor::new(lvl);
+        let mut out = vec![0u8; c.gzip_compress_bound(raw.len())];
+        let n = c
+            .gzip_compress(raw, &mut out)
+            .map_err(|e| CdfError::Usage(format!("GZIP: {e:?}")))?;
+        out.truncate(n);
+        // Keep raw data when compression does not pay (as the CDF library does).
+        if n as u64 + CVVR_HEADER < raw.len() as u64 + VVR_HEADER {
+            rec.reserve(CVVR_HEADER as usize + n);
+            put_i64(&mut rec, (CVVR_HEADER + n as u64) as i64);
+            put_i32(&mut rec, REC_CVVR);
+            put_i32(&mut rec, 0);
+            put_i64(&mut rec, n as i64);
+            rec.extend_from_slice(&out);
+            return Ok(rec);
+        }
+    }
+    rec.reserve(VVR_HEADER as usize + raw.len());
+    put_i64(&mut rec, (VVR_HEADER + raw.len() as u64) as i64);
+    put_i32(&mut rec, REC_VVR);
+    rec.extend_from_slice(raw);
+    Ok(rec)
 }
 
 /// Bytes stored for an attribute entry (an empty string is one NUL).

@@ -1,0 +1,142 @@
+//! `reprocess` writes L2pre and L2 of a day in one pass over its L1 (one read, one
+//! despin, the frames shared, two tables). Its products must equal, byte for byte,
+//! those of the stages run one after the other, each product level in a pass of
+//! its own, with the same tables.
+
+mod common;
+
+use fgmcal::io::product::Format;
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::reprocess::{reprocess_with, Options};
+use fgmcal::pipeline::run_offsets::{run_offsets, OFFSETS_VERSION};
+use fgmcal::pipeline::run_products::run_products_in;
+use fgmcal::pipeline::tables_stage::run_tables;
+use fgmcal::pipeline::Config;
+use fgmcal::products::{dynoff, Level};
+use fgmcal::provenance::input_ref;
+use fgmcal::types::{Instrument, Spacecraft};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Every product and table under `root`, by relative path.
+fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut m = BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let name = p.to_string_lossy().into_owned();
+            if name.contains("_l2") || name.contains("_cal_v") {
+                m.insert(
+                    p.strip_prefix(root).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    m
+}
+
+#[test]
+fn one_pass_products_equal_two_pass_products() {
+    // The only test in this binary, so setting the variable races with nothing.
+    std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
+    let root = common::truth::testdata();
+    let archive = Archive::scan(&root.join("l1")).unwrap();
+    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+    let mut cfg = Config::default();
+    cfg.products.formats = vec![Format::Nc, Format::Cdf];
+
+    let a = common::tmpdir("one-pass");
+    let opts = Options {
+        select: &|_, _| true,
+        from: None,
+        to: None,
+        worker_of: None,
+    };
+    let report = reprocess_with(&archive, &a, &opts, &cfg, &|_| {}).unwrap();
+    assert!(report.errors.is_empty(), "{:?}", report.errors);
+
+    let b = common::tmpdir("two-pass");
+    let off = run_offsets(&archive, sc, inst, &b, &cfg, None, &|_, _| {}).unwrap();
+    let pre_parents = vec![off.prior_ref.clone()];
+    let orbits: Vec<(i64, i64, i64)> = off
+        .plan
+        .orbits
+        .iter()
+        .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
+        .collect();
+    let pre = run_products_in(
+        &archive,
+        sc,
+        inst,
+        Level::L2pre,
+        &off.preliminary,
+        &pre_parents,
+        &orbits,
+        None,
+        &b,
+        &cfg,
+        &|_, _| {},
+    )
+    .unwrap();
+    // The final table's parents as reprocess gives them: the prior and every
+    // dynamic-offset product.
+    let mut parents = pre_parents.clone();
+    for o in &off.orbits {
+        let p = dynoff::dir(&b, sc, inst).join(o.file_name(OFFSETS_VERSION));
+        parents.push(input_ref(&b, &p, OFFSETS_VERSION).unwrap());
+    }
+    let days = &archive.days[&(sc, inst)];
+    let tab = run_tables(
+        days,
+        sc,
+        inst,
+        &b,
+        &off.plan,
+        &off.orbits,
+        &off.prior,
+        &parents,
+        &cfg,
+    )
+    .unwrap();
+    let l2 = run_products_in(
+        &archive,
+        sc,
+        inst,
+        Level::L2,
+        &tab.table,
+        &parents,
+        &orbits,
+        None,
+        &b,
+        &cfg,
+        &|_, _| {},
+    )
+    .unwrap();
+    std::env::remove_var("SOURCE_DATE_EPOCH");
+
+    let (fa, fb) = (outputs(&a), outputs(&b));
+    let n_days = days.len();
+    assert_eq!(pre.len(), n_days);
+    assert_eq!(l2.len(), n_days);
+    // 2 levels x 2 formats a day, a preliminary and a final table.
+    assert_eq!(
+        fa.len(),
+        4 * n_days + 2,
+        "{:?}",
+        fa.keys().collect::<Vec<_>>()
+    );
+    assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
+    for (k, v) in &fa {
+        assert!(
+            v == &fb[k],
+            "{} differs between one pass and two",
+            k.display()
+        );
+    }
+}
