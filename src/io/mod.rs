@@ -3,6 +3,7 @@ pub mod atomic;
 pub mod calcsv;
 pub mod calstore;
 pub mod cdf;
+pub mod h5chunks;
 pub mod inspect;
 pub mod nc;
 pub mod product;

@@ -187,6 +187,8 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
         Ok(f) => f,
         Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
     };
+    // The values themselves are read on all cores where the layout allows.
+    let fast = crate::io::h5chunks::ChunkedFile::open(path);
 
     // Global attributes.
     let text = |cx: &mut Ctx, key: &str| -> Option<String> {
@@ -294,7 +296,7 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
         if part == Part::Aux && is_field(spec) {
             continue;
         }
-        if let Some(v) = read_var(&mut cx, &file, schema, spec) {
+        if let Some(v) = read_var(&mut cx, &file, fast.as_ref(), schema, spec) {
             cols.insert(spec.name.clone(), v);
         }
     }
@@ -357,6 +359,7 @@ enum Values {
 fn read_var(
     cx: &mut Ctx,
     file: &netcdf::File,
+    fast: Option<&crate::io::h5chunks::ChunkedFile>,
     schema: &FileSchema,
     spec: &VarSpec,
 ) -> Option<Values> {
@@ -419,11 +422,20 @@ fn read_var(
             }
         }
     }
+    let len = var.len();
+    macro_rules! get {
+        ($t:ty, $v:ident) => {
+            match fast.and_then(|f| f.read::<$t>(name, len)) {
+                Some(x) => Ok(Values::$v(x)),
+                None => var.get_values::<$t, _>(..).map(Values::$v),
+            }
+        };
+    }
     let r = match spec.dtype {
-        DType::Int64 => var.get_values::<i64, _>(..).map(Values::I64),
-        DType::Float32 => var.get_values::<f32, _>(..).map(Values::F32),
-        DType::Float64 => var.get_values::<f64, _>(..).map(Values::F64),
-        DType::Uint8 => var.get_values::<u8, _>(..).map(Values::U8),
+        DType::Int64 => get!(i64, I64),
+        DType::Float32 => get!(f32, F32),
+        DType::Float64 => get!(f64, F64),
+        DType::Uint8 => get!(u8, U8),
         DType::Uint32 | DType::Char => {
             cx.err(name, L1Rule::VariableType, "type not used by L1");
             return None;
@@ -943,11 +955,13 @@ fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
         Ok(f) => f,
         Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
     };
+    // The values themselves are read on all cores where the layout allows.
+    let fast = crate::io::h5chunks::ChunkedFile::open(path);
     let mut out = Vec::with_capacity(names.len());
     for n in names {
         match schema
             .var(n)
-            .and_then(|spec| read_var(&mut cx, &file, schema, spec))
+            .and_then(|spec| read_var(&mut cx, &file, fast.as_ref(), schema, spec))
         {
             Some(v) => out.push(v),
             None => {
