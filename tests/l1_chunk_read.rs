@@ -75,7 +75,11 @@ fn other_producers_layouts_read_identically_or_not_at_all() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let want: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("layouts.json")).unwrap()).unwrap();
     let want = want.as_object().unwrap();
@@ -96,7 +100,10 @@ fn other_producers_layouts_read_identically_or_not_at_all() {
         assert_eq!(got, [e, e, e_u8, e], "{layout}: fast path taken {got:?}");
         if nc.variable("short").is_some() {
             // Shorter than its dimension: libnetcdf pads it; the fast path declines.
-            assert!(!check::<f32>(&nc, &fast, "short"), "{layout}: short variable");
+            assert!(
+                !check::<f32>(&nc, &fast, "short"),
+                "{layout}: short variable"
+            );
         }
     }
 }

@@ -454,16 +454,21 @@ pub fn estimate_interval(
     let sample_rate = 1.0 / cadence;
     let duration = t_end - t_start;
     let f_spin = n_spins as f64 / duration;
-    let mut planner = FftPlanner::new();
-    let bg = background_psd(
-        &mc,
-        sample_rate,
-        f_spin,
-        cfg.psd_band_inner,
-        cfg.psd_band_outer,
-        cfg.min_psd_bins,
-        &mut planner,
-    );
+    // One planner per thread: a plan (and its twiddles) serves every interval of
+    // that length.
+    thread_local!(static PLANNER: std::cell::RefCell<FftPlanner<f64>> =
+        std::cell::RefCell::new(FftPlanner::new()));
+    let bg = PLANNER.with(|p| {
+        background_psd(
+            &mc,
+            sample_rate,
+            f_spin,
+            cfg.psd_band_inner,
+            cfg.psd_band_outer,
+            cfg.min_psd_bins,
+            &mut p.borrow_mut(),
+        )
+    });
     let Some(ainv) = cur.inverse() else {
         return reject(RejectReason::DegenerateGeometry);
     };

@@ -33,6 +33,30 @@ fn fast_len(n: usize) -> usize {
     }
 }
 
+/// The Hann window of `n` points, kept per thread for the last few lengths (the
+/// intervals of an orbit share a handful).
+fn hann(n: usize) -> std::rc::Rc<Vec<f64>> {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+    thread_local!(static CACHE: RefCell<Vec<Rc<Vec<f64>>>> = const { RefCell::new(Vec::new()) });
+    CACHE.with(|c| {
+        let mut c = c.borrow_mut();
+        if let Some(w) = c.iter().find(|w| w.len() == n) {
+            return Rc::clone(w);
+        }
+        let denom = (n - 1).max(1) as f64;
+        let w: Vec<f64> = (0..n)
+            .map(|k| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / denom).cos())
+            .collect();
+        let w = Rc::new(w);
+        if c.len() >= 8 {
+            c.remove(0);
+        }
+        c.push(Rc::clone(&w));
+        w
+    })
+}
+
 /// Estimate the one-sided PSD of the uniformly sampled series `x` (sample rate
 /// `fs_hz`) at frequency `f0`, from the bands `[f0/outer, f0/inner]` and
 /// `[f0·inner, f0·outer]`.
@@ -71,9 +95,9 @@ pub(crate) fn background_psd(
     let len = fast_len(nd);
     let mut buf: Vec<Complex<f64>> = vec![Complex::new(0.0, 0.0); len];
     let mut wsum2 = 0.0;
-    let denom = (nd - 1).max(1) as f64;
+    let window = hann(nd);
     for (k, v) in y.iter_mut().enumerate() {
-        let w = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / denom).cos();
+        let w = window[k];
         wsum2 += w * w;
         buf[k] = Complex::new((*v - mean) * w, 0.0);
     }

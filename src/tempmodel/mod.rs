@@ -507,7 +507,9 @@ pub fn fit_auto(
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
-    let m = fit_with_candidates(samples, hk_t, hk_temp, orbits, candidates, cfg)?;
+    cfg.validate()?;
+    let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    let m = fit_smoothed(samples, smoothed.clone(), orbits, candidates, cfg)?;
     if !cfg.residual_steps {
         return Ok(m);
     }
@@ -533,7 +535,7 @@ pub fn fit_auto(
         return Ok(m);
     }
     let all: Vec<i64> = candidates.iter().copied().chain(new).collect();
-    fit_with_candidates(samples, hk_t, hk_temp, orbits, &all, cfg)
+    fit_smoothed(samples, smoothed, orbits, &all, cfg)
 }
 
 /// As [`fit`], with candidate jump times inside orbits (e.g. spin-period steps at
@@ -550,6 +552,18 @@ pub fn fit_with_candidates(
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
     cfg.validate()?;
+    let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    fit_smoothed(samples, smoothed, orbits, candidates, cfg)
+}
+
+/// [`fit_with_candidates`] on an already smoothed T_S (of the same configuration).
+fn fit_smoothed(
+    samples: &[OffsetSample],
+    smoothed: Smoothed,
+    orbits: &[(i64, i64, i64)],
+    candidates: &[i64],
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
     if orbits.is_empty() {
         return Err(TempModelError::NoOrbits);
     }
@@ -558,7 +572,6 @@ pub fn fit_with_candidates(
             return Err(TempModelError::Orbits { orbit: o.0 });
         }
     }
-    let smoothed = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
     let n = orbits.len();
     let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
     let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();

@@ -115,84 +115,91 @@ fn local_fit(
     degree: usize,
     zone: Option<&[usize]>,
 ) -> (Vec<f64>, Vec<f64>) {
+    use rayon::prelude::*;
     let n = t.len();
     let mut lev = vec![f64::NAN; n];
     let mut slo = vec![f64::NAN; n];
-    let (mut lo, mut hi) = (0usize, 0usize);
-    let (mut zlo, mut zhi) = (0usize, 0usize);
     let scale = (half_ns.max(1)) as f64;
-    for i in 0..n {
-        let ti = t[i];
-        while t[lo] < ti - half_ns {
-            lo += 1;
-        }
-        while hi < n && t[hi] <= ti + half_ns {
-            hi += 1;
-        }
-        let (a, b) = match zone {
-            Some(z) => {
-                if i >= zhi {
-                    zlo = i;
-                    zhi = i;
-                    while zhi < n && z[zhi] == z[i] {
-                        zhi += 1;
+    let inv = 1.0 / scale;
+    let per_s = 1e9 / scale;
+    // Every point is its own fit; blocks of points run in parallel, each sliding
+    // its window from a binary search.
+    const BLOCK: usize = 2048;
+    lev.par_chunks_mut(BLOCK)
+        .zip(slo.par_chunks_mut(BLOCK))
+        .enumerate()
+        .for_each(|(k, (lev, slo))| {
+            let i0 = k * BLOCK;
+            let mut lo = t.partition_point(|&x| x < t[i0].saturating_sub(half_ns));
+            let mut hi = lo;
+            for (off, (lev, slo)) in lev.iter_mut().zip(slo.iter_mut()).enumerate() {
+                let i = i0 + off;
+                let ti = t[i];
+                while t[lo] < ti - half_ns {
+                    lo += 1;
+                }
+                while hi < n && t[hi] <= ti + half_ns {
+                    hi += 1;
+                }
+                let (a, b) = match zone {
+                    // Zones are non-decreasing: the run of i's zone by bisection.
+                    Some(z) => (
+                        lo.max(z.partition_point(|&x| x < z[i])),
+                        hi.min(z.partition_point(|&x| x <= z[i])),
+                    ),
+                    None => (lo, hi),
+                };
+                let m = b - a;
+                if m < min_points.max(degree + 1) {
+                    continue;
+                }
+                // Centred, scaled abscissa u = (t − t_i)/half, y relative to y_i.
+                let y0 = y[i];
+                let mut s = [0.0f64; 5];
+                let mut r = [0.0f64; 3];
+                for j in a..b {
+                    let u = (t[j] - ti) as f64 * inv;
+                    let v = y[j] - y0;
+                    let u2 = u * u;
+                    s[0] += 1.0;
+                    s[1] += u;
+                    s[2] += u2;
+                    s[3] += u2 * u;
+                    s[4] += u2 * u2;
+                    r[0] += v;
+                    r[1] += u * v;
+                    r[2] += u2 * v;
+                }
+                if degree == 2 {
+                    // Solve the 3×3 normal equations by Cramer's rule.
+                    let m3 = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
+                    let det3 = |m: &[[f64; 3]; 3]| {
+                        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+                    };
+                    let d = det3(&m3);
+                    if d.abs() > 1e-12 * s[0].powi(3) && d.is_finite() {
+                        let mut m0 = m3;
+                        let mut m1 = m3;
+                        for k in 0..3 {
+                            m0[k][0] = r[k];
+                            m1[k][1] = r[k];
+                        }
+                        *lev = y0 + det3(&m0) / d;
+                        *slo = det3(&m1) / d * per_s;
+                        continue;
                     }
                 }
-                (lo.max(zlo), hi.min(zhi))
-            }
-            None => (lo, hi),
-        };
-        let m = b - a;
-        if m < min_points.max(degree + 1) {
-            continue;
-        }
-        // Centred, scaled abscissa u = (t − t_i)/half, y relative to y_i.
-        let y0 = y[i];
-        let mut s = [0.0f64; 5];
-        let mut r = [0.0f64; 3];
-        for j in a..b {
-            let u = (t[j] - ti) as f64 / scale;
-            let v = y[j] - y0;
-            let u2 = u * u;
-            s[0] += 1.0;
-            s[1] += u;
-            s[2] += u2;
-            s[3] += u2 * u;
-            s[4] += u2 * u2;
-            r[0] += v;
-            r[1] += u * v;
-            r[2] += u2 * v;
-        }
-        let per_s = 1e9 / scale;
-        if degree == 2 {
-            // Solve the 3×3 normal equations by Cramer's rule.
-            let m3 = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
-            let det3 = |m: &[[f64; 3]; 3]| {
-                m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-            };
-            let d = det3(&m3);
-            if d.abs() > 1e-12 * s[0].powi(3) && d.is_finite() {
-                let mut m0 = m3;
-                let mut m1 = m3;
-                for k in 0..3 {
-                    m0[k][0] = r[k];
-                    m1[k][1] = r[k];
+                let det = s[0] * s[2] - s[1] * s[1];
+                if det <= 1e-12 * s[0] * s[0] || !det.is_finite() {
+                    *lev = y0 + r[0] / s[0];
+                    continue;
                 }
-                lev[i] = y0 + det3(&m0) / d;
-                slo[i] = det3(&m1) / d * per_s;
-                continue;
+                *slo = (s[0] * r[1] - s[1] * r[0]) / det * per_s;
+                *lev = y0 + (s[2] * r[0] - s[1] * r[1]) / det;
             }
-        }
-        let det = s[0] * s[2] - s[1] * s[1];
-        if det <= 1e-12 * s[0] * s[0] || !det.is_finite() {
-            lev[i] = y0 + r[0] / s[0];
-            continue;
-        }
-        slo[i] = (s[0] * r[1] - s[1] * r[0]) / det * per_s;
-        lev[i] = y0 + (s[2] * r[0] - s[1] * r[1]) / det;
-    }
+        });
     (lev, slo)
 }
 
