@@ -41,28 +41,38 @@ pub fn run(a: Args) -> i32 {
         Err(rc) => return rc,
     };
     let mut rc = 0;
-    for (&(sc, inst), days) in &archive.days {
-        if !a.select.matches(sc, inst) {
-            continue;
-        }
-        let r = (|| -> Result<_, Box<dyn std::error::Error>> {
-            let prior_file = archive
-                .priors
-                .get(&(sc, inst))
-                .ok_or_else(|| format!("no prior calibration for {sc} {inst}"))?;
-            let prior = read_prior(&prior_file.path)?;
-            let mut parents = vec![provenance::input_ref(
-                &archive.root,
-                &prior_file.path,
-                &prior_file.version.to_string(),
-            )?];
-            let plan = plan_orbits(days, &cfg)?;
-            let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
-            parents.extend(refs);
-            Ok(run_tables(
-                days, sc, inst, &a.out, &plan, &offs, &prior, &parents, &cfg,
-            )?)
-        })();
+    // Instruments are independent: fitted in parallel, reported in order.
+    let jobs: Vec<_> = archive
+        .days
+        .iter()
+        .filter(|((sc, inst), _)| a.select.matches(*sc, *inst))
+        .collect();
+    use rayon::prelude::*;
+    let results: Vec<_> = jobs
+        .par_iter()
+        .map(|(&(sc, inst), days)| {
+            let r = (|| -> Result<_, Box<dyn std::error::Error>> {
+                let prior_file = archive
+                    .priors
+                    .get(&(sc, inst))
+                    .ok_or_else(|| format!("no prior calibration for {sc} {inst}"))?;
+                let prior = read_prior(&prior_file.path)?;
+                let mut parents = vec![provenance::input_ref(
+                    &archive.root,
+                    &prior_file.path,
+                    &prior_file.version.to_string(),
+                )?];
+                let plan = plan_orbits(days, &cfg)?;
+                let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
+                parents.extend(refs);
+                Ok(run_tables(
+                    days, sc, inst, &a.out, &plan, &offs, &prior, &parents, &cfg,
+                )?)
+            })();
+            (sc, inst, r.map_err(|e| e.to_string()))
+        })
+        .collect();
+    for (sc, inst, r) in results {
         match r {
             Ok(t) => {
                 println!(
