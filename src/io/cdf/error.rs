@@ -6,7 +6,7 @@ use thiserror::Error;
 pub enum CdfError {
     #[error("I/O error: {0}")]
     Io(#[from] std::io::Error),
-    #[error("not a CDF v3 file (magic {0:#010x} {1:#010x})")]
+    #[error("not a CDF file (magic numbers {0:#010x} {1:#010x})")]
     NotCdf(u32, u32),
     #[error("unsupported CDF feature: {0}")]
     Unsupported(String),

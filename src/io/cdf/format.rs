@@ -1,6 +1,10 @@
 //! On-disk constants of CDF v3 (all header fields are big-endian; offsets
 //! are 8 bytes). Sizes are those of the fixed part of each record.
 pub(crate) const MAGIC1_V3: u32 = 0xCDF3_0001;
+/// CDF 2.6 and later 2.x releases.
+pub(crate) const MAGIC1_V26: u32 = 0xCDF2_6002;
+/// CDF 2.5 and earlier: both magic numbers are 0000FFFF.
+pub(crate) const MAGIC1_V25: u32 = 0x0000_FFFF;
 pub(crate) const MAGIC2_PLAIN: u32 = 0x0000_FFFF;
 pub(crate) const MAGIC2_COMPRESSED: u32 = 0xCCCC_0001;
 
@@ -18,7 +22,6 @@ pub(crate) const REC_CPR: i32 = 11;
 pub(crate) const REC_SPR: i32 = 12;
 pub(crate) const REC_CVVR: i32 = 13;
 
-pub(crate) const CTYPE_GZIP: i32 = 5;
 pub(crate) const MAX_DIMS: usize = 10;
 
 /// CDR without the 256-byte copyright.
@@ -35,5 +38,4 @@ pub(crate) const VDR_FIXED: u64 = 340;
 pub(crate) const VXR_FIXED: u64 = 28;
 pub(crate) const VVR_HEADER: u64 = 12;
 pub(crate) const CVVR_HEADER: u64 = 24;
-pub(crate) const CCR_HEADER: u64 = 32;
 pub(crate) const CPR_SIZE: u64 = 28;

@@ -63,6 +63,9 @@ pub fn inspect(path: impl AsRef<Path>, n_records: usize) -> Result<String, CdfEr
         let comp = match v.compression {
             Compression::None => "none".to_string(),
             Compression::Gzip(l) => format!("gzip {l}"),
+            Compression::Rle => "RLE".to_string(),
+            Compression::Huffman => "Huffman".to_string(),
+            Compression::AdaptiveHuffman => "adaptive Huffman".to_string(),
             Compression::Other(c) => format!("type {c}"),
         };
         let _ = writeln!(

@@ -1,6 +1,7 @@
-//! NASA CDF v3 reader and writer (in-house: no Rust crate writes CDF).
+//! NASA CDF reader (CDF 2.x and 3.x) and CDF v3 writer (in-house: no Rust crate writes CDF).
 //!
 //! See `docs/cdf.md` for the implemented subset and the safety limits.
+mod codec;
 mod error;
 mod format;
 mod inspect;

@@ -1,5 +1,6 @@
 //! CDF v3 reader. Every offset and size read from the file is checked against
 //! the file length before use; chains are walked with a visit limit.
+use super::codec::{decompress, CTYPE_AHUFF, CTYPE_GZIP, CTYPE_HUFF, CTYPE_RLE};
 use super::error::{malformed, CdfError};
 use super::format::*;
 use super::types::{decode_values, CdfElem, CdfValues, Compression, DataType, SparseRecords};
@@ -137,6 +138,8 @@ pub struct CdfFile {
     vars: Vec<Variable>,
     attrs: Vec<Attribute>,
     limits: ReadLimits,
+    /// Offset width: 8 in CDF 3, 4 in CDF 2.
+    w: usize,
 }
 
 /// A parsed record: the whole record including its 12-byte header.
@@ -144,6 +147,8 @@ struct Rec {
     off: u64,
     typ: i32,
     b: Vec<u8>,
+    /// Bytes of a file offset and a record size: 8 (CDF 3), 4 (CDF 2).
+    w: usize,
 }
 
 impl Rec {
@@ -161,10 +166,23 @@ impl Rec {
     fn i64(&self, p: usize) -> Result<i64, CdfError> {
         Ok(be_i64(self.bytes(p, 8)?))
     }
+    /// A field of offset width (8 bytes in CDF 3, 4 in CDF 2), signed.
+    fn wide(&self, p: usize) -> Result<i64, CdfError> {
+        if self.w == 8 {
+            self.i64(p)
+        } else {
+            Ok(self.i32(p)? as i64)
+        }
+    }
     /// A file offset field: 0 (and -1) mean "none".
     fn ptr(&self, p: usize) -> Result<u64, CdfError> {
-        let v = self.i64(p)?;
+        let v = self.wide(p)?;
         Ok(if v <= 0 { 0 } else { v as u64 })
+    }
+    /// Position of a field after the header, `ptrs` offset fields and `ints`
+    /// 4-byte fields (the records of CDF 2 and 3 differ only in offset width).
+    fn at(&self, ptrs: usize, ints: usize) -> usize {
+        self.w + 4 + ptrs * self.w + ints * 4
     }
     fn name(&self, p: usize, n: usize) -> Result<String, CdfError> {
         let b = self.bytes(p, n)?;
@@ -309,10 +327,15 @@ impl CdfFile {
         if off < 8 {
             return Err(malformed(off, "record offset inside the magic numbers"));
         }
-        let h = self.read_at(off, 12)?;
-        let size = be_i64(&h[0..8]);
-        let typ = be_i32(&h[8..12]);
-        if size < 12 || (size as u64) > self.len - off {
+        let w = self.w;
+        let h = self.read_at(off, w as u64 + 4)?;
+        let size = if w == 8 {
+            be_i64(&h[0..8])
+        } else {
+            be_i32(&h[0..4]) as i64
+        };
+        let typ = be_i32(&h[w..w + 4]);
+        if size < w as i64 + 4 || (size as u64) > self.len - off {
             return Err(malformed(
                 off,
                 format!("record size {size} invalid for file length {}", self.len),
@@ -336,7 +359,12 @@ impl CdfFile {
             ));
         }
         let b = self.read_at(off, size)?;
-        Ok(Rec { off, typ, b })
+        Ok(Rec {
+            off,
+            typ,
+            b,
+            w: self.w,
+        })
     }
 
     // ---- metadata ----
@@ -358,25 +386,24 @@ impl CdfFile {
             vars: Vec::new(),
             attrs: Vec::new(),
             limits,
+            w: 8,
         };
         if len < 8 {
             return Err(CdfError::NotCdf(0, 0));
         }
         let m = f.read_at(0, 8)?;
         let (m1, m2) = (be_i32(&m[0..4]) as u32, be_i32(&m[4..8]) as u32);
-        match m1 {
-            MAGIC1_V3 => {}
-            0xCDF2_6002 | 0x0000_FFFF => {
-                return Err(CdfError::Unsupported(
-                    "CDF version 2 file (4-byte offsets)".into(),
-                ))
-            }
+        // CDF 3, CDF 2.6 and later, CDF 2.5 and earlier (no whole-file compression).
+        f.w = match m1 {
+            MAGIC1_V3 => 8,
+            MAGIC1_V26 => 4,
+            MAGIC1_V25 if m2 == MAGIC2_PLAIN => 4,
             _ => return Err(CdfError::NotCdf(m1, m2)),
-        }
+        };
         match m2 {
             MAGIC2_PLAIN => {}
-            MAGIC2_COMPRESSED => {
-                f = f.inflate_whole_file()?;
+            MAGIC2_COMPRESSED if m1 != MAGIC1_V25 => {
+                f = f.inflate_whole_file(m1)?;
             }
             _ => return Err(CdfError::NotCdf(m1, m2)),
         }
@@ -386,25 +413,37 @@ impl CdfFile {
 
     /// Whole-file compression: a CCR at offset 8 holds everything after the
     /// magic numbers, GZIP-compressed.
-    fn inflate_whole_file(self) -> Result<CdfFile, CdfError> {
-        let ccr = self.record(8, &[REC_CCR], CCR_HEADER)?;
-        let cpr_off = ccr.ptr(12)?;
-        let usize_ = ccr.i64(20)?;
-        let cpr = self.record(cpr_off, &[REC_CPR], 28)?;
-        if cpr.i32(12)? != CTYPE_GZIP {
-            return Err(CdfError::Unsupported(format!(
-                "whole-file compression type {}",
-                cpr.i32(12)?
-            )));
-        }
+    fn inflate_whole_file(self, m1: u32) -> Result<CdfFile, CdfError> {
+        let w = self.w;
+        let ccr = self.record(8, &[REC_CCR], (w + 4 + 2 * w + 4) as u64)?;
+        let cpr_off = ccr.ptr(ccr.at(0, 0))?;
+        let usize_ = ccr.wide(ccr.at(1, 0))?;
+        let cpr = self.record(cpr_off, &[REC_CPR], (w + 4 + 12) as u64)?;
+        let ctype = cpr.i32(cpr.at(0, 0))?;
         if usize_ < 0 || usize_ as u64 > self.limits.max_variable_bytes {
             return Err(CdfError::LimitExceeded(format!(
                 "uncompressed file size {usize_}"
             )));
         }
-        let data = gunzip(&ccr.b[CCR_HEADER as usize..], usize_ as u64, ccr.off)?;
+        let data = decompress(ctype, &ccr.b[ccr.at(2, 1)..], usize_ as u64, ccr.off).map_err(
+            |e| match e {
+                CdfError::Unsupported(m) => {
+                    CdfError::Unsupported(format!("whole-file compression: {m}"))
+                }
+                e => e,
+            },
+        )?;
+        if (data.len() as u64) != usize_ as u64 {
+            return Err(malformed(
+                ccr.off,
+                format!(
+                    "whole file inflates to {} bytes, the CCR says {usize_}",
+                    data.len()
+                ),
+            ));
+        }
         let mut bytes = Vec::with_capacity(8 + data.len());
-        bytes.extend_from_slice(&MAGIC1_V3.to_be_bytes());
+        bytes.extend_from_slice(&m1.to_be_bytes());
         bytes.extend_from_slice(&MAGIC2_PLAIN.to_be_bytes());
         bytes.extend_from_slice(&data);
         let len = bytes.len() as u64;
@@ -415,21 +454,40 @@ impl CdfFile {
             vars: Vec::new(),
             attrs: Vec::new(),
             limits: self.limits,
+            w,
         };
         f.info.file_compressed = true;
         Ok(f)
     }
 
+    /// Size of a record's fixed part: header, `ptrs` offsets, `ints` 4-byte fields.
+    fn fixed(&self, ptrs: usize, ints: usize) -> u64 {
+        (self.w + 4 + ptrs * self.w + ints * 4) as u64
+    }
+
+    /// Length of the name fields (256 bytes in CDF 3, 64 in CDF 2).
+    fn name_len(&self) -> usize {
+        if self.w == 8 {
+            256
+        } else {
+            64
+        }
+    }
+
     fn parse_headers(&mut self) -> Result<(), CdfError> {
-        let cdr = self.record(8, &[REC_CDR], CDR_FIXED)?;
-        let gdr_off = cdr.ptr(12)?;
-        let version = cdr.i32(20)?;
-        let release = cdr.i32(24)?;
-        let encoding = cdr.i32(28)?;
-        let flags = cdr.i32(32)?;
-        let increment = cdr.i32(44)?;
-        if version != 3 {
-            return Err(CdfError::Unsupported(format!("CDR version {version}")));
+        let cdr = self.record(8, &[REC_CDR], self.fixed(1, 9))?;
+        let gdr_off = cdr.ptr(cdr.at(0, 0))?;
+        let version = cdr.i32(cdr.at(1, 0))?;
+        let release = cdr.i32(cdr.at(1, 1))?;
+        let encoding = cdr.i32(cdr.at(1, 2))?;
+        let flags = cdr.i32(cdr.at(1, 3))?;
+        let increment = cdr.i32(cdr.at(1, 6))?;
+        let want = if self.w == 8 { 3 } else { 2 };
+        if version != want {
+            return Err(malformed(
+                cdr.off,
+                format!("CDR version {version} in a file whose magic number says {want}"),
+            ));
         }
         self.info.version = (version, release, increment);
         self.info.encoding = encoding;
@@ -439,21 +497,27 @@ impl CdfFile {
             return Err(CdfError::Unsupported("multi-file CDF".into()));
         }
         self.info.md5 = flags & 4 != 0;
-        let cl = (cdr.b.len() - CDR_FIXED as usize).min(256);
-        self.info.copyright = cdr.name(CDR_FIXED as usize, cl)?;
+        let c0 = cdr.at(1, 9);
+        let cl = (cdr.b.len() - c0).min(256);
+        self.info.copyright = cdr.name(c0, cl)?;
 
-        let gdr = self.record(gdr_off, &[REC_GDR], GDR_FIXED)?;
-        let rvdr_head = gdr.ptr(12)?;
-        let zvdr_head = gdr.ptr(20)?;
-        let adr_head = gdr.ptr(28)?;
-        let r_num_dims = gdr.i32(56)?;
-        self.info.leap_second_last_updated = gdr.i32(76)?;
+        let gdr = self.record(gdr_off, &[REC_GDR], self.fixed(5, 8))?;
+        let rvdr_head = gdr.ptr(gdr.at(0, 0))?;
+        let zvdr_head = gdr.ptr(gdr.at(1, 0))?;
+        let adr_head = gdr.ptr(gdr.at(2, 0))?;
+        let r_num_dims = gdr.i32(gdr.at(4, 3))?;
+        // A reserved field in CDF 2.
+        self.info.leap_second_last_updated = if self.w == 8 {
+            gdr.i32(gdr.at(5, 6))?
+        } else {
+            -1
+        };
         if !(0..=MAX_DIMS as i32).contains(&r_num_dims) {
             return Err(malformed(gdr.off, format!("rNumDims {r_num_dims}")));
         }
         let mut r_dims = Vec::new();
         for i in 0..r_num_dims as usize {
-            let d = gdr.i32(GDR_FIXED as usize + 4 * i)?;
+            let d = gdr.i32(gdr.at(5, 8) + 4 * i)?;
             if d <= 0 {
                 return Err(malformed(gdr.off, format!("rDimSize {d}")));
             }
@@ -476,14 +540,15 @@ impl CdfFile {
         let mut off = adr_head;
         while off != 0 {
             chain.visit(off)?;
-            let adr = self.record(off, &[REC_ADR], ADR_SIZE)?;
-            let name = adr.name(68, 256)?;
-            let scope = match adr.i32(28)? {
+            let nl = self.name_len();
+            let adr = self.record(off, &[REC_ADR], self.fixed(3, 8) + nl as u64)?;
+            let name = adr.name(adr.at(3, 8), nl)?;
+            let scope = match adr.i32(adr.at(2, 0))? {
                 1 | 3 => Scope::Global,
                 2 | 4 => Scope::Variable,
                 s => return Err(malformed(off, format!("attribute scope {s}"))),
             };
-            let num = adr.i32(32)?;
+            let num = adr.i32(adr.at(2, 1))?;
             if num < 0 {
                 return Err(malformed(off, format!("attribute number {num}")));
             }
@@ -493,7 +558,10 @@ impl CdfFile {
                 scope,
                 entries: Vec::new(),
             };
-            for (head, z) in [(adr.ptr(20)?, false), (adr.ptr(48)?, true)] {
+            for (head, z) in [
+                (adr.ptr(adr.at(1, 0))?, false),
+                (adr.ptr(adr.at(2, 5))?, true),
+            ] {
                 let mut e = head;
                 while e != 0 {
                     aedr_chain.visit(e)?;
@@ -521,7 +589,7 @@ impl CdfFile {
             }
             attr.entries.sort_by_key(|(n, _)| *n);
             self.attrs.push(attr);
-            off = adr.ptr(12)?;
+            off = adr.ptr(adr.at(0, 0))?;
         }
         self.attrs.sort_by_key(|a| a.num);
         let order: Vec<String> = self.attrs.iter().map(|a| a.name.clone()).collect();
@@ -533,12 +601,12 @@ impl CdfFile {
     }
 
     fn parse_aedr(&self, off: u64) -> Result<(usize, CdfValues, u64), CdfError> {
-        let r = self.record(off, &[REC_AGREDR, REC_AZEDR], AEDR_FIXED)?;
-        let code = r.i32(24)?;
+        let r = self.record(off, &[REC_AGREDR, REC_AZEDR], self.fixed(1, 9))?;
+        let code = r.i32(r.at(1, 1))?;
         let dt = DataType::from_code(code)
             .ok_or_else(|| malformed(off, format!("attribute data type {code}")))?;
-        let num = r.i32(28)?;
-        let ne = r.i32(32)?;
+        let num = r.i32(r.at(1, 2))?;
+        let ne = r.i32(r.at(1, 3))?;
         if num < 0 || ne < 0 {
             return Err(malformed(
                 off,
@@ -546,50 +614,58 @@ impl CdfFile {
             ));
         }
         let n = (ne as u64).saturating_mul(dt.size() as u64);
-        let avail = r.b.len() as u64 - AEDR_FIXED;
+        let v0 = r.at(1, 9);
+        let avail = (r.b.len() - v0) as u64;
         if n > avail {
             return Err(malformed(
                 off,
                 format!("entry value of {n} bytes in a record with {avail}"),
             ));
         }
-        let value = decode_values(
-            dt,
-            r.bytes(AEDR_FIXED as usize, n as usize)?,
-            self.info.big_endian,
-        );
-        Ok((num as usize, value, r.ptr(12)?))
+        let value = decode_values(dt, r.bytes(v0, n as usize)?, self.info.big_endian);
+        Ok((num as usize, value, r.ptr(r.at(0, 0))?))
     }
 
     fn parse_vdr(&self, off: u64, z: bool, r_dims: &[usize]) -> Result<(Variable, u64), CdfError> {
-        let r = self.record(off, &[if z { REC_ZVDR } else { REC_RVDR }], VDR_FIXED)?;
-        let code = r.i32(20)?;
+        let nl = self.name_len();
+        let r = self.record(
+            off,
+            &[if z { REC_ZVDR } else { REC_RVDR }],
+            self.fixed(4, 10) + nl as u64,
+        )?;
+        let code = r.i32(r.at(1, 0))?;
         let dt = DataType::from_code(code)
             .ok_or_else(|| malformed(off, format!("variable data type {code}")))?;
-        let max_rec = r.i32(24)?;
+        let max_rec = r.i32(r.at(1, 1))?;
         if max_rec < -1 {
             return Err(malformed(off, format!("MaxRec {max_rec}")));
         }
-        let vxr_head = r.ptr(28)?;
-        let flags = r.i32(44)?;
-        let sparse = match r.i32(48)? {
+        let vxr_head = r.ptr(r.at(1, 2))?;
+        let flags = r.i32(r.at(3, 2))?;
+        let sparse = match r.i32(r.at(3, 3))? {
             0 => SparseRecords::None,
             1 => SparseRecords::Pad,
             2 => SparseRecords::Previous,
             s => return Err(malformed(off, format!("sparse-record mode {s}"))),
         };
-        let ne = r.i32(64)?;
+        // CDF 2.0-2.4 VDRs hold 128 more reserved bytes before NumElems.
+        let x = if self.w == 4 && self.info.version.1 < 5 {
+            128
+        } else {
+            0
+        };
+        let ne = r.i32(r.at(3, 7) + x)?;
         if ne < 1 || (!dt.is_char() && ne != 1) {
             return Err(malformed(off, format!("NumElems {ne} for {dt}")));
         }
-        let num = r.i32(68)?;
+        let num = r.i32(r.at(3, 8) + x)?;
         if num < 0 {
             return Err(malformed(off, format!("variable number {num}")));
         }
-        let cpr_off = r.i64(72)?;
-        let blocking_factor = r.i32(80)?;
-        let name = r.name(84, 256)?;
-        let mut p = VDR_FIXED as usize;
+        let cpr_off = r.wide(r.at(3, 9) + x)?;
+        let blocking_factor = r.i32(r.at(4, 9) + x)?;
+        let name = r.name(r.at(4, 10) + x, nl)?;
+        let mut p = r.at(4, 10) + x + nl;
         let (dims, dim_varys) = if z {
             let nd = r.i32(p)?;
             p += 4;
@@ -636,17 +712,20 @@ impl CdfFile {
             if cpr_off <= 0 {
                 return Err(malformed(off, "compressed variable without CPR"));
             }
-            let c = self.record(cpr_off as u64, &[REC_CPR, REC_SPR], 24)?;
+            let c = self.record(cpr_off as u64, &[REC_CPR, REC_SPR], self.fixed(0, 3))?;
             if c.typ == REC_SPR {
                 return Err(CdfError::Unsupported(format!(
                     "sparse arrays (variable {name:?})"
                 )));
             }
-            let ctype = c.i32(12)?;
-            let pcount = c.i32(20)?;
-            let level = if pcount >= 1 { c.i32(24)? } else { 0 };
+            let ctype = c.i32(c.at(0, 0))?;
+            let pcount = c.i32(c.at(0, 2))?;
+            let level = if pcount >= 1 { c.i32(c.at(0, 3))? } else { 0 };
             match ctype {
                 CTYPE_GZIP => Compression::Gzip(level.clamp(0, 9) as u32),
+                CTYPE_RLE => Compression::Rle,
+                CTYPE_HUFF => Compression::Huffman,
+                CTYPE_AHUFF => Compression::AdaptiveHuffman,
                 0 => Compression::None,
                 other => Compression::Other(other),
             }
@@ -676,7 +755,7 @@ impl CdfFile {
             attributes: Vec::new(),
             vxr_head,
         };
-        Ok((v, r.ptr(12)?))
+        Ok((v, r.ptr(r.at(0, 0))?))
     }
 
     /// Leaf entries (first, last, offset) of a variable's VXR tree, sorted.
@@ -691,10 +770,12 @@ impl CdfFile {
             }
             while off != 0 {
                 chain.visit(off)?;
-                let x = self.record(off, &[REC_VXR], VXR_FIXED)?;
-                let n = x.i32(20)?;
-                let used = x.i32(24)?;
-                if n < 0 || used < 0 || used > n || VXR_FIXED + 16 * n as u64 > x.b.len() as u64 {
+                let x = self.record(off, &[REC_VXR], self.fixed(1, 2))?;
+                let n = x.i32(x.at(1, 0))?;
+                let used = x.i32(x.at(1, 1))?;
+                let e0 = x.at(1, 2);
+                let per = 8 + self.w;
+                if n < 0 || used < 0 || used > n || e0 + per * n as usize > x.b.len() {
                     return Err(malformed(
                         off,
                         format!("VXR with {used}/{n} entries in {} bytes", x.b.len()),
@@ -702,9 +783,9 @@ impl CdfFile {
                 }
                 let n = n as usize;
                 for i in 0..used as usize {
-                    let first = x.i32(28 + 4 * i)?;
-                    let last = x.i32(28 + 4 * n + 4 * i)?;
-                    let eoff = x.i64(28 + 8 * n + 8 * i)?;
+                    let first = x.i32(e0 + 4 * i)?;
+                    let last = x.i32(e0 + 4 * n + 4 * i)?;
+                    let eoff = x.wide(e0 + 8 * n + self.w * i)?;
                     if first < 0 || last < first || eoff <= 0 {
                         return Err(malformed(
                             off,
@@ -728,7 +809,7 @@ impl CdfFile {
                         }
                     }
                 }
-                off = x.ptr(12)?;
+                off = x.ptr(x.at(0, 0))?;
             }
         }
         out.sort_unstable();
@@ -990,28 +1071,41 @@ impl CdfFile {
         let (size, typ) = self.header(off)?;
         let skip = (lo - first) * rec_bytes;
         let need = (hi - lo + 1) * rec_bytes;
+        let vvr_header = self.fixed(0, 0);
         match typ {
             REC_VVR => {
-                if VVR_HEADER + skip + need > size {
+                if vvr_header + skip + need > size {
                     return Err(malformed(
                         off,
                         format!("VVR of {size} bytes too short for records {first}..{hi}"),
                     ));
                 }
-                self.read_at(off + VVR_HEADER + skip, need)
+                self.read_at(off + vvr_header + skip, need)
             }
             REC_CVVR => {
-                if !matches!(v.compression, Compression::Gzip(_)) {
-                    return match v.compression {
-                        Compression::Other(c) => {
-                            Err(CdfError::Unsupported(format!("compression type {c}")))
-                        }
-                        _ => Err(malformed(off, "CVVR in an uncompressed variable")),
-                    };
-                }
-                let h = self.read_at(off, CVVR_HEADER)?;
-                let csize = be_i64(&h[16..24]);
-                if csize < 0 || CVVR_HEADER + csize as u64 > size {
+                let ctype = match v.compression {
+                    Compression::Gzip(_) => CTYPE_GZIP,
+                    Compression::Rle => CTYPE_RLE,
+                    Compression::Huffman => CTYPE_HUFF,
+                    Compression::AdaptiveHuffman => CTYPE_AHUFF,
+                    Compression::Other(c) => {
+                        return Err(CdfError::Unsupported(format!(
+                            "compression type {c} (variable {:?})",
+                            v.name
+                        )))
+                    }
+                    Compression::None => {
+                        return Err(malformed(off, "CVVR in an uncompressed variable"))
+                    }
+                };
+                let cvvr_header = self.fixed(1, 1);
+                let h = self.read_at(off, cvvr_header)?;
+                let csize = if self.w == 8 {
+                    be_i64(&h[16..24])
+                } else {
+                    be_i32(&h[12..16]) as i64
+                };
+                if csize < 0 || cvvr_header + csize as u64 > size {
                     return Err(malformed(
                         off,
                         format!("CVVR cSize {csize} in a record of {size}"),
@@ -1023,8 +1117,8 @@ impl CdfFile {
                     .ok_or_else(|| {
                         CdfError::LimitExceeded(format!("block of records {first}..{last}"))
                     })?;
-                let comp = self.read_at(off + CVVR_HEADER, csize as u64)?;
-                let mut data = gunzip(&comp, cap, off)?;
+                let comp = self.read_at(off + cvvr_header, csize as u64)?;
+                let mut data = decompress(ctype, &comp, cap, off)?;
                 if (data.len() as u64) < skip + need {
                     return Err(malformed(
                         off,
@@ -1074,23 +1168,6 @@ impl CdfFile {
 
 fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
-}
-
-/// Inflates a GZIP stream, refusing output beyond `cap` bytes.
-pub(crate) fn gunzip(data: &[u8], cap: u64, off: u64) -> Result<Vec<u8>, CdfError> {
-    let mut out = Vec::with_capacity(cap.min(1 << 24) as usize);
-    let mut d = flate2::read::GzDecoder::new(data).take(cap + 1);
-    d.read_to_end(&mut out).map_err(|e| CdfError::Decompress {
-        offset: off,
-        msg: e.to_string(),
-    })?;
-    if out.len() as u64 > cap {
-        return Err(CdfError::Decompress {
-            offset: off,
-            msg: format!("inflates beyond the declared {cap} bytes"),
-        });
-    }
-    Ok(out)
 }
 
 /// Column-major records to row-major, in place, per record.

@@ -596,8 +596,13 @@ pub enum Compression {
     None,
     /// GZIP (CDF compression type 5) with the given level 1..=9.
     Gzip(u32),
-    /// Another CDF compression type (1 RLE, 2 Huffman, 3 adaptive Huffman):
-    /// the reader reports it but cannot decode it.
+    /// Run-length encoding of zeros (type 1; read only).
+    Rle,
+    /// Huffman with optimal encoding trees (type 2; read only).
+    Huffman,
+    /// Adaptive Huffman (type 3; read only).
+    AdaptiveHuffman,
+    /// Another CDF compression type: reported, not decoded.
     Other(i32),
 }
 

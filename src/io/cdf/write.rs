@@ -1,6 +1,7 @@
 //! Streaming CDF v3 writer: single file, zVariables, IBMPC encoding,
 //! row-major. Define variables and attributes, append records in chunks,
 //! then `finish()` writes the VXR index, fixes pointers and the checksum.
+use super::codec::CTYPE_GZIP;
 use super::error::CdfError;
 use super::format::*;
 use super::read::Scope;
