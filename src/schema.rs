@@ -80,9 +80,32 @@ pub struct FileSchema {
     pub variables: Vec<VarSpec>,
     #[serde(default)]
     pub limits: BTreeMap<String, serde_json::Value>,
+    /// The same file as CDF (L1 contract §2a), where the schema allows it.
+    #[serde(default)]
+    pub cdf: Option<CdfEncoding>,
+}
+
+/// How a NetCDF-4 schema maps onto a CDF file: zVariables, records along the
+/// time variable named in `time_attribute` instead of the first dimension.
+#[derive(Clone, Debug, Deserialize)]
+pub struct CdfEncoding {
+    /// Schema type → the CDF types accepted for it (the first is written).
+    pub types: BTreeMap<String, Vec<String>>,
+    pub units_attribute: String,
+    pub fill_attribute: String,
+    pub time_attribute: String,
 }
 
 impl FileSchema {
+    /// The time variable whose records a variable on dimension `dim` follows:
+    /// the strictly increasing variable on `dim` alone.
+    pub fn time_var(&self, dim: &str) -> Option<&VarSpec> {
+        self.variables.iter().find(|v| {
+            v.dims.len() == 1
+                && v.dims[0] == dim
+                && v.checks.iter().any(|c| c == "strictly_increasing")
+        })
+    }
     pub fn var(&self, name: &str) -> Option<&VarSpec> {
         self.variables.iter().find(|v| v.name == name)
     }

@@ -33,8 +33,7 @@ pub fn feature_files(tag: &str) -> (PathBuf, serde_json::Value) {
     let dir = std::env::temp_dir().join(format!("fgmcal-cdf-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let script =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/make_cdf_features.py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/make_cdf_features.py");
     let out = spawn::command(python())
         .arg(&script)
         .arg(&dir)
@@ -45,8 +44,8 @@ pub fn feature_files(tag: &str) -> (PathBuf, serde_json::Value) {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let m = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap())
-        .unwrap();
+    let m =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     (dir, m)
 }
 
@@ -59,10 +58,7 @@ fn compare(f: &CdfFile, name: &str, want: &serde_json::Value) -> Result<(), Stri
     }
     let recs = want["records"].as_u64().unwrap();
     if v.num_records != recs {
-        return Err(format!(
-            "{} records (reference {recs})",
-            v.num_records
-        ));
+        return Err(format!("{} records (reference {recs})", v.num_records));
     }
     if let Some(strings) = want["strings"].as_array() {
         let got = f.read_strings(name).map_err(|e| e.to_string())?;
@@ -146,7 +142,10 @@ fn every_feature_and_type_reads_as_the_reference_reads_it() {
                 Err(e) => failures.push(format!("{fname} ({feature}): {name}: {e}")),
             }
         }
-        println!("{fname:28} {feature:50} {ok}/{} variables equal", vars.len());
+        println!(
+            "{fname:28} {feature:50} {ok}/{} variables equal",
+            vars.len()
+        );
         n += ok;
     }
     println!("{n} (file, variable) pairs read exactly as the reference reads them: {by_reader:?}");

@@ -36,6 +36,9 @@ pub struct Args {
     /// zlib level of the NetCDF files (0: uncompressed).
     #[arg(long, default_value_t = 1)]
     deflate: i32,
+    /// Encoding of the L1 files: nc (NetCDF-4) or cdf (contract §2a, GZIP at --deflate).
+    #[arg(long, default_value = "nc")]
+    l1_format: fgmcal::l1::L1Format,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -53,6 +56,7 @@ pub fn run(a: Args) -> i32 {
     cfg.rate_slow = a.rate_slow;
     cfg.rate_fast = a.rate_fast;
     cfg.deflate = (a.deflate > 0).then_some(a.deflate);
+    cfg.l1_format = a.l1_format;
     let pb = crate::cli::progress(1, "simulate");
     let t = std::time::Instant::now();
     let r = simulate(&cfg, &|done, total| {

@@ -7,6 +7,54 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// The encoding of an L1 daily file (contract §2 and §2a). The reader tells
+/// them apart by content; the name's extension only places the file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum L1Format {
+    /// NetCDF-4 (`.nc`).
+    #[default]
+    Nc,
+    /// NASA CDF (`.cdf`).
+    Cdf,
+}
+
+impl L1Format {
+    pub fn extension(self) -> &'static str {
+        match self {
+            L1Format::Nc => "nc",
+            L1Format::Cdf => "cdf",
+        }
+    }
+    /// The format a file name's extension stands for.
+    pub fn of_name(name: &str) -> Option<L1Format> {
+        if name.ends_with(".nc") {
+            Some(L1Format::Nc)
+        } else if name.ends_with(".cdf") {
+            Some(L1Format::Cdf)
+        } else {
+            None
+        }
+    }
+}
+
+impl std::str::FromStr for L1Format {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "nc" | "netcdf" => Ok(L1Format::Nc),
+            "cdf" => Ok(L1Format::Cdf),
+            _ => Err(format!("unknown L1 format '{s}' (nc or cdf)")),
+        }
+    }
+}
+
+impl std::fmt::Display for L1Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.extension())
+    }
+}
+
 /// The parts of an L1 file name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct L1Name {
@@ -17,28 +65,39 @@ pub struct L1Name {
 }
 
 impl L1Name {
+    /// The NetCDF-4 file name.
     pub fn file_name(&self) -> String {
+        self.file_name_as(L1Format::Nc)
+    }
+    pub fn file_name_as(&self, format: L1Format) -> String {
         format!(
-            "{}_{}_srvy_l1_{}_v{}.nc",
+            "{}_{}_srvy_l1_{}_v{}.{}",
             self.spacecraft,
             self.instrument,
             self.date.format("%Y%m%d"),
-            self.version
+            self.version,
+            format.extension()
         )
     }
+    /// Path of the NetCDF-4 file inside an archive rooted at `root`.
     pub fn archive_path(&self, root: &Path) -> PathBuf {
+        self.archive_path_as(root, L1Format::Nc)
+    }
+    pub fn archive_path_as(&self, root: &Path, format: L1Format) -> PathBuf {
         root.join(self.spacecraft.to_string())
             .join(self.instrument.as_str())
             .join("srvy/l1")
             .join(format!("{:04}", self.date.year()))
             .join(format!("{:02}", self.date.month()))
-            .join(self.file_name())
+            .join(self.file_name_as(format))
     }
 }
 
-/// Parse `<sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc`.
+/// Parse `<sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc` (or `.cdf`, §2a).
 pub fn parse_l1_name(name: &str) -> Option<L1Name> {
-    let stem = name.strip_suffix(".nc")?;
+    let stem = name
+        .strip_suffix(".nc")
+        .or_else(|| name.strip_suffix(".cdf"))?;
     let mut p = stem.split('_');
     let sc: Spacecraft = p.next()?.parse().ok()?;
     let inst: Instrument = p.next()?.parse().ok()?;
@@ -118,8 +177,9 @@ impl Archive {
                 .collect();
             let name = parts.last().cloned().unwrap_or_default();
             if let Some(n) = parse_l1_name(&name) {
+                let fmt = L1Format::of_name(&name).unwrap_or_default();
                 let expect: Vec<String> = n
-                    .archive_path(Path::new(""))
+                    .archive_path_as(Path::new(""), fmt)
                     .components()
                     .map(|c| c.as_os_str().to_string_lossy().into_owned())
                     .collect();
@@ -178,6 +238,9 @@ impl Archive {
     }
 }
 
+/// The highest version of a day wins, whatever its format. The same version in
+/// both formats keeps the day (the reader refuses it as ambiguous, naming both
+/// files: [`same_version_other_format`]) and lists the other file as ignored.
 fn choose(
     days: &mut BTreeMap<NaiveDate, DayFile>,
     date: NaiveDate,
@@ -185,6 +248,13 @@ fn choose(
     version: Version,
 ) -> Option<Ignored> {
     match days.get(&date) {
+        Some(cur) if version == cur.version && cur.path != path => Some(Ignored {
+            reason: format!(
+                "v{version} in two formats: the day is ambiguous and refused (see {})",
+                cur.path.display()
+            ),
+            path,
+        }),
         None => {
             days.insert(date, DayFile { path, version });
             None
@@ -202,6 +272,19 @@ fn choose(
             reason: format!("superseded by v{}", cur.version),
         }),
     }
+}
+
+/// The file of the same day and version in the other format, beside `path`.
+pub fn same_version_other_format(path: &Path) -> Option<PathBuf> {
+    let name = path.file_name()?.to_str()?;
+    let fmt = L1Format::of_name(name)?;
+    let n = parse_l1_name(name)?;
+    let other = match fmt {
+        L1Format::Nc => L1Format::Cdf,
+        L1Format::Cdf => L1Format::Nc,
+    };
+    let p = path.with_file_name(n.file_name_as(other));
+    p.is_file().then_some(p)
 }
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -230,5 +313,12 @@ mod tests {
         assert!(parse_l1_name("mms5_afg_srvy_l1_20160702_v1.0.0.nc").is_none());
         assert!(parse_l1_name("mms3_afg_brst_l1_20160702_v1.0.0.nc").is_none());
         assert!(parse_prior_name("mms3_afg_prior_cal_v1.0.0.csv").is_some());
+        let c = parse_l1_name("mms3_afg_srvy_l1_20160702_v1.10.0.cdf").unwrap();
+        assert_eq!(c, n);
+        assert_eq!(
+            c.file_name_as(L1Format::Cdf),
+            "mms3_afg_srvy_l1_20160702_v1.10.0.cdf"
+        );
+        assert!(parse_l1_name("mms3_afg_srvy_l1_20160702_v1.10.0.h5").is_none());
     }
 }

@@ -30,6 +30,8 @@ pub enum L1Rule {
     OutOfBounds,
     EmptySeries,
     Prior,
+    /// One day and version in both encodings (contract §2a).
+    AmbiguousVersion,
 }
 
 impl L1Rule {
@@ -58,20 +60,23 @@ impl L1Rule {
             L1Rule::OutOfBounds => "out_of_bounds",
             L1Rule::EmptySeries => "empty_series",
             L1Rule::Prior => "prior_calibration",
+            L1Rule::AmbiguousVersion => "ambiguous_version",
         }
     }
 
     /// What the producer should change.
     pub fn fix(self) -> &'static str {
         match self {
-            L1Rule::NotHdf5 => "supply a NetCDF-4 (HDF5-based) file",
+            L1Rule::NotHdf5 => "supply a NetCDF-4 (HDF5-based) or a CDF file",
             L1Rule::Truncated => {
-                "the file is shorter than its HDF5 superblock says; copy it again from the producer"
+                "the file is shorter than its HDF5 superblock or CDF header says; copy it again from the producer"
             }
             L1Rule::Unreadable => {
-                "the file cannot be opened by libnetcdf; regenerate it as NetCDF-4"
+                "the file cannot be decoded; regenerate it as NetCDF-4 or CDF"
             }
-            L1Rule::BadFileName => "name it <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc",
+            L1Rule::BadFileName => {
+                "name it <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc (or .cdf)"
+            }
             L1Rule::MissingAttribute => "add the global attribute (L1 contract §2)",
             L1Rule::AttributeType => "write the attribute with the type of L1 contract §2",
             L1Rule::AttributeMismatch => {
@@ -81,7 +86,9 @@ impl L1Rule {
             L1Rule::MissingVariable => "add the variable (L1 contract §2)",
             L1Rule::VariableType => "write the variable with the type of L1 contract §2",
             L1Rule::VariableDims => "give the variable the dimensions of L1 contract §2",
-            L1Rule::Units => "set the 'units' attribute to the contract's unit",
+            L1Rule::Units => {
+                "set the 'units' attribute (CDF: 'UNITS') to the contract's unit"
+            }
             L1Rule::NotIncreasing => "sort the series and remove duplicate times",
             L1Rule::OutsideDay => "put only samples of the file's UTC day into the file",
             L1Rule::NotANumber => {
@@ -100,6 +107,9 @@ impl L1Rule {
             }
             L1Rule::EmptySeries => "the series must hold samples covering the day",
             L1Rule::Prior => "correct the prior calibration CSV (L1 contract §4)",
+            L1Rule::AmbiguousVersion => {
+                "keep one encoding of the day, or give the one to use a higher version"
+            }
         }
     }
 }
@@ -112,7 +122,7 @@ impl Serialize for L1Rule {
 }
 
 impl L1Rule {
-    pub const ALL: [L1Rule; 22] = [
+    pub const ALL: [L1Rule; 23] = [
         L1Rule::NotHdf5,
         L1Rule::Truncated,
         L1Rule::Unreadable,
@@ -135,6 +145,7 @@ impl L1Rule {
         L1Rule::OutOfBounds,
         L1Rule::EmptySeries,
         L1Rule::Prior,
+        L1Rule::AmbiguousVersion,
     ];
 }
 

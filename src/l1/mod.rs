@@ -5,15 +5,21 @@
 mod archive;
 mod error;
 mod read;
+mod read_cdf;
 mod span;
+mod write_cdf;
 
-pub use archive::{parse_l1_name, parse_prior_name, Archive, DayFile, Ignored, L1Name};
+pub use archive::{
+    parse_l1_name, parse_prior_name, same_version_other_format, Archive, DayFile, Ignored,
+    L1Format, L1Name,
+};
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 pub use read::{
     check_hdf5_container, parse_prior, read_day, read_day_aux, read_epoch_range, read_hk,
     read_prior, read_state, read_sun, validate_day, L1Read,
 };
 pub use span::{load_span, load_span_cached, AuxFilter, DayCache, L1Span};
+pub use write_cdf::write_day_cdf;
 
 use crate::io::nc::{self, Attr, Column};
 use crate::io::IoError;
@@ -79,15 +85,20 @@ impl L1Day {
         .file_name()
     }
 
-    /// Path of this day inside an archive rooted at `root`.
+    /// Path of this day's NetCDF-4 file inside an archive rooted at `root`.
     pub fn archive_path(&self, root: &Path) -> PathBuf {
+        self.archive_path_as(root, L1Format::Nc)
+    }
+
+    /// Path of this day's file in `format` inside an archive rooted at `root`.
+    pub fn archive_path_as(&self, root: &Path, format: L1Format) -> PathBuf {
         L1Name {
             spacecraft: self.spacecraft,
             instrument: self.instrument,
             date: self.date,
             version: self.version,
         }
-        .archive_path(root)
+        .archive_path_as(root, format)
     }
 }
 
@@ -103,4 +114,17 @@ pub fn write_day(path: &Path, day: &L1Day, deflate: Option<i32>) -> Result<(), I
         ("source", Attr::Str(day.source.clone())),
     ];
     nc::write_file(path, schema::l1(), &globals, &|n| day.column(n), deflate)
+}
+
+/// Write an L1 day in either encoding (contract §2 or §2a), atomically.
+pub fn write_day_as(
+    path: &Path,
+    day: &L1Day,
+    deflate: Option<i32>,
+    format: L1Format,
+) -> Result<(), IoError> {
+    match format {
+        L1Format::Nc => write_day(path, day, deflate),
+        L1Format::Cdf => write_day_cdf(path, day, deflate),
+    }
 }

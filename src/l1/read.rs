@@ -21,14 +21,14 @@ pub struct L1Read {
     pub n_fill: usize,
 }
 
-struct Ctx<'a> {
-    file: &'a Path,
-    errors: Vec<L1Error>,
-    warnings: Vec<L1Warning>,
+pub(super) struct Ctx<'a> {
+    pub(super) file: &'a Path,
+    pub(super) errors: Vec<L1Error>,
+    pub(super) warnings: Vec<L1Warning>,
 }
 
 impl Ctx<'_> {
-    fn err(&mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) {
+    pub(super) fn err(&mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) {
         self.errors.push(L1Error {
             file: self.file.to_path_buf(),
             variable: variable.to_string(),
@@ -85,7 +85,7 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
     let Some(sb) = base else {
         return Err(e(
             L1Rule::NotHdf5,
-            "no HDF5 signature: not a NetCDF-4 file (a NetCDF-3 or other file?)".into(),
+            "no HDF5 signature and no CDF magic number: neither NetCDF-4 nor CDF (a NetCDF-3 or other file?)".into(),
         ));
     };
     let b = &head[sb..];
@@ -139,7 +139,7 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
 
 /// Which variables of a day are read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Part {
+pub(super) enum Part {
     All,
     /// The aux series alone (hk, sun pulses, state), for a neighbouring day whose
     /// 10 min margins a span needs: its field samples lie outside the span.
@@ -147,7 +147,7 @@ enum Part {
 }
 
 /// Field series: the variables on the `time` dimension (epoch, b_123, range).
-fn is_field(spec: &VarSpec) -> bool {
+pub(super) fn is_field(spec: &VarSpec) -> bool {
     spec.dims.first().is_some_and(|d| d == "time")
 }
 
@@ -164,7 +164,6 @@ pub fn read_day_aux(path: &Path) -> Result<L1Read, L1Errors> {
 }
 
 fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
-    let schema = schema::l1();
     let mut cx = Ctx {
         file: path,
         errors: Vec::new(),
@@ -178,14 +177,154 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
         return Err(cx.fatal(
             "(file name)",
             L1Rule::BadFileName,
-            format!("'{fname}' is not <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc"),
+            format!("'{fname}' is not <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc (or .cdf)"),
         ));
     };
+    ambiguous(path)?;
+    let (h, mut cols) = match sniff(path) {
+        Container::Cdf => super::read_cdf::decode(&mut cx, path, part)?,
+        Container::Other => decode_nc(&mut cx, path, part)?,
+    };
+    let Header {
+        sc,
+        inst,
+        level,
+        ver,
+        source,
+        alpha,
+    } = h;
+    let source = source.unwrap_or_default();
+    let mismatch = |cx: &mut Ctx, key: &str, got: &Option<String>, want: String| {
+        if let Some(g) = got {
+            if *g != want {
+                cx.err(
+                    key,
+                    L1Rule::AttributeMismatch,
+                    format!("'{g}' but the file name says '{want}'"),
+                );
+            }
+        }
+    };
+    mismatch(&mut cx, "spacecraft", &sc, name.spacecraft.to_string());
+    mismatch(&mut cx, "instrument", &inst, name.instrument.to_string());
+    mismatch(&mut cx, "data_version", &ver, name.version.to_string());
+    if let Some(l) = &level {
+        if l != "l1" {
+            cx.err(
+                "data_level",
+                L1Rule::AttributeMismatch,
+                format!("'{l}', expected 'l1'"),
+            );
+        }
+    }
+    if !cx.errors.is_empty() {
+        return Err(L1Errors(cx.errors));
+    }
+    let take_i64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::I64(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_f32 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::F32(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_f64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::F64(v)) => v,
+        _ => Vec::new(),
+    };
+    let take_u8 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
+        Some(Values::U8(v)) => v,
+        _ => Vec::new(),
+    };
+    let triples32 = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let triples64 = |v: Vec<f64>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let day = L1Day {
+        spacecraft: name.spacecraft,
+        instrument: name.instrument,
+        date: name.date,
+        version: name.version,
+        sensor1_azimuth_deg: alpha,
+        source,
+        epoch: take_i64(&mut cols, "epoch"),
+        b_123: triples32(take_f32(&mut cols, "b_123")),
+        range: take_u8(&mut cols, "range"),
+        hk_epoch: take_i64(&mut cols, "hk_epoch"),
+        temp_sensor: take_f32(&mut cols, "temp_sensor"),
+        temp_electronics: take_f32(&mut cols, "temp_electronics"),
+        sun_epoch: take_i64(&mut cols, "sun_epoch"),
+        state_epoch: take_i64(&mut cols, "state_epoch"),
+        pos_gse: triples64(take_f64(&mut cols, "pos_gse")),
+        spin_axis_gse: triples64(take_f64(&mut cols, "spin_axis_gse")),
+    };
+    let (warnings, n_fill) = validate(path, &day, part).map_err(L1Errors)?;
+    cx.warnings.extend(warnings);
+    Ok(L1Read {
+        day,
+        warnings: cx.warnings,
+        n_fill,
+    })
+}
+
+/// The global attributes of a day as read (None where missing or mistyped:
+/// already reported).
+pub(super) struct Header {
+    pub sc: Option<String>,
+    pub inst: Option<String>,
+    pub level: Option<String>,
+    pub ver: Option<String>,
+    pub source: Option<String>,
+    pub alpha: f64,
+}
+
+pub(super) type Cols = std::collections::BTreeMap<String, Values>;
+
+/// A day that exists in both encodings with one version is refused (§2a).
+fn ambiguous(path: &Path) -> Result<(), L1Errors> {
+    match super::archive::same_version_other_format(path) {
+        None => Ok(()),
+        Some(other) => Err(L1Errors(vec![L1Error {
+            file: path.to_path_buf(),
+            variable: "(file)".into(),
+            rule: L1Rule::AmbiguousVersion,
+            detail: format!(
+                "{} holds the same day and version in the other encoding: the day is ambiguous",
+                other.display()
+            ),
+        }])),
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Container {
+    Cdf,
+    /// HDF5 or anything else: the NetCDF-4 path reports what it is.
+    Other,
+}
+
+/// The container by its first bytes, not by its name (§2a).
+fn sniff(path: &Path) -> Container {
+    let mut head = [0u8; 4];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .unwrap_or(0);
+    if n == 4 && crate::io::cdf::is_cdf_magic(head) {
+        Container::Cdf
+    } else {
+        Container::Other
+    }
+}
+
+/// A NetCDF-4 day: its global attributes and the variables of `part`.
+fn decode_nc(cx: &mut Ctx, path: &Path, part: Part) -> Result<(Header, Cols), L1Errors> {
+    let schema = schema::l1();
     check_hdf5_container(path).map_err(|e| L1Errors(vec![e]))?;
     crate::io::quiet_hdf5();
     let file = match netcdf::open(path) {
         Ok(f) => f,
-        Err(e) => return Err(cx.fatal("(file)", L1Rule::Unreadable, e.to_string())),
+        Err(e) => {
+            cx.err("(file)", L1Rule::Unreadable, e.to_string());
+            return Err(L1Errors(std::mem::take(&mut cx.errors)));
+        }
     };
 
     // Global attributes.
@@ -210,34 +349,11 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
             }
         }
     };
-    let sc = text(&mut cx, "spacecraft");
-    let inst = text(&mut cx, "instrument");
-    let level = text(&mut cx, "data_level");
-    let ver = text(&mut cx, "data_version");
-    let source = text(&mut cx, "source").unwrap_or_default();
-    let mismatch = |cx: &mut Ctx, key: &str, got: &Option<String>, want: String| {
-        if let Some(g) = got {
-            if *g != want {
-                cx.err(
-                    key,
-                    L1Rule::AttributeMismatch,
-                    format!("'{g}' but the file name says '{want}'"),
-                );
-            }
-        }
-    };
-    mismatch(&mut cx, "spacecraft", &sc, name.spacecraft.to_string());
-    mismatch(&mut cx, "instrument", &inst, name.instrument.to_string());
-    mismatch(&mut cx, "data_version", &ver, name.version.to_string());
-    if let Some(l) = &level {
-        if l != "l1" {
-            cx.err(
-                "data_level",
-                L1Rule::AttributeMismatch,
-                format!("'{l}', expected 'l1'"),
-            );
-        }
-    }
+    let sc = text(cx, "spacecraft");
+    let inst = text(cx, "instrument");
+    let level = text(cx, "data_level");
+    let ver = text(cx, "data_version");
+    let source = text(cx, "source");
     let alpha = match file.attribute("sensor1_azimuth_deg").map(|a| a.value()) {
         None => {
             cx.err(
@@ -289,65 +405,29 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
     }
 
     // Variables: presence, type, dims, units; then the values.
-    let mut cols: std::collections::BTreeMap<String, Values> = Default::default();
+    let mut cols = Cols::default();
     for spec in &schema.variables {
         if part == Part::Aux && is_field(spec) {
             continue;
         }
-        if let Some(v) = read_var(&mut cx, &file, schema, spec) {
+        if let Some(v) = read_var(cx, &file, schema, spec) {
             cols.insert(spec.name.clone(), v);
         }
     }
-    if !cx.errors.is_empty() {
-        return Err(L1Errors(cx.errors));
-    }
-    let take_i64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::I64(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_f32 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::F32(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_f64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::F64(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_u8 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::U8(v)) => v,
-        _ => Vec::new(),
-    };
-    let triples32 = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let triples64 = |v: Vec<f64>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let day = L1Day {
-        spacecraft: name.spacecraft,
-        instrument: name.instrument,
-        date: name.date,
-        version: name.version,
-        sensor1_azimuth_deg: alpha,
-        source,
-        epoch: take_i64(&mut cols, "epoch"),
-        b_123: triples32(take_f32(&mut cols, "b_123")),
-        range: take_u8(&mut cols, "range"),
-        hk_epoch: take_i64(&mut cols, "hk_epoch"),
-        temp_sensor: take_f32(&mut cols, "temp_sensor"),
-        temp_electronics: take_f32(&mut cols, "temp_electronics"),
-        sun_epoch: take_i64(&mut cols, "sun_epoch"),
-        state_epoch: take_i64(&mut cols, "state_epoch"),
-        pos_gse: triples64(take_f64(&mut cols, "pos_gse")),
-        spin_axis_gse: triples64(take_f64(&mut cols, "spin_axis_gse")),
-    };
-    drop(file);
-    let (warnings, n_fill) = validate(path, &day, part).map_err(L1Errors)?;
-    cx.warnings.extend(warnings);
-    Ok(L1Read {
-        day,
-        warnings: cx.warnings,
-        n_fill,
-    })
+    Ok((
+        Header {
+            sc,
+            inst,
+            level,
+            ver,
+            source,
+            alpha,
+        },
+        cols,
+    ))
 }
 
-enum Values {
+pub(super) enum Values {
     I64(Vec<i64>),
     F32(Vec<f32>),
     F64(Vec<f64>),
@@ -937,6 +1017,10 @@ fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
         errors: Vec::new(),
         warnings: Vec::new(),
     };
+    ambiguous(path)?;
+    if sniff(path) == Container::Cdf {
+        return super::read_cdf::read_some(path, names);
+    }
     check_hdf5_container(path).map_err(|e| L1Errors(vec![e]))?;
     crate::io::quiet_hdf5();
     let file = match netcdf::open(path) {

@@ -95,6 +95,8 @@ pub struct SimConfig {
     pub rate_fast: f64,
     /// zlib level of the NetCDF files (None: uncompressed).
     pub deflate: Option<i32>,
+    /// Encoding of the L1 files (contract §2 or §2a); the truth stays NetCDF-4.
+    pub l1_format: l1::L1Format,
 }
 
 impl SimConfig {
@@ -111,6 +113,7 @@ impl SimConfig {
             rate_slow: 8.0,
             rate_fast: 16.0,
             deflate: Some(1),
+            l1_format: l1::L1Format::Nc,
         }
     }
 }
@@ -326,13 +329,13 @@ pub fn simulate(
         .sum();
     progress(0, run.total);
     let (tx, rx) = std::sync::mpsc::sync_channel::<WriteJob>(2);
-    let deflate = cfg.deflate;
+    let (deflate, l1_format) = (cfg.deflate, cfg.l1_format);
     let (outs, written) = std::thread::scope(|scope| {
         let writer = scope.spawn(move || -> Result<(), SimError> {
             let (mut busy_l1, mut busy_truth) = (0.0, 0.0);
             for job in rx {
                 let t0 = std::time::Instant::now();
-                l1::write_day(&job.l1_path, &job.l1, deflate)?;
+                l1::write_day_as(&job.l1_path, &job.l1, deflate, l1_format)?;
                 let t1 = std::time::Instant::now();
                 truth::write_truth_day(&job.truth_path, &job.truth, deflate)?;
                 busy_l1 += (t1 - t0).as_secs_f64();
@@ -944,7 +947,7 @@ fn inst_day(
         pos_gse: p.state_pos[st.clone()].to_vec(),
         spin_axis_gse: p.state_axis[st].to_vec(),
     };
-    let l1_path = l1day.archive_path(&run.l1_root);
+    let l1_path = l1day.archive_path_as(&run.l1_root, run.cfg.l1_format);
     if let Err(errs) = l1::validate_day(&l1_path, &l1day) {
         let msg: Vec<String> = errs.iter().map(|e| e.to_string()).collect();
         return Err(SimError::Invalid(msg.join("; ")));

@@ -47,6 +47,8 @@ pub struct FileInfo {
     pub file_compressed: bool,
     pub copyright: String,
     pub leap_second_last_updated: i32,
+    /// GDR `eof`: the end of the (uncompressed) file the library wrote.
+    pub eof: u64,
 }
 
 /// Attribute scope.
@@ -335,7 +337,14 @@ impl CdfFile {
             be_i32(&h[0..4]) as i64
         };
         let typ = be_i32(&h[w..w + 4]);
-        if size < w as i64 + 4 || (size as u64) > self.len - off {
+        if size >= w as i64 + 4 && (size as u64) > self.len - off {
+            return Err(CdfError::OutOfBounds {
+                offset: off,
+                len: size as u64,
+                file_len: self.len,
+            });
+        }
+        if size < w as i64 + 4 {
             return Err(malformed(
                 off,
                 format!("record size {size} invalid for file length {}", self.len),
@@ -382,6 +391,7 @@ impl CdfFile {
                 file_compressed: false,
                 copyright: String::new(),
                 leap_second_last_updated: -1,
+                eof: 0,
             },
             vars: Vec::new(),
             attrs: Vec::new(),
@@ -505,6 +515,7 @@ impl CdfFile {
         let rvdr_head = gdr.ptr(gdr.at(0, 0))?;
         let zvdr_head = gdr.ptr(gdr.at(1, 0))?;
         let adr_head = gdr.ptr(gdr.at(2, 0))?;
+        self.info.eof = gdr.ptr(gdr.at(3, 0))?;
         let r_num_dims = gdr.i32(gdr.at(4, 3))?;
         // A reserved field in CDF 2.
         self.info.leap_second_last_updated = if self.w == 8 {

@@ -114,6 +114,11 @@ impl DataType {
         }
     }
 
+    /// The type of a CDF library name, e.g. `CDF_REAL4`.
+    pub fn from_name(name: &str) -> Option<DataType> {
+        DataType::ALL.iter().copied().find(|t| t.name() == name)
+    }
+
     pub fn is_char(self) -> bool {
         matches!(self, DataType::Char | DataType::Uchar)
     }
