@@ -73,10 +73,16 @@ clean:
 	$(CARGO) clean
 	rm -rf build
 
-# CDF codec throughput beside cdflib on the same data (not a test).
-bench-cdf: deps venv
+# CDF codec throughput beside cdflib on the same data, and one simulated L1 day
+# (mms1 AFG, 8/16 S/s) read as CDF beside NetCDF-4 and beside cdflib (not a test).
+BENCH_L1 := build/bench_cdf_l1
+bench-cdf: release venv
 	$(CARGO) run --release --example cdf_bench 1382400 6 build/bench_cdf.cdf
 	$(PY) tests/python/bench_cdf_cdflib.py build/bench_cdf.cdf
+	rm -rf $(BENCH_L1)
+	$(BIN) simulate --out $(BENCH_L1)/sim --phase 1x --start 2016-07-02 --days 1 --spacecraft mms1 --instruments afg --seed 1
+	$(CARGO) run --release --example cdf_l1_bench -- $(BENCH_L1)/sim/l1/mms1/afg/srvy/l1/2016/07/mms1_afg_srvy_l1_20160702_v1.0.0.nc $(BENCH_L1)/cdf 5
+	$(PY) tests/python/bench_cdf_l1_cdflib.py $(BENCH_L1)/cdf/mms1_afg_srvy_l1_20160702_v1.0.0.cdf 3
 
 # Reprocessing throughput, peak RSS, 1 vs 2 threads, the nccopy I/O floor, 4 vs 8
 # days, on a simulated Phase 1X week of all 8 instruments at 8/16 S/s, cached under
@@ -96,7 +102,7 @@ accuracy: release
 # flags (AddressSanitizer); `FUZZ_SANITIZER=none` builds without it. See docs/reliability.md.
 FUZZ_SECONDS ?= 60
 FUZZ_SANITIZER ?= address
-FUZZ_TARGETS := cdf_read table_csv prior_csv provenance_json l1_validate
+FUZZ_TARGETS := cdf_read l1_cdf table_csv prior_csv provenance_json l1_validate
 FUZZ := RUSTC_BOOTSTRAP=1 $(CARGO) fuzz
 
 fuzz-build: deps

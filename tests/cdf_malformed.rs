@@ -253,10 +253,12 @@ fn absurd_sizes_are_refused_before_allocating() {
         CdfFile::from_bytes(b"hello world!".to_vec()),
         Err(CdfError::NotCdf(..))
     ));
+    // A CDF 3 file whose magic number says CDF 2.6: read with 4-byte offsets,
+    // its CDR is inconsistent (an error, not a panic or wrong values).
     let mut v2 = good.clone();
     v2[..4].copy_from_slice(&0xCDF2_6002u32.to_be_bytes());
     assert!(matches!(
         CdfFile::from_bytes(v2),
-        Err(CdfError::Unsupported(_))
+        Err(CdfError::Malformed { .. })
     ));
 }

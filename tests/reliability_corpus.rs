@@ -373,21 +373,43 @@ fn report_instrument(r: &Run) -> Value {
 }
 
 /// Check one case; every failure is a message.
-fn check_case(fx: &Fixture, c: &Case, k: usize, worker_gap_out: &Path) -> Result<String, String> {
-    let dir = fx.dir.join(format!("case{k:03}"));
+/// `rel` with the CDF extension in place of `.nc` (contract §2a).
+fn as_cdf(rel: &str) -> String {
+    match rel.strip_suffix(".nc") {
+        Some(stem) => format!("{stem}.cdf"),
+        None => rel.to_string(),
+    }
+}
+
+/// Check one case (its CDF encoding where `cdf`, among NetCDF-4 good days).
+fn check_case(
+    fx: &Fixture,
+    c: &Case,
+    k: usize,
+    worker_gap_out: &Path,
+    cdf: bool,
+) -> Result<String, String> {
+    let dir = fx
+        .dir
+        .join(format!("case{k:03}{}", if cdf { "-cdf" } else { "" }));
     let _ = std::fs::remove_dir_all(&dir);
     let with_bad = !matches!(c.place, Place::BadDay);
     let root = good_archive(&dir, with_bad);
+    let enc = |rel: String| if cdf { as_cdf(&rel) } else { rel };
     let target = match &c.place {
-        Place::BadDay => root.join(l1_rel(BAD)),
+        Place::BadDay => root.join(enc(l1_rel(BAD))),
         Place::Prior => root.join(PRIOR_REL),
-        Place::Extra(rel) => root.join(rel),
+        Place::Extra(rel) => root.join(enc(rel.clone())),
     };
     if target.exists() {
         std::fs::remove_file(&target).unwrap();
     }
     std::fs::create_dir_all(target.parent().unwrap()).unwrap();
-    h5(|| (c.build)(&target));
+    match (cdf, &c.build_cdf) {
+        (false, _) => h5(|| (c.build)(&target)),
+        (true, Some(b)) => b(&target),
+        (true, None) => return Err(format!("{}: no CDF encoding", c.name)),
+    }
     let what = &c.name;
     let v = validate(&root)?;
     let vj = v.json();
@@ -645,7 +667,7 @@ fn check_accounting(i: &Value, what: &str) -> Result<(), String> {
 /// The tests of this file share one set-up; the last one to finish removes it.
 static FIXTURE: std::sync::OnceLock<Fixture> = std::sync::OnceLock::new();
 static FINISHED: AtomicUsize = AtomicUsize::new(0);
-const N_TESTS: usize = 3;
+const N_TESTS: usize = 4;
 
 fn fixture() -> &'static Fixture {
     FIXTURE.get_or_init(setup)
@@ -734,6 +756,18 @@ fn setup() -> Fixture {
 
 #[test]
 fn bad_input_corpus() {
+    run_corpus(false);
+}
+
+/// The same corpus with each bad file in its CDF encoding (contract §2a): the
+/// same rule for the same fault. NetCDF-only faults (NetCDF-3, HDF5 without
+/// NetCDF, a renamed dimension) and the priors (no L1 file) are left out.
+#[test]
+fn bad_input_corpus_in_cdf() {
+    run_corpus(true);
+}
+
+fn run_corpus(cdf: bool) {
     let t0 = Instant::now();
     let fx = fixture();
     let good = testdata().join(l1_rel(BAD));
@@ -757,6 +791,9 @@ fn bad_input_corpus() {
         ],
     };
     let mut cases = corpus::cases(&day, &good, &prior, &truth);
+    if cdf {
+        cases.retain(|c| c.build_cdf.is_some());
+    }
     // FGMCAL_CORPUS=substring runs only the matching cases (debugging).
     if let Ok(f) = std::env::var("FGMCAL_CORPUS") {
         cases.retain(|c| c.name.contains(&f));
@@ -775,7 +812,8 @@ fn bad_input_corpus() {
     }
     let names: BTreeSet<&str> = cases.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names.len(), cases.len(), "case names must be unique");
-    println!("{} corpus cases: {by_kind:?}", cases.len());
+    let enc = if cdf { "CDF" } else { "NetCDF-4" };
+    println!("{} corpus cases in {enc}: {by_kind:?}", cases.len());
     // The slow cases (full runs) first, so that the workers finish together.
     let mut order: Vec<usize> = (0..cases.len()).collect();
     order.sort_by_key(|&i| matches!(cases[i].expect, Expect::Rejected { .. }));
@@ -785,14 +823,16 @@ fn bad_input_corpus() {
         for w in 0..WORKERS {
             let (cases, order, next, failures) = (&cases, &order, &next, &failures);
             s.spawn(move || {
-                let gap_out = fx.dir.join(format!("gap-out-{w}"));
+                let gap_out = fx
+                    .dir
+                    .join(format!("gap-out-{w}{}", if cdf { "-cdf" } else { "" }));
                 copy_tree(&fx.gap_out, &gap_out);
                 loop {
                     let n = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&k) = order.get(n) else { break };
                     let c = &cases[k];
                     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        check_case(fx, c, k, &gap_out)
+                        check_case(fx, c, k, &gap_out, cdf)
                     }));
                     match r {
                         Ok(Ok(t)) => println!("ok   {:45} {t}", c.name),
@@ -814,7 +854,7 @@ fn bad_input_corpus() {
     });
     let failures = failures.into_inner().unwrap();
     println!(
-        "{} cases, {} failed, {:.0} s",
+        "{enc}: {} cases, {} failed, {:.0} s",
         cases.len(),
         failures.len(),
         t0.elapsed().as_secs_f64()

@@ -192,6 +192,91 @@ impl FileModel {
         }
     }
 
+    /// Write as CDF (L1 contract §2a) through the in-house codec's generic
+    /// writer: a variable whose first dimension is a time dimension (`*time*`)
+    /// is record-varying with `DEPEND_0` naming the time variable of that
+    /// dimension (the dimension's own name where there is none), the other
+    /// dimensions are CDF dimensions; `units` becomes `UNITS`, `_FillValue` is
+    /// dropped; int64 is CDF_TIME_TT2000. GZIP level 1, MD5 checksum.
+    pub fn write_cdf(&self, path: &Path) {
+        use fgmcal::io::cdf::{CdfValues as V, CdfWriter, DataType, VarSpec, WriterOptions};
+        let _ = std::fs::remove_file(path);
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(path)
+            .unwrap();
+        let mut w = CdfWriter::new(file, WriterOptions::default()).unwrap();
+        let val = |a: &AttrV| match a {
+            AttrV::Str(x) => V::text(x),
+            AttrV::F64(x) => V::Real8(vec![*x]),
+            AttrV::F32(x) => V::Real4(vec![*x]),
+            AttrV::I32(x) => V::Int4(vec![*x]),
+            AttrV::F64s(x) => V::Real8(x.clone()),
+        };
+        for (k, a) in &self.globals {
+            w.global_attr(k, vec![val(a)]).unwrap();
+        }
+        let dim_len = |n: &str| self.dims.iter().find(|d| d.0 == n).map(|d| d.1).unwrap();
+        let is_rec = |d: &str| d.contains("time");
+        let time_var = |d: &str| {
+            self.vars
+                .iter()
+                .find(|v| v.dims == [d.to_string()] && v.name.ends_with("epoch"))
+                .map_or(d.to_string(), |v| v.name.clone())
+        };
+        let mut ids = Vec::new();
+        for v in &self.vars {
+            let dt = match &v.data {
+                Data::I64(_) => DataType::TimeTt2000,
+                Data::I32(_) => DataType::Int4,
+                Data::F32(_) => DataType::Real4,
+                Data::F64(_) => DataType::Real8,
+                Data::U8(_) => DataType::Uint1,
+            };
+            let rec = v.dims.first().is_some_and(|d| is_rec(d));
+            let dims: Vec<usize> = v
+                .dims
+                .iter()
+                .skip(usize::from(rec))
+                .map(|d| dim_len(d))
+                .collect();
+            let mut spec = VarSpec::new(&v.name, dt).dims(&dims).gzip(1);
+            if !rec {
+                spec = spec.nrv();
+            }
+            let id = w.add_var(spec).unwrap();
+            if rec && !v.name.ends_with("epoch") {
+                w.var_attr(id, "DEPEND_0", V::text(&time_var(&v.dims[0])))
+                    .unwrap();
+            }
+            for (k, a) in &v.attrs {
+                match k.as_str() {
+                    "units" => w.var_attr(id, "UNITS", val(a)).unwrap(),
+                    "_FillValue" => {}
+                    "FILLVAL" => w.var_attr_own_type(id, k, val(a)).unwrap(),
+                    _ => w.var_attr(id, k, val(a)).unwrap(),
+                }
+            }
+            ids.push(id);
+        }
+        for (v, id) in self.vars.iter().zip(ids) {
+            if v.data.len() == 0 {
+                continue;
+            }
+            match &v.data {
+                Data::I64(x) => w.append_records(id, x).unwrap(),
+                Data::I32(x) => w.append_records(id, x).unwrap(),
+                Data::F32(x) => w.append_records(id, x).unwrap(),
+                Data::F64(x) => w.append_records(id, x).unwrap(),
+                Data::U8(x) => w.append_records(id, x).unwrap(),
+            }
+        }
+        w.finish().unwrap();
+    }
+
     /// Write as NetCDF-4 (deflate 1). Panics on a model the library cannot write:
     /// that is a bug in the case, not in fgmcal.
     pub fn write(&self, path: &Path) {
@@ -296,6 +381,9 @@ pub struct Case {
     pub place: Place,
     pub expect: Expect,
     pub build: Build,
+    /// The same fault in the CDF encoding (L1 contract §2a), where it has one;
+    /// its file goes at the place with `.cdf` for `.nc`.
+    pub build_cdf: Option<Build>,
 }
 
 fn case(name: impl Into<String>, place: Place, expect: Expect, build: Build) -> Case {
@@ -304,7 +392,17 @@ fn case(name: impl Into<String>, place: Place, expect: Expect, build: Build) -> 
         place,
         expect,
         build,
+        build_cdf: None,
     }
+}
+
+/// Faults that only NetCDF-4 can hold (a CDF has no dimension names).
+const NETCDF_ONLY: [&str; 1] = ["variable/missing-dimension-comp"];
+
+/// The good file's bytes in each encoding.
+struct Goods {
+    nc: Vec<u8>,
+    cdf: Vec<u8>,
 }
 
 fn rej(rule: &'static str, variable: &'static str) -> Expect {
@@ -319,7 +417,9 @@ fn model_case(
     f: impl Fn(&mut FileModel) + Send + Sync + 'static,
 ) -> Case {
     let base = FileModel::from_day(day);
-    case(
+    let f = std::sync::Arc::new(f);
+    let (b2, f2) = (base.clone(), f.clone());
+    let mut c = case(
         name,
         Place::BadDay,
         expect,
@@ -328,7 +428,13 @@ fn model_case(
             f(&mut m);
             m.write(p)
         }),
-    )
+    );
+    c.build_cdf = Some(Box::new(move |p| {
+        let mut m = b2.clone();
+        f2(&mut m);
+        m.write_cdf(p)
+    }));
+    c
 }
 
 /// A case that writes the day after `f` changed its values.
@@ -339,7 +445,9 @@ fn day_case(
     f: impl Fn(&mut L1Day) + Send + Sync + 'static,
 ) -> Case {
     let base = day.clone();
-    case(
+    let f = std::sync::Arc::new(f);
+    let (b2, f2) = (base.clone(), f.clone());
+    let mut c = case(
         name,
         Place::BadDay,
         expect,
@@ -348,23 +456,35 @@ fn day_case(
             f(&mut d);
             FileModel::from_day(&d).write(p)
         }),
-    )
+    );
+    c.build_cdf = Some(Box::new(move |p| {
+        let mut d = b2.clone();
+        f2(&mut d);
+        FileModel::from_day(&d).write_cdf(p)
+    }));
+    c
 }
 
 /// A case that writes the good file's bytes after `f` changed them.
 fn bytes_case(
     name: impl Into<String>,
-    good: &Path,
+    good: &Goods,
     expect: Expect,
     f: impl Fn(Vec<u8>) -> Vec<u8> + Send + Sync + 'static,
 ) -> Case {
-    let bytes = std::fs::read(good).unwrap();
-    case(
+    let (bytes, cdf) = (good.nc.clone(), good.cdf.clone());
+    let f = std::sync::Arc::new(f);
+    let f2 = f.clone();
+    let mut c = case(
         name,
         Place::BadDay,
         expect,
         Box::new(move |p| std::fs::write(p, f(bytes.clone())).unwrap()),
-    )
+    );
+    c.build_cdf = Some(Box::new(move |p| {
+        std::fs::write(p, f2(cdf.clone())).unwrap()
+    }));
+    c
 }
 
 fn prior_case(name: &str, prior: &str, variable: &'static str, f: fn(&str) -> String) -> Case {
@@ -432,6 +552,20 @@ pub struct Truth {
 /// archive's prior calibration text, `truth` the simulator's truth of the day.
 pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> {
     let mut v: Vec<Case> = Vec::new();
+    let goods = {
+        let tmp = std::env::temp_dir().join(format!(
+            "fgmcal-corpus-good-{}-{:?}.cdf",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        FileModel::from_day(day).write_cdf(&tmp);
+        let cdf = std::fs::read(&tmp).unwrap();
+        let _ = std::fs::remove_file(&tmp);
+        Goods {
+            nc: std::fs::read(good).unwrap(),
+            cdf,
+        }
+    };
     let t0 = fgmcal::time::Tt2000::from_date(day.date).unwrap().0;
 
     // Control: the same day through this independent writer is accepted.
@@ -439,29 +573,31 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
 
     // --- Container: truncated, empty, not HDF5, HDF5 but not NetCDF-4.
     let len = std::fs::metadata(good).unwrap().len() as usize;
-    for cut in [len / 2, len - 1, len / 10, 4096, 100, 20, 8] {
+    // Cut at a share of the file's own length (the CDF form is shorter), or at a size.
+    let at = |k: usize, n: usize| [n / 2, n - 1, n / 10, 4096, 100, 20, 8][k].min(n);
+    for k in 0..7 {
         v.push(bytes_case(
-            format!("container/truncated-{cut}"),
-            good,
+            format!("container/truncated-{}", at(k, len)),
+            &goods,
             rej("truncated", "(file)"),
-            move |b| b[..cut].to_vec(),
+            move |b| b[..at(k, b.len())].to_vec(),
         ));
     }
     v.push(bytes_case(
         "container/zero-length",
-        good,
+        &goods,
         rej("truncated", "(file)"),
         |_| Vec::new(),
     ));
     v.push(bytes_case(
         "container/text",
-        good,
+        &goods,
         rej("not_hdf5", "(file)"),
         |_| b"epoch,b1,b2,b3\n0,1,2,3\n".to_vec(),
     ));
     v.push(bytes_case(
         "container/random-bytes",
-        good,
+        &goods,
         rej("not_hdf5", "(file)"),
         |b| {
             let mut x = 0x2545_f491_4f6c_dd1du64;
@@ -475,10 +611,11 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
                 .collect()
         },
     ));
+    // A CDF magic number and nothing of a CDF after it.
     v.push(bytes_case(
         "container/cdf-file",
-        good,
-        rej("not_hdf5", "(file)"),
+        &goods,
+        rej("unreadable", "(file)"),
         |_| {
             let mut b = vec![0xCD, 0xF3, 0x00, 0x01, 0x00, 0x00, 0xFF, 0xFF];
             b.resize(4096, 0);
@@ -518,7 +655,7 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
     // A deflated chunk with its bytes scrambled: the container is whole, the data not.
     v.push(bytes_case(
         "container/corrupt-chunk",
-        good,
+        &goods,
         rej("unreadable", "b_123"),
         scramble_middle,
     ));
@@ -1175,7 +1312,8 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
     );
     {
         let b = std::fs::read(good).unwrap();
-        v.push(case(
+        let c = goods.cdf.clone();
+        let mut x = case(
             "archive/name-without-version",
             Place::Extra(format!(
                 "{dir}/{}_{}_srvy_l1_{date}.nc",
@@ -1183,15 +1321,20 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
             )),
             Expect::Ignored,
             Box::new(move |p| std::fs::write(p, &b).unwrap()),
-        ));
+        );
+        x.build_cdf = Some(Box::new(move |p| std::fs::write(p, &c).unwrap()));
+        v.push(x);
         let b = std::fs::read(good).unwrap();
         let name = good.file_name().unwrap().to_string_lossy().into_owned();
-        v.push(case(
+        let c = goods.cdf.clone();
+        let mut x = case(
             "archive/misplaced-l1-file",
             Place::Extra(format!("{}/{}/{name}", day.spacecraft, day.instrument)),
             Expect::Ignored,
             Box::new(move |p| std::fs::write(p, &b).unwrap()),
-        ));
+        );
+        x.build_cdf = Some(Box::new(move |p| std::fs::write(p, &c).unwrap()));
+        v.push(x);
         v.push(case(
             "archive/stray-text-file",
             Place::Extra(format!("{dir}/README.txt")),
@@ -1294,6 +1437,11 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
     v.push(prior_case("binary", prior, "#", |_| {
         "# \u{1}\u{2}\u{3}\n".into()
     }));
+    for c in &mut v {
+        if NETCDF_ONLY.contains(&c.name.as_str()) {
+            c.build_cdf = None;
+        }
+    }
     v
 }
 
