@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// L1 files (.nc), prior calibrations (.csv) or archive roots (directories).
+    /// L1 files (.nc or .cdf), prior calibrations (.csv) or archive roots (directories).
     #[arg(required = true)]
     paths: Vec<PathBuf>,
     /// Machine-readable report on stdout.

@@ -56,14 +56,16 @@ fn open(cx: &mut Ctx, path: &Path) -> Result<CdfFile, L1Errors> {
         }
     };
     let i = f.info();
-    if !i.file_compressed && i.eof > f.file_len() {
+    // The MD5 checksum, where the CDR announces one, follows the GDR's eof.
+    let want = i.eof + if i.md5 { 16 } else { 0 };
+    if !i.file_compressed && want > f.file_len() {
         cx.err(
             "(file)",
             L1Rule::Truncated,
             format!(
-                "{} bytes on disk, the CDF header says {}",
+                "{} bytes on disk, the CDF header says {want}{}",
                 f.file_len(),
-                i.eof
+                if i.md5 { " with its checksum" } else { "" }
             ),
         );
         return Err(L1Errors(std::mem::take(&mut cx.errors)));
