@@ -82,7 +82,7 @@ bench-cdf: release venv
 	rm -rf $(BENCH_L1)
 	$(BIN) simulate --out $(BENCH_L1)/sim --phase 1x --start 2016-07-02 --days 1 --spacecraft mms1 --instruments afg --seed 1
 	$(CARGO) run --release --example cdf_l1_bench -- $(BENCH_L1)/sim/l1/mms1/afg/srvy/l1/2016/07/mms1_afg_srvy_l1_20160702_v1.0.0.nc $(BENCH_L1)/cdf 5
-	$(PY) tests/python/bench_cdf_l1_cdflib.py $(BENCH_L1)/cdf/mms1_afg_srvy_l1_20160702_v1.0.0.cdf 3
+	$(PY) tests/python/bench_cdf_l1_cdflib.py $(BENCH_L1)/cdf/gzip1/mms1_afg_srvy_l1_20160702_v1.0.0.cdf 3
 
 # Reprocessing throughput, peak RSS, 1 vs 2 threads, the nccopy I/O floor, 4 vs 8
 # days, on a simulated Phase 1X week of all 8 instruments at 8/16 S/s, cached under

@@ -25,31 +25,42 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let reps: usize = a.get(3).map_or(Ok(5), |s| s.parse())?;
     let day = fgmcal::l1::read_day(&nc)?.day;
-    // In a folder of its own: beside the .nc of its version the day is ambiguous.
-    std::fs::create_dir_all(&out)?;
-    let cdf = out.join(
-        day.archive_path_as(std::path::Path::new(""), fgmcal::l1::L1Format::Cdf)
-            .file_name()
-            .ok_or("no file name")?,
-    );
-    fgmcal::l1::write_day_cdf(&cdf, &day, Some(1))?;
     let n = day.epoch.len();
     let payload = (n * (8 + 12 + 1)
         + day.hk_epoch.len() * 16
         + day.sun_epoch.len() * 8
         + day.state_epoch.len() * 56) as f64
         / 1e6;
-    let (snc, scdf) = (
-        std::fs::metadata(&nc)?.len() as f64 / 1e6,
-        std::fs::metadata(&cdf)?.len() as f64 / 1e6,
-    );
-    println!("one L1 day: {n} samples, {payload:.1} MB of values; NetCDF-4 {snc:.1} MB, CDF {scdf:.1} MB on disk");
+    let snc = std::fs::metadata(&nc)?.len() as f64 / 1e6;
+    println!("one L1 day: {n} samples, {payload:.1} MB of values; NetCDF-4 {snc:.1} MB on disk");
     let t_nc = best(reps, || {
         fgmcal::l1::read_day(&nc).map(|r| r.day.epoch.len())
     });
-    let t_cdf = best(reps, || {
-        fgmcal::l1::read_day(&cdf).map(|r| r.day.epoch.len())
-    });
+    println!(
+        "read_day NetCDF-4 (deflate 1, shuffle):  {t_nc:.3} s, {:.0} MB/s of values",
+        payload / t_nc
+    );
+    // Each CDF form in a folder of its own: beside the .nc of its version the day is ambiguous.
+    let name = day
+        .archive_path_as(std::path::Path::new(""), fgmcal::l1::L1Format::Cdf)
+        .file_name()
+        .ok_or("no file name")?
+        .to_owned();
+    let mut cdf = out.join("gzip1").join(&name);
+    for (tag, level) in [("none", None), ("gzip6", Some(6)), ("gzip1", Some(1))] {
+        let dir = out.join(tag);
+        std::fs::create_dir_all(&dir)?;
+        let p = dir.join(&name);
+        fgmcal::l1::write_day_cdf(&p, &day, level)?;
+        let size = std::fs::metadata(&p)?.len() as f64 / 1e6;
+        let t = best(reps, || fgmcal::l1::read_day(&p).map(|r| r.day.epoch.len()));
+        println!(
+            "read_day CDF ({tag:5}, {size:5.1} MB on disk): {t:.3} s, {:.0} MB/s of values ({:.2}x the NetCDF-4 time)",
+            payload / t,
+            t / t_nc
+        );
+        cdf = p;
+    }
     let t_raw = best(reps, || {
         let f = CdfFile::open(&cdf).unwrap();
         let names: Vec<String> = f.variables().iter().map(|v| v.name.clone()).collect();
@@ -59,16 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .sum::<usize>()
     });
     println!(
-        "read_day NetCDF-4: {t_nc:.3} s, {:.0} MB/s of values",
-        payload / t_nc
-    );
-    println!(
-        "read_day CDF:      {t_cdf:.3} s, {:.0} MB/s of values ({:.2}x the NetCDF-4 time)",
-        payload / t_cdf,
-        t_cdf / t_nc
-    );
-    println!(
-        "CDF decode alone (all variables, no rules): {t_raw:.3} s, {:.0} MB/s",
+        "CDF (gzip1) decode alone (all variables, no rules): {t_raw:.3} s, {:.0} MB/s",
         payload / t_raw
     );
     println!("best of {reps}; {}", cdf.display());

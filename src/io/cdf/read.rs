@@ -4,6 +4,7 @@ use super::codec::{decompress, CTYPE_AHUFF, CTYPE_GZIP, CTYPE_HUFF, CTYPE_RLE};
 use super::error::{malformed, CdfError};
 use super::format::*;
 use super::types::{decode_values, CdfElem, CdfValues, Compression, DataType, SparseRecords};
+use rayon::prelude::*;
 use std::collections::HashSet;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -961,12 +962,15 @@ impl CdfFile {
         if pad.is_empty() {
             return Err(malformed(0, format!("pad value of {:?}", v.name)));
         }
-        let mut out: Vec<T> = pad
-            .iter()
-            .copied()
-            .cycle()
-            .take(n_rec as usize * epr)
-            .collect();
+        let mut out: Vec<T> = match pad.as_slice() {
+            [p] => vec![*p; n_rec as usize * epr],
+            _ => pad
+                .iter()
+                .copied()
+                .cycle()
+                .take(n_rec as usize * epr)
+                .collect(),
+        };
         if n_rec == 0 {
             return Ok(out);
         }
@@ -974,6 +978,8 @@ impl CdfFile {
         let entries = self.leaf_entries(v)?;
         // Coverage of [start,end) by physical records, to apply sparse "previous".
         let mut covered: Vec<(u64, u64)> = Vec::new();
+        // Blocks to decode: (first, last, offset, lo, hi).
+        let mut jobs: Vec<(u64, u64, u64, u64, u64)> = Vec::new();
         let mut prev_last: Option<u64> = None;
         let mut prev_phys: Option<(u64, u64)> = None; // last physical record before `start`: (rec, entry offset)
         for &(first, last, off) in &entries {
@@ -999,12 +1005,29 @@ impl CdfFile {
             }
             let lo = first.max(start);
             let hi = last_valid.min(end - 1);
-            let block = self.block_bytes(v, off, first, last, lo, hi, rec_bytes)?;
-            let dst = &mut out[((lo - start) as usize * epr)..((hi - start + 1) as usize * epr)];
-            for (o, c) in dst.iter_mut().zip(block.chunks_exact(T::SIZE)) {
-                *o = T::get(c, big);
-            }
+            jobs.push((first, last, off, lo, hi));
             covered.push((lo, hi));
+        }
+        // Compressed blocks inflate on all cores (they are independent), a
+        // batch at a time so that at most a batch of raw blocks is held.
+        let parallel = v.compression != Compression::None && jobs.len() > 1;
+        for batch in jobs.chunks(if parallel { 64 } else { 1 }) {
+            let decode = |&(first, last, off, lo, hi): &(u64, u64, u64, u64, u64)| {
+                self.block_bytes(v, off, first, last, lo, hi, rec_bytes)
+            };
+            let blocks: Vec<Result<Vec<u8>, CdfError>> = if parallel {
+                batch.par_iter().map(decode).collect()
+            } else {
+                batch.iter().map(decode).collect()
+            };
+            for (&(_, _, _, lo, hi), block) in batch.iter().zip(blocks) {
+                let block = block?;
+                let dst =
+                    &mut out[((lo - start) as usize * epr)..((hi - start + 1) as usize * epr)];
+                for (o, c) in dst.iter_mut().zip(block.chunks_exact(T::SIZE)) {
+                    *o = T::get(c, big);
+                }
+            }
         }
         if v.sparse == SparseRecords::Previous {
             // Gaps repeat the nearest earlier physical record.
