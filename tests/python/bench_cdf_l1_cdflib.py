@@ -17,7 +17,7 @@ def main(path, reps):
         c = cdflib.CDF(path)
         nbytes = sum(c.varget(v).nbytes for v in c.cdf_info().zVariables)
         best = min(best, time.perf_counter() - t)
-    print(f"cdflib, every variable of the CDF day: {best:.3} s, {nbytes / 1e6 / best:.0} MB/s of values (best of {reps})")
+    print(f"cdflib, every variable of the CDF day: {best:.3f} s, {nbytes / 1e6 / best:.0f} MB/s of values (best of {reps})")
 
 
 if __name__ == "__main__":
