@@ -114,6 +114,11 @@ impl DataType {
         }
     }
 
+    /// The type of a CDF library name, e.g. `CDF_REAL4`.
+    pub fn from_name(name: &str) -> Option<DataType> {
+        DataType::ALL.iter().copied().find(|t| t.name() == name)
+    }
+
     pub fn is_char(self) -> bool {
         matches!(self, DataType::Char | DataType::Uchar)
     }
@@ -596,8 +601,13 @@ pub enum Compression {
     None,
     /// GZIP (CDF compression type 5) with the given level 1..=9.
     Gzip(u32),
-    /// Another CDF compression type (1 RLE, 2 Huffman, 3 adaptive Huffman):
-    /// the reader reports it but cannot decode it.
+    /// Run-length encoding of zeros (type 1; read only).
+    Rle,
+    /// Huffman with optimal encoding trees (type 2; read only).
+    Huffman,
+    /// Adaptive Huffman (type 3; read only).
+    AdaptiveHuffman,
+    /// Another CDF compression type: reported, not decoded.
     Other(i32),
 }
 
