@@ -66,7 +66,7 @@ def tables_of(out, sc, inst):
     for p in glob.glob(os.path.join(out, sc, inst, "cal", f"{sc}_{inst}_cal_v*.csv")):
         m = re.search(r"_v(\d+)\.(\d+)\.(\d+)\.csv$", p)
         with open(p) as fh:
-            kind = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("# kind:")), None)
+            kind = next((x.split(":", 1)[1].strip() for x in fh if x.startswith("# kind:")), None)
         v = tuple(int(x) for x in m.groups())
         if kind and (kind not in found or v > found[kind][0]):
             found[kind] = (v, p)
@@ -126,7 +126,8 @@ def compare(fg_out, np_out, sc, inst, grid_s):
     r["intervals"] = [len(a["t_center"]), len(b["t_center"]), len(common)]
     ga, gb = a["good"][ia].astype(bool), b["good"][ib]
     r["flag_agreement"] = float(np.mean(ga == gb)) if len(common) else float("nan")
-    r["reason_agreement"] = float(np.mean(a["reason"][ia] == b["reason"][ib])) if len(common) else float("nan")
+    same_reason = a["reason"][ia] == b["reason"][ib]
+    r["reason_agreement"] = float(np.mean(same_reason)) if len(common) else float("nan")
     r["good"] = [int(ga.sum()), int(gb.sum())]
     both = ga & gb
     do = 1e3 * np.abs(np.r_[a["o1"][ia][both] - b["o1"][ib][both], a["o2"][ia][both] - b["o2"][ib][both]])
@@ -191,7 +192,8 @@ def main():
         raise SystemExit("no instruments found")
     res = [compare(a.fgmcal_out, a.numpy_out, sc, inst, a.grid_s) for sc, inst in insts]
     print("| instrument | intervals (fgmcal / NumPy / matched) | good (fgmcal / NumPy) | flag agreement | "
-          "reason agreement | \\|ΔO\\| median / p95 / max, pT | \\|Δσ\\| max, pT | preliminary max \\|Δ\\|, pT | "
+          "reason agreement | \\|ΔO\\| median / p95 / max, pT | \\|Δσ\\| max, pT | "
+          "preliminary max \\|Δ\\|, pT | "
           "final rows (fgmcal / NumPy) | final table Δ rms / p99 / max, pT | "
           "max \\|table − NumPy model\\| (fgmcal / NumPy table), pT | jumps (fgmcal / NumPy, same text) |")
     print("|" + "---|" * 12)
@@ -213,7 +215,8 @@ def main():
               if "jumps" in r else "–")
         print(f"| {r['instrument']} | {' / '.join(map(str, r['intervals']))} | "
               f"{r['good'][0]} / {r['good'][1]} | {100 * r['flag_agreement']:.2f} % | "
-              f"{100 * r['reason_agreement']:.2f} % | {od['median']:.2e} / {od['p95']:.2e} / {od['max']:.2e} | "
+              f"{100 * r['reason_agreement']:.2f} % | "
+              f"{od['median']:.2e} / {od['p95']:.2e} / {od['max']:.2e} | "
               f"{sd['max']:.2e} | {pre} | {rows} | {fin} | {mv} | {jm} |")
         bad |= "error" in r
     if a.json:

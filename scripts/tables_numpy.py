@@ -116,12 +116,6 @@ def day_start_tt2000(date):
     return int(cdfepoch.compute_tt2000([y, m, d, 0, 0, 0, 0, 0, 0]))
 
 
-def utc_date(t):
-    b = cdfepoch.breakdown_tt2000(np.int64(t))
-    b = np.asarray(b).ravel()
-    return (int(b[0]), int(b[1]), int(b[2]))
-
-
 def format_utc(times):
     """ISO 8601 with nanoseconds, as the table contract writes valid_from_utc."""
     times = np.atleast_1d(np.asarray(times, dtype=np.int64))
@@ -250,7 +244,6 @@ class Archive1:
         have = set(dates)
         ep, b, rg = [], [], []
         aux = {"hk": ([], []), "sun": ([], []), "state": ([], [])}
-        self.day_bounds = []
         for d in dates:
             x = read_day(days[d], reader)
             y, m, dd = d
@@ -259,7 +252,6 @@ class Archive1:
             own0, own1 = starts[d], day_start_tt2000((nd.year, nd.month, nd.day))
             prev_has = (pd.year, pd.month, pd.day) in have
             next_has = (nd.year, nd.month, nd.day) in have
-            self.day_bounds.append((own0, own1))
 
             def keep(t):
                 k = (t >= own0) & (t < own1)
@@ -402,8 +394,8 @@ def number_orbits(p, anchor):
     count = [0] * len(p)
     steps = [1] * len(sp)
     for k in range(len(sp)):
-        l = local(k)
-        s = max(round_half_away(sp[k] / l), 1) if sp[k] > 1.5 * l else 1
+        lk = local(k)
+        s = max(round_half_away(sp[k] / lk), 1) if sp[k] > 1.5 * lk else 1
         steps[k] = s
         count[k + 1] = count[k] + s
     dist = [abs(x - anchor["tt2000_ns"]) for x in p]
@@ -532,7 +524,9 @@ class Smoothed:
         self.t = hk_t[ok].astype(np.int64)
         y = temp[ok].astype(np.float64)
         self.max_gap = int(cfg["max_gap_s"] * NS)
-        half = lambda w: int(w * 0.5 * NS)  # noqa: E731
+
+        def half(w):
+            return int(w * 0.5 * NS)
         _, self.dtdt = local_fit(self.t, y, half(cfg["dtdt_window_s"]), cfg["min_points"], 1)
         self.stretches = self.find_stretches(cfg["dtdt_threshold"], cfg["min_stretch_s"])
         edges = np.sort(self.stretches.ravel())
@@ -767,8 +761,12 @@ class SplineBatch:
         response R[:, 2]: A (3, K) as (a00, a01, a11), b (2, K), cost, scale."""
         g = self.BT @ R
         z = scipy.linalg.cho_solve_banded((self.cb, False), g, check_finite=False)
-        gz = lambda a, b: np.add.reduceat(g[:, a] * z[:, b], self.off)  # noqa: E731
-        ss = lambda a, b: np.add.reduceat(R[:, a] * R[:, b], self.sstart)  # noqa: E731
+
+        def gz(a, b):     # per interval: g_a . (B'B)^-1 g_b
+            return np.add.reduceat(g[:, a] * z[:, b], self.off)
+
+        def ss(a, b):     # per interval: sum over samples of R_a R_b
+            return np.add.reduceat(R[:, a] * R[:, b], self.sstart)
         a00 = ss(0, 0) - gz(0, 0)
         a01 = ss(0, 1) - gz(0, 1)
         a11 = ss(1, 1) - gz(1, 1)
@@ -865,8 +863,12 @@ def band_psd_batch(items, cfg):
     m_lo, m_hi = Pl.sum(1) / nl, Ph.sum(1) / nh
     good = (m_lo > 0) & (m_hi > 0) & np.isfinite(m_lo) & np.isfinite(m_hi)
     lXl, lXh = np.log(Xl), np.log(Xh)
-    shape = lambda lX, M, n, a: (np.exp(lX * a[:, None]) * M).sum(1) / n  # noqa: E731
-    ratio = lambda a: np.log(shape(lXh, Mh, nh, a) / shape(lXl, Ml, nl, a))  # noqa: E731
+
+    def shape(lX, M, n, a):    # mean of (f/f_s)^a over the bins of a band
+        return (np.exp(lX * a[:, None]) * M).sum(1) / n
+
+    def ratio(a):
+        return np.log(shape(lXh, Mh, nh, a) / shape(lXl, Ml, nl, a))
     with np.errstate(all="ignore"):
         target = np.log(m_hi / m_lo)
         a_lo, a_hi = np.full(len(bands), -8.0), np.full(len(bands), 8.0)
@@ -1597,6 +1599,17 @@ class TempModel:
                 seams.append(dict(t=int(tb), half=half, before=int(before), after=int(after)))
         return seams
 
+    def kink_times(self):
+        """Where o(t) has a kink between housekeeping times: window centres, stretch
+        edges, the knots of the switch-transient terms, the ends of the seam ramps."""
+        st = self.sm.stretches
+        rk = (np.asarray(self.cfg["recovery_knots_s"]) * 1e9).astype(np.int64)
+        sk = (np.asarray(self.cfg["onset_knots_s"]) * 1e9).astype(np.int64)
+        seams = [(x["t"] - x["before"], x["t"], x["t"] + x["after"]) for x in self.seams]
+        return np.unique(np.r_[self.centres, st.ravel(), (st[:, 1, None] + rk).ravel(),
+                               (st[:, 0, None] + sk).ravel(),
+                               np.array(seams, np.int64).ravel()]).astype(np.int64)
+
     def breaks(self):
         b = set(int(x) for x in self.jt)
         st = set(s["t"] for s in self.seams)
@@ -2014,6 +2027,25 @@ def _compress_piece(ts, y1, y2, eps, start, end, out):
             j += 1
 
 
+def piece_bounds(t, breaks):
+    """Index ranges of the pieces between forced breaks (t < tb and t >= tb)."""
+    cuts = np.searchsorted(t, breaks, "left")
+    edges = np.unique(np.r_[0, cuts, len(t)])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if a < b]
+
+
+def piece_knots(t, o1, o2, breaks, eps, first):
+    """Knots of the piece holding the (finite, sorted) samples t: its first knot at the
+    previous break (or at its first sample for the first piece), its last at the next
+    break - 1 ns (or at its last sample)."""
+    kb = int(np.searchsorted(breaks, t[0], "right"))      # breaks <= first sample
+    start = int(t[0]) if first or kb == 0 else int(breaks[kb - 1])
+    end = int(breaks[kb]) - 1 if kb < len(breaks) else int(t[-1])
+    out = []
+    _compress_piece(t.tolist(), o1.tolist(), o2.tolist(), eps, start, end, out)
+    return out
+
+
 def compress(t, o1, o2, breaks, tol, margin):
     """Knots (t, O1, O2) of the connected linear table through the finite samples."""
     eps = tol * (1.0 - margin)
@@ -2021,21 +2053,8 @@ def compress(t, o1, o2, breaks, tol, margin):
     t, o1, o2 = t[fin], o1[fin], o2[fin]
     br = np.unique(np.asarray(breaks, np.int64))
     out = []
-    if len(t) == 0:
-        return out
-    cuts = np.searchsorted(t, br, "left")
-    edges = np.unique(np.r_[0, cuts, len(t)])
-    tl = t.tolist()
-    for a, b in zip(edges[:-1], edges[1:]):
-        if a >= b:
-            continue
-        kb = int(np.searchsorted(br, tl[a], "right"))     # breaks <= first sample
-        if not out or kb == 0:
-            start = tl[a]
-        else:
-            start = max(int(br[kb - 1]), out[-1][0] + 1)
-        end = int(br[kb]) - 1 if kb < len(br) else tl[b - 1]
-        _compress_piece(tl[a:b], o1[a:b].tolist(), o2[a:b].tolist(), eps, start, end, out)
+    for k, (a, b) in enumerate(piece_bounds(t, br)):
+        out += piece_knots(t[a:b], o1[a:b], o2[a:b], br, eps, k == 0)
     return out
 
 
@@ -2074,31 +2093,37 @@ def deviation(knots, t, o, chunk=1 << 20):
     return out
 
 
-def compress_checked(t, o, breaks, ccfg, grid_t):
-    """Compress on the samples nearest to grid_t (the housekeeping times) plus the first
-    and last sample of every piece, check the bound at every sample, and add the
-    samples that break it to the grid until none does."""
+def compress_checked(t, o, breaks, ccfg, grid_t, kinks):
+    """Compress on the first sample at or after every grid time (the housekeeping
+    times), the samples on both sides of every kink of the model, and the first and
+    last sample of every piece; check the bound at every sample of each piece, and
+    compress a piece again with the samples that break it added, until none does; then
+    one final check of the whole table at every sample."""
     tol = ccfg["tolerance_nt"]
     # 1 % below the tolerance on the grid: the model is smooth between housekeeping
-    # times, so the bound then holds at every sample in one round (refined otherwise).
-    grid_tol = tol * (1.0 - GRID_TOLERANCE_MARGIN)
+    # times, so the bound then nearly always holds at every sample in one round.
+    eps = tol * (1.0 - GRID_TOLERANCE_MARGIN) * (1.0 - ccfg["margin"])
     fin = np.isfinite(o).all(axis=0)
-    tf = t[fin]
-    sel = np.searchsorted(tf, grid_t, "left")
+    tf, of = t[fin], o[:, fin]
     br = np.unique(np.asarray(breaks, np.int64))
-    cut = np.searchsorted(tf, br, "left")
-    sel = np.unique(np.clip(np.r_[sel, 0, len(tf) - 1, cut, cut - 1], 0, len(tf) - 1))
-    fidx = np.flatnonzero(fin)
-    rounds = 0
-    while True:
-        g = fidx[sel]
-        knots = compress(t[g], o[0, g], o[1, g], br, grid_tol, ccfg["margin"])
-        dev = deviation(knots, t, o)
-        bad = np.flatnonzero(dev > tol)
-        rounds += 1
-        if len(bad) == 0 or rounds > 20:
-            return knots, dev, rounds, len(sel)
-        sel = np.unique(np.r_[sel, np.searchsorted(fidx, bad)])
+    grid = np.zeros(len(tf), bool)
+    grid[np.clip(np.searchsorted(tf, grid_t, "left"), 0, len(tf) - 1)] = True
+    kk = np.searchsorted(tf, kinks, "left")
+    grid[np.clip(np.r_[kk, kk - 1], 0, len(tf) - 1)] = True
+    knots, rounds = [], 0
+    for k, (a, b) in enumerate(piece_bounds(tf, br)):
+        grid[a] = grid[b - 1] = True
+        while True:
+            g = a + np.flatnonzero(grid[a:b])
+            kn = piece_knots(tf[g], of[0, g], of[1, g], br, eps, k == 0)
+            rounds += 1
+            bad = np.flatnonzero(deviation(kn, tf[a:b], of[:, a:b]) > tol)
+            if len(bad) == 0:
+                break
+            grid[a + bad] = True
+        knots += kn
+    dev = deviation(knots, t, o)
+    return knots, dev, rounds, int(grid.sum())
 
 
 # ----------------------------------------------------------------------------- stages
@@ -2187,7 +2212,8 @@ def run_instrument(sc, inst, days, prior_path, out_dir, cfg, reader, timing):
     arc.epoch = arc.b_123 = arc.range = None     # not needed from here on
     o = model.eval(t_low)
     t = lap("model at every sample", t)
-    knots, dev, rounds, n_grid = compress_checked(t_low, o, breaks, ccfg, model.sm.t)
+    knots, dev, rounds, n_grid = compress_checked(t_low, o, breaks, ccfg, model.sm.t,
+                                                  model.kink_times())
     # The model at the first sample after every housekeeping time, for compare_tables.py.
     gi = np.unique(np.clip(np.searchsorted(t_low, model.sm.t), 0, len(t_low) - 1))
     gi = gi[np.isfinite(o[:, gi]).all(axis=0)]
@@ -2223,14 +2249,15 @@ def run_instrument(sc, inst, days, prior_path, out_dir, cfg, reader, timing):
             ("orbits", f"{all_orbits[0][0]}-{all_orbits[-1][0]}"),
             ("jumps", jumps_text), ("max_deviation_nt", f"{max_dev:.6f}"),
             ("orbit_stats", json.dumps(stats, separators=(",", ":"))),
-            ("compression", f"{n_grid} grid samples (housekeeping times), {rounds} round(s), "
+            ("compression", f"{n_grid} grid samples (housekeeping times), {rounds} piece compressions, "
                             f"checked at {len(t_low)} low-range samples"),
             ("software", "scripts/tables_numpy.py (NumPy %s, SciPy %s)"
              % (np.__version__, scipy.__version__))]
     write_table(os.path.join(cal, f"{sc}_{inst}_cal_v1.2.0.csv"), head, low, prior)
     t = lap("final table", t)
     log(f"{sc} {inst}: final table {len(knots)} low-range rows, max deviation "
-        f"{max_dev * 1e3:.2f} pT, {len(model.jumps)} jumps; grid {n_grid} samples, {rounds} round(s)")
+        f"{max_dev * 1e3:.2f} pT, {len(model.jumps)} jumps; grid {n_grid} samples, "
+        f"{rounds} piece compressions")
     for j in model.jumps:
         log(f"  jump at {format_utc(j['t'])[0]} (orbit {j['orbit_before']} -> {j['orbit_after']}): "
             f"dO1 {j['d'][0] * 1e3:+.1f} ± {j['sigma'][0] * 1e3:.1f} pT, "
