@@ -2131,10 +2131,10 @@ def compress_checked(t, o, breaks, ccfg, grid_t, kinks):
 def run_instrument(sc, inst, days, prior_path, out_dir, cfg, reader, timing):
     def lap(name, t0):
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        timing[f"{sc} {inst} {name}"] = (time.perf_counter() - t0, rss)
-        return time.perf_counter()
+        timing[f"{sc} {inst} {name}"] = (time.perf_counter() - t0[0], time.process_time() - t0[1], rss)
+        return time.perf_counter(), time.process_time()
 
-    t = time.perf_counter()
+    t = time.perf_counter(), time.process_time()
     arc = Archive1(days, reader)
     prior = Prior(prior_path)
     n_vec = len(arc.epoch)
@@ -2294,8 +2294,9 @@ def main(argv=None):
     if prof:
         prof.disable()
         prof.dump_stats(a.profile)
-    for k, (v, rss) in timing.items():
-        log(f"  {k:40s} {v:7.2f} s   peak RSS so far {rss:6.0f} MiB")
+    log(f"  {'stage':40s} {'wall s':>7s} {'CPU s':>7s}   peak RSS so far")
+    for k, (v, c, rss) in timing.items():
+        log(f"  {k:40s} {v:7.2f} {c:7.2f}   {rss:6.0f} MiB")
     log(f"total {wall:.1f} s for {n} vectors ({n / wall:.0f} vectors/s)")
 
 
