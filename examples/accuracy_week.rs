@@ -139,8 +139,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let fin = TableEval::new(&tab.table.table)?;
         let tdir = dir.join("sim/truth").join(s.to_string()).join(i.as_str());
         let ev = read_events(&tdir.join(format!("{s}_{i}_truth_events.json")))?;
-        let roi = |x: i64| ev.roi.iter().any(|r| x >= r.start_tt2000 && x < r.end_tt2000);
-        let in_ecl = |x: i64| ev.eclipses.iter().any(|e| x >= e.start_tt2000 && x < e.end_tt2000);
+        let roi = |x: i64| {
+            ev.roi
+                .iter()
+                .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
+        };
+        let in_ecl = |x: i64| {
+            ev.eclipses
+                .iter()
+                .any(|e| x >= e.start_tt2000 && x < e.end_tt2000)
+        };
         let mut f = Figures {
             instrument: format!("{s} {i}"),
             eclipses: ev.eclipses.len(),
@@ -225,7 +233,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         .orbits
                         .iter()
                         .find(|x| x.number == o.orbit)
-                        .map_or((i64::MIN, i64::MIN), |x| (x.start_tt2000_ns, x.end_tt2000_ns));
+                        .map_or((i64::MIN, i64::MIN), |x| {
+                            (x.start_tt2000_ns, x.end_tt2000_ns)
+                        });
                     let nt = truth_knots.iter().filter(|k| k.t >= a && k.t < b).count();
                     format!("{}:{}/{}", o.orbit, o.rows, nt)
                 })
@@ -234,14 +244,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if let Ok(o) = std::env::var("ACC_ROWS").map(|v| v.parse::<i64>().unwrap_or(0)) {
                 if let Some(x) = off.plan.orbits.iter().find(|x| x.number == o) {
                     let (a, b) = (x.start_tt2000_ns, x.end_tt2000_ns);
-                    let e0 = ev.eclipses.iter().find(|e| e.start_tt2000 >= a && e.start_tt2000 < b);
+                    let e0 = ev
+                        .eclipses
+                        .iter()
+                        .find(|e| e.start_tt2000 >= a && e.start_tt2000 < b);
                     let rel = |t: i64| {
-                        e0.map_or((t - a) as f64 / 3.6e12, |e| (t - e.start_tt2000) as f64 / 3.6e12)
+                        e0.map_or((t - a) as f64 / 3.6e12, |e| {
+                            (t - e.start_tt2000) as f64 / 3.6e12
+                        })
                     };
-                    let m: Vec<String> = tab.knots.iter().filter(|k| k.t >= a && k.t < b).map(|k| format!("{:.2}", rel(k.t))).collect();
-                    let tr: Vec<String> = truth_knots.iter().filter(|k| k.t >= a && k.t < b).map(|k| format!("{:.2}", rel(k.t))).collect();
-                    println!("   orbit {o} rows (h from eclipse start): model {}", m.join(" "));
-                    println!("   orbit {o} rows (h from eclipse start): truth {}", tr.join(" "));
+                    let m: Vec<String> = tab
+                        .knots
+                        .iter()
+                        .filter(|k| k.t >= a && k.t < b)
+                        .map(|k| format!("{:.2}", rel(k.t)))
+                        .collect();
+                    let tr: Vec<String> = truth_knots
+                        .iter()
+                        .filter(|k| k.t >= a && k.t < b)
+                        .map(|k| format!("{:.2}", rel(k.t)))
+                        .collect();
+                    println!(
+                        "   orbit {o} rows (h from eclipse start): model {}",
+                        m.join(" ")
+                    );
+                    println!(
+                        "   orbit {o} rows (h from eclipse start): truth {}",
+                        tr.join(" ")
+                    );
                 }
             }
         }
@@ -263,7 +293,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     // Only jumps in low range have a time that matters.
                     if j.range == 0 {
                         f.jump_dt_max_s = f.jump_dt_max_s.max(dt.abs());
-                        println!("   low-range jump {} {:?} placed {:+.0} s", j.time, j.cause, dt);
+                        println!(
+                            "   low-range jump {} {:?} placed {:+.0} s",
+                            j.time, j.cause, dt
+                        );
                     }
                 } else {
                     println!(
@@ -434,11 +467,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 fails.push(format!("{}: {what}", f.instrument));
             }
         };
-        chk(f.sunlit_rms <= 0.010, format!("sunlit rms {:.1} pT > 10", f.sunlit_rms * 1e3));
-        chk(f.sunlit_p99 <= 0.030, format!("sunlit p99 {:.1} pT > 30", f.sunlit_p99 * 1e3));
+        chk(
+            f.sunlit_rms <= 0.010,
+            format!("sunlit rms {:.1} pT > 10", f.sunlit_rms * 1e3),
+        );
+        chk(
+            f.sunlit_p99 <= 0.030,
+            format!("sunlit p99 {:.1} pT > 30", f.sunlit_p99 * 1e3),
+        );
         let edge = f.after_exit_rms.max(f.around_entry_rms);
         chk(edge <= 0.020, format!("edge rms {:.1} pT > 20", edge * 1e3));
-        chk(f.eclipse_rms <= 0.030, format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3));
+        chk(
+            f.eclipse_rms <= 0.030,
+            format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3),
+        );
         chk(
             f.rows_per_orbit <= f.truth_rows_per_orbit + 1e-9,
             format!(
@@ -446,7 +488,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 f.rows_per_orbit, f.truth_rows_per_orbit
             ),
         );
-        chk(f.l2_tone_max <= 0.020, format!("L2 tone {:.1} pT > 20", f.l2_tone_max * 1e3));
+        chk(
+            f.l2_tone_max <= 0.020,
+            format!("L2 tone {:.1} pT > 20", f.l2_tone_max * 1e3),
+        );
     }
     let json = serde_json::to_string_pretty(&all)?;
     std::fs::write(dir.join("accuracy.json"), json)?;

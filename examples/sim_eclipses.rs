@@ -17,8 +17,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let day = 86_400_000_000_000i64;
     let t0 = Tt2000::parse_utc("2016-07-01T00:00:00Z")?.0;
     let t_ref = t0 + 7 * day / 2;
-    let d = orbit::design_with(Orientation::Nightside, t_ref, (t0 - day, t0 + 9 * day), Some(l))
-        .ok_or("no design")?;
+    let d = orbit::design_with(
+        Orientation::Nightside,
+        t_ref,
+        (t0 - day, t0 + 9 * day),
+        Some(l),
+    )
+    .ok_or("no design")?;
     let o = Orbit::new(&d, &orbit::tetra(1));
     for p in orbit::shadow_passes(&o, t0, t0 + days * day) {
         let k = o.orbit_number(p.start);

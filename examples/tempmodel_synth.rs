@@ -144,7 +144,8 @@ fn main() {
         let seg = m.segment_at(tb);
         for ax in 0..2 {
             let (x, s) = m.drive_at(ax, tb);
-            let d = wpair[1].value(ax, tb, temp, seg, &x, s) - wpair[0].value(ax, tb, temp, seg, &x, s);
+            let d =
+                wpair[1].value(ax, tb, temp, seg, &x, s) - wpair[0].value(ax, tb, temp, seg, &x, s);
             naive = naive.max(d.abs());
         }
     }

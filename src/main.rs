@@ -3,14 +3,21 @@
 
 mod cli;
 
+// mimalloc keeps freed day-sized buffers for the next day instead of giving them
+// back to the kernel and faulting them in again: glibc (with a fixed mmap
+// threshold) and mimalloc's default 10 ms purge spent a sixth to a quarter of the
+// offsets stage zeroing fresh pages. The peak RSS is then the largest working set
+// of the work in flight, whatever the days processed (docs/bench.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// `mi_option_purge_delay` of mimalloc.h (v2 and v3): -1 never returns freed memory.
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
 fn main() {
-    // Day-sized buffers straight from mmap and back to the system on free: glibc's
-    // adaptive threshold keeps them in the heap instead, and the peak RSS then
-    // creeps up with the days processed (measured in docs/bench.md).
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: called first, before any other thread or allocation of ours.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        // SAFETY: sets a plain option value; mimalloc reads it on its next purge.
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
     }
     std::process::exit(cli::run());
 }

@@ -164,9 +164,9 @@ fn geometry(r: [f64; 3], sun_km: f64, cfg: &ShadowConfig) -> (f64, f64, f64) {
     } else {
         let x = (c * c + a * a - b * b) / (2.0 * c);
         let y = (a * a - x * x).max(0.0).sqrt();
-        let area =
-            a * a * (x / a).clamp(-1.0, 1.0).acos() + b * b * ((c - x) / b).clamp(-1.0, 1.0).acos()
-                - c * y;
+        let area = a * a * (x / a).clamp(-1.0, 1.0).acos()
+            + b * b * ((c - x) / b).clamp(-1.0, 1.0).acos()
+            - c * y;
         (1.0 - area / (std::f64::consts::PI * a * a)).clamp(0.0, 1.0)
     };
     (c - (a + b), c - (b - a), nu)
@@ -377,7 +377,9 @@ mod tests {
     /// A straight pass behind the Earth at 12 RE along −X, offset `y` km from the
     /// axis, at `v` km/s along +Y.
     fn pass(y0: f64, v: f64) -> (Vec<i64>, Vec<[f64; 3]>) {
-        let t: Vec<i64> = (0..1200).map(|k| 600_000_000_000_000 + k * 30_000_000_000).collect();
+        let t: Vec<i64> = (0..1200)
+            .map(|k| 600_000_000_000_000 + k * 30_000_000_000)
+            .collect();
         let p = t
             .iter()
             .map(|&x| {
@@ -401,7 +403,10 @@ mod tests {
         let occ = cfg.earth_radius_km + cfg.atmosphere_km;
         let half = occ - 76_454.0 * (cfg.sun_radius_km - occ) / d;
         let got = (u1 - u0) as f64 / NS / 2.0;
-        assert!((got - half).abs() < 2.0, "umbra half-width {got} s vs {half}");
+        assert!(
+            (got - half).abs() < 2.0,
+            "umbra half-width {got} s vs {half}"
+        );
         let pen_in = (u0 - e.start) as f64 / NS;
         let pen_out = (e.end - u1) as f64 / NS;
         assert!((pen_in - pen_out).abs() < 0.01, "{pen_in} {pen_out}");

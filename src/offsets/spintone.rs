@@ -149,7 +149,10 @@ fn locate_weighted(
         return None;
     }
     let tc = 0.5 * (tones[0].start_s + tones[n - 1].end_s);
-    let x: Vec<f64> = tones.iter().map(|s| 0.5 * (s.start_s + s.end_s) - tc).collect();
+    let x: Vec<f64> = tones
+        .iter()
+        .map(|s| 0.5 * (s.start_s + s.end_s) - tc)
+        .collect();
     // For split j (first spin after the step) fit both components with (1, x, [k ≥ j]).
     let mut best: Option<(f64, usize, [f64; 2], Vec<f64>, [f64; 2])> = None;
     for j in min_side..=n - min_side {
@@ -300,7 +303,9 @@ mod tests {
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let p = 20.0;
         let sun: Vec<f64> = (0..=180).map(|k| k as f64 * p).collect();
-        let times: Vec<f64> = (0..(180.0 * p * 4.0) as usize).map(|i| i as f64 * 0.25).collect();
+        let times: Vec<f64> = (0..(180.0 * p * 4.0) as usize)
+            .map(|i| i as f64 * 0.25)
+            .collect();
         let mut spin_noise = [0.0; 2];
         let b = times
             .iter()
@@ -335,7 +340,10 @@ mod tests {
         let s = locate_step(&tones, 0.0, 1e9, 5).unwrap();
         // The jump lies in the spin [1220, 1240): its boundary is 1220 or 1240.
         assert!((s.t_s - 1234.0).abs() <= 2.0 * 20.0, "{s:?}");
-        assert!((s.d[0] - 0.1).abs() < 0.03 && (s.d[1] + 0.08).abs() < 0.03, "{s:?}");
+        assert!(
+            (s.d[0] - 0.1).abs() < 0.03 && (s.d[1] + 0.08).abs() < 0.03,
+            "{s:?}"
+        );
         assert!(s.significance > 5.0);
         let r = refine_step(&t, &b, &sun, &s);
         assert!((r - 1234.0).abs() <= 2.0, "refined {r}");

@@ -34,14 +34,18 @@ pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let mut lags: [Vec<f64>; 2] = [vec![], vec![]];
     for e in &ecl {
         let s = &e.shadow;
-        let (u0, u1) = s.umbra.unwrap_or((s.half_light_entry(), s.half_light_exit()));
+        let (u0, u1) = s
+            .umbra
+            .unwrap_or((s.half_light_entry(), s.half_light_exit()));
         let edges = [
             (s.half_light_entry(), (s.start, u0)),
             (s.half_light_exit(), (u1, s.end)),
         ];
         for (side, (tb, pen)) in edges.into_iter().enumerate() {
-            let a = sm.t.partition_point(|&x| (x as f64) < tb as f64 - SPAN_MIN * MIN_NS);
-            let b = sm.t.partition_point(|&x| (x as f64) < tb as f64 + SPAN_MIN * MIN_NS);
+            let a =
+                sm.t.partition_point(|&x| (x as f64) < tb as f64 - SPAN_MIN * MIN_NS);
+            let b =
+                sm.t.partition_point(|&x| (x as f64) < tb as f64 + SPAN_MIN * MIN_NS);
             let pts: Vec<(f64, f64)> = (a..b)
                 .map(|k| ((sm.t[k] - tb) as f64 / MIN_NS, sm.dtdt[k] * 1e4))
                 .collect();
@@ -51,10 +55,7 @@ pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
             if let Some(x) = st {
                 lags[side].push(x * 60.0);
             }
-            let pen = (
-                (pen.0 - tb) as f64 / MIN_NS,
-                (pen.1 - tb) as f64 / MIN_NS,
-            );
+            let pen = ((pen.0 - tb) as f64 / MIN_NS, (pen.1 - tb) as f64 / MIN_NS);
             sides[side].push((pts, st, pen));
         }
     }

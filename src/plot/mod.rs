@@ -34,7 +34,9 @@ pub enum PlotError {
     Png { path: PathBuf, detail: String },
     #[error("invalid orbit list '{0}': expected N, N-M or a comma-separated list of them")]
     Orbits(String),
-    #[error("unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone, edges)")]
+    #[error(
+        "unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone, edges)"
+    )]
     Kind(String),
 }
 

@@ -3,9 +3,9 @@
 use super::attitude::Attitude;
 use super::field::FieldModel;
 use super::fluct::WavePacket;
-use super::realism::Realism;
 use super::instrument::{InstModel, JumpCause};
 use super::orbit::{OrbitDesign, Tetra};
+use super::realism::Realism;
 use super::SimError;
 use crate::time::Tt2000;
 use serde::{Deserialize, Serialize};

@@ -365,10 +365,7 @@ impl InstModel {
             Instrument::Afg => 0u64,
             Instrument::Dfg => 1,
         };
-        let mut r = rng::stream(
-            seed,
-            &[tag::PRIOR_ERR, self.spacecraft.number() as u64, ii],
-        );
+        let mut r = rng::stream(seed, &[tag::PRIOR_ERR, self.spacecraft.number() as u64, ii]);
         let mut draw = |p: &CalParams| {
             let mut q = *p;
             let mut e = |lo: f64, hi: f64| rng::sign(&mut r) * rng::uniform(&mut r, lo, hi);

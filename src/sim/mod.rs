@@ -99,6 +99,8 @@ pub struct SimConfig {
     pub rate_fast: f64,
     /// zlib level of the NetCDF files (None: uncompressed).
     pub deflate: Option<i32>,
+    /// Encoding of the L1 files (contract §2 or §2a); the truth stays NetCDF-4.
+    pub l1_format: l1::L1Format,
 }
 
 impl SimConfig {
@@ -116,6 +118,7 @@ impl SimConfig {
             rate_slow: 8.0,
             rate_fast: 16.0,
             deflate: Some(1),
+            l1_format: l1::L1Format::Nc,
         }
     }
 }
@@ -313,12 +316,14 @@ pub fn simulate(
         Phase::P1x => Orientation::Nightside,
     };
     let long = cfg.realism.long_eclipses.then_some(orbit::LONG_ECLIPSES);
-    let design = orbit::design_with(orientation, t_ref, horizon, long).ok_or_else(|| SimError::Design {
-        phase: cfg.phase,
-        start: cfg.start,
-        detail: "no apogee direction within the 28° inclination keeps the track out of the umbra"
-            .into(),
-    })?;
+    let design =
+        orbit::design_with(orientation, t_ref, horizon, long).ok_or_else(|| SimError::Design {
+            phase: cfg.phase,
+            start: cfg.start,
+            detail:
+                "no apogee direction within the 28° inclination keeps the track out of the umbra"
+                    .into(),
+        })?;
     let field = FieldModel::generate(cfg.seed, t_start);
     let actives = fluct::active_periods(cfg.seed, t_start, -1, cfg.days as i64 + 1);
     let waves = if cfg.realism.waves {
@@ -354,13 +359,13 @@ pub fn simulate(
         .sum();
     progress(0, run.total);
     let (tx, rx) = std::sync::mpsc::sync_channel::<WriteJob>(2);
-    let deflate = cfg.deflate;
+    let (deflate, l1_format) = (cfg.deflate, cfg.l1_format);
     let (outs, written) = std::thread::scope(|scope| {
         let writer = scope.spawn(move || -> Result<(), SimError> {
             let (mut busy_l1, mut busy_truth) = (0.0, 0.0);
             for job in rx {
                 let t0 = std::time::Instant::now();
-                l1::write_day(&job.l1_path, &job.l1, deflate)?;
+                l1::write_day_as(&job.l1_path, &job.l1, deflate, l1_format)?;
                 let t1 = std::time::Instant::now();
                 truth::write_truth_day(&job.truth_path, &job.truth, deflate)?;
                 busy_l1 += (t1 - t0).as_secs_f64();
@@ -591,7 +596,11 @@ fn plan_inst(
     let warm = run.t_start - WARMUP_DAYS * DAY_NS;
     if run.cfg.realism.albedo {
         let mut r = rng::stream(seed, &[rng::tag::ALBEDO, n, ii]);
-        let frac = rng::uniform(&mut r, ALBEDO_PEAK_OF_THRESHOLD.0, ALBEDO_PEAK_OF_THRESHOLD.1);
+        let frac = rng::uniform(
+            &mut r,
+            ALBEDO_PEAK_OF_THRESHOLD.0,
+            ALBEDO_PEAK_OF_THRESHOLD.1,
+        );
         let a = thermal::albedo_for_peak_cooling(
             &model.thermal_sensor,
             orbit,
@@ -1040,7 +1049,7 @@ fn inst_day(
         pos_gse: p.state_pos[st.clone()].to_vec(),
         spin_axis_gse: p.state_axis[st].to_vec(),
     };
-    let l1_path = l1day.archive_path(&run.l1_root);
+    let l1_path = l1day.archive_path_as(&run.l1_root, run.cfg.l1_format);
     if let Err(errs) = l1::validate_day(&l1_path, &l1day) {
         let msg: Vec<String> = errs.iter().map(|e| e.to_string()).collect();
         return Err(SimError::Invalid(msg.join("; ")));

@@ -256,7 +256,9 @@ pub fn shadow(pos_gse_km: V3, t: i64) -> (f64, f64, f64) {
         // Area of the lens where the two discs overlap (circle–circle intersection).
         let d1 = (sep * sep + rs * rs - re * re) / (2.0 * sep);
         let d2 = sep - d1;
-        let seg = |r: f64, d: f64| r * r * (d / r).clamp(-1.0, 1.0).acos() - d * (r * r - d * d).max(0.0).sqrt();
+        let seg = |r: f64, d: f64| {
+            r * r * (d / r).clamp(-1.0, 1.0).acos() - d * (r * r - d * d).max(0.0).sqrt()
+        };
         (1.0 - (seg(rs, d1) + seg(re, d2)) / (PI * rs * rs)).clamp(0.0, 1.0)
     };
     (pen, umb, nu)
@@ -455,7 +457,11 @@ pub fn design_with(
             let (axes, miss_fraction, steep) = match long {
                 Some(l) => {
                     let shift = (l.apogee_after_ref_days * geo::DAY_S * 1e9) as i64;
-                    (GseAxes::at(geo::d_tt(t_apo + shift)), l.miss_fraction, l.steep)
+                    (
+                        GseAxes::at(geo::d_tt(t_apo + shift)),
+                        l.miss_fraction,
+                        l.steep,
+                    )
                 }
                 None => (axes, ECLIPSE_MISS_FRACTION, false),
             };

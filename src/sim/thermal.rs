@@ -183,7 +183,15 @@ pub fn albedo_for_peak_cooling(
         ..*sensor
     };
     let gb = ThermalGrid::build(base, base, [hyst; 2], orbit, shade.clone(), from, end);
-    let gu = ThermalGrid::build(unit, unit, [hyst; 2], orbit, Shade::Sharp(Vec::new()), from, end);
+    let gu = ThermalGrid::build(
+        unit,
+        unit,
+        [hyst; 2],
+        orbit,
+        Shade::Sharp(Vec::new()),
+        from,
+        end,
+    );
     let ts: Vec<i64> = (tp..end).step_by(20_000_000_000).collect();
     let rb: Vec<f64> = ts.iter().map(|&t| gb.at(t).dtemp_dt).collect();
     let ru: Vec<f64> = ts.iter().map(|&t| gu.at(t).dtemp_dt).collect();

@@ -22,6 +22,7 @@
 //! offset is one. Pure science: slices in, structs out, no I/O.
 
 pub mod fit;
+pub mod grid;
 pub mod pwlin;
 pub mod response;
 pub mod spin;
@@ -222,7 +223,9 @@ impl TempModelConfig {
             self.eclipse_match_s,
         ];
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return bad("penalties, ridges, jump and step limits, eclipse_match_s must be finite and ≥ 0");
+            return bad(
+                "penalties, ridges, jump and step limits, eclipse_match_s must be finite and ≥ 0",
+            );
         }
         if self.clip_nsigma.is_nan() || self.clip_nsigma <= 0.0 {
             return bad("clip_nsigma must be > 0");
@@ -238,9 +241,10 @@ impl TempModelConfig {
             return bad("cooling_hinges_degc_s: at most 8 − response_terms values > 0; cooling_margin_s ≥ 0");
         }
         let (a, b) = (self.response_tau_min_s, self.response_tau_max_s);
-        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) || self.response_tau_steps == 0
-        {
-            return bad("response_tau_min_s ≤ response_tau_max_s, both > 0, and response_tau_steps ≥ 1");
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) || self.response_tau_steps == 0 {
+            return bad(
+                "response_tau_min_s ≤ response_tau_max_s, both > 0, and response_tau_steps ≥ 1",
+            );
         }
         Ok(())
     }
@@ -378,6 +382,8 @@ pub struct TempModel {
     pub coupling_sigma: [f64; 2],
     drive: Drive,
     lagged: [Option<Lagged>; 2],
+    /// o(t) at its nodes: what [`TempModel::eval`] interpolates.
+    pub grid: grid::NodeGrid,
 }
 
 const DAY_NS: f64 = 86_400e9;
@@ -701,7 +707,12 @@ pub fn fit_with(
     } else {
         first
     };
-    let finite: Vec<f64> = smoothed.t_s.iter().copied().filter(|v| v.is_finite()).collect();
+    let finite: Vec<f64> = smoothed
+        .t_s
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
     let t_ref = if finite.is_empty() {
         0.0
     } else {
@@ -818,7 +829,9 @@ pub fn fit_with(
     // fits over a log grid, refined by golden section between the best neighbours.
     let mut tau_s = [f64::NAN; 2];
     let mut lagged: [Option<Lagged>; 2] = [None, None];
-    let given = inputs.tau_s.filter(|t| t.iter().all(|v| v.is_finite() && *v > 0.0));
+    let given = inputs
+        .tau_s
+        .filter(|t| t.iter().all(|v| v.is_finite() && *v > 0.0));
     if let (true, Some(t)) = (with_response, given) {
         tau_s = t;
         lagged = [Some(drive.lag(t[0])), Some(drive.lag(t[1]))];
@@ -827,32 +840,33 @@ pub fn fit_with(
     } else if with_response {
         let centres: Vec<usize> = (0..n).step_by(cfg.block_stride.max(1)).collect();
         let no_split: Vec<i64> = inputs.placed_jumps.to_vec();
-        let loss_at = |tau: f64, all: &mut [Vec<(i64, usize, Obs)>; 2], axes: [bool; 2]| -> [f64; 2] {
-            let lg = drive.lag(tau);
-            fill_response(all, &spans, &drive, [Some(&lg), Some(&lg)]);
-            let prep = Prepared::new(orbits, all, &no_split);
-            let mut loss = [0.0; 2];
-            for &c in &centres {
-                let (lo, hi) = window_range(n, c, block);
-                let c0 = prep.first_cell[lo];
-                let np = prep.first_cell[hi + 1] - c0;
-                for axis in (0..2).filter(|&a| axes[a]) {
-                    let mut obs = Vec::new();
-                    for cell in c0..prep.first_cell[hi + 1] {
-                        obs.extend(prep.obs[axis][cell].iter().map(|(_, o)| Obs {
-                            piece: cell - c0,
-                            ..*o
-                        }));
-                    }
-                    if let Ok(f) = fit_axis(&obs, np, false, terms_k[axis], cfg) {
-                        loss[axis] += f.loss;
-                    } else {
-                        loss[axis] += 1e30;
+        let loss_at =
+            |tau: f64, all: &mut [Vec<(i64, usize, Obs)>; 2], axes: [bool; 2]| -> [f64; 2] {
+                let lg = drive.lag(tau);
+                fill_response(all, &spans, &drive, [Some(&lg), Some(&lg)]);
+                let prep = Prepared::new(orbits, all, &no_split);
+                let mut loss = [0.0; 2];
+                for &c in &centres {
+                    let (lo, hi) = window_range(n, c, block);
+                    let c0 = prep.first_cell[lo];
+                    let np = prep.first_cell[hi + 1] - c0;
+                    for axis in (0..2).filter(|&a| axes[a]) {
+                        let mut obs = Vec::new();
+                        for cell in c0..prep.first_cell[hi + 1] {
+                            obs.extend(prep.obs[axis][cell].iter().map(|(_, o)| Obs {
+                                piece: cell - c0,
+                                ..*o
+                            }));
+                        }
+                        if let Ok(f) = fit_axis(&obs, np, false, terms_k[axis], cfg) {
+                            loss[axis] += f.loss;
+                        } else {
+                            loss[axis] += 1e30;
+                        }
                     }
                 }
-            }
-            loss
-        };
+                loss
+            };
         let (a, b) = (cfg.response_tau_min_s.ln(), cfg.response_tau_max_s.ln());
         let m = cfg.response_tau_steps.max(1);
         let grid: Vec<f64> = (0..m)
@@ -993,8 +1007,7 @@ pub fn fit_with(
             let (lo, hi) = window_range(n, k, block.max(2));
             let c0 = prep.first_cell[lo];
             let np = prep.first_cell[hi + 1] - c0;
-            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, terms0, &trial_cfg)
-            else {
+            let Ok(f) = fit_window(&prep, lo, hi, &|q| q - c0, np, None, terms0, &trial_cfg) else {
                 continue;
             };
             let chi2 = f[0].chi2 + f[1].chi2;
@@ -1061,8 +1074,16 @@ pub fn fit_with(
         let s0 = seg_of_cell[prep.first_cell[lo]];
         let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
         let drift = cfg.fit_drift.then_some(cells[p].t1);
-        let Ok(f) = fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, terms0, cfg)
-        else {
+        let Ok(f) = fit_window(
+            &prep,
+            lo,
+            hi,
+            &|k| seg_of_cell[k] - s0,
+            np,
+            drift,
+            terms0,
+            cfg,
+        ) else {
             continue;
         };
         let (sp, sq) = (seg_of_cell[p] - s0, seg_of_cell[q] - s0);
@@ -1175,7 +1196,7 @@ pub fn fit_with(
             block,
         });
     }
-    Ok(TempModel {
+    let mut model = TempModel {
         config: cfg.clone(),
         smoothed,
         jumps,
@@ -1190,7 +1211,10 @@ pub fn fit_with(
         coupling_sigma,
         drive,
         lagged,
-    })
+        grid: grid::NodeGrid::default(),
+    };
+    model.grid = model.build_grid();
+    Ok(model)
 }
 
 /// Evaluation state for increasing times (any order is still correct, just slower).
@@ -1219,9 +1243,17 @@ impl TempModel {
         }
     }
 
-    /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered).
-    /// O(len) for sorted times.
+    /// o1(t), o2(t) at the given times, nT (NaN where T_S is not covered): the
+    /// model at its nodes, linear in between ([`grid`]). O(len) for sorted times.
     pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        self.grid.eval(t)
+    }
+
+    /// The model itself at the given times (the branch of T_S(t), the lagged eclipse
+    /// response, the time terms, the blend of the windows), not through its nodes;
+    /// [`TempModel::eval`] differs from it by the curvature between nodes only.
+    /// O(len) for sorted times.
+    pub fn eval_exact(&self, t: &[i64]) -> [Vec<f64>; 2] {
         let jt: Vec<i64> = self.jump_times().collect();
         let centres: Vec<i64> = self.windows.iter().map(|w| w.t_centre).collect();
         let mut c = EvalCursor {
@@ -1302,7 +1334,10 @@ impl TempModel {
     /// o(t) is continuous.
     pub fn breaks(&self) -> Vec<i64> {
         let mut b: Vec<i64> = self.jump_times().collect();
-        let stepped = self.windows.iter().any(|w| w.step.iter().any(|s| s.is_some()));
+        let stepped = self
+            .windows
+            .iter()
+            .any(|w| w.step.iter().any(|s| s.is_some()));
         if stepped {
             for e in self.eclipses.iter().filter(|e| e.thermal) {
                 let sh = &e.shadow;

@@ -145,7 +145,11 @@ impl Drive {
             t.dedup();
             let temps: Vec<f64> = t.iter().map(|&x| sm.temp_at(x)).collect();
             // Fill temperatures missing in housekeeping gaps from the nearest known one.
-            let mut last = temps.iter().copied().find(|v| v.is_finite()).unwrap_or(t_ref);
+            let mut last = temps
+                .iter()
+                .copied()
+                .find(|v| v.is_finite())
+                .unwrap_or(t_ref);
             let temps: Vec<f64> = temps
                 .into_iter()
                 .map(|v| {
@@ -210,7 +214,10 @@ impl Drive {
         // where the cooling exceeds the lowest hinge, with one quiet sample each side.
         if nh > 0 {
             let margin = (spec.margin_s * 1e9) as i64;
-            let rmin = spec.hinges[..nh].iter().copied().fold(f64::INFINITY, f64::min);
+            let rmin = spec.hinges[..nh]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
             let near = |t: i64| {
                 eclipses
                     .iter()
@@ -235,7 +242,9 @@ impl Drive {
                     while b + 1 < n && hot(b + 1) {
                         b += 1;
                     }
-                    let next = (b + 1..n).take_while(|&j| sm.t[j] - sm.t[b] < 600_000_000_000).find(|&j| hot(j));
+                    let next = (b + 1..n)
+                        .take_while(|&j| sm.t[j] - sm.t[b] < 600_000_000_000)
+                        .find(|&j| hot(j));
                     match next {
                         Some(j) => b = j,
                         None => break,
@@ -306,7 +315,7 @@ impl Drive {
         for j in (0..k).rev() {
             let g = &self.grids[j];
             let xv = &lg.x[j];
-            if t <= g.end {
+            if t < g.end {
                 let i = g.t.partition_point(|&x| x <= t);
                 let (v, s) = if i >= g.t.len() {
                     (xv[g.t.len() - 1], g.s[g.t.len() - 1])
@@ -348,6 +357,34 @@ impl Drive {
     /// Times where the response kinks (the grids' ends and starts) within [a, b].
     pub fn edges(&self) -> Vec<i64> {
         self.grids.iter().flat_map(|g| [g.start, g.end]).collect()
+    }
+
+    /// The times at which o(t) must be evaluated exactly so that it is linear between
+    /// them but for the lag's curvature (`tempmodel::grid`): every node of every grid
+    /// (the inputs are linear between them) and both sides of its start and end (s
+    /// steps there at a sharp edge).
+    pub fn node_times(&self) -> Vec<i64> {
+        let mut v = Vec::new();
+        for g in &self.grids {
+            v.extend_from_slice(&g.t);
+            v.extend([g.start - 1, g.start, g.end - 1, g.end]);
+        }
+        v
+    }
+
+    /// Where the lag is curved: each grid from its start to `decay_taus`·τ after its
+    /// end. Its curvature is |u − x|/τ², so a chord of h misses it by at most
+    /// |u − x|·h²/(8τ²): 1.4·10⁻⁵ of it at h = 10 s, τ = 600 s.
+    pub fn curved_spans(&self, tau_s: f64, decay_taus: f64) -> Vec<(i64, i64)> {
+        let reach = if tau_s.is_finite() && tau_s > 0.0 {
+            (decay_taus.min(DECAY_CUT) * tau_s * 1e9) as i64
+        } else {
+            0
+        };
+        self.grids
+            .iter()
+            .map(|g| (g.start, g.end.saturating_add(reach)))
+            .collect()
     }
 }
 

@@ -279,7 +279,8 @@ impl SynthHistory {
             let u1 = drive(&h, k);
             for i in 0..2 {
                 let sl = (u1[i] - u0[i]) / H_STEP_S;
-                hv[k][i] = a * hv[k - 1][i] + (1.0 - a) * (u0[i] - sl * cfg.e_tau_s) + sl * H_STEP_S;
+                hv[k][i] =
+                    a * hv[k - 1][i] + (1.0 - a) * (u0[i] - sl * cfg.e_tau_s) + sl * H_STEP_S;
             }
             u0 = u1;
         }

@@ -93,8 +93,37 @@ pub struct Chain {
 }
 
 pub fn run_chain(tag: &str) -> Chain {
+    run_chain_at(testdata(), tag)
+}
+
+/// A small hard-realism archive (every item of `--realism hard`): 1x, 3 days from
+/// 2016-07-01, mms1 afg only, 0.5/1 S/s, seed 7 — three eclipses with penumbrae, long
+/// ones, prior errors, pulse jitter, waves. Simulated once per test binary under a
+/// temporary folder.
+pub fn hard_archive(tag: &str) -> PathBuf {
+    use fgmcal::sim::{simulate, Phase, Realism, SimConfig};
     use fgmcal::types::{Instrument, Spacecraft};
-    let root = testdata();
+    let root = super::tmpdir(tag).join("sim");
+    let mut sc = SimConfig::new(
+        root.clone(),
+        Phase::P1x,
+        chrono::NaiveDate::from_ymd_opt(2016, 7, 1).unwrap(),
+        3,
+    );
+    sc.spacecraft = vec![Spacecraft::new(1).unwrap()];
+    sc.instruments = vec![Instrument::Afg];
+    sc.seed = 7;
+    sc.rate_slow = 0.5;
+    sc.rate_fast = 1.0;
+    sc.realism = Realism::HARD;
+    simulate(&sc, &|_, _| {}).unwrap();
+    root
+}
+
+/// The offsets and tables stages of mms1 afg on the archive at `root` (its `l1/` and
+/// `truth/`).
+pub fn run_chain_at(root: PathBuf, tag: &str) -> Chain {
+    use fgmcal::types::{Instrument, Spacecraft};
     let archive = fgmcal::l1::Archive::scan(&root.join("l1")).unwrap();
     let out = super::tmpdir(tag);
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
