@@ -410,9 +410,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 k = k1;
             }
         }
+        // The table's offset error over that hour (mean per axis, low range).
+        let (mut e, mut ne) = ([0.0f64; 2], 0usize);
+        let r0 = tt.partition_point(|&x| x < tone_hour);
+        let r1 = tt.partition_point(|&x| x < tone_hour + HOUR);
+        for k in r0..r1 {
+            if tr[k] != 0 || !roi(tt[k]) {
+                continue;
+            }
+            if let Some(c) = fin.at(FieldRange::Low, tt[k]) {
+                e[0] += c.o[0] - to[k][0] as f64;
+                e[1] += c.o[1] - to[k][1] as f64;
+                ne += 1;
+            }
+        }
+        let nf = ne.max(1) as f64;
         println!(
-            "   largest L2 tone in the hour from {}",
-            fgmcal::time::Tt2000(tone_hour)
+            "   largest L2 tone in the hour from {} (mean table − true offset there: {:+.1}, {:+.1} pT)",
+            fgmcal::time::Tt2000(tone_hour),
+            e[0] / nf * 1e3,
+            e[1] / nf * 1e3
         );
         // The spin-axis coupling found against the prior's true dTheta error.
         let im = &ev.instrument_model;

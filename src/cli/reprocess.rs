@@ -147,6 +147,18 @@ fn print_report(r: &Report) {
             i.times.tables_s,
             i.times.products_s
         );
+        if !i.eclipses.is_empty() {
+            let longest = i.eclipses.iter().map(|e| e.duration_s).fold(0.0, f64::max);
+            let pen = i.eclipses.iter().map(|e| e.penumbra_s).fold(0.0, f64::max);
+            let thermal = i.eclipses.iter().filter(|e| e.thermal).count();
+            println!(
+                "  {} eclipses ({} drive the model), longest {:.0} s, penumbra up to {:.0} s (each in --json)",
+                i.eclipses.len(),
+                thermal,
+                longest,
+                pen
+            );
+        }
         println!(
             "  final table {} ({})",
             i.final_table,

@@ -92,6 +92,26 @@ pub fn run(a: Args) -> i32 {
                         100.0 * o.eclipse_fraction
                     );
                 }
+                println!("  {} eclipses (from the ephemeris):", t.eclipses.len());
+                println!("  start (UTC)                     duration (s)  umbra (s)  penumbra (s)  drives the model  dT_S/dt stretch - half-light entry/exit (s)");
+                for e in &t.eclipses {
+                    let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:+.0}"));
+                    println!(
+                        "  {:30} {:12.0} {:10.0} {:13.0}  {:16}  {} / {}{}",
+                        e.start,
+                        e.duration_s,
+                        e.umbra_s,
+                        e.penumbra_s,
+                        if e.thermal { "yes" } else { "no" },
+                        f(e.stretch_entry_s),
+                        f(e.stretch_exit_s),
+                        if e.truncated {
+                            " (cut by the ephemeris)"
+                        } else {
+                            ""
+                        }
+                    );
+                }
                 for j in &t.model.jumps {
                     println!(
                         "  jump at {} (orbit {} -> {}): dO1 {:+.1} ± {:.1} pT, dO2 {:+.1} ± {:.1} pT",

@@ -117,6 +117,9 @@ pub struct InstrumentReport {
     pub tables_reused: bool,
     pub preliminary_table: String,
     pub final_table: String,
+    /// Every eclipse of the span (from the final table's fit or its header).
+    #[serde(default)]
+    pub eclipses: Vec<super::tables_stage::EclipseReport>,
     pub times: StageTimes,
     pub notes: Vec<String>,
     /// The L1 files checked before the run: refused ones, warnings.
@@ -423,6 +426,7 @@ pub fn reprocess_with(
                 {
                     tell("tables", 1, 1);
                     r.tables_reused = true;
+                    r.eclipses = u.eclipses;
                     return Ok((u.table, u.jumps, u.per_orbit));
                 }
                 let topts = TablesOptions {
@@ -443,6 +447,7 @@ pub fn reprocess_with(
                     &topts,
                 )?;
                 r.tables_written = usize::from(tab.written);
+                r.eclipses = tab.eclipses;
                 Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
             })();
             r.times.tables_s = t.elapsed().as_secs_f64();

@@ -39,7 +39,58 @@ pub struct TablesRun {
     pub knots: Vec<Knot>,
     pub per_orbit: Vec<OrbitTableStats>,
     pub max_deviation_nt: f64,
+    /// Every eclipse along the ephemeris of the span, in time order.
+    pub eclipses: Vec<EclipseReport>,
 }
+
+/// One eclipse as the tables stage reports it (the table's `eclipses` header line,
+/// `reprocess --json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EclipseReport {
+    /// First loss of sunlight and full sunlight again (penumbra entry and exit), UTC.
+    pub start: String,
+    pub end: String,
+    pub start_tt2000: i64,
+    pub end_tt2000: i64,
+    /// From first to last loss of light, in the umbra, in the penumbra (both sides), s.
+    pub duration_s: f64,
+    pub umbra_s: f64,
+    pub penumbra_s: f64,
+    /// Least illuminated fraction (0 with an umbra).
+    pub min_illumination: f64,
+    /// An ephemeris gap or end cuts it.
+    pub truncated: bool,
+    /// A dT_S/dt stretch overlaps it, so it drives the model's eclipse response.
+    pub thermal: bool,
+    /// The dT_S/dt stretch's start − the half-light entry and its end − the
+    /// half-light exit, s (None without a stretch).
+    pub stretch_entry_s: Option<f64>,
+    pub stretch_exit_s: Option<f64>,
+}
+
+impl EclipseReport {
+    pub fn of(e: &tempmodel::ModelEclipse) -> Self {
+        let s = &e.shadow;
+        let sec = |d: i64| d as f64 * 1e-9;
+        EclipseReport {
+            start: Tt2000(s.start).to_string(),
+            end: Tt2000(s.end).to_string(),
+            start_tt2000: s.start,
+            end_tt2000: s.end,
+            duration_s: s.duration_s(),
+            umbra_s: s.umbra_s(),
+            penumbra_s: s.penumbra_s(),
+            min_illumination: s.min_illumination,
+            truncated: s.truncated,
+            thermal: e.thermal,
+            stretch_entry_s: e.stretch.map(|st| sec(st.0 - s.half_light_entry())),
+            stretch_exit_s: e.stretch.map(|st| sec(st.1 - s.half_light_exit())),
+        }
+    }
+}
+
+/// Header key of the eclipse list (JSON of [`EclipseReport`]s).
+const ECLIPSES_KEY: &str = "eclipses";
 
 fn jumps_text(j: &[Jump]) -> String {
     let v: Vec<String> = j
@@ -112,6 +163,8 @@ pub struct ReusedTable {
     pub table: StoredTable,
     pub jumps: usize,
     pub per_orbit: Vec<OrbitTableStats>,
+    /// The eclipses its header lists (empty for tables written before the list).
+    pub eclipses: Vec<EclipseReport>,
 }
 
 /// The newest stored final table whose key lines ([`key_lines`]) equal this run's,
@@ -150,10 +203,16 @@ pub fn reuse(
         None | Some("none") => 0,
         Some(v) => v.split("; ").count(),
     };
+    let eclipses = table
+        .table
+        .header_value(ECLIPSES_KEY)
+        .and_then(|v| serde_json::from_str::<Vec<EclipseReport>>(v).ok())
+        .unwrap_or_default();
     Ok(Some(ReusedTable {
         table,
         jumps,
         per_orbit,
+        eclipses,
     }))
 }
 
@@ -441,6 +500,9 @@ pub fn run_tables_with(
         .collect();
     let stats = serde_json::to_string(&per_orbit)
         .map_err(|e| PipelineError::Plan(format!("{}: per-orbit figures: {e}", ctx())))?;
+    let eclipses: Vec<EclipseReport> = model.eclipses.iter().map(EclipseReport::of).collect();
+    let ecl_json = serde_json::to_string(&eclipses)
+        .map_err(|e| PipelineError::Plan(format!("{}: eclipse list: {e}", ctx())))?;
     // parents, parameters, span, software: the lines that decide reuse; parents
     // where the contract's example has it.
     let mut key = key_lines(parents, plan, opts.limit, cfg);
@@ -453,12 +515,13 @@ pub fn run_tables_with(
         parents_line,
         (
             "method".into(),
-            "temperature model: adiabatic (1 degC bins) and eclipse (adaptive bins >= 15 points) branches on 7-orbit windows, jumps normalised, mapped through T_S(t), compressed to connected linear segments".into(),
+            "temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments".into(),
         ),
         ("orbits".into(), format!("{first}-{last}")),
         ("jumps".into(), jumps_text(&model.jumps)),
         ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
         (ORBIT_STATS_KEY.into(), stats),
+        (ECLIPSES_KEY.into(), ecl_json),
     ];
     header.extend(key);
     let (stored, written) = calstore::store(
@@ -474,6 +537,7 @@ pub fn run_tables_with(
         knots,
         per_orbit,
         max_deviation_nt: max_dev,
+        eclipses,
     })
 }
 
