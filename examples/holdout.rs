@@ -102,9 +102,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             let mut mean = [0.0; 2];
-            for ax in 0..2 {
+            for (ax, m) in mean.iter_mut().enumerate() {
                 let e: Vec<f64> = v.iter().filter(|x| x.1 == ax).map(|x| x.2).collect();
-                mean[ax] = e.iter().sum::<f64>() / e.len().max(1) as f64;
+                *m = e.iter().sum::<f64>() / e.len().max(1) as f64;
             }
             let mut out = [(0.0, 0usize); 4];
             for &(c, ax, e) in &v {

@@ -213,10 +213,13 @@ pub fn eclipses(
         return Err(ShadowError::NotSorted { index: i + 1 });
     }
     let ok = |v: f64| v.is_finite() && v > 0.0;
-    if !(ok(cfg.earth_radius_km) && ok(cfg.sun_radius_km) && ok(cfg.max_gap_s))
-        || !(cfg.atmosphere_km.is_finite() && cfg.atmosphere_km >= 0.0)
-        || !ok(cfg.profile_step_s)
-    {
+    let atmosphere_ok = cfg.atmosphere_km.is_finite() && cfg.atmosphere_km >= 0.0;
+    let all_ok = ok(cfg.earth_radius_km)
+        && ok(cfg.sun_radius_km)
+        && ok(cfg.max_gap_s)
+        && atmosphere_ok
+        && ok(cfg.profile_step_s);
+    if !all_ok {
         return Err(ShadowError::Config(
             "radii, max_gap_s and profile_step_s must be > 0, atmosphere_km ≥ 0".into(),
         ));
@@ -311,16 +314,14 @@ pub fn eclipses(
         }
         let g0 = track.geom(i, t0, cfg);
         let g1 = track.geom(i, t1, cfg);
-        if i == 0 || t0 - t[i - 1] > max_gap {
-            if g0.0 < 0.0 {
-                open = Some(Open {
-                    start: t0,
-                    umbra_start: (g0.1 < 0.0).then_some(t0),
-                    umbra: None,
-                    truncated: true,
-                    steps: Vec::new(),
-                });
-            }
+        if (i == 0 || t0 - t[i - 1] > max_gap) && g0.0 < 0.0 {
+            open = Some(Open {
+                start: t0,
+                umbra_start: (g0.1 < 0.0).then_some(t0),
+                umbra: None,
+                truncated: true,
+                steps: Vec::new(),
+            });
         }
         // Events inside the step, in time order.
         let mut ev: Vec<(i64, u8)> = Vec::new(); // 0 pen in, 1 umb in, 2 umb out, 3 pen out

@@ -382,7 +382,8 @@ fn run_chunk(ctx: &Ctx, start: usize, outs: &mut [Out]) -> Result<(), CalibrateE
             }
         }
         // The geometry of the sample, found when a table first needs it.
-        let mut geometry: Option<(Option<[[f64; 3]; 3]>, Option<f64>)> = None;
+        type Geometry = (Option<[[f64; 3]; 3]>, Option<f64>);
+        let mut geometry: Option<Geometry> = None;
         let mut angle: Option<(f64, f64)> = None;
         for (eval, o) in ctx.evals.iter().zip(outs.iter_mut()) {
             let mut f = f0;

@@ -1079,8 +1079,11 @@ pub fn read_state(path: &Path) -> Result<(Vec<i64>, Vec<[f64; 3]>), L1Errors> {
     }
 }
 
+/// Epoch, b_123, range of a day.
+pub type FieldSeries = (Vec<i64>, Vec<[f32; 3]>, Vec<u8>);
+
 /// The field of a day: epoch, b_123 (the fill value kept), range.
-pub fn read_field(path: &Path) -> Result<(Vec<i64>, Vec<[f32; 3]>, Vec<u8>), L1Errors> {
+pub fn read_field(path: &Path) -> Result<FieldSeries, L1Errors> {
     match read_some(path, &["epoch", "b_123", "range"])?.as_mut_slice() {
         [Values::I64(t), Values::F32(b), Values::U8(r)]
             if b.len() == 3 * t.len() && r.len() == t.len() =>

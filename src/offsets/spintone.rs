@@ -154,7 +154,8 @@ fn locate_weighted(
         .map(|s| 0.5 * (s.start_s + s.end_s) - tc)
         .collect();
     // For split j (first spin after the step) fit both components with (1, x, [k ≥ j]).
-    let mut best: Option<(f64, usize, [f64; 2], Vec<f64>, [f64; 2])> = None;
+    type Best = (f64, usize, [f64; 2], Vec<f64>, [f64; 2]);
+    let mut best: Option<Best> = None;
     for j in min_side..=n - min_side {
         let tb = tones[j].start_s;
         if tb <= lo_s || tb >= hi_s {

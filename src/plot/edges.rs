@@ -30,7 +30,8 @@ pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let sm = &m.smoothed;
     // Per side: curves (minutes from the edge, dT/dt in 1e-4 °C/s), the stretch edge,
     // the penumbra span.
-    let mut sides: [Vec<(Vec<(f64, f64)>, Option<f64>, (f64, f64))>; 2] = [vec![], vec![]];
+    type Side = (Vec<(f64, f64)>, Option<f64>, (f64, f64));
+    let mut sides: [Vec<Side>; 2] = [vec![], vec![]];
     let mut lags: [Vec<f64>; 2] = [vec![], vec![]];
     for e in &ecl {
         let s = &e.shadow;

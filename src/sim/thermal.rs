@@ -2,8 +2,8 @@
 //! illumination-dependent equilibrium) and the eclipse-branch offset term h(t),
 //! integrated together on a 2-s grid (RK4, steps split at the eclipse edges).
 //!
-//! dT/dt = (T_eq(t) − T)/τ, T_eq = T_sun + A1 cos(M − φ1) + A2 cos(2M − φ2) − ΔE·(1 − ν)
-//! + A_alb·exp(−((r − r_p)/w)²), M the mean anomaly, ν the illuminated fraction (0 or 1
+//! dT/dt = (T_eq(t) − T)/τ, T_eq = T_sun + A1 cos(M − φ1) + A2 cos(2M − φ2) − ΔE·(1 − ν) +
+//! A_alb·exp(−((r − r_p)/w)²), M the mean anomaly, ν the illuminated fraction (0 or 1
 //! with the sharp umbra, continuous through the penumbra with the cone model) and the
 //! last term the Earth's IR and albedo heating near perigee (hard realism only). The
 //! same for the electronics with its own parameters.

@@ -462,6 +462,7 @@ fn window_range(n: usize, centre: usize, block: usize) -> (usize, usize) {
 }
 
 /// Fits both axes over the cells of orbits lo..=hi with the given piece of every cell.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn fit_window(
     prep: &Prepared,
     lo: usize,
@@ -1360,7 +1361,7 @@ impl TempModel {
     /// field no longer leaks into the spin-plane sensors, for their gains `g`.
     pub fn dtheta_correction_deg(&self, g: [f64; 2]) -> [f64; 2] {
         let f = |k: f64, g: f64| {
-            if k == 0.0 || !(g > 0.0) {
+            if k == 0.0 || g.is_nan() || g <= 0.0 {
                 0.0
             } else {
                 (k / g).clamp(-1.0, 1.0).asin().to_degrees()

@@ -288,6 +288,7 @@ impl Drive {
     }
 
     /// The lag of every input with time constant `tau_s`.
+    #[allow(clippy::needless_range_loop)] // p indexes three arrays at two nodes
     pub fn lag(&self, tau_s: f64) -> Lagged {
         let mut x = Vec::with_capacity(self.grids.len());
         for g in &self.grids {
