@@ -419,8 +419,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
             if let Some(c) = fin.at(FieldRange::Low, tt[k]) {
-                e[0] += c.o[0] - to[k][0] as f64;
-                e[1] += c.o[1] - to[k][1] as f64;
+                e[0] += c.o[0] - to[k][0];
+                e[1] += c.o[1] - to[k][1];
                 ne += 1;
             }
         }
