@@ -25,6 +25,9 @@ use crate::time::TimeError;
 use crate::types::FieldRange;
 use rayon::prelude::*;
 
+/// The DMPA-to-GSE basis and the spin phase of one sample (either may be missing).
+type SampleGeometry = (Option<[[f64; 3]; 3]>, Option<f64>);
+
 /// Flag bits of `<p>_flag_srvy_<lvl>` (OUTPUT.md §2). 0 = good.
 pub mod flag {
     /// Bit 2: user flagged (not set by fgmcal yet).
@@ -382,7 +385,7 @@ fn run_chunk(ctx: &Ctx, start: usize, outs: &mut [Out]) -> Result<(), CalibrateE
             }
         }
         // The geometry of the sample, found when a table first needs it.
-        let mut geometry: Option<(Option<[[f64; 3]; 3]>, Option<f64>)> = None;
+        let mut geometry: Option<SampleGeometry> = None;
         let mut angle: Option<(f64, f64)> = None;
         for (eval, o) in ctx.evals.iter().zip(outs.iter_mut()) {
             let mut f = f0;
