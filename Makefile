@@ -84,12 +84,13 @@ bench-cdf: release venv
 	$(CARGO) run --release --example cdf_l1_bench -- $(BENCH_L1)/sim/l1/mms1/afg/srvy/l1/2016/07/mms1_afg_srvy_l1_20160702_v1.0.0.nc $(BENCH_L1)/cdf 5
 	$(PY) tests/python/bench_cdf_l1_cdflib.py $(BENCH_L1)/cdf/gzip1/mms1_afg_srvy_l1_20160702_v1.0.0.cdf 3
 
-# Reprocessing throughput, peak RSS, 1 vs 2 threads, the nccopy I/O floor, 4 vs 8
-# days, on a simulated Phase 1X week of all 8 instruments at 8/16 S/s, cached under
-# BENCH_CACHE (not a test; figures in docs/bench.md).
+# Throughput and memory against real alternatives in one run: the nccopy and read
+# floors, reprocess on 1 and 2 threads, the tables chain against the NumPy script,
+# peak RSS for 7, 28 and 365 days; simulated archives cached under BENCH_CACHE (not a
+# test; scripts/bench.sh, figures in docs/bench.md).
 BENCH_CACHE ?= $(HOME)/.cache/fgmcal/bench
-bench: release
-	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench.sh $(BIN)
+bench: release venv
+	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) bash scripts/bench.sh $(BIN)
 
 # Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
 accuracy: release

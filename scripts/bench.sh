@@ -1,56 +1,65 @@
 #!/usr/bin/env bash
-# `make bench`: throughput of `fgmcal reprocess` on a simulated Phase 1X archive of
-# all 8 instruments (mms1-4 x afg, dfg) at 8/16 S/s. Measures, in one run:
-#   - the I/O floor: nccopy of every L1 file of the archive, and, for scale, nccopy
-#     of every product the 8-day run writes;
-#   - end-to-end and per-stage throughput (vectors/s) and peak RSS on 1 and 2 threads;
-#   - peak RSS for 4 days against 8 days of the same archive (--from/--to).
-# The simulated archive is cached outside git, keyed by the simulator's arguments
-# and source; only the newest one is kept. Outputs are deleted after each run.
-# Not a test: it takes tens of minutes and its numbers depend on the machine.
+# `make bench`: throughput and memory of fgmcal on simulated Phase 1X archives,
+# each figure a ratio against a real alternative measured in the same run:
+#   bench archive (all 8 instruments, 8 days, 8/16 S/s):
+#     - the nccopy floor (every L1 file copied) and the read floor (`fgmcal validate`:
+#       every L1 value decoded once, with the contract checks);
+#     - `reprocess` (NetCDF products) on 1 and 2 threads;
+#   week (mms3 AFG + DFG, 7 days, 8/16 S/s):
+#     - the tables chain (`offsets` + `tables`) against scripts/tables_numpy.py,
+#       alternated, BENCH_REPEAT times each;
+#     - `reprocess` with the default formats (NetCDF-4 + CDF) against its nccopy floor;
+#   memory (mms2 DFG): peak RSS of `reprocess` for 7 and for 28 days of one 28-day
+#     archive at 8/16 S/s, and for a simulated year at 0.5/1 S/s (the samples a day
+#     holds are 16x fewer; what the driver keeps per day and per orbit is not).
+# Simulated archives are cached under BENCH_CACHE, keyed by the simulator's arguments
+# and source. Outputs are deleted after each step.
+# Not a test: it takes about half an hour and its numbers depend on the machine.
 #
-# usage: scripts/bench.sh BIN   (env: BENCH_CACHE, BENCH_WORK, BENCH_FORMATS, BENCH_SMOKE)
+# usage: scripts/bench.sh BIN
+#   env: BENCH_CACHE, BENCH_WORK, BENCH_PYTHON (NumPy venv), BENCH_REPEAT (default 3),
+#        BENCH_ONLY (space-separated subset of: bench week memory year)
 set -euo pipefail
 
 BIN=$(realpath "${1:-target/release/fgmcal}")
 CACHE=${BENCH_CACHE:-$HOME/.cache/fgmcal/bench}
 WORK=${BENCH_WORK:-build/bench}
-# Products are ~45 MB (nc) and ~70 MB (cdf) per instrument-day at 8/16 S/s: one
-# format keeps a run's output near 4 GB on a shared disk.
-FORMATS=${BENCH_FORMATS:-nc}
+PY=${BENCH_PYTHON:-python3}
+REPEAT=${BENCH_REPEAT:-3}
+ONLY=${BENCH_ONLY:-bench week memory year}
 TIME=/usr/bin/time
-
-SIM_ARGS=(--phase 1x --start 2016-07-01 --days 8 --spacecraft mms1,mms2,mms3,mms4
-  --instruments afg,dfg --seed 1 --rate-slow 8 --rate-fast 16 --deflate 1)
-if [ -n "${BENCH_SMOKE:-}" ]; then
-  # A minute's try of this script: one instrument at 0.5/1 S/s.
-  SIM_ARGS=(--phase 1x --start 2016-07-01 --days 8 --spacecraft mms1 --instruments afg
-    --seed 1 --rate-slow 0.5 --rate-fast 1 --deflate 1)
-fi
-KEY=$({ echo "${SIM_ARGS[*]}"; cat src/sim/*.rs schemas/l1.json; } | sha256sum | cut -c1-12)
-SIM=$CACHE/sim-$KEY
+SCRIPTS=$(realpath "$(dirname "$0")")
 
 mkdir -p "$CACHE" "$WORK"
 WORK=$(realpath "$WORK")
-if [ ! -d "$SIM/l1" ]; then
-  # Only the newest archive is kept (each is ~0.4 GB).
-  rm -rf "$CACHE"/sim-*
-  echo "simulating ${SIM_ARGS[*]} into $SIM (once; cached)"
-  "$BIN" simulate --out "$SIM.part" "${SIM_ARGS[@]}" --json >"$CACHE/summary.json.part"
-  # The truth is not needed here and is larger than the archive.
-  rm -rf "$SIM.part/truth"
-  mv "$CACHE/summary.json.part" "$SIM.part/summary.json"
-  mv "$SIM.part" "$SIM"
-fi
-echo "archive: $SIM ($(du -sh "$SIM/l1" | cut -f1))"
+rm -f "$WORK"/*.time "$WORK"/*.json "$WORK"/*.rss "$WORK"/*.loadavg "$WORK"/*.bytes
+
+# simulate NAME ARGS...: the archive's root on stdout, simulated once and cached.
+simulate() {
+  local name=$1
+  shift
+  local key
+  key=$({ echo "$*"; cat src/sim/*.rs schemas/l1.json; } | sha256sum | cut -c1-12)
+  local dir=$CACHE/$name-$key
+  if [ ! -d "$dir/l1" ]; then
+    rm -rf "$CACHE/$name"-*
+    echo "simulating $name: $* (once; cached in $dir)" >&2
+    "$BIN" simulate --out "$dir.part" "$@" --json >"$CACHE/$name.summary.part"
+    # The truth is not needed here and is larger than the archive.
+    rm -rf "$dir.part/truth"
+    mv "$CACHE/$name.summary.part" "$dir.part/summary.json"
+    mv "$dir.part" "$dir"
+  fi
+  echo "$dir"
+}
 
 {
   echo "nproc=$(nproc)"
   echo "cpu=$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //')"
   echo "mem_kb=$(grep MemTotal /proc/meminfo | awk '{print $2}')"
   echo "load_before=$(cut -d' ' -f1-3 /proc/loadavg)"
-  echo "formats=$FORMATS"
-  echo "sim=$SIM"
+  echo "commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
+  echo "repeat=$REPEAT"
 } >"$WORK/machine.txt"
 
 # Load average every 5 s while a step runs, and every second the summed RSS (KiB)
@@ -72,54 +81,97 @@ step() { # name, command...
   rm -f "$WORK/$name.loadavg" "$WORK/$name.rss"
   watch_load "$WORK/$name.loadavg" "$WORK/$name.rss" &
   local w=$!
+  echo "  $name" >&2
   "$TIME" -v -o "$WORK/$name.time" "$@"
   kill "$w" 2>/dev/null || true
   wait "$w" 2>/dev/null || true
 }
 
-# I/O floor: copy every L1 file with nccopy (read, decompress, recompress, write).
+# The nccopy floor: copy every L1 file (read, inflate, deflate, write), one at a time.
 copy_all() {
-  local dst=$1
-  find "$SIM/l1" -name '*.nc' | sort | while read -r f; do
-    nccopy "$f" "$dst/$(basename "$f")"
+  find "$1" -name '*.nc' | sort | while read -r f; do
+    nccopy "$f" "$2/$(basename "$f")"
   done
 }
-rm -rf "$WORK/nccopy"
-mkdir -p "$WORK/nccopy"
-echo "I/O floor: nccopy of the L1 archive"
 export -f copy_all
-export SIM
-step nccopy bash -c "copy_all $WORK/nccopy"
-du -sb "$WORK/nccopy" | cut -f1 >"$WORK/nccopy.bytes"
-rm -rf "$WORK/nccopy"
 
-# The same floor for the bytes the run writes: nccopy of every product of the 8-day
-# run (each copy deleted at once; the products are 10x the L1 bytes).
-copy_products() {
-  find "$1" -name '*_l2*.nc' | sort | while read -r f; do
-    nccopy "$f" "$2/copy.nc"
-    rm -f "$2/copy.nc"
-  done
+floors() { # prefix, archive
+  rm -rf "$WORK/nccopy"
+  mkdir -p "$WORK/nccopy"
+  step "$1_nccopy" bash -c "copy_all $2/l1 $WORK/nccopy"
+  du -sb "$WORK/nccopy" | cut -f1 >"$WORK/$1_nccopy.bytes"
+  rm -rf "$WORK/nccopy"
+  step "$1_read" "$BIN" validate "$2/l1" --json >"$WORK/$1_read.json"
 }
-export -f copy_products
 
-run() { # name, reprocess arguments...
-  local name=$1
-  shift
+reprocess() { # name, archive, reprocess arguments...
+  local name=$1 sim=$2
+  shift 2
   rm -rf "$WORK/out"
-  echo "reprocess $name: $*"
-  step "$name" "$BIN" reprocess --l1 "$SIM/l1" --out "$WORK/out" --format "$FORMATS" --json "$@" >"$WORK/$name.json"
+  step "$name" "$BIN" reprocess --l1 "$sim/l1" --out "$WORK/out" --json "$@" >"$WORK/$name.json"
   du -sb "$WORK/out" | cut -f1 >"$WORK/$name.bytes"
-  if [ "$name" = jobs2 ] && [ "$FORMATS" = nc ]; then
-    echo "nccopy of the products of $name"
-    find "$WORK/out" -name '*_l2*.nc' -print0 | du -cb --files0-from=- | tail -1 | cut -f1 >"$WORK/nccopy_products.bytes"
-    step nccopy_products bash -c "copy_products $WORK/out $WORK"
-  fi
   rm -rf "$WORK/out"
 }
-run jobs1 --jobs 1
-run jobs2 --jobs 2 --from 2016-07-01 --to 2016-07-08
-run days4 --jobs 2 --from 2016-07-03 --to 2016-07-06
+
+chain() { # out: fgmcal offsets + tables, as a user runs them
+  rm -rf "$1"
+  "$BIN" offsets --l1 "$WEEK/l1" --out "$1" >/dev/null
+  "$BIN" tables --offsets "$1" --l1 "$WEEK/l1" --out "$1" >/dev/null
+}
+export -f chain
+export BIN
+
+if [[ " $ONLY " == *" bench "* ]]; then
+  SIM=$(simulate bench --phase 1x --start 2016-07-01 --days 8 --spacecraft mms1,mms2,mms3,mms4 \
+    --instruments afg,dfg --seed 1 --rate-slow 8 --rate-fast 16 --deflate 1)
+  echo "bench archive: $SIM ($(du -sh "$SIM/l1" | cut -f1))"
+  echo "bench=$SIM" >>"$WORK/machine.txt"
+  floors bench "$SIM"
+  reprocess bench_jobs1 "$SIM" --format nc --jobs 1
+  reprocess bench_jobs2 "$SIM" --format nc --jobs 2
+fi
+
+if [[ " $ONLY " == *" week "* ]]; then
+  WEEK=$(simulate week --phase 1x --start 2016-08-10 --days 7 --spacecraft mms3 \
+    --instruments afg,dfg --seed 7 --rate-slow 8 --rate-fast 16 --deflate 1)
+  export WEEK
+  echo "week archive: $WEEK ($(du -sh "$WEEK/l1" | cut -f1))"
+  echo "week=$WEEK" >>"$WORK/machine.txt"
+  floors week "$WEEK"
+  "$PY" -c 'import numpy, scipy, h5py' || {
+    echo "BENCH_PYTHON=$PY lacks numpy/scipy/h5py (make venv)" >&2
+    exit 1
+  }
+  for i in $(seq "$REPEAT"); do
+    step "chain_fgmcal_$i" bash -c "chain $WORK/chain_fgmcal"
+    rm -rf "$WORK/chain_numpy"
+    step "chain_numpy_$i" "$PY" "$SCRIPTS/tables_numpy.py" "$WEEK/l1" "$WORK/chain_numpy" \
+      --spacecraft mms3 --instruments afg,dfg
+  done
+  # The two chains' final tables side by side (agreement, not speed).
+  "$PY" "$SCRIPTS/compare_tables.py" "$WORK/chain_fgmcal" "$WORK/chain_numpy" \
+    --json "$WORK/chain_compare.json" >"$WORK/chain_compare.txt" || true
+  rm -rf "$WORK/chain_fgmcal" "$WORK/chain_numpy"
+  reprocess week_default "$WEEK" --jobs 2
+fi
+
+if [[ " $ONLY " == *" memory "* ]]; then
+  MEM=$(simulate memory --phase 1x --start 2016-07-01 --days 28 --spacecraft mms2 \
+    --instruments dfg --seed 3 --rate-slow 8 --rate-fast 16 --deflate 1)
+  echo "memory archive: $MEM ($(du -sh "$MEM/l1" | cut -f1))"
+  echo "memory=$MEM" >>"$WORK/machine.txt"
+  reprocess mem_days7 "$MEM" --format nc --from 2016-07-08 --to 2016-07-14
+  reprocess mem_days28 "$MEM" --format nc
+fi
+
+if [[ " $ONLY " == *" year "* ]]; then
+  YEAR=$(simulate year --phase 1x --start 2016-01-01 --days 365 --spacecraft mms2 \
+    --instruments dfg --seed 5 --rate-slow 0.5 --rate-fast 1 --deflate 1)
+  echo "year archive: $YEAR ($(du -sh "$YEAR/l1" | cut -f1))"
+  echo "year=$YEAR" >>"$WORK/machine.txt"
+  reprocess year_days28 "$YEAR" --format nc --from 2016-07-01 --to 2016-07-28
+  reprocess year_days365 "$YEAR" --format nc
+fi
 
 echo "load_after=$(cut -d' ' -f1-3 /proc/loadavg)" >>"$WORK/machine.txt"
-python3 scripts/bench_summary.py "$WORK" | tee "$WORK/summary.md"
+python3 "$SCRIPTS/bench_summary.py" "$WORK" | tee "$WORK/summary.md"

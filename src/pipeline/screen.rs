@@ -56,17 +56,22 @@ pub fn screen(archive: &Archive, sc: Spacecraft, inst: Instrument) -> (Archive, 
         return (out, check);
     };
     let files: Vec<(NaiveDate, PathBuf)> = days.iter().map(|(d, f)| (*d, f.path.clone())).collect();
+    // Each decoded day is reduced to its count and warnings at once: holding the
+    // days would make memory grow with the archive.
     let results: Vec<_> = files
         .par_iter()
-        .map(|(d, p)| (*d, p.clone(), read_day(p)))
+        .map(|(d, p)| {
+            let r = read_day(p).map(|r| (r.day.epoch.len(), r.warnings));
+            (*d, p.clone(), r)
+        })
         .collect();
     check.files_checked = results.len();
     for (date, path, r) in results {
         match r {
-            Ok(r) => {
+            Ok((n, warnings)) => {
                 check.files_accepted += 1;
-                check.samples.insert(date, r.day.epoch.len());
-                check.warnings.extend(r.warnings);
+                check.samples.insert(date, n);
+                check.warnings.extend(warnings);
             }
             Err(e) => {
                 days.remove(&date);
