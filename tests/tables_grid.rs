@@ -65,7 +65,6 @@ fn final_table_holds_at_every_low_range_sample() {
     );
     // The compressor uses its whole budget: the table is not trivially exact.
     assert!(dev_grid > 0.9 * tol, "max deviation {dev_grid} nT");
-    // Between nodes the model is linear but for the blend of two windows.
     // Between nodes the model is linear but for the blend of two windows: measured
     // 1.3e-8 nT on the committed archive, against ~1e-8 nT from the curvature.
     assert!(

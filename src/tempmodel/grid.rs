@@ -1,5 +1,5 @@
 //! o(t) on its nodes: the model is evaluated exactly at every time where it can
-//! change slope or step, and is linear in between (docs/temperature-model.md §8).
+//! change slope or step, and is linear in between (docs/temperature-model.md §5.1).
 //!
 //! The nodes are the housekeeping times (T_S is linear between them), the times
 //! where the linear T_S(t) crosses a knot of a temperature branch, the ends of the
