@@ -83,7 +83,7 @@ fn other_producers_layouts_read_identically_or_not_at_all() {
     let want: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("layouts.json")).unwrap()).unwrap();
     let want = want.as_object().unwrap();
-    assert_eq!(want.len(), 7);
+    assert_eq!(want.len(), 8);
     for (layout, fast_expected) in want {
         let path = dir.join(format!("{layout}.nc"));
         let nc = netcdf::open(&path).unwrap();
@@ -94,10 +94,16 @@ fn other_producers_layouts_read_identically_or_not_at_all() {
             check::<u8>(&nc, &fast, "range"),
             check::<f64>(&nc, &fast, "pos_gse"),
         ];
-        let e = fast_expected.as_bool().unwrap();
+        let expect = |var: &str| {
+            fast_expected
+                .as_bool()
+                .or_else(|| fast_expected[var].as_bool())
+                .unwrap()
+        };
         // A byte has no byte order: big-endian files still read their uint8 fast.
-        let e_u8 = e || layout == "big_endian";
-        assert_eq!(got, [e, e, e_u8, e], "{layout}: fast path taken {got:?}");
+        let e_u8 = expect("range") || layout == "big_endian";
+        let e = [expect("epoch"), expect("b_123"), e_u8, expect("pos_gse")];
+        assert_eq!(got, e, "{layout}: fast path taken {got:?}");
         if nc.variable("short").is_some() {
             // Shorter than its dimension: libnetcdf pads it; the fast path declines.
             assert!(

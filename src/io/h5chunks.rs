@@ -61,6 +61,10 @@ struct Chunk {
     shuffled: bool,
 }
 
+/// Most chunks per variable that the fast path takes (an L1 day at 8/16 S/s
+/// written by `fgmcal simulate` has 67 per sample variable).
+const MAX_CHUNKS: usize = 4096;
+
 impl ChunkedFile {
     /// Open `path` read-only (None where HDF5 cannot: the caller's library read
     /// then reports why).
@@ -112,29 +116,45 @@ impl ChunkedFile {
             return None;
         }
         let n = shape[0].div_ceil(rows_per);
+        // Each chunk lookup of HDF5 1.10 walks the chunk index (measured: 40 003
+        // chunks of one row took 36-66 s in a debug build): with that many chunks
+        // the library's own read is faster.
+        if n > MAX_CHUNKS {
+            return None;
+        }
         if ds.num_chunks()? != n {
             return None;
         }
-        let mut chunks: Vec<Option<Chunk>> = (0..n).map(|_| None).collect();
-        for i in 0..n {
-            let c = ds.chunk_info(i)?;
-            let k = (c.offset[0] as usize) / rows_per;
-            if c.offset[0] as usize % rows_per != 0
-                || c.offset.get(1).is_some_and(|&o| o != 0)
-                || k >= n
-                || chunks[k].is_some()
-            {
+        let rank = shape.len();
+        let mut chunks: Vec<Chunk> = Vec::with_capacity(n);
+        let id = ds.id();
+        for k in 0..n {
+            let mut coord = vec![0u64; rank];
+            coord[0] = (k * rows_per) as u64;
+            let (mut mask, mut addr, mut size) = (0u32, 0u64, 0u64);
+            // SAFETY: `coord` has the dataset's rank, the outputs are plain
+            // integers, and the call runs under the library's lock.
+            let rc = hdf5::sync::sync(|| unsafe {
+                hdf5_sys::h5d::H5Dget_chunk_info_by_coord(
+                    id,
+                    coord.as_ptr(),
+                    &mut mask,
+                    &mut addr,
+                    &mut size,
+                )
+            });
+            // A chunk never written has no address: libnetcdf fills it; decline.
+            if rc < 0 || addr == hdf5_sys::h5::HADDR_UNDEF || size == 0 {
                 return None;
             }
-            let bit = |p: Option<usize>| p.is_some_and(|p| c.filter_mask & (1 << p) == 0);
-            chunks[k] = Some(Chunk {
-                addr: c.addr,
-                size: usize::try_from(c.size).ok()?,
+            let bit = |p: Option<usize>| p.is_some_and(|p| mask & (1 << p) == 0);
+            chunks.push(Chunk {
+                addr,
+                size: usize::try_from(size).ok()?,
                 deflated: bit(deflate),
                 shuffled: bit(shuffle),
             });
         }
-        let chunks: Vec<Chunk> = chunks.into_iter().collect::<Option<_>>()?;
         let per = rows_per * inner;
         let bytes = per * T::SIZE;
         let mut out = vec![T::default(); len];

@@ -25,10 +25,15 @@ def values():
     }
 
 
-# name: (createVariable keyword arguments, whether the fast path must read it)
+# name: (createVariable keyword arguments, whether the fast path must read it: one
+# answer for every variable, or one per variable)
 LAYOUTS = {
-    "shuffle_deflate": (dict(zlib=True, complevel=1, shuffle=True, chunksizes=None), True),
-    "deflate_only": (dict(zlib=True, complevel=6, shuffle=False), True),
+    "shuffle_deflate": (dict(zlib=True, complevel=1, shuffle=True, chunksizes=(4096,)), True),
+    "deflate_only": (dict(zlib=True, complevel=6, shuffle=False, chunksizes=(2500,)), True),
+    # libnetcdf's default chunks: 512 rows in 1-D, one row in 2-D on an unlimited
+    # dimension (40 003 and 5714 chunks): past the fast path's chunk limit.
+    "default_chunks": (dict(zlib=True, shuffle=True),
+                       {"epoch": True, "b_123": False, "range": True, "pos_gse": False}),
     "shuffle_only_odd_chunks": (dict(zlib=False, shuffle=True, chunksizes=(1000,)), True),
     "uncompressed_chunked": (dict(zlib=False, shuffle=False, chunksizes=(4096,)), True),
     "fletcher32": (dict(zlib=True, shuffle=True, fletcher32=True), False),
