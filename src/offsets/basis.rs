@@ -91,13 +91,27 @@ impl LocalBasis {
         g
     }
 
-    /// Accumulate `Bᵀ y` for sample `i` with value `y` into `out`.
+    /// Accumulate `Bᵀ y` for three values of sample `i` at once into `out`
+    /// (interleaved per basis function): one pass over the sample's weights instead
+    /// of three, each sum still taken in sample order.
     #[inline]
-    pub fn accumulate(&self, i: usize, y: f64, out: &mut [f64]) {
+    pub fn accumulate3(&self, i: usize, y: [f64; 3], out: &mut [[f64; 3]]) {
         let j0 = self.start[i];
+        if self.k == 4 {
+            let v: &[f64; 4] = self.vals[i * 4..i * 4 + 4].try_into().unwrap();
+            let o: &mut [[f64; 3]; 4] = (&mut out[j0..j0 + 4]).try_into().unwrap();
+            for (o, &vv) in o.iter_mut().zip(v) {
+                o[0] += vv * y[0];
+                o[1] += vv * y[1];
+                o[2] += vv * y[2];
+            }
+            return;
+        }
         let v = &self.vals[i * self.k..(i + 1) * self.k];
         for (o, &vv) in out[j0..j0 + self.k].iter_mut().zip(v) {
-            *o += vv * y;
+            o[0] += vv * y[0];
+            o[1] += vv * y[1];
+            o[2] += vv * y[2];
         }
     }
 }

@@ -226,9 +226,7 @@ where
     F: Fn(usize) -> (f64, f64, f64),
 {
     let nb = basis.nb;
-    let mut g1 = vec![0.0; nb];
-    let mut g2 = vec![0.0; nb];
-    let mut gy = vec![0.0; nb];
+    let mut g = vec![[0.0; 3]; nb];
     let (mut s11, mut s12, mut s22, mut s1y, mut s2y, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for i in 0..n {
         let (r1, r2, y) = f(i);
@@ -238,10 +236,11 @@ where
         s1y += r1 * y;
         s2y += r2 * y;
         syy += y * y;
-        basis.accumulate(i, r1, &mut g1);
-        basis.accumulate(i, r2, &mut g2);
-        basis.accumulate(i, y, &mut gy);
+        basis.accumulate3(i, [r1, r2, y], &mut g);
     }
+    let g1: Vec<f64> = g.iter().map(|x| x[0]).collect();
+    let g2: Vec<f64> = g.iter().map(|x| x[1]).collect();
+    let gy: Vec<f64> = g.iter().map(|x| x[2]).collect();
     let mut z1 = g1.clone();
     let mut z2 = g2.clone();
     let mut zy = gy.clone();
