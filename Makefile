@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build test-slurm
 
 all: build
 
@@ -68,6 +68,13 @@ testdata: release
 	rm -rf testdata/sim1x
 	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 9 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 0.5 --rate-fast 1 --deflate 9
 	$(BIN) validate testdata/sim1x/l1
+
+# The test archive on a private single-node Slurm cluster (root, Debian 12): a
+# cluster run compared byte for byte with `reprocess`, and the fault cases
+# (scancel, SIGKILL, bad input, a lost node). Installs slurm and munge from Debian;
+# scripts/test-slurm.sh, docs/cluster.md.
+test-slurm: release
+	timeout 600 bash scripts/test-slurm.sh $(BIN)
 
 clean:
 	$(CARGO) clean

@@ -5,6 +5,7 @@
 //! the catalogue with the tree (`reconcile`).
 
 pub mod audit;
+pub mod fragment;
 pub mod layout;
 mod scan;
 mod session;
@@ -541,7 +542,8 @@ impl Catalogue {
                 abs(out),
                 sw.version,
                 sw.revision,
-                serde_json::to_string(&sw.command_line).unwrap_or_default(),
+                // The process's own command line (products may record another).
+                serde_json::to_string(&std::env::args().collect::<Vec<_>>()).unwrap_or_default(),
                 parameters.map(provenance::parameters_sha256),
             ],
         )

@@ -20,6 +20,13 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Print the catalogue by natural keys (no row ids, runs or mtimes) as JSON: two
+    /// catalogues of the same files print the same.
+    Dump {
+        /// Output root.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -30,6 +37,35 @@ pub struct Args {
 
 pub fn run(a: Args) -> i32 {
     match a.cmd {
+        Cmd::Dump { out } => {
+            let d = match fgmcal::catalogue::Catalogue::open_existing(&out).and_then(|c| match c {
+                Some(c) => c.dump().map(Some),
+                None => Ok(None),
+            }) {
+                Ok(Some(d)) => d,
+                Ok(None) => {
+                    eprintln!(
+                        "error: {}: no catalogue",
+                        out.join(fgmcal::catalogue::FILE_NAME).display()
+                    );
+                    return 2;
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 2;
+                }
+            };
+            match serde_json::to_string_pretty(&d) {
+                Ok(s) => {
+                    println!("{s}");
+                    0
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    2
+                }
+            }
+        }
         Cmd::Rebuild { out, l1, json } => {
             if !out.is_dir() {
                 eprintln!("error: {}: not a directory", out.display());

@@ -5,12 +5,15 @@ mod catalogue;
 mod config;
 mod inspect;
 mod offsets;
+mod plan;
 mod plot;
 mod products;
 mod reprocess;
 mod simulate;
+mod slurm;
 mod stale;
 mod tables;
+mod task;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +50,13 @@ enum Cmd {
     Products(products::Args),
     /// The whole chain for every spacecraft and instrument: offsets, L2pre, tables, L2.
     Reprocess(reprocess::Args),
+    /// The task graph of a reprocessing, for a cluster: tasks, what each reads,
+    /// writes and waits for (docs/cluster.md).
+    Plan(plan::Args),
+    /// Run one task of a plan (what a Slurm array task runs).
+    Task(task::Args),
+    /// Reprocess on a Slurm cluster: submit the plan's job arrays, show a run's state.
+    Slurm(slurm::Args),
     /// Diagnostic figures (PNG) from the products on disk (docs/figures.md).
     Plot(plot::Args),
     /// Lineage of products down to the L1 files and the prior, every file hashed again.
@@ -74,6 +84,9 @@ pub fn run() -> i32 {
         Cmd::Tables(a) => tables::run(a),
         Cmd::Products(a) => products::run(a),
         Cmd::Reprocess(a) => reprocess::run(a),
+        Cmd::Plan(a) => plan::run(a),
+        Cmd::Task(a) => task::run(a),
+        Cmd::Slurm(a) => slurm::run(a),
         Cmd::Plot(a) => plot::run(a),
         Cmd::Audit(a) => audit::run(a),
         Cmd::Stale(a) => stale::run(a),
@@ -114,6 +127,20 @@ pub(crate) struct Selection {
 }
 
 impl Selection {
+    /// The options again, as given (for the command line a product records).
+    pub(crate) fn args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if !self.spacecraft.is_empty() {
+            let s: Vec<String> = self.spacecraft.iter().map(|x| x.to_string()).collect();
+            v.extend(["--spacecraft".to_string(), s.join(",")]);
+        }
+        if !self.instruments.is_empty() {
+            let s: Vec<String> = self.instruments.iter().map(|x| x.to_string()).collect();
+            v.extend(["--instruments".to_string(), s.join(",")]);
+        }
+        v
+    }
+
     /// Whether (sc, inst) is selected (an empty list selects all).
     pub(crate) fn matches(
         &self,
@@ -176,7 +203,7 @@ pub(crate) fn catalogue_run(
     let session = fgmcal::catalogue::Session::start(
         out,
         Some(l1),
-        serde_json::to_value(cfg).ok().as_ref(),
+        Some(&cfg.recorded_parameters()),
         kind,
     )
     .map_err(|e| {
@@ -187,4 +214,90 @@ pub(crate) fn catalogue_run(
         _session: session,
         _lock: lock,
     })
+}
+
+/// What `reprocess` and a cluster run over the same archive share: the options
+/// that decide the products. The products record it as the command that makes
+/// them (`fgmcal reprocess …`), however the work was cut into processes; `--jobs`,
+/// `--json` and the cluster's own options change no byte (docs/cluster.md).
+#[derive(clap::Args)]
+pub(crate) struct RunSpec {
+    /// L1 archive root.
+    #[arg(long)]
+    pub(crate) l1: std::path::PathBuf,
+    /// Output root.
+    #[arg(long)]
+    pub(crate) out: std::path::PathBuf,
+    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) config: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub(crate) select: Selection,
+    /// First UTC day to make products for, YYYY-MM-DD (the orbits overlapping the
+    /// days are processed whole; see docs/reprocess.md).
+    #[arg(long, value_name = "DATE")]
+    pub(crate) from: Option<chrono::NaiveDate>,
+    /// Last UTC day to make products for, YYYY-MM-DD, inclusive.
+    #[arg(long, value_name = "DATE")]
+    pub(crate) to: Option<chrono::NaiveDate>,
+    /// Product formats, comma-separated: nc, cdf, h5 (default: products.formats of
+    /// the configuration, nc,cdf).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) format: Option<Vec<fgmcal::io::product::Format>>,
+}
+
+impl RunSpec {
+    /// `fgmcal reprocess` with these options, paths as given.
+    pub(crate) fn recorded_command(&self) -> Vec<String> {
+        recorded_command(
+            &self.l1,
+            &self.out,
+            self.config.as_deref(),
+            &self.select,
+            self.from,
+            self.to,
+            self.format.as_deref(),
+        )
+    }
+
+    /// The configuration file with `--format` applied.
+    pub(crate) fn config(&self) -> Result<fgmcal::pipeline::Config, i32> {
+        let mut cfg = config::load(self.config.as_deref())?;
+        if let Some(f) = &self.format {
+            cfg.products.formats = f.clone();
+        }
+        Ok(cfg)
+    }
+}
+
+/// The canonical `fgmcal reprocess` command line of a run (see [`RunSpec`]).
+pub(crate) fn recorded_command(
+    l1: &std::path::Path,
+    out: &std::path::Path,
+    config: Option<&std::path::Path>,
+    select: &Selection,
+    from: Option<chrono::NaiveDate>,
+    to: Option<chrono::NaiveDate>,
+    format: Option<&[fgmcal::io::product::Format]>,
+) -> Vec<String> {
+    let mut v: Vec<String> = vec!["fgmcal".into(), "reprocess".into(), "--l1".into()];
+    v.push(l1.display().to_string());
+    v.push("--out".into());
+    v.push(out.display().to_string());
+    if let Some(c) = config {
+        v.push("--config".into());
+        v.push(c.display().to_string());
+    }
+    v.extend(select.args());
+    if let Some(d) = from {
+        v.extend(["--from".to_string(), d.to_string()]);
+    }
+    if let Some(d) = to {
+        v.extend(["--to".to_string(), d.to_string()]);
+    }
+    if let Some(f) = format {
+        let x: Vec<&str> = f.iter().map(|x| x.ext()).collect();
+        v.extend(["--format".to_string(), x.join(",")]);
+    }
+    v
 }

@@ -125,7 +125,7 @@ impl Bars {
     }
 }
 
-fn print_report(r: &Report) {
+pub(crate) fn print_report(r: &Report) {
     // Columns as in the rows below; w/s: written/skipped.
     println!("instrument orbits intervals   good rows/orbit jumps  products w/s offsets w/s  vectors  time offsets/tables/products (s)");
     for i in &r.instruments {
@@ -392,6 +392,28 @@ pub fn run(a: Args) -> i32 {
     };
     if let Some(f) = &a.format {
         cfg.products.formats = f.clone();
+    }
+    // The products record the command that makes them, the same in a worker, in a
+    // run of any --jobs and in a cluster run of the same options (docs/cluster.md).
+    let recorded = match std::env::var("FGMCAL_RECORDED_COMMAND") {
+        Ok(j) if a.worker_of.is_some() => serde_json::from_str(&j).ok(),
+        _ => None,
+    }
+    .unwrap_or_else(|| {
+        crate::cli::recorded_command(
+            &a.l1,
+            &a.out,
+            a.config.as_deref(),
+            &a.select,
+            a.from,
+            a.to,
+            a.format.as_deref(),
+        )
+    });
+    fgmcal::provenance::set_recorded_command(Some(recorded.clone()));
+    if let Ok(j) = serde_json::to_string(&recorded) {
+        // Inherited by the worker processes.
+        std::env::set_var("FGMCAL_RECORDED_COMMAND", j);
     }
     let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,

@@ -40,7 +40,7 @@ pub fn run(a: Args) -> i32 {
         &cat,
         &StaleOptions {
             l1_root: a.l1.clone(),
-            parameters: serde_json::to_value(&cfg).unwrap_or_default(),
+            parameters: cfg.recorded_parameters(),
             software: Software::this(),
         },
     ) {

@@ -95,4 +95,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("products.write.deflate", "zlib level 0-9", "compression of NetCDF-4 and HDF5 data variables (0 = none)"),
     k("products.write.cdf_gzip", "gzip level 0-9", "compression of CDF record-varying variables (the real MMS files use 6)"),
     k("products.write.cdf_checksum", "bool", "write the optional CDF MD5 checksum"),
+    // Task graph (src/pipeline/graph.rs, docs/cluster.md); not recorded in products.
+    k("plan.offsets_block_orbits", "orbits", "whole orbits per offsets task of `fgmcal plan` (each orbit is independent: any size gives the same files)"),
+    k("plan.products_block_days", "days", "UTC days per products task of `fgmcal plan` (each day is independent: any size gives the same files)"),
 ];

@@ -4,6 +4,7 @@
 
 pub mod offsets_stage;
 pub mod plan;
+pub mod graph;
 pub mod products_stage;
 pub mod reprocess;
 pub mod run_offsets;
@@ -34,6 +35,42 @@ pub struct Config {
     pub prelim: PrelimConfig,
     pub calibrate: CalibrateConfig,
     pub products: ProductsConfig,
+    /// How the work is cut into tasks (`fgmcal plan`). Changes no number, so it is
+    /// left out of the parameters a product records ([`Config::recorded_parameters`]).
+    pub plan: PlanConfig,
+}
+
+/// Block sizes of the task graph (docs/cluster.md). The orbits of an offsets block
+/// and the days of a products block are independent of each other, so any sizes
+/// give the same files.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PlanConfig {
+    /// Whole orbits per offsets task.
+    pub offsets_block_orbits: usize,
+    /// UTC days per products task.
+    pub products_block_days: usize,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig {
+            offsets_block_orbits: 4,
+            products_block_days: 4,
+        }
+    }
+}
+
+impl Config {
+    /// The parameters a product records and compares: every key that can change a
+    /// number (all of `Config` but `plan`).
+    pub fn recorded_parameters(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.remove("plan");
+        }
+        v
+    }
 }
 
 impl Default for Config {
@@ -51,6 +88,7 @@ impl Default for Config {
             prelim: PrelimConfig::default(),
             calibrate: CalibrateConfig::default(),
             products: ProductsConfig::default(),
+            plan: PlanConfig::default(),
         }
     }
 }

@@ -29,7 +29,7 @@ pub struct ProductInputs<'a> {
     pub orbits: Vec<i64>,
 }
 
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DayProduct {
     pub date: NaiveDate,
     pub files: Vec<PathBuf>,
@@ -165,7 +165,7 @@ pub fn day_products(
                 .map_err(|e| crate::io::IoError::io(&f.path, e))
         })
         .collect::<Result<_, _>>()?;
-    let parameters = serde_json::to_value(cfg).unwrap_or_default();
+    let parameters = cfg.recorded_parameters();
     let software = provenance::Software::this();
     let plans: Vec<LevelPlan> = levels
         .iter()

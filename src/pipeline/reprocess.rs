@@ -233,7 +233,7 @@ pub fn is_temp_name(name: &str) -> bool {
 /// the days, plus the first (last) whole orbit where the days reach into the partial
 /// orbit before the first (after the last) perigee. Also the limit of the samples
 /// the tables stage models. `data`: start of the archive's first day, end of its last.
-fn select_orbits(
+pub(crate) fn select_orbits(
     plan: &OrbitPlan,
     data: (i64, i64),
     from: Option<NaiveDate>,
@@ -272,6 +272,16 @@ fn select_orbits(
     let lim0 = if head { i64::MIN } else { a.start_tt2000_ns };
     let lim1 = if tail { i64::MAX } else { b.end_tt2000_ns };
     Ok((sel.iter().map(|o| o.number).collect(), (lim0, lim1)))
+}
+
+/// Start of the first day of `days`, end of the last.
+pub(crate) fn data_span(days: &std::collections::BTreeMap<NaiveDate, crate::l1::DayFile>) -> (i64, i64) {
+    (
+        days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
+        days.keys()
+            .next_back()
+            .map_or(i64::MAX, |&d| day_start(d.succ_opt().unwrap_or(d))),
+    )
 }
 
 /// TT2000 of 00:00 UTC of a day (the ends of the time table saturate).
@@ -319,7 +329,7 @@ pub fn reprocess_with(
     };
     // The parent reconciles the catalogue with the tree; every process then records
     // each file it writes in the transaction of its rename.
-    let params = serde_json::to_value(cfg).ok();
+    let params = Some(cfg.recorded_parameters());
     let _catalogue = if opts.worker_of.is_some() {
         crate::catalogue::Session::join(out, Some(&archive.root), params.as_ref(), "reprocess")?
     } else {
@@ -365,12 +375,7 @@ pub fn reprocess_with(
                 ));
             }
             let (filter, limit) = if ranged {
-                let data = (
-                    days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
-                    days.keys()
-                        .next_back()
-                        .map_or(i64::MAX, |&d| day_start(d.succ_opt().unwrap_or(d))),
-                );
+                let data = data_span(days);
                 let (f, l) = select_orbits(&plan_orbits(days, cfg)?, data, opts.from, opts.to)?;
                 (Some(f), Some(l))
             } else {

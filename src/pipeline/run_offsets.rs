@@ -94,19 +94,7 @@ pub fn run_offsets_with(
             archive.root.display()
         ))
     })?;
-    let prior_file = archive.priors.get(&(sc, inst)).ok_or_else(|| {
-        PipelineError::Plan(format!(
-            "no prior calibration for {sc} {inst}: expected {}/{sc}/{inst}/cal/{sc}_{inst}_prior_cal_v<X>.<Y>.<Z>.csv",
-            archive.root.display()
-        ))
-    })?;
-    let prior = read_prior(&prior_file.path)?;
-    let prior_ref = provenance::input_ref(
-        &archive.root,
-        &prior_file.path,
-        &prior_file.version.to_string(),
-    )
-    .map_err(|e| crate::io::IoError::io(&prior_file.path, e))?;
+    let (prior, prior_ref) = load_prior(archive, sc, inst)?;
     let mut plan = plan_orbits(days, cfg)?;
     if let Some(f) = orbit_filter {
         plan.orbits.retain(|o| f.contains(&o.number));
@@ -115,10 +103,69 @@ pub fn run_offsets_with(
         Some(limit) => super::tables_stage::partial_orbits(days, &plan, limit)?,
         None => Vec::new(),
     };
+    let (orbits, partial, skipped) = orbit_offsets_of(
+        archive, days, sc, inst, out, cfg, &plan.orbits, &parts, &prior, &prior_ref, progress,
+    )?;
+    let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
+    let (stored, values) = preliminary_table(
+        days, sc, inst, out, cfg, &plan, &orbits, &prior, &prior_ref,
+    )?;
+    let mut summary = OffsetsSummary {
+        spacecraft: sc.to_string(),
+        instrument: inst.to_string(),
+        orbits: orbits.len(),
+        intervals: rows.len(),
+        good: rows.iter().filter(|r| r.good).count(),
+        files: orbits
+            .iter()
+            .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION)))
+            .collect(),
+        preliminary_table: Some(stored.path.clone()),
+        notes: plan.notes.clone(),
+        skipped,
+        ..Default::default()
+    };
+    for r in rows.iter().filter(|r| !r.good) {
+        *summary
+            .rejected
+            .entry(reason_name(r.reason).to_string())
+            .or_default() += 1;
+    }
+    Ok(OffsetsRun {
+        plan,
+        orbits,
+        partial,
+        prior,
+        prior_ref,
+        preliminary: stored,
+        prelim_values: values,
+        summary,
+    })
+}
+
+/// The dynamic offsets of the whole orbits `whole` (each written as its product,
+/// or read back where that is up to date) and of the partial orbits `parts` (kept
+/// in memory), orbits in parallel. Each orbit is independent of the others: an
+/// offsets task of `fgmcal plan` runs this on its block of orbits. Returns the
+/// whole orbits' offsets in orbit order, the partial ones, and how many products
+/// were up to date.
+#[allow(clippy::too_many_arguments)]
+pub fn orbit_offsets_of(
+    archive: &Archive,
+    days: &BTreeMap<chrono::NaiveDate, crate::l1::DayFile>,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    cfg: &Config,
+    whole: &[crate::orbit::Orbit],
+    parts: &[crate::orbit::Orbit],
+    prior: &CalTable,
+    prior_ref: &InputRef,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<(Vec<OrbitOffsets>, Vec<OrbitOffsets>, usize), PipelineError> {
     // Whole orbits (written) and partial ones (kept in memory), in time order so
     // that consecutive ones share their boundary day through the cache.
-    let mut jobs: Vec<(&crate::orbit::Orbit, bool)> = plan
-        .orbits
+    let mut jobs: Vec<(&crate::orbit::Orbit, bool)> = whole
         .iter()
         .map(|o| (o, true))
         .chain(parts.iter().map(|o| (o, false)))
@@ -127,7 +174,7 @@ pub fn run_offsets_with(
     let n = jobs.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     let software = provenance::Software::this();
-    let parameters = serde_json::to_value(cfg).unwrap_or_default();
+    let parameters = cfg.recorded_parameters();
     // Consecutive orbits share a boundary day: one day per thread, and one more.
     let cache = DayCache::new(rayon::current_num_threads() + 1);
     // (offsets, up to date already, whole orbit); None: a partial orbit that could
@@ -144,7 +191,7 @@ pub fn run_offsets_with(
             ));
             let r = (|| -> Result<Done, PipelineError> {
                 if !whole {
-                    return Ok(orbit_offsets(days, &prior, o, cfg, Some(&cache))
+                    return Ok(orbit_offsets(days, prior, o, cfg, Some(&cache))
                         .ok()
                         .map(|run| (run.offsets, false, false)));
                 }
@@ -187,7 +234,7 @@ pub fn run_offsets_with(
                         }
                     }
                 }
-                let mut off = orbit_offsets(days, &prior, o, cfg, Some(&cache))?.offsets;
+                let mut off = orbit_offsets(days, prior, o, cfg, Some(&cache))?.offsets;
                 off.provenance = record.to_string();
                 dynoff::write(&path, &off)?;
                 Ok(Some((off, false, true)))
@@ -213,6 +260,47 @@ pub fn run_offsets_with(
         skipped += usize::from(skip);
         orbits.push(o);
     }
+    Ok((orbits, partial, skipped))
+}
+
+/// The prior calibration of (sc, inst) and its reference for provenance.
+pub fn load_prior(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+) -> Result<(CalTable, InputRef), PipelineError> {
+    let prior_file = archive.priors.get(&(sc, inst)).ok_or_else(|| {
+        PipelineError::Plan(format!(
+            "no prior calibration for {sc} {inst}: expected {}/{sc}/{inst}/cal/{sc}_{inst}_prior_cal_v<X>.<Y>.<Z>.csv",
+            archive.root.display()
+        ))
+    })?;
+    let prior = read_prior(&prior_file.path)?;
+    let prior_ref = provenance::input_ref(
+        &archive.root,
+        &prior_file.path,
+        &prior_file.version.to_string(),
+    )
+    .map_err(|e| crate::io::IoError::io(&prior_file.path, e))?;
+    Ok((prior, prior_ref))
+}
+
+/// Store the preliminary (orbit-constant) table of the orbits of `plan` from their
+/// dynamic offsets `orbits` (in orbit order). The same table whether the offsets
+/// are in memory (`reprocess`) or read back from their products (the tables task
+/// of `fgmcal plan`).
+#[allow(clippy::too_many_arguments)]
+pub fn preliminary_table(
+    days: &BTreeMap<chrono::NaiveDate, crate::l1::DayFile>,
+    sc: Spacecraft,
+    inst: Instrument,
+    out: &Path,
+    cfg: &Config,
+    plan: &OrbitPlan,
+    orbits: &[OrbitOffsets],
+    prior: &CalTable,
+    prior_ref: &InputRef,
+) -> Result<(StoredTable, Vec<prelim::OrbitConstant>), PipelineError> {
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
     let prior_o = prior
         .rows_of(crate::types::FieldRange::Low)
@@ -244,39 +332,9 @@ pub fn run_offsets_with(
         ("orbits".into(), orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
     ];
-    let table = prelim::table(&prior, &values, header);
+    let table = prelim::table(prior, &values, header);
     let (stored, _) = calstore::store(&calstore::cal_dir(out, sc, inst), sc, inst, table)?;
-    let mut summary = OffsetsSummary {
-        spacecraft: sc.to_string(),
-        instrument: inst.to_string(),
-        orbits: orbits.len(),
-        intervals: rows.len(),
-        good: rows.iter().filter(|r| r.good).count(),
-        files: orbits
-            .iter()
-            .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION)))
-            .collect(),
-        preliminary_table: Some(stored.path.clone()),
-        notes: plan.notes.clone(),
-        skipped,
-        ..Default::default()
-    };
-    for r in rows.iter().filter(|r| !r.good) {
-        *summary
-            .rejected
-            .entry(reason_name(r.reason).to_string())
-            .or_default() += 1;
-    }
-    Ok(OffsetsRun {
-        plan,
-        orbits,
-        partial,
-        prior,
-        prior_ref,
-        preliminary: stored,
-        prelim_values: values,
-        summary,
-    })
+    Ok((stored, values))
 }
 
 /// `479-486` or `479,481` style list.

@@ -36,9 +36,24 @@ impl Software {
                 "release"
             }
             .into(),
-            command_line: std::env::args().collect(),
+            command_line: recorded_command().unwrap_or_else(|| std::env::args().collect()),
         }
     }
+}
+
+static RECORDED_COMMAND: std::sync::RwLock<Option<Vec<String>>> = std::sync::RwLock::new(None);
+
+/// The command line the products of this process record instead of its own: the
+/// command that makes them, however the work was cut into processes (a `reprocess`
+/// worker, a task of `fgmcal plan` on a cluster node). See docs/cluster.md.
+pub fn set_recorded_command(cmd: Option<Vec<String>>) {
+    if let Ok(mut c) = RECORDED_COMMAND.write() {
+        *c = cmd;
+    }
+}
+
+fn recorded_command() -> Option<Vec<String>> {
+    RECORDED_COMMAND.read().ok().and_then(|c| c.clone())
 }
 
 /// An input file, its path relative to its archive root.

@@ -1,0 +1,934 @@
+//! The task graph of a reprocessing (`fgmcal plan`, `fgmcal task`), for running it
+//! on many nodes (docs/cluster.md).
+//!
+//! The plan is made on one machine: the archive is screened and each instrument's
+//! orbits are found, exactly as `reprocess` does before its stages. The work is then
+//! cut into tasks that run the stage functions of `reprocess` on blocks:
+//!
+//! - `offsets`: the dynamic offsets of a block of whole orbits of one instrument
+//!   (`run_offsets::orbit_offsets_of`); each orbit is independent of the others;
+//! - `tables`: the preliminary and the final table of one instrument. The table
+//!   block is the instrument's span: its 7-orbit windows see the same neighbours as
+//!   in `reprocess`, so the table is the same (blocks of time with continuity at
+//!   their edges are issue 21's);
+//! - `products`: L2pre and L2 of a block of days of one instrument
+//!   (`run_products::run_levels`); each day is independent of the others;
+//! - `merge`: folds the tasks' catalogue fragments into `<out>/catalogue.sqlite`
+//!   and writes the run report.
+//!
+//! A task never opens the catalogue; it writes its fragment (the catalogue entries
+//! of its outputs and its part of the report) through temp-and-rename, and a task
+//! whose fragment is present and whose outputs are unchanged does nothing.
+
+use super::products_stage::DayProduct;
+use super::run_offsets::{load_prior, orbit_offsets_of, preliminary_table, OFFSETS_VERSION};
+use super::run_products::{run_levels, LevelJob};
+use super::screen::{InputCheck, SampleAccounting};
+use super::tables_stage::{run_tables_with, TablesOptions};
+use super::{Config, PipelineError};
+use crate::catalogue::fragment::{self, FragmentEntry};
+use crate::io::calstore::{self, StoredTable};
+use crate::l1::{Archive, DayFile};
+use crate::orbit::Orbit;
+use crate::products::{dynoff, Level};
+use crate::provenance::{self, InputRef};
+use crate::types::{Instrument, Spacecraft};
+use chrono::NaiveDate;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub const PLAN_SCHEMA: &str = "fgmcal/plan/1";
+pub const FRAGMENT_SCHEMA: &str = "fgmcal/fragment/1";
+
+/// The stages, in the order they run; each waits for the one before.
+pub const STAGES: [&str; 4] = ["offsets", "tables", "products", "merge"];
+
+/// An L1 file the plan relies on, with its stamp at planning time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannedDay {
+    pub date: NaiveDate,
+    /// Relative to the L1 root.
+    pub path: String,
+    pub size: u64,
+    pub mtime_ns: i64,
+}
+
+/// One instrument of the plan: what screening and orbit planning found.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct InstrumentPlan {
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    /// The accepted L1 files (refused ones are gaps, listed in `input`).
+    pub days: Vec<PlannedDay>,
+    pub input: InputCheck,
+    /// Whole orbits processed: (number, start, end), TT2000 ns.
+    pub orbits: Vec<(i64, i64, i64)>,
+    /// Sample limit of the tables stage (a `--from/--to` run), as in `reprocess`.
+    pub limit: Option<(i64, i64)>,
+    /// Days products are made for.
+    pub product_days: Vec<NaiveDate>,
+    pub notes: Vec<String>,
+    /// Why nothing can be done for this instrument (reported by the merge).
+    pub error: Option<String>,
+}
+
+/// One task: what it reads, what it writes, what it waits for.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Task {
+    pub stage: String,
+    pub index: usize,
+    pub id: String,
+    /// Index into [`Plan::instruments`] (None: the merge).
+    pub instrument: Option<usize>,
+    /// Offsets: the orbits of the block.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub orbits: Vec<i64>,
+    /// Products: the first and last day of the block, inclusive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub days: Option<(NaiveDate, NaiveDate)>,
+    /// Paths relative to the L1 root (`l1:`) or the output root (`out:`); patterns
+    /// (`*` for a version) where the name is decided at run time.
+    pub reads: Vec<String>,
+    pub writes: Vec<String>,
+    /// Task ids this one needs finished.
+    pub waits_for: Vec<String>,
+}
+
+/// The task graph of one run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Plan {
+    pub schema: String,
+    /// SHA-256 (first 12 hex digits) of everything below: the same inputs,
+    /// configuration and selection give the same id, so submitting again finds the
+    /// tasks already done.
+    pub run_id: String,
+    pub l1_root: PathBuf,
+    pub out: PathBuf,
+    pub config: Config,
+    /// The command line the products record (the equivalent `fgmcal reprocess`), so
+    /// that a cluster run and `reprocess` write the same bytes (docs/cluster.md).
+    pub recorded_command: Vec<String>,
+    pub from: Option<NaiveDate>,
+    pub to: Option<NaiveDate>,
+    /// SOURCE_DATE_EPOCH at planning time: every task writes this generation time.
+    pub source_date_epoch: Option<String>,
+    pub instruments: Vec<InstrumentPlan>,
+    pub tasks: Vec<Task>,
+}
+
+/// What `make_plan` needs besides the archive.
+pub struct PlanOptions<'a> {
+    pub select: &'a dyn Fn(Spacecraft, Instrument) -> bool,
+    pub from: Option<NaiveDate>,
+    pub to: Option<NaiveDate>,
+    pub recorded_command: Vec<String>,
+}
+
+fn stamp_of(p: &Path) -> Result<(u64, i64), PipelineError> {
+    let m = std::fs::metadata(p).map_err(|e| crate::io::IoError::io(p, e))?;
+    Ok((m.len(), crate::catalogue::mtime_ns(&m)))
+}
+
+fn rel_l1(root: &Path, p: &Path) -> String {
+    p.strip_prefix(root).unwrap_or(p).to_string_lossy().into_owned()
+}
+
+/// Screen the archive, plan each instrument's orbits and cut the work into tasks.
+pub fn make_plan(
+    archive: &Archive,
+    out: &Path,
+    cfg: &Config,
+    opts: &PlanOptions,
+) -> Result<Plan, PipelineError> {
+    if let (Some(a), Some(b)) = (opts.from, opts.to) {
+        if b < a {
+            return Err(PipelineError::Plan(format!(
+                "--from {a} is after --to {b}: give the first day first"
+            )));
+        }
+    }
+    if cfg.plan.offsets_block_orbits == 0 || cfg.plan.products_block_days == 0 {
+        return Err(PipelineError::Plan(
+            "plan.offsets_block_orbits and plan.products_block_days must be at least 1".into(),
+        ));
+    }
+    let abs = |p: &Path| std::path::absolute(p).map_err(|e| crate::io::IoError::io(p, e));
+    let l1_root = abs(&archive.root)?;
+    let out = abs(out)?;
+    let mut instruments = Vec::new();
+    for &(sc, inst) in archive.days.keys() {
+        if !(opts.select)(sc, inst) {
+            continue;
+        }
+        let (screened, input) = super::screen::screen(archive, sc, inst);
+        let days = screened.days.get(&(sc, inst)).cloned().unwrap_or_default();
+        let mut ip = InstrumentPlan {
+            spacecraft: sc,
+            instrument: inst,
+            days: Vec::new(),
+            input,
+            orbits: Vec::new(),
+            limit: None,
+            product_days: Vec::new(),
+            notes: Vec::new(),
+            error: None,
+        };
+        for (d, f) in &days {
+            let (size, mtime_ns) = stamp_of(&f.path)?;
+            ip.days.push(PlannedDay {
+                date: *d,
+                path: rel_l1(&archive.root, &f.path),
+                size,
+                mtime_ns,
+            });
+        }
+        let r = (|| -> Result<(), PipelineError> {
+            if days.is_empty() {
+                return Err(PipelineError::Plan(
+                    "no L1 file passed validation: nothing to process".into(),
+                ));
+            }
+            let plan = super::plan::plan_orbits(&days, cfg)?;
+            ip.notes = plan.notes.clone();
+            let ranged = opts.from.is_some() || opts.to.is_some();
+            let (sel, limit) = if ranged {
+                let data = super::reprocess::data_span(&days);
+                let (f, l) =
+                    super::reprocess::select_orbits(&plan, data, opts.from, opts.to)?;
+                (Some(f), Some(l))
+            } else {
+                (None, None)
+            };
+            ip.orbits = plan
+                .orbits
+                .iter()
+                .filter(|o| sel.as_ref().is_none_or(|s| s.contains(&o.number)))
+                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
+                .collect();
+            ip.limit = limit;
+            ip.product_days = days
+                .keys()
+                .copied()
+                .filter(|d| opts.from.is_none_or(|a| *d >= a) && opts.to.is_none_or(|b| *d <= b))
+                .collect();
+            Ok(())
+        })();
+        if let Err(e) = r {
+            ip.error = Some(e.to_string());
+        }
+        instruments.push(ip);
+    }
+    let mut plan = Plan {
+        schema: PLAN_SCHEMA.into(),
+        run_id: String::new(),
+        l1_root,
+        out,
+        config: cfg.clone(),
+        recorded_command: opts.recorded_command.clone(),
+        from: opts.from,
+        to: opts.to,
+        source_date_epoch: std::env::var("SOURCE_DATE_EPOCH").ok(),
+        instruments,
+        tasks: Vec::new(),
+    };
+    plan.tasks = cut_tasks(&plan, archive);
+    check_writes(&plan.tasks)?;
+    let text = serde_json::to_string(&plan)
+        .map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
+    plan.run_id = provenance::hex(&<sha2::Sha256 as sha2::Digest>::digest(text.as_bytes()))[..12]
+        .to_string();
+    Ok(plan)
+}
+
+fn pair(ip: &InstrumentPlan) -> String {
+    format!("{}_{}", ip.spacecraft, ip.instrument)
+}
+
+/// The L1 files (relative paths) of the days from `a` to `b` with one day around.
+fn l1_reads(ip: &InstrumentPlan, a: NaiveDate, b: NaiveDate) -> Vec<String> {
+    let (a, b) = (a.pred_opt().unwrap_or(a), b.succ_opt().unwrap_or(b));
+    ip.days
+        .iter()
+        .filter(|d| d.date >= a && d.date <= b)
+        .map(|d| format!("l1:{}", d.path))
+        .collect()
+}
+
+fn utc_day(t: i64) -> NaiveDate {
+    crate::time::Tt2000(t)
+        .utc_date()
+        .unwrap_or(NaiveDate::MIN)
+}
+
+fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
+    let cfg = &plan.config;
+    let frag = |id: &str| format!("out:slurm/<run-id>/fragments/{id}.json");
+    let mut offsets = Vec::new();
+    let mut tables = Vec::new();
+    let mut products = Vec::new();
+    for (k, ip) in plan.instruments.iter().enumerate() {
+        if ip.error.is_some() {
+            continue;
+        }
+        let (sc, inst) = (ip.spacecraft, ip.instrument);
+        let prior = archive
+            .priors
+            .get(&(sc, inst))
+            .map(|p| format!("l1:{}", rel_l1(&archive.root, &p.path)))
+            .unwrap_or_else(|| format!("l1:{sc}/{inst}/cal/<missing prior>"));
+        let dyn_dir = format!("out:{sc}/{inst}/dynoff");
+        let mut off_ids = Vec::new();
+        for block in ip.orbits.chunks(cfg.plan.offsets_block_orbits) {
+            let id = format!("offsets-{}-{:04}", pair(ip), offsets.len());
+            let (a, b) = (utc_day(block[0].1), utc_day(block[block.len() - 1].2));
+            let mut reads = l1_reads(ip, a, b);
+            reads.push(prior.clone());
+            let mut writes: Vec<String> = block
+                .iter()
+                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)))
+                .collect();
+            writes.push(frag(&id));
+            off_ids.push(id.clone());
+            offsets.push(Task {
+                stage: "offsets".into(),
+                index: offsets.len(),
+                id,
+                instrument: Some(k),
+                orbits: block.iter().map(|o| o.0).collect(),
+                days: None,
+                reads,
+                writes,
+                waits_for: Vec::new(),
+            });
+        }
+        let tid = format!("tables-{}", pair(ip));
+        let mut reads: Vec<String> = ip.days.iter().map(|d| format!("l1:{}", d.path)).collect();
+        reads.push(prior.clone());
+        reads.extend(ip.orbits.iter().map(|o| {
+            format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION))
+        }));
+        tables.push(Task {
+            stage: "tables".into(),
+            index: tables.len(),
+            id: tid.clone(),
+            instrument: Some(k),
+            orbits: Vec::new(),
+            days: None,
+            reads,
+            writes: vec![
+                format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_v*.csv (preliminary, final)"),
+                frag(&tid),
+            ],
+            waits_for: off_ids,
+        });
+        let levels: Vec<&str> = if inst == cfg.products.survey_instrument {
+            vec!["l2pre", "l2"]
+        } else {
+            vec!["l2pre"]
+        };
+        let formats: Vec<&str> = cfg.products.formats.iter().map(|f| f.ext()).collect();
+        for block in ip.product_days.chunks(cfg.plan.products_block_days) {
+            let id = format!("products-{}-{:04}", pair(ip), products.len());
+            let (a, b) = (block[0], block[block.len() - 1]);
+            let mut reads = l1_reads(ip, a, b);
+            reads.push(format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_v*.csv"));
+            reads.push(frag(&tid));
+            let mut writes = Vec::new();
+            for d in block {
+                for l in &levels {
+                    let who = if *l == "l2" {
+                        format!("{sc}_fgm")
+                    } else {
+                        format!("{sc}_{inst}")
+                    };
+                    writes.push(format!(
+                        "out:{who}_{l}_{}_v*.{{{}}}",
+                        d.format("%Y%m%d"),
+                        formats.join(",")
+                    ));
+                }
+            }
+            writes.push(frag(&id));
+            products.push(Task {
+                stage: "products".into(),
+                index: products.len(),
+                id,
+                instrument: Some(k),
+                orbits: Vec::new(),
+                days: Some((a, b)),
+                reads,
+                writes,
+                waits_for: vec![tid.clone()],
+            });
+        }
+    }
+    let mut all: Vec<Task> = offsets.into_iter().chain(tables).chain(products).collect();
+    let merge = Task {
+        stage: "merge".into(),
+        index: 0,
+        id: "merge".into(),
+        instrument: None,
+        orbits: Vec::new(),
+        days: None,
+        reads: all
+            .iter()
+            .map(|t| frag(&t.id))
+            .collect(),
+        writes: vec![
+            "out:catalogue.sqlite".into(),
+            "out:slurm/<run-id>/report.json".into(),
+        ],
+        waits_for: all.iter().map(|t| t.id.clone()).collect(),
+    };
+    all.push(merge);
+    all
+}
+
+/// No two tasks write one file (or one product slot).
+pub fn check_writes(tasks: &[Task]) -> Result<(), PipelineError> {
+    let mut seen: BTreeMap<&str, &str> = BTreeMap::new();
+    for t in tasks {
+        for w in &t.writes {
+            if let Some(other) = seen.insert(w, &t.id) {
+                return Err(PipelineError::Plan(format!(
+                    "plan: tasks {other} and {} both write {w}",
+                    t.id
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+impl Plan {
+    /// The tasks of a stage, by index.
+    pub fn stage(&self, stage: &str) -> Vec<&Task> {
+        self.tasks.iter().filter(|t| t.stage == stage).collect()
+    }
+
+    pub fn task(&self, stage: &str, index: usize) -> Result<&Task, PipelineError> {
+        let v = self.stage(stage);
+        if !STAGES.contains(&stage) {
+            return Err(PipelineError::Plan(format!(
+                "unknown stage `{stage}`: the stages are {}",
+                STAGES.join(", ")
+            )));
+        }
+        v.get(index).copied().ok_or_else(|| {
+            PipelineError::Plan(format!(
+                "stage {stage} has {} task(s): no index {index}",
+                v.len()
+            ))
+        })
+    }
+
+    /// The run's directory: `<out>/slurm/<run-id>`.
+    pub fn run_dir(&self) -> PathBuf {
+        self.out.join("slurm").join(&self.run_id)
+    }
+
+    pub fn fragment_path(&self, task_id: &str) -> PathBuf {
+        self.run_dir().join("fragments").join(format!("{task_id}.json"))
+    }
+
+    pub fn read(path: &Path) -> Result<Plan, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
+        let p: Plan = serde_json::from_str(&text).map_err(|e| {
+            PipelineError::Plan(format!(
+                "{}: not a plan of this fgmcal ({e}); fix: make it again with `fgmcal plan`",
+                path.display()
+            ))
+        })?;
+        if p.schema != PLAN_SCHEMA {
+            return Err(PipelineError::Plan(format!(
+                "{}: plan schema {}, this fgmcal reads {PLAN_SCHEMA}; fix: make it again with `fgmcal plan`",
+                path.display(),
+                p.schema
+            )));
+        }
+        Ok(p)
+    }
+}
+
+/// A task's part of the run report.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct TaskReport {
+    pub orbits: usize,
+    pub intervals: usize,
+    pub good: usize,
+    pub offsets_written: usize,
+    pub offsets_skipped: usize,
+    pub tables_written: usize,
+    pub tables_reused: bool,
+    pub preliminary_table: Option<PathBuf>,
+    pub final_table: Option<PathBuf>,
+    /// The final table's parents (prior, dynamic offsets) for the products tasks.
+    pub pre_parents: Vec<InputRef>,
+    pub final_parents: Vec<InputRef>,
+    pub jumps: usize,
+    pub rows_per_orbit: Vec<usize>,
+    /// Products by level (`l2pre`, `l2`), by day.
+    pub products: BTreeMap<String, Vec<DayProduct>>,
+    pub seconds: f64,
+    /// Errors that leave the task done (the final table could not be made).
+    pub errors: Vec<String>,
+}
+
+/// What a finished task leaves: the catalogue entries of its outputs and its part
+/// of the report.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Fragment {
+    pub schema: String,
+    pub run_id: String,
+    pub task: String,
+    pub entries: Vec<FragmentEntry>,
+    pub report: TaskReport,
+}
+
+impl Fragment {
+    pub fn read(path: &Path) -> Result<Fragment, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| {
+            PipelineError::Plan(format!(
+                "{}: not a task fragment ({e}); fix: delete it and run the task again",
+                path.display()
+            ))
+        })
+    }
+
+    /// Present for this run and every output as the task left it.
+    fn up_to_date(path: &Path, plan: &Plan) -> Option<Fragment> {
+        let f = Fragment::read(path).ok()?;
+        if f.schema != FRAGMENT_SCHEMA || f.run_id != plan.run_id {
+            return None;
+        }
+        f.entries
+            .iter()
+            .all(|e| {
+                stamp_of(&plan.out.join(&e.path)).is_ok_and(|s| s == (e.size, e.mtime_ns))
+            })
+            .then_some(f)
+    }
+}
+
+/// Whether a task is done: its fragment is present and its outputs are as it left
+/// them; for the merge, the report is newer than every fragment.
+pub fn task_done(plan: &Plan, t: &Task) -> bool {
+    if t.stage != "merge" {
+        return Fragment::up_to_date(&plan.fragment_path(&t.id), plan).is_some();
+    }
+    let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let Some(r) = mtime(&plan.run_dir().join("report.json")) else {
+        return false;
+    };
+    plan.tasks
+        .iter()
+        .filter(|x| x.stage != "merge")
+        .all(|x| mtime(&plan.fragment_path(&x.id)).is_some_and(|f| f <= r))
+}
+
+/// How a task ended.
+pub enum TaskOutcome {
+    /// Its fragment was present and its outputs unchanged: nothing was done.
+    UpToDate,
+    Done(Box<Fragment>),
+    /// The merge: the run's report.
+    Merged(Box<super::reprocess::Report>),
+}
+
+/// The archive as the plan saw it: the accepted days of each planned instrument,
+/// every file's stamp checked against the plan.
+fn planned_archive(plan: &Plan) -> Result<Archive, PipelineError> {
+    let mut archive = Archive::scan(&plan.l1_root)
+        .map_err(|e| crate::io::IoError::io(&plan.l1_root, e))?;
+    for ip in &plan.instruments {
+        let key = (ip.spacecraft, ip.instrument);
+        let found = archive.days.get(&key).cloned().unwrap_or_default();
+        let mut days: BTreeMap<NaiveDate, DayFile> = BTreeMap::new();
+        for d in &ip.days {
+            let path = plan.l1_root.join(&d.path);
+            let f = found.get(&d.date).filter(|f| f.path == path).ok_or_else(|| {
+                PipelineError::Plan(format!(
+                    "{}: planned L1 file is gone from the archive; fix: restore it, or plan again (`fgmcal slurm submit` plans anew)",
+                    path.display()
+                ))
+            })?;
+            let s = stamp_of(&path)?;
+            if s != (d.size, d.mtime_ns) {
+                return Err(PipelineError::Plan(format!(
+                    "{}: L1 file changed since the plan (size {} mtime {} ns, planned {} and {}); fix: restore it, or submit again to plan with the new file",
+                    path.display(),
+                    s.0,
+                    s.1,
+                    d.size,
+                    d.mtime_ns
+                )));
+            }
+            days.insert(d.date, f.clone());
+        }
+        archive.days.insert(key, days);
+    }
+    Ok(archive)
+}
+
+fn orbits_of(ip: &InstrumentPlan, only: Option<&[i64]>) -> Vec<Orbit> {
+    ip.orbits
+        .iter()
+        .filter(|o| only.is_none_or(|s| s.contains(&o.0)))
+        .map(|&(number, start_tt2000_ns, end_tt2000_ns)| Orbit {
+            number,
+            start_tt2000_ns,
+            end_tt2000_ns,
+        })
+        .collect()
+}
+
+/// The stored table at `path`.
+fn stored_at(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    path: &Path,
+) -> Result<StoredTable, PipelineError> {
+    calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?
+        .into_iter()
+        .find(|t| t.path == path)
+        .ok_or_else(|| {
+            PipelineError::Plan(format!(
+                "{}: table named by the tables task is missing; fix: run the tables task again",
+                path.display()
+            ))
+        })
+}
+
+/// Run one task of `plan`. Every file goes through temp-and-rename; the catalogue
+/// is not opened (the merge folds the fragments into it).
+pub fn run_task(
+    plan: &Plan,
+    stage: &str,
+    index: usize,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<TaskOutcome, PipelineError> {
+    let task = plan.task(stage, index)?;
+    let frag_path = plan.fragment_path(&task.id);
+    if stage == "merge" {
+        return merge(plan).map(|r| TaskOutcome::Merged(Box::new(r)));
+    }
+    if Fragment::up_to_date(&frag_path, plan).is_some() {
+        return Ok(TaskOutcome::UpToDate);
+    }
+    provenance::set_recorded_command(Some(plan.recorded_command.clone()));
+    let t0 = Instant::now();
+    let cfg = &plan.config;
+    let out = &plan.out;
+    let ip = &plan.instruments[task.instrument.unwrap_or(0)];
+    let (sc, inst) = (ip.spacecraft, ip.instrument);
+    let archive = planned_archive(plan)?;
+    let days = archive.days.get(&(sc, inst)).cloned().unwrap_or_default();
+    let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
+    let mut rep = TaskReport::default();
+    let mut files: Vec<PathBuf> = Vec::new();
+    match stage {
+        "offsets" => {
+            let whole = orbits_of(ip, Some(&task.orbits));
+            let (orbits, _, skipped) = orbit_offsets_of(
+                &archive, &days, sc, inst, out, cfg, &whole, &[], &prior, &prior_ref, progress,
+            )?;
+            rep.orbits = orbits.len();
+            rep.intervals = orbits.iter().map(|o| o.rows.len()).sum();
+            rep.good = orbits.iter().flat_map(|o| &o.rows).filter(|r| r.good).count();
+            rep.offsets_skipped = skipped;
+            rep.offsets_written = orbits.len() - skipped;
+            files.extend(
+                orbits
+                    .iter()
+                    .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION))),
+            );
+        }
+        "tables" => {
+            let oplan = super::plan::OrbitPlan {
+                orbits: orbits_of(ip, None),
+                perigees: Vec::new(),
+                notes: ip.notes.clone(),
+            };
+            let mut offs = Vec::new();
+            let mut parents = vec![prior_ref.clone()];
+            for o in &oplan.orbits {
+                let p = dynoff::dir(out, sc, inst).join(dynoff::file_name(
+                    sc,
+                    inst,
+                    o.number,
+                    OFFSETS_VERSION,
+                ));
+                offs.push(dynoff::read(&p)?);
+                parents.push(
+                    provenance::input_ref(out, &p, OFFSETS_VERSION)
+                        .map_err(|e| crate::io::IoError::io(&p, e))?,
+                );
+            }
+            let (pre, _) =
+                preliminary_table(&days, sc, inst, out, cfg, &oplan, &offs, &prior, &prior_ref)?;
+            files.push(pre.path.clone());
+            rep.preliminary_table = Some(pre.path.clone());
+            rep.pre_parents = vec![prior_ref.clone()];
+            let fitted = (|| -> Result<_, PipelineError> {
+                if let Some(u) =
+                    super::tables_stage::reuse(out, sc, inst, &oplan, &parents, cfg, ip.limit)?
+                {
+                    rep.tables_reused = true;
+                    return Ok((u.table, u.jumps, u.per_orbit));
+                }
+                let topts = TablesOptions {
+                    limit: ip.limit,
+                    progress,
+                    extra: None,
+                };
+                let tab = run_tables_with(
+                    &days, sc, inst, out, &oplan, &offs, &prior, &parents, cfg, &topts,
+                )?;
+                rep.tables_written = usize::from(tab.written);
+                Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
+            })();
+            match fitted {
+                Ok((table, jumps, per_orbit)) => {
+                    files.push(table.path.clone());
+                    rep.final_table = Some(table.path);
+                    rep.jumps = jumps;
+                    rep.rows_per_orbit = per_orbit.iter().map(|o| o.rows).collect();
+                    rep.final_parents = parents;
+                }
+                Err(e) => rep.errors.push(format!(
+                    "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
+                )),
+            }
+        }
+        "products" => {
+            let tid = format!("tables-{}", pair(ip));
+            let tf = Fragment::read(&plan.fragment_path(&tid))?;
+            let pre_path = tf.report.preliminary_table.clone().ok_or_else(|| {
+                PipelineError::Plan(format!("{tid}: no preliminary table in its fragment"))
+            })?;
+            let pre = stored_at(out, sc, inst, &pre_path)?;
+            let fin = match &tf.report.final_table {
+                Some(p) if inst == cfg.products.survey_instrument => {
+                    Some(stored_at(out, sc, inst, p)?)
+                }
+                _ => None,
+            };
+            let mut jobs = vec![LevelJob {
+                level: Level::L2pre,
+                table: &pre,
+                table_parents: &tf.report.pre_parents,
+            }];
+            if let Some(t) = &fin {
+                jobs.push(LevelJob {
+                    level: Level::L2,
+                    table: t,
+                    table_parents: &tf.report.final_parents,
+                });
+            }
+            let per_level = run_levels(
+                &archive,
+                sc,
+                inst,
+                &jobs,
+                &ip.orbits,
+                task.days,
+                out,
+                cfg,
+                progress,
+            )?;
+            for (job, v) in jobs.iter().zip(per_level) {
+                files.extend(v.iter().flat_map(|p| p.files.iter().cloned()));
+                rep.products.insert(job.level.as_str().to_string(), v);
+            }
+        }
+        s => {
+            return Err(PipelineError::Plan(format!("unknown stage `{s}`")));
+        }
+    }
+    rep.seconds = t0.elapsed().as_secs_f64();
+    let entries = fragment::entries_of(out, &files)?;
+    let frag = Fragment {
+        schema: FRAGMENT_SCHEMA.into(),
+        run_id: plan.run_id.clone(),
+        task: task.id.clone(),
+        entries,
+        report: rep,
+    };
+    let text = serde_json::to_vec_pretty(&frag)
+        .map_err(|e| PipelineError::Plan(format!("fragment: {e}")))?;
+    if let Some(d) = frag_path.parent() {
+        std::fs::create_dir_all(d).map_err(|e| crate::io::IoError::io(d, e))?;
+    }
+    crate::io::atomic::write_bytes(&frag_path, &text)?;
+    Ok(TaskOutcome::Done(Box::new(frag)))
+}
+
+/// The merge: every task's fragment folded into the catalogue, the run report
+/// (the same as `reprocess`'s), temporary files of killed tasks removed.
+pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
+    let t0 = Instant::now();
+    let _lock = super::reprocess::OutLock::take(&plan.out)?;
+    // Every task has finished (the merge waits for all): a temporary file left in
+    // the tree is a killed task's.
+    let removed = super::reprocess::sweep_temp_files(&plan.out)?;
+    let mut frags: BTreeMap<String, Fragment> = BTreeMap::new();
+    let mut missing = Vec::new();
+    for t in plan.tasks.iter().filter(|t| t.stage != "merge") {
+        match Fragment::up_to_date(&plan.fragment_path(&t.id), plan) {
+            Some(f) => {
+                frags.insert(t.id.clone(), f);
+            }
+            None => missing.push(t.id.clone()),
+        }
+    }
+    if !missing.is_empty() {
+        return Err(PipelineError::Plan(format!(
+            "merge: {} task(s) not done or their outputs changed since: {}; fix: submit again (only these run)",
+            missing.len(),
+            missing.join(", ")
+        )));
+    }
+    let mut entries = Vec::new();
+    for t in &plan.tasks {
+        if let Some(f) = frags.get(&t.id) {
+            entries.extend(f.entries.iter().cloned());
+        }
+    }
+    let params = plan.config.recorded_parameters();
+    fragment::fold(&plan.out, Some(&plan.l1_root), Some(&params), "cluster", &entries)?;
+    let mut report = super::reprocess::Report {
+        from: plan.from,
+        to: plan.to,
+        removed_temp_files: removed,
+        threads: rayon::current_num_threads(),
+        ..Default::default()
+    };
+    for (k, ip) in plan.instruments.iter().enumerate() {
+        let (sc, inst) = (ip.spacecraft, ip.instrument);
+        for f in &ip.input.rejected {
+            report
+                .errors
+                .extend(f.errors.iter().map(|e| format!("{sc} {inst}: {e}")));
+        }
+        let mut r = super::reprocess::InstrumentReport {
+            spacecraft: sc.to_string(),
+            instrument: inst.to_string(),
+            notes: ip.notes.clone(),
+            ..Default::default()
+        };
+        let mut input = ip.input.clone();
+        if let Some(e) = &ip.error {
+            report.errors.push(format!("{sc} {inst}: {e}"));
+            r.inputs = input;
+            report.instruments.push(r);
+            continue;
+        }
+        let mine: Vec<(&Task, &Fragment)> = plan
+            .tasks
+            .iter()
+            .filter(|t| t.instrument == Some(k))
+            .filter_map(|t| frags.get(&t.id).map(|f| (t, f)))
+            .collect();
+        let mut levels: BTreeMap<String, Vec<DayProduct>> = BTreeMap::new();
+        for (t, f) in &mine {
+            let x = &f.report;
+            match t.stage.as_str() {
+                "offsets" => {
+                    r.orbits += x.orbits;
+                    r.intervals += x.intervals;
+                    r.good_fraction += x.good as f64;
+                    r.offsets_written += x.offsets_written;
+                    r.offsets_skipped += x.offsets_skipped;
+                    r.times.offsets_s += x.seconds;
+                }
+                "tables" => {
+                    r.tables_written += x.tables_written;
+                    r.tables_reused = x.tables_reused;
+                    r.preliminary_table = x
+                        .preliminary_table
+                        .as_ref()
+                        .map_or(String::new(), |p| p.display().to_string());
+                    r.final_table = x
+                        .final_table
+                        .as_ref()
+                        .map_or(String::new(), |p| p.display().to_string());
+                    r.jumps = x.jumps;
+                    r.rows_per_orbit_mean = x.rows_per_orbit.iter().sum::<usize>() as f64
+                        / x.rows_per_orbit.len().max(1) as f64;
+                    r.rows_per_orbit_max = x.rows_per_orbit.iter().copied().max().unwrap_or(0);
+                    r.times.tables_s += x.seconds;
+                    report.errors.extend(x.errors.iter().cloned());
+                }
+                _ => {
+                    for (l, v) in &x.products {
+                        levels.entry(l.clone()).or_default().extend(v.iter().cloned());
+                    }
+                    r.times.products_s += x.seconds;
+                }
+            }
+        }
+        r.good_fraction /= r.intervals.max(1) as f64;
+        for level in ["l2pre", "l2"] {
+            let Some(v) = levels.get_mut(level) else {
+                continue;
+            };
+            v.sort_by_key(|p| p.date);
+            for p in v.iter() {
+                if p.skipped {
+                    r.products_skipped += p.files.len();
+                } else {
+                    r.products_written += p.files.len();
+                }
+            }
+            if level == "l2pre" {
+                r.days = v.len();
+                r.vectors = v.iter().map(|p| p.samples).sum();
+                input.add_span_warnings(v);
+            }
+            r.accounting.push(SampleAccounting::of(level, &input, v));
+        }
+        r.inputs = input;
+        report.instruments.push(r);
+    }
+    report.nothing_to_do = report.errors.is_empty()
+        && report.removed_temp_files.is_empty()
+        && report.instruments.iter().all(|i| i.written() == 0);
+    report.total_s = t0.elapsed().as_secs_f64();
+    let text = serde_json::to_vec_pretty(&report)
+        .map_err(|e| PipelineError::Plan(format!("report: {e}")))?;
+    std::fs::create_dir_all(plan.run_dir()).map_err(|e| crate::io::IoError::io(&plan.run_dir(), e))?;
+    crate::io::atomic::write_bytes(&plan.run_dir().join("report.json"), &text)?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task(id: &str, writes: &[&str]) -> Task {
+        Task {
+            stage: "products".into(),
+            index: 0,
+            id: id.into(),
+            instrument: Some(0),
+            orbits: Vec::new(),
+            days: None,
+            reads: Vec::new(),
+            writes: writes.iter().map(|s| s.to_string()).collect(),
+            waits_for: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn two_tasks_writing_one_file_are_refused() {
+        let ok = [task("a", &["out:x", "out:y"]), task("b", &["out:z"])];
+        assert!(check_writes(&ok).is_ok());
+        let bad = [task("a", &["out:x", "out:y"]), task("b", &["out:y"])];
+        let e = check_writes(&bad).unwrap_err().to_string();
+        assert!(e.contains("tasks a and b both write out:y"), "{e}");
+    }
+}
