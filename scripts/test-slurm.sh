@@ -8,6 +8,8 @@ BIN=$(realpath "${1:?usage: test-slurm.sh path/to/fgmcal}")
 REPO=$(cd "$(dirname "$0")/.." && pwd)
 CLUSTER="$REPO/scripts/slurm-cluster.sh"
 W=$(mktemp -d /tmp/fgmcal-slurm.XXXXXX)
+# munged wants every directory above its socket searchable.
+chmod 755 "$W"
 C=$W/cluster
 T0=$SECONDS
 PASSED=0

@@ -87,7 +87,12 @@ fn tasks_one_at_a_time_equal_reprocess() {
     let count = |s: &str| tasks.iter().filter(|x| x["stage"] == s).count();
     // 8 orbits in blocks of 3, 9 days in blocks of 4.
     assert_eq!(
-        (count("offsets"), count("tables"), count("products"), count("merge")),
+        (
+            count("offsets"),
+            count("tables"),
+            count("products"),
+            count("merge")
+        ),
         (3, 1, 3, 1),
         "{so}"
     );
@@ -97,7 +102,9 @@ fn tasks_one_at_a_time_equal_reprocess() {
             let i = i.to_string();
             let (ok, so, se) = fgmcal(
                 &t,
-                &["task", "--plan", p, "--stage", st, "--index", &i, "--jobs", "2"],
+                &[
+                    "task", "--plan", p, "--stage", st, "--index", &i, "--jobs", "2",
+                ],
             );
             assert!(ok, "task {st} {i}: {so}\n{se}");
         }
@@ -124,7 +131,10 @@ fn tasks_one_at_a_time_equal_reprocess() {
     assert_eq!(da, db, "catalogue dumps differ");
 
     // Done tasks do nothing again.
-    let (ok, _, se) = fgmcal(&t, &["task", "--plan", p, "--stage", "products", "--index", "1"]);
+    let (ok, _, se) = fgmcal(
+        &t,
+        &["task", "--plan", p, "--stage", "products", "--index", "1"],
+    );
     assert!(ok && se.contains("up to date"), "{se}");
 
     // A task whose planned L1 file changed fails and names it. The plan is moved
@@ -141,14 +151,31 @@ fn tasks_one_at_a_time_equal_reprocess() {
     v["l1_root"] = serde_json::Value::String(l1c.to_string_lossy().into_owned());
     v["out"] = serde_json::Value::String(root.join("out2").to_string_lossy().into_owned());
     std::fs::write(&plan2, serde_json::to_string(&v).unwrap()).unwrap();
-    let day = v["instruments"][0]["days"][3]["path"].as_str().unwrap().to_string();
-    let f = std::fs::OpenOptions::new().write(true).open(l1c.join(&day)).unwrap();
+    let day = v["instruments"][0]["days"][3]["path"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(l1c.join(&day))
+        .unwrap();
     f.set_len(4096).unwrap();
     let (ok, _, se) = fgmcal(
         &root,
-        &["task", "--plan", plan2.to_str().unwrap(), "--stage", "offsets", "--index", "0"],
+        &[
+            "task",
+            "--plan",
+            plan2.to_str().unwrap(),
+            "--stage",
+            "offsets",
+            "--index",
+            "0",
+        ],
     );
     assert!(!ok, "a task ran on a changed L1 file: {se}");
-    assert!(se.contains("changed since the plan") && se.contains(&day), "{se}");
+    assert!(
+        se.contains("changed since the plan") && se.contains(&day),
+        "{se}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }

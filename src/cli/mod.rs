@@ -200,16 +200,12 @@ pub(crate) fn catalogue_run(
         eprintln!("error: {e}");
         2
     })?;
-    let session = fgmcal::catalogue::Session::start(
-        out,
-        Some(l1),
-        Some(&cfg.recorded_parameters()),
-        kind,
-    )
-    .map_err(|e| {
-        eprintln!("error: {e}");
-        2
-    })?;
+    let session =
+        fgmcal::catalogue::Session::start(out, Some(l1), Some(&cfg.recorded_parameters()), kind)
+            .map_err(|e| {
+                eprintln!("error: {e}");
+                2
+            })?;
     Ok(CatalogueRun {
         _session: session,
         _lock: lock,

@@ -124,7 +124,10 @@ fn script(a: &SubmitArgs, plan: &Plan, exe: &Path, stage: &str, todo: &[usize]) 
     let dir = plan.run_dir();
     let d = dir.display().to_string();
     let mut s = String::from("#!/bin/bash\n");
-    s.push_str(&format!("#SBATCH --job-name=fgmcal-{}-{stage}\n", plan.run_id));
+    s.push_str(&format!(
+        "#SBATCH --job-name=fgmcal-{}-{stage}\n",
+        plan.run_id
+    ));
     let throttle = a.max_parallel.map_or(String::new(), |n| format!("%{n}"));
     s.push_str(&format!("#SBATCH --array={}{throttle}\n", ranges(todo)));
     s.push_str(&format!("#SBATCH --output={d}/logs/{stage}-%a-%A.log\n"));
@@ -176,7 +179,9 @@ fn queued(jobs: &[String]) -> Result<BTreeMap<String, String>, String> {
     let o = Command::new("squeue")
         .args(["-h", "-r", "-o", "%i|%T|%r", "-j", &jobs.join(",")])
         .output()
-        .map_err(|e| format!("cannot run squeue: {e} (is the Slurm client installed and SLURM_CONF set?)"))?;
+        .map_err(|e| {
+            format!("cannot run squeue: {e} (is the Slurm client installed and SLURM_CONF set?)")
+        })?;
     // squeue refuses job ids it no longer knows: then none is queued.
     if !o.status.success() {
         let err = String::from_utf8_lossy(&o.stderr);
@@ -190,8 +195,15 @@ fn queued(jobs: &[String]) -> Result<BTreeMap<String, String>, String> {
         if let [id, state, reason] = f[..] {
             // Jobs that ended stay listed for MinJobAge: not queued.
             const ENDED: [&str; 9] = [
-                "COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL",
-                "OUT_OF_MEMORY", "PREEMPTED", "BOOT_FAIL", "DEADLINE",
+                "COMPLETED",
+                "FAILED",
+                "CANCELLED",
+                "TIMEOUT",
+                "NODE_FAIL",
+                "OUT_OF_MEMORY",
+                "PREEMPTED",
+                "BOOT_FAIL",
+                "DEADLINE",
             ];
             if ENDED.contains(&state) {
                 continue;
@@ -312,13 +324,17 @@ fn print_states(v: &[TaskState]) {
             n("failed"),
             n("not run")
         );
-        for s in of.iter().filter(|s| s.state == "failed" || s.state == "queued") {
+        for s in of
+            .iter()
+            .filter(|s| s.state == "failed" || s.state == "queued")
+        {
             println!(
                 "  {} [{}] {}{}: {}",
                 s.id,
                 s.index,
                 s.state,
-                s.exit_code.map_or(String::new(), |c| format!(", exit code {c}")),
+                s.exit_code
+                    .map_or(String::new(), |c| format!(", exit code {c}")),
                 s.why
             );
             if let Some(l) = &s.log {
@@ -460,7 +476,12 @@ fn submit(a: SubmitArgs) -> i32 {
             return 2;
         }
     }
-    println!("run {}: `fgmcal slurm status {} --out {}`", plan.run_id, plan.run_id, a.spec.out.display());
+    println!(
+        "run {}: `fgmcal slurm status {} --out {}`",
+        plan.run_id,
+        plan.run_id,
+        a.spec.out.display()
+    );
     if !a.wait {
         return 0;
     }

@@ -132,7 +132,10 @@ fn stamp_of(p: &Path) -> Result<(u64, i64), PipelineError> {
 }
 
 fn rel_l1(root: &Path, p: &Path) -> String {
-    p.strip_prefix(root).unwrap_or(p).to_string_lossy().into_owned()
+    p.strip_prefix(root)
+        .unwrap_or(p)
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// Screen the archive, plan each instrument's orbits and cut the work into tasks.
@@ -195,8 +198,7 @@ pub fn make_plan(
             let ranged = opts.from.is_some() || opts.to.is_some();
             let (sel, limit) = if ranged {
                 let data = super::reprocess::data_span(&days);
-                let (f, l) =
-                    super::reprocess::select_orbits(&plan, data, opts.from, opts.to)?;
+                let (f, l) = super::reprocess::select_orbits(&plan, data, opts.from, opts.to)?;
                 (Some(f), Some(l))
             } else {
                 (None, None)
@@ -235,10 +237,10 @@ pub fn make_plan(
     };
     plan.tasks = cut_tasks(&plan, archive);
     check_writes(&plan.tasks)?;
-    let text = serde_json::to_string(&plan)
-        .map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
-    plan.run_id = provenance::hex(&<sha2::Sha256 as sha2::Digest>::digest(text.as_bytes()))[..12]
-        .to_string();
+    let text =
+        serde_json::to_string(&plan).map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
+    plan.run_id =
+        provenance::hex(&<sha2::Sha256 as sha2::Digest>::digest(text.as_bytes()))[..12].to_string();
     Ok(plan)
 }
 
@@ -257,9 +259,7 @@ fn l1_reads(ip: &InstrumentPlan, a: NaiveDate, b: NaiveDate) -> Vec<String> {
 }
 
 fn utc_day(t: i64) -> NaiveDate {
-    crate::time::Tt2000(t)
-        .utc_date()
-        .unwrap_or(NaiveDate::MIN)
+    crate::time::Tt2000(t).utc_date().unwrap_or(NaiveDate::MIN)
 }
 
 fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
@@ -287,7 +287,12 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
             reads.push(prior.clone());
             let mut writes: Vec<String> = block
                 .iter()
-                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)))
+                .map(|o| {
+                    format!(
+                        "{dyn_dir}/{}",
+                        dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)
+                    )
+                })
                 .collect();
             writes.push(frag(&id));
             off_ids.push(id.clone());
@@ -307,7 +312,10 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         let mut reads: Vec<String> = ip.days.iter().map(|d| format!("l1:{}", d.path)).collect();
         reads.push(prior.clone());
         reads.extend(ip.orbits.iter().map(|o| {
-            format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION))
+            format!(
+                "{dyn_dir}/{}",
+                dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)
+            )
         }));
         tables.push(Task {
             stage: "tables".into(),
@@ -372,10 +380,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         instrument: None,
         orbits: Vec::new(),
         days: None,
-        reads: all
-            .iter()
-            .map(|t| frag(&t.id))
-            .collect(),
+        reads: all.iter().map(|t| frag(&t.id)).collect(),
         writes: vec![
             "out:catalogue.sqlite".into(),
             "out:slurm/<run-id>/report.json".into(),
@@ -430,7 +435,9 @@ impl Plan {
     }
 
     pub fn fragment_path(&self, task_id: &str) -> PathBuf {
-        self.run_dir().join("fragments").join(format!("{task_id}.json"))
+        self.run_dir()
+            .join("fragments")
+            .join(format!("{task_id}.json"))
     }
 
     pub fn read(path: &Path) -> Result<Plan, PipelineError> {
@@ -506,9 +513,7 @@ impl Fragment {
         }
         f.entries
             .iter()
-            .all(|e| {
-                stamp_of(&plan.out.join(&e.path)).is_ok_and(|s| s == (e.size, e.mtime_ns))
-            })
+            .all(|e| stamp_of(&plan.out.join(&e.path)).is_ok_and(|s| s == (e.size, e.mtime_ns)))
             .then_some(f)
     }
 }
@@ -541,8 +546,8 @@ pub enum TaskOutcome {
 /// The archive as the plan saw it: the accepted days of each planned instrument,
 /// every file's stamp checked against the plan.
 fn planned_archive(plan: &Plan) -> Result<Archive, PipelineError> {
-    let mut archive = Archive::scan(&plan.l1_root)
-        .map_err(|e| crate::io::IoError::io(&plan.l1_root, e))?;
+    let mut archive =
+        Archive::scan(&plan.l1_root).map_err(|e| crate::io::IoError::io(&plan.l1_root, e))?;
     for ip in &plan.instruments {
         let key = (ip.spacecraft, ip.instrument);
         let found = archive.days.get(&key).cloned().unwrap_or_default();
@@ -634,11 +639,25 @@ pub fn run_task(
         "offsets" => {
             let whole = orbits_of(ip, Some(&task.orbits));
             let (orbits, _, skipped) = orbit_offsets_of(
-                &archive, &days, sc, inst, out, cfg, &whole, &[], &prior, &prior_ref, progress,
+                &archive,
+                &days,
+                sc,
+                inst,
+                out,
+                cfg,
+                &whole,
+                &[],
+                &prior,
+                &prior_ref,
+                progress,
             )?;
             rep.orbits = orbits.len();
             rep.intervals = orbits.iter().map(|o| o.rows.len()).sum();
-            rep.good = orbits.iter().flat_map(|o| &o.rows).filter(|r| r.good).count();
+            rep.good = orbits
+                .iter()
+                .flat_map(|o| &o.rows)
+                .filter(|r| r.good)
+                .count();
             rep.offsets_skipped = skipped;
             rep.offsets_written = orbits.len() - skipped;
             files.extend(
@@ -730,15 +749,7 @@ pub fn run_task(
                 });
             }
             let per_level = run_levels(
-                &archive,
-                sc,
-                inst,
-                &jobs,
-                &ip.orbits,
-                task.days,
-                out,
-                cfg,
-                progress,
+                &archive, sc, inst, &jobs, &ip.orbits, task.days, out, cfg, progress,
             )?;
             for (job, v) in jobs.iter().zip(per_level) {
                 files.extend(v.iter().flat_map(|p| p.files.iter().cloned()));
@@ -792,6 +803,22 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
             missing.join(", ")
         )));
     }
+    // A fragment older than the last report was counted by that merge: its files
+    // were up to date for this one.
+    let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    if let Some(last) = mtime(&plan.run_dir().join("report.json")) {
+        for (id, f) in frags.iter_mut() {
+            if mtime(&plan.fragment_path(id)).is_some_and(|t| t <= last) {
+                let x = &mut f.report;
+                x.offsets_skipped += x.offsets_written;
+                x.offsets_written = 0;
+                x.tables_written = 0;
+                for p in x.products.values_mut().flatten() {
+                    p.skipped = true;
+                }
+            }
+        }
+    }
     let mut entries = Vec::new();
     for t in &plan.tasks {
         if let Some(f) = frags.get(&t.id) {
@@ -799,7 +826,13 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
         }
     }
     let params = plan.config.recorded_parameters();
-    fragment::fold(&plan.out, Some(&plan.l1_root), Some(&params), "cluster", &entries)?;
+    fragment::fold(
+        &plan.out,
+        Some(&plan.l1_root),
+        Some(&params),
+        "cluster",
+        &entries,
+    )?;
     let mut report = super::reprocess::Report {
         from: plan.from,
         to: plan.to,
@@ -865,7 +898,10 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
                 }
                 _ => {
                     for (l, v) in &x.products {
-                        levels.entry(l.clone()).or_default().extend(v.iter().cloned());
+                        levels
+                            .entry(l.clone())
+                            .or_default()
+                            .extend(v.iter().cloned());
                     }
                     r.times.products_s += x.seconds;
                 }
@@ -900,7 +936,8 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
     report.total_s = t0.elapsed().as_secs_f64();
     let text = serde_json::to_vec_pretty(&report)
         .map_err(|e| PipelineError::Plan(format!("report: {e}")))?;
-    std::fs::create_dir_all(plan.run_dir()).map_err(|e| crate::io::IoError::io(&plan.run_dir(), e))?;
+    std::fs::create_dir_all(plan.run_dir())
+        .map_err(|e| crate::io::IoError::io(&plan.run_dir(), e))?;
     crate::io::atomic::write_bytes(&plan.run_dir().join("report.json"), &text)?;
     Ok(report)
 }

@@ -2,9 +2,9 @@
 //! each orbit or day needs from the archive, and hands arrays to the science
 //! modules.
 
+pub mod graph;
 pub mod offsets_stage;
 pub mod plan;
-pub mod graph;
 pub mod products_stage;
 pub mod reprocess;
 pub mod run_offsets;

@@ -275,7 +275,9 @@ pub(crate) fn select_orbits(
 }
 
 /// Start of the first day of `days`, end of the last.
-pub(crate) fn data_span(days: &std::collections::BTreeMap<NaiveDate, crate::l1::DayFile>) -> (i64, i64) {
+pub(crate) fn data_span(
+    days: &std::collections::BTreeMap<NaiveDate, crate::l1::DayFile>,
+) -> (i64, i64) {
     (
         days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
         days.keys()

@@ -104,12 +104,21 @@ pub fn run_offsets_with(
         None => Vec::new(),
     };
     let (orbits, partial, skipped) = orbit_offsets_of(
-        archive, days, sc, inst, out, cfg, &plan.orbits, &parts, &prior, &prior_ref, progress,
+        archive,
+        days,
+        sc,
+        inst,
+        out,
+        cfg,
+        &plan.orbits,
+        &parts,
+        &prior,
+        &prior_ref,
+        progress,
     )?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
-    let (stored, values) = preliminary_table(
-        days, sc, inst, out, cfg, &plan, &orbits, &prior, &prior_ref,
-    )?;
+    let (stored, values) =
+        preliminary_table(days, sc, inst, out, cfg, &plan, &orbits, &prior, &prior_ref)?;
     let mut summary = OffsetsSummary {
         spacecraft: sc.to_string(),
         instrument: inst.to_string(),
