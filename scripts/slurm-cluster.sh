@@ -62,8 +62,10 @@ start_slurmd() {
   local d=$1
   export SLURM_CONF=$d/slurm.conf
   slurmd -N localhost -f "$d/slurm.conf" -L "$d/log/slurmd.log"
-  wait_for 30 sh -c "sinfo -h -n localhost -o %T | grep -qx idle" \
-    || { tail -n 20 "$d/log/slurmd.log" >&2 || true; die "slurmd did not come up idle in 30 s"; }
+  # Responding: idle, or still holding the jobs slurmctld thinks it runs (after a
+  # simulated node loss); a state ending in * does not respond.
+  wait_for 30 sh -c "sinfo -h -n localhost -o %T | grep -Eqx 'idle|mixed|allocated|completing'" \
+    || { tail -n 20 "$d/log/slurmd.log" >&2 || true; die "slurmd did not come up in 30 s (state: $(sinfo -h -n localhost -o %T))"; }
 }
 
 start() {

@@ -90,11 +90,12 @@ wait_jobs() {
   done
 }
 
-# Wait (at most $1 s) until a temporary file appears under $2: a task mid-write.
+# Wait (at most $1 s) until a temporary file (name pattern $3, default any)
+# appears under $2: a task mid-write.
 wait_tmp() {
   local end=$((SECONDS + $1)) f
   while :; do
-    f=$(find "$2" -name '.*.tmp' ! -path '*/slurm/*' 2>/dev/null | head -n 1)
+    f=$(find "$2" -name "${3:-.*.tmp}" ! -path '*/slurm/*' 2>/dev/null | head -n 1)
     [ -n "$f" ] && { echo "$f"; return 0; }
     [ $SECONDS -lt $end ] || return 1
     sleep 0.05
@@ -163,10 +164,13 @@ PASSED=$((PASSED + 1))
 # 3. SIGKILL of a task's process mid-write (its pid is in the temporary name).
 log "fault: SIGKILL of a task mid-write"
 submit kill > "$W/kill.txt" 2>&1 || { cat "$W/kill.txt" >&2; fail "submit failed"; }
-f=$(wait_tmp 120 "$W/kill/out") || fail "SIGKILL case: no task was seen mid-write"
+# A products task (the longest: it writes several files) caught mid-write; the
+# temporary file still there after the kill proves the kill came before its rename.
+f=$(wait_tmp 120 "$W/kill/out" '.*_l2*.tmp') || fail "SIGKILL case: no products task was seen mid-write"
 pid=$(basename "$f" | sed -E 's/.*\.([0-9]+)\.tmp$/\1/')
 kill -9 "$pid" || fail "cannot kill task process $pid"
-log "  killed process $pid while it wrote $(basename "$f")"
+[ -e "$f" ] || fail "SIGKILL case: $(basename "$f") was renamed before the kill landed (not mid-write)"
+log "  killed process $pid while it wrote $(basename "$f") (left partial)"
 wait_jobs 120 "$W/kill.txt"
 RUN=$(awk '/^plan /{print $2; exit}' "$W/kill.txt")
 "$BIN" slurm status "$RUN" --out "$W/kill/out" > "$W/kill.status"
@@ -197,7 +201,7 @@ PASSED=$((PASSED + 1))
 #    started again, the run finished by a resubmission.
 log "fault: node lost mid-run (slurmd killed)"
 submit node > "$W/node.txt" 2>&1 || { cat "$W/node.txt" >&2; fail "submit failed"; }
-wait_tmp 120 "$W/node/out" > /dev/null || fail "node case: no task was seen mid-write"
+wait_tmp 120 "$W/node/out" '.*_l2*.tmp' > /dev/null || fail "node case: no task was seen mid-write"
 bash "$CLUSTER" kill-node "$C" || fail "cannot kill the node"
 sleep 2
 bash "$CLUSTER" start-slurmd "$C" || fail "slurmd does not start again"
