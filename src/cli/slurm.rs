@@ -18,7 +18,7 @@ pub struct Args {
 enum SlurmCmd {
     /// Plan the run, write one sbatch script per stage under <out>/slurm/<run-id>/
     /// and submit them; tasks already done are left out.
-    Submit(SubmitArgs),
+    Submit(Box<SubmitArgs>),
     /// Which tasks of a run are done, queued, failed (exit code, last log lines).
     Status(StatusArgs),
 }
@@ -585,7 +585,7 @@ fn status(a: StatusArgs) -> i32 {
 
 pub fn run(a: Args) -> i32 {
     match a.cmd {
-        SlurmCmd::Submit(s) => submit(s),
+        SlurmCmd::Submit(s) => submit(*s),
         SlurmCmd::Status(s) => status(s),
     }
 }
