@@ -16,7 +16,7 @@ use std::collections::BTreeSet;
 fn opts(t: &prov_common::Tree, cfg: &fgmcal::pipeline::Config) -> StaleOptions {
     StaleOptions {
         l1_root: Some(t.l1.clone()),
-        parameters: serde_json::to_value(cfg).unwrap(),
+        parameters: cfg.recorded_parameters(),
         software: Software::this(),
     }
 }
