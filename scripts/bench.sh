@@ -82,9 +82,14 @@ step() { # name, command...
   watch_load "$WORK/$name.loadavg" "$WORK/$name.rss" &
   local w=$!
   echo "  $name" >&2
-  "$TIME" -v -o "$WORK/$name.time" "$@"
+  local rc=0
+  "$TIME" -v -o "$WORK/$name.time" "$@" || rc=$?
   kill "$w" 2>/dev/null || true
   wait "$w" 2>/dev/null || true
+  if [ "$rc" != 0 ]; then
+    echo "bench: step $name failed (exit $rc); see $WORK/$name.time and its output" >&2
+    return "$rc"
+  fi
 }
 
 # The nccopy floor: copy every L1 file (read, inflate, deflate, write), one at a time.
