@@ -229,3 +229,33 @@ fn crash_between_rename_and_commit_is_reconciled() {
     t.run();
     assert_eq!(answers(&t.catalogue(), &t), reference);
 }
+
+/// The workers of `reprocess --jobs N` open a fresh tree's catalogue at the same
+/// moment: every one must get it (a check-then-insert of the schema version raced).
+#[test]
+fn concurrent_first_opens_all_succeed() {
+    for round in 0..20 {
+        let dir =
+            std::env::temp_dir().join(format!("fgmcal-cat-race-{}-{round}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("catalogue.sqlite");
+        let barrier = std::sync::Arc::new(std::sync::Barrier::new(8));
+        let errs: Vec<String> = (0..8)
+            .map(|_| {
+                let (p, b) = (path.clone(), barrier.clone());
+                std::thread::spawn(move || {
+                    b.wait();
+                    fgmcal::catalogue::Catalogue::open(&p)
+                        .err()
+                        .map(|e| e.to_string())
+                })
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .filter_map(|h| h.join().unwrap())
+            .collect();
+        assert!(errs.is_empty(), "round {round}: {errs:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -260,29 +260,26 @@ impl Catalogue {
         conn.execute_batch("PRAGMA journal_mode=DELETE; PRAGMA synchronous=FULL;")
             .map_err(sql)?;
         conn.execute_batch(SCHEMA).map_err(sql)?;
-        let v: Option<String> = conn
+        // Insert-or-keep, then read: two processes creating one catalogue at once
+        // (the workers of `reprocess --jobs N` on a fresh tree) must not race a
+        // check and an insert.
+        conn.execute(
+            "INSERT OR IGNORE INTO meta(key, value) VALUES('schema_version', ?1)",
+            [SCHEMA_VERSION],
+        )
+        .map_err(sql)?;
+        let v: String = conn
             .query_row(
                 "SELECT value FROM meta WHERE key='schema_version'",
                 [],
                 |r| r.get(0),
             )
-            .optional()
             .map_err(sql)?;
-        match v {
-            None => {
-                conn.execute(
-                    "INSERT INTO meta(key, value) VALUES('schema_version', ?1)",
-                    [SCHEMA_VERSION],
-                )
-                .map_err(sql)?;
-            }
-            Some(v) if v != SCHEMA_VERSION => {
-                return Err(CatalogueError::Version {
-                    path: path.to_path_buf(),
-                    found: v,
-                })
-            }
-            Some(_) => {}
+        if v != SCHEMA_VERSION {
+            return Err(CatalogueError::Version {
+                path: path.to_path_buf(),
+                found: v,
+            });
         }
         Ok(Catalogue {
             path: path.to_path_buf(),
