@@ -5,22 +5,11 @@
 //! writer's values for Huffman, which neither reads), record by record, byte
 //! for byte.
 
+mod common;
 mod spawn;
 
 use fgmcal::io::cdf::{CdfFile, CdfValues};
 use std::path::{Path, PathBuf};
-
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("FGMCAL_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let local = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        local.exists(),
-        "no test Python: run 'make test' (it creates the venv) or set FGMCAL_PYTHON"
-    );
-    local
-}
 
 fn unhex(s: &str) -> Vec<u8> {
     (0..s.len() / 2)
@@ -34,7 +23,7 @@ pub fn feature_files(tag: &str) -> (PathBuf, serde_json::Value) {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/make_cdf_features.py");
-    let out = spawn::command(python())
+    let out = spawn::command(common::python())
         .arg(&script)
         .arg(&dir)
         .output()

@@ -7,19 +7,7 @@ mod common;
 mod spawn;
 
 use fgmcal::io::h5chunks::{ChunkedFile, Elem};
-use std::path::{Path, PathBuf};
-
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("FGMCAL_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let local = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        local.exists(),
-        "no test Python: run 'make test' (it creates the venv) or set FGMCAL_PYTHON"
-    );
-    local
-}
+use std::path::Path;
 
 /// Whether the fast path read `name`; panics if its values differ from libnetcdf's.
 fn check<T: Elem + netcdf::NcTypeDescriptor + PartialEq + std::fmt::Debug>(
@@ -70,7 +58,7 @@ fn committed_archive_reads_identically_through_the_fast_path() {
 fn other_producers_layouts_read_identically_or_not_at_all() {
     let dir = common::tmpdir("layouts");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/write_layouts.py");
-    let out = spawn::command(python())
+    let out = spawn::command(common::python())
         .arg(&script)
         .arg(&dir)
         .output()

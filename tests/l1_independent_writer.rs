@@ -4,26 +4,13 @@
 mod common;
 mod spawn;
 
-use std::path::{Path, PathBuf};
-
-/// The test venv's Python (made by `make test`); this test cannot pass without it.
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("FGMCAL_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let local = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        local.exists(),
-        "no test Python: run 'make test' (it creates the venv) or set FGMCAL_PYTHON"
-    );
-    local
-}
+use std::path::Path;
 
 #[test]
 fn python_netcdf4_file_reads_back_identically() {
     let dir = common::tmpdir("pywriter");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/write_l1_contract.py");
-    let out = spawn::command(python())
+    let out = spawn::command(common::python())
         .arg(&script)
         .arg(&dir)
         .output()

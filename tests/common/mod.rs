@@ -10,6 +10,20 @@ use fgmcal::time::Tt2000;
 use fgmcal::types::{Instrument, Spacecraft, Version};
 use std::path::{Path, PathBuf};
 
+/// The test venv's Python (made by `make test`, or FGMCAL_PYTHON); the tests
+/// that run Python readers or writers cannot pass without it.
+pub fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("FGMCAL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let local = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    assert!(
+        local.exists(),
+        "no test Python: run 'make test' (it creates the venv) or set FGMCAL_PYTHON"
+    );
+    local
+}
+
 pub const DATE: (i32, u32, u32) = (2016, 7, 2);
 
 /// A valid day: 2 h of 8 S/s data in low range, a constant field seen by a spinning
