@@ -673,7 +673,6 @@ pub fn run_task(
                 notes: ip.notes.clone(),
             };
             let mut offs = Vec::new();
-            let mut parents = vec![prior_ref.clone()];
             for o in &oplan.orbits {
                 let p = dynoff::dir(out, sc, inst).join(dynoff::file_name(
                     sc,
@@ -682,11 +681,14 @@ pub fn run_task(
                     OFFSETS_VERSION,
                 ));
                 offs.push(dynoff::read(&p)?);
-                parents.push(
-                    provenance::input_ref(out, &p, OFFSETS_VERSION)
-                        .map_err(|e| crate::io::IoError::io(&p, e))?,
-                );
             }
+            let parents = super::run_offsets::table_parents(
+                out,
+                sc,
+                inst,
+                &prior_ref,
+                oplan.orbits.iter().map(|o| o.number),
+            )?;
             let (pre, _) =
                 preliminary_table(&days, sc, inst, out, cfg, &oplan, &offs, &prior, &prior_ref)?;
             files.push(pre.path.clone());

@@ -7,7 +7,6 @@ use super::tables_stage::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
 use crate::products::Level;
-use crate::provenance::InputRef;
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::{Datelike, NaiveDate};
@@ -407,15 +406,13 @@ pub fn reprocess_with(
                 .collect();
             tell("tables", 0, 1);
             let t = Instant::now();
-            let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
-            for o in &off.orbits {
-                let p = crate::products::dynoff::dir(out, sc, inst)
-                    .join(o.file_name(super::run_offsets::OFFSETS_VERSION));
-                parents.push(
-                    crate::provenance::input_ref(out, &p, super::run_offsets::OFFSETS_VERSION)
-                        .map_err(|e| crate::io::IoError::io(&p, e))?,
-                );
-            }
+            let parents = super::run_offsets::table_parents(
+                out,
+                sc,
+                inst,
+                &off.prior_ref,
+                off.orbits.iter().map(|o| o.orbit),
+            )?;
             let plan = if off.plan.orbits.is_empty() {
                 plan_orbits(days, cfg)?
             } else {

@@ -19,6 +19,28 @@ use std::path::{Path, PathBuf};
 /// Version of the dynamic-offset product format.
 pub const OFFSETS_VERSION: &str = "1.0.0";
 
+/// The final table's parents: the prior, then every orbit's dynamic-offsets
+/// product in plan order. `reprocess` and the cluster's tables task both take this
+/// list, so their tables record the same inputs.
+pub fn table_parents(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    prior_ref: &InputRef,
+    orbits: impl IntoIterator<Item = i64>,
+) -> Result<Vec<InputRef>, PipelineError> {
+    let mut parents = vec![prior_ref.clone()];
+    for orbit in orbits {
+        let p =
+            dynoff::dir(out, sc, inst).join(dynoff::file_name(sc, inst, orbit, OFFSETS_VERSION));
+        parents.push(
+            provenance::input_ref(out, &p, OFFSETS_VERSION)
+                .map_err(|e| crate::io::IoError::io(&p, e))?,
+        );
+    }
+    Ok(parents)
+}
+
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct OffsetsSummary {
     pub spacecraft: String,
