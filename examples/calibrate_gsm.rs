@@ -21,7 +21,7 @@ fn main() -> ExitCode {
     if mode != "exact" {
         args.remove(0);
     }
-    if args.is_empty() || args.len() % 4 != 0 {
+    if args.is_empty() || !args.len().is_multiple_of(4) {
         eprintln!("usage: calibrate_gsm [--positions|--series] TT2000 X Y Z [TT2000 X Y Z ...]");
         return ExitCode::from(2);
     }

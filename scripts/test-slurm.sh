@@ -57,8 +57,8 @@ compare() {
   local run=$1 a b
   a=$W/ref/out; b=$W/$run/out
   local fa fb
-  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.fgmcal.lock' | sort)
-  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.fgmcal.lock' | sort)
+  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
   [ -n "$fa" ] || fail "$run: the reference wrote no file"
   [ "$fa" = "$fb" ] || { diff <(echo "$fa") <(echo "$fb") >&2; fail "$run: not the same files as reprocess"; }
   local n=0

@@ -2,7 +2,7 @@
 //! mean of the good dynamic offsets in the region of interest; with fewer than a
 //! minimum count, the previous orbit's value (the prior's for the first orbit).
 
-use crate::products::dynoff::IntervalRow;
+use crate::offsets::IntervalRow;
 use crate::sensor::CalParams;
 use crate::table::{CalRow, CalTable};
 use crate::time::Tt2000;

@@ -5,7 +5,7 @@
 mod common;
 
 use common::truth;
-use fgmcal::calibrate::{self, CalibrateConfig, CalibrateInput};
+use fgmcal::calibrate::{self, CalibrateConfig};
 use fgmcal::l1::{load_span, read_prior, Archive};
 use fgmcal::table::{CalRow, CalTable, TableEval};
 use fgmcal::time::Tt2000;
@@ -47,7 +47,7 @@ fn true_table_gives_the_true_field_within_noise() {
     };
     let eval = TableEval::new(&table).unwrap();
     let f = calibrate::calibrate(
-        &CalibrateInput::from_span(&span),
+        &fgmcal::pipeline::calibrate_input(&span),
         &eval,
         &CalibrateConfig::default(),
     )

@@ -34,7 +34,7 @@ fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
         let p = e.path();
         let rel = p.strip_prefix(root).unwrap().to_path_buf();
         let n = rel.to_string_lossy().into_owned();
-        if n == "slurm" || n.starts_with("catalogue.sqlite") || n == ".fgmcal.lock" {
+        if n == "slurm" || n.starts_with("catalogue.sqlite") || n == fgmcal::io::lock::LOCK_NAME {
             continue;
         }
         if p.is_dir() {

@@ -176,7 +176,7 @@ fn no_partial(out: &Path) -> Result<(), String> {
     files(out, &mut v);
     for p in v {
         let n = p.file_name().unwrap().to_string_lossy();
-        if (n.starts_with('.') && n.ends_with(".tmp")) || n == ".fgmcal.lock" {
+        if fgmcal::io::atomic::is_temp_name(&n) {
             return Err(format!("PARTIAL: {} left in the output tree", p.display()));
         }
     }
@@ -1000,9 +1000,9 @@ fn damaged_outputs() {
     assert!(r.code == Some(1) && named, "changed table: {}", j["errors"]);
     assert_eq!(j["instruments"][0]["products_written"], 0);
     no_partial(&out).unwrap();
-    // Restored, all is up to date again; a stale lock of a dead process is taken over.
+    // Restored, all is up to date again; a lock file left by a dead process is no lock.
     std::fs::write(&table, &text).unwrap();
-    std::fs::write(out.join(".fgmcal.lock"), "999999999\n").unwrap();
+    std::fs::write(out.join(fgmcal::io::lock::LOCK_NAME), "999999999\n").unwrap();
     let r = reprocess_fmt(&root, &out, "nc,cdf").unwrap();
     ok(&r, 0, "restored");
     println!("damaged outputs: {n_damage} products, 1 offsets product, 1 table, 1 stale lock");

@@ -3,19 +3,21 @@
 
 mod common;
 
+use fgmcal::io::lock::OutLock;
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::reprocess::{reprocess, reprocess_with, Options, OutLock};
+use fgmcal::pipeline::reprocess::{reprocess, reprocess_with, Options};
 use fgmcal::pipeline::Config;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// Every file's mtime, but the lock's: each run writes its pid there.
 fn mtimes(d: &Path, m: &mut BTreeMap<PathBuf, std::time::SystemTime>) {
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            mtimes(&p, m);
-        } else {
-            m.insert(p.clone(), e.metadata().unwrap().modified().unwrap());
+    for e in walkdir::WalkDir::new(d).into_iter().map(Result::unwrap) {
+        if e.file_type().is_file() && e.file_name() != fgmcal::io::lock::LOCK_NAME {
+            m.insert(
+                e.path().to_path_buf(),
+                e.metadata().unwrap().modified().unwrap(),
+            );
         }
     }
 }
@@ -144,8 +146,12 @@ fn from_to_limits_days_and_orbits() {
 fn lock_keeps_a_second_run_out() {
     let out = common::tmpdir("reprocess-lock");
     let held = OutLock::take(&out).unwrap();
-    let e = OutLock::take(&out).err().expect("second lock must fail");
-    assert!(e.to_string().contains("locked"), "{e}");
+    let e = OutLock::take(&out).expect_err("second lock must fail");
+    assert!(
+        e.to_string()
+            .contains(&format!("is locked by process {}", std::process::id())),
+        "{e}"
+    );
     drop(held);
     OutLock::take(&out).unwrap();
 }

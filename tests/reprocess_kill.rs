@@ -1,6 +1,7 @@
 //! A reprocess killed part-way (SIGKILL, after some products exist) and run again
-//! gives the same bytes as an uninterrupted run, and leaves no temporary file, no
-//! lock and no partial product; a further run has nothing to do and says so.
+//! at once gives the same bytes as an uninterrupted run, and leaves no temporary
+//! file and no partial product; its lock was released with the process. A further
+//! run has nothing to do and says so. Two runs at once: one is refused.
 
 mod common;
 mod spawn;
@@ -9,6 +10,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+use fgmcal::io::lock::{OutLock, LOCK_NAME};
 
 const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
 
@@ -22,6 +25,8 @@ fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
             .is_some_and(|n| n.to_string_lossy().starts_with("catalogue.sqlite"))
         {
             // The catalogue records its runs; it is compared by what it says (below).
+        } else if p.file_name() == Some(std::ffi::OsStr::new(LOCK_NAME)) {
+            // It holds the pid of the last run.
         } else {
             out.insert(
                 p.strip_prefix(root).unwrap().to_path_buf(),
@@ -31,10 +36,8 @@ fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
     }
 }
 
-/// The temporary name `io::atomic` gives: `.<name>.<pid>.tmp`.
 fn is_temp(p: &Path) -> bool {
-    let n = p.file_name().unwrap().to_string_lossy();
-    n.starts_with('.') && n.ends_with(".tmp")
+    fgmcal::io::atomic::is_temp_name(&p.file_name().unwrap().to_string_lossy())
 }
 
 fn cmd(l1: &Path, out: &Path) -> Command {
@@ -117,9 +120,20 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     child.wait().unwrap();
     let mut left = BTreeMap::new();
     files(&cut, &cut, &mut left);
-    assert!(
-        left.contains_key(Path::new(".fgmcal.lock")),
-        "the killed run's lock is left behind"
+    // The kernel releases the killed run's lock when its last process (workers
+    // share it) has ended: at once, or within the moment workers take to die.
+    assert!(cut.join(LOCK_NAME).is_file());
+    let t = Instant::now();
+    loop {
+        match OutLock::take(&cut) {
+            Ok(l) => break drop(l),
+            Err(e) => assert!(t.elapsed() < Duration::from_secs(5), "{e}"),
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    eprintln!(
+        "lock free {:.1} ms after the kill",
+        t.elapsed().as_secs_f64() * 1e3
     );
     // A leftover of an older killed run, wherever products go.
     let stale =
@@ -137,7 +151,6 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     files(&cut, &cut, &mut b);
     let temps: Vec<_> = b.keys().filter(|p| is_temp(p)).collect();
     assert!(temps.is_empty(), "temporary files left: {temps:?}");
-    assert!(!b.contains_key(Path::new(".fgmcal.lock")));
     assert_eq!(
         a.keys().collect::<Vec<_>>(),
         b.keys().collect::<Vec<_>>(),
@@ -184,11 +197,9 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     );
 }
 
-#[test]
-fn killed_run_resumes_to_the_same_bytes() {
-    // A four-day subset of the committed archive: one instrument, one process.
+/// A four-day subset of the committed archive under `root/l1`: one instrument.
+fn four_days(root: &Path) -> PathBuf {
     let src = common::truth::testdata().join("l1");
-    let root = common::tmpdir("kill");
     let l1 = root.join("l1");
     let rel = Path::new("mms1/afg/srvy/l1/2016/07");
     std::fs::create_dir_all(l1.join(rel)).unwrap();
@@ -199,7 +210,55 @@ fn killed_run_resumes_to_the_same_bytes() {
     }
     let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
     std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+    l1
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_bytes() {
+    let root = common::tmpdir("kill");
+    let l1 = four_days(&root);
     kill_and_resume(&root, &l1, 16);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Two runs into one tree at once: the second is refused at once, with exit code 2
+/// and a message naming the lock and the first run's process; the first finishes.
+#[test]
+fn a_second_concurrent_run_is_refused() {
+    let root = common::tmpdir("lock2");
+    let l1 = four_days(&root);
+    let out = root.join("out");
+    let mut first = cmd(&l1, &out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait, without touching the lock, until the first run has written its pid.
+    let pid = first.id().to_string();
+    let t = Instant::now();
+    while std::fs::read_to_string(out.join(LOCK_NAME)).map_or(true, |s| s.trim() != pid) {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the first run took no lock"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let t = Instant::now();
+    let second = cmd(&l1, &out).output().unwrap();
+    let refused_in = t.elapsed();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    let want = format!(
+        "{} is locked by process {pid}",
+        out.join(LOCK_NAME).display()
+    );
+    assert!(err.contains(&want), "{err}");
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first run ended too soon to test"
+    );
+    assert!(first.wait().unwrap().success(), "the first run failed");
+    eprintln!("refused in {:.0} ms", refused_in.as_secs_f64() * 1e3);
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -293,7 +352,7 @@ fn twenty_kills_at_seeded_moments() {
         let mut left = BTreeMap::new();
         files(&cut, &cut, &mut left);
         for (p, v) in &left {
-            if is_temp(p) || p == Path::new(".fgmcal.lock") {
+            if is_temp(p) {
                 continue;
             }
             assert!(

@@ -326,6 +326,6 @@ fn bad_config_is_an_error_not_a_panic() {
     // A missing truth file is a typed error.
     assert!(matches!(
         fgmcal::sim::read_truth_day(&dir.path().join("nope.nc")),
-        Err(SimError::Read { .. })
+        Err(fgmcal::io::IoError::Read { .. })
     ));
 }

@@ -18,7 +18,6 @@ pub use gsm::{
 };
 pub use spin::{dmpa_to_omb, omb_to_dmpa, spin_phase, SpinCursor, SpinPhase};
 
-use crate::l1::L1Span;
 use crate::sensor::{mat_vec, Vec3};
 use crate::table::TableEval;
 use crate::time::TimeError;
@@ -185,7 +184,8 @@ impl CalibrateConfig {
     }
 }
 
-/// The L1 arrays that calibration needs (borrowed; see [`CalibrateInput::from_span`]).
+/// The L1 arrays that calibration needs (borrowed; `pipeline::calibrate_input`
+/// takes them from a span read by `l1`).
 #[derive(Clone, Copy, Debug)]
 pub struct CalibrateInput<'a> {
     /// TT2000 ns, strictly increasing.
@@ -202,20 +202,6 @@ pub struct CalibrateInput<'a> {
     pub spin_axis_gse: &'a [[f64; 3]],
     /// α: azimuth of sensor axis 1 at spin phase 0, degrees.
     pub sensor1_azimuth_deg: f64,
-}
-
-impl<'a> CalibrateInput<'a> {
-    pub fn from_span(s: &'a L1Span) -> Self {
-        CalibrateInput {
-            epoch: &s.epoch,
-            b_123: &s.b_123,
-            range: &s.range,
-            sun_epoch: &s.sun_epoch,
-            state_epoch: &s.state_epoch,
-            spin_axis_gse: &s.spin_axis_gse,
-            sensor1_azimuth_deg: s.sensor1_azimuth_deg,
-        }
-    }
 }
 
 /// How many samples carry each flag bit.

@@ -371,12 +371,10 @@ impl Auditor {
 /// A table file's header parents (None if the file cannot be read).
 fn table_header_parents(f: &Path) -> Option<Result<Vec<(String, String)>, String>> {
     let text = std::fs::read_to_string(f).ok()?;
-    let v = text
-        .lines()
-        .map_while(|l| l.strip_prefix('#'))
-        .filter_map(|l| l.split_once(':'))
-        .find(|(k, _)| k.trim() == "parents")
-        .map(|(_, v)| v.trim().to_string())
+    let v = crate::io::calcsv::header(&text)
+        .into_iter()
+        .find(|(k, _)| k == "parents")
+        .map(|(_, v)| v)
         .unwrap_or_default();
     Some(provenance::table_parents(&v).map_err(|e| e.in_file(f).to_string()))
 }

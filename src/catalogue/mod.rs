@@ -209,12 +209,7 @@ pub(crate) fn read_entry(content: &Path, file: OutFile) -> Result<Entry, Catalog
         FileKind::Table => {
             let bytes = std::fs::read(content).map_err(|e| IoError::io(content, e))?;
             let text = String::from_utf8_lossy(&bytes);
-            let header: Vec<(String, String)> = text
-                .lines()
-                .map_while(|l| l.strip_prefix('#'))
-                .filter_map(|l| l.split_once(':'))
-                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
-                .collect();
+            let header = crate::io::calcsv::header(&text);
             let get = |k: &str| header.iter().find(|(a, _)| a == k).map(|(_, v)| v.clone());
             let parents = provenance::table_parents(&get("parents").unwrap_or_default())
                 .map_err(|e| e.in_file(content))?;

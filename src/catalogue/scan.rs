@@ -136,7 +136,7 @@ pub fn reconcile(
 /// The caller holds the output tree's lock.
 pub fn rebuild(out: &Path, l1_root: Option<&Path>) -> Result<ReconcileReport, CatalogueError> {
     let target = out.join(FILE_NAME);
-    let tmp = out.join(format!(".{FILE_NAME}.{}.tmp", std::process::id()));
+    let tmp = out.join(crate::io::atomic::temp_name(FILE_NAME));
     let _ = std::fs::remove_file(&tmp);
     let report = (|| {
         let cat = Catalogue::open(&tmp)?;

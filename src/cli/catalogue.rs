@@ -2,7 +2,7 @@
 //! records embedded in the files alone.
 
 use fgmcal::catalogue::rebuild;
-use fgmcal::pipeline::reprocess::OutLock;
+use fgmcal::io::lock::OutLock;
 use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]

@@ -166,7 +166,7 @@ pub(crate) fn refresh_catalogue(
         eprintln!("error: {e}");
         2
     };
-    match fgmcal::pipeline::reprocess::OutLock::take(out) {
+    match fgmcal::io::lock::OutLock::take(out) {
         Ok(_lock) => refresh(out).map(|(c, _)| c).map_err(|e| fail(&e)),
         Err(e) => {
             eprintln!("note: {e}; the catalogue is read as it stands");
@@ -186,7 +186,7 @@ pub(crate) fn refresh_catalogue(
 /// catalogue's run closes before the lock is released (fields drop in order).
 pub(crate) struct CatalogueRun {
     _session: fgmcal::catalogue::Session,
-    _lock: fgmcal::pipeline::reprocess::OutLock,
+    _lock: fgmcal::io::lock::OutLock,
 }
 
 /// Lock `out`, reconcile its catalogue and register every file written into it.
@@ -196,7 +196,7 @@ pub(crate) fn catalogue_run(
     cfg: &fgmcal::pipeline::Config,
     kind: &str,
 ) -> Result<CatalogueRun, i32> {
-    let lock = fgmcal::pipeline::reprocess::OutLock::take(out).map_err(|e| {
+    let lock = fgmcal::io::lock::OutLock::take(out).map_err(|e| {
         eprintln!("error: {e}");
         2
     })?;

@@ -2,10 +2,9 @@
 //! archive, skipping what is up to date.
 
 use chrono::NaiveDate;
+use fgmcal::io::lock::OutLock;
 use fgmcal::io::product::Format;
-use fgmcal::pipeline::reprocess::{
-    reprocess_with, sweep_temp_files, Options, OutLock, Progress, Report,
-};
+use fgmcal::pipeline::reprocess::{reprocess_with, sweep_temp_files, Options, Progress, Report};
 use fgmcal::types::{Instrument, Spacecraft};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
@@ -220,8 +219,12 @@ fn run_pool(
     bars: &Bars,
 ) -> Result<Report, String> {
     let t0 = std::time::Instant::now();
-    let _lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
+    let lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
     let removed = sweep_temp_files(&a.out).map_err(|e| e.to_string())?;
+    // The workers join the catalogue without reconciling it: the parent does, so a
+    // file a killed run renamed into place but did not register is registered now.
+    let _catalogue = fgmcal::catalogue::Session::start(&a.out, Some(&a.l1), None, "reprocess")
+        .map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
     let me = std::process::id();
     let mut queue: std::collections::VecDeque<_> = pairs.into_iter().collect();
@@ -259,6 +262,7 @@ fn run_pool(
                     c.args(["--format", &v.join(",")]);
                 }
                 die_with_parent(&mut c);
+                lock.share_with(&mut c);
                 let mut child = match c.spawn() {
                     Ok(ch) => ch,
                     Err(e) => {

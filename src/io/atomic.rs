@@ -90,7 +90,7 @@ impl AtomicPath {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .ok_or_else(|| IoError::Schema(format!("{} has no file name", target.display())))?;
-        let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+        let tmp = dir.join(temp_name(&name));
         Ok(AtomicPath {
             target: target.to_path_buf(),
             tmp,
@@ -131,4 +131,33 @@ pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<(), IoError> {
     let tmp = AtomicPath::new(target)?;
     std::fs::write(tmp.path(), bytes).map_err(|e| IoError::io(tmp.path(), e))?;
     tmp.commit()
+}
+
+/// The temporary sibling of a file named `name`: `.<name>.<pid>.tmp`.
+pub fn temp_name(name: &str) -> String {
+    format!(".{name}.{}.tmp", std::process::id())
+}
+
+/// A name that [`temp_name`] gives (of any process).
+pub fn is_temp_name(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
+        return false;
+    };
+    match rest.rsplit_once('.') {
+        Some((stem, pid)) => {
+            !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+        }
+        None => false,
+    }
+}
+
+/// The temporary files of any process under `dir`, in path order.
+pub fn temp_files_under(dir: &Path) -> Vec<PathBuf> {
+    walkdir::WalkDir::new(dir)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file() && is_temp_name(&e.file_name().to_string_lossy()))
+        .map(|e| e.into_path())
+        .collect()
 }

@@ -76,11 +76,32 @@ pub fn rows_section(text: &str) -> &str {
 
 /// SHA-256 (hex) of the rows section of `text`.
 pub fn data_hash(text: &str) -> String {
-    super::calstore::sha256_hex(rows_section(text).as_bytes())
+    super::hash::sha256_hex(rows_section(text).as_bytes())
 }
 
 /// Parse a calibration table. `file` is only used in error messages. A
 /// `data_sha256` header line, where present, must match the rows.
+/// A header line `# key: value` as (key, value); `Some(None)` for a `#` line
+/// without a colon; None for a line that is not a header line.
+fn header_line(line: &str) -> Option<Option<(String, String)>> {
+    let rest = line.trim().strip_prefix('#')?;
+    Some(
+        rest.split_once(':')
+            .map(|(k, v)| (k.trim().to_string(), v.trim().to_string())),
+    )
+}
+
+/// The header of a table file as (key, value) pairs, in order, without checking
+/// the rows: what the catalogue and audit read of a table. Blank lines are
+/// skipped; the header ends at the first line that is not a `#` line.
+pub fn header(text: &str) -> Vec<(String, String)> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map_while(header_line)
+        .flatten()
+        .collect()
+}
+
 pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
     let table = parse_rows(file, text)?;
     if let Some(want) = table.header_value(DATA_HASH_KEY) {
@@ -119,13 +140,9 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
         if t.is_empty() {
             continue;
         }
-        if let Some(rest) = t.strip_prefix('#') {
-            let (k, v) = rest
-                .split_once(':')
-                .ok_or_else(|| err(n, "#", CsvRule::BadHeaderLine, format!("'{t}'")))?;
-            table
-                .header
-                .push((k.trim().to_string(), v.trim().to_string()));
+        if let Some(kv) = header_line(t) {
+            let kv = kv.ok_or_else(|| err(n, "#", CsvRule::BadHeaderLine, format!("'{t}'")))?;
+            table.header.push(kv);
             continue;
         }
         header_row = Some((n, t.split(',').map(|c| c.trim().to_string()).collect()));

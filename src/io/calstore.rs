@@ -5,10 +5,10 @@
 
 use super::atomic;
 use super::calcsv;
+use super::hash::sha256_hex;
 use super::IoError;
 use crate::table::CalTable;
 use crate::types::{Instrument, Spacecraft, Version};
-use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
 /// Format generation of the tables fgmcal writes (X of X.Y.Z).
@@ -43,11 +43,6 @@ fn parse_name(name: &str, sc: Spacecraft, inst: Instrument) -> Option<Version> {
         .strip_suffix(".csv")?
         .parse()
         .ok()
-}
-
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    let d = Sha256::digest(bytes);
-    d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Every table of (sc, inst) in `dir`, oldest version first.

@@ -4,10 +4,13 @@ pub mod calcsv;
 pub mod calstore;
 pub mod cdf;
 pub mod h5chunks;
+pub mod hash;
 pub mod inspect;
+pub mod lock;
 pub mod nc;
 pub mod product;
 pub mod stamp;
+pub mod truth;
 
 /// libnetcdf and HDF5 probe for optional attributes; without this HDF5 prints each
 /// miss. HDF5's error reporting is per thread, so each thread silences its own.
@@ -39,6 +42,12 @@ pub enum IoError {
     },
     #[error("{0}")]
     Schema(String),
+    /// Another process holds the output tree's lock.
+    #[error("{} is locked by {}: another fgmcal run writes into this output tree; wait for it to end, or write into another --out", path.display(), holder.map_or("another process".to_string(), |p| format!("process {p}")))]
+    Locked { path: PathBuf, holder: Option<u32> },
+    /// A file that opened but does not hold what its format says.
+    #[error("{path}: {detail}")]
+    Read { path: PathBuf, detail: String },
     /// Raised by a commit hook (the catalogue) around a rename.
     #[error("{0}")]
     Hook(Box<dyn std::error::Error + Send + Sync>),

@@ -3,6 +3,7 @@
 //! units and limits come from `schemas/l1.json`.
 
 mod archive;
+mod decoded;
 mod error;
 mod read;
 mod read_cdf;

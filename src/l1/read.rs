@@ -1,6 +1,7 @@
 //! Reading and validating one L1 daily file, and the prior calibration.
 
 use super::archive::{parse_l1_name, parse_prior_name};
+use super::decoded::{is_field, Cols, Ctx, Header, Part, Values};
 use super::error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 use super::{L1Day, B123_FILL};
 use crate::io::calcsv;
@@ -19,35 +20,6 @@ pub struct L1Read {
     pub warnings: Vec<L1Warning>,
     /// Number of `b_123` samples with the fill value (flagged in the products).
     pub n_fill: usize,
-}
-
-pub(super) struct Ctx<'a> {
-    pub(super) file: &'a Path,
-    pub(super) errors: Vec<L1Error>,
-    pub(super) warnings: Vec<L1Warning>,
-}
-
-impl Ctx<'_> {
-    pub(super) fn err(&mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) {
-        self.errors.push(L1Error {
-            file: self.file.to_path_buf(),
-            variable: variable.to_string(),
-            rule,
-            detail: detail.into(),
-        });
-    }
-    fn warn(&mut self, variable: &str, rule: WarnRule, detail: impl Into<String>) {
-        self.warnings.push(L1Warning {
-            file: self.file.to_path_buf(),
-            variable: variable.to_string(),
-            rule,
-            detail: detail.into(),
-        });
-    }
-    fn fatal(mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) -> L1Errors {
-        self.err(variable, rule, detail);
-        L1Errors(self.errors)
-    }
 }
 
 const HDF5_SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
@@ -135,20 +107,6 @@ pub fn check_hdf5_container(path: &Path) -> Result<(), L1Error> {
         ));
     }
     Ok(())
-}
-
-/// Which variables of a day are read.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Part {
-    All,
-    /// The aux series alone (hk, sun pulses, state), for a neighbouring day whose
-    /// 10 min margins a span needs: its field samples lie outside the span.
-    Aux,
-}
-
-/// Field series: the variables on the `time` dimension (epoch, b_123, range).
-pub(super) fn is_field(spec: &VarSpec) -> bool {
-    spec.dims.first().is_some_and(|d| d == "time")
 }
 
 /// Read and validate an L1 daily file. All rule violations are collected.
@@ -264,19 +222,6 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
         n_fill,
     })
 }
-
-/// The global attributes of a day as read (None where missing or mistyped:
-/// already reported).
-pub(super) struct Header {
-    pub sc: Option<String>,
-    pub inst: Option<String>,
-    pub level: Option<String>,
-    pub ver: Option<String>,
-    pub source: Option<String>,
-    pub alpha: f64,
-}
-
-pub(super) type Cols = std::collections::BTreeMap<String, Values>;
 
 /// A day that exists in both encodings with one version is refused (§2a).
 fn ambiguous(path: &Path) -> Result<(), L1Errors> {
@@ -427,13 +372,6 @@ fn decode_nc(cx: &mut Ctx, path: &Path, part: Part) -> Result<(Header, Cols), L1
         },
         cols,
     ))
-}
-
-pub(super) enum Values {
-    I64(Vec<i64>),
-    F32(Vec<f32>),
-    F64(Vec<f64>),
-    U8(Vec<u8>),
 }
 
 fn read_var(

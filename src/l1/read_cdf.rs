@@ -3,8 +3,8 @@
 //! the first NetCDF dimension and `DEPEND_0` names it; the CDF encoding's
 //! types and attribute names come from `schemas/l1.json` (key `cdf`).
 
+use super::decoded::{is_field, Cols, Ctx, Header, Part, Values};
 use super::error::{L1Errors, L1Rule};
-use super::read::{is_field, Cols, Ctx, Header, Part, Values};
 use crate::io::cdf::{CdfError, CdfFile, CdfValues, DataType};
 use crate::schema::{self, CdfEncoding, DType, FileSchema, VarSpec};
 use std::path::Path;

@@ -25,6 +25,7 @@
 mod basis;
 mod estimator;
 mod intervals;
+mod row;
 mod sensor;
 mod spectrum;
 pub mod synth;
@@ -33,6 +34,7 @@ pub use estimator::{
     estimate_interval, EstimatorConfig, InitialGuess, Nuisance, OffsetEstimate, SpinFit,
 };
 pub use intervals::{make_intervals, Interval, IntervalConfig};
+pub use row::IntervalRow;
 pub use sensor::{to_sensor_offsets, SensorOffsets};
 
 use serde::{Deserialize, Serialize};

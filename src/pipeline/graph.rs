@@ -239,8 +239,7 @@ pub fn make_plan(
     check_writes(&plan.tasks)?;
     let text =
         serde_json::to_string(&plan).map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
-    plan.run_id =
-        provenance::hex(&<sha2::Sha256 as sha2::Digest>::digest(text.as_bytes()))[..12].to_string();
+    plan.run_id = crate::io::hash::sha256_hex(text.as_bytes())[..12].to_string();
     Ok(plan)
 }
 
@@ -784,7 +783,7 @@ pub fn run_task(
 /// (the same as `reprocess`'s), temporary files of killed tasks removed.
 pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
     let t0 = Instant::now();
-    let _lock = super::reprocess::OutLock::take(&plan.out)?;
+    let _lock = crate::io::lock::OutLock::take(&plan.out)?;
     // Every task has finished (the merge waits for all): a temporary file left in
     // the tree is a killed task's.
     let removed = super::reprocess::sweep_temp_files(&plan.out)?;

@@ -12,6 +12,14 @@ pub mod run_products;
 pub mod screen;
 pub mod tables_stage;
 
+// What the figures (and other readers of an output tree) use of the chain: the
+// orbits, the stored offsets and tables, and the model refit. The rest is internal
+// (docs/architecture.md, allowed imports).
+pub use plan::plan_orbits;
+pub use products_stage::calibrate_input;
+pub use run_products::{latest_table, read_offsets};
+pub use tables_stage::{fit_model, ModelFit};
+
 use crate::calibrate::CalibrateConfig;
 use crate::io::product::{Format, WriteOptions};
 use crate::offsets::{EstimatorConfig, IntervalConfig};

@@ -246,12 +246,8 @@ pub fn day_products(
         })
         .collect::<Result<_, _>>()?;
     let eval_refs: Vec<&TableEval> = evals.iter().collect();
-    let frames = calibrate::calibrate_many(
-        &CalibrateInput::from_span(&span),
-        &eval_refs,
-        &cfg.calibrate,
-    )
-    .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
+    let frames = calibrate::calibrate_many(&calibrate_input(&span), &eval_refs, &cfg.calibrate)
+        .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
     drop(evals);
     // What every level shares: the ephemeris records of the day itself, the
     // temperatures, the sample rate.
@@ -472,4 +468,17 @@ fn supersede(out: &Path, id: &ProductId, fmt: Format) -> Result<(), PipelineErro
         }
     }
     Ok(())
+}
+
+/// The arrays of a span that calibration reads.
+pub fn calibrate_input(s: &L1Span) -> CalibrateInput<'_> {
+    CalibrateInput {
+        epoch: &s.epoch,
+        b_123: &s.b_123,
+        range: &s.range,
+        sun_epoch: &s.sun_epoch,
+        state_epoch: &s.state_epoch,
+        spin_axis_gse: &s.spin_axis_gse,
+        sensor1_azimuth_deg: s.sensor1_azimuth_deg,
+    }
 }

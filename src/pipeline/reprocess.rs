@@ -11,69 +11,10 @@ use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::{Datelike, NaiveDate};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-/// Holds `<out>/.fgmcal.lock` while a run writes into `<out>`.
-pub struct OutLock {
-    path: PathBuf,
-}
-
-impl OutLock {
-    pub fn take(out: &Path) -> Result<OutLock, PipelineError> {
-        std::fs::create_dir_all(out).map_err(|e| crate::io::IoError::io(out, e))?;
-        let path = out.join(".fgmcal.lock");
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut f) => {
-                use std::io::Write;
-                let _ = writeln!(f, "{}", std::process::id());
-                Ok(OutLock { path })
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let pid = std::fs::read_to_string(&path).unwrap_or_default();
-                let pid = pid.trim();
-                // A lock left by a run that was killed: its process is gone.
-                if !pid.is_empty() && !Path::new(&format!("/proc/{pid}")).exists() {
-                    std::fs::remove_file(&path).map_err(|e| crate::io::IoError::io(&path, e))?;
-                    return Self::take(out);
-                }
-                Err(PipelineError::Plan(format!(
-                    "{} is locked by process {pid}: another run writes into this output tree (remove the lock if that process is gone)",
-                    path.display()
-                )))
-            }
-            Err(e) => Err(crate::io::IoError::io(&path, e).into()),
-        }
-    }
-}
-
-impl OutLock {
-    /// Check that `<out>/.fgmcal.lock` is held by process `pid` (a worker runs under
-    /// its parent's lock).
-    pub fn check_held_by(out: &Path, pid: u32) -> Result<(), PipelineError> {
-        let path = out.join(".fgmcal.lock");
-        let held = std::fs::read_to_string(&path).unwrap_or_default();
-        if held.trim() == pid.to_string() {
-            Ok(())
-        } else {
-            Err(PipelineError::Plan(format!(
-                "{}: not held by process {pid} (it holds {:?}): a worker runs only under its parent's lock",
-                path.display(),
-                held.trim()
-            )))
-        }
-    }
-}
-
-impl Drop for OutLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
+use crate::io::lock::OutLock;
 
 /// Wall time of each stage of one instrument, s.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -190,42 +131,12 @@ pub fn reprocess(
 /// Remove every temporary file under `out` (call it holding the lock: they are then
 /// a killed run's leftovers); their paths relative to `out`.
 pub fn sweep_temp_files(out: &Path) -> Result<Vec<String>, PipelineError> {
-    let mut tmp = Vec::new();
-    temp_files(out, &mut tmp);
     let mut removed = Vec::new();
-    for p in tmp {
+    for p in crate::io::atomic::temp_files_under(out) {
         std::fs::remove_file(&p).map_err(|e| crate::io::IoError::io(&p, e))?;
         removed.push(p.strip_prefix(out).unwrap_or(&p).display().to_string());
     }
     Ok(removed)
-}
-
-/// Temporary files (`io::atomic` names them `.<name>.<pid>.tmp`) under `dir`.
-fn temp_files(dir: &Path, found: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        if e.file_type().is_ok_and(|t| t.is_dir()) {
-            temp_files(&p, found);
-        } else if is_temp_name(&e.file_name().to_string_lossy()) {
-            found.push(p);
-        }
-    }
-}
-
-/// `.<name>.<pid>.tmp`, the temporary name of `io::atomic`.
-pub fn is_temp_name(name: &str) -> bool {
-    let Some(rest) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
-        return false;
-    };
-    match rest.rsplit_once('.') {
-        Some((stem, pid)) => {
-            !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
-        }
-        None => false,
-    }
 }
 
 /// The orbits of `plan` a run over the days [from, to] processes: those overlapping

@@ -5,10 +5,7 @@
 use super::{PlotError, PlotRequest};
 use crate::io::calstore::StoredTable;
 use crate::l1::{read_hk, read_prior, read_state, DayFile};
-use crate::pipeline::plan::plan_orbits;
-use crate::pipeline::run_products::{latest_table, read_offsets};
-use crate::pipeline::tables_stage::{fit_model, ModelFit};
-use crate::pipeline::Config;
+use crate::pipeline::{fit_model, latest_table, plan_orbits, read_offsets, Config, ModelFit};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
 use crate::table::TableEval;
 use crate::tempmodel::{thermal, Smoothed};
@@ -283,13 +280,13 @@ pub fn truth_day(
     sc: Spacecraft,
     inst: Instrument,
     date: NaiveDate,
-) -> Option<crate::sim::TruthDay> {
+) -> Option<crate::io::truth::TruthDay> {
     let p =
         truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_{}.nc", date.format("%Y%m%d")));
     if !p.is_file() {
         return None;
     }
-    match crate::sim::read_truth_day(&p) {
+    match crate::io::truth::read_truth_day(&p) {
         Ok(d) => Some(d),
         Err(e) => {
             tracing::warn!("{}: {e}", p.display());
@@ -457,12 +454,11 @@ pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, Pl
 /// The true umbra intervals of the simulator (events file), empty without one.
 pub fn truth_eclipses(root: &Path, sc: Spacecraft, inst: Instrument) -> Vec<(i64, i64)> {
     let p = truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_events.json"));
-    match crate::sim::read_events(&p) {
-        Ok(ev) => ev
-            .eclipses
-            .iter()
-            .map(|e| (e.start_tt2000, e.end_tt2000))
-            .collect(),
-        Err(_) => Vec::new(),
+    if !p.is_file() {
+        return Vec::new();
     }
+    crate::io::truth::read_eclipses(&p).unwrap_or_else(|e| {
+        tracing::warn!("{e}");
+        Vec::new()
+    })
 }

@@ -4,10 +4,11 @@
 use super::data::{self, InstData};
 use super::draw::*;
 use super::{Figure, Kind, Panel, PlotError, PlotRequest};
-use crate::pipeline::tables_stage::ModelFit;
+use crate::pipeline::ModelFit;
 use crate::products::dynoff::IntervalRow;
 use crate::products::Level;
 use crate::table::TableEval;
+use crate::tempmodel::pwlin::PwLinear;
 use crate::tempmodel::{TempModel, WindowFit};
 use crate::time::Tt2000;
 use crate::types::{FieldRange, Instrument, Spacecraft};
@@ -360,8 +361,7 @@ fn window_rows<'r>(d: &'r InstData, fit: &'r ModelFit, w: &WindowFit) -> Vec<&'r
 
 /// The window's level and drift at t (what the normalisation removes).
 fn level_at(m: &TempModel, w: &WindowFit, axis: usize, t: i64) -> f64 {
-    let seg = m.segment_at(t).min(w.levels.len().saturating_sub(1));
-    w.levels.get(seg).map_or(0.0, |l| l[axis]) + w.drift[axis] * (t - w.t_centre) as f64 / DAY_NS
+    w.level(axis, t, m.segment_at(t))
 }
 
 /// Temperature grid over [a, b].
@@ -385,15 +385,7 @@ fn curve(w: &WindowFit, axis: usize, eclipse: bool, temps: &[f64], shift: f64) -
     let (a, b) = minmax(temps.iter().copied());
     tgrid(a, b)
         .into_iter()
-        .map(|t| {
-            let mut v = w.a[axis].eval(t) + shift;
-            if eclipse {
-                if let Some(e) = &w.e[axis] {
-                    v += e.eval(t);
-                }
-            }
-            (t, v)
-        })
+        .map(|t| (t, w.branch(axis, t, eclipse) + shift))
         .collect()
 }
 
@@ -816,49 +808,18 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
 
 // --------------------------------------------------------------- epoch
 
-/// Penalised linear spline (P-spline, second-difference penalty) through weighted
-/// points, evaluated on its knots: the time-domain smoothing of the epoch figure.
+/// The P-spline of the time-domain smoothing of the epoch figure, on its knots:
+/// the model's own penalised fit (`PwLinear::fit_penalised`).
 fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
-    use crate::tempmodel::pwlin::{PwLinear, Spd};
     let (a, b) = minmax(pts.iter().map(|p| p.0));
     if !(a.is_finite() && b > a) || pts.len() < 4 {
         return Vec::new();
     }
     let n = ((b - a) / step).ceil() as usize + 1;
     let knots: Vec<f64> = (0..n).map(|k| a + k as f64 * step).collect();
-    let mut m = Spd::zeros(n);
-    let mut rhs = vec![0.0; n];
-    let wbar = pts.iter().map(|p| p.2).sum::<f64>() / pts.len() as f64;
-    for &(x, y, w) in pts {
-        let (j, f) = PwLinear::basis(&knots, x);
-        let (b0, b1) = (1.0 - f, f);
-        m.add(j, j, w * b0 * b0);
-        rhs[j] += w * b0 * y;
-        if j + 1 < n {
-            m.add(j, j + 1, w * b0 * b1);
-            m.add(j + 1, j, w * b0 * b1);
-            m.add(j + 1, j + 1, w * b1 * b1);
-            rhs[j + 1] += w * b1 * y;
-        }
-    }
-    let lam = lambda * wbar;
-    for k in 1..n.saturating_sub(1) {
-        let idx = [k - 1, k, k + 1];
-        let c = [1.0, -2.0, 1.0];
-        for (p, &i) in idx.iter().enumerate() {
-            for (q, &jj) in idx.iter().enumerate() {
-                m.add(i, jj, lam * c[p] * c[q]);
-            }
-        }
-    }
-    for k in 0..n {
-        m.add(k, k, 1e-9 * wbar);
-    }
-    if !m.factor() {
-        return Vec::new();
-    }
-    let c = m.solve(&rhs);
-    knots.into_iter().zip(c).collect()
+    PwLinear::fit_penalised(knots, pts, lambda)
+        .map(|c| c.knots.into_iter().zip(c.coef).collect())
+        .unwrap_or_default()
 }
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {

@@ -8,25 +8,8 @@ use crate::table::coverage::SampleRun;
 use crate::types::{Instrument, Spacecraft};
 use std::path::{Path, PathBuf};
 
-/// One interval's result, as the product stores it.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct IntervalRow {
-    pub t_center: i64,
-    pub t_start: i64,
-    pub t_end: i64,
-    pub o: [f64; 2],
-    pub sigma: [f64; 2],
-    pub good: bool,
-    /// 0 none; the codes are in [`OrbitOffsets::reason_codes`].
-    pub reason: u8,
-    pub temp_sensor: f64,
-    pub dtemp_dt: f64,
-    pub orbit: i64,
-    pub roi: bool,
-    pub range: u8,
-    pub n_samples: u32,
-    pub n_spins: u32,
-}
+/// The interval rows are the offsets stage's result; this product stores them.
+pub use crate::offsets::IntervalRow;
 
 /// The intervals of one orbit of one instrument.
 #[derive(Clone, Debug, PartialEq)]

@@ -261,7 +261,7 @@ pub fn table_parents(text: &str) -> Result<Vec<(String, String)>, ProvenanceErro
         form: "table header",
     };
     let words: Vec<&str> = text.split_whitespace().collect();
-    if words.len() % 2 != 0 {
+    if !words.len().is_multiple_of(2) {
         return Err(Checker::rule(
             "parents",
             "expected pairs of `path sha256:<hex>` in the table header",

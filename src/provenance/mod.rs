@@ -116,7 +116,7 @@ impl Record {
 
 /// SHA-256 of a parameter set as JSON, the catalogue's and `stale`'s comparison key.
 pub fn parameters_sha256(p: &serde_json::Value) -> String {
-    hex(&Sha256::digest(p.to_string().as_bytes()))
+    crate::io::hash::sha256_hex(p.to_string().as_bytes())
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -176,11 +176,7 @@ pub fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
         size += n as u64;
         h.update(&buf[..n]);
     }
-    Ok((hex(&h.finalize()), size))
-}
-
-pub fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    Ok((hex::encode(h.finalize()), size))
 }
 
 /// Generation time: SOURCE_DATE_EPOCH (seconds) where set, else now.
@@ -271,7 +267,7 @@ pub fn data_hash(p: &crate::io::product::Product) -> String {
             }),
         }
     }
-    hex(&h.finalize())
+    hex::encode(h.finalize())
 }
 
 /// The flat global attributes of OUTPUT contract §3 (the whole record goes in

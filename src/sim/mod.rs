@@ -21,7 +21,8 @@ pub mod instrument;
 pub mod orbit;
 mod rng;
 pub mod thermal;
-pub mod truth;
+/// The truth files are a format (`io::truth`); the simulator writes them.
+pub use crate::io::truth;
 
 pub use events::{read_events, TruthEvents};
 pub use truth::{read_truth_day, TruthDay};

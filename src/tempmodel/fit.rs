@@ -229,57 +229,22 @@ pub(crate) fn fit_axis(
             wsum += o.w;
         }
         let wbar = wsum / used.len() as f64;
-        // Second-difference penalty on A (uniform knots).
-        let la = cfg.a_penalty * wbar;
-        for j in 1..ma.saturating_sub(1) {
-            let d = [(j - 1, 1.0), (j, -2.0), (j + 1, 1.0)];
-            for &(r, xr) in &d {
-                for &(c, xc) in &d {
-                    nm.add(r, c, la * xr * xc);
-                }
-            }
-        }
-        // Slope-difference penalty on δ (non-uniform knots), scaled to a second difference.
+        // Second-difference penalty on A (uniform knots), slope-difference
+        // penalties on δ, ρ and the onset term (non-uniform knots; the last value of
+        // ρ and of the onset term fixed at 0).
+        nm.add_second_difference(0, ma, cfg.a_penalty * wbar);
         if let Some(k) = &ek {
-            let le = cfg.e_penalty * wbar;
-            for j in 1..me.saturating_sub(1) {
-                let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
-                let s = 0.5 * (h0 + h1);
-                let d = [
-                    (ma + j - 1, s / h0),
-                    (ma + j, -s / h0 - s / h1),
-                    (ma + j + 1, s / h1),
-                ];
-                for &(r, xr) in &d {
-                    for &(c, xc) in &d {
-                        nm.add(r, c, le * xr * xc);
-                    }
-                }
-            }
+            nm.add_slope_penalty(ma, k, me, cfg.e_penalty * wbar);
             for j in 0..me {
                 nm.add(ma + j, ma + j, 1e-6 * wbar);
             }
         }
-        // Slope-difference penalties on ρ and the onset term (non-uniform knots, the
-        // last value fixed at 0).
         for (k, off, m, pen) in [
             (rk, r0, mr, cfg.recovery_penalty),
             (sk, s0, ms, cfg.onset_penalty),
         ] {
             let Some(k) = k else { continue };
-            let lr = pen * wbar;
-            for j in 1..k.len() - 1 {
-                let (h0, h1) = (k[j] - k[j - 1], k[j + 1] - k[j]);
-                let s = 0.5 * (h0 + h1);
-                let d = [(j - 1, s / h0), (j, -s / h0 - s / h1), (j + 1, s / h1)];
-                for &(r, xr) in &d {
-                    for &(c, xc) in &d {
-                        if r < m && c < m {
-                            nm.add(off + r, off + c, lr * xr * xc);
-                        }
-                    }
-                }
-            }
+            nm.add_slope_penalty(off, k, m, pen * wbar);
             for j in 0..m {
                 nm.add(off + j, off + j, 1e-6 * wbar);
             }

@@ -265,6 +265,25 @@ pub struct WindowFit {
 }
 
 impl WindowFit {
+    /// The temperature curve of a branch at T_S: o^A(T), plus δ(T) on the eclipse
+    /// branch where the window has one.
+    #[inline]
+    pub fn branch(&self, axis: usize, temp: f64, eclipse: bool) -> f64 {
+        let a = self.a[axis].eval(temp);
+        match (&self.e[axis], eclipse) {
+            (Some(e), true) => a + e.eval(temp),
+            _ => a,
+        }
+    }
+
+    /// The level of segment `seg` (clamped to the window's) plus the drift at t.
+    #[inline]
+    pub fn level(&self, axis: usize, t: i64, seg: usize) -> f64 {
+        let days = (t - self.t_centre) as f64 / DAY_NS;
+        let seg = seg.min(self.levels.len().saturating_sub(1));
+        self.levels.get(seg).map_or(0.0, |l| l[axis]) + self.drift[axis] * days
+    }
+
     /// This window's own o_axis at t for a given T_S, branch and segment (no blending),
     /// without the recovery term.
     #[inline]
@@ -285,12 +304,8 @@ impl WindowFit {
         rec: f64,
         seg: usize,
     ) -> f64 {
-        let days = (t - self.t_centre) as f64 / DAY_NS;
-        let mut v = self.a[axis].eval(temp) + self.levels[seg][axis] + self.drift[axis] * days;
+        let mut v = self.branch(axis, temp, eclipse) + self.level(axis, t, seg);
         if eclipse {
-            if let Some(e) = &self.e[axis] {
-                v += e.eval(temp);
-            }
             if let (Some(s), true) = (&self.s[axis], rec.is_finite()) {
                 if rec < *s.knots.last().unwrap() {
                     v += s.eval(rec);

@@ -38,6 +38,39 @@ impl PwLinear {
         let (j, w) = Self::basis(&self.knots, x);
         (1.0 - w) * self.coef[j] + w * self.coef[j + 1]
     }
+
+    /// The penalised least-squares curve (P-spline) on uniform `knots` through
+    /// weighted points (x, y, w): Σ w (y − c(x))² + λ w̄ Σ (second difference)².
+    /// None with fewer than 2 knots or a singular system.
+    pub fn fit_penalised(knots: Vec<f64>, pts: &[(f64, f64, f64)], lambda: f64) -> Option<Self> {
+        let n = knots.len();
+        if n < 2 || pts.is_empty() {
+            return None;
+        }
+        let mut m = Spd::zeros(n);
+        let mut rhs = vec![0.0; n];
+        let wbar = pts.iter().map(|p| p.2).sum::<f64>() / pts.len() as f64;
+        for &(x, y, w) in pts {
+            let (j, f) = Self::basis(&knots, x);
+            for (r, xr) in [(j, 1.0 - f), (j + 1, f)] {
+                rhs[r] += w * xr * y;
+                for (c, xc) in [(j, 1.0 - f), (j + 1, f)] {
+                    m.add(r, c, w * xr * xc);
+                }
+            }
+        }
+        m.add_second_difference(0, n, lambda * wbar);
+        for k in 0..n {
+            m.add(k, k, 1e-9 * wbar);
+        }
+        if !m.factor() {
+            return None;
+        }
+        let coef = m.solve(&rhs);
+        coef.iter()
+            .all(|c| c.is_finite())
+            .then_some(PwLinear { knots, coef })
+    }
 }
 
 /// Dense symmetric positive-definite matrix, row-major n×n, with Cholesky solve.
@@ -56,6 +89,36 @@ impl Spd {
     #[inline]
     pub fn add(&mut self, i: usize, j: usize, v: f64) {
         self.a[i * self.n + j] += v;
+    }
+    /// `lam` Σ_j (c_{j−1} − 2c_j + c_{j+1})² on the coefficients `first..first + n`
+    /// (uniform knots).
+    pub fn add_second_difference(&mut self, first: usize, n: usize, lam: f64) {
+        for j in 1..n.saturating_sub(1) {
+            let d = [(j - 1, 1.0), (j, -2.0), (j + 1, 1.0)];
+            for &(r, xr) in &d {
+                for &(c, xc) in &d {
+                    self.add(first + r, first + c, lam * xr * xc);
+                }
+            }
+        }
+    }
+    /// `lam` Σ_j d_j² on the coefficients `first..first + cols` of a curve on
+    /// `knots`, d_j the slope difference at interior knot j scaled to a second
+    /// difference ((1, −2, 1) on uniform knots). Knots past `cols` have no column:
+    /// their value is fixed at 0.
+    pub fn add_slope_penalty(&mut self, first: usize, knots: &[f64], cols: usize, lam: f64) {
+        for j in 1..knots.len().saturating_sub(1) {
+            let (h0, h1) = (knots[j] - knots[j - 1], knots[j + 1] - knots[j]);
+            let s = 0.5 * (h0 + h1);
+            let d = [(j - 1, s / h0), (j, -s / h0 - s / h1), (j + 1, s / h1)];
+            for &(r, xr) in &d {
+                for &(c, xc) in &d {
+                    if r < cols && c < cols {
+                        self.add(first + r, first + c, lam * xr * xc);
+                    }
+                }
+            }
+        }
     }
     /// In-place Cholesky (lower factor); false if not positive definite.
     pub fn factor(&mut self) -> bool {

@@ -1192,16 +1192,12 @@ impl CdfFile {
         let computed = h.finalize();
         if computed.as_slice() != stored.as_slice() {
             return Err(CdfError::ChecksumMismatch {
-                stored: hex(&stored),
-                computed: hex(&computed),
+                stored: hex::encode(stored),
+                computed: hex::encode(computed),
             });
         }
         Ok(())
     }
-}
-
-fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
 /// Column-major records to row-major, in place, per record.

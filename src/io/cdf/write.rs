@@ -375,7 +375,7 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
                 v.spec.name
             ));
         }
-        if values.len() % v.epr != 0 {
+        if !values.len().is_multiple_of(v.epr) {
             return usage(format!(
                 "{} elements is not a whole number of records of {} for {:?}",
                 values.len(),

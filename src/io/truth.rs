@@ -1,8 +1,10 @@
-//! Daily truth files (`schemas/truth.json`): written with the schema-driven NetCDF
-//! writer, read back by [`read_truth_day`].
+//! The simulator's truth files, a format like any other: the daily files
+//! (`schemas/truth.json`, written with the schema-driven NetCDF writer, read back
+//! by [`read_truth_day`]) and the umbra intervals of its events file. The simulator
+//! writes them; tests and figures read them here, without the simulator.
 
-use super::SimError;
-use crate::io::nc::{self, Attr, Column};
+use super::nc::{self, Attr, Column};
+use super::IoError;
 use crate::schema;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
@@ -70,7 +72,7 @@ pub fn events_path(root: &Path, sc: Spacecraft, inst: Instrument) -> PathBuf {
         .join(format!("{sc}_{inst}_truth_events.json"))
 }
 
-pub fn write_truth_day(path: &Path, t: &TruthDay, deflate: Option<i32>) -> Result<(), SimError> {
+pub fn write_truth_day(path: &Path, t: &TruthDay, deflate: Option<i32>) -> Result<(), IoError> {
     let globals = [
         ("spacecraft", Attr::Str(t.spacecraft.clone())),
         ("instrument", Attr::Str(t.instrument.clone())),
@@ -83,13 +85,13 @@ pub fn write_truth_day(path: &Path, t: &TruthDay, deflate: Option<i32>) -> Resul
 }
 
 /// Read a daily truth file.
-pub fn read_truth_day(path: &Path) -> Result<TruthDay, SimError> {
-    let err = |detail: String| SimError::Read {
+pub fn read_truth_day(path: &Path) -> Result<TruthDay, IoError> {
+    let err = |detail: String| IoError::Read {
         path: path.to_path_buf(),
         detail,
     };
     let f = netcdf::open(path).map_err(|e| err(e.to_string()))?;
-    let text = |k: &str| -> Result<String, SimError> {
+    let text = |k: &str| -> Result<String, IoError> {
         match f.attribute(k).map(|a| a.value()) {
             Some(Ok(netcdf::AttributeValue::Str(s))) => Ok(s),
             _ => Err(err(format!("global attribute {k} missing or not a string"))),
@@ -137,4 +139,28 @@ pub fn read_truth_day(path: &Path) -> Result<TruthDay, SimError> {
         return Err(err("hk variables differ in length".into()));
     }
     Ok(t)
+}
+
+/// The true umbra intervals `(start, end)` (TT2000 ns) of an events file
+/// (`eclipses[].start_tt2000/end_tt2000`); the rest of the file is the simulator's.
+pub fn read_eclipses(path: &Path) -> Result<Vec<(i64, i64)>, IoError> {
+    #[derive(serde::Deserialize)]
+    struct Span {
+        start_tt2000: i64,
+        end_tt2000: i64,
+    }
+    #[derive(serde::Deserialize)]
+    struct Events {
+        eclipses: Vec<Span>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+    let ev: Events = serde_json::from_str(&text).map_err(|e| IoError::Read {
+        path: path.to_path_buf(),
+        detail: format!("events file: {e}"),
+    })?;
+    Ok(ev
+        .eclipses
+        .into_iter()
+        .map(|s| (s.start_tt2000, s.end_tt2000))
+        .collect())
 }
