@@ -1,7 +1,7 @@
 //! The temperature model on synthetic 14-orbit histories with known truth
 //! (`fgmcal::tempmodel::synth`). Figures are printed (run with `--nocapture`).
 #![allow(clippy::needless_range_loop)]
-use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
+use fgmcal::table::compress::{compress, CompressConfig, Knot};
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
 use fgmcal::tempmodel::{fit_auto, thermal, TempModel, TempModelConfig};
 
@@ -61,6 +61,20 @@ fn derivative_classifies_the_threshold() {
     }
 }
 
+// Bounds about 1.5x the figures measured on these seeds (printed with --nocapture).
+/// o(t) − truth at the interval times, nT: measured RMS 5.62 pT, p99 10.20 pT.
+const MODEL_RMS: f64 = 0.0085;
+const MODEL_P99: f64 = 0.015;
+/// Found − injected jump size per axis, nT: measured at most 2.9 pT.
+const JUMP_SIZE: f64 = 0.0045;
+/// Table − model half-way between samples, nT: the 10 pT tolerance holds at the
+/// samples; measured 10.0013 pT between them.
+const DEV_MID: f64 = 0.011;
+/// Table − truth RMS at 1 S/s, nT: measured 9.04 pT.
+const RMS_TRUTH: f64 = 0.0135;
+/// The in-orbit jump's size per axis, nT: measured 1.6 pT off.
+const IN_ORBIT_JUMP_SIZE: f64 = 0.0025;
+
 fn errors(h: &SynthHistory, m: &TempModel) -> (f64, f64) {
     let ts: Vec<i64> = h.samples.iter().map(|s| s.t).collect();
     let o = m.eval(&ts);
@@ -85,9 +99,12 @@ fn offsets_jumps_boundaries_and_table() {
         rms * 1e3,
         p99 * 1e3
     );
-    assert!(rms <= 0.020 && p99 <= 0.050);
+    assert!(
+        rms <= MODEL_RMS && p99 <= MODEL_P99,
+        "rms {rms} nT, p99 {p99} nT"
+    );
 
-    // Jumps: the injected ones, at the right boundary, within 30 pT.
+    // Jumps: the injected ones, at the right boundary, within JUMP_SIZE.
     assert_eq!(m.jumps.len(), h.cfg.jumps.len(), "{:?}", m.jumps);
     for (j, &(p, d)) in m.jumps.iter().zip(&h.cfg.jumps) {
         assert_eq!(j.t, h.orbits[p].2);
@@ -100,18 +117,29 @@ fn offsets_jumps_boundaries_and_table() {
                 j.sigma[a],
                 d[a]
             );
-            assert!((j.d[a] - d[a]).abs() <= 0.030);
+            assert!(
+                (j.d[a] - d[a]).abs() <= JUMP_SIZE,
+                "jump {} axis {}",
+                j.t,
+                a + 1
+            );
         }
     }
 
     // Orbit (block) boundaries: the model's step equals the truth's.
     let mut worst_plain: f64 = 0.0;
     let mut worst_jump: f64 = 0.0;
+    let (mut n_plain, mut n_jump) = (0usize, 0usize);
     for k in 1..h.orbits.len() {
         let tb = h.orbits[k].1;
         let v = m.eval(&[tb - 1, tb]);
         let (ta, tb_) = (h.true_offset(tb - 1), h.true_offset(tb));
         let is_jump = h.cfg.jumps.iter().any(|&(p, _)| p + 1 == k);
+        if is_jump {
+            n_jump += 1;
+        } else {
+            n_plain += 1;
+        }
         for a in 0..2 {
             let s = ((v[a][1] - v[a][0]) - (tb_[a] - ta[a])).abs();
             if is_jump {
@@ -122,10 +150,22 @@ fn offsets_jumps_boundaries_and_table() {
         }
     }
     println!("orbit boundaries: |model step − true step| ≤ {:.2e} nT without a jump, ≤ {:.4} nT at jumps", worst_plain, worst_jump);
-    assert!(worst_plain < 1e-6);
-    assert!(worst_jump <= 0.030);
+    assert!(
+        n_plain >= 10 && n_jump == h.cfg.jumps.len(),
+        "{n_plain} plain and {n_jump} jump boundaries"
+    );
+    assert!(worst_plain < 1e-12, "{worst_plain} nT");
+    assert!(
+        worst_jump <= JUMP_SIZE,
+        "model step at jumps {worst_jump} nT"
+    );
 
-    // The table at 1 S/s: ≤ 10 pT everywhere (independent check), < 10 rows per orbit.
+    // The table at 1 S/s, < 10 rows per orbit. Checked independently of
+    // `compress` (whose own check, `max_deviation`, only sees the samples it was
+    // given): the table read with the contract's linear interpolation, written out
+    // here, against the model itself (`eval_exact`, not the node grid that compress
+    // was fed) at every sample and half-way between samples, where a table that
+    // bridged a jump between two samples would be far off.
     let (t0, t1) = (h.orbits[0].1, h.orbits.last().unwrap().2);
     let st: Vec<i64> = (0..)
         .map(|i| t0 + i * 1_000_000_000)
@@ -133,7 +173,32 @@ fn offsets_jumps_boundaries_and_table() {
         .collect();
     let [o1, o2] = m.eval(&st);
     let c = compress(&st, &o1, &o2, &m.breaks(), &CompressConfig::default()).unwrap();
-    let dev = max_deviation(&c.knots, &st, &o1, &o2);
+    let mid: Vec<i64> = st.windows(2).map(|w| (w[0] + w[1]) / 2).collect();
+    let worst = |ts: &[i64]| -> f64 {
+        let exact = m.eval_exact(ts);
+        let mut w: f64 = 0.0;
+        for (i, &t) in ts.iter().enumerate() {
+            let v = table_at(&c.knots, t);
+            let d = (v[0] - exact[0][i]).abs().max((v[1] - exact[1][i]).abs());
+            // NaN (no row, or no model value) is a failure, not skipped by max.
+            w = if d.is_finite() {
+                w.max(d)
+            } else {
+                f64::INFINITY
+            };
+        }
+        w
+    };
+    let (dev_samples, dev_mid) = (worst(&st), worst(&mid));
+    // And against the truth: the table's error is the model's plus at most 10 pT.
+    let mut e = Vec::with_capacity(2 * st.len());
+    for &t in &st {
+        let (v, tr) = (table_at(&c.knots, t), h.true_offset(t));
+        e.push(v[0] - tr[0]);
+        e.push(v[1] - tr[1]);
+    }
+    assert!(e.len() > 1_000_000, "{} sample components", e.len());
+    let rms_truth = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
     let per: Vec<usize> = h
         .orbits
         .iter()
@@ -141,15 +206,26 @@ fn offsets_jumps_boundaries_and_table() {
         .collect();
     let mean = c.knots.len() as f64 / h.orbits.len() as f64;
     println!(
-        "table: {} rows for {} samples, per orbit mean {:.2} max {} {:?}, max deviation {:.4} pT",
+        "table: {} rows for {} samples, per orbit mean {:.2} max {} {:?}; |table − model| ≤ {:.4} pT \
+         at the samples, ≤ {:.4} pT half-way between; table − truth RMS {:.2} pT",
         c.knots.len(),
         st.len(),
         mean,
         per.iter().max().unwrap(),
         per,
-        dev * 1e3
+        dev_samples * 1e3,
+        dev_mid * 1e3,
+        rms_truth * 1e3
     );
-    assert!(dev <= 0.010);
+    assert!(
+        dev_samples <= 0.010,
+        "table − model at the samples {dev_samples} nT"
+    );
+    assert!(
+        dev_mid <= DEV_MID,
+        "table − model between samples {dev_mid} nT"
+    );
+    assert!(rms_truth <= RMS_TRUTH, "table − truth RMS {rms_truth} nT");
     assert!(mean < 10.0);
     assert_eq!(c.skipped, 0);
 }
@@ -198,7 +274,11 @@ fn jump_inside_an_orbit_found_from_the_residuals() {
         d[1]
     );
     assert!((j.t - tj).abs() <= 910_000_000_000);
-    assert!((j.d[0] - d[0]).abs() <= 0.030 && (j.d[1] - d[1]).abs() <= 0.030);
+    assert!(
+        (j.d[0] - d[0]).abs() <= IN_ORBIT_JUMP_SIZE && (j.d[1] - d[1]).abs() <= IN_ORBIT_JUMP_SIZE,
+        "in-orbit jump size {:?}",
+        j.d
+    );
     let off = model_with(
         &h,
         &TempModelConfig {
@@ -211,4 +291,23 @@ fn jump_inside_an_orbit_found_from_the_residuals() {
         "{:?}",
         off.jumps
     );
+}
+
+/// The table at `t` as the contract reads it: linear between the surrounding rows,
+/// the last row's value after the end; NaN before the first row.
+fn table_at(knots: &[Knot], t: i64) -> [f64; 2] {
+    let Some(k) = knots.partition_point(|k| k.t <= t).checked_sub(1) else {
+        return [f64::NAN; 2];
+    };
+    let a = &knots[k];
+    match knots.get(k + 1) {
+        None => a.o,
+        Some(b) => {
+            let f = (t - a.t) as f64 / (b.t - a.t) as f64;
+            [
+                a.o[0] + f * (b.o[0] - a.o[0]),
+                a.o[1] + f * (b.o[1] - a.o[1]),
+            ]
+        }
+    }
 }
