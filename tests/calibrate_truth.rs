@@ -77,6 +77,7 @@ fn true_table_gives_the_true_field_within_noise() {
         }
         n += 1;
     }
+    assert!(n >= 30_000, "{n} good low-range samples");
     let rms: Vec<f64> = sq.iter().map(|s| (s / n as f64).sqrt()).collect();
     println!(
         "true table, low range, {n} samples: DMPA - truth RMS x {:.2} y {:.2} z {:.2} pT; noise + quantisation per component at most {:.2} pT",

@@ -3,7 +3,16 @@
 
 mod common;
 
-use common::truth::{self, rms};
+use common::truth;
+
+/// RMS for the printout; NaN for an empty category (this test only prints).
+fn rms(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        f64::NAN
+    } else {
+        truth::rms(x)
+    }
+}
 use fgmcal::sim::read_truth_day;
 
 #[test]

@@ -11,6 +11,23 @@ use fgmcal::products::Level;
 use fgmcal::table::TableEval;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 
+/// Fewest sample components (ROI, low range) and 15-min blocks the bounds may rest
+/// on: about half of what the committed archive gives (printed with --nocapture).
+/// Measured: 902080, 501526 and 444.
+const MIN_ROI: usize = 450_000;
+const MIN_ROI_DISTURBED: usize = 250_000;
+const MIN_TONE_BLOCKS: usize = 200;
+/// Bounds about 1.5x the figures measured on the committed archive; the targets of
+/// the temperature model (issue 4) and of L2 (issue 5) are looser (20 pT RMS, 50 pT
+/// p99, 20 pT p95 spin tone).
+/// Final table − truth in the ROI, nT: measured RMS 7.5 pT, p99 19.4 pT.
+const FINAL_RMS: f64 = 0.0115;
+const FINAL_P99: f64 = 0.030;
+/// 95th percentile of the residual spin tone of L2, nT: measured 13.5 pT.
+const TONE_P95: f64 = 0.020;
+/// Found − true jump size per axis, nT: measured at most 5.3 pT.
+const JUMP_SIZE: f64 = 0.008;
+
 #[test]
 fn final_table_and_l2_against_truth() {
     let truth::Chain {
@@ -24,8 +41,13 @@ fn final_table_and_l2_against_truth() {
     } = truth::run_chain("chain-truth");
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
 
-    // Jumps: every injected jump found within one interval (~908 s) and 30 pT per axis,
-    // and none where the simulator put none.
+    // Jumps: every injected jump found within one interval (~908 s) and JUMP_SIZE per
+    // axis, and none where the simulator put none.
+    assert!(
+        t.events.jumps.len() >= 3,
+        "{} true jumps",
+        t.events.jumps.len()
+    );
     for j in &t.events.jumps {
         let m = tab
             .model
@@ -50,7 +72,7 @@ fn final_table_and_l2_against_truth() {
             j.time
         );
         assert!(
-            (m.d[0] - j.d_o1).abs() <= 0.030 && (m.d[1] - j.d_o2).abs() <= 0.030,
+            (m.d[0] - j.d_o1).abs() <= JUMP_SIZE && (m.d[1] - j.d_o2).abs() <= JUMP_SIZE,
             "jump {} size",
             j.time
         );
@@ -95,11 +117,19 @@ fn final_table_and_l2_against_truth() {
             }
         }
     }
+    // Every selection below feeds a bound: an empty or nearly empty one fails.
+    assert!(
+        ef.len() >= MIN_ROI && ef_d.len() >= MIN_ROI_DISTURBED,
+        "{} ROI and {} disturbed ROI sample components",
+        ef.len(),
+        ef_d.len()
+    );
     let p99 = percentile(&mut ef.iter().map(|e| e.abs()).collect::<Vec<_>>(), 0.99);
     let (ef, ep_d, ef_d) = (ef, ep_d, ef_d);
     println!(
-        "spin-plane offset error in the ROI ({} sample components)",
-        ef.len()
+        "spin-plane offset error in the ROI ({} sample components, {} of them from eclipse entry to 6 h after exit)",
+        ef.len(),
+        ef_d.len()
     );
     println!(
         "  final table:     RMS {:7.1} pT, 99th percentile {:7.1} pT",
@@ -193,13 +223,17 @@ fn final_table_and_l2_against_truth() {
             i = j;
         }
     }
+    assert!(
+        tones.len() >= MIN_TONE_BLOCKS,
+        "{} quiet ROI blocks",
+        tones.len()
+    );
     let med = percentile(&mut tones.clone(), 0.5);
     let p95 = percentile(&mut tones, 0.95);
-    println!("residual spin tone of L2 DMPA minus truth in the ROI: median {:.1} pT, 95th percentile {:.1} pT", med * 1e3, p95 * 1e3);
-    // The targets of the temperature model (issue 4) and of L2 (issue 5).
-    assert!(p95 < 0.020, "spin tone {p95} nT");
-    assert!(rms(&ef) <= 0.020, "final RMS {} nT", rms(&ef));
-    assert!(p99 <= 0.050, "final p99 {p99} nT");
+    println!("residual spin tone of L2 DMPA minus truth in the ROI ({} blocks): median {:.1} pT, 95th percentile {:.1} pT", tones.len(), med * 1e3, p95 * 1e3);
+    assert!(p95 <= TONE_P95, "spin tone {p95} nT");
+    assert!(rms(&ef) <= FINAL_RMS, "final RMS {} nT", rms(&ef));
+    assert!(p99 <= FINAL_P99, "final p99 {p99} nT");
     assert!(rms(&ep_d) >= 10.0 * rms(&ef_d));
     assert!(
         rms(&ef) * 10.0 <= rms(&ep),

@@ -54,7 +54,10 @@ fn dynamic_offsets_and_original_method_against_truth() {
         100.0 * f1,
         100.0 * f2
     );
-    assert!(med < 20.0, "median {med} pT");
+    // About 1.5x the measured median 5.25 pT and 95th percentile 15.18 pT.
+    assert!(n >= 1000, "only {n} quiet good interval components");
+    assert!(med <= 8.0, "median {med} pT");
+    assert!(p95 <= 23.0, "95th percentile {p95} pT");
     assert!(
         (0.55..=0.82).contains(&f1) && (0.88..=0.99).contains(&f2),
         "{f1} {f2}"
@@ -80,7 +83,12 @@ fn dynamic_offsets_and_original_method_against_truth() {
         active.len(),
         quiet.len()
     );
-    assert!(!active.is_empty());
+    assert!(
+        active.len() >= 20 && quiet.len() >= 200,
+        "{} active, {} quiet intervals",
+        active.len(),
+        quiet.len()
+    );
     assert!(act_rej as f64 >= 0.9 * active.len() as f64);
     assert!(quiet_rej as f64 <= 0.05 * quiet.len() as f64);
 
@@ -128,7 +136,12 @@ fn dynamic_offsets_and_original_method_against_truth() {
         rms(&post),
         rms(&rest)
     );
-    assert!(!post.is_empty());
+    assert!(
+        post.len() >= 50 && rest.len() >= 50,
+        "{} and {} intervals",
+        post.len(),
+        rest.len()
+    );
     assert!(
         rms(&post) > 1.3 * rms(&rest),
         "the baseline error should grow after eclipses"

@@ -91,12 +91,17 @@ fn single_orbit_without_eclipse_and_junk_samples() {
         .filter(|s| s.orbit >= 0)
         .map(|s| s.t)
         .collect();
+    assert!(ts.len() >= 1000, "{} samples in the orbit", ts.len());
     let o = m.eval(&ts);
     let worst = ts
         .iter()
         .enumerate()
         .map(|(i, &t)| (o[0][i] - h.true_offset(t)[0]).abs())
-        .fold(0.0, f64::max);
+        // NaN (no model value) must fail, not be skipped by max.
+        .fold(
+            0.0,
+            |w: f64, d| if d.is_nan() { f64::INFINITY } else { w.max(d) },
+        );
     println!(
         "single orbit, no eclipse: max |o1 − truth| {:.2} pT",
         worst * 1e3

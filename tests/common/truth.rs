@@ -56,7 +56,8 @@ impl Truth {
     /// Mean true O1, O2 over [t0, t1).
     pub fn mean_offsets(&self, t0: i64, t1: i64) -> [f64; 2] {
         let r = self.span(t0, t1);
-        let n = r.len().max(1) as f64;
+        assert!(!r.is_empty(), "no truth samples in [{t0}, {t1})");
+        let n = r.len() as f64;
         let s = self.offsets[r]
             .iter()
             .fold([0.0; 2], |a, o| [a[0] + o[0] as f64, a[1] + o[1] as f64]);
@@ -64,21 +65,24 @@ impl Truth {
     }
     pub fn active_fraction(&self, t0: i64, t1: i64) -> f64 {
         let r = self.span(t0, t1);
-        let n = r.len().max(1) as f64;
+        assert!(!r.is_empty(), "no truth samples in [{t0}, {t1})");
+        let n = r.len() as f64;
         self.active[r].iter().filter(|&&a| a != 0).count() as f64 / n
     }
 }
 
+/// The p-quantile of a selection; an empty selection is a failed test, not a
+/// bound passed by default.
 pub fn percentile(v: &mut [f64], p: f64) -> f64 {
+    assert!(!v.is_empty(), "percentile of an empty selection");
     v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() {
-        return f64::NAN;
-    }
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
+/// RMS of a selection; an empty selection fails (its RMS would be 0 ≤ any bound).
 pub fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
+    assert!(!x.is_empty(), "RMS of an empty selection");
+    (x.iter().map(|e| e * e).sum::<f64>() / x.len() as f64).sqrt()
 }
 
 /// Offsets and tables of the committed archive (mms1 AFG), with its truth.
