@@ -36,8 +36,10 @@ const DAYS: [&str; 4] = ["20160701", "20160702", "20160703", "20160704"];
 const BAD: &str = "20160703";
 /// Good days whose L2pre must be identical to the clean run whatever the bad day holds.
 const STRICT_L2PRE: [&str; 1] = ["20160701"];
-/// Largest change of a good day's L2 DMPA field when the bad day changes the fit.
-const L2_TOLERANCE_NT: f64 = 0.5;
+/// Largest change of a good day's L2 DMPA field when the bad day changes the fit:
+/// about 1.5x the largest measured, 0.162 nT (the gap run, 20160704, the day after
+/// the refused one; printed per case with --nocapture).
+const L2_TOLERANCE_NT: f64 = 0.25;
 const VALIDATE_TIMEOUT: Duration = Duration::from_secs(120);
 const REPROCESS_TIMEOUT: Duration = Duration::from_secs(400);
 const WORKERS: usize = 3;
@@ -253,16 +255,23 @@ fn products(out: &Path) -> BTreeMap<(String, String), Prod> {
     m
 }
 
+/// Largest |ΔB| over the values both products hold; infinite if the times differ
+/// or no value is in both (nothing compared is no evidence of "the same").
 fn max_diff(a: &Prod, b: &Prod) -> f64 {
     if a.epoch != b.epoch {
         return f64::INFINITY;
     }
-    a.dmpa
+    let d: Vec<f64> = a
+        .dmpa
         .iter()
         .zip(&b.dmpa)
-        .filter(|(x, y)| **x > -1e30 && **y > -1e30)
+        .filter(|(x, y)| **x > -1e30 && **y > -1e30 && x.is_finite() && y.is_finite())
         .map(|(x, y)| (*x as f64 - *y as f64).abs())
-        .fold(0.0, f64::max)
+        .collect();
+    if d.is_empty() {
+        return f64::INFINITY;
+    }
+    d.into_iter().fold(0.0, f64::max)
 }
 
 /// The good days' products of `out` against the clean run (module doc).
@@ -302,6 +311,7 @@ fn same_good_days(
         }
         if level == "l2" {
             let d = max_diff(p, b);
+            println!("{what}: L2 {date} moved by {d:.4} nT from the clean run");
             if d > L2_TOLERANCE_NT && std::env::var_os("FGMCAL_CORPUS_KEEP").is_some() {
                 for (k, (x, y)) in p.dmpa.iter().zip(&b.dmpa).enumerate() {
                     if *x > -1e30 && *y > -1e30 && (x - y).abs() as f64 > L2_TOLERANCE_NT {
