@@ -1,8 +1,10 @@
 //! Two runs on the same inputs, parameters and software give the same bytes (with
 //! SOURCE_DATE_EPOCH fixed) and, without it, the same data and the same record but
-//! for the generation time.
+//! for the generation time. The whole chain (`fgmcal reprocess`: offsets, tables,
+//! L2pre, L2) gives the same bytes on 1, 2 and 4 threads.
 
 mod common;
+mod spawn;
 
 use fgmcal::io::product::{read_nc, Format};
 use fgmcal::l1::Archive;
@@ -57,7 +59,8 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn same_inputs_same_bytes_and_records() {
     let out = common::tmpdir("determinism");
-    // The only test in this binary, so setting the variable races with nothing.
+    // The only test of this binary that reads the variable in-process (the other
+    // passes it to its child processes explicitly).
     std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
     let a = run(&out);
     let b = run(&out);
@@ -89,4 +92,87 @@ fn same_inputs_same_bytes_and_records() {
         "the generation time must show"
     );
     std::env::remove_var("SOURCE_DATE_EPOCH");
+}
+
+const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
+
+/// `fgmcal reprocess --jobs <threads>` of the committed archive (one instrument, so
+/// one process on that many threads) into `out`, in every product format.
+fn reprocess(out: &Path, threads: usize) -> String {
+    let l1 = common::truth::testdata().join("l1");
+    let o = spawn::command(BIN)
+        .args(["reprocess", "--jobs", &threads.to_string(), "--l1"])
+        .arg(&l1)
+        .arg("--out")
+        .arg(out)
+        .args(["--format", "nc,cdf,h5"])
+        .env("SOURCE_DATE_EPOCH", "1780000000")
+        .env_remove("FGMCAL_LOG")
+        .env_remove("RAYON_NUM_THREADS")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    text
+}
+
+#[test]
+fn same_bytes_on_1_2_and_4_threads() {
+    let root = common::tmpdir("determinism-threads");
+    // One output path for every run: the records hold the command line (not --jobs).
+    let out = root.join("out");
+    let mut runs = Vec::new();
+    for threads in [1usize, 2, 4] {
+        let text = reprocess(&out, threads);
+        assert!(
+            text.contains(&format!("on {threads} thread(s)")),
+            "--jobs {threads} not applied: {text}"
+        );
+        let kept = root.join(format!("out-{threads}"));
+        std::fs::rename(&out, &kept).unwrap();
+        let mut m = BTreeMap::new();
+        files(&kept, &mut m, &kept);
+        // The catalogue records its runs; it is compared by what it says.
+        m.retain(|k, _| !k.to_string_lossy().contains("catalogue.sqlite"));
+        let cat = fgmcal::catalogue::Catalogue::open_existing(&kept)
+            .unwrap()
+            .expect("catalogue.sqlite")
+            .dump()
+            .unwrap();
+        runs.push((threads, m, cat));
+    }
+    let (_, a, cat_a) = &runs[0];
+    let l2 = a
+        .keys()
+        .filter(|k| k.to_string_lossy().contains("/srvy/l2/"))
+        .count();
+    assert!(
+        l2 >= 27 && a.len() >= 60,
+        "{} files, {l2} of them L2",
+        a.len()
+    );
+    assert!(!cat_a.products.is_empty());
+    for (threads, b, cat_b) in &runs[1..] {
+        assert_eq!(
+            a.keys().collect::<Vec<_>>(),
+            b.keys().collect::<Vec<_>>(),
+            "other files on {threads} threads than on 1"
+        );
+        for (k, v) in a {
+            assert!(
+                v == &b[k],
+                "{} differs between 1 and {threads} threads (kept under {})",
+                k.display(),
+                root.display()
+            );
+        }
+        assert!(
+            cat_a == cat_b,
+            "the catalogue differs between 1 and {threads} threads"
+        );
+    }
 }
