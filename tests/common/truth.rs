@@ -63,9 +63,13 @@ impl Truth {
             .fold([0.0; 2], |a, o| [a[0] + o[0] as f64, a[1] + o[1] as f64]);
         [s[0] / n, s[1] / n]
     }
+    /// Fraction of [t0, t1) in active conditions; NaN where the span holds no
+    /// sample, so that such an interval counts as neither quiet (== 0) nor active.
     pub fn active_fraction(&self, t0: i64, t1: i64) -> f64 {
         let r = self.span(t0, t1);
-        assert!(!r.is_empty(), "no truth samples in [{t0}, {t1})");
+        if r.is_empty() {
+            return f64::NAN;
+        }
         let n = r.len() as f64;
         self.active[r].iter().filter(|&&a| a != 0).count() as f64 / n
     }
