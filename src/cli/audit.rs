@@ -43,16 +43,7 @@ fn print_tree(n: &Node, depth: usize) {
 }
 
 fn emit<T: serde::Serialize>(v: &T) -> i32 {
-    match serde_json::to_string_pretty(v) {
-        Ok(s) => {
-            println!("{s}");
-            0
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            2
-        }
-    }
+    crate::cli::print_json(v).map_or_else(|rc| rc, |()| 0)
 }
 
 pub fn run(a: Args) -> i32 {

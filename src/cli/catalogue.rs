@@ -55,16 +55,7 @@ pub fn run(a: Args) -> i32 {
                     return 2;
                 }
             };
-            match serde_json::to_string_pretty(&d) {
-                Ok(s) => {
-                    println!("{s}");
-                    0
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    2
-                }
-            }
+            crate::cli::print_json(&d).map_or_else(|rc| rc, |()| 0)
         }
         Cmd::Rebuild { out, l1, json } => {
             if !out.is_dir() {
@@ -86,12 +77,8 @@ pub fn run(a: Args) -> i32 {
                 }
             };
             if json {
-                match serde_json::to_string_pretty(&r) {
-                    Ok(s) => println!("{s}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return 2;
-                    }
+                if let Err(rc) = crate::cli::print_json(&r) {
+                    return rc;
                 }
             } else {
                 println!(

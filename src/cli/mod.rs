@@ -107,12 +107,77 @@ pub(crate) fn progress(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
+/// The options of the stage commands (`offsets`, `tables`, `products`): where the
+/// L1 archive is, the parameters, where the output goes, which instruments.
+#[derive(clap::Args)]
+pub(crate) struct StageArgs {
+    /// L1 archive root.
+    #[arg(long)]
+    pub l1: std::path::PathBuf,
+    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
+    /// Output root: products, tables (<out>/<sc>/<inst>/cal/) and the catalogue.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+    #[command(flatten)]
+    pub select: Selection,
+}
+
+/// What a stage command works with once set up.
+pub(crate) struct Stage {
+    pub archive: fgmcal::l1::Archive,
+    pub cfg: fgmcal::pipeline::Config,
+    /// Held to the end: the output lock and the catalogue session.
+    pub _run: CatalogueRun,
+}
+
+impl StageArgs {
+    /// Scan the archive, load the parameters (`adjust` applies command-line
+    /// overrides), lock the output tree and open its catalogue for `command`.
+    pub(crate) fn open(
+        &self,
+        command: &str,
+        adjust: impl FnOnce(&mut fgmcal::pipeline::Config),
+    ) -> Result<Stage, i32> {
+        let archive = scan_archive(&self.l1)?;
+        let mut cfg = config::load(self.config.as_deref())?;
+        adjust(&mut cfg);
+        let run = catalogue_run(&self.out, &archive.root, &cfg, command)?;
+        Ok(Stage {
+            archive,
+            cfg,
+            _run: run,
+        })
+    }
+}
+
+/// A report as pretty JSON on stdout, or the reason it cannot be (exit status 2).
+pub(crate) fn print_json<T: serde::Serialize + ?Sized>(v: &T) -> Result<(), i32> {
+    match serde_json::to_string_pretty(v) {
+        Ok(s) => {
+            println!("{s}");
+            Ok(())
+        }
+        Err(e) => {
+            eprintln!("error: cannot render the report as JSON: {e}");
+            Err(2)
+        }
+    }
+}
+
 /// Scan an L1 archive, or say why not (exit status 2).
 pub(crate) fn scan_archive(root: &std::path::Path) -> Result<fgmcal::l1::Archive, i32> {
-    fgmcal::l1::Archive::scan(root).map_err(|e| {
+    let a = fgmcal::l1::Archive::scan(root).map_err(|e| {
         eprintln!("error: {}: cannot scan the archive: {e}", root.display());
         2
-    })
+    })?;
+    // An empty or wrong root is a mistake, not an up-to-date archive.
+    a.require_days().map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    Ok(a)
 }
 
 /// The --spacecraft / --instruments selection shared by the archive commands.

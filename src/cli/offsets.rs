@@ -2,21 +2,11 @@
 //! preliminary (orbit-constant) table, per spacecraft and instrument.
 
 use fgmcal::pipeline::run_offsets::run_offsets;
-use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// L1 archive root.
-    #[arg(long)]
-    l1: PathBuf,
-    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Output root.
-    #[arg(long)]
-    out: PathBuf,
     #[command(flatten)]
-    select: crate::cli::Selection,
+    stage: crate::cli::StageArgs,
     /// Only these orbit numbers, comma-separated.
     #[arg(long, value_delimiter = ',')]
     orbits: Vec<i64>,
@@ -26,28 +16,20 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match crate::cli::scan_archive(&a.l1) {
+    let st = match a.stage.open("offsets", |_| {}) {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let cfg = match crate::cli::config::load(a.config.as_deref()) {
-        Ok(c) => c,
-        Err(rc) => return rc,
-    };
-    // Lock the tree and record every file written in its catalogue.
-    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "offsets") {
-        Ok(x) => x,
-        Err(rc) => return rc,
-    };
+    let (archive, cfg) = (&st.archive, &st.cfg);
     let mut summaries = Vec::new();
     let mut rc = 0;
     for &(sc, inst) in archive.days.keys() {
-        if !a.select.matches(sc, inst) {
+        if !a.stage.select.matches(sc, inst) {
             continue;
         }
         let pb = crate::cli::progress(1, &format!("{sc} {inst}"));
         let filter = (!a.orbits.is_empty()).then_some(a.orbits.as_slice());
-        let r = run_offsets(&archive, sc, inst, &a.out, &cfg, filter, &|d, n| {
+        let r = run_offsets(archive, sc, inst, &a.stage.out, cfg, filter, &|d, n| {
             pb.set_length(n);
             pb.set_position(d);
         });
@@ -86,12 +68,8 @@ pub fn run(a: Args) -> i32 {
         }
     }
     if a.json {
-        match serde_json::to_string_pretty(&summaries) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&summaries) {
+            return rc;
         }
     }
     rc

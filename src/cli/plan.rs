@@ -80,12 +80,8 @@ pub fn run(a: Args) -> i32 {
         return rc;
     }
     if a.json {
-        match serde_json::to_string_pretty(&plan) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&plan) {
+            return rc;
         }
     } else {
         println!("{}", summary(&plan));

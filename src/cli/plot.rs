@@ -70,12 +70,8 @@ pub fn run(a: Args) -> i32 {
         }
     }
     if a.json {
-        match serde_json::to_string_pretty(&all) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&all) {
+            return rc;
         }
     } else {
         for f in &all.figures {

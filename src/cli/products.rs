@@ -5,8 +5,6 @@ use fgmcal::io::product::Format;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::run_products::{latest_table, run_products};
 use fgmcal::products::Level;
-use fgmcal::types::Spacecraft;
-use std::path::PathBuf;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum LevelArg {
@@ -18,60 +16,44 @@ enum LevelArg {
 pub struct Args {
     #[arg(long, value_enum)]
     level: LevelArg,
-    /// L1 archive root.
-    #[arg(long)]
-    l1: PathBuf,
-    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Output root (also where the tables are).
-    #[arg(long)]
-    out: PathBuf,
+    #[command(flatten)]
+    stage: crate::cli::StageArgs,
     /// Formats, comma-separated: nc, cdf, h5 (default: products.formats, nc,cdf).
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<Format>>,
-    #[arg(long, value_delimiter = ',')]
-    spacecraft: Vec<Spacecraft>,
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match crate::cli::scan_archive(&a.l1) {
+    let st = match a.stage.open("products", |cfg| {
+        if let Some(f) = &a.format {
+            cfg.products.formats = f.clone();
+        }
+    }) {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let mut cfg = match crate::cli::config::load(a.config.as_deref()) {
-        Ok(c) => c,
-        Err(rc) => return rc,
-    };
-    if let Some(f) = &a.format {
-        cfg.products.formats = f.clone();
-    }
-    // Lock the tree and record every file written in its catalogue.
-    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "products") {
-        Ok(x) => x,
-        Err(rc) => return rc,
-    };
+    let (archive, cfg) = (&st.archive, &st.cfg);
     let (level, kind) = match a.level {
         LevelArg::L2pre => (Level::L2pre, "preliminary"),
         LevelArg::L2 => (Level::L2, "final"),
     };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
-        if !(a.spacecraft.is_empty() || a.spacecraft.contains(&sc)) {
+        if !a.stage.select.matches(sc, inst) {
             continue;
         }
         if level == Level::L2 && inst != cfg.products.survey_instrument {
             continue;
         }
         let r = (|| -> Result<_, Box<dyn std::error::Error>> {
-            let table = latest_table(&a.out, sc, inst, kind)?.ok_or_else(|| {
+            let table = latest_table(&a.stage.out, sc, inst, kind)?.ok_or_else(|| {
                 format!(
                     "no {kind} table for {sc} {inst} under {}: run `fgmcal {}` first",
-                    a.out.display(),
+                    a.stage.out.display(),
                     if kind == "final" { "tables" } else { "offsets" }
                 )
             })?;
-            let plan = plan_orbits(days, &cfg)?;
+            let plan = plan_orbits(days, cfg)?;
             let orbits: Vec<_> = plan
                 .orbits
                 .iter()
@@ -79,15 +61,15 @@ pub fn run(a: Args) -> i32 {
                 .collect();
             let pb = crate::cli::progress(days.len() as u64, &format!("{sc} {}", level.as_str()));
             let v = run_products(
-                &archive,
+                archive,
                 sc,
                 inst,
                 level,
                 &table,
                 &[],
                 &orbits,
-                &a.out,
-                &cfg,
+                &a.stage.out,
+                cfg,
                 &|d, _| pb.set_position(d),
             )?;
             pb.finish_and_clear();

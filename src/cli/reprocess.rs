@@ -56,10 +56,21 @@ pub struct Args {
     only: Vec<String>,
 }
 
-/// One bar per instrument and stage, kept on screen when done.
+/// One bar per instrument and stage, kept on screen when done. Without a terminal
+/// (CI logs, `| tee`) the bars are hidden and each stage of each instrument prints
+/// a line when it starts and when it ends, as cargo does.
 struct Bars {
     multi: MultiProgress,
     bars: Mutex<HashMap<String, ProgressBar>>,
+    plain: Mutex<HashMap<String, (std::time::Instant, bool)>>,
+}
+
+fn unit(stage: &str) -> &'static str {
+    match stage {
+        "offsets" => "orbits",
+        "tables" => "steps",
+        _ => "days",
+    }
 }
 
 impl Bars {
@@ -67,20 +78,20 @@ impl Bars {
         Bars {
             multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
             bars: Mutex::new(HashMap::new()),
+            plain: Mutex::new(HashMap::new()),
         }
     }
 
     fn update(&self, p: &Progress) {
         let key = format!("{} {} {}", p.spacecraft, p.instrument, p.stage);
+        if self.multi.is_hidden() {
+            self.plain_line(&key, p);
+            return;
+        }
         let Ok(mut bars) = self.bars.lock() else {
             return;
         };
         let pb = bars.entry(key.clone()).or_insert_with(|| {
-            let unit = match p.stage {
-                "offsets" => "orbits",
-                "tables" => "steps",
-                _ => "days",
-            };
             let pb = self.multi.add(ProgressBar::new(p.total.max(1)));
             pb.set_style(
                 ProgressStyle::with_template(
@@ -90,13 +101,33 @@ impl Bars {
                 .progress_chars("=> "),
             );
             pb.set_prefix(key.clone());
-            pb.set_message(unit);
+            pb.set_message(unit(p.stage));
             pb
         });
         pb.set_length(p.total.max(1));
         pb.set_position(p.done);
         if p.done >= p.total && p.done > 0 {
             pb.finish();
+        }
+    }
+
+    fn plain_line(&self, key: &str, p: &Progress) {
+        let Ok(mut seen) = self.plain.lock() else {
+            return;
+        };
+        let e = seen.entry(key.to_string()).or_insert_with(|| {
+            eprintln!("{:>12} {key}", "started");
+            (std::time::Instant::now(), false)
+        });
+        if !e.1 && p.done >= p.total {
+            e.1 = true;
+            eprintln!(
+                "{:>12} {key}: {} {} in {:.1} s",
+                "finished",
+                p.done,
+                unit(p.stage),
+                e.0.elapsed().as_secs_f64()
+            );
         }
     }
 
@@ -160,8 +191,8 @@ pub(crate) fn print_report(r: &Report) {
         for n in &i.notes {
             println!("  note: {n}");
         }
-        for w in &i.inputs.warnings {
-            println!("  warning: {w}");
+        for line in warning_summary(&i.inputs.warnings) {
+            println!("  warning: {line}");
         }
         for a in &i.accounting {
             println!(
@@ -200,6 +231,43 @@ pub(crate) fn print_report(r: &Report) {
     for e in &r.errors {
         println!("error: {e}");
     }
+}
+
+/// One line per kind of input warning (rule and variable): a kind met in one file
+/// is shown whole, a kind met in several is counted. Each warning goes to the log
+/// (`--log info`); `--json` carries them all.
+fn warning_summary(ws: &[fgmcal::l1::L1Warning]) -> Vec<String> {
+    let mut kinds: Vec<(String, &str, Vec<&fgmcal::l1::L1Warning>)> = Vec::new();
+    for w in ws {
+        tracing::info!("{w}");
+        let rule = serde_json::to_value(w.rule)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
+        match kinds.iter_mut().find(|k| k.0 == rule && k.1 == w.variable) {
+            Some(k) => k.2.push(w),
+            None => kinds.push((rule, &w.variable, vec![w])),
+        }
+    }
+    kinds
+        .into_iter()
+        .map(|(rule, var, v)| match v[..] {
+            [one] => one.to_string(),
+            _ => format!(
+                "{var}: {rule} in {} files ({} to {}; each in --json, or with --log info)",
+                v.len(),
+                file_name(&v[0].file),
+                file_name(&v[v.len() - 1].file)
+            ),
+        })
+        .collect()
+}
+
+fn file_name(p: &std::path::Path) -> String {
+    p.file_name().map_or_else(
+        || p.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// Progress events of a worker, one line each on its stderr.
@@ -477,12 +545,8 @@ pub fn run(a: Args) -> i32 {
         }
     };
     if a.json || a.worker_of.is_some() {
-        match serde_json::to_string_pretty(&report) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&report) {
+            return rc;
         }
     } else {
         print_report(&report);

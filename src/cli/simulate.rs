@@ -67,12 +67,8 @@ pub fn run(a: Args) -> i32 {
     match r {
         Ok(s) => {
             if a.json {
-                match serde_json::to_string_pretty(&s) {
-                    Ok(j) => println!("{j}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return 2;
-                    }
+                if let Err(rc) = crate::cli::print_json(&s) {
+                    return rc;
                 }
             } else {
                 println!(

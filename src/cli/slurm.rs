@@ -525,8 +525,8 @@ fn finish(plan: &Plan, json: bool, lines: usize) -> i32 {
     let merged = v.iter().all(|s| s.state == "done") && report.is_some();
     if json {
         if let Some(r) = report.as_ref().filter(|_| merged) {
-            if let Ok(s) = serde_json::to_string_pretty(r) {
-                println!("{s}");
+            if let Err(rc) = crate::cli::print_json(r) {
+                return rc;
             }
         }
     } else {
@@ -569,12 +569,8 @@ fn status(a: StatusArgs) -> i32 {
         }
     };
     if a.json {
-        match serde_json::to_string_pretty(&v) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&v) {
+            return rc;
         }
     } else {
         println!("run {} ({})", plan.run_id, dir.display());

@@ -51,16 +51,7 @@ pub fn run(a: Args) -> i32 {
         }
     };
     if a.json {
-        return match serde_json::to_string_pretty(&report) {
-            Ok(s) => {
-                println!("{s}");
-                0
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                2
-            }
-        };
+        return crate::cli::print_json(&report).map_or_else(|rc| rc, |()| 0);
     }
     for s in &report.stale {
         println!("{}", s.product.path);

@@ -13,39 +13,22 @@ pub struct Args {
     /// Root holding the dynamic-offset products (written by `fgmcal offsets`).
     #[arg(long)]
     offsets: PathBuf,
-    /// L1 archive root.
-    #[arg(long)]
-    l1: PathBuf,
-    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Output root (the tables go to <out>/<sc>/<inst>/cal/).
-    #[arg(long)]
-    out: PathBuf,
     #[command(flatten)]
-    select: crate::cli::Selection,
+    stage: crate::cli::StageArgs,
 }
 
 pub fn run(a: Args) -> i32 {
-    let archive = match crate::cli::scan_archive(&a.l1) {
+    let st = match a.stage.open("tables", |_| {}) {
         Ok(x) => x,
         Err(rc) => return rc,
     };
-    let cfg = match crate::cli::config::load(a.config.as_deref()) {
-        Ok(c) => c,
-        Err(rc) => return rc,
-    };
-    // Lock the tree and record every file written in its catalogue.
-    let _run = match crate::cli::catalogue_run(&a.out, &archive.root, &cfg, "tables") {
-        Ok(x) => x,
-        Err(rc) => return rc,
-    };
+    let (archive, cfg) = (&st.archive, &st.cfg);
     let mut rc = 0;
     // Instruments are independent: fitted in parallel, reported in order.
     let jobs: Vec<_> = archive
         .days
         .iter()
-        .filter(|((sc, inst), _)| a.select.matches(*sc, *inst))
+        .filter(|((sc, inst), _)| a.stage.select.matches(*sc, *inst))
         .collect();
     use rayon::prelude::*;
     let results: Vec<_> = jobs
@@ -62,11 +45,19 @@ pub fn run(a: Args) -> i32 {
                     &prior_file.path,
                     &prior_file.version.to_string(),
                 )?];
-                let plan = plan_orbits(days, &cfg)?;
+                let plan = plan_orbits(days, cfg)?;
                 let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
                 parents.extend(refs);
                 Ok(run_tables(
-                    days, sc, inst, &a.out, &plan, &offs, &prior, &parents, &cfg,
+                    days,
+                    sc,
+                    inst,
+                    &a.stage.out,
+                    &plan,
+                    &offs,
+                    &prior,
+                    &parents,
+                    cfg,
                 )?)
             })();
             (sc, inst, r.map_err(|e| e.to_string()))

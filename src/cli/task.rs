@@ -78,12 +78,8 @@ pub fn run(a: Args) -> i32 {
         }
         Ok(TaskOutcome::Merged(r)) => {
             if a.json {
-                match serde_json::to_string_pretty(&r) {
-                    Ok(s) => println!("{s}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return 2;
-                    }
+                if let Err(rc) = crate::cli::print_json(&r) {
+                    return rc;
                 }
             } else {
                 crate::cli::reprocess::print_report(&r);

@@ -79,6 +79,13 @@ pub fn run(a: Args) -> i32 {
     for p in &a.paths {
         if p.is_dir() {
             match Archive::scan(p) {
+                Ok(ar) if ar.n_days() == 0 && ar.priors.is_empty() => {
+                    // Nothing under the root to validate: a wrong root, not a pass.
+                    if let Err(e) = ar.require_days() {
+                        eprintln!("error: {e}");
+                    }
+                    return 2;
+                }
                 Ok(ar) => {
                     targets.extend(ar.priors.values().map(|d| d.path.clone()));
                     for days in ar.days.values() {
@@ -119,12 +126,8 @@ pub fn run(a: Args) -> i32 {
         ignored,
     };
     if a.json {
-        match serde_json::to_string_pretty(&report) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: cannot render the report: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&report) {
+            return rc;
         }
     } else {
         for f in &report.files {

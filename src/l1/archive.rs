@@ -166,9 +166,7 @@ impl Archive {
             root: root.to_path_buf(),
             ..Default::default()
         };
-        let mut files = Vec::new();
-        walk(root, &mut files)?;
-        files.sort();
+        let files = walk(root, &mut a.ignored)?;
         for path in files {
             let rel = path.strip_prefix(root).unwrap_or(&path).to_path_buf();
             let parts: Vec<String> = rel
@@ -236,6 +234,53 @@ impl Archive {
     pub fn n_days(&self) -> usize {
         self.days.values().map(|d| d.len()).sum()
     }
+
+    /// The archive as a source of work: refused, with the root, the layout expected
+    /// and every file passed over, when it holds no L1 daily file.
+    pub fn require_days(&self) -> Result<(), NoL1Files> {
+        if self.n_days() > 0 {
+            return Ok(());
+        }
+        Err(NoL1Files {
+            root: self.root.clone(),
+            ignored: self.ignored.clone(),
+        })
+    }
+}
+
+/// The layout of contract §1, as a user needs it to place files.
+pub const LAYOUT: &str = "  <root>/mms<N>/<afg|dfg>/srvy/l1/<YYYY>/<MM>/mms<N>_<afg|dfg>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc (or .cdf)
+  <root>/mms<N>/<afg|dfg>/cal/mms<N>_<afg|dfg>_prior_cal_v<X>.<Y>.<Z>.csv";
+
+/// An archive root without a single L1 daily file of the contract layout.
+#[derive(Clone, Debug, PartialEq, Serialize, thiserror::Error)]
+pub struct NoL1Files {
+    pub root: PathBuf,
+    pub ignored: Vec<Ignored>,
+}
+
+impl std::fmt::Display for NoL1Files {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The first files passed over say what is wrong; the count says how much.
+        const SHOWN: usize = 20;
+        write!(
+            f,
+            "{}: no L1 daily file found under this root. The layout expected (contract §1):\n{LAYOUT}",
+            self.root.display()
+        )?;
+        if self.ignored.is_empty() {
+            write!(f, "\nThe root holds no files at all.")?;
+        } else {
+            write!(f, "\n{} file(s) found and ignored:", self.ignored.len())?;
+            for i in self.ignored.iter().take(SHOWN) {
+                write!(f, "\n  {}: {}", i.path.display(), i.reason)?;
+            }
+            if self.ignored.len() > SHOWN {
+                write!(f, "\n  ... and {} more", self.ignored.len() - SHOWN)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The highest version of a day wins, whatever its format. The same version in
@@ -287,18 +332,31 @@ pub fn same_version_other_format(path: &Path) -> Option<PathBuf> {
     p.is_file().then_some(p)
 }
 
-fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-    for e in std::fs::read_dir(dir)? {
-        let e = e?;
-        let ft = e.file_type()?;
-        if ft.is_dir() {
-            // A sub-directory that cannot be read is skipped, not fatal.
-            let _ = walk(&e.path(), out);
-        } else if ft.is_file() {
-            out.push(e.path());
+/// Every file under `root`, sorted. A sub-directory or entry that cannot be read
+/// is passed over with the reason; only an unreadable root is fatal.
+fn walk(root: &Path, ignored: &mut Vec<Ignored>) -> std::io::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for e in walkdir::WalkDir::new(root)
+        .follow_links(true)
+        .sort_by_file_name()
+    {
+        match e {
+            Ok(e) if e.file_type().is_file() => files.push(e.into_path()),
+            Ok(_) => {}
+            Err(e) if e.depth() == 0 => {
+                return Err(e
+                    .into_io_error()
+                    .unwrap_or_else(|| std::io::Error::other("cannot walk the root")))
+            }
+            Err(e) => ignored.push(Ignored {
+                path: e
+                    .path()
+                    .map_or_else(|| root.to_path_buf(), Path::to_path_buf),
+                reason: format!("cannot be read: {e}"),
+            }),
         }
     }
-    Ok(())
+    Ok(files)
 }
 
 #[cfg(test)]

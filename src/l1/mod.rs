@@ -12,7 +12,7 @@ mod write_cdf;
 
 pub use archive::{
     parse_l1_name, parse_prior_name, same_version_other_format, Archive, DayFile, Ignored,
-    L1Format, L1Name,
+    L1Format, L1Name, NoL1Files, LAYOUT,
 };
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 pub use read::{
