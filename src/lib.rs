@@ -8,6 +8,7 @@ pub mod catalogue;
 pub mod config;
 pub mod io;
 pub mod l1;
+pub mod linalg;
 pub mod offsets;
 pub mod orbit;
 pub mod pipeline;

@@ -226,34 +226,13 @@ fn parabola_vertex(tau: &[f64], r: &[f64], scale: f64) -> Option<(f64, f64)> {
         }
     }
     let a = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
-    let c = solve3(a, b)?;
+    let c = crate::linalg::solve(&a, b)?;
     if !(c[2] > 0.0) {
         return None;
     }
     let xv = -c[1] / (2.0 * c[2]);
     let rv = r0 + c[0] - c[1] * c[1] / (4.0 * c[2]);
     Some((xv * scale, rv))
-}
-
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(&a);
-    if !(d.abs() > 1e-300) || !d.is_finite() {
-        return None;
-    }
-    let mut x = [0.0; 3];
-    for (k, xk) in x.iter_mut().enumerate() {
-        let mut m = a;
-        for r in 0..3 {
-            m[r][k] = b[r];
-        }
-        *xk = det(&m) / d;
-    }
-    Some(x)
 }
 
 /// Find perigees: state samples whose `r` is the minimum within

@@ -7,8 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-pub type Mat3 = [[f64; 3]; 3];
-pub type Vec3 = [f64; 3];
+pub use crate::linalg::{invert, mat_mul, mat_vec, transpose, Mat3, Vec3};
 
 /// The 12 calibration parameters of one range. Angles in degrees, offsets in nT.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,57 +54,6 @@ impl CalParams {
         let r = mat_vec(&m, b_omb);
         [r[0] + self.o[0], r[1] + self.o[1], r[2] + self.o[2]]
     }
-}
-
-pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
-    [
-        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-    ]
-}
-
-pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut r = [[0.0; 3]; 3];
-    for (i, ri) in r.iter_mut().enumerate() {
-        for (j, rij) in ri.iter_mut().enumerate() {
-            *rij = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    r
-}
-
-pub fn transpose(m: &Mat3) -> Mat3 {
-    let mut r = [[0.0; 3]; 3];
-    for (i, ri) in r.iter_mut().enumerate() {
-        for (j, rij) in ri.iter_mut().enumerate() {
-            *rij = m[j][i];
-        }
-    }
-    r
-}
-
-/// Inverse by the adjugate; None where |det| is negligible against the entries.
-pub fn invert(m: &Mat3) -> Option<Mat3> {
-    let c =
-        |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
-    let cof = [
-        [c(1, 2, 1, 2), -c(1, 2, 0, 2), c(1, 2, 0, 1)],
-        [-c(0, 2, 1, 2), c(0, 2, 0, 2), -c(0, 2, 0, 1)],
-        [c(0, 1, 1, 2), -c(0, 1, 0, 2), c(0, 1, 0, 1)],
-    ];
-    let det = m[0][0] * cof[0][0] + m[0][1] * cof[0][1] + m[0][2] * cof[0][2];
-    let scale = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
-    if !det.is_finite() || det.abs() <= 1e-12 * scale.powi(3) {
-        return None;
-    }
-    let mut inv = [[0.0; 3]; 3];
-    for (i, row) in inv.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = cof[j][i] / det;
-        }
-    }
-    Some(inv)
 }
 
 #[cfg(test)]

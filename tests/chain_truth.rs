@@ -242,17 +242,7 @@ fn final_table_and_l2_against_truth() {
 }
 
 fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut v = Vec::new();
-    if let Ok(rd) = std::fs::read_dir(d) {
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                v.extend(walk(&p));
-            } else if p.extension().is_some_and(|e| e == "nc") {
-                v.push(p);
-            }
-        }
-    }
-    v.sort();
+    let mut v = common::files_under(d);
+    v.retain(|p| p.extension().is_some_and(|e| e == "nc"));
     v
 }

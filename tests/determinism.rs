@@ -16,18 +16,8 @@ use fgmcal::types::{Instrument, Spacecraft};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-fn files(d: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>, root: &Path) {
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            files(&p, out, root);
-        } else {
-            out.insert(
-                p.strip_prefix(root).unwrap().to_path_buf(),
-                std::fs::read(&p).unwrap(),
-            );
-        }
-    }
+fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+    out.extend(common::contents_under(root, |_| true));
 }
 
 fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
@@ -52,7 +42,7 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     )
     .unwrap();
     let mut m = BTreeMap::new();
-    files(out, &mut m, out);
+    files(out, &mut m);
     m
 }
 
@@ -135,9 +125,13 @@ fn same_bytes_on_1_2_and_4_threads() {
         let kept = root.join(format!("out-{threads}"));
         std::fs::rename(&out, &kept).unwrap();
         let mut m = BTreeMap::new();
-        files(&kept, &mut m, &kept);
-        // The catalogue records its runs; it is compared by what it says.
-        m.retain(|k, _| !k.to_string_lossy().contains("catalogue.sqlite"));
+        files(&kept, &mut m);
+        // The catalogue records its runs; it is compared by what it says. The
+        // lock holds the pid of the last run.
+        m.retain(|k, _| {
+            let n = k.to_string_lossy();
+            !n.contains("catalogue.sqlite") && n != fgmcal::io::lock::LOCK_NAME
+        });
         let cat = fgmcal::catalogue::Catalogue::open_existing(&kept)
             .unwrap()
             .expect("catalogue.sqlite")

@@ -2,6 +2,7 @@
 //! bytes as `fgmcal reprocess` and the same catalogue; a task run again does
 //! nothing; a changed L1 file makes a task fail and say why.
 
+mod common;
 mod spawn;
 
 use std::collections::BTreeMap;
@@ -29,20 +30,13 @@ fn fgmcal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
 }
 
 /// Every file but the catalogue, the lock and the run's own directory.
-fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        let rel = p.strip_prefix(root).unwrap().to_path_buf();
-        let n = rel.to_string_lossy().into_owned();
-        if n == "slurm" || n.starts_with("catalogue.sqlite") || n == fgmcal::io::lock::LOCK_NAME {
-            continue;
-        }
-        if p.is_dir() {
-            files(&p, root, out);
-        } else {
-            out.insert(rel, std::fs::read(&p).unwrap());
-        }
-    }
+fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+    out.extend(common::contents_under(root, |rel| {
+        let n = rel.to_string_lossy();
+        !n.starts_with("slurm/")
+            && !n.starts_with("catalogue.sqlite")
+            && n != fgmcal::io::lock::LOCK_NAME
+    }));
 }
 
 fn plan_json(out: &Path) -> PathBuf {
@@ -110,8 +104,8 @@ fn tasks_one_at_a_time_equal_reprocess() {
         }
     }
     let (mut fa, mut fb) = (BTreeMap::new(), BTreeMap::new());
-    files(&r.join("out"), &r.join("out"), &mut fa);
-    files(&t.join("out"), &t.join("out"), &mut fb);
+    files(&r.join("out"), &mut fa);
+    files(&t.join("out"), &mut fb);
     assert!(fa.len() > 20, "{:?}", fa.keys().collect::<Vec<_>>());
     assert_eq!(
         fa.keys().collect::<Vec<_>>(),

@@ -20,25 +20,10 @@ use std::path::{Path, PathBuf};
 
 /// Every product and table under `root`, by relative path.
 fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut m = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let name = p.to_string_lossy().into_owned();
-            if name.contains("_l2") || name.contains("_cal_v") {
-                m.insert(
-                    p.strip_prefix(root).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    m
+    common::contents_under(root, |rel| {
+        let n = rel.to_string_lossy();
+        n.contains("_l2") || n.contains("_cal_v")
+    })
 }
 
 #[test]

@@ -17,6 +17,7 @@
 //! Refused days make the same archive as a gap, so their reprocess runs start
 //! from one gap run's output tree and must find everything up to date.
 
+mod common;
 mod corpus;
 mod spawn;
 
@@ -147,29 +148,15 @@ fn link_or_copy(from: &Path, to: &Path) {
 }
 
 fn copy_tree(from: &Path, to: &Path) {
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let p = e.path();
-        let q = to.join(e.file_name());
-        if p.is_dir() {
-            copy_tree(&p, &q);
-        } else {
-            std::fs::create_dir_all(to).unwrap();
-            std::fs::copy(&p, &q).unwrap();
-        }
+    for p in common::files_under(from) {
+        let q = to.join(p.strip_prefix(from).unwrap());
+        std::fs::create_dir_all(q.parent().unwrap()).unwrap();
+        std::fs::copy(&p, &q).unwrap();
     }
 }
 
 fn files(d: &Path, v: &mut Vec<PathBuf>) {
-    if let Ok(rd) = std::fs::read_dir(d) {
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                files(&p, v);
-            } else {
-                v.push(p);
-            }
-        }
-    }
+    v.extend(common::files_under(d));
 }
 
 /// No temporary file of `io::atomic` (`.<name>.<pid>.tmp`) and no lock left behind.

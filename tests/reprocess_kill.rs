@@ -15,25 +15,12 @@ use fgmcal::io::lock::{OutLock, LOCK_NAME};
 
 const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
 
-fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            files(&p, root, out);
-        } else if p
-            .file_name()
-            .is_some_and(|n| n.to_string_lossy().starts_with("catalogue.sqlite"))
-        {
-            // The catalogue records its runs; it is compared by what it says (below).
-        } else if p.file_name() == Some(std::ffi::OsStr::new(LOCK_NAME)) {
-            // It holds the pid of the last run.
-        } else {
-            out.insert(
-                p.strip_prefix(root).unwrap().to_path_buf(),
-                std::fs::read(&p).unwrap(),
-            );
-        }
-    }
+/// Every file but the catalogue (compared by what it says, below) and the lock.
+fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+    out.extend(common::contents_under(root, |rel| {
+        let n = rel.to_string_lossy();
+        !n.starts_with("catalogue.sqlite") && n != LOCK_NAME
+    }));
 }
 
 fn is_temp(p: &Path) -> bool {
@@ -64,17 +51,7 @@ fn run(l1: &Path, out: &Path) -> String {
 
 /// Names only: files come and go (temporary names renamed) while the run goes on.
 fn names(d: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(d) else {
-        return;
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            names(&p, out);
-        } else {
-            out.push(p);
-        }
-    }
+    out.extend(common::files_under(d));
 }
 
 fn products(out: &Path) -> usize {
@@ -119,7 +96,7 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let mut left = BTreeMap::new();
-    files(&cut, &cut, &mut left);
+    files(&cut, &mut left);
     // The kernel releases the killed run's lock when its last process (workers
     // share it) has ended: at once, or within the moment workers take to die.
     assert!(cut.join(LOCK_NAME).is_file());
@@ -147,8 +124,8 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
         "{text}"
     );
     let (mut a, mut b) = (BTreeMap::new(), BTreeMap::new());
-    files(&whole, &whole, &mut a);
-    files(&cut, &cut, &mut b);
+    files(&whole, &mut a);
+    files(&cut, &mut b);
     let temps: Vec<_> = b.keys().filter(|p| is_temp(p)).collect();
     assert!(temps.is_empty(), "temporary files left: {temps:?}");
     assert_eq!(
@@ -186,7 +163,7 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     assert!(text.contains("nothing to do"), "{text}");
     assert!(text.contains("0 products written") || text.contains("products skipped"));
     let mut c = BTreeMap::new();
-    files(&cut, &cut, &mut c);
+    files(&cut, &mut c);
     assert_eq!(b, c, "a run with nothing to do changed files");
     eprintln!(
         "uninterrupted run {:.1} s; killed after {} products",
@@ -313,7 +290,7 @@ fn twenty_kills_at_seeded_moments() {
     let whole = root.join("whole");
     std::fs::rename(&cut, &whole).unwrap();
     let mut a = BTreeMap::new();
-    files(&whole, &whole, &mut a);
+    files(&whole, &mut a);
     let cat = |d: &Path| {
         fgmcal::catalogue::Catalogue::open_existing(d)
             .unwrap()
@@ -350,7 +327,7 @@ fn twenty_kills_at_seeded_moments() {
         }
         // No partial product: what is visible is the uninterrupted run's file.
         let mut left = BTreeMap::new();
-        files(&cut, &cut, &mut left);
+        files(&cut, &mut left);
         for (p, v) in &left {
             if is_temp(p) {
                 continue;
@@ -375,7 +352,7 @@ fn twenty_kills_at_seeded_moments() {
         }
         run(&l1, &cut);
         let mut b = BTreeMap::new();
-        files(&cut, &cut, &mut b);
+        files(&cut, &mut b);
         assert_eq!(
             a.keys().collect::<Vec<_>>(),
             b.keys().collect::<Vec<_>>(),

@@ -3,10 +3,9 @@
 //! documented noise, shared ambient field of AFG and DFG, continuity across days,
 //! orbit anchor, tetrahedron, config errors.
 
-#[path = "sim_common.rs"]
 mod common;
 
-use common::*;
+use common::sim::*;
 use fgmcal::l1::{read_day, read_prior, L1Day, B123_FILL};
 use fgmcal::sim::instrument::{noise_sigma, LSB_HIGH, LSB_LOW};
 use fgmcal::sim::{read_events, read_truth_day, truth, Phase, SimError};

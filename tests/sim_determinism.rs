@@ -1,31 +1,18 @@
 //! Same seed → byte-identical files whatever the thread count; another seed → other data.
 
-#[path = "sim_common.rs"]
 mod common;
 
-use common::*;
+use common::sim::*;
 use fgmcal::sim::Phase;
 use fgmcal::types::Instrument;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 fn files(root: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    fn walk(root: &Path, p: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
-        for e in std::fs::read_dir(p).unwrap().flatten() {
-            let q = e.path();
-            if q.is_dir() {
-                walk(root, &q, out);
-            } else {
-                out.insert(
-                    q.strip_prefix(root).unwrap().display().to_string(),
-                    std::fs::read(&q).unwrap(),
-                );
-            }
-        }
-    }
-    walk(root, root, &mut out);
-    out
+    common::contents_under(root, |_| true)
+        .into_iter()
+        .map(|(k, v)| (k.display().to_string(), v))
+        .collect()
 }
 
 #[test]

@@ -2,10 +2,9 @@
 //! offset branches and their −0.0005 °C/s separation, jumps, active periods whose
 //! compressional power reaches the spin frequency, data gaps.
 
-#[path = "sim_common.rs"]
 mod common;
 
-use common::*;
+use common::sim::*;
 use fgmcal::l1::{read_day, B123_FILL};
 use fgmcal::sim::instrument::JumpCause;
 use fgmcal::sim::{read_events, read_truth_day, truth, Phase, TruthDay, TruthEvents};

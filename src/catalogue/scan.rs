@@ -29,26 +29,33 @@ impl ReconcileReport {
     }
 }
 
-/// Every file under `dir` with its path relative to `out`, sorted.
-fn walk(out: &Path, dir: &Path, files: &mut Vec<(String, PathBuf)>) -> Result<(), IoError> {
-    let rd = match std::fs::read_dir(dir) {
-        Ok(r) => r,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(IoError::io(dir, e)),
-    };
-    for e in rd {
-        let e = e.map_err(|x| IoError::io(dir, x))?;
-        let p = e.path();
-        let t = e.file_type().map_err(|x| IoError::io(&p, x))?;
-        if t.is_dir() {
-            walk(out, &p, files)?;
-        } else if t.is_file() {
-            if let Some(rel) = p.strip_prefix(out).ok().and_then(rel_string) {
-                files.push((rel, p));
+/// Every file under `out` with its path relative to it, sorted as strings. A missing tree
+/// is empty; an entry that cannot be read is an error, not a file left out.
+fn walk(out: &Path) -> Result<Vec<(String, PathBuf)>, IoError> {
+    let mut files = Vec::new();
+    for e in walkdir::WalkDir::new(out) {
+        let e = match e {
+            Ok(e) => e,
+            Err(e)
+                if e.depth() == 0
+                    && e.io_error().map(|x| x.kind()) == Some(std::io::ErrorKind::NotFound) =>
+            {
+                return Ok(files)
+            }
+            Err(e) => {
+                let at = e.path().unwrap_or(out).to_path_buf();
+                return Err(IoError::io(&at, e.into()));
+            }
+        };
+        if e.file_type().is_file() {
+            if let Some(rel) = e.path().strip_prefix(out).ok().and_then(rel_string) {
+                files.push((rel, e.into_path()));
             }
         }
     }
-    Ok(())
+    // By relative path as a string: the order the rows are registered in.
+    files.sort();
+    Ok(files)
 }
 
 /// Make the catalogue agree with the files under `out`: files missing from it are
@@ -61,9 +68,7 @@ pub fn reconcile(
     run: Option<i64>,
 ) -> Result<ReconcileReport, CatalogueError> {
     let known = cat.stamps()?;
-    let mut files = Vec::new();
-    walk(out, out, &mut files)?;
-    files.sort();
+    let files = walk(out)?;
     let mut report = ReconcileReport::default();
     let mut seen = BTreeSet::new();
     let mut todo = Vec::new();

@@ -18,27 +18,6 @@ pub struct SensorOffsets {
     pub cov_nt2: [[f64; 2]; 2],
 }
 
-fn invert3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let c = |r: usize, k: usize| {
-        let (r1, r2) = ((r + 1) % 3, (r + 2) % 3);
-        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
-        m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
-    };
-    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
-    let scale = m.iter().flatten().map(|x| x.abs()).fold(0.0_f64, f64::max);
-    if !det.is_finite() || !(det.abs() > 1e-12 * scale * scale * scale) {
-        return None;
-    }
-    let mut inv = [[0.0; 3]; 3];
-    for (r, row) in inv.iter_mut().enumerate() {
-        for (k, v) in row.iter_mut().enumerate() {
-            // inverse = adjugate / det, adjugate = transpose of cofactors
-            *v = c(k, r) / det;
-        }
-    }
-    Some(inv)
-}
-
 /// Express the OMB residual offset of `fit` as sensor offsets.
 ///
 /// Model: `b_123 = M B_OMB + O`; with the prior offsets the OMB data carry
@@ -55,7 +34,8 @@ pub fn to_sensor_offsets(
     if m_matrix.iter().flatten().any(|x| !x.is_finite()) {
         return Err(OffsetError::SingularMatrix("non-finite element".into()));
     }
-    let ninv = invert3(m_matrix).ok_or_else(|| OffsetError::SingularMatrix("M".into()))?;
+    let ninv =
+        crate::linalg::invert(m_matrix).ok_or_else(|| OffsetError::SingularMatrix("M".into()))?;
     let k = [[ninv[0][0], ninv[0][1]], [ninv[1][0], ninv[1][1]]];
     let det = k[0][0] * k[1][1] - k[0][1] * k[1][0];
     let kscale = k.iter().flatten().map(|x| x.abs()).fold(0.0_f64, f64::max);
@@ -92,26 +72,4 @@ pub fn to_sensor_offsets(
         sigma_o2_nt: cov[1][1].max(0.0).sqrt(),
         cov_nt2: cov,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn inverse_is_inverse() {
-        let m = [
-            [1.01, 0.02, -0.01],
-            [0.005, 0.99, 0.03],
-            [0.01, -0.02, 1.02],
-        ];
-        let inv = invert3(&m).unwrap();
-        for r in 0..3 {
-            for k in 0..3 {
-                let v: f64 = (0..3).map(|j| m[r][j] * inv[j][k]).sum();
-                let e = if r == k { 1.0 } else { 0.0 };
-                assert!((v - e).abs() < 1e-14);
-            }
-        }
-    }
 }

@@ -284,6 +284,34 @@ pub fn num(digits: usize) -> impl Fn(&f64) -> String {
 }
 
 /// Vertical bands over the whole y range.
+/// The frame of the time panels of a figure: the time axis, its range and the
+/// spans shaded behind the data (ROI, eclipse).
+pub struct TimePanels<'x> {
+    pub ax: &'x TimeAxis,
+    pub x: Range<f64>,
+    pub roi: &'x [(f64, f64)],
+    pub ecl: &'x [(f64, f64)],
+}
+
+impl TimePanels<'_> {
+    /// One panel: the chart, the ROI and eclipse shading, and the mesh with the
+    /// time axis below and `ydesc` to the left.
+    pub fn panel<'a, 'b>(
+        &self,
+        area: &'a Area<'b>,
+        caption: &str,
+        y: Range<f64>,
+        ydesc: &str,
+        yfmt: &dyn Fn(&f64) -> String,
+    ) -> DResult<Chart<'a, 'b>> {
+        let mut c = chart(area, caption, self.x.clone(), y)?;
+        shade(&mut c, self.roi, ROI_SHADE)?;
+        shade(&mut c, self.ecl, ECL_SHADE)?;
+        mesh(&mut c, &self.ax.desc(), ydesc, &|x| self.ax.label(*x), yfmt)?;
+        Ok(c)
+    }
+}
+
 pub fn shade(c: &mut Chart, spans: &[(f64, f64)], color: RGBColor) -> DResult<()> {
     let xr = c.x_range();
     let yr = c.y_range();

@@ -155,28 +155,31 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((4, 1));
         let mut panels = Vec::new();
-        let tfmt = |x: &f64| ax.label(*x);
+        let frame = TimePanels {
+            ax: &ax,
+            x: x0..x1,
+            roi: &roi,
+            ecl: &ecl,
+        };
         // |B| and range.
         {
             let (ca, la) = split_legend(&areas[0], LEGEND_W);
             let all = cols.iter().flatten().flat_map(|c| [c.1, c.2]);
             let (lo, hi) = robust_range(all, 0.0, 0.05, 0.5);
-            let mut c = chart(
+            let mut c = frame.panel(
                 &ca,
                 "|B| from L2pre (DMPA Bt) and the range",
-                x0..x1,
                 lo..hi,
+                "|B| (nT, log scale)",
+                &|v| {
+                    let b = 10f64.powf(*v);
+                    if b >= 10.0 {
+                        format!("{b:.0}")
+                    } else {
+                        format!("{b:.1}")
+                    }
+                },
             )?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(&mut c, &ax.desc(), "|B| (nT, log scale)", &tfmt, &|v| {
-                let b = 10f64.powf(*v);
-                if b >= 10.0 {
-                    format!("{b:.0}")
-                } else {
-                    format!("{b:.1}")
-                }
-            })?;
             for (k, color) in [(0, BLUE), (1, ORANGE)] {
                 c.draw_series(cols[k].iter().map(|&(x, a, b)| {
                     PathElement::new(vec![(x, a), (x, b + 1e-3)], color.stroke_width(2))
@@ -228,16 +231,7 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 );
             let (lo, hi) = robust_range(vals, 0.005, 0.12, 0.05);
             let cap = format!("O{} (sensor frame)", axis + 1);
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("O{} (nT)", axis + 1),
-                &tfmt,
-                &num(3),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("O{} (nT)", axis + 1), &num(3))?;
             // Orbit-constant values: one horizontal line per row, until the next.
             for (k, r) in prelim.iter().enumerate() {
                 let a = r.0.max(t0);
@@ -297,15 +291,13 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 .map(|(&t, &v)| (ax.x(t), v as f64))
                 .collect();
             let (lo, hi) = robust_range(pts.iter().map(|p| p.1), 0.0, 0.06, 1.0);
-            let mut c = chart(
+            let mut c = frame.panel(
                 &ca,
                 "sensor temperature T_S (L1 housekeeping)",
-                x0..x1,
                 lo..hi,
+                "T_S (°C)",
+                &num(1),
             )?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(&mut c, &ax.desc(), "T_S (°C)", &tfmt, &num(1))?;
             line(&mut c, &pts, max_dx, PURPLE.stroke_width(2))?;
             top_bars(&mut c, &umbra)?;
             panels.push(panel(&c, "T_S", false));
@@ -1072,7 +1064,12 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
-        let tfmt = |x: &f64| ax.label(*x);
+        let frame = TimePanels {
+            ax: &ax,
+            x: x0..x1,
+            roi: &roi,
+            ecl: &ecl,
+        };
         let mut panels = Vec::new();
         for axis in 0..2 {
             let (ca, la) = split_legend(&areas[axis], LEGEND_W);
@@ -1097,16 +1094,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 0.05,
             );
             let cap = format!("O{}: the two tables", axis + 1);
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("O{} (nT)", axis + 1),
-                &tfmt,
-                &num(3),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("O{} (nT)", axis + 1), &num(3))?;
             dots(&mut c, &dyn_pts, 2, GREY.filled())?;
             if !tv.is_empty() {
                 line(&mut c, &tv, max_dx, BLACK.stroke_width(1))?;
@@ -1194,16 +1182,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 0.1,
                 5.0,
             );
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("ΔO{} (pT)", axis + 1),
-                &tfmt,
-                &num(0),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("ΔO{} (pT)", axis + 1), &num(0))?;
             c.draw_series(std::iter::once(PathElement::new(
                 vec![(x0, 0.0), (x1, 0.0)],
                 BLACK.stroke_width(1),

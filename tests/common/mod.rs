@@ -2,6 +2,7 @@
 //! and a contract-following writer that can break one rule at a time.
 #![allow(dead_code)]
 
+pub mod sim;
 pub mod truth;
 
 use chrono::NaiveDate;
@@ -84,6 +85,34 @@ pub fn good_day() -> L1Day {
         spin_axis_gse: state_epoch.iter().map(|_| [0.0, 0.0, 1.0]).collect(),
         state_epoch,
     }
+}
+
+/// Every file under `dir` (links followed), sorted by path; nothing for a missing
+/// directory. The one tree walk of the tests.
+pub fn files_under(dir: &Path) -> Vec<PathBuf> {
+    walkdir::WalkDir::new(dir)
+        .follow_links(true)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file())
+        .map(walkdir::DirEntry::into_path)
+        .collect()
+}
+
+/// The bytes of every file under `root` whose path relative to it passes `keep`,
+/// by that relative path.
+pub fn contents_under(
+    root: &Path,
+    keep: impl Fn(&Path) -> bool,
+) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    files_under(root)
+        .into_iter()
+        .filter_map(|p| {
+            let rel = p.strip_prefix(root).ok()?.to_path_buf();
+            keep(&rel).then(|| (rel, std::fs::read(&p).unwrap()))
+        })
+        .collect()
 }
 
 /// A fresh `fgmcal-test-{tag}-{pid}` under the temp dir. Test outputs are kept for

@@ -1,6 +1,4 @@
-//! Helpers shared by the simulator tests (included with `mod sim_common;` is not used:
-//! each test file includes this file through `#[path]`).
-#![allow(dead_code)]
+//! Helpers shared by the simulator tests.
 
 use fgmcal::sim::{simulate, Phase, SimConfig, SimSummary};
 use fgmcal::types::{Instrument, Spacecraft};
