@@ -5,9 +5,10 @@
 
 use chrono::NaiveDate;
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::tables_stage::run_tables;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
+use fgmcal::pipeline::tables_instrument::run_tables;
 use fgmcal::pipeline::Config;
+use fgmcal::pipeline::InstrumentJob;
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, SimConfig};
 use fgmcal::table::TableEval;
 use fgmcal::types::FieldRange;
@@ -59,21 +60,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = dir.join("out");
     let cfg = Config::default();
     println!("instrument  final RMS  final p99  original RMS  orig/final (eclipse to +6 h)  rows/orbit mean max  jumps");
-    for (&(s, i), days) in &archive.days {
+    for &(s, i) in archive.days.keys() {
         if only.as_ref().is_some_and(|o| *o != format!("{s}:{i}")) {
             continue;
         }
         let off = run_offsets(&archive, s, i, &out, &cfg, None, &|_, _| {})?;
+        let job = InstrumentJob::new(&archive, s, i, &out, &cfg);
         let tab = run_tables(
-            days,
-            s,
-            i,
-            &out,
+            &job,
             &off.plan,
             &off.orbits,
             &off.prior,
             std::slice::from_ref(&off.prior_ref),
-            &cfg,
         )?;
         let fin = TableEval::new(&tab.table.table)?;
         let pre = TableEval::new(&off.preliminary.table)?;

@@ -2,7 +2,7 @@
 //! OUTDIR, for the Python reader tests: `product_sample OUTDIR`.
 
 use chrono::NaiveDate;
-use fgmcal::io::product::{self, Format, WriteOptions};
+use fgmcal::io::dataset::{self, Format, WriteOptions};
 use fgmcal::products::{build, DayData, Level, ProductId, ProductMeta};
 use fgmcal::time::Tt2000;
 use fgmcal::types::{Instrument, Spacecraft, Version};
@@ -78,7 +78,7 @@ fn main() {
         let p = build(&id, day(20_000), &meta).expect("build");
         for f in [Format::Nc, Format::H5, Format::Cdf] {
             let path = id.path(&out, f.ext());
-            product::write(&path, &p, f, &WriteOptions::default()).expect("write");
+            dataset::write(&path, &p, f, &WriteOptions::default()).expect("write");
             println!("{}", path.display());
         }
     }

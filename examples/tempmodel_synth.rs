@@ -97,7 +97,7 @@ fn main() {
     println!(
         "fit: {:?}; {} windows; o(t) vs truth at {} interval times × 2 axes: rms {:.1} pT, p99 {:.1} pT, max {:.1} pT (at orbit phase {:.3}, eclipse {})",
         dt_fit, m.windows.len(), ts.len(), rms * 1e3, p99 * 1e3, err.last().unwrap() * 1e3,
-        ((worst.1 - h.orbits[0].1) as f64 / (h.cfg.period_s * 1e9)), m.is_eclipse(worst.1)
+        ((worst.1 - h.orbits[0].start_tt2000_ns) as f64 / (h.cfg.period_s * 1e9)), m.is_eclipse(worst.1)
     );
     for j in &m.jumps {
         println!(
@@ -124,7 +124,7 @@ fn main() {
     // 3. Block boundaries: step of o(t) across each orbit boundary vs truth.
     let mut worst_step: f64 = 0.0;
     for k in 1..h.orbits.len() {
-        let tb = h.orbits[k].1;
+        let tb = h.orbits[k].start_tt2000_ns;
         let a = m.eval(&[tb - 1, tb]);
         let (ta, tb_) = (h.true_offset(tb - 1), h.true_offset(tb));
         for ax in 0..2 {
@@ -139,7 +139,12 @@ fn main() {
     // What a switch between neighbouring windows at the boundary would show unblended.
     let mut naive: f64 = 0.0;
     for wpair in m.windows.windows(2) {
-        let tb = h.orbits.iter().find(|o| o.1 > wpair[0].t_centre).unwrap().1;
+        let tb = h
+            .orbits
+            .iter()
+            .find(|o| o.start_tt2000_ns > wpair[0].t_centre)
+            .unwrap()
+            .start_tt2000_ns;
         let temp = m.smoothed.temp_at(tb);
         let (ecl, seg) = (m.is_eclipse(tb), m.segment_at(tb));
         for ax in 0..2 {
@@ -153,8 +158,8 @@ fn main() {
     );
 
     // 4. Compression at `rate` samples/s.
-    let t0 = h.orbits[0].1;
-    let t1 = h.orbits.last().unwrap().2;
+    let t0 = h.orbits[0].start_tt2000_ns;
+    let t1 = h.orbits.last().unwrap().end_tt2000_ns;
     let dt = (1e9 / rate) as i64;
     let st: Vec<i64> = (0..).map(|i| t0 + i * dt).take_while(|&t| t < t1).collect();
     let te = Instant::now();
@@ -167,7 +172,7 @@ fn main() {
     let per: Vec<usize> = h
         .orbits
         .iter()
-        .map(|o| c.knots.iter().filter(|k| k.t >= o.1 && k.t < o.2).count())
+        .map(|o| c.knots.iter().filter(|k| o.contains(k.t)).count())
         .collect();
     println!(
         "compress: {} samples ({} S/s), eval {:?}, compress {:?}; {} rows, per orbit mean {:.2} max {} ({:?}); breaks {}; independent max deviation {:.3} pT",

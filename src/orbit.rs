@@ -141,16 +141,7 @@ pub struct Perigee {
     pub r_km: f64,
 }
 
-/// One orbit, `[start, end)` between consecutive perigees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Orbit {
-    /// Orbit number.
-    pub number: i64,
-    /// Perigee at the start, TT2000 ns.
-    pub start_tt2000_ns: i64,
-    /// Next perigee, TT2000 ns (exclusive).
-    pub end_tt2000_ns: i64,
-}
+pub use crate::types::Orbit;
 
 /// Orbit information for one sample time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -4,6 +4,24 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
+/// One orbit, `[start, end)` between consecutive perigees (found by `orbit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Orbit {
+    /// Orbit number.
+    pub number: i64,
+    /// Perigee at the start, TT2000 ns.
+    pub start_tt2000_ns: i64,
+    /// Next perigee, TT2000 ns (exclusive).
+    pub end_tt2000_ns: i64,
+}
+
+impl Orbit {
+    /// Whether TT2000 time `t` (ns) falls inside the orbit.
+    pub fn contains(&self, t: i64) -> bool {
+        t >= self.start_tt2000_ns && t < self.end_tt2000_ns
+    }
+}
+
 /// One of the four MMS spacecraft.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct Spacecraft(u8);

@@ -256,7 +256,7 @@ fn products(out: &Path) -> BTreeMap<(String, String), (String, Vec<String>)> {
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
             let f: Vec<&str> = name.split('_').collect();
             if f.len() == 6 && (f[3] == "l2pre" || f[3] == "l2") && name.ends_with(".nc") {
-                let prod = fgmcal::io::product::read_nc(&p).unwrap();
+                let prod = fgmcal::io::dataset::read_nc(&p).unwrap();
                 let rec: fgmcal::provenance::Record =
                     serde_json::from_str(&prod.global_text("fgmcal_provenance").unwrap()).unwrap();
                 let inputs = rec

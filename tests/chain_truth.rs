@@ -5,8 +5,8 @@
 mod common;
 
 use common::truth::{self, percentile, rms};
-use fgmcal::io::product::{read_nc, PData};
-use fgmcal::pipeline::run_products::run_products;
+use fgmcal::io::dataset::{read_nc, PData};
+use fgmcal::pipeline::products_instrument::run_products;
 use fgmcal::products::Level;
 use fgmcal::table::TableEval;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
@@ -165,19 +165,13 @@ fn final_table_and_l2_against_truth() {
     assert!(!tab.model.smoothed.stretches.is_empty() && edge_step < 1e-4);
 
     // L2 with the final table: residual spin tone of the despun field in the ROI.
-    run_products(
-        &archive,
-        sc,
-        inst,
-        Level::L2,
-        &tab.table,
-        &[],
-        &[],
-        &out,
-        &cfg,
-        &|_, _| {},
-    )
-    .unwrap();
+    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);
+    let lj = fgmcal::pipeline::products_instrument::LevelJob {
+        level: Level::L2,
+        table: &tab.table,
+        table_parents: &[],
+    };
+    run_products(&job, &lj, &[], &|_, _| {}).unwrap();
     let mut tones = Vec::new();
     for f in walk(&out.join("mms1/fgm/srvy/l2")) {
         let p = read_nc(&f).unwrap();

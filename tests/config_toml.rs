@@ -52,7 +52,7 @@ fn partial_file_keeps_the_other_defaults() {
     want.tempmodel.block_orbits = 5;
     want.tempmodel.thermal.max_gap_s = 600.0;
     want.intervals.cadence_s = Some(0.125);
-    want.products.formats = vec![fgmcal::io::product::Format::H5];
+    want.products.formats = vec![fgmcal::io::dataset::Format::H5];
     assert_eq!(c, want);
 }
 

@@ -6,10 +6,10 @@
 mod common;
 mod spawn;
 
-use fgmcal::io::product::{read_nc, Format};
+use fgmcal::io::dataset::{read_nc, Format};
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::run_products::run_products;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
+use fgmcal::pipeline::products_instrument::run_products;
 use fgmcal::pipeline::Config;
 use fgmcal::products::Level;
 use fgmcal::types::{Instrument, Spacecraft};
@@ -28,19 +28,13 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     let mut cfg = Config::default();
     cfg.products.formats = vec![Format::Nc, Format::Cdf, Format::H5];
     let off = run_offsets(&archive, sc, inst, out, &cfg, None, &|_, _| {}).unwrap();
-    run_products(
-        &archive,
-        sc,
-        inst,
-        Level::L2pre,
-        &off.preliminary,
-        &[],
-        &[],
-        out,
-        &cfg,
-        &|_, _| {},
-    )
-    .unwrap();
+    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, out, &cfg);
+    let lj = fgmcal::pipeline::products_instrument::LevelJob {
+        level: Level::L2pre,
+        table: &off.preliminary,
+        table_parents: &[],
+    };
+    run_products(&job, &lj, &[], &|_, _| {}).unwrap();
     let mut m = BTreeMap::new();
     files(out, &mut m);
     m

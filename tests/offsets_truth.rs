@@ -5,7 +5,7 @@ mod common;
 
 use common::truth::{self, percentile};
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
 use fgmcal::pipeline::Config;
 use fgmcal::types::{Instrument, Spacecraft};
 

@@ -52,7 +52,7 @@ fn every_kind_renders_with_data() {
     let archive = Archive::scan(&l1).unwrap();
     let out = tmp.join("out");
     let mut cfg = Config::default();
-    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
+    cfg.products.formats = vec![fgmcal::io::dataset::Format::Nc];
     let r = reprocess(&archive, &out, &|_, _| true, &cfg, &|_, _, _| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
     println!("products: {:.1} s", t.elapsed().as_secs_f64());

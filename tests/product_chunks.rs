@@ -1,10 +1,10 @@
-//! Products whose chunks fgmcal deflates itself (io/product/chunks.rs) read back,
+//! Products whose chunks fgmcal deflates itself (io/dataset/chunks.rs) read back,
 //! through libnetcdf and HDF5, exactly as the same product written uncompressed
 //! by the libraries' own write calls; and the files carry the shuffle + deflate
 //! filters a reader expects.
 
 use fgmcal::io::cdf::CdfValues;
-use fgmcal::io::product::{self, Format, PData, PVar, Product, WriteOptions};
+use fgmcal::io::dataset::{self, Format, PData, PVar, Product, WriteOptions};
 
 mod common;
 
@@ -83,8 +83,8 @@ fn check(format: Format, n: usize) {
         deflate: 0,
         ..WriteOptions::default()
     };
-    product::write(&plain, &p, format, &none).unwrap();
-    product::write(&packed, &p, format, &WriteOptions::default()).unwrap();
+    dataset::write(&plain, &p, format, &none).unwrap();
+    dataset::write(&packed, &p, format, &WriteOptions::default()).unwrap();
 
     // Read through the libraries, variable by variable, element by element.
     let file = hdf5::File::open(&packed).unwrap();
@@ -122,7 +122,7 @@ fn check(format: Format, n: usize) {
     }
     if format == Format::Nc {
         // And through libnetcdf, into the whole product model.
-        let back = product::read_nc(&packed).unwrap();
+        let back = dataset::read_nc(&packed).unwrap();
         for v in &p.vars {
             assert_eq!(back.var(&v.name).unwrap().data, v.data, "n={n} {}", v.name);
         }

@@ -5,13 +5,13 @@
 
 mod common;
 
-use fgmcal::io::product::Format;
+use fgmcal::io::dataset::Format;
 use fgmcal::l1::Archive;
+use fgmcal::pipeline::offsets_instrument::{run_offsets, OFFSETS_VERSION};
+use fgmcal::pipeline::products_instrument::{run_products_in, LevelJob};
 use fgmcal::pipeline::reprocess::{reprocess_with, Options};
-use fgmcal::pipeline::run_offsets::{run_offsets, OFFSETS_VERSION};
-use fgmcal::pipeline::run_products::run_products_in;
-use fgmcal::pipeline::tables_stage::run_tables;
-use fgmcal::pipeline::Config;
+use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::{dynoff, Level};
 use fgmcal::provenance::input_ref;
 use fgmcal::types::{Instrument, Spacecraft};
@@ -49,26 +49,14 @@ fn one_pass_products_equal_two_pass_products() {
     let b = common::tmpdir("two-pass");
     let off = run_offsets(&archive, sc, inst, &b, &cfg, None, &|_, _| {}).unwrap();
     let pre_parents = vec![off.prior_ref.clone()];
-    let orbits: Vec<(i64, i64, i64)> = off
-        .plan
-        .orbits
-        .iter()
-        .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
-        .collect();
-    let pre = run_products_in(
-        &archive,
-        sc,
-        inst,
-        Level::L2pre,
-        &off.preliminary,
-        &pre_parents,
-        &orbits,
-        None,
-        &b,
-        &cfg,
-        &|_, _| {},
-    )
-    .unwrap();
+    let orbits = off.plan.orbits.clone();
+    let job = InstrumentJob::new(&archive, sc, inst, &b, &cfg);
+    let lj = LevelJob {
+        level: Level::L2pre,
+        table: &off.preliminary,
+        table_parents: &pre_parents,
+    };
+    let pre = run_products_in(&job, &lj, &orbits, None, &|_, _| {}).unwrap();
     // The final table's parents as reprocess gives them: the prior and every
     // dynamic-offset product.
     let mut parents = pre_parents.clone();
@@ -76,37 +64,17 @@ fn one_pass_products_equal_two_pass_products() {
         let p = dynoff::dir(&b, sc, inst).join(o.file_name(OFFSETS_VERSION));
         parents.push(input_ref(&b, &p, OFFSETS_VERSION).unwrap());
     }
-    let days = &archive.days[&(sc, inst)];
-    let tab = run_tables(
-        days,
-        sc,
-        inst,
-        &b,
-        &off.plan,
-        &off.orbits,
-        &off.prior,
-        &parents,
-        &cfg,
-    )
-    .unwrap();
-    let l2 = run_products_in(
-        &archive,
-        sc,
-        inst,
-        Level::L2,
-        &tab.table,
-        &parents,
-        &orbits,
-        None,
-        &b,
-        &cfg,
-        &|_, _| {},
-    )
-    .unwrap();
+    let tab = run_tables(&job, &off.plan, &off.orbits, &off.prior, &parents).unwrap();
+    let lj = LevelJob {
+        level: Level::L2,
+        table: &tab.table,
+        table_parents: &parents,
+    };
+    let l2 = run_products_in(&job, &lj, &orbits, None, &|_, _| {}).unwrap();
     std::env::remove_var("SOURCE_DATE_EPOCH");
 
     let (fa, fb) = (outputs(&a), outputs(&b));
-    let n_days = days.len();
+    let n_days = job.days.len();
     assert_eq!(pre.len(), n_days);
     assert_eq!(l2.len(), n_days);
     // 2 levels x 2 formats a day, a preliminary and a final table.

@@ -195,8 +195,8 @@ struct Prod {
 }
 
 fn read_prod(path: &Path) -> Prod {
-    use fgmcal::io::product::PData;
-    let p = fgmcal::io::product::read_nc(path).unwrap();
+    use fgmcal::io::dataset::PData;
+    let p = fgmcal::io::dataset::read_nc(path).unwrap();
     let record: Record =
         serde_json::from_str(&p.global_text("fgmcal_provenance").unwrap()).unwrap();
     let find = |suffix: &str| {

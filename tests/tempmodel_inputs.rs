@@ -109,7 +109,7 @@ fn single_orbit_without_eclipse_and_junk_samples() {
     );
     assert!(worst < 0.03);
     // Far outside the housekeeping: NaN, not a panic.
-    assert!(m.eval_at(h.orbits[0].2 + 30 * 86_400_000_000_000)[0].is_nan());
+    assert!(m.eval_at(h.orbits[0].end_tt2000_ns + 30 * 86_400_000_000_000)[0].is_nan());
 }
 
 #[test]
@@ -130,7 +130,7 @@ fn stride_and_short_windows_stay_continuous() {
     };
     let m = fit(&h.samples, &h.hk_t, &h.hk_temp, &h.orbits, &cfg).unwrap();
     for k in 1..h.orbits.len() {
-        let tb = h.orbits[k].1;
+        let tb = h.orbits[k].start_tt2000_ns;
         if m.jumps.iter().any(|j| j.t == tb) {
             continue;
         }

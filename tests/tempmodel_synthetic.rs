@@ -107,7 +107,7 @@ fn offsets_jumps_boundaries_and_table() {
     // Jumps: the injected ones, at the right boundary, within JUMP_SIZE.
     assert_eq!(m.jumps.len(), h.cfg.jumps.len(), "{:?}", m.jumps);
     for (j, &(p, d)) in m.jumps.iter().zip(&h.cfg.jumps) {
-        assert_eq!(j.t, h.orbits[p].2);
+        assert_eq!(j.t, h.orbits[p].end_tt2000_ns);
         for a in 0..2 {
             println!(
                 "jump {}: axis {} found {:+.4} ± {:.4} nT, injected {:+.3}",
@@ -131,7 +131,7 @@ fn offsets_jumps_boundaries_and_table() {
     let mut worst_jump: f64 = 0.0;
     let (mut n_plain, mut n_jump) = (0usize, 0usize);
     for k in 1..h.orbits.len() {
-        let tb = h.orbits[k].1;
+        let tb = h.orbits[k].start_tt2000_ns;
         let v = m.eval(&[tb - 1, tb]);
         let (ta, tb_) = (h.true_offset(tb - 1), h.true_offset(tb));
         let is_jump = h.cfg.jumps.iter().any(|&(p, _)| p + 1 == k);
@@ -166,7 +166,10 @@ fn offsets_jumps_boundaries_and_table() {
     // here, against the model itself (`eval_exact`, not the node grid that compress
     // was fed) at every sample and half-way between samples, where a table that
     // bridged a jump between two samples would be far off.
-    let (t0, t1) = (h.orbits[0].1, h.orbits.last().unwrap().2);
+    let (t0, t1) = (
+        h.orbits[0].start_tt2000_ns,
+        h.orbits.last().unwrap().end_tt2000_ns,
+    );
     let st: Vec<i64> = (0..)
         .map(|i| t0 + i * 1_000_000_000)
         .take_while(|&t| t < t1)
@@ -202,7 +205,7 @@ fn offsets_jumps_boundaries_and_table() {
     let per: Vec<usize> = h
         .orbits
         .iter()
-        .map(|o| c.knots.iter().filter(|k| k.t >= o.1 && k.t < o.2).count())
+        .map(|o| c.knots.iter().filter(|k| o.contains(k.t)).count())
         .collect();
     let mean = c.knots.len() as f64 / h.orbits.len() as f64;
     println!(
@@ -255,7 +258,7 @@ fn no_jumps_in_jump_free_histories() {
 #[test]
 fn jump_inside_an_orbit_found_from_the_residuals() {
     let mut h = history(7, false);
-    let (_, a, b) = h.orbits[9];
+    let (a, b) = (h.orbits[9].start_tt2000_ns, h.orbits[9].end_tt2000_ns);
     let tj = a + (b - a) * 3 / 5;
     let d = [0.12, -0.08];
     for s in h.samples.iter_mut().filter(|s| s.t >= tj) {

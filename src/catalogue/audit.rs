@@ -327,7 +327,7 @@ impl Auditor {
         // The file itself: its data against the record (NetCDF-4 is read back into
         // the product model), and its bytes against the catalogue's row.
         if record.form() == RecordForm::Product && file.extension().is_some_and(|e| e == "nc") {
-            match crate::io::product::read_nc(file) {
+            match crate::io::dataset::read_nc(file) {
                 Ok(p) => {
                     let h = provenance::data_hash(&p);
                     if h != record.data_sha256 {

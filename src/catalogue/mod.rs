@@ -221,7 +221,7 @@ pub(crate) fn read_entry(content: &Path, file: OutFile) -> Result<Entry, Catalog
             }
         }
         _ => {
-            let text = crate::io::product::read_global_text(content, "fgmcal_provenance")
+            let text = crate::io::dataset::read_global_text(content, "fgmcal_provenance")
                 .ok_or_else(|| ProvenanceError::NoRecord {
                     path: content.to_path_buf(),
                 })?;

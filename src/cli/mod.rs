@@ -304,7 +304,7 @@ pub(crate) struct RunSpec {
     /// Product formats, comma-separated: nc, cdf, h5 (default: products.formats of
     /// the configuration, nc,cdf).
     #[arg(long, value_delimiter = ',')]
-    pub(crate) format: Option<Vec<fgmcal::io::product::Format>>,
+    pub(crate) format: Option<Vec<fgmcal::io::dataset::Format>>,
 }
 
 impl RunSpec {
@@ -339,7 +339,7 @@ pub(crate) fn recorded_command(
     select: &Selection,
     from: Option<chrono::NaiveDate>,
     to: Option<chrono::NaiveDate>,
-    format: Option<&[fgmcal::io::product::Format]>,
+    format: Option<&[fgmcal::io::dataset::Format]>,
 ) -> Vec<String> {
     let mut v: Vec<String> = vec!["fgmcal".into(), "reprocess".into(), "--l1".into()];
     v.push(l1.display().to_string());

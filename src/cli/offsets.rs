@@ -1,7 +1,7 @@
 //! `fgmcal offsets`: dynamic spin-plane offsets per interval and the
 //! preliminary (orbit-constant) table, per spacecraft and instrument.
 
-use fgmcal::pipeline::run_offsets::run_offsets;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
 
 #[derive(clap::Args)]
 pub struct Args {

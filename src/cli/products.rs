@@ -1,9 +1,10 @@
 //! `fgmcal products --level l2pre|l2`: calibrate every day with the newest table
 //! of the level's kind and write the products.
 
-use fgmcal::io::product::Format;
+use fgmcal::io::dataset::Format;
 use fgmcal::pipeline::plan::plan_orbits;
-use fgmcal::pipeline::run_products::{latest_table, run_products};
+use fgmcal::pipeline::products_instrument::{latest_table, run_products, LevelJob};
+use fgmcal::pipeline::InstrumentJob;
 use fgmcal::products::Level;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -54,24 +55,14 @@ pub fn run(a: Args) -> i32 {
                 )
             })?;
             let plan = plan_orbits(days, cfg)?;
-            let orbits: Vec<_> = plan
-                .orbits
-                .iter()
-                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
-                .collect();
             let pb = crate::cli::progress(days.len() as u64, &format!("{sc} {}", level.as_str()));
-            let v = run_products(
-                archive,
-                sc,
-                inst,
+            let job = InstrumentJob::new(archive, sc, inst, &a.stage.out, cfg);
+            let lj = LevelJob {
                 level,
-                &table,
-                &[],
-                &orbits,
-                &a.stage.out,
-                cfg,
-                &|d, _| pb.set_position(d),
-            )?;
+                table: &table,
+                table_parents: &[],
+            };
+            let v = run_products(&job, &lj, &plan.orbits, &|d, _| pb.set_position(d))?;
             pb.finish_and_clear();
             Ok((table, v))
         })();

@@ -2,8 +2,8 @@
 //! archive, skipping what is up to date.
 
 use chrono::NaiveDate;
+use fgmcal::io::dataset::Format;
 use fgmcal::io::lock::OutLock;
-use fgmcal::io::product::Format;
 use fgmcal::pipeline::reprocess::{reprocess_with, sweep_temp_files, Options, Progress, Report};
 use fgmcal::types::{Instrument, Spacecraft};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};

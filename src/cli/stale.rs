@@ -2,7 +2,7 @@
 //! configuration and software would make again, and why.
 
 use fgmcal::catalogue::stale::{stale, StaleOptions};
-use fgmcal::io::product::Format;
+use fgmcal::io::dataset::Format;
 use fgmcal::provenance::Software;
 use std::path::PathBuf;
 

@@ -3,8 +3,9 @@
 
 use fgmcal::l1::read_prior;
 use fgmcal::pipeline::plan::plan_orbits;
-use fgmcal::pipeline::run_products::read_offsets;
-use fgmcal::pipeline::tables_stage::run_tables;
+use fgmcal::pipeline::products_instrument::read_offsets;
+use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::InstrumentJob;
 use fgmcal::provenance;
 use std::path::PathBuf;
 
@@ -48,17 +49,8 @@ pub fn run(a: Args) -> i32 {
                 let plan = plan_orbits(days, cfg)?;
                 let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
                 parents.extend(refs);
-                Ok(run_tables(
-                    days,
-                    sc,
-                    inst,
-                    &a.stage.out,
-                    &plan,
-                    &offs,
-                    &prior,
-                    &parents,
-                    cfg,
-                )?)
+                let job = InstrumentJob::new(archive, sc, inst, &a.stage.out, cfg);
+                Ok(run_tables(&job, &plan, &offs, &prior, &parents)?)
             })();
             (sc, inst, r.map_err(|e| e.to_string()))
         })

@@ -89,7 +89,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("calibrate.max_pulse_gap_spins", "spins", "usable sun-pulse intervals lie within [P/g, g P] of the local spin period P"),
     k("calibrate.max_state_gap_s", "s", "longest state gap the spin axis is interpolated across"),
     k("calibrate.chunk_len", "samples", "samples per parallel work item"),
-    // Products (src/products/, src/io/product/).
+    // Products (src/products/, src/io/dataset/).
     k("products.formats", "-", "formats written: any of \"nc\", \"cdf\", \"h5\" (--format overrides)"),
     k("products.survey_instrument", "-", "the instrument L2 is made from: \"afg\" or \"dfg\""),
     k("products.write.deflate", "zlib level 0-9", "compression of NetCDF-4 and HDF5 data variables (0 = none)"),

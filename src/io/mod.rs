@@ -3,12 +3,12 @@ pub mod atomic;
 pub mod calcsv;
 pub mod calstore;
 pub mod cdf;
+pub mod dataset;
 pub mod h5chunks;
 pub mod hash;
 pub mod inspect;
 pub mod lock;
 pub mod nc;
-pub mod product;
 pub mod stamp;
 pub mod truth;
 

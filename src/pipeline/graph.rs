@@ -6,13 +6,13 @@
 //! cut into tasks that run the stage functions of `reprocess` on blocks:
 //!
 //! - `offsets`: the dynamic offsets of a block of whole orbits of one instrument
-//!   (`run_offsets::orbit_offsets_of`); each orbit is independent of the others;
+//!   (`offsets_instrument::orbit_offsets_of`); each orbit is independent of the others;
 //! - `tables`: the preliminary and the final table of one instrument. The table
 //!   block is the instrument's span: its 7-orbit windows see the same neighbours as
 //!   in `reprocess`, so the table is the same (blocks of time with continuity at
 //!   their edges are issue 21's);
 //! - `products`: L2pre and L2 of a block of days of one instrument
-//!   (`run_products::run_levels`); each day is independent of the others;
+//!   (`products_instrument::run_levels`); each day is independent of the others;
 //! - `merge`: folds the tasks' catalogue fragments into `<out>/catalogue.sqlite`
 //!   and writes the run report.
 //!
@@ -20,11 +20,11 @@
 //! of its outputs and its part of the report) through temp-and-rename, and a task
 //! whose fragment is present and whose outputs are unchanged does nothing.
 
-use super::products_stage::DayProduct;
-use super::run_offsets::{load_prior, orbit_offsets_of, preliminary_table, OFFSETS_VERSION};
-use super::run_products::{run_levels, LevelJob};
+use super::offsets_instrument::{load_prior, orbit_offsets_of, preliminary_table, OFFSETS_VERSION};
+use super::products_day::DayProduct;
+use super::products_instrument::{run_levels, LevelJob};
 use super::screen::{InputCheck, SampleAccounting};
-use super::tables_stage::{run_tables_with, TablesOptions};
+use super::tables_instrument::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::catalogue::fragment::{self, FragmentEntry};
 use crate::io::calstore::{self, StoredTable};
@@ -63,8 +63,8 @@ pub struct InstrumentPlan {
     /// The accepted L1 files (refused ones are gaps, listed in `input`).
     pub days: Vec<PlannedDay>,
     pub input: InputCheck,
-    /// Whole orbits processed: (number, start, end), TT2000 ns.
-    pub orbits: Vec<(i64, i64, i64)>,
+    /// Whole orbits processed.
+    pub orbits: Vec<Orbit>,
     /// Sample limit of the tables stage (a `--from/--to` run), as in `reprocess`.
     pub limit: Option<(i64, i64)>,
     /// Days products are made for.
@@ -207,7 +207,7 @@ pub fn make_plan(
                 .orbits
                 .iter()
                 .filter(|o| sel.as_ref().is_none_or(|s| s.contains(&o.number)))
-                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
+                .copied()
                 .collect();
             ip.limit = limit;
             ip.product_days = days
@@ -281,7 +281,10 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         let mut off_ids = Vec::new();
         for block in ip.orbits.chunks(cfg.plan.offsets_block_orbits) {
             let id = format!("offsets-{}-{:04}", pair(ip), offsets.len());
-            let (a, b) = (utc_day(block[0].1), utc_day(block[block.len() - 1].2));
+            let (a, b) = (
+                utc_day(block[0].start_tt2000_ns),
+                utc_day(block[block.len() - 1].end_tt2000_ns),
+            );
             let mut reads = l1_reads(ip, a, b);
             reads.push(prior.clone());
             let mut writes: Vec<String> = block
@@ -289,7 +292,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
                 .map(|o| {
                     format!(
                         "{dyn_dir}/{}",
-                        dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)
+                        dynoff::file_name(sc, inst, o.number, OFFSETS_VERSION)
                     )
                 })
                 .collect();
@@ -300,7 +303,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
                 index: offsets.len(),
                 id,
                 instrument: Some(k),
-                orbits: block.iter().map(|o| o.0).collect(),
+                orbits: block.iter().map(|o| o.number).collect(),
                 days: None,
                 reads,
                 writes,
@@ -313,7 +316,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         reads.extend(ip.orbits.iter().map(|o| {
             format!(
                 "{dyn_dir}/{}",
-                dynoff::file_name(sc, inst, o.0, OFFSETS_VERSION)
+                dynoff::file_name(sc, inst, o.number, OFFSETS_VERSION)
             )
         }));
         tables.push(Task {
@@ -580,12 +583,8 @@ fn planned_archive(plan: &Plan) -> Result<Archive, PipelineError> {
 fn orbits_of(ip: &InstrumentPlan, only: Option<&[i64]>) -> Vec<Orbit> {
     ip.orbits
         .iter()
-        .filter(|o| only.is_none_or(|s| s.contains(&o.0)))
-        .map(|&(number, start_tt2000_ns, end_tt2000_ns)| Orbit {
-            number,
-            start_tt2000_ns,
-            end_tt2000_ns,
-        })
+        .filter(|o| only.is_none_or(|s| s.contains(&o.number)))
+        .copied()
         .collect()
 }
 
@@ -631,25 +630,22 @@ pub fn run_task(
     let (sc, inst) = (ip.spacecraft, ip.instrument);
     let archive = planned_archive(plan)?;
     let days = archive.days.get(&(sc, inst)).cloned().unwrap_or_default();
+    let job = super::InstrumentJob {
+        archive: &archive,
+        days: &days,
+        sc,
+        inst,
+        out,
+        cfg,
+    };
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();
     let mut files: Vec<PathBuf> = Vec::new();
     match stage {
         "offsets" => {
             let whole = orbits_of(ip, Some(&task.orbits));
-            let (orbits, _, skipped) = orbit_offsets_of(
-                &archive,
-                &days,
-                sc,
-                inst,
-                out,
-                cfg,
-                &whole,
-                &[],
-                &prior,
-                &prior_ref,
-                progress,
-            )?;
+            let (orbits, _, skipped) =
+                orbit_offsets_of(&job, &whole, &[], &prior, &prior_ref, progress)?;
             rep.orbits = orbits.len();
             rep.intervals = orbits.iter().map(|o| o.rows.len()).sum();
             rep.good = orbits
@@ -681,21 +677,20 @@ pub fn run_task(
                 ));
                 offs.push(dynoff::read(&p)?);
             }
-            let parents = super::run_offsets::table_parents(
+            let parents = super::offsets_instrument::table_parents(
                 out,
                 sc,
                 inst,
                 &prior_ref,
                 oplan.orbits.iter().map(|o| o.number),
             )?;
-            let (pre, _) =
-                preliminary_table(&days, sc, inst, out, cfg, &oplan, &offs, &prior, &prior_ref)?;
+            let (pre, _) = preliminary_table(&job, &oplan, &offs, &prior, &prior_ref)?;
             files.push(pre.path.clone());
             rep.preliminary_table = Some(pre.path.clone());
             rep.pre_parents = vec![prior_ref.clone()];
             let fitted = (|| -> Result<_, PipelineError> {
                 if let Some(u) =
-                    super::tables_stage::reuse(out, sc, inst, &oplan, &parents, cfg, ip.limit)?
+                    super::tables_instrument::reuse(out, sc, inst, &oplan, &parents, cfg, ip.limit)?
                 {
                     rep.tables_reused = true;
                     return Ok((u.table, u.jumps, u.per_orbit));
@@ -705,9 +700,7 @@ pub fn run_task(
                     progress,
                     extra: None,
                 };
-                let tab = run_tables_with(
-                    &days, sc, inst, out, &oplan, &offs, &prior, &parents, cfg, &topts,
-                )?;
+                let tab = run_tables_with(&job, &oplan, &offs, &prior, &parents, &topts)?;
                 rep.tables_written = usize::from(tab.written);
                 Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
             })();
@@ -749,12 +742,10 @@ pub fn run_task(
                     table_parents: &tf.report.final_parents,
                 });
             }
-            let per_level = run_levels(
-                &archive, sc, inst, &jobs, &ip.orbits, task.days, out, cfg, progress,
-            )?;
-            for (job, v) in jobs.iter().zip(per_level) {
+            let per_level = run_levels(&job, &jobs, &ip.orbits, task.days, progress)?;
+            for (lj, v) in jobs.iter().zip(per_level) {
                 files.extend(v.iter().flat_map(|p| p.files.iter().cloned()));
-                rep.products.insert(job.level.as_str().to_string(), v);
+                rep.products.insert(lj.level.as_str().to_string(), v);
             }
         }
         s => {

@@ -3,32 +3,70 @@
 //! modules.
 
 pub mod graph;
-pub mod offsets_stage;
+pub mod offsets_instrument;
+pub mod offsets_orbit;
 pub mod plan;
-pub mod products_stage;
+pub mod products_day;
+pub mod products_instrument;
 pub mod reprocess;
-pub mod run_offsets;
-pub mod run_products;
 pub mod screen;
-pub mod tables_stage;
+pub mod tables_instrument;
+
+/// One instrument of an archive as the stages take it: its chosen L1 files, where
+/// its outputs go and the parameters (one argument instead of six).
+#[derive(Clone, Copy)]
+pub struct InstrumentJob<'a> {
+    pub archive: &'a Archive,
+    /// The chosen daily files of (`sc`, `inst`) in `archive` (none if it has none).
+    pub days: &'a BTreeMap<NaiveDate, DayFile>,
+    pub sc: Spacecraft,
+    pub inst: Instrument,
+    pub out: &'a Path,
+    pub cfg: &'a Config,
+}
+
+impl<'a> InstrumentJob<'a> {
+    pub fn new(
+        archive: &'a Archive,
+        sc: Spacecraft,
+        inst: Instrument,
+        out: &'a Path,
+        cfg: &'a Config,
+    ) -> Self {
+        static NO_DAYS: BTreeMap<NaiveDate, DayFile> = BTreeMap::new();
+        InstrumentJob {
+            archive,
+            days: archive.days.get(&(sc, inst)).unwrap_or(&NO_DAYS),
+            sc,
+            inst,
+            out,
+            cfg,
+        }
+    }
+}
 
 // What the figures (and other readers of an output tree) use of the chain: the
 // orbits, the stored offsets and tables, and the model refit. The rest is internal
 // (docs/architecture.md, allowed imports).
 pub use plan::plan_orbits;
-pub use products_stage::calibrate_input;
-pub use run_products::{latest_table, read_offsets};
-pub use tables_stage::{fit_model, ModelFit};
+pub use products_day::calibrate_input;
+pub use products_instrument::{latest_table, read_offsets};
+pub use tables_instrument::{fit_model, ModelFit};
 
 use crate::calibrate::CalibrateConfig;
-use crate::io::product::{Format, WriteOptions};
+use crate::io::dataset::{Format, WriteOptions};
+use crate::l1::{Archive, DayFile};
 use crate::offsets::{EstimatorConfig, IntervalConfig};
 use crate::orbit::{OrbitAnchor, OrbitConfig};
 use crate::prelim::PrelimConfig;
 use crate::table::compress::CompressConfig;
 use crate::tempmodel::TempModelConfig;
 use crate::types::Instrument;
+use crate::types::Spacecraft;
+use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// Every parameter that can change a number. Recorded in each product's provenance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

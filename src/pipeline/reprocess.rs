@@ -2,8 +2,8 @@
 //! what is up to date, under a lock on the output tree.
 
 use super::plan::{plan_orbits, OrbitPlan};
-use super::run_products::{run_levels, LevelJob};
-use super::tables_stage::{run_tables_with, TablesOptions};
+use super::products_instrument::{run_levels, LevelJob};
+use super::tables_instrument::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
 use crate::products::Level;
@@ -266,6 +266,14 @@ pub fn reprocess_with(
         // A file that breaks a rule is left out and reported; its day is a gap.
         let (screened, mut input) = super::screen::screen(archive, sc, inst);
         let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        let job = super::InstrumentJob {
+            archive,
+            days,
+            sc,
+            inst,
+            out,
+            cfg,
+        };
         for f in &input.rejected {
             report
                 .errors
@@ -295,12 +303,13 @@ pub fn reprocess_with(
             };
             tell("offsets", 0, 1);
             let t = Instant::now();
-            let oopts = super::run_offsets::OffsetsOptions {
+            let oopts = super::offsets_instrument::OffsetsOptions {
                 orbit_filter: filter.as_deref(),
                 partial: Some(limit),
                 progress: &|d, n| tell("offsets", d, n),
             };
-            let off = super::run_offsets::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
+            let off =
+                super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
             r.times.offsets_s = t.elapsed().as_secs_f64();
             r.orbits = off.summary.orbits;
             r.intervals = off.summary.intervals;
@@ -309,15 +318,10 @@ pub fn reprocess_with(
             r.offsets_written = off.summary.orbits - off.summary.skipped;
             r.notes = off.summary.notes.clone();
             r.preliminary_table = off.preliminary.path.display().to_string();
-            let orbits: Vec<_> = off
-                .plan
-                .orbits
-                .iter()
-                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
-                .collect();
+            let orbits = &off.plan.orbits;
             tell("tables", 0, 1);
             let t = Instant::now();
-            let parents = super::run_offsets::table_parents(
+            let parents = super::offsets_instrument::table_parents(
                 out,
                 sc,
                 inst,
@@ -334,7 +338,7 @@ pub fn reprocess_with(
             // made leaves L2pre alone to the products pass, and the error reported.
             let fitted = (|| -> Result<_, PipelineError> {
                 if let Some(u) =
-                    super::tables_stage::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
+                    super::tables_instrument::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
                 {
                     tell("tables", 1, 1);
                     r.tables_reused = true;
@@ -345,18 +349,7 @@ pub fn reprocess_with(
                     progress: &|d, n| tell("tables", d, n),
                     extra: Some(&off.partial),
                 };
-                let tab = run_tables_with(
-                    days,
-                    sc,
-                    inst,
-                    out,
-                    &plan,
-                    &off.orbits,
-                    &off.prior,
-                    &parents,
-                    cfg,
-                    &topts,
-                )?;
+                let tab = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts)?;
                 r.tables_written = usize::from(tab.written);
                 Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
             })();
@@ -397,27 +390,17 @@ pub fn reprocess_with(
                     });
                 }
             }
-            let per_level = run_levels(
-                archive,
-                sc,
-                inst,
-                &jobs,
-                &orbits,
-                dates,
-                out,
-                cfg,
-                &|d, n| tell("products", d, n),
-            )?;
+            let per_level = run_levels(&job, &jobs, orbits, dates, &|d, n| tell("products", d, n))?;
             r.times.products_s = t.elapsed().as_secs_f64();
-            for (job, v) in jobs.iter().zip(&per_level) {
+            for (lj, v) in jobs.iter().zip(&per_level) {
                 count(&mut r, v);
-                if job.level == Level::L2pre {
+                if lj.level == Level::L2pre {
                     r.days = v.len();
                     r.vectors = v.iter().map(|p| p.samples).sum();
                     input.add_span_warnings(v);
                 }
                 r.accounting.push(super::screen::SampleAccounting::of(
-                    job.level.as_str(),
+                    lj.level.as_str(),
                     &input,
                     v,
                 ));
@@ -437,7 +420,7 @@ pub fn reprocess_with(
     Ok(report)
 }
 
-fn count(r: &mut InstrumentReport, v: &[super::products_stage::DayProduct]) {
+fn count(r: &mut InstrumentReport, v: &[super::products_day::DayProduct]) {
     for p in v {
         if p.skipped {
             r.products_skipped += p.files.len();

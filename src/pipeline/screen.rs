@@ -5,7 +5,7 @@
 //! reported with its errors, so that one bad day never stops the rest of an
 //! archive (nor the neighbours that would read its aux margins).
 
-use super::products_stage::DayProduct;
+use super::products_day::DayProduct;
 use crate::calibrate::FlagCounts;
 use crate::l1::{read_day, read_epoch_range, Archive, L1Error, L1Warning};
 use crate::types::{Instrument, Spacecraft};

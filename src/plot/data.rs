@@ -5,7 +5,9 @@
 use super::{PlotError, PlotRequest};
 use crate::io::calstore::StoredTable;
 use crate::l1::{read_hk, read_prior, read_state, DayFile};
-use crate::pipeline::{fit_model, latest_table, plan_orbits, read_offsets, Config, ModelFit};
+use crate::pipeline::{
+    fit_model, latest_table, plan_orbits, read_offsets, Config, InstrumentJob, ModelFit,
+};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
 use crate::table::TableEval;
 use crate::tempmodel::{thermal, Smoothed};
@@ -161,7 +163,11 @@ impl<'a> InstData<'a> {
 
     /// Refit the temperature model as the tables stage does, and how far its o(t)
     /// lies from the final table on disk (nT; NaN without a final table).
-    pub fn fit(&self, archive: &crate::l1::Archive) -> Result<(ModelFit, f64), PlotError> {
+    pub fn fit(
+        &self,
+        archive: &crate::l1::Archive,
+        products: &std::path::Path,
+    ) -> Result<(ModelFit, f64), PlotError> {
         let prior_file = archive.priors.get(&(self.sc, self.inst)).ok_or_else(|| {
             PlotError::NoData(format!(
                 "no prior calibration for {} {}",
@@ -177,9 +183,15 @@ impl<'a> InstData<'a> {
             .filter(|o| planned.contains(&o.orbit))
             .cloned()
             .collect();
-        let fit = fit_model(
-            self.days, self.sc, self.inst, &plan, &offs, &prior, &self.cfg,
-        )?;
+        let job = InstrumentJob {
+            archive,
+            days: self.days,
+            sc: self.sc,
+            inst: self.inst,
+            out: products,
+            cfg: &self.cfg,
+        };
+        let fit = fit_model(&job, &plan, &offs, &prior)?;
         let dev = match &self.final_table {
             Some(t) => table_deviation(t, &fit),
             None => f64::NAN,
@@ -388,8 +400,8 @@ pub fn product_files(
 
 /// Read the variables of a product day the figures use.
 pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, PlotError> {
-    use crate::io::product::PData;
-    let p = crate::io::product::read_nc(path)?;
+    use crate::io::dataset::PData;
+    let p = crate::io::dataset::read_nc(path)?;
     let bad = |v: &str| {
         PlotError::NoData(format!(
             "{}: variable {v} missing or mistyped",

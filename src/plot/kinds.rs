@@ -333,8 +333,8 @@ fn window_for<'m>(fit: &'m ModelFit, orbits: &[i64]) -> Option<&'m WindowFit> {
     let t_mid = fit
         .orbits
         .iter()
-        .find(|o| o.0 == mid)
-        .map(|o| o.1 / 2 + o.2 / 2)?;
+        .find(|o| o.number == mid)
+        .map(|o| o.start_tt2000_ns / 2 + o.end_tt2000_ns / 2)?;
     fit.model
         .windows
         .iter()
@@ -423,7 +423,7 @@ fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow, eclipse
 
 pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Temperature;
-    let (fit, dev) = d.fit(req.archive)?;
+    let (fit, dev) = d.fit(req.archive, req.products)?;
     let mut notes = d.notes.clone();
     d.check_fit(dev, &mut notes);
     let m = &fit.model;
@@ -509,9 +509,9 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
             for o in fit
                 .orbits
                 .iter()
-                .filter(|o| o.0 >= w.first_orbit && o.0 <= w.last_orbit)
+                .filter(|o| o.number >= w.first_orbit && o.number <= w.last_orbit)
             {
-                let [ta, te] = trajectory(m, axis, o.1, o.2, &|_| 0.0);
+                let [ta, te] = trajectory(m, axis, o.start_tt2000_ns, o.end_tt2000_ns, &|_| 0.0);
                 line(&mut c, &ta, f64::INFINITY, GREEN.stroke_width(2))?;
                 line(&mut c, &te, f64::INFINITY, ORANGE.stroke_width(2))?;
             }
@@ -663,7 +663,7 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
             if has {
                 let r = (|| -> Result<_, PlotError> {
                     let d = InstData::load(req, sc, inst)?;
-                    let (fit, dev) = d.fit(req.archive)?;
+                    let (fit, dev) = d.fit(req.archive, req.products)?;
                     d.check_fit(dev, &mut notes);
                     let sel = d.orbit_numbers(req.orbits.as_deref())?;
                     let w = window_for(&fit, &sel)
@@ -816,7 +816,7 @@ fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Epoch;
-    let (fit, dev) = d.fit(req.archive)?;
+    let (fit, dev) = d.fit(req.archive, req.products)?;
     let mut notes = d.notes.clone();
     d.check_fit(dev, &mut notes);
     let m = &fit.model;

@@ -1,11 +1,11 @@
 //! L2pre and L2 daily products: the calibrated arrays of a day become a
 //! [`Product`] whose names, dims, types and ISTP attributes come from
-//! `schemas/l2.json`. The writers in `io::product` turn it into files.
+//! `schemas/l2.json`. The writers in `io::dataset` turn it into files.
 
 pub mod dynoff;
 
 use crate::io::cdf::CdfValues;
-use crate::io::product::{PData, PVar, Product};
+use crate::io::dataset::{PData, PVar, Product};
 use crate::schema::{self, ProductVarSpec};
 use crate::types::{Instrument, Spacecraft, Version};
 use chrono::{Datelike, NaiveDate};

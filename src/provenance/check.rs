@@ -245,7 +245,7 @@ pub fn parse_record(text: &str) -> Result<Record, ProvenanceError> {
 /// The record embedded in a product or dynamic-offset product file.
 pub fn read_record(path: &Path) -> Result<Record, ProvenanceError> {
     let text =
-        crate::io::product::read_global_text(path, "fgmcal_provenance").ok_or_else(|| {
+        crate::io::dataset::read_global_text(path, "fgmcal_provenance").ok_or_else(|| {
             ProvenanceError::NoRecord {
                 path: path.to_path_buf(),
             }

@@ -229,8 +229,8 @@ pub fn input_ref(root: &Path, path: &Path, data_version: &str) -> std::io::Resul
 }
 
 /// Hash of a product's data variables, independent of the file format.
-pub fn data_hash(p: &crate::io::product::Product) -> String {
-    use crate::io::product::PData;
+pub fn data_hash(p: &crate::io::dataset::Product) -> String {
+    use crate::io::dataset::PData;
     let mut h = Sha256::new();
     for v in &p.vars {
         h.update(v.name.as_bytes());

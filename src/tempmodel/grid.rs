@@ -9,7 +9,7 @@
 //! in t, and only the blend of two windows (a product of two linear functions)
 //! leaves a curvature: |w′·Δo′|·h²/4 for a node spacing h, about 1e-8 nT at
 //! h = 10 s. The tables stage compresses this function, so its L∞ bound at the
-//! nodes holds at every time between them (`pipeline::tables_stage`).
+//! nodes holds at every time between them (`pipeline::tables_instrument`).
 
 use super::TempModel;
 

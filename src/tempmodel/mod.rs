@@ -23,6 +23,7 @@ pub mod steps;
 pub mod synth;
 pub mod thermal;
 
+use crate::types::Orbit;
 use fit::{fit_axis, AxisFit, FitFail, Obs};
 pub use pwlin::PwLinear;
 use serde::{Deserialize, Serialize};
@@ -428,15 +429,21 @@ struct Prepared {
 
 impl Prepared {
     /// Buckets the per-orbit observations into cells split at `splits` (sorted).
-    fn new(orbits: &[(i64, i64, i64)], all: &[Vec<(i64, usize, Obs)>; 2], splits: &[i64]) -> Self {
+    fn new(orbits: &[Orbit], all: &[Vec<(i64, usize, Obs)>; 2], splits: &[i64]) -> Self {
         let mut cells = Vec::new();
         let mut first_cell = Vec::with_capacity(orbits.len() + 1);
         for (k, o) in orbits.iter().enumerate() {
             first_cell.push(cells.len());
-            for &s in splits.iter().filter(|&&s| s > o.1 && s < o.2) {
+            for &s in splits
+                .iter()
+                .filter(|&&s| s > o.start_tt2000_ns && s < o.end_tt2000_ns)
+            {
                 cells.push(Cell { orbit: k, t1: s });
             }
-            cells.push(Cell { orbit: k, t1: o.2 });
+            cells.push(Cell {
+                orbit: k,
+                t1: o.end_tt2000_ns,
+            });
         }
         first_cell.push(cells.len());
         let mut obs = [vec![Vec::new(); cells.len()], vec![Vec::new(); cells.len()]];
@@ -505,7 +512,7 @@ pub fn fit(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
     fit_with_candidates(samples, hk_t, hk_temp, orbits, &[], cfg)
@@ -518,7 +525,7 @@ pub fn fit_auto(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -541,9 +548,9 @@ pub fn fit_auto(
                     .iter()
                     .any(|&x| c >= x - before && c <= x + after)
                     && !m.jumps.iter().any(|j| (j.t - c).abs() < HOUR)
-                    && !orbits
-                        .iter()
-                        .any(|o| (o.1 - c).abs() < HOUR || (o.2 - c).abs() < HOUR)
+                    && !orbits.iter().any(|o| {
+                        (o.start_tt2000_ns - c).abs() < HOUR || (o.end_tt2000_ns - c).abs() < HOUR
+                    })
             })
             .collect();
     if new.is_empty() {
@@ -562,7 +569,7 @@ pub fn fit_with_candidates(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -575,7 +582,7 @@ pub fn fit_with_candidates(
 fn fit_smoothed(
     samples: &[OffsetSample],
     smoothed: Smoothed,
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -583,13 +590,19 @@ fn fit_smoothed(
         return Err(TempModelError::NoOrbits);
     }
     for (i, o) in orbits.iter().enumerate() {
-        if o.2 <= o.1 || (i > 0 && o.1 < orbits[i - 1].2) {
-            return Err(TempModelError::Orbits { orbit: o.0 });
+        if o.end_tt2000_ns <= o.start_tt2000_ns
+            || (i > 0 && o.start_tt2000_ns < orbits[i - 1].end_tt2000_ns)
+        {
+            return Err(TempModelError::Orbits { orbit: o.number });
         }
     }
     let n = orbits.len();
-    let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
-    let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
+    let index: HashMap<i64, usize> = orbits
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (o.number, i))
+        .collect();
+    let starts: Vec<i64> = orbits.iter().map(|o| o.start_tt2000_ns).collect();
 
     // Usable observations per axis, with their orbit index.
     let mut all: [Vec<(i64, usize, Obs)>; 2] = [Vec::new(), Vec::new()];
@@ -598,7 +611,7 @@ fn fit_smoothed(
     for s in samples {
         let k = index.get(&s.orbit).copied().or_else(|| {
             let k = starts.partition_point(|&x| x <= s.t).checked_sub(1)?;
-            (s.t < orbits[k].2).then_some(k)
+            (s.t < orbits[k].end_tt2000_ns).then_some(k)
         });
         let dtdt = if s.dtdt.is_finite() {
             s.dtdt
@@ -661,7 +674,7 @@ fn fit_smoothed(
         let Some(k) = starts.partition_point(|&x| x <= c).checked_sub(1) else {
             continue;
         };
-        if c >= orbits[k].2 {
+        if c >= orbits[k].end_tt2000_ns {
             continue;
         }
         let (a, b) = (
@@ -727,8 +740,8 @@ fn fit_smoothed(
         }
         boundary_tests.push(BoundaryTest {
             t: cells[p].t1,
-            orbit_before: orbits[cells[p].orbit].0,
-            orbit_after: orbits[cells[q].orbit].0,
+            orbit_before: orbits[cells[p].orbit].number,
+            orbit_after: orbits[cells[q].orbit].number,
             d,
             sigma,
             jump,
@@ -763,8 +776,8 @@ fn fit_smoothed(
         }
         jumps.push(Jump {
             t: cells[p].t1,
-            orbit_before: orbits[cells[p].orbit].0,
-            orbit_after: orbits[cells[q].orbit].0,
+            orbit_before: orbits[cells[p].orbit].number,
+            orbit_after: orbits[cells[q].orbit].number,
             d,
             sigma,
         });
@@ -781,12 +794,13 @@ fn fit_smoothed(
         let (lo, hi) = window_range(n, c, block);
         let s0 = seg_of_cell[prep.first_cell[lo]];
         let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
-        let t_centre = orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2;
+        let t_centre =
+            orbits[c].start_tt2000_ns + (orbits[c].end_tt2000_ns - orbits[c].start_tt2000_ns) / 2;
         let drift = cfg.fit_drift.then_some(t_centre);
         let f = match fit_window(&prep, lo, hi, &|k| seg_of_cell[k] - s0, np, drift, cfg) {
             Ok(f) => f,
             Err(_) => {
-                skipped_windows.push(orbits[c].0);
+                skipped_windows.push(orbits[c].number);
                 continue;
             }
         };
@@ -808,8 +822,8 @@ fn fit_smoothed(
             .collect();
         let [f0, f1] = f;
         windows.push(WindowFit {
-            first_orbit: orbits[lo].0,
-            last_orbit: orbits[hi].0,
+            first_orbit: orbits[lo].number,
+            last_orbit: orbits[hi].number,
             t_centre,
             drift: [f0.drift, f1.drift],
             n_used: [f0.n_used, f1.n_used],

@@ -96,7 +96,7 @@ struct Eclipse {
 #[derive(Clone, Debug)]
 pub struct SynthHistory {
     pub cfg: SynthConfig,
-    pub orbits: Vec<(i64, i64, i64)>,
+    pub orbits: Vec<crate::types::Orbit>,
     pub hk_t: Vec<i64>,
     pub hk_temp: Vec<f32>,
     pub samples: Vec<OffsetSample>,
@@ -165,7 +165,7 @@ impl SynthHistory {
     pub fn true_level(&self, axis: usize, t: i64) -> f64 {
         let mut l = self.cfg.drift_per_day[axis] * self.secs(t) / 86400.0;
         for &(p, d) in &self.cfg.jumps {
-            if t >= self.orbits[p].2 {
+            if t >= self.orbits[p].end_tt2000_ns {
                 l += d[axis];
             }
         }
@@ -191,7 +191,7 @@ impl SynthHistory {
             .cfg
             .jumps
             .iter()
-            .map(|&(p, _)| self.orbits[p].2)
+            .map(|&(p, _)| self.orbits[p].end_tt2000_ns)
             .collect();
         for e in &self.eclipses {
             b.push(self.cfg.t0 + (e.t0 * 1e9) as i64);
@@ -217,10 +217,14 @@ impl SynthHistory {
     pub fn generate(cfg: SynthConfig) -> SynthHistory {
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let p_ns = (cfg.period_s * 1e9) as i64;
-        let orbits: Vec<(i64, i64, i64)> = (0..cfg.n_orbits)
+        let orbits: Vec<crate::types::Orbit> = (0..cfg.n_orbits)
             .map(|k| {
                 let s = cfg.t0 + k as i64 * p_ns;
-                (cfg.first_orbit + k as i64, s, s + p_ns)
+                crate::types::Orbit {
+                    number: cfg.first_orbit + k as i64,
+                    start_tt2000_ns: s,
+                    end_tt2000_ns: s + p_ns,
+                }
             })
             .collect();
         let mut h = SynthHistory {
@@ -257,7 +261,8 @@ impl SynthHistory {
         let sm = thermal::smooth(&h.hk_t, &h.hk_temp, &ThermalConfig::default())
             .expect("synthetic housekeeping is valid");
         let std = Normal::new(0.0, 1.0).unwrap();
-        for &(orbit, start, end) in &h.orbits.clone() {
+        for o in h.orbits.clone() {
+            let (orbit, start, end) = (o.number, o.start_tt2000_ns, o.end_tt2000_ns);
             let mut t = start + (cfg.interval_s * 0.5e9) as i64;
             while t < end {
                 let truth = h.true_offset(t);

@@ -95,8 +95,8 @@ pub struct Chain {
     pub archive: fgmcal::l1::Archive,
     pub out: PathBuf,
     pub cfg: fgmcal::pipeline::Config,
-    pub off: fgmcal::pipeline::run_offsets::OffsetsRun,
-    pub tab: fgmcal::pipeline::tables_stage::TablesRun,
+    pub off: fgmcal::pipeline::offsets_instrument::OffsetsRun,
+    pub tab: fgmcal::pipeline::tables_instrument::TablesRun,
     pub truth: Truth,
 }
 
@@ -107,8 +107,8 @@ pub fn run_chain(tag: &str) -> Chain {
     let out = super::tmpdir(tag);
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
     let mut cfg = fgmcal::pipeline::Config::default();
-    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
-    let off = fgmcal::pipeline::run_offsets::run_offsets(
+    cfg.products.formats = vec![fgmcal::io::dataset::Format::Nc];
+    let off = fgmcal::pipeline::offsets_instrument::run_offsets(
         &archive,
         sc,
         inst,
@@ -118,17 +118,13 @@ pub fn run_chain(tag: &str) -> Chain {
         &|_, _| {},
     )
     .unwrap();
-    let days = &archive.days[&(sc, inst)];
-    let tab = fgmcal::pipeline::tables_stage::run_tables(
-        days,
-        sc,
-        inst,
-        &out,
+    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);
+    let tab = fgmcal::pipeline::tables_instrument::run_tables(
+        &job,
         &off.plan,
         &off.orbits,
         &off.prior,
         std::slice::from_ref(&off.prior_ref),
-        &cfg,
     )
     .unwrap();
     let truth = load(&root, "mms1", "afg");

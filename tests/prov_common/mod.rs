@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use fgmcal::catalogue::Catalogue;
-use fgmcal::io::product::Format;
+use fgmcal::io::dataset::Format;
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::reprocess::reprocess;
 use fgmcal::pipeline::Config;

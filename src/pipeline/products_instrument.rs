@@ -1,10 +1,10 @@
 //! Product runs over an archive: every day of an instrument with one table, days
 //! in parallel; and the look-ups the CLI needs (latest table, offsets on disk).
 
-use super::products_stage::{day_products, DayProduct, ProductInputs};
-use super::{Config, PipelineError};
+use super::products_day::{day_products, DayProduct, ProductInputs};
+use super::{InstrumentJob, PipelineError};
 use crate::io::calstore::{self, StoredTable};
-use crate::l1::Archive;
+use crate::orbit::Orbit;
 use crate::products::dynoff::{self, OrbitOffsets};
 use crate::products::Level;
 use crate::provenance::{self, InputRef};
@@ -49,7 +49,7 @@ pub fn read_offsets(
     for f in files {
         out.push(dynoff::read(&f)?);
         refs.push(
-            provenance::input_ref(root, &f, super::run_offsets::OFFSETS_VERSION)
+            provenance::input_ref(root, &f, super::offsets_instrument::OFFSETS_VERSION)
                 .map_err(|e| crate::io::IoError::io(&f, e))?,
         );
     }
@@ -58,56 +58,25 @@ pub fn read_offsets(
 }
 
 /// Write the products of every day of (sc, inst) with `table`.
-#[allow(clippy::too_many_arguments)]
 pub fn run_products(
-    archive: &Archive,
-    sc: Spacecraft,
-    inst: Instrument,
-    level: Level,
-    table: &StoredTable,
-    table_parents: &[InputRef],
-    orbits: &[(i64, i64, i64)],
-    out: &Path,
-    cfg: &Config,
+    job: &InstrumentJob,
+    level: &LevelJob,
+    orbits: &[Orbit],
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<DayProduct>, PipelineError> {
-    run_products_in(
-        archive,
-        sc,
-        inst,
-        level,
-        table,
-        table_parents,
-        orbits,
-        None,
-        out,
-        cfg,
-        progress,
-    )
+    run_products_in(job, level, orbits, None, progress)
 }
 
 /// [`run_products`] for the days in `dates` (inclusive) only; the neighbouring days
 /// still lend their aux margins.
-#[allow(clippy::too_many_arguments)]
 pub fn run_products_in(
-    archive: &Archive,
-    sc: Spacecraft,
-    inst: Instrument,
-    level: Level,
-    table: &StoredTable,
-    table_parents: &[InputRef],
-    orbits: &[(i64, i64, i64)],
+    job: &InstrumentJob,
+    level: &LevelJob,
+    orbits: &[Orbit],
     dates: Option<(NaiveDate, NaiveDate)>,
-    out: &Path,
-    cfg: &Config,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<DayProduct>, PipelineError> {
-    let job = LevelJob {
-        level,
-        table,
-        table_parents,
-    };
-    let mut v = run_levels(archive, sc, inst, &[job], orbits, dates, out, cfg, progress)?;
+    let mut v = run_levels(job, std::slice::from_ref(level), orbits, dates, progress)?;
     Ok(v.pop().unwrap_or_default())
 }
 
@@ -122,23 +91,18 @@ pub struct LevelJob<'a> {
 
 /// The products of every day of (sc, inst) in `dates` at each level of `jobs`, in
 /// one pass: each day's L1 is read and despun once for all levels
-/// (`products_stage::day_products`). The products of each level, by day.
-#[allow(clippy::too_many_arguments)]
+/// (`products_day::day_products`). The products of each level, by day.
 pub fn run_levels(
-    archive: &Archive,
-    sc: Spacecraft,
-    inst: Instrument,
+    job: &InstrumentJob,
     jobs: &[LevelJob],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     dates: Option<(NaiveDate, NaiveDate)>,
-    out: &Path,
-    cfg: &Config,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<Vec<DayProduct>>, PipelineError> {
-    let days = archive
-        .days
-        .get(&(sc, inst))
-        .ok_or_else(|| PipelineError::Plan(format!("no L1 files for {sc} {inst}")))?;
+    let (archive, days, sc, inst) = (job.archive, job.days, job.sc, job.inst);
+    if !archive.days.contains_key(&(sc, inst)) {
+        return Err(PipelineError::Plan(format!("no L1 files for {sc} {inst}")));
+    }
     let dates: Vec<_> = days
         .keys()
         .copied()
@@ -156,8 +120,8 @@ pub fn run_levels(
                 .map_or(i64::MAX, |t| t.0);
             let day_orbits: Vec<i64> = orbits
                 .iter()
-                .filter(|o| o.1 < t1 && o.2 > t0)
-                .map(|o| o.0)
+                .filter(|o| o.start_tt2000_ns < t1 && o.end_tt2000_ns > t0)
+                .map(|o| o.number)
                 .collect();
             let inputs: Vec<ProductInputs> = jobs
                 .iter()
@@ -170,7 +134,7 @@ pub fn run_levels(
                 .collect();
             let levels: Vec<(Level, &ProductInputs)> =
                 jobs.iter().map(|j| j.level).zip(inputs.iter()).collect();
-            let r = day_products(days, d, sc, inst, &levels, out, cfg);
+            let r = day_products(job, d, &levels);
             progress(
                 done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
                 n,

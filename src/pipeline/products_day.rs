@@ -1,19 +1,18 @@
 //! Products: one UTC day of one instrument calibrated with a table, written as
 //! L2pre or L2 in every configured format, with its provenance embedded.
 
-use super::{Config, PipelineError};
+use super::{Config, InstrumentJob, PipelineError};
 use crate::calibrate::{self, CalibrateInput};
 use crate::io::calstore::StoredTable;
-use crate::io::product::{self, Format};
-use crate::l1::{load_span, DayFile, L1Span};
+use crate::io::dataset::{self, Format};
+use crate::l1::{load_span, L1Span};
 use crate::products::{self, DayData, Level, ProductId, ProductMeta};
 use crate::provenance::{self, InputRef, Record, TableRef};
 use crate::table::TableEval;
 use crate::tempmodel::thermal;
 use crate::time::Tt2000;
-use crate::types::{Instrument, Spacecraft, Version};
+use crate::types::Version;
 use chrono::NaiveDate;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// X of the products' X.Y.Z: the product format generation.
@@ -99,18 +98,13 @@ fn fill_nan(v: &mut [[f32; 4]]) {
 }
 
 /// Calibrate one day and write its product in every format of `cfg`.
-#[allow(clippy::too_many_arguments)]
 pub fn day_product(
-    days: &BTreeMap<NaiveDate, DayFile>,
+    job: &InstrumentJob,
     date: NaiveDate,
-    sc: Spacecraft,
-    inst: Instrument,
     level: Level,
-    out: &Path,
     inputs: &ProductInputs,
-    cfg: &Config,
 ) -> Result<Option<DayProduct>, PipelineError> {
-    let mut v = day_products(days, date, sc, inst, &[(level, inputs)], out, cfg)?;
+    let mut v = day_products(job, date, &[(level, inputs)])?;
     Ok(v.pop().flatten())
 }
 
@@ -128,14 +122,11 @@ struct LevelPlan {
 /// files equal those [`day_product`] writes for it alone. None where the day has
 /// no L1 file.
 pub fn day_products(
-    days: &BTreeMap<NaiveDate, DayFile>,
+    job: &InstrumentJob,
     date: NaiveDate,
-    sc: Spacecraft,
-    inst: Instrument,
     levels: &[(Level, &ProductInputs)],
-    out: &Path,
-    cfg: &Config,
 ) -> Result<Vec<Option<DayProduct>>, PipelineError> {
+    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
     let ctx = || format!("{sc} {inst} {date}");
     let (Ok(t0), Some(Ok(t1))) = (
         Tt2000::from_date(date),
@@ -187,11 +178,11 @@ pub fn day_products(
             // Skip a product whose embedded record says it is up to date.
             let current = |p: &PathBuf| -> Option<Record> {
                 // A damaged file (CDF checksum) is rewritten whatever its record says.
-                if !product::intact(p) {
+                if !dataset::intact(p) {
                     return None;
                 }
                 let r: Record =
-                    serde_json::from_str(&product::read_global_text(p, "fgmcal_provenance")?)
+                    serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?)
                         .ok()?;
                 let same = r.inputs == l1_inputs
                     && r.tables.first().map(|t| &t.sha256) == Some(&table.sha256)
@@ -429,7 +420,7 @@ fn write_level(
     for fmt in &cfg.products.formats {
         let path = id.path(out, fmt.ext());
         supersede(out, id, *fmt)?;
-        product::write(&path, &p, *fmt, &cfg.products.write)?;
+        dataset::write(&path, &p, *fmt, &cfg.products.write)?;
     }
     Ok(record)
 }

@@ -1,9 +1,9 @@
 //! Stages 1 and 2 for one instrument: dynamic offsets of every orbit (parallel
 //! over orbits) and the preliminary, orbit-constant table.
 
-use super::offsets_stage::{orbit_offsets, reason_name};
+use super::offsets_orbit::{orbit_offsets, reason_name};
 use super::plan::{plan_orbits, OrbitPlan};
-use super::{Config, PipelineError};
+use super::{Config, InstrumentJob, PipelineError};
 use crate::io::calstore::{self, StoredTable};
 use crate::l1::{read_prior, Archive, DayCache};
 use crate::prelim;
@@ -76,7 +76,7 @@ pub struct OffsetsOptions<'a> {
     /// Keep only the listed orbits.
     pub orbit_filter: Option<&'a [i64]>,
     /// Also the partial orbits at the ends of the span with this sample limit (as
-    /// `tables_stage::TablesOptions::limit`), from the same read of L1.
+    /// `tables_instrument::TablesOptions::limit`), from the same read of L1.
     pub partial: Option<Option<(i64, i64)>>,
     /// (orbits done, orbits total).
     pub progress: &'a (dyn Fn(u64, u64) + Sync),
@@ -122,25 +122,21 @@ pub fn run_offsets_with(
         plan.orbits.retain(|o| f.contains(&o.number));
     }
     let parts = match opts.partial {
-        Some(limit) => super::tables_stage::partial_orbits(days, &plan, limit)?,
+        Some(limit) => super::tables_instrument::partial_orbits(days, &plan, limit)?,
         None => Vec::new(),
     };
-    let (orbits, partial, skipped) = orbit_offsets_of(
+    let job = InstrumentJob {
         archive,
         days,
         sc,
         inst,
         out,
         cfg,
-        &plan.orbits,
-        &parts,
-        &prior,
-        &prior_ref,
-        progress,
-    )?;
+    };
+    let (orbits, partial, skipped) =
+        orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
-    let (stored, values) =
-        preliminary_table(days, sc, inst, out, cfg, &plan, &orbits, &prior, &prior_ref)?;
+    let (stored, values) = preliminary_table(&job, &plan, &orbits, &prior, &prior_ref)?;
     let mut summary = OffsetsSummary {
         spacecraft: sc.to_string(),
         instrument: inst.to_string(),
@@ -180,20 +176,16 @@ pub fn run_offsets_with(
 /// offsets task of `fgmcal plan` runs this on its block of orbits. Returns the
 /// whole orbits' offsets in orbit order, the partial ones, and how many products
 /// were up to date.
-#[allow(clippy::too_many_arguments)]
 pub fn orbit_offsets_of(
-    archive: &Archive,
-    days: &BTreeMap<chrono::NaiveDate, crate::l1::DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
-    out: &Path,
-    cfg: &Config,
+    job: &InstrumentJob,
     whole: &[crate::orbit::Orbit],
     parts: &[crate::orbit::Orbit],
     prior: &CalTable,
     prior_ref: &InputRef,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<(Vec<OrbitOffsets>, Vec<OrbitOffsets>, usize), PipelineError> {
+    let (archive, days, sc, inst, out, cfg) =
+        (job.archive, job.days, job.sc, job.inst, job.out, job.cfg);
     // Whole orbits (written) and partial ones (kept in memory), in time order so
     // that consecutive ones share their boundary day through the cache.
     let mut jobs: Vec<(&crate::orbit::Orbit, bool)> = whole
@@ -320,18 +312,14 @@ pub fn load_prior(
 /// dynamic offsets `orbits` (in orbit order). The same table whether the offsets
 /// are in memory (`reprocess`) or read back from their products (the tables task
 /// of `fgmcal plan`).
-#[allow(clippy::too_many_arguments)]
 pub fn preliminary_table(
-    days: &BTreeMap<chrono::NaiveDate, crate::l1::DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
-    out: &Path,
-    cfg: &Config,
+    job: &InstrumentJob,
     plan: &OrbitPlan,
     orbits: &[OrbitOffsets],
     prior: &CalTable,
     prior_ref: &InputRef,
 ) -> Result<(StoredTable, Vec<prelim::OrbitConstant>), PipelineError> {
+    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
     let prior_o = prior
         .rows_of(crate::types::FieldRange::Low)

@@ -1,5 +1,6 @@
-//! The product layer: one in-memory model of a product file, written by the
-//! NetCDF-4, HDF5 and CDF writers alike. Attribute values carry their CDF type
+//! Datasets: one format-neutral, in-memory model of a file (variables and
+//! attributes, [`Product`]), written by the NetCDF-4, HDF5 and CDF writers alike.
+//! What goes into an L2 product is `crate::products`; how it is stored is here. Attribute values carry their CDF type
 //! ([`CdfValues`]), so FILLVAL, VALIDMIN and VALIDMAX keep the variable's own type
 //! in every format.
 

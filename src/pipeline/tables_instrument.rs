@@ -1,9 +1,9 @@
 //! Stages 3–4 for one instrument: the temperature model fitted to the dynamic
 //! offsets, mapped to every low-range sample, compressed into the final table.
 
-use super::offsets_stage::orbit_offsets;
+use super::offsets_orbit::orbit_offsets;
 use super::plan::OrbitPlan;
-use super::{Config, PipelineError};
+use super::{Config, InstrumentJob, PipelineError};
 use crate::io::calstore::{self, StoredTable};
 use crate::l1::{read_epoch_range, read_hk, read_sun, AuxFilter, DayFile};
 use crate::orbit::Orbit;
@@ -170,26 +170,19 @@ pub struct TablesOptions<'a> {
     pub extra: Option<&'a [OrbitOffsets]>,
 }
 
-#[allow(clippy::too_many_arguments)]
 pub fn run_tables(
-    days: &BTreeMap<NaiveDate, DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
-    out: &Path,
+    job: &InstrumentJob,
     plan: &OrbitPlan,
     offsets: &[OrbitOffsets],
     prior: &CalTable,
     parents: &[InputRef],
-    cfg: &Config,
 ) -> Result<TablesRun, PipelineError> {
     let opts = TablesOptions {
         limit: None,
         progress: &|_, _| {},
         extra: None,
     };
-    run_tables_with(
-        days, sc, inst, out, plan, offsets, prior, parents, cfg, &opts,
-    )
+    run_tables_with(job, plan, offsets, prior, parents, &opts)
 }
 
 /// The days whose files can hold samples in [a, b) (all samples lie inside their
@@ -296,19 +289,15 @@ fn day_bounds(d: NaiveDate) -> (i64, i64) {
 /// sample times: the archive is read a day at a time, twice (compression, then the
 /// deviation check and per-orbit figures); only the housekeeping T_S (10 s cadence)
 /// and the dynamic offsets of the span are held whole.
-#[allow(clippy::too_many_arguments)]
 pub fn run_tables_with(
-    days: &BTreeMap<NaiveDate, DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
-    out: &Path,
+    job: &InstrumentJob,
     plan: &OrbitPlan,
     offsets: &[OrbitOffsets],
     prior: &CalTable,
     parents: &[InputRef],
-    cfg: &Config,
     opts: &TablesOptions,
 ) -> Result<TablesRun, PipelineError> {
+    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
@@ -317,9 +306,7 @@ pub fn run_tables_with(
         orbits,
         extra,
         ..
-    } = fit_model_in(
-        days, sc, inst, plan, offsets, prior, cfg, opts.limit, opts.extra,
-    )?;
+    } = fit_model_in(job, plan, offsets, prior, opts.limit, opts.extra)?;
     // Forced breaks: every jump; a branch switch only where o(t) really steps there
     // (the onset and recovery terms make it nearly continuous; a step the tolerance
     // can absorb costs fewer rows than a break's two).
@@ -371,7 +358,8 @@ pub fn run_tables_with(
     // (samples, eclipse samples, max deviation) per orbit.
     let acc: Vec<(u64, u64, f64)> = orbits
         .iter()
-        .map(|&(_, a, b)| {
+        .map(|o| {
+            let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
             let i0 = pt.partition_point(|&t| t < a);
             let i1 = pt.partition_point(|&t| t < b);
             let dev = if i1 > i0 {
@@ -418,17 +406,17 @@ pub fn run_tables_with(
         })
         .collect();
     rows.extend(prior.rows_of(FieldRange::High).cloned());
-    let first = orbits.first().map_or(0, |o| o.0);
-    let last = orbits.last().map_or(0, |o| o.0);
+    let first = orbits.first().map_or(0, |o| o.number);
+    let last = orbits.last().map_or(0, |o| o.number);
     // Per-orbit figures: rows starting in the orbit, the deviation at its samples.
     let per_orbit: Vec<OrbitTableStats> = orbits
         .iter()
         .zip(&acc)
-        .map(|(&(n, a, b), &(ns, ne, dev))| OrbitTableStats {
-            orbit: n,
-            rows: knots.iter().filter(|k| k.t >= a && k.t < b).count(),
+        .map(|(o, &(ns, ne, dev))| OrbitTableStats {
+            orbit: o.number,
+            rows: knots.iter().filter(|k| o.contains(k.t)).count(),
             max_deviation_nt: dev,
-            jumps: model.jumps.iter().filter(|j| j.t >= a && j.t < b).count(),
+            jumps: model.jumps.iter().filter(|j| o.contains(j.t)).count(),
             eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
         })
         .collect();
@@ -477,8 +465,8 @@ pub struct ModelFit {
     /// Low-range sample times of the whole archive, sorted: filled by [`fit_model`]
     /// only (the tables stage streams them a day at a time instead).
     pub epoch: Vec<i64>,
-    /// (orbit number, start, end): the plan's orbits and the partial end orbits.
-    pub orbits: Vec<(i64, i64, i64)>,
+    /// The plan's orbits and the partial end orbits.
+    pub orbits: Vec<Orbit>,
     /// Dynamic offsets of the partial orbits at the archive ends (not on disk).
     pub extra: Vec<OrbitOffsets>,
     /// Housekeeping T_S of the span, one sample per time.
@@ -489,16 +477,13 @@ pub struct ModelFit {
 /// Fit the temperature model of the whole archive (stage 3), with its low-range
 /// sample times, for the figures.
 pub fn fit_model(
-    days: &BTreeMap<NaiveDate, DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
+    job: &InstrumentJob,
     plan: &OrbitPlan,
     offsets: &[OrbitOffsets],
     prior: &CalTable,
-    cfg: &Config,
 ) -> Result<ModelFit, PipelineError> {
-    let mut f = fit_model_in(days, sc, inst, plan, offsets, prior, cfg, None, None)?;
-    for d in days.values() {
+    let mut f = fit_model_in(job, plan, offsets, prior, None, None)?;
+    for d in job.days.values() {
         f.epoch.extend(low_epochs(d, i64::MIN, i64::MAX)?);
     }
     f.epoch.sort_unstable();
@@ -555,18 +540,15 @@ pub fn partial_orbits(
 
 /// The model fit on the samples in `limit` (None: the whole archive and its partial
 /// end orbits).
-#[allow(clippy::too_many_arguments)]
 fn fit_model_in(
-    days: &BTreeMap<NaiveDate, DayFile>,
-    sc: Spacecraft,
-    inst: Instrument,
+    job: &InstrumentJob,
     plan: &OrbitPlan,
     offsets: &[OrbitOffsets],
     prior: &CalTable,
-    cfg: &Config,
     limit: Option<(i64, i64)>,
     given_extra: Option<&[OrbitOffsets]>,
 ) -> Result<ModelFit, PipelineError> {
+    let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
     const DAY_NS: i64 = 86_400_000_000_000;
@@ -643,10 +625,7 @@ fn fit_model_in(
     let hk_t: Vec<i64> = idx.iter().map(|&i| hk_t[i]).collect();
     let hk_v: Vec<f32> = idx.iter().map(|&i| hk_v[i]).collect();
     drop(idx);
-    let orbits: Vec<(i64, i64, i64)> = all_orbits
-        .iter()
-        .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
-        .collect();
+    let orbits = all_orbits;
     let model = tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, &candidates, &cfg.tempmodel)
         .map_err(|e| PipelineError::TempModel {
         context: ctx(),
