@@ -31,20 +31,25 @@ fn dynamic_offsets_and_original_method_against_truth() {
 
     // Per-interval error of good intervals in quiet conditions.
     let mut err = Vec::new();
+    // Signed error per sensor axis: a bias hides in the median of |error|.
+    let mut bias = [0.0f64; 2];
     let (mut in1, mut in2, mut n) = (0usize, 0usize, 0usize);
     for r in rows
         .iter()
         .filter(|r| r.good && t.active_fraction(r.t_start, r.t_end) == 0.0)
     {
         let o = t.mean_offsets(r.t_start, r.t_end);
-        for ((est, tru), sig) in r.o.iter().zip(o).zip(r.sigma) {
+        for (a, ((est, tru), sig)) in r.o.iter().zip(o).zip(r.sigma).enumerate() {
             let e = est - tru;
+            bias[a] += e;
             err.push(e.abs());
             n += 1;
             in1 += usize::from(e.abs() <= sig);
             in2 += usize::from(e.abs() <= 2.0 * sig);
         }
     }
+    let bias = bias.map(|b| b / (n / 2) as f64 * 1e3);
+    println!("mean signed error: O1 {:+.2} pT, O2 {:+.2} pT", bias[0], bias[1]);
     let med = percentile(&mut err.clone(), 0.5) * 1e3;
     let p95 = percentile(&mut err, 0.95) * 1e3;
     let (f1, f2) = (in1 as f64 / n as f64, in2 as f64 / n as f64);
@@ -57,6 +62,12 @@ fn dynamic_offsets_and_original_method_against_truth() {
     // About 1.5x the measured median 5.25 pT and 95th percentile 15.18 pT.
     assert!(n >= 1000, "only {n} quiet good interval components");
     assert!(med <= 8.0, "median {med} pT");
+    // Measured -0.08 and -0.39 pT (standard error about 0.3 pT): a bias of a
+    // fraction of the 10 pT goal fails, where the median bound lets 7 pT through.
+    assert!(
+        bias.iter().all(|b| b.abs() <= 0.6),
+        "mean signed error {bias:?} pT"
+    );
     assert!(p95 <= 23.0, "95th percentile {p95} pT");
     assert!(
         (0.55..=0.82).contains(&f1) && (0.88..=0.99).contains(&f2),
