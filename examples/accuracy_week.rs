@@ -11,6 +11,7 @@ use fgmcal::pipeline::Config;
 use fgmcal::pipeline::InstrumentJob;
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, SimConfig};
 use fgmcal::table::TableEval;
+use fgmcal::time::Tt2000;
 use fgmcal::types::FieldRange;
 use std::path::PathBuf;
 
@@ -96,8 +97,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 {
                     continue;
                 }
-                let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x))
-                else {
+                let (Some(a), Some(b)) = (
+                    fin.at(FieldRange::Low, Tt2000(x)),
+                    pre.at(FieldRange::Low, Tt2000(x)),
+                ) else {
                     continue;
                 };
                 let dist = ev

@@ -5,6 +5,7 @@
 use fgmcal::table::compress::{compress, max_deviation, CompressConfig};
 use fgmcal::tempmodel::synth::{EShape, SynthConfig, SynthHistory};
 use fgmcal::tempmodel::{fit, thermal, TempModelConfig};
+use fgmcal::time::Tt2000;
 use std::time::Instant;
 
 fn main() {
@@ -97,7 +98,7 @@ fn main() {
     println!(
         "fit: {:?}; {} windows; o(t) vs truth at {} interval times × 2 axes: rms {:.1} pT, p99 {:.1} pT, max {:.1} pT (at orbit phase {:.3}, eclipse {})",
         dt_fit, m.windows.len(), ts.len(), rms * 1e3, p99 * 1e3, err.last().unwrap() * 1e3,
-        ((worst.1 - h.orbits[0].start_tt2000_ns) as f64 / (h.cfg.period_s * 1e9)), m.is_eclipse(worst.1)
+        ((worst.1 - h.orbits[0].start_tt2000_ns) as f64 / (h.cfg.period_s * 1e9)), m.is_eclipse(Tt2000(worst.1))
     );
     for j in &m.jumps {
         println!(
@@ -145,8 +146,8 @@ fn main() {
             .find(|o| o.start_tt2000_ns > wpair[0].t_centre)
             .unwrap()
             .start_tt2000_ns;
-        let temp = m.smoothed.temp_at(tb);
-        let (ecl, seg) = (m.is_eclipse(tb), m.segment_at(tb));
+        let temp = m.smoothed.temp_at(Tt2000(tb));
+        let (ecl, seg) = (m.is_eclipse(Tt2000(tb)), m.segment_at(Tt2000(tb)));
         for ax in 0..2 {
             let d = wpair[1].value(ax, tb, temp, ecl, seg) - wpair[0].value(ax, tb, temp, ecl, seg);
             naive = naive.max(d.abs());

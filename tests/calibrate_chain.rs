@@ -207,7 +207,7 @@ fn twelve_parameter_inverse_recovers_omb() {
         (FieldRange::Low, params_low()),
         (FieldRange::High, params_high()),
     ] {
-        let cal = eval.at(range, t0()).unwrap();
+        let cal = eval.at(range, Tt2000(t0())).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for _ in 0..10_000 {
             let b = [
@@ -243,7 +243,10 @@ fn linear_offsets_are_interpolated() {
     let mut truth = pa;
     truth.o = [1.5, -1.0, 0.5];
     let b = [100.0, -50.0, 20.0];
-    let back = calibrate_sample(&eval.at(FieldRange::Low, t).unwrap(), truth.forward(b));
+    let back = calibrate_sample(
+        &eval.at(FieldRange::Low, Tt2000(t)).unwrap(),
+        truth.forward(b),
+    );
     for k in 0..3 {
         assert!((back[k] - b[k]).abs() < 1e-11);
     }

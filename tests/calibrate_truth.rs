@@ -236,7 +236,7 @@ fn sensor_model_matches_an_independent_implementation_of_the_contract() {
         };
         // The matrix, of the rows fgmcal parsed.
         for (name, fr) in [("low", FieldRange::Low), ("high", FieldRange::High)] {
-            let m = eval.row_params(fr, t0).unwrap().matrix();
+            let m = eval.row_params(fr, Tt2000(t0)).unwrap().matrix();
             for i in 0..3 {
                 let want = f64s(&py["matrix"][name][i]);
                 for j in 0..3 {
@@ -272,10 +272,10 @@ fn sensor_model_matches_an_independent_implementation_of_the_contract() {
             let want_dmpa = f64s(&py["samples"][i]["b_dmpa"]);
             let scale = norm(&want_omb);
             // f64: the calibration of one sample as `calibrate` does it.
-            let cal = eval.at(fr, epoch[i]).unwrap();
+            let cal = eval.at(fr, Tt2000(epoch[i])).unwrap();
             let omb = calibrate::calibrate_sample(&cal, b);
             // The simulator's forward model of the contract's B_OMB gives the reading back.
-            let p = eval.row_params(fr, epoch[i]).unwrap();
+            let p = eval.row_params(fr, Tt2000(epoch[i])).unwrap();
             let fwd = p.forward([want_omb[0], want_omb[1], want_omb[2]]);
             for c in 0..3 {
                 let d = (omb[c] - want_omb[c]).abs() / scale;
@@ -352,7 +352,7 @@ fn omb(p: CalParams, b: [f64; 3]) -> [f64; 3] {
         rows,
     })
     .unwrap();
-    let cal = eval.at(FieldRange::High, 1).unwrap();
+    let cal = eval.at(FieldRange::High, Tt2000(1)).unwrap();
     calibrate::calibrate_sample(&cal, b)
 }
 

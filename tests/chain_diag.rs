@@ -4,6 +4,7 @@
 mod common;
 
 use common::truth;
+use fgmcal::time::Tt2000;
 
 /// RMS for the printout; NaN for an empty category (this test only prints).
 fn rms(x: &[f64]) -> f64 {
@@ -96,7 +97,7 @@ fn diagnostics() {
         let c = cat(ht[i]);
         errs[c].push(e1[i] - ho[i][0]);
         errs[c].push(e2[i] - ho[i][1]);
-        terr[c].push(m.smoothed.temp_at(ht[i]) - htemp[i]);
+        terr[c].push(m.smoothed.temp_at(Tt2000(ht[i])) - htemp[i]);
         hval[c].push(ho[i][0] - ha[i][0]);
     }
     for c in 0..7 {
@@ -121,7 +122,7 @@ fn diagnostics() {
             }
             let tr = t.mean_offsets(r.t_start, r.t_end);
             let c = cat(r.t_center);
-            let mv = m.eval_at(r.t_center);
+            let mv = m.eval_at(Tt2000(r.t_center));
             for k in 0..2 {
                 ds[c].push(r.o[k] - tr[k]);
                 ms[c].push(mv[k] - tr[k]);

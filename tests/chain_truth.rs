@@ -9,6 +9,7 @@ use fgmcal::io::dataset::{read_nc, PData};
 use fgmcal::pipeline::products_instrument::run_products;
 use fgmcal::products::Level;
 use fgmcal::table::TableEval;
+use fgmcal::time::Tt2000;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 
 /// Fewest sample components (ROI, low range) and 15-min blocks the bounds may rest
@@ -104,7 +105,10 @@ fn final_table_and_l2_against_truth() {
         if t.range[i] != 0 || !in_roi(x) {
             continue;
         }
-        let (Some(a), Some(b)) = (fin.at(FieldRange::Low, x), pre.at(FieldRange::Low, x)) else {
+        let (Some(a), Some(b)) = (
+            fin.at(FieldRange::Low, Tt2000(x)),
+            pre.at(FieldRange::Low, Tt2000(x)),
+        ) else {
             continue;
         };
         for k in 0..2 {

@@ -49,7 +49,10 @@ fn dynamic_offsets_and_original_method_against_truth() {
         }
     }
     let bias = bias.map(|b| b / (n / 2) as f64 * 1e3);
-    println!("mean signed error: O1 {:+.2} pT, O2 {:+.2} pT", bias[0], bias[1]);
+    println!(
+        "mean signed error: O1 {:+.2} pT, O2 {:+.2} pT",
+        bias[0], bias[1]
+    );
     let med = percentile(&mut err.clone(), 0.5) * 1e3;
     let p95 = percentile(&mut err, 0.95) * 1e3;
     let (f1, f2) = (in1 as f64 / n as f64, in2 as f64 / n as f64);

@@ -6,6 +6,7 @@ mod common;
 
 use fgmcal::l1::read_epoch_range;
 use fgmcal::table::TableEval;
+use fgmcal::time::Tt2000;
 use fgmcal::types::FieldRange;
 
 #[test]
@@ -34,7 +35,7 @@ fn final_table_holds_at_every_low_range_sample() {
             );
             continue;
         }
-        let o = eval.at(FieldRange::Low, t).unwrap().o;
+        let o = eval.at(FieldRange::Low, Tt2000(t)).unwrap().o;
         n += 1;
         dev_grid = dev_grid.max((o[0] - g1[i]).abs()).max((o[1] - g2[i]).abs());
         dev_exact = dev_exact

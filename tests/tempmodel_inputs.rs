@@ -1,6 +1,7 @@
 //! The temperature model on awkward inputs: no panics, typed errors.
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
 use fgmcal::tempmodel::{fit, TempModelConfig, TempModelError};
+use fgmcal::time::Tt2000;
 
 fn small(n_orbits: usize, eclipses: bool) -> SynthHistory {
     let mut c = SynthConfig {
@@ -109,14 +110,14 @@ fn single_orbit_without_eclipse_and_junk_samples() {
     );
     assert!(worst < 0.03);
     // Far outside the housekeeping: NaN, not a panic.
-    assert!(m.eval_at(h.orbits[0].end_tt2000_ns + 30 * 86_400_000_000_000)[0].is_nan());
+    assert!(m.eval_at(Tt2000(h.orbits[0].end_tt2000_ns + 30 * 86_400_000_000_000))[0].is_nan());
 }
 
 #[test]
 fn no_housekeeping_gives_nan_not_panic() {
     let h = small(2, true);
     let m = fit(&h.samples, &[], &[], &h.orbits, &TempModelConfig::default()).unwrap();
-    assert!(m.eval_at(h.samples[10].t)[0].is_nan());
+    assert!(m.eval_at(Tt2000(h.samples[10].t))[0].is_nan());
     assert!(m.smoothed.stretches.is_empty() && m.breaks().is_empty());
 }
 

@@ -20,7 +20,7 @@ pub use spin::{dmpa_to_omb, omb_to_dmpa, spin_phase, SpinCursor, SpinPhase};
 
 use crate::sensor::{mat_vec, Vec3};
 use crate::table::TableEval;
-use crate::time::TimeError;
+use crate::time::{TimeError, Tt2000};
 use crate::types::FieldRange;
 use rayon::prelude::*;
 
@@ -375,7 +375,7 @@ fn run_chunk(ctx: &Ctx, start: usize, outs: &mut [Out]) -> Result<(), CalibrateE
         let mut angle: Option<(f64, f64)> = None;
         for (eval, o) in ctx.evals.iter().zip(outs.iter_mut()) {
             let mut f = f0;
-            let Some(cal) = eval.at(range, t) else {
+            let Some(cal) = eval.at(range, Tt2000(t)) else {
                 o.flags[j] = f | flag::NO_CALIBRATION;
                 continue;
             };

@@ -103,7 +103,7 @@ pub fn orbit_offsets(
         .zip(&span.range)
         .map(|((&t, b), &r)| {
             let range = FieldRange::from_code(r).unwrap_or(FieldRange::High);
-            match eval.at(range, t) {
+            match eval.at(range, Tt2000(t)) {
                 Some(c) if b.iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite()) => {
                     let d = [
                         b[0] as f64 - c.o[0],
@@ -157,7 +157,7 @@ pub fn orbit_offsets(
             good: false,
             reason: iv.reason.as_ref().map_or(0, reason_code),
             temp_sensor: mean_temp(&therm, ts, te),
-            dtemp_dt: therm.dtdt_at(centres[k]),
+            dtemp_dt: therm.dtdt_at(Tt2000(centres[k])),
             orbit: orbit.number,
             roi: info[k].in_roi,
             range,
@@ -177,7 +177,7 @@ pub fn orbit_offsets(
                 (Some(r), _) => row.reason = reason_code(r),
                 (None, Some(fit)) => {
                     let r = FieldRange::from_code(range).unwrap_or(FieldRange::Low);
-                    match eval.row_params(r, centres[k]) {
+                    match eval.row_params(r, Tt2000(centres[k])) {
                         Some(p) => {
                             let so = offsets::to_sensor_offsets(fit, &p.matrix(), p.o[0], p.o[1])
                                 .map_err(off_err)?;
@@ -228,7 +228,7 @@ fn mean_temp(th: &thermal::Smoothed, t0: i64, t1: i64) -> f64 {
         .filter(|x| x.is_finite())
         .collect();
     if v.is_empty() {
-        th.temp_at(t0 / 2 + t1 / 2)
+        th.temp_at(Tt2000(t0 / 2 + t1 / 2))
     } else {
         v.iter().sum::<f64>() / v.len() as f64
     }

@@ -237,7 +237,7 @@ fn table_deviation(t: &StoredTable, fit: &ModelFit) -> f64 {
     let [o1, o2] = fit.model.eval(&fit.epoch);
     let mut m: f64 = 0.0;
     for (k, &x) in fit.epoch.iter().enumerate() {
-        if let (Some(c), true) = (eval.at(FieldRange::Low, x), o1[k].is_finite()) {
+        if let (Some(c), true) = (eval.at(FieldRange::Low, Tt2000(x)), o1[k].is_finite()) {
             m = m.max((c.o[0] - o1[k]).abs()).max((c.o[1] - o2[k]).abs());
         }
     }

@@ -67,7 +67,7 @@ fn is_eclipse(r: &IntervalRow, d: &InstData) -> bool {
     let dtdt = if r.dtemp_dt.is_finite() {
         r.dtemp_dt
     } else {
-        d.smoothed.dtdt_at(r.t_center)
+        d.smoothed.dtdt_at(Tt2000(r.t_center))
     };
     dtdt < d.cfg.tempmodel.thermal.dtdt_threshold
 }
@@ -253,7 +253,10 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 ts.sort_unstable();
                 let pts: Vec<(f64, f64)> = ts
                     .iter()
-                    .filter_map(|&t| e.at(FieldRange::Low, t).map(|x| (ax.x(t), x.o[axis])))
+                    .filter_map(|&t| {
+                        e.at(FieldRange::Low, Tt2000(t))
+                            .map(|x| (ax.x(t), x.o[axis]))
+                    })
                     .collect();
                 line(&mut c, &pts, f64::INFINITY, GREEN.stroke_width(2))?;
             }
@@ -353,7 +356,7 @@ fn window_rows<'r>(d: &'r InstData, fit: &'r ModelFit, w: &WindowFit) -> Vec<&'r
 
 /// The window's level and drift at t (what the normalisation removes).
 fn level_at(m: &TempModel, w: &WindowFit, axis: usize, t: i64) -> f64 {
-    w.level(axis, t, m.segment_at(t))
+    w.level(axis, t, m.segment_at(Tt2000(t)))
 }
 
 /// Temperature grid over [a, b].
@@ -395,8 +398,8 @@ fn trajectory(
     let mut out = [Vec::new(), Vec::new()];
     let nan = (f64::NAN, f64::NAN);
     for (k, &t) in grid.iter().enumerate() {
-        let p = (m.smoothed.temp_at(t), ev[axis][k] - norm(t));
-        let e = usize::from(m.is_eclipse(t));
+        let p = (m.smoothed.temp_at(Tt2000(t)), ev[axis][k] - norm(t));
+        let e = usize::from(m.is_eclipse(Tt2000(t)));
         out[e].push(p);
         out[1 - e].push(nan);
     }
@@ -407,9 +410,9 @@ fn trajectory(
 /// eclipse on the ambient branch, onset on the eclipse branch).
 fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow, eclipse: bool) -> f64 {
     let seg = m
-        .segment_at(r.t_center)
+        .segment_at(Tt2000(r.t_center))
         .min(w.levels.len().saturating_sub(1));
-    let rec = m.switch_time(r.t_center, eclipse);
+    let rec = m.switch_time(Tt2000(r.t_center), eclipse);
     let with = w.value_rec(axis, r.t_center, r.temp_sensor, eclipse, rec, seg);
     let without = w.value(axis, r.t_center, r.temp_sensor, eclipse, seg);
     if (with - without).is_finite() {
@@ -495,7 +498,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
             )?;
             // The adiabatic curve of the centre orbit's level, far from any switch.
             let seg_c = m
-                .segment_at(w.t_centre)
+                .segment_at(Tt2000(w.t_centre))
                 .min(w.levels.len().saturating_sub(1));
             let lv_c = w.levels.get(seg_c).map_or(0.0, |l| l[axis]);
             let ta: Vec<f64> = rows.iter().map(|r| r.temp_sensor).collect();
@@ -543,7 +546,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
                 panels.push(panel(&c, &cap, true));
                 continue;
             };
-            let seg_before = m.segment_at(j.t - 1);
+            let seg_before = m.segment_at(Tt2000(j.t - 1));
             let lv_before = wj.levels.get(seg_before).map_or(0.0, |l| l[axis]);
             let next_jump = m
                 .jumps
@@ -1030,7 +1033,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     } else {
         truth.iter().map(|x| x.0).collect()
     };
-    let at = |e: &TableEval, t: i64| e.at(FieldRange::Low, t).map(|c| [c.o[0], c.o[1]]);
+    let at = |e: &TableEval, t: i64| e.at(FieldRange::Low, Tt2000(t)).map(|c| [c.o[0], c.o[1]]);
     let rows: Vec<&IntervalRow> = d.rows(&orbits).filter(|r| r.good).collect();
     let fin_rows: Vec<(i64, f64, f64)> = data::low_rows(fin)
         .into_iter()

@@ -138,7 +138,8 @@ impl TableEval {
     }
 
     /// The calibration of a sample of `range` at `t`; None before the first row.
-    pub fn at(&self, range: FieldRange, t: i64) -> Option<SampleCal> {
+    pub fn at(&self, range: FieldRange, t: Tt2000) -> Option<SampleCal> {
+        let t = t.0;
         let r = &self.ranges[range.code() as usize];
         let k = r.times.partition_point(|&x| x <= t).checked_sub(1)?;
         let p = &r.params[k];
@@ -154,7 +155,8 @@ impl TableEval {
     }
 
     /// The parameters of the row in force (step semantics for every parameter).
-    pub fn row_params(&self, range: FieldRange, t: i64) -> Option<&CalParams> {
+    pub fn row_params(&self, range: FieldRange, t: Tt2000) -> Option<&CalParams> {
+        let t = t.0;
         let r = &self.ranges[range.code() as usize];
         let k = r.times.partition_point(|&x| x <= t).checked_sub(1)?;
         Some(&r.params[k])
@@ -187,16 +189,25 @@ mod tests {
             ],
         };
         let e = TableEval::new(&t).unwrap();
-        assert!(e.at(FieldRange::Low, -1).is_none());
-        let c = e.at(FieldRange::Low, 25).unwrap();
+        assert!(e.at(FieldRange::Low, Tt2000(-1)).is_none());
+        let c = e.at(FieldRange::Low, Tt2000(25)).unwrap();
         assert_eq!(c.o, [0.25, 0.5, 0.5]);
         // Gains step: the row of t=0 holds until t=100.
-        assert_eq!(e.row_params(FieldRange::Low, 99).unwrap().g[0], 1.0);
-        assert_eq!(e.at(FieldRange::Low, 150).unwrap().o, [1.0, -1.0, 0.5]);
-        assert_eq!(e.at(FieldRange::High, 50).unwrap().o, [5.0, 5.0, 0.5]);
+        assert_eq!(e.row_params(FieldRange::Low, Tt2000(99)).unwrap().g[0], 1.0);
+        assert_eq!(
+            e.at(FieldRange::Low, Tt2000(150)).unwrap().o,
+            [1.0, -1.0, 0.5]
+        );
+        assert_eq!(
+            e.at(FieldRange::High, Tt2000(50)).unwrap().o,
+            [5.0, 5.0, 0.5]
+        );
         t.header[0].1 = "step".into();
         let e = TableEval::new(&t).unwrap();
-        assert_eq!(e.at(FieldRange::Low, 99).unwrap().o, [0.0, 1.0, 0.5]);
+        assert_eq!(
+            e.at(FieldRange::Low, Tt2000(99)).unwrap().o,
+            [0.0, 1.0, 0.5]
+        );
         t.header[0].1 = "cubic".into();
         assert!(TableEval::new(&t).is_err());
     }

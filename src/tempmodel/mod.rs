@@ -23,6 +23,7 @@ pub mod steps;
 pub mod synth;
 pub mod thermal;
 
+use crate::time::Tt2000;
 use crate::types::Orbit;
 use fit::{fit_axis, AxisFit, FitFail, Obs};
 pub use pwlin::PwLinear;
@@ -616,7 +617,7 @@ fn fit_smoothed(
         let dtdt = if s.dtdt.is_finite() {
             s.dtdt
         } else {
-            smoothed.dtdt_at(s.t)
+            smoothed.dtdt_at(Tt2000(s.t))
         };
         let (Some(k), true, true, true) = (k, s.good, s.temp.is_finite(), dtdt.is_finite()) else {
             n_unusable += 1;
@@ -870,8 +871,8 @@ struct EvalCursor {
 
 impl TempModel {
     /// The segment (number of jumps at or before t) of time t.
-    pub fn segment_at(&self, t: i64) -> usize {
-        self.jumps.iter().filter(|j| j.t <= t).count()
+    pub fn segment_at(&self, t: Tt2000) -> usize {
+        self.jumps.iter().filter(|j| j.t <= t.0).count()
     }
 
     /// One seam per eclipse edge where the raw model steps; each ramp stays within
@@ -962,15 +963,16 @@ impl TempModel {
     }
 
     /// o1, o2 at one time.
-    pub fn eval_at(&self, t: i64) -> [f64; 2] {
-        let r = self.eval(&[t]);
+    pub fn eval_at(&self, t: Tt2000) -> [f64; 2] {
+        let r = self.eval(&[t.0]);
         [r[0][0], r[1][0]]
     }
 
     /// The time a sample's switch-transient term takes, as the fit computes it: s since
     /// the start of the last eclipse stretch for an eclipse-branch sample, since its end
     /// otherwise (NaN: no stretch before t).
-    pub fn switch_time(&self, t: i64, eclipse: bool) -> f64 {
+    pub fn switch_time(&self, t: Tt2000, eclipse: bool) -> f64 {
+        let t = t.0;
         if eclipse {
             since_entry(&self.smoothed.stretches, t)
         } else {
@@ -979,7 +981,8 @@ impl TempModel {
     }
 
     /// Whether the time mapping uses the eclipse branch at `t`.
-    pub fn is_eclipse(&self, t: i64) -> bool {
+    pub fn is_eclipse(&self, t: Tt2000) -> bool {
+        let t = t.0;
         let k = self.smoothed.stretches.partition_point(|s| s.0 <= t);
         k > 0 && t < self.smoothed.stretches[k - 1].1
     }

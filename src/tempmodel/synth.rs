@@ -281,8 +281,8 @@ impl SynthHistory {
                     orbit,
                     o,
                     sigma,
-                    temp: sm.temp_at(t),
-                    dtdt: sm.dtdt_at(t),
+                    temp: sm.temp_at(crate::time::Tt2000(t)),
+                    dtdt: sm.dtdt_at(crate::time::Tt2000(t)),
                     good,
                     roi: false,
                 });

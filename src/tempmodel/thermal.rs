@@ -21,6 +21,7 @@
 //! Between housekeeping samples both are interpolated linearly; across a gap longer
 //! than `max_gap_s`, or beyond the ends by more than `max_gap_s`, they are NaN.
 
+use crate::time::Tt2000;
 use serde::{Deserialize, Serialize};
 
 const NS: f64 = 1e9;
@@ -299,16 +300,16 @@ impl Smoothed {
     }
 
     /// Smoothed T_S at any time (NaN where not covered).
-    pub fn temp_at(&self, t: i64) -> f64 {
-        match Cursor::default().locate(&self.t, t, self.max_gap_ns) {
+    pub fn temp_at(&self, t: Tt2000) -> f64 {
+        match Cursor::default().locate(&self.t, t.0, self.max_gap_ns) {
             Some((i, w)) => lerp(&self.t_s, i, w),
             None => f64::NAN,
         }
     }
 
     /// Smoothed dT_S/dt at any time (NaN where not covered).
-    pub fn dtdt_at(&self, t: i64) -> f64 {
-        match Cursor::default().locate(&self.t, t, self.max_gap_ns) {
+    pub fn dtdt_at(&self, t: Tt2000) -> f64 {
+        match Cursor::default().locate(&self.t, t.0, self.max_gap_ns) {
             Some((i, w)) => lerp(&self.dtdt, i, w),
             None => f64::NAN,
         }
@@ -392,8 +393,8 @@ mod tests {
             assert!((d + 0.001).abs() < 1e-6, "{d}");
             assert!(v.is_finite());
         }
-        assert!((s.temp_at(t[50] + 5_000_000_000) - (20.0 - 0.505)).abs() < 1e-4);
-        assert!(s.temp_at(t[199] + 10_000 * 1_000_000_000).is_nan());
+        assert!((s.temp_at(Tt2000(t[50] + 5_000_000_000)) - (20.0 - 0.505)).abs() < 1e-4);
+        assert!(s.temp_at(Tt2000(t[199] + 10_000 * 1_000_000_000)).is_nan());
         let st = s.find_stretches(-0.0005, 600.0);
         assert_eq!(st.len(), 1);
     }
@@ -410,7 +411,7 @@ mod tests {
             Err(ThermalError::NotSorted { index: 1 })
         ));
         let s = smooth(&[], &[], &c).unwrap();
-        assert!(s.temp_at(0).is_nan());
+        assert!(s.temp_at(Tt2000(0)).is_nan());
         assert!(s.find_stretches(-0.0005, 600.0).is_empty());
         let s = smooth(&[0, 1, 2], &[f32::NAN, 1.0, f32::NAN], &c).unwrap();
         assert_eq!(s.t, vec![1]);
