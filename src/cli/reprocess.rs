@@ -414,7 +414,7 @@ fn run_pool(
         from: a.from,
         to: a.to,
         removed_temp_files: removed,
-        threads: procs * threads,
+        threads,
         ..Default::default()
     };
     for ((sc, inst), r) in reports {
@@ -503,8 +503,21 @@ pub fn run(a: Args) -> i32 {
     let procs = jobs.min(pairs.len());
     let bars = Bars::new();
     let r = if a.worker_of.is_none() && procs > 1 {
-        // Threads beyond one per worker go to the workers.
-        let threads = (jobs / procs).max(1);
+        // The instruments that also write L2 take about twice as long: they start
+        // first, so that the run does not end on one of them alone.
+        let mut pairs = pairs;
+        pairs.sort_by_key(|&(_, i)| i != cfg.products.survey_instrument);
+        // Where every instrument has a worker from the start, the run ends on
+        // the slowest alone: each worker then gets twice its share of the threads
+        // (at most all), so that the last ones keep the cores busy. Twice, not
+        // all: each thread holds a day in flight. With more instruments than
+        // workers the queue keeps the cores busy on its own.
+        let share = (jobs / procs).max(1);
+        let threads = if pairs.len() <= procs {
+            (2 * share).min(jobs)
+        } else {
+            share
+        };
         run_pool(&a, pairs, procs, threads, &bars)
     } else {
         let _ = rayon::ThreadPoolBuilder::new()
