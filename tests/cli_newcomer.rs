@@ -98,26 +98,10 @@ fn a_wrong_root_names_the_files_it_ignored() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
-/// Four days of the test archive: every one carries fill values in b_123.
-fn four_days(root: &Path) -> PathBuf {
-    let src = common::truth::testdata().join("l1");
-    let l1 = root.join("l1");
-    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
-    std::fs::create_dir_all(l1.join(rel)).unwrap();
-    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
-    for d in 1..=4 {
-        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
-        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
-    }
-    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
-    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
-    l1
-}
-
 #[test]
 fn warnings_are_summarised_and_stages_print_lines_without_a_terminal() {
     let root = common::tmpdir("newcomer-report");
-    let l1 = four_days(&root);
+    let l1 = common::four_days(&root);
     let out = root.join("out");
     let (l1s, outs) = (l1.to_str().unwrap(), out.to_str().unwrap());
     // Output captured: stderr is a pipe, not a terminal.

@@ -174,26 +174,10 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     );
 }
 
-/// A four-day subset of the committed archive under `root/l1`: one instrument.
-fn four_days(root: &Path) -> PathBuf {
-    let src = common::truth::testdata().join("l1");
-    let l1 = root.join("l1");
-    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
-    std::fs::create_dir_all(l1.join(rel)).unwrap();
-    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
-    for d in 1..=4 {
-        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
-        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
-    }
-    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
-    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
-    l1
-}
-
 #[test]
 fn killed_run_resumes_to_the_same_bytes() {
     let root = common::tmpdir("kill");
-    let l1 = four_days(&root);
+    let l1 = common::four_days(&root);
     kill_and_resume(&root, &l1, 16);
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -203,7 +187,7 @@ fn killed_run_resumes_to_the_same_bytes() {
 #[test]
 fn a_second_concurrent_run_is_refused() {
     let root = common::tmpdir("lock2");
-    let l1 = four_days(&root);
+    let l1 = common::four_days(&root);
     let out = root.join("out");
     let mut first = cmd(&l1, &out)
         .stdout(Stdio::null())

@@ -87,6 +87,22 @@ pub fn good_day() -> L1Day {
     }
 }
 
+/// A four-day subset of the committed archive under `root/l1`: one instrument.
+pub fn four_days(root: &Path) -> PathBuf {
+    let src = truth::testdata().join("l1");
+    let l1 = root.join("l1");
+    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
+    std::fs::create_dir_all(l1.join(rel)).unwrap();
+    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
+    for d in 1..=4 {
+        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
+        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
+    }
+    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
+    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+    l1
+}
+
 /// Every file under `dir` (links followed), sorted by path; nothing for a missing
 /// directory. The one tree walk of the tests.
 pub fn files_under(dir: &Path) -> Vec<PathBuf> {
