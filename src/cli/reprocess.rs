@@ -237,16 +237,15 @@ pub(crate) fn print_report(r: &Report) {
 /// is shown whole, a kind met in several is counted. Each warning goes to the log
 /// (`--log info`); `--json` carries them all.
 fn warning_summary(ws: &[fgmcal::l1::L1Warning]) -> Vec<String> {
-    let mut kinds: Vec<(String, &str, Vec<&fgmcal::l1::L1Warning>)> = Vec::new();
+    let mut kinds: Vec<(fgmcal::l1::WarnRule, &str, Vec<&fgmcal::l1::L1Warning>)> = Vec::new();
     for w in ws {
         tracing::info!("{w}");
-        let rule = serde_json::to_value(w.rule)
-            .ok()
-            .and_then(|v| v.as_str().map(String::from))
-            .unwrap_or_default();
-        match kinds.iter_mut().find(|k| k.0 == rule && k.1 == w.variable) {
+        match kinds
+            .iter_mut()
+            .find(|k| k.0 == w.rule && k.1 == w.variable)
+        {
             Some(k) => k.2.push(w),
-            None => kinds.push((rule, &w.variable, vec![w])),
+            None => kinds.push((w.rule, &w.variable, vec![w])),
         }
     }
     kinds
@@ -254,7 +253,8 @@ fn warning_summary(ws: &[fgmcal::l1::L1Warning]) -> Vec<String> {
         .map(|(rule, var, v)| match v[..] {
             [one] => one.to_string(),
             _ => format!(
-                "{var}: {rule} in {} files ({} to {}; each in --json, or with --log info)",
+                "{var}: {} in {} files ({} to {}; each in --json, or with --log info)",
+                rule.name(),
                 v.len(),
                 file_name(&v[0].file),
                 file_name(&v[v.len() - 1].file)

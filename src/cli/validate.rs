@@ -79,14 +79,12 @@ pub fn run(a: Args) -> i32 {
     for p in &a.paths {
         if p.is_dir() {
             match Archive::scan(p) {
-                Ok(ar) if ar.n_days() == 0 && ar.priors.is_empty() => {
-                    // Nothing under the root to validate: a wrong root, not a pass.
-                    if let Err(e) = ar.require_days() {
-                        eprintln!("error: {e}");
-                    }
-                    return 2;
-                }
                 Ok(ar) => {
+                    // Nothing under the root to validate: a wrong root, not a pass.
+                    if let (true, Err(e)) = (ar.priors.is_empty(), ar.require_days()) {
+                        eprintln!("error: {e}");
+                        return 2;
+                    }
                     targets.extend(ar.priors.values().map(|d| d.path.clone()));
                     for days in ar.days.values() {
                         targets.extend(days.values().map(|d| d.path.clone()));

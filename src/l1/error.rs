@@ -215,6 +215,16 @@ pub enum WarnRule {
     SupersededVersion,
 }
 
+impl WarnRule {
+    /// The rule's name, as in `--json` (snake_case).
+    pub fn name(self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default()
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct L1Warning {
     pub file: PathBuf,
@@ -225,15 +235,12 @@ pub struct L1Warning {
 
 impl fmt::Display for L1Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let r = serde_json::to_value(self.rule)
-            .ok()
-            .and_then(|v| v.as_str().map(String::from))
-            .unwrap_or_default();
         write!(
             f,
-            "{}: {}: {r}: {}",
+            "{}: {}: {}: {}",
             self.file.display(),
             self.variable,
+            self.rule.name(),
             self.detail
         )
     }
