@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build test-slurm
 
 all: build
 
@@ -69,6 +69,13 @@ testdata: release
 	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 9 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 0.5 --rate-fast 1 --deflate 9
 	$(BIN) validate testdata/sim1x/l1
 
+# The test archive on a private single-node Slurm cluster (root, Debian 12): a
+# cluster run compared byte for byte with `reprocess`, and the fault cases
+# (scancel, SIGKILL, bad input, a lost node). Installs slurm and munge from Debian;
+# scripts/test-slurm.sh, docs/cluster.md.
+test-slurm: release
+	timeout 600 bash scripts/test-slurm.sh $(BIN)
+
 clean:
 	$(CARGO) clean
 	rm -rf build
@@ -84,12 +91,13 @@ bench-cdf: release venv
 	$(CARGO) run --release --example cdf_l1_bench -- $(BENCH_L1)/sim/l1/mms1/afg/srvy/l1/2016/07/mms1_afg_srvy_l1_20160702_v1.0.0.nc $(BENCH_L1)/cdf 5
 	$(PY) tests/python/bench_cdf_l1_cdflib.py $(BENCH_L1)/cdf/gzip1/mms1_afg_srvy_l1_20160702_v1.0.0.cdf 3
 
-# Reprocessing throughput, peak RSS, 1 vs 2 threads, the nccopy I/O floor, 4 vs 8
-# days, on a simulated Phase 1X week of all 8 instruments at 8/16 S/s, cached under
-# BENCH_CACHE (not a test; figures in docs/bench.md).
+# Throughput and memory against real alternatives in one run: the nccopy and read
+# floors, reprocess on 1 and 2 threads, the tables chain against the NumPy script,
+# peak RSS for 7, 28 and 365 days; simulated archives cached under BENCH_CACHE (not a
+# test; scripts/bench.sh, figures in docs/bench.md).
 BENCH_CACHE ?= $(HOME)/.cache/fgmcal/bench
-bench: release
-	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench.sh $(BIN)
+bench: release venv
+	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) bash scripts/bench.sh $(BIN)
 
 # Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
 accuracy: release

@@ -13,16 +13,17 @@
 //! ACC_TEMPMODEL (JSON) sets temperature-model parameters.
 
 use chrono::NaiveDate;
-use fgmcal::io::product::{read_nc, Format, PData};
+use fgmcal::io::dataset::{read_nc, Format, PData};
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::run_products::run_products;
-use fgmcal::pipeline::tables_stage::run_tables;
-use fgmcal::pipeline::Config;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
+use fgmcal::pipeline::products_instrument::{run_products, LevelJob};
+use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
 use fgmcal::table::compress::{compress, CompressConfig};
 use fgmcal::table::TableEval;
+use fgmcal::time::Tt2000;
 use fgmcal::types::FieldRange;
 use std::path::{Path, PathBuf};
 
@@ -125,16 +126,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let out = dir.join(format!("out-{s}-{i}"));
         let _ = std::fs::remove_dir_all(&out);
         let off = run_offsets(&archive, s, i, &out, &cfg, None, &|_, _| {})?;
+        let job = InstrumentJob::new(&archive, s, i, &out, &cfg);
         let tab = run_tables(
-            days,
-            s,
-            i,
-            &out,
+            &job,
             &off.plan,
             &off.orbits,
             &off.prior,
             std::slice::from_ref(&off.prior_ref),
-            &cfg,
         )?;
         let fin = TableEval::new(&tab.table.table)?;
         let tdir = dir.join("sim/truth").join(s.to_string()).join(i.as_str());
@@ -175,7 +173,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if tr[k] != 0 {
                 continue;
             }
-            let Some(c) = fin.at(FieldRange::Low, x) else {
+            let Some(c) = fin.at(FieldRange::Low, Tt2000(x)) else {
                 continue;
             };
             let e = [c.o[0] - to[k][0], c.o[1] - to[k][1]];
@@ -332,18 +330,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         // L2 with the final table: the spin tone of L2 − truth per ROI hour.
-        run_products(
-            &archive,
-            s,
-            i,
-            Level::L2,
-            &tab.table,
-            &[],
-            &[],
-            &out,
-            &cfg,
-            &|_, _| {},
-        )?;
+        let lj = LevelJob {
+            level: Level::L2,
+            table: &tab.table,
+            table_parents: &[],
+        };
+        run_products(&job, &lj, &[], &|_, _| {})?;
         let pulses: Vec<i64> = {
             let mut v = Vec::new();
             for d in days.values() {
@@ -418,7 +410,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if tr[k] != 0 || !roi(tt[k]) {
                 continue;
             }
-            if let Some(c) = fin.at(FieldRange::Low, tt[k]) {
+            if let Some(c) = fin.at(FieldRange::Low, Tt2000(tt[k])) {
                 e[0] += c.o[0] - to[k][0];
                 e[1] += c.o[1] - to[k][1];
                 ne += 1;

@@ -13,9 +13,10 @@
 //! The raw figure is printed too.
 
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::run_offsets::run_offsets;
-use fgmcal::pipeline::tables_stage::fit_model;
+use fgmcal::pipeline::offsets_instrument::run_offsets;
+use fgmcal::pipeline::tables_instrument::fit_model;
 use fgmcal::pipeline::Config;
+use fgmcal::pipeline::InstrumentJob;
 use fgmcal::sim::{read_events, read_truth_day};
 use std::path::{Path, PathBuf};
 
@@ -40,10 +41,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let only: Option<Vec<String>> = a.get(2).map(|s| s.split(',').map(String::from).collect());
     let archive = Archive::scan(&dir.join("sim/l1"))?;
     let mut cfg = Config::default();
-    cfg.products.formats = vec![fgmcal::io::product::Format::Nc];
+    cfg.products.formats = vec![fgmcal::io::dataset::Format::Nc];
     println!("orbit held out: rms of o(t) − truth (pT) less the orbit's mean, sunlit ROI and eclipse + 30 min after exit, fitted with / without the orbit");
     let mut total = [(0.0, 0usize); 4];
-    for (&(s, i), days) in &archive.days {
+    for &(s, i) in archive.days.keys() {
         if only
             .as_ref()
             .is_some_and(|o| !o.contains(&format!("{s}:{i}")))
@@ -115,13 +116,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             out
         };
-        let full = fit_model(days, s, i, &off.plan, &off.orbits, &off.prior, &cfg)?;
+        let job = InstrumentJob::new(&archive, s, i, &out, &cfg);
+        let full = fit_model(&job, &off.plan, &off.orbits, &off.prior)?;
         for (n, o) in off.plan.orbits.iter().enumerate() {
             let mut held: Vec<_> = off.orbits.clone();
             for x in held.iter_mut().filter(|x| x.orbit == o.number) {
                 x.rows.clear();
             }
-            let Ok(m) = fit_model(days, s, i, &off.plan, &held, &off.prior, &cfg) else {
+            let Ok(m) = fit_model(&job, &off.plan, &held, &off.prior) else {
                 println!("{s} {i} orbit {}: no fit without it", o.number);
                 continue;
             };

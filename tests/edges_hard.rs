@@ -32,7 +32,7 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
         if truth.range[k] != 0 {
             continue;
         }
-        let Some(row) = table.at(FieldRange::Low, x) else {
+        let Some(row) = table.at(FieldRange::Low, fgmcal::time::Tt2000(x)) else {
             continue;
         };
         let e = [

@@ -17,6 +17,7 @@
 //! Refused days make the same archive as a gap, so their reprocess runs start
 //! from one gap run's output tree and must find everything up to date.
 
+mod common;
 mod corpus;
 mod spawn;
 
@@ -36,8 +37,10 @@ const DAYS: [&str; 4] = ["20160701", "20160702", "20160703", "20160704"];
 const BAD: &str = "20160703";
 /// Good days whose L2pre must be identical to the clean run whatever the bad day holds.
 const STRICT_L2PRE: [&str; 1] = ["20160701"];
-/// Largest change of a good day's L2 DMPA field when the bad day changes the fit.
-const L2_TOLERANCE_NT: f64 = 0.5;
+/// Largest change of a good day's L2 DMPA field when the bad day changes the fit:
+/// about 1.5x the largest measured, 0.162 nT (the gap run, 20160704, the day after
+/// the refused one; printed per case with --nocapture).
+const L2_TOLERANCE_NT: f64 = 0.25;
 const VALIDATE_TIMEOUT: Duration = Duration::from_secs(120);
 const REPROCESS_TIMEOUT: Duration = Duration::from_secs(400);
 const WORKERS: usize = 3;
@@ -145,29 +148,15 @@ fn link_or_copy(from: &Path, to: &Path) {
 }
 
 fn copy_tree(from: &Path, to: &Path) {
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let p = e.path();
-        let q = to.join(e.file_name());
-        if p.is_dir() {
-            copy_tree(&p, &q);
-        } else {
-            std::fs::create_dir_all(to).unwrap();
-            std::fs::copy(&p, &q).unwrap();
-        }
+    for p in common::files_under(from) {
+        let q = to.join(p.strip_prefix(from).unwrap());
+        std::fs::create_dir_all(q.parent().unwrap()).unwrap();
+        std::fs::copy(&p, &q).unwrap();
     }
 }
 
 fn files(d: &Path, v: &mut Vec<PathBuf>) {
-    if let Ok(rd) = std::fs::read_dir(d) {
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                files(&p, v);
-            } else {
-                v.push(p);
-            }
-        }
-    }
+    v.extend(common::files_under(d));
 }
 
 /// No temporary file of `io::atomic` (`.<name>.<pid>.tmp`) and no lock left behind.
@@ -176,7 +165,7 @@ fn no_partial(out: &Path) -> Result<(), String> {
     files(out, &mut v);
     for p in v {
         let n = p.file_name().unwrap().to_string_lossy();
-        if (n.starts_with('.') && n.ends_with(".tmp")) || n == ".fgmcal.lock" {
+        if fgmcal::io::atomic::is_temp_name(&n) {
             return Err(format!("PARTIAL: {} left in the output tree", p.display()));
         }
     }
@@ -206,8 +195,8 @@ struct Prod {
 }
 
 fn read_prod(path: &Path) -> Prod {
-    use fgmcal::io::product::PData;
-    let p = fgmcal::io::product::read_nc(path).unwrap();
+    use fgmcal::io::dataset::PData;
+    let p = fgmcal::io::dataset::read_nc(path).unwrap();
     let record: Record =
         serde_json::from_str(&p.global_text("fgmcal_provenance").unwrap()).unwrap();
     let find = |suffix: &str| {
@@ -253,16 +242,23 @@ fn products(out: &Path) -> BTreeMap<(String, String), Prod> {
     m
 }
 
+/// Largest |ΔB| over the values both products hold; infinite if the times differ
+/// or no value is in both (nothing compared is no evidence of "the same").
 fn max_diff(a: &Prod, b: &Prod) -> f64 {
     if a.epoch != b.epoch {
         return f64::INFINITY;
     }
-    a.dmpa
+    let d: Vec<f64> = a
+        .dmpa
         .iter()
         .zip(&b.dmpa)
-        .filter(|(x, y)| **x > -1e30 && **y > -1e30)
+        .filter(|(x, y)| **x > -1e30 && **y > -1e30 && x.is_finite() && y.is_finite())
         .map(|(x, y)| (*x as f64 - *y as f64).abs())
-        .fold(0.0, f64::max)
+        .collect();
+    if d.is_empty() {
+        return f64::INFINITY;
+    }
+    d.into_iter().fold(0.0, f64::max)
 }
 
 /// The good days' products of `out` against the clean run (module doc).
@@ -302,6 +298,7 @@ fn same_good_days(
         }
         if level == "l2" {
             let d = max_diff(p, b);
+            println!("{what}: L2 {date} moved by {d:.4} nT from the clean run");
             if d > L2_TOLERANCE_NT && std::env::var_os("FGMCAL_CORPUS_KEEP").is_some() {
                 for (k, (x, y)) in p.dmpa.iter().zip(&b.dmpa).enumerate() {
                     if *x > -1e30 && *y > -1e30 && (x - y).abs() as f64 > L2_TOLERANCE_NT {
@@ -1000,9 +997,9 @@ fn damaged_outputs() {
     assert!(r.code == Some(1) && named, "changed table: {}", j["errors"]);
     assert_eq!(j["instruments"][0]["products_written"], 0);
     no_partial(&out).unwrap();
-    // Restored, all is up to date again; a stale lock of a dead process is taken over.
+    // Restored, all is up to date again; a lock file left by a dead process is no lock.
     std::fs::write(&table, &text).unwrap();
-    std::fs::write(out.join(".fgmcal.lock"), "999999999\n").unwrap();
+    std::fs::write(out.join(fgmcal::io::lock::LOCK_NAME), "999999999\n").unwrap();
     let r = reprocess_fmt(&root, &out, "nc,cdf").unwrap();
     ok(&r, 0, "restored");
     println!("damaged outputs: {n_damage} products, 1 offsets product, 1 table, 1 stale lock");

@@ -1,6 +1,7 @@
 //! A reprocess killed part-way (SIGKILL, after some products exist) and run again
-//! gives the same bytes as an uninterrupted run, and leaves no temporary file, no
-//! lock and no partial product; a further run has nothing to do and says so.
+//! at once gives the same bytes as an uninterrupted run, and leaves no temporary
+//! file and no partial product; its lock was released with the process. A further
+//! run has nothing to do and says so. Two runs at once: one is refused.
 
 mod common;
 mod spawn;
@@ -10,31 +11,20 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use fgmcal::io::lock::{OutLock, LOCK_NAME};
+
 const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
 
-fn files(d: &Path, root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-    for e in std::fs::read_dir(d).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            files(&p, root, out);
-        } else if p
-            .file_name()
-            .is_some_and(|n| n.to_string_lossy().starts_with("catalogue.sqlite"))
-        {
-            // The catalogue records its runs; it is compared by what it says (below).
-        } else {
-            out.insert(
-                p.strip_prefix(root).unwrap().to_path_buf(),
-                std::fs::read(&p).unwrap(),
-            );
-        }
-    }
+/// Every file but the catalogue (compared by what it says, below) and the lock.
+fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
+    out.extend(common::contents_under(root, |rel| {
+        let n = rel.to_string_lossy();
+        !n.starts_with("catalogue.sqlite") && n != LOCK_NAME
+    }));
 }
 
-/// The temporary name `io::atomic` gives: `.<name>.<pid>.tmp`.
 fn is_temp(p: &Path) -> bool {
-    let n = p.file_name().unwrap().to_string_lossy();
-    n.starts_with('.') && n.ends_with(".tmp")
+    fgmcal::io::atomic::is_temp_name(&p.file_name().unwrap().to_string_lossy())
 }
 
 fn cmd(l1: &Path, out: &Path) -> Command {
@@ -61,17 +51,7 @@ fn run(l1: &Path, out: &Path) -> String {
 
 /// Names only: files come and go (temporary names renamed) while the run goes on.
 fn names(d: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(d) else {
-        return;
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            names(&p, out);
-        } else {
-            out.push(p);
-        }
-    }
+    out.extend(common::files_under(d));
 }
 
 fn products(out: &Path) -> usize {
@@ -116,10 +96,21 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let mut left = BTreeMap::new();
-    files(&cut, &cut, &mut left);
-    assert!(
-        left.contains_key(Path::new(".fgmcal.lock")),
-        "the killed run's lock is left behind"
+    files(&cut, &mut left);
+    // The kernel releases the killed run's lock when its last process (workers
+    // share it) has ended: at once, or within the moment workers take to die.
+    assert!(cut.join(LOCK_NAME).is_file());
+    let t = Instant::now();
+    loop {
+        match OutLock::take(&cut) {
+            Ok(l) => break drop(l),
+            Err(e) => assert!(t.elapsed() < Duration::from_secs(5), "{e}"),
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    eprintln!(
+        "lock free {:.1} ms after the kill",
+        t.elapsed().as_secs_f64() * 1e3
     );
     // A leftover of an older killed run, wherever products go.
     let stale =
@@ -133,11 +124,10 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
         "{text}"
     );
     let (mut a, mut b) = (BTreeMap::new(), BTreeMap::new());
-    files(&whole, &whole, &mut a);
-    files(&cut, &cut, &mut b);
+    files(&whole, &mut a);
+    files(&cut, &mut b);
     let temps: Vec<_> = b.keys().filter(|p| is_temp(p)).collect();
     assert!(temps.is_empty(), "temporary files left: {temps:?}");
-    assert!(!b.contains_key(Path::new(".fgmcal.lock")));
     assert_eq!(
         a.keys().collect::<Vec<_>>(),
         b.keys().collect::<Vec<_>>(),
@@ -173,7 +163,7 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
     assert!(text.contains("nothing to do"), "{text}");
     assert!(text.contains("0 products written") || text.contains("products skipped"));
     let mut c = BTreeMap::new();
-    files(&cut, &cut, &mut c);
+    files(&cut, &mut c);
     assert_eq!(b, c, "a run with nothing to do changed files");
     eprintln!(
         "uninterrupted run {:.1} s; killed after {} products",
@@ -186,20 +176,50 @@ fn kill_and_resume(root: &Path, l1: &Path, n_products: usize) {
 
 #[test]
 fn killed_run_resumes_to_the_same_bytes() {
-    // A four-day subset of the committed archive: one instrument, one process.
-    let src = common::truth::testdata().join("l1");
     let root = common::tmpdir("kill");
-    let l1 = root.join("l1");
-    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
-    std::fs::create_dir_all(l1.join(rel)).unwrap();
-    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
-    for d in 1..=4 {
-        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
-        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
-    }
-    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
-    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+    let l1 = common::four_days(&root);
     kill_and_resume(&root, &l1, 16);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Two runs into one tree at once: the second is refused at once, with exit code 2
+/// and a message naming the lock and the first run's process; the first finishes.
+#[test]
+fn a_second_concurrent_run_is_refused() {
+    let root = common::tmpdir("lock2");
+    let l1 = common::four_days(&root);
+    let out = root.join("out");
+    let mut first = cmd(&l1, &out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait, without touching the lock, until the first run has written its pid.
+    let pid = first.id().to_string();
+    let t = Instant::now();
+    while std::fs::read_to_string(out.join(LOCK_NAME)).map_or(true, |s| s.trim() != pid) {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the first run took no lock"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let t = Instant::now();
+    let second = cmd(&l1, &out).output().unwrap();
+    let refused_in = t.elapsed();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    let want = format!(
+        "{} is locked by process {pid}",
+        out.join(LOCK_NAME).display()
+    );
+    assert!(err.contains(&want), "{err}");
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first run ended too soon to test"
+    );
+    assert!(first.wait().unwrap().success(), "the first run failed");
+    eprintln!("refused in {:.0} ms", refused_in.as_secs_f64() * 1e3);
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -254,7 +274,7 @@ fn twenty_kills_at_seeded_moments() {
     let whole = root.join("whole");
     std::fs::rename(&cut, &whole).unwrap();
     let mut a = BTreeMap::new();
-    files(&whole, &whole, &mut a);
+    files(&whole, &mut a);
     let cat = |d: &Path| {
         fgmcal::catalogue::Catalogue::open_existing(d)
             .unwrap()
@@ -291,9 +311,9 @@ fn twenty_kills_at_seeded_moments() {
         }
         // No partial product: what is visible is the uninterrupted run's file.
         let mut left = BTreeMap::new();
-        files(&cut, &cut, &mut left);
+        files(&cut, &mut left);
         for (p, v) in &left {
-            if is_temp(p) || p == Path::new(".fgmcal.lock") {
+            if is_temp(p) {
                 continue;
             }
             assert!(
@@ -316,7 +336,7 @@ fn twenty_kills_at_seeded_moments() {
         }
         run(&l1, &cut);
         let mut b = BTreeMap::new();
-        files(&cut, &cut, &mut b);
+        files(&cut, &mut b);
         assert_eq!(
             a.keys().collect::<Vec<_>>(),
             b.keys().collect::<Vec<_>>(),

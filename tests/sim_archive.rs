@@ -3,10 +3,9 @@
 //! documented noise, shared ambient field of AFG and DFG, continuity across days,
 //! orbit anchor, tetrahedron, config errors.
 
-#[path = "sim_common.rs"]
 mod common;
 
-use common::*;
+use common::sim::*;
 use fgmcal::l1::{read_day, read_prior, L1Day, B123_FILL};
 use fgmcal::sim::instrument::{noise_sigma, LSB_HIGH, LSB_LOW};
 use fgmcal::sim::{read_events, read_truth_day, truth, Phase, SimError};
@@ -326,6 +325,6 @@ fn bad_config_is_an_error_not_a_panic() {
     // A missing truth file is a typed error.
     assert!(matches!(
         fgmcal::sim::read_truth_day(&dir.path().join("nope.nc")),
-        Err(SimError::Read { .. })
+        Err(fgmcal::io::IoError::Read { .. })
     ));
 }

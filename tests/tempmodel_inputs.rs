@@ -1,6 +1,7 @@
 //! The temperature model on awkward inputs: no panics, typed errors.
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
 use fgmcal::tempmodel::{fit, TempModelConfig, TempModelError};
+use fgmcal::time::Tt2000;
 
 fn small(n_orbits: usize, eclipses: bool) -> SynthHistory {
     let mut c = SynthConfig {
@@ -94,26 +95,32 @@ fn single_orbit_without_eclipse_and_junk_samples() {
         .filter(|s| s.orbit >= 0)
         .map(|s| s.t)
         .collect();
+    // Measured: 86 interval samples.
+    assert!(ts.len() >= 40, "{} samples in the orbit", ts.len());
     let o = m.eval(&ts);
     let worst = ts
         .iter()
         .enumerate()
         .map(|(i, &t)| (o[0][i] - h.true_offset(t)[0]).abs())
-        .fold(0.0, f64::max);
+        // NaN (no model value) must fail, not be skipped by max.
+        .fold(
+            0.0,
+            |w: f64, d| if d.is_nan() { f64::INFINITY } else { w.max(d) },
+        );
     println!(
         "single orbit, no eclipse: max |o1 − truth| {:.2} pT",
         worst * 1e3
     );
     assert!(worst < 0.03);
     // Far outside the housekeeping: NaN, not a panic.
-    assert!(m.eval_at(h.orbits[0].2 + 30 * 86_400_000_000_000)[0].is_nan());
+    assert!(m.eval_at(Tt2000(h.orbits[0].end_tt2000_ns + 30 * 86_400_000_000_000))[0].is_nan());
 }
 
 #[test]
 fn no_housekeeping_gives_nan_not_panic() {
     let h = small(2, true);
     let m = fit(&h.samples, &[], &[], &h.orbits, &TempModelConfig::default()).unwrap();
-    assert!(m.eval_at(h.samples[10].t)[0].is_nan());
+    assert!(m.eval_at(Tt2000(h.samples[10].t))[0].is_nan());
     assert!(m.smoothed.stretches.is_empty() && m.breaks().is_empty());
 }
 
@@ -127,7 +134,7 @@ fn stride_and_short_windows_stay_continuous() {
     };
     let m = fit(&h.samples, &h.hk_t, &h.hk_temp, &h.orbits, &cfg).unwrap();
     for k in 1..h.orbits.len() {
-        let tb = h.orbits[k].1;
+        let tb = h.orbits[k].start_tt2000_ns;
         if m.jumps.iter().any(|j| j.t == tb) {
             continue;
         }

@@ -327,7 +327,7 @@ impl Auditor {
         // The file itself: its data against the record (NetCDF-4 is read back into
         // the product model), and its bytes against the catalogue's row.
         if record.form() == RecordForm::Product && file.extension().is_some_and(|e| e == "nc") {
-            match crate::io::product::read_nc(file) {
+            match crate::io::dataset::read_nc(file) {
                 Ok(p) => {
                     let h = provenance::data_hash(&p);
                     if h != record.data_sha256 {
@@ -371,12 +371,10 @@ impl Auditor {
 /// A table file's header parents (None if the file cannot be read).
 fn table_header_parents(f: &Path) -> Option<Result<Vec<(String, String)>, String>> {
     let text = std::fs::read_to_string(f).ok()?;
-    let v = text
-        .lines()
-        .map_while(|l| l.strip_prefix('#'))
-        .filter_map(|l| l.split_once(':'))
-        .find(|(k, _)| k.trim() == "parents")
-        .map(|(_, v)| v.trim().to_string())
+    let v = crate::io::calcsv::header(&text)
+        .into_iter()
+        .find(|(k, _)| k == "parents")
+        .map(|(_, v)| v)
         .unwrap_or_default();
     Some(provenance::table_parents(&v).map_err(|e| e.in_file(f).to_string()))
 }

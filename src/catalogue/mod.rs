@@ -5,6 +5,7 @@
 //! the catalogue with the tree (`reconcile`).
 
 pub mod audit;
+pub mod fragment;
 pub mod layout;
 mod scan;
 mod session;
@@ -208,12 +209,7 @@ pub(crate) fn read_entry(content: &Path, file: OutFile) -> Result<Entry, Catalog
         FileKind::Table => {
             let bytes = std::fs::read(content).map_err(|e| IoError::io(content, e))?;
             let text = String::from_utf8_lossy(&bytes);
-            let header: Vec<(String, String)> = text
-                .lines()
-                .map_while(|l| l.strip_prefix('#'))
-                .filter_map(|l| l.split_once(':'))
-                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
-                .collect();
+            let header = crate::io::calcsv::header(&text);
             let get = |k: &str| header.iter().find(|(a, _)| a == k).map(|(_, v)| v.clone());
             let parents = provenance::table_parents(&get("parents").unwrap_or_default())
                 .map_err(|e| e.in_file(content))?;
@@ -225,7 +221,7 @@ pub(crate) fn read_entry(content: &Path, file: OutFile) -> Result<Entry, Catalog
             }
         }
         _ => {
-            let text = crate::io::product::read_global_text(content, "fgmcal_provenance")
+            let text = crate::io::dataset::read_global_text(content, "fgmcal_provenance")
                 .ok_or_else(|| ProvenanceError::NoRecord {
                     path: content.to_path_buf(),
                 })?;
@@ -259,29 +255,26 @@ impl Catalogue {
         conn.execute_batch("PRAGMA journal_mode=DELETE; PRAGMA synchronous=FULL;")
             .map_err(sql)?;
         conn.execute_batch(SCHEMA).map_err(sql)?;
-        let v: Option<String> = conn
+        // Insert-or-keep, then read: two processes creating one catalogue at once
+        // (the workers of `reprocess --jobs N` on a fresh tree) must not race a
+        // check and an insert.
+        conn.execute(
+            "INSERT OR IGNORE INTO meta(key, value) VALUES('schema_version', ?1)",
+            [SCHEMA_VERSION],
+        )
+        .map_err(sql)?;
+        let v: String = conn
             .query_row(
                 "SELECT value FROM meta WHERE key='schema_version'",
                 [],
                 |r| r.get(0),
             )
-            .optional()
             .map_err(sql)?;
-        match v {
-            None => {
-                conn.execute(
-                    "INSERT INTO meta(key, value) VALUES('schema_version', ?1)",
-                    [SCHEMA_VERSION],
-                )
-                .map_err(sql)?;
-            }
-            Some(v) if v != SCHEMA_VERSION => {
-                return Err(CatalogueError::Version {
-                    path: path.to_path_buf(),
-                    found: v,
-                })
-            }
-            Some(_) => {}
+        if v != SCHEMA_VERSION {
+            return Err(CatalogueError::Version {
+                path: path.to_path_buf(),
+                found: v,
+            });
         }
         Ok(Catalogue {
             path: path.to_path_buf(),
@@ -541,7 +534,8 @@ impl Catalogue {
                 abs(out),
                 sw.version,
                 sw.revision,
-                serde_json::to_string(&sw.command_line).unwrap_or_default(),
+                // The process's own command line (products may record another).
+                serde_json::to_string(&std::env::args().collect::<Vec<_>>()).unwrap_or_default(),
                 parameters.map(provenance::parameters_sha256),
             ],
         )

@@ -2,7 +2,7 @@
 //! records embedded in the files alone.
 
 use fgmcal::catalogue::rebuild;
-use fgmcal::pipeline::reprocess::OutLock;
+use fgmcal::io::lock::OutLock;
 use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
@@ -20,6 +20,13 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Print the catalogue by natural keys (no row ids, runs or mtimes) as JSON: two
+    /// catalogues of the same files print the same.
+    Dump {
+        /// Output root.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -30,6 +37,26 @@ pub struct Args {
 
 pub fn run(a: Args) -> i32 {
     match a.cmd {
+        Cmd::Dump { out } => {
+            let d = match fgmcal::catalogue::Catalogue::open_existing(&out).and_then(|c| match c {
+                Some(c) => c.dump().map(Some),
+                None => Ok(None),
+            }) {
+                Ok(Some(d)) => d,
+                Ok(None) => {
+                    eprintln!(
+                        "error: {}: no catalogue",
+                        out.join(fgmcal::catalogue::FILE_NAME).display()
+                    );
+                    return 2;
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 2;
+                }
+            };
+            crate::cli::print_json(&d).map_or_else(|rc| rc, |()| 0)
+        }
         Cmd::Rebuild { out, l1, json } => {
             if !out.is_dir() {
                 eprintln!("error: {}: not a directory", out.display());
@@ -50,12 +77,8 @@ pub fn run(a: Args) -> i32 {
                 }
             };
             if json {
-                match serde_json::to_string_pretty(&r) {
-                    Ok(s) => println!("{s}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return 2;
-                    }
+                if let Err(rc) = crate::cli::print_json(&r) {
+                    return rc;
                 }
             } else {
                 println!(

@@ -2,10 +2,9 @@
 //! archive, skipping what is up to date.
 
 use chrono::NaiveDate;
-use fgmcal::io::product::Format;
-use fgmcal::pipeline::reprocess::{
-    reprocess_with, sweep_temp_files, Options, OutLock, Progress, Report,
-};
+use fgmcal::io::dataset::Format;
+use fgmcal::io::lock::OutLock;
+use fgmcal::pipeline::reprocess::{reprocess_with, sweep_temp_files, Options, Progress, Report};
 use fgmcal::types::{Instrument, Spacecraft};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
@@ -57,10 +56,21 @@ pub struct Args {
     only: Vec<String>,
 }
 
-/// One bar per instrument and stage, kept on screen when done.
+/// One bar per instrument and stage, kept on screen when done. Without a terminal
+/// (CI logs, `| tee`) the bars are hidden and each stage of each instrument prints
+/// a line when it starts and when it ends, as cargo does.
 struct Bars {
     multi: MultiProgress,
     bars: Mutex<HashMap<String, ProgressBar>>,
+    plain: Mutex<HashMap<String, (std::time::Instant, bool)>>,
+}
+
+fn unit(stage: &str) -> &'static str {
+    match stage {
+        "offsets" => "orbits",
+        "tables" => "steps",
+        _ => "days",
+    }
 }
 
 impl Bars {
@@ -68,20 +78,20 @@ impl Bars {
         Bars {
             multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
             bars: Mutex::new(HashMap::new()),
+            plain: Mutex::new(HashMap::new()),
         }
     }
 
     fn update(&self, p: &Progress) {
         let key = format!("{} {} {}", p.spacecraft, p.instrument, p.stage);
+        if self.multi.is_hidden() {
+            self.plain_line(&key, p);
+            return;
+        }
         let Ok(mut bars) = self.bars.lock() else {
             return;
         };
         let pb = bars.entry(key.clone()).or_insert_with(|| {
-            let unit = match p.stage {
-                "offsets" => "orbits",
-                "tables" => "steps",
-                _ => "days",
-            };
             let pb = self.multi.add(ProgressBar::new(p.total.max(1)));
             pb.set_style(
                 ProgressStyle::with_template(
@@ -91,13 +101,33 @@ impl Bars {
                 .progress_chars("=> "),
             );
             pb.set_prefix(key.clone());
-            pb.set_message(unit);
+            pb.set_message(unit(p.stage));
             pb
         });
         pb.set_length(p.total.max(1));
         pb.set_position(p.done);
         if p.done >= p.total && p.done > 0 {
             pb.finish();
+        }
+    }
+
+    fn plain_line(&self, key: &str, p: &Progress) {
+        let Ok(mut seen) = self.plain.lock() else {
+            return;
+        };
+        let e = seen.entry(key.to_string()).or_insert_with(|| {
+            eprintln!("{:>12} {key}", "started");
+            (std::time::Instant::now(), false)
+        });
+        if !e.1 && p.done >= p.total {
+            e.1 = true;
+            eprintln!(
+                "{:>12} {key}: {} {} in {:.1} s",
+                "finished",
+                p.done,
+                unit(p.stage),
+                e.0.elapsed().as_secs_f64()
+            );
         }
     }
 
@@ -125,7 +155,7 @@ impl Bars {
     }
 }
 
-fn print_report(r: &Report) {
+pub(crate) fn print_report(r: &Report) {
     // Columns as in the rows below; w/s: written/skipped.
     println!("instrument orbits intervals   good rows/orbit jumps  products w/s offsets w/s  vectors  time offsets/tables/products (s)");
     for i in &r.instruments {
@@ -173,8 +203,8 @@ fn print_report(r: &Report) {
         for n in &i.notes {
             println!("  note: {n}");
         }
-        for w in &i.inputs.warnings {
-            println!("  warning: {w}");
+        for line in warning_summary(&i.inputs.warnings) {
+            println!("  warning: {line}");
         }
         for a in &i.accounting {
             println!(
@@ -215,6 +245,43 @@ fn print_report(r: &Report) {
     }
 }
 
+/// One line per kind of input warning (rule and variable): a kind met in one file
+/// is shown whole, a kind met in several is counted. Each warning goes to the log
+/// (`--log info`); `--json` carries them all.
+fn warning_summary(ws: &[fgmcal::l1::L1Warning]) -> Vec<String> {
+    let mut kinds: Vec<(fgmcal::l1::WarnRule, &str, Vec<&fgmcal::l1::L1Warning>)> = Vec::new();
+    for w in ws {
+        tracing::info!("{w}");
+        match kinds
+            .iter_mut()
+            .find(|k| k.0 == w.rule && k.1 == w.variable)
+        {
+            Some(k) => k.2.push(w),
+            None => kinds.push((w.rule, &w.variable, vec![w])),
+        }
+    }
+    kinds
+        .into_iter()
+        .map(|(rule, var, v)| match v[..] {
+            [one] => one.to_string(),
+            _ => format!(
+                "{var}: {} in {} files ({} to {}; each in --json, or with --log info)",
+                rule.name(),
+                v.len(),
+                file_name(&v[0].file),
+                file_name(&v[v.len() - 1].file)
+            ),
+        })
+        .collect()
+}
+
+fn file_name(p: &std::path::Path) -> String {
+    p.file_name().map_or_else(
+        || p.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
 /// Progress events of a worker, one line each on its stderr.
 const EVENT: &str = "@fgmcal-progress ";
 
@@ -232,8 +299,12 @@ fn run_pool(
     bars: &Bars,
 ) -> Result<Report, String> {
     let t0 = std::time::Instant::now();
-    let _lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
+    let lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
     let removed = sweep_temp_files(&a.out).map_err(|e| e.to_string())?;
+    // The workers join the catalogue without reconciling it: the parent does, so a
+    // file a killed run renamed into place but did not register is registered now.
+    let _catalogue = fgmcal::catalogue::Session::start(&a.out, Some(&a.l1), None, "reprocess")
+        .map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
     let me = std::process::id();
     let mut queue: std::collections::VecDeque<_> = pairs.into_iter().collect();
@@ -271,6 +342,7 @@ fn run_pool(
                     c.args(["--format", &v.join(",")]);
                 }
                 die_with_parent(&mut c);
+                lock.share_with(&mut c);
                 let mut child = match c.spawn() {
                     Ok(ch) => ch,
                     Err(e) => {
@@ -354,7 +426,7 @@ fn run_pool(
         from: a.from,
         to: a.to,
         removed_temp_files: removed,
-        threads: procs * threads,
+        threads,
         ..Default::default()
     };
     for ((sc, inst), r) in reports {
@@ -405,6 +477,28 @@ pub fn run(a: Args) -> i32 {
     if let Some(f) = &a.format {
         cfg.products.formats = f.clone();
     }
+    // The products record the command that makes them, the same in a worker, in a
+    // run of any --jobs and in a cluster run of the same options (docs/cluster.md).
+    let recorded = match std::env::var("FGMCAL_RECORDED_COMMAND") {
+        Ok(j) if a.worker_of.is_some() => serde_json::from_str(&j).ok(),
+        _ => None,
+    }
+    .unwrap_or_else(|| {
+        crate::cli::recorded_command(
+            &a.l1,
+            &a.out,
+            a.config.as_deref(),
+            &a.select,
+            a.from,
+            a.to,
+            a.format.as_deref(),
+        )
+    });
+    fgmcal::provenance::set_recorded_command(Some(recorded.clone()));
+    if let Ok(j) = serde_json::to_string(&recorded) {
+        // Inherited by the worker processes.
+        std::env::set_var("FGMCAL_RECORDED_COMMAND", j);
+    }
     let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,
         Err(rc) => return rc,
@@ -421,8 +515,21 @@ pub fn run(a: Args) -> i32 {
     let procs = jobs.min(pairs.len());
     let bars = Bars::new();
     let r = if a.worker_of.is_none() && procs > 1 {
-        // Threads beyond one per worker go to the workers.
-        let threads = (jobs / procs).max(1);
+        // The instruments that also write L2 take about twice as long: they start
+        // first, so that the run does not end on one of them alone.
+        let mut pairs = pairs;
+        pairs.sort_by_key(|&(_, i)| i != cfg.products.survey_instrument);
+        // Where every instrument has a worker from the start, the run ends on
+        // the slowest alone: each worker then gets twice its share of the threads
+        // (at most all), so that the last ones keep the cores busy. Twice, not
+        // all: each thread holds a day in flight. With more instruments than
+        // workers the queue keeps the cores busy on its own.
+        let share = (jobs / procs).max(1);
+        let threads = if pairs.len() <= procs {
+            (2 * share).min(jobs)
+        } else {
+            share
+        };
         run_pool(&a, pairs, procs, threads, &bars)
     } else {
         let _ = rayon::ThreadPoolBuilder::new()
@@ -463,12 +570,8 @@ pub fn run(a: Args) -> i32 {
         }
     };
     if a.json || a.worker_of.is_some() {
-        match serde_json::to_string_pretty(&report) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&report) {
+            return rc;
         }
     } else {
         print_report(&report);

@@ -2,7 +2,7 @@
 //! configuration and software would make again, and why.
 
 use fgmcal::catalogue::stale::{stale, StaleOptions};
-use fgmcal::io::product::Format;
+use fgmcal::io::dataset::Format;
 use fgmcal::provenance::Software;
 use std::path::PathBuf;
 
@@ -40,7 +40,7 @@ pub fn run(a: Args) -> i32 {
         &cat,
         &StaleOptions {
             l1_root: a.l1.clone(),
-            parameters: serde_json::to_value(&cfg).unwrap_or_default(),
+            parameters: cfg.recorded_parameters(),
             software: Software::this(),
         },
     ) {
@@ -51,16 +51,7 @@ pub fn run(a: Args) -> i32 {
         }
     };
     if a.json {
-        return match serde_json::to_string_pretty(&report) {
-            Ok(s) => {
-                println!("{s}");
-                0
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                2
-            }
-        };
+        return crate::cli::print_json(&report).map_or_else(|rc| rc, |()| 0);
     }
     for s in &report.stale {
         println!("{}", s.product.path);

@@ -80,6 +80,11 @@ pub fn run(a: Args) -> i32 {
         if p.is_dir() {
             match Archive::scan(p) {
                 Ok(ar) => {
+                    // Nothing under the root to validate: a wrong root, not a pass.
+                    if let (true, Err(e)) = (ar.priors.is_empty(), ar.require_days()) {
+                        eprintln!("error: {e}");
+                        return 2;
+                    }
                     targets.extend(ar.priors.values().map(|d| d.path.clone()));
                     for days in ar.days.values() {
                         targets.extend(days.values().map(|d| d.path.clone()));
@@ -119,12 +124,8 @@ pub fn run(a: Args) -> i32 {
         ignored,
     };
     if a.json {
-        match serde_json::to_string_pretty(&report) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("error: cannot render the report: {e}");
-                return 2;
-            }
+        if let Err(rc) = crate::cli::print_json(&report) {
+            return rc;
         }
     } else {
         for f in &report.files {

@@ -11,7 +11,7 @@ use crate::shadow::{self, Eclipse};
 use crate::table::{CalTable, TableEval};
 use crate::tempmodel::TempModel;
 use crate::time::Tt2000;
-use crate::types::FieldRange;
+use crate::types::{FieldRange, Orbit};
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
 
@@ -58,7 +58,7 @@ pub fn place_jumps(
     days: &BTreeMap<NaiveDate, DayFile>,
     prior: &CalTable,
     model: &TempModel,
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     cfg: &Config,
 ) -> Result<Vec<i64>, PipelineError> {
     let eval = TableEval::new(prior).map_err(|e| PipelineError::Table {
@@ -67,15 +67,23 @@ pub fn place_jumps(
     })?;
     let mut out = Vec::new();
     for j in &model.jumps {
-        let at_boundary = orbits.iter().any(|o| o.1 == j.t || o.2 == j.t);
-        let Some(o) = orbits.iter().find(|o| j.t > o.1 && j.t < o.2) else {
+        let at_boundary = orbits
+            .iter()
+            .any(|o| o.start_tt2000_ns == j.t || o.end_tt2000_ns == j.t);
+        let Some(o) = orbits
+            .iter()
+            .find(|o| j.t > o.start_tt2000_ns && j.t < o.end_tt2000_ns)
+        else {
             continue;
         };
         if at_boundary {
             continue;
         }
         let half = (PLACE_HALF_S * 1e9) as i64;
-        let (a, b) = ((j.t - half).max(o.1), (j.t + half).min(o.2));
+        let (a, b) = (
+            (j.t - half).max(o.start_tt2000_ns),
+            (j.t + half).min(o.end_tt2000_ns),
+        );
         let span = load_span(days, Tt2000(a), Tt2000(b), 60.0)?;
         let b_omb: Vec<[f64; 3]> = span
             .epoch
@@ -84,7 +92,7 @@ pub fn place_jumps(
             .zip(&span.range)
             .map(|((&t, v), &r)| {
                 let ok = r == 0 && v.iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite());
-                match (ok, eval.at(FieldRange::Low, t)) {
+                match (ok, eval.at(FieldRange::Low, Tt2000(t))) {
                     (true, Some(c)) => mat_vec(
                         &c.minv,
                         [
@@ -107,7 +115,7 @@ pub fn place_jumps(
         };
         // The step in OMB that the fitted jump makes (sensor frame → OMB: the
         // spin-plane block of M⁻¹), to check the direction.
-        let dir = eval.at(FieldRange::Low, j.t).map(|c| {
+        let dir = eval.at(FieldRange::Low, Tt2000(j.t)).map(|c| {
             let v = mat_vec(&c.minv, [j.d[0], j.d[1], 0.0]);
             [v[0], v[1]]
         });
@@ -115,17 +123,15 @@ pub fn place_jumps(
             let n = v[0].hypot(v[1]) * step.d[0].hypot(step.d[1]);
             n > 0.0 && (v[0] * step.d[0] + v[1] * step.d[1]) / n > 0.7
         });
-        if std::env::var_os("FGMCAL_DEBUG_PLACE").is_some() {
-            eprintln!(
-                "place {}: step at {:+.0} s, d {:?}, significance {:.1}, jump dir {:?}, tones {}",
-                Tt2000(j.t),
-                step.t_s - sec(j.t),
-                step.d,
-                step.significance,
-                dir,
-                tones.len()
-            );
-        }
+        tracing::debug!(
+            "place {}: step at {:+.0} s, d {:?}, significance {:.1}, jump dir {:?}, tones {}",
+            Tt2000(j.t),
+            step.t_s - sec(j.t),
+            step.d,
+            step.significance,
+            dir,
+            tones.len()
+        );
         if step.significance >= cfg.tempmodel.jump_nsigma && agrees {
             let ts = refine_step(&times, &b_omb, &sun, &step);
             out.push(a + (ts * 1e9).round() as i64);
@@ -170,7 +176,7 @@ pub fn fill_bz(
         for k in 0..ep.len() {
             let ok = r[k] == 0 && b[k].iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite());
             if ok {
-                if let Some(p) = eval.at(FieldRange::Low, ep[k]) {
+                if let Some(p) = eval.at(FieldRange::Low, Tt2000(ep[k])) {
                     let v = mat_vec(
                         &p.minv,
                         [

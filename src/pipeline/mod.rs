@@ -3,24 +3,71 @@
 //! modules.
 
 pub mod edges;
-pub mod offsets_stage;
+pub mod graph;
+pub mod offsets_instrument;
+pub mod offsets_orbit;
 pub mod plan;
-pub mod products_stage;
+pub mod products_day;
+pub mod products_instrument;
 pub mod reprocess;
-pub mod run_offsets;
-pub mod run_products;
 pub mod screen;
-pub mod tables_stage;
+pub mod tables_instrument;
+
+/// One instrument of an archive as the stages take it: its chosen L1 files, where
+/// its outputs go and the parameters (one argument instead of six).
+#[derive(Clone, Copy)]
+pub struct InstrumentJob<'a> {
+    pub archive: &'a Archive,
+    /// The chosen daily files of (`sc`, `inst`) in `archive` (none if it has none).
+    pub days: &'a BTreeMap<NaiveDate, DayFile>,
+    pub sc: Spacecraft,
+    pub inst: Instrument,
+    pub out: &'a Path,
+    pub cfg: &'a Config,
+}
+
+impl<'a> InstrumentJob<'a> {
+    pub fn new(
+        archive: &'a Archive,
+        sc: Spacecraft,
+        inst: Instrument,
+        out: &'a Path,
+        cfg: &'a Config,
+    ) -> Self {
+        static NO_DAYS: BTreeMap<NaiveDate, DayFile> = BTreeMap::new();
+        InstrumentJob {
+            archive,
+            days: archive.days.get(&(sc, inst)).unwrap_or(&NO_DAYS),
+            sc,
+            inst,
+            out,
+            cfg,
+        }
+    }
+}
+
+// What the figures (and other readers of an output tree) use of the chain: the
+// orbits, the stored offsets and tables, and the model refit. The rest is internal
+// (docs/architecture.md, allowed imports).
+pub use plan::plan_orbits;
+pub use products_day::calibrate_input;
+pub use products_instrument::{latest_table, read_offsets};
+pub use tables_instrument::{fit_model, ModelFit};
 
 use crate::calibrate::CalibrateConfig;
-use crate::io::product::{Format, WriteOptions};
+use crate::io::dataset::{Format, WriteOptions};
+use crate::l1::{Archive, DayFile};
 use crate::offsets::{EstimatorConfig, IntervalConfig};
 use crate::orbit::{OrbitAnchor, OrbitConfig};
 use crate::prelim::PrelimConfig;
 use crate::table::compress::CompressConfig;
 use crate::tempmodel::TempModelConfig;
 use crate::types::Instrument;
+use crate::types::Spacecraft;
+use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// Every parameter that can change a number. Recorded in each product's provenance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,6 +82,42 @@ pub struct Config {
     pub prelim: PrelimConfig,
     pub calibrate: CalibrateConfig,
     pub products: ProductsConfig,
+    /// How the work is cut into tasks (`fgmcal plan`). Changes no number, so it is
+    /// left out of the parameters a product records ([`Config::recorded_parameters`]).
+    pub plan: PlanConfig,
+}
+
+/// Block sizes of the task graph (docs/cluster.md). The orbits of an offsets block
+/// and the days of a products block are independent of each other, so any sizes
+/// give the same files.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PlanConfig {
+    /// Whole orbits per offsets task.
+    pub offsets_block_orbits: usize,
+    /// UTC days per products task.
+    pub products_block_days: usize,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig {
+            offsets_block_orbits: 4,
+            products_block_days: 4,
+        }
+    }
+}
+
+impl Config {
+    /// The parameters a product records and compares: every key that can change a
+    /// number (all of `Config` but `plan`).
+    pub fn recorded_parameters(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.remove("plan");
+        }
+        v
+    }
 }
 
 impl Default for Config {
@@ -52,6 +135,7 @@ impl Default for Config {
             prelim: PrelimConfig::default(),
             calibrate: CalibrateConfig::default(),
             products: ProductsConfig::default(),
+            plan: PlanConfig::default(),
         }
     }
 }

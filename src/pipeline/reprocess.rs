@@ -2,79 +2,19 @@
 //! what is up to date, under a lock on the output tree.
 
 use super::plan::{plan_orbits, OrbitPlan};
-use super::run_products::{run_levels, LevelJob};
-use super::tables_stage::{run_tables_with, TablesOptions};
+use super::products_instrument::{run_levels, LevelJob};
+use super::tables_instrument::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
 use crate::products::Level;
-use crate::provenance::InputRef;
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
 use chrono::{Datelike, NaiveDate};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-/// Holds `<out>/.fgmcal.lock` while a run writes into `<out>`.
-pub struct OutLock {
-    path: PathBuf,
-}
-
-impl OutLock {
-    pub fn take(out: &Path) -> Result<OutLock, PipelineError> {
-        std::fs::create_dir_all(out).map_err(|e| crate::io::IoError::io(out, e))?;
-        let path = out.join(".fgmcal.lock");
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut f) => {
-                use std::io::Write;
-                let _ = writeln!(f, "{}", std::process::id());
-                Ok(OutLock { path })
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let pid = std::fs::read_to_string(&path).unwrap_or_default();
-                let pid = pid.trim();
-                // A lock left by a run that was killed: its process is gone.
-                if !pid.is_empty() && !Path::new(&format!("/proc/{pid}")).exists() {
-                    std::fs::remove_file(&path).map_err(|e| crate::io::IoError::io(&path, e))?;
-                    return Self::take(out);
-                }
-                Err(PipelineError::Plan(format!(
-                    "{} is locked by process {pid}: another run writes into this output tree (remove the lock if that process is gone)",
-                    path.display()
-                )))
-            }
-            Err(e) => Err(crate::io::IoError::io(&path, e).into()),
-        }
-    }
-}
-
-impl OutLock {
-    /// Check that `<out>/.fgmcal.lock` is held by process `pid` (a worker runs under
-    /// its parent's lock).
-    pub fn check_held_by(out: &Path, pid: u32) -> Result<(), PipelineError> {
-        let path = out.join(".fgmcal.lock");
-        let held = std::fs::read_to_string(&path).unwrap_or_default();
-        if held.trim() == pid.to_string() {
-            Ok(())
-        } else {
-            Err(PipelineError::Plan(format!(
-                "{}: not held by process {pid} (it holds {:?}): a worker runs only under its parent's lock",
-                path.display(),
-                held.trim()
-            )))
-        }
-    }
-}
-
-impl Drop for OutLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
+use crate::io::lock::OutLock;
 
 /// Wall time of each stage of one instrument, s.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -119,7 +59,7 @@ pub struct InstrumentReport {
     pub final_table: String,
     /// Every eclipse of the span (from the final table's fit or its header).
     #[serde(default)]
-    pub eclipses: Vec<super::tables_stage::EclipseReport>,
+    pub eclipses: Vec<super::tables_instrument::EclipseReport>,
     pub times: StageTimes,
     pub notes: Vec<String>,
     /// The L1 files checked before the run: refused ones, warnings.
@@ -194,49 +134,19 @@ pub fn reprocess(
 /// Remove every temporary file under `out` (call it holding the lock: they are then
 /// a killed run's leftovers); their paths relative to `out`.
 pub fn sweep_temp_files(out: &Path) -> Result<Vec<String>, PipelineError> {
-    let mut tmp = Vec::new();
-    temp_files(out, &mut tmp);
     let mut removed = Vec::new();
-    for p in tmp {
+    for p in crate::io::atomic::temp_files_under(out) {
         std::fs::remove_file(&p).map_err(|e| crate::io::IoError::io(&p, e))?;
         removed.push(p.strip_prefix(out).unwrap_or(&p).display().to_string());
     }
     Ok(removed)
 }
 
-/// Temporary files (`io::atomic` names them `.<name>.<pid>.tmp`) under `dir`.
-fn temp_files(dir: &Path, found: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        if e.file_type().is_ok_and(|t| t.is_dir()) {
-            temp_files(&p, found);
-        } else if is_temp_name(&e.file_name().to_string_lossy()) {
-            found.push(p);
-        }
-    }
-}
-
-/// `.<name>.<pid>.tmp`, the temporary name of `io::atomic`.
-pub fn is_temp_name(name: &str) -> bool {
-    let Some(rest) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else {
-        return false;
-    };
-    match rest.rsplit_once('.') {
-        Some((stem, pid)) => {
-            !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
-        }
-        None => false,
-    }
-}
-
 /// The orbits of `plan` a run over the days [from, to] processes: those overlapping
 /// the days, plus the first (last) whole orbit where the days reach into the partial
 /// orbit before the first (after the last) perigee. Also the limit of the samples
 /// the tables stage models. `data`: start of the archive's first day, end of its last.
-fn select_orbits(
+pub(crate) fn select_orbits(
     plan: &OrbitPlan,
     data: (i64, i64),
     from: Option<NaiveDate>,
@@ -275,6 +185,18 @@ fn select_orbits(
     let lim0 = if head { i64::MIN } else { a.start_tt2000_ns };
     let lim1 = if tail { i64::MAX } else { b.end_tt2000_ns };
     Ok((sel.iter().map(|o| o.number).collect(), (lim0, lim1)))
+}
+
+/// Start of the first day of `days`, end of the last.
+pub(crate) fn data_span(
+    days: &std::collections::BTreeMap<NaiveDate, crate::l1::DayFile>,
+) -> (i64, i64) {
+    (
+        days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
+        days.keys()
+            .next_back()
+            .map_or(i64::MAX, |&d| day_start(d.succ_opt().unwrap_or(d))),
+    )
 }
 
 /// TT2000 of 00:00 UTC of a day (the ends of the time table saturate).
@@ -322,7 +244,7 @@ pub fn reprocess_with(
     };
     // The parent reconciles the catalogue with the tree; every process then records
     // each file it writes in the transaction of its rename.
-    let params = serde_json::to_value(cfg).ok();
+    let params = Some(cfg.recorded_parameters());
     let _catalogue = if opts.worker_of.is_some() {
         crate::catalogue::Session::join(out, Some(&archive.root), params.as_ref(), "reprocess")?
     } else {
@@ -347,6 +269,14 @@ pub fn reprocess_with(
         // A file that breaks a rule is left out and reported; its day is a gap.
         let (screened, mut input) = super::screen::screen(archive, sc, inst);
         let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        let job = super::InstrumentJob {
+            archive,
+            days,
+            sc,
+            inst,
+            out,
+            cfg,
+        };
         for f in &input.rejected {
             report
                 .errors
@@ -368,12 +298,7 @@ pub fn reprocess_with(
                 ));
             }
             let (filter, limit) = if ranged {
-                let data = (
-                    days.keys().next().map_or(i64::MIN, |&d| day_start(d)),
-                    days.keys()
-                        .next_back()
-                        .map_or(i64::MAX, |&d| day_start(d.succ_opt().unwrap_or(d))),
-                );
+                let data = data_span(days);
                 let (f, l) = select_orbits(&plan_orbits(days, cfg)?, data, opts.from, opts.to)?;
                 (Some(f), Some(l))
             } else {
@@ -381,12 +306,13 @@ pub fn reprocess_with(
             };
             tell("offsets", 0, 1);
             let t = Instant::now();
-            let oopts = super::run_offsets::OffsetsOptions {
+            let oopts = super::offsets_instrument::OffsetsOptions {
                 orbit_filter: filter.as_deref(),
                 partial: Some(limit),
                 progress: &|d, n| tell("offsets", d, n),
             };
-            let off = super::run_offsets::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
+            let off =
+                super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
             r.times.offsets_s = t.elapsed().as_secs_f64();
             r.orbits = off.summary.orbits;
             r.intervals = off.summary.intervals;
@@ -395,23 +321,16 @@ pub fn reprocess_with(
             r.offsets_written = off.summary.orbits - off.summary.skipped;
             r.notes = off.summary.notes.clone();
             r.preliminary_table = off.preliminary.path.display().to_string();
-            let orbits: Vec<_> = off
-                .plan
-                .orbits
-                .iter()
-                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
-                .collect();
+            let orbits = &off.plan.orbits;
             tell("tables", 0, 1);
             let t = Instant::now();
-            let mut parents: Vec<InputRef> = vec![off.prior_ref.clone()];
-            for o in &off.orbits {
-                let p = crate::products::dynoff::dir(out, sc, inst)
-                    .join(o.file_name(super::run_offsets::OFFSETS_VERSION));
-                parents.push(
-                    crate::provenance::input_ref(out, &p, super::run_offsets::OFFSETS_VERSION)
-                        .map_err(|e| crate::io::IoError::io(&p, e))?,
-                );
-            }
+            let parents = super::offsets_instrument::table_parents(
+                out,
+                sc,
+                inst,
+                &off.prior_ref,
+                off.orbits.iter().map(|o| o.orbit),
+            )?;
             let plan = if off.plan.orbits.is_empty() {
                 plan_orbits(days, cfg)?
             } else {
@@ -422,7 +341,7 @@ pub fn reprocess_with(
             // made leaves L2pre alone to the products pass, and the error reported.
             let fitted = (|| -> Result<_, PipelineError> {
                 if let Some(u) =
-                    super::tables_stage::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
+                    super::tables_instrument::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
                 {
                     tell("tables", 1, 1);
                     r.tables_reused = true;
@@ -434,18 +353,7 @@ pub fn reprocess_with(
                     progress: &|d, n| tell("tables", d, n),
                     extra: Some(&off.partial),
                 };
-                let tab = run_tables_with(
-                    days,
-                    sc,
-                    inst,
-                    out,
-                    &plan,
-                    &off.orbits,
-                    &off.prior,
-                    &parents,
-                    cfg,
-                    &topts,
-                )?;
+                let tab = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts)?;
                 r.tables_written = usize::from(tab.written);
                 r.eclipses = tab.eclipses;
                 Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
@@ -487,27 +395,17 @@ pub fn reprocess_with(
                     });
                 }
             }
-            let per_level = run_levels(
-                archive,
-                sc,
-                inst,
-                &jobs,
-                &orbits,
-                dates,
-                out,
-                cfg,
-                &|d, n| tell("products", d, n),
-            )?;
+            let per_level = run_levels(&job, &jobs, orbits, dates, &|d, n| tell("products", d, n))?;
             r.times.products_s = t.elapsed().as_secs_f64();
-            for (job, v) in jobs.iter().zip(&per_level) {
+            for (lj, v) in jobs.iter().zip(&per_level) {
                 count(&mut r, v);
-                if job.level == Level::L2pre {
+                if lj.level == Level::L2pre {
                     r.days = v.len();
                     r.vectors = v.iter().map(|p| p.samples).sum();
                     input.add_span_warnings(v);
                 }
                 r.accounting.push(super::screen::SampleAccounting::of(
-                    job.level.as_str(),
+                    lj.level.as_str(),
                     &input,
                     v,
                 ));
@@ -527,7 +425,7 @@ pub fn reprocess_with(
     Ok(report)
 }
 
-fn count(r: &mut InstrumentReport, v: &[super::products_stage::DayProduct]) {
+fn count(r: &mut InstrumentReport, v: &[super::products_day::DayProduct]) {
     for p in v {
         if p.skipped {
             r.products_skipped += p.files.len();

@@ -5,10 +5,9 @@
 use super::{PlotError, PlotRequest};
 use crate::io::calstore::StoredTable;
 use crate::l1::{read_hk, read_prior, read_state, DayFile};
-use crate::pipeline::plan::plan_orbits;
-use crate::pipeline::run_products::{latest_table, read_offsets};
-use crate::pipeline::tables_stage::{fit_model, ModelFit};
-use crate::pipeline::Config;
+use crate::pipeline::{
+    fit_model, latest_table, plan_orbits, read_offsets, Config, InstrumentJob, ModelFit,
+};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
 use crate::table::TableEval;
 use crate::tempmodel::{thermal, Smoothed};
@@ -164,7 +163,11 @@ impl<'a> InstData<'a> {
 
     /// Refit the temperature model as the tables stage does, and how far its o(t)
     /// lies from the final table on disk (nT; NaN without a final table).
-    pub fn fit(&self, archive: &crate::l1::Archive) -> Result<(ModelFit, f64), PlotError> {
+    pub fn fit(
+        &self,
+        archive: &crate::l1::Archive,
+        products: &std::path::Path,
+    ) -> Result<(ModelFit, f64), PlotError> {
         let prior_file = archive.priors.get(&(self.sc, self.inst)).ok_or_else(|| {
             PlotError::NoData(format!(
                 "no prior calibration for {} {}",
@@ -180,9 +183,15 @@ impl<'a> InstData<'a> {
             .filter(|o| planned.contains(&o.orbit))
             .cloned()
             .collect();
-        let fit = fit_model(
-            self.days, self.sc, self.inst, &plan, &offs, &prior, &self.cfg,
-        )?;
+        let job = InstrumentJob {
+            archive,
+            days: self.days,
+            sc: self.sc,
+            inst: self.inst,
+            out: products,
+            cfg: &self.cfg,
+        };
+        let fit = fit_model(&job, &plan, &offs, &prior)?;
         let dev = match &self.final_table {
             Some(t) => table_deviation(t, &fit),
             None => f64::NAN,
@@ -228,7 +237,7 @@ fn table_deviation(t: &StoredTable, fit: &ModelFit) -> f64 {
     let [o1, o2] = fit.model.eval(&fit.epoch);
     let mut m: f64 = 0.0;
     for (k, &x) in fit.epoch.iter().enumerate() {
-        if let (Some(c), true) = (eval.at(FieldRange::Low, x), o1[k].is_finite()) {
+        if let (Some(c), true) = (eval.at(FieldRange::Low, Tt2000(x)), o1[k].is_finite()) {
             m = m.max((c.o[0] - o1[k]).abs()).max((c.o[1] - o2[k]).abs());
         }
     }
@@ -283,13 +292,13 @@ pub fn truth_day(
     sc: Spacecraft,
     inst: Instrument,
     date: NaiveDate,
-) -> Option<crate::sim::TruthDay> {
+) -> Option<crate::io::truth::TruthDay> {
     let p =
         truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_{}.nc", date.format("%Y%m%d")));
     if !p.is_file() {
         return None;
     }
-    match crate::sim::read_truth_day(&p) {
+    match crate::io::truth::read_truth_day(&p) {
         Ok(d) => Some(d),
         Err(e) => {
             tracing::warn!("{}: {e}", p.display());
@@ -391,8 +400,8 @@ pub fn product_files(
 
 /// Read the variables of a product day the figures use.
 pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, PlotError> {
-    use crate::io::product::PData;
-    let p = crate::io::product::read_nc(path)?;
+    use crate::io::dataset::PData;
+    let p = crate::io::dataset::read_nc(path)?;
     let bad = |v: &str| {
         PlotError::NoData(format!(
             "{}: variable {v} missing or mistyped",
@@ -457,12 +466,11 @@ pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, Pl
 /// The true umbra intervals of the simulator (events file), empty without one.
 pub fn truth_eclipses(root: &Path, sc: Spacecraft, inst: Instrument) -> Vec<(i64, i64)> {
     let p = truth_dir(root, sc, inst).join(format!("{sc}_{inst}_truth_events.json"));
-    match crate::sim::read_events(&p) {
-        Ok(ev) => ev
-            .eclipses
-            .iter()
-            .map(|e| (e.start_tt2000, e.end_tt2000))
-            .collect(),
-        Err(_) => Vec::new(),
+    if !p.is_file() {
+        return Vec::new();
     }
+    crate::io::truth::read_eclipses(&p).unwrap_or_else(|e| {
+        tracing::warn!("{e}");
+        Vec::new()
+    })
 }

@@ -15,7 +15,7 @@ const SPAN_MIN: f64 = 60.0;
 
 pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Edges;
-    let (fit, dev) = d.fit(req.archive)?;
+    let (fit, dev) = d.fit(req.archive, req.products)?;
     let mut notes = d.notes.clone();
     d.check_fit(dev, &mut notes);
     let m = &fit.model;

@@ -4,10 +4,11 @@
 use super::data::{self, InstData};
 use super::draw::*;
 use super::{Figure, Kind, Panel, PlotError, PlotRequest};
-use crate::pipeline::tables_stage::ModelFit;
+use crate::pipeline::ModelFit;
 use crate::products::dynoff::IntervalRow;
 use crate::products::Level;
 use crate::table::TableEval;
+use crate::tempmodel::pwlin::PwLinear;
 use crate::tempmodel::{TempModel, WindowFit};
 use crate::time::Tt2000;
 use crate::types::{FieldRange, Instrument, Spacecraft};
@@ -66,7 +67,7 @@ fn is_eclipse(r: &IntervalRow, d: &InstData) -> bool {
     let dtdt = if r.dtemp_dt.is_finite() {
         r.dtemp_dt
     } else {
-        d.smoothed.dtdt_at(r.t_center)
+        d.smoothed.dtdt_at(Tt2000(r.t_center))
     };
     dtdt < d.cfg.tempmodel.thermal.dtdt_threshold
 }
@@ -154,28 +155,31 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((4, 1));
         let mut panels = Vec::new();
-        let tfmt = |x: &f64| ax.label(*x);
+        let frame = TimePanels {
+            ax: &ax,
+            x: x0..x1,
+            roi: &roi,
+            ecl: &ecl,
+        };
         // |B| and range.
         {
             let (ca, la) = split_legend(&areas[0], LEGEND_W);
             let all = cols.iter().flatten().flat_map(|c| [c.1, c.2]);
             let (lo, hi) = robust_range(all, 0.0, 0.05, 0.5);
-            let mut c = chart(
+            let mut c = frame.panel(
                 &ca,
                 "|B| from L2pre (DMPA Bt) and the range",
-                x0..x1,
                 lo..hi,
+                "|B| (nT, log scale)",
+                &|v| {
+                    let b = 10f64.powf(*v);
+                    if b >= 10.0 {
+                        format!("{b:.0}")
+                    } else {
+                        format!("{b:.1}")
+                    }
+                },
             )?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(&mut c, &ax.desc(), "|B| (nT, log scale)", &tfmt, &|v| {
-                let b = 10f64.powf(*v);
-                if b >= 10.0 {
-                    format!("{b:.0}")
-                } else {
-                    format!("{b:.1}")
-                }
-            })?;
             for (k, color) in [(0, BLUE), (1, ORANGE)] {
                 c.draw_series(cols[k].iter().map(|&(x, a, b)| {
                     PathElement::new(vec![(x, a), (x, b + 1e-3)], color.stroke_width(2))
@@ -227,16 +231,7 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 );
             let (lo, hi) = robust_range(vals, 0.005, 0.12, 0.05);
             let cap = format!("O{} (sensor frame)", axis + 1);
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("O{} (nT)", axis + 1),
-                &tfmt,
-                &num(3),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("O{} (nT)", axis + 1), &num(3))?;
             // Orbit-constant values: one horizontal line per row, until the next.
             for (k, r) in prelim.iter().enumerate() {
                 let a = r.0.max(t0);
@@ -258,7 +253,10 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 ts.sort_unstable();
                 let pts: Vec<(f64, f64)> = ts
                     .iter()
-                    .filter_map(|&t| e.at(FieldRange::Low, t).map(|x| (ax.x(t), x.o[axis])))
+                    .filter_map(|&t| {
+                        e.at(FieldRange::Low, Tt2000(t))
+                            .map(|x| (ax.x(t), x.o[axis]))
+                    })
                     .collect();
                 line(&mut c, &pts, f64::INFINITY, GREEN.stroke_width(2))?;
             }
@@ -296,15 +294,13 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 .map(|(&t, &v)| (ax.x(t), v as f64))
                 .collect();
             let (lo, hi) = robust_range(pts.iter().map(|p| p.1), 0.0, 0.06, 1.0);
-            let mut c = chart(
+            let mut c = frame.panel(
                 &ca,
                 "sensor temperature T_S (L1 housekeeping)",
-                x0..x1,
                 lo..hi,
+                "T_S (°C)",
+                &num(1),
             )?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(&mut c, &ax.desc(), "T_S (°C)", &tfmt, &num(1))?;
             line(&mut c, &pts, max_dx, PURPLE.stroke_width(2))?;
             top_bars(&mut c, &umbra)?;
             panels.push(panel(&c, "T_S", false));
@@ -340,8 +336,8 @@ fn window_for<'m>(fit: &'m ModelFit, orbits: &[i64]) -> Option<&'m WindowFit> {
     let t_mid = fit
         .orbits
         .iter()
-        .find(|o| o.0 == mid)
-        .map(|o| o.1 / 2 + o.2 / 2)?;
+        .find(|o| o.number == mid)
+        .map(|o| o.start_tt2000_ns / 2 + o.end_tt2000_ns / 2)?;
     fit.model
         .windows
         .iter()
@@ -360,8 +356,7 @@ fn window_rows<'r>(d: &'r InstData, fit: &'r ModelFit, w: &WindowFit) -> Vec<&'r
 
 /// The window's level and drift at t (what the normalisation removes).
 fn level_at(m: &TempModel, w: &WindowFit, axis: usize, t: i64) -> f64 {
-    let seg = m.segment_at(t).min(w.levels.len().saturating_sub(1));
-    w.levels.get(seg).map_or(0.0, |l| l[axis]) + w.drift[axis] * (t - w.t_centre) as f64 / DAY_NS
+    w.level(axis, t, m.segment_at(Tt2000(t)))
 }
 
 /// Temperature grid over [a, b].
@@ -404,8 +399,8 @@ fn trajectory(
     let mut out = [Vec::new(), Vec::new()];
     let nan = (f64::NAN, f64::NAN);
     for (k, &t) in grid.iter().enumerate() {
-        let p = (m.smoothed.temp_at(t), ev[axis][k] - norm(t));
-        let e = usize::from(m.is_eclipse(t));
+        let p = (m.smoothed.temp_at(Tt2000(t)), ev[axis][k] - norm(t));
+        let e = usize::from(m.is_eclipse(Tt2000(t)));
         out[e].push(p);
         out[1 - e].push(nan);
     }
@@ -414,7 +409,7 @@ fn trajectory(
 
 /// The window's eclipse response H at a sample (what the model adds to o^A there).
 fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 {
-    let (x, s) = m.drive_at(axis, r.t_center);
+    let (x, s) = m.drive_at(axis, Tt2000(r.t_center));
     let v = w.response(axis, &x, s);
     if v.is_finite() {
         v
@@ -427,7 +422,7 @@ fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 
 
 pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Temperature;
-    let (fit, dev) = d.fit(req.archive)?;
+    let (fit, dev) = d.fit(req.archive, req.products)?;
     let mut notes = d.notes.clone();
     d.check_fit(dev, &mut notes);
     let m = &fit.model;
@@ -499,7 +494,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
             )?;
             // The adiabatic curve of the centre orbit's level, far from any switch.
             let seg_c = m
-                .segment_at(w.t_centre)
+                .segment_at(Tt2000(w.t_centre))
                 .min(w.levels.len().saturating_sub(1));
             let lv_c = w.levels.get(seg_c).map_or(0.0, |l| l[axis]);
             let ta: Vec<f64> = rows.iter().map(|r| r.temp_sensor).collect();
@@ -513,9 +508,9 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
             for o in fit
                 .orbits
                 .iter()
-                .filter(|o| o.0 >= w.first_orbit && o.0 <= w.last_orbit)
+                .filter(|o| o.number >= w.first_orbit && o.number <= w.last_orbit)
             {
-                let [ta, te] = trajectory(m, axis, o.1, o.2, &|_| 0.0);
+                let [ta, te] = trajectory(m, axis, o.start_tt2000_ns, o.end_tt2000_ns, &|_| 0.0);
                 line(&mut c, &ta, f64::INFINITY, GREEN.stroke_width(2))?;
                 line(&mut c, &te, f64::INFINITY, ORANGE.stroke_width(2))?;
             }
@@ -547,7 +542,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
                 panels.push(panel(&c, &cap, true));
                 continue;
             };
-            let seg_before = m.segment_at(j.t - 1);
+            let seg_before = m.segment_at(Tt2000(j.t - 1));
             let lv_before = wj.levels.get(seg_before).map_or(0.0, |l| l[axis]);
             let next_jump = m
                 .jumps
@@ -667,7 +662,7 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
             if has {
                 let r = (|| -> Result<_, PlotError> {
                     let d = InstData::load(req, sc, inst)?;
-                    let (fit, dev) = d.fit(req.archive)?;
+                    let (fit, dev) = d.fit(req.archive, req.products)?;
                     d.check_fit(dev, &mut notes);
                     let sel = d.orbit_numbers(req.orbits.as_deref())?;
                     let w = window_for(&fit, &sel)
@@ -802,54 +797,23 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
 
 // --------------------------------------------------------------- epoch
 
-/// Penalised linear spline (P-spline, second-difference penalty) through weighted
-/// points, evaluated on its knots: the time-domain smoothing of the epoch figure.
+/// The P-spline of the time-domain smoothing of the epoch figure, on its knots:
+/// the model's own penalised fit (`PwLinear::fit_penalised`).
 fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
-    use crate::tempmodel::pwlin::{PwLinear, Spd};
     let (a, b) = minmax(pts.iter().map(|p| p.0));
     if !(a.is_finite() && b > a) || pts.len() < 4 {
         return Vec::new();
     }
     let n = ((b - a) / step).ceil() as usize + 1;
     let knots: Vec<f64> = (0..n).map(|k| a + k as f64 * step).collect();
-    let mut m = Spd::zeros(n);
-    let mut rhs = vec![0.0; n];
-    let wbar = pts.iter().map(|p| p.2).sum::<f64>() / pts.len() as f64;
-    for &(x, y, w) in pts {
-        let (j, f) = PwLinear::basis(&knots, x);
-        let (b0, b1) = (1.0 - f, f);
-        m.add(j, j, w * b0 * b0);
-        rhs[j] += w * b0 * y;
-        if j + 1 < n {
-            m.add(j, j + 1, w * b0 * b1);
-            m.add(j + 1, j, w * b0 * b1);
-            m.add(j + 1, j + 1, w * b1 * b1);
-            rhs[j + 1] += w * b1 * y;
-        }
-    }
-    let lam = lambda * wbar;
-    for k in 1..n.saturating_sub(1) {
-        let idx = [k - 1, k, k + 1];
-        let c = [1.0, -2.0, 1.0];
-        for (p, &i) in idx.iter().enumerate() {
-            for (q, &jj) in idx.iter().enumerate() {
-                m.add(i, jj, lam * c[p] * c[q]);
-            }
-        }
-    }
-    for k in 0..n {
-        m.add(k, k, 1e-9 * wbar);
-    }
-    if !m.factor() {
-        return Vec::new();
-    }
-    let c = m.solve(&rhs);
-    knots.into_iter().zip(c).collect()
+    PwLinear::fit_penalised(knots, pts, lambda)
+        .map(|c| c.knots.into_iter().zip(c.coef).collect())
+        .unwrap_or_default()
 }
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Epoch;
-    let (fit, dev) = d.fit(req.archive)?;
+    let (fit, dev) = d.fit(req.archive, req.products)?;
     let mut notes = d.notes.clone();
     d.check_fit(dev, &mut notes);
     let m = &fit.model;
@@ -1063,7 +1027,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     } else {
         truth.iter().map(|x| x.0).collect()
     };
-    let at = |e: &TableEval, t: i64| e.at(FieldRange::Low, t).map(|c| [c.o[0], c.o[1]]);
+    let at = |e: &TableEval, t: i64| e.at(FieldRange::Low, Tt2000(t)).map(|c| [c.o[0], c.o[1]]);
     let rows: Vec<&IntervalRow> = d.rows(&orbits).filter(|r| r.good).collect();
     let fin_rows: Vec<(i64, f64, f64)> = data::low_rows(fin)
         .into_iter()
@@ -1097,7 +1061,12 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let panels = render(&path, kind.size(), req.palette, |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
-        let tfmt = |x: &f64| ax.label(*x);
+        let frame = TimePanels {
+            ax: &ax,
+            x: x0..x1,
+            roi: &roi,
+            ecl: &ecl,
+        };
         let mut panels = Vec::new();
         for axis in 0..2 {
             let (ca, la) = split_legend(&areas[axis], LEGEND_W);
@@ -1122,16 +1091,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 0.05,
             );
             let cap = format!("O{}: the two tables", axis + 1);
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("O{} (nT)", axis + 1),
-                &tfmt,
-                &num(3),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("O{} (nT)", axis + 1), &num(3))?;
             dots(&mut c, &dyn_pts, 2, GREY.filled())?;
             if !tv.is_empty() {
                 line(&mut c, &tv, max_dx, BLACK.stroke_width(1))?;
@@ -1219,16 +1179,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 0.1,
                 5.0,
             );
-            let mut c = chart(&ca, &cap, x0..x1, lo..hi)?;
-            shade(&mut c, &roi, ROI_SHADE)?;
-            shade(&mut c, &ecl, ECL_SHADE)?;
-            mesh(
-                &mut c,
-                &ax.desc(),
-                &format!("ΔO{} (pT)", axis + 1),
-                &tfmt,
-                &num(0),
-            )?;
+            let mut c = frame.panel(&ca, &cap, lo..hi, &format!("ΔO{} (pT)", axis + 1), &num(0))?;
             c.draw_series(std::iter::once(PathElement::new(
                 vec![(x0, 0.0), (x1, 0.0)],
                 BLACK.stroke_width(1),

@@ -245,7 +245,7 @@ pub fn parse_record(text: &str) -> Result<Record, ProvenanceError> {
 /// The record embedded in a product or dynamic-offset product file.
 pub fn read_record(path: &Path) -> Result<Record, ProvenanceError> {
     let text =
-        crate::io::product::read_global_text(path, "fgmcal_provenance").ok_or_else(|| {
+        crate::io::dataset::read_global_text(path, "fgmcal_provenance").ok_or_else(|| {
             ProvenanceError::NoRecord {
                 path: path.to_path_buf(),
             }
@@ -261,7 +261,7 @@ pub fn table_parents(text: &str) -> Result<Vec<(String, String)>, ProvenanceErro
         form: "table header",
     };
     let words: Vec<&str> = text.split_whitespace().collect();
-    if words.len() % 2 != 0 {
+    if !words.len().is_multiple_of(2) {
         return Err(Checker::rule(
             "parents",
             "expected pairs of `path sha256:<hex>` in the table header",

@@ -36,9 +36,24 @@ impl Software {
                 "release"
             }
             .into(),
-            command_line: std::env::args().collect(),
+            command_line: recorded_command().unwrap_or_else(|| std::env::args().collect()),
         }
     }
+}
+
+static RECORDED_COMMAND: std::sync::RwLock<Option<Vec<String>>> = std::sync::RwLock::new(None);
+
+/// The command line the products of this process record instead of its own: the
+/// command that makes them, however the work was cut into processes (a `reprocess`
+/// worker, a task of `fgmcal plan` on a cluster node). See docs/cluster.md.
+pub fn set_recorded_command(cmd: Option<Vec<String>>) {
+    if let Ok(mut c) = RECORDED_COMMAND.write() {
+        *c = cmd;
+    }
+}
+
+fn recorded_command() -> Option<Vec<String>> {
+    RECORDED_COMMAND.read().ok().and_then(|c| c.clone())
 }
 
 /// An input file, its path relative to its archive root.
@@ -101,7 +116,7 @@ impl Record {
 
 /// SHA-256 of a parameter set as JSON, the catalogue's and `stale`'s comparison key.
 pub fn parameters_sha256(p: &serde_json::Value) -> String {
-    hex(&Sha256::digest(p.to_string().as_bytes()))
+    crate::io::hash::sha256_hex(p.to_string().as_bytes())
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -161,11 +176,7 @@ pub fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
         size += n as u64;
         h.update(&buf[..n]);
     }
-    Ok((hex(&h.finalize()), size))
-}
-
-pub fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    Ok((hex::encode(h.finalize()), size))
 }
 
 /// Generation time: SOURCE_DATE_EPOCH (seconds) where set, else now.
@@ -218,8 +229,8 @@ pub fn input_ref(root: &Path, path: &Path, data_version: &str) -> std::io::Resul
 }
 
 /// Hash of a product's data variables, independent of the file format.
-pub fn data_hash(p: &crate::io::product::Product) -> String {
-    use crate::io::product::PData;
+pub fn data_hash(p: &crate::io::dataset::Product) -> String {
+    use crate::io::dataset::PData;
     let mut h = Sha256::new();
     for v in &p.vars {
         h.update(v.name.as_bytes());
@@ -256,7 +267,7 @@ pub fn data_hash(p: &crate::io::product::Product) -> String {
             }),
         }
     }
-    hex(&h.finalize())
+    hex::encode(h.finalize())
 }
 
 /// The flat global attributes of OUTPUT contract §3 (the whole record goes in

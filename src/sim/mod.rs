@@ -22,7 +22,8 @@ pub mod orbit;
 pub mod realism;
 mod rng;
 pub mod thermal;
-pub mod truth;
+/// The truth files are a format (`io::truth`); the simulator writes them.
+pub use crate::io::truth;
 
 pub use events::{read_events, TruthEvents};
 pub use realism::Realism;

@@ -197,15 +197,7 @@ pub(crate) fn fit_axis(
         }
         let wbar = wsum / used.len() as f64;
         // Second-difference penalty on A (uniform knots).
-        let la = cfg.a_penalty * wbar;
-        for j in 1..ma.saturating_sub(1) {
-            let d = [(j - 1, 1.0), (j, -2.0), (j + 1, 1.0)];
-            for &(r, xr) in &d {
-                for &(c, xc) in &d {
-                    nm.add(r, c, la * xr * xc);
-                }
-            }
-        }
+        nm.add_second_difference(0, ma, cfg.a_penalty * wbar);
         for j in 0..ma {
             nm.add(j, j, 1e-9 * wbar);
         }

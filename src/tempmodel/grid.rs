@@ -1,5 +1,5 @@
 //! o(t) on its nodes: the model is evaluated exactly at every time where it can
-//! change slope or step, and is linear in between (docs/temperature-model.md §8).
+//! change slope or step, and is linear in between (docs/temperature-model.md §5.1).
 //!
 //! The nodes are the housekeeping times (T_S is linear between them), the times
 //! where the linear T_S(t) crosses a knot of o^A(T), the ends of the T_S coverage
@@ -11,8 +11,8 @@
 //! product of two linear functions) leaves |w′·Δo′|·h²/4 for a node spacing h,
 //! about 1e-8 nT at h = 10 s, and the lag of the eclipse response (exponential
 //! between nodes) leaves |H − c·u|·h²/(8τ²), kept small by nodes at most 10 s
-//! apart from each eclipse's start to 12 τ after its end. The tables stage compresses this function, so its L∞ bound at the
-//! nodes holds at every time between them (`pipeline::tables_stage`).
+//! apart from each eclipse's start to 12 τ after its end. The tables stage
+//! compresses this function, so its L∞ bound at the nodes holds at every time between them (`pipeline::tables_instrument`).
 
 use super::TempModel;
 

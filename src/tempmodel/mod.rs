@@ -31,6 +31,8 @@ pub mod synth;
 pub mod thermal;
 
 use crate::shadow::{Eclipse, ShadowConfig};
+use crate::time::Tt2000;
+use crate::types::Orbit;
 use fit::{fit_axis, AxisFit, FitFail, Obs, Terms, NSUB};
 pub use pwlin::PwLinear;
 use response::{Drive, DriveSpec, Lagged, MAX_TERMS};
@@ -309,11 +311,15 @@ impl WindowFit {
     /// o^A(T) + level + drift: the window's value without the eclipse response.
     #[inline]
     pub fn ambient(&self, axis: usize, t: i64, temp: f64, seg: usize) -> f64 {
+        self.a[axis].eval(temp) + self.level(axis, t, seg)
+    }
+
+    /// The level of segment `seg` (clamped to the window's) plus the drift at t.
+    #[inline]
+    pub fn level(&self, axis: usize, t: i64, seg: usize) -> f64 {
         let days = (t - self.t_centre) as f64 / DAY_NS;
         let seg = seg.min(self.levels.len().saturating_sub(1));
-        self.a[axis].eval(temp)
-            + self.levels.get(seg).map_or(0.0, |l| l[axis])
-            + self.drift[axis] * days
+        self.levels.get(seg).map_or(0.0, |l| l[axis]) + self.drift[axis] * days
     }
 
     /// The eclipse response H for the drive terms `x` and the shadowed fraction `s`.
@@ -422,15 +428,21 @@ struct Prepared {
 
 impl Prepared {
     /// Buckets the per-orbit observations into cells split at `splits` (sorted).
-    fn new(orbits: &[(i64, i64, i64)], all: &[Vec<(i64, usize, Obs)>; 2], splits: &[i64]) -> Self {
+    fn new(orbits: &[Orbit], all: &[Vec<(i64, usize, Obs)>; 2], splits: &[i64]) -> Self {
         let mut cells = Vec::new();
         let mut first_cell = Vec::with_capacity(orbits.len() + 1);
         for (k, o) in orbits.iter().enumerate() {
             first_cell.push(cells.len());
-            for &s in splits.iter().filter(|&&s| s > o.1 && s < o.2) {
+            for &s in splits
+                .iter()
+                .filter(|&&s| s > o.start_tt2000_ns && s < o.end_tt2000_ns)
+            {
                 cells.push(Cell { orbit: k, t1: s });
             }
-            cells.push(Cell { orbit: k, t1: o.2 });
+            cells.push(Cell {
+                orbit: k,
+                t1: o.end_tt2000_ns,
+            });
         }
         first_cell.push(cells.len());
         let mut obs = [vec![Vec::new(); cells.len()], vec![Vec::new(); cells.len()]];
@@ -501,7 +513,7 @@ pub fn fit(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
     fit_with(samples, hk_t, hk_temp, orbits, &FitInputs::default(), cfg)
@@ -516,7 +528,7 @@ pub fn fit_with_candidates(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     candidates: &[i64],
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -535,7 +547,7 @@ pub fn fit_auto(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     inputs: &FitInputs,
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -558,9 +570,9 @@ pub fn fit_auto(
                     .any(|&x| c >= x - before && c <= x + after)
                     && !inputs.placed_jumps.iter().any(|&x| (x - c).abs() < HOUR)
                     && !m.jumps.iter().any(|j| (j.t - c).abs() < HOUR)
-                    && !orbits
-                        .iter()
-                        .any(|o| (o.1 - c).abs() < HOUR || (o.2 - c).abs() < HOUR)
+                    && !orbits.iter().any(|o| {
+                        (o.start_tt2000_ns - c).abs() < HOUR || (o.end_tt2000_ns - c).abs() < HOUR
+                    })
             })
             .collect();
     if new.is_empty() {
@@ -673,7 +685,7 @@ pub fn fit_with(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
-    orbits: &[(i64, i64, i64)],
+    orbits: &[Orbit],
     inputs: &FitInputs,
     cfg: &TempModelConfig,
 ) -> Result<TempModel, TempModelError> {
@@ -682,8 +694,10 @@ pub fn fit_with(
         return Err(TempModelError::NoOrbits);
     }
     for (i, o) in orbits.iter().enumerate() {
-        if o.2 <= o.1 || (i > 0 && o.1 < orbits[i - 1].2) {
-            return Err(TempModelError::Orbits { orbit: o.0 });
+        if o.end_tt2000_ns <= o.start_tt2000_ns
+            || (i > 0 && o.start_tt2000_ns < orbits[i - 1].end_tt2000_ns)
+        {
+            return Err(TempModelError::Orbits { orbit: o.number });
         }
     }
     // The dT_S/dt stretches (the poster's criterion), then the eclipses they confirm;
@@ -737,8 +751,12 @@ pub fn fit_with(
     );
     let with_response = drive.terms > 0 && !drive.is_empty();
     let n = orbits.len();
-    let index: HashMap<i64, usize> = orbits.iter().enumerate().map(|(i, o)| (o.0, i)).collect();
-    let starts: Vec<i64> = orbits.iter().map(|o| o.1).collect();
+    let index: HashMap<i64, usize> = orbits
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (o.number, i))
+        .collect();
+    let starts: Vec<i64> = orbits.iter().map(|o| o.start_tt2000_ns).collect();
 
     // Usable observations per axis, with their orbit index and interval.
     let mut all: [Vec<(i64, usize, Obs)>; 2] = [Vec::new(), Vec::new()];
@@ -748,12 +766,12 @@ pub fn fit_with(
     for s in samples {
         let k = index.get(&s.orbit).copied().or_else(|| {
             let k = starts.partition_point(|&x| x <= s.t).checked_sub(1)?;
-            (s.t < orbits[k].2).then_some(k)
+            (s.t < orbits[k].end_tt2000_ns).then_some(k)
         });
         let dtdt = if s.dtdt.is_finite() {
             s.dtdt
         } else {
-            smoothed.dtdt_at(s.t)
+            smoothed.dtdt_at(Tt2000(s.t))
         };
         let (a, b) = if s.t_end > s.t_start {
             (s.t_start, s.t_end)
@@ -776,7 +794,7 @@ pub fn fit_with(
         let nsub = if b > a { NSUB } else { 1 };
         let mut temps = [s.temp; NSUB];
         for (i, tt) in temps.iter_mut().enumerate().take(nsub) {
-            let v = smoothed.temp_at(sub_time(a, b, s.t, i, nsub));
+            let v = smoothed.temp_at(Tt2000(sub_time(a, b, s.t, i, nsub)));
             if v.is_finite() {
                 *tt = v;
             }
@@ -990,7 +1008,7 @@ pub fn fit_with(
         let Some(k) = starts.partition_point(|&x| x <= c).checked_sub(1) else {
             continue;
         };
-        if c >= orbits[k].2 {
+        if c >= orbits[k].end_tt2000_ns {
             continue;
         }
         let (a, b) = (c - before_ns, c + after_ns);
@@ -1053,8 +1071,8 @@ pub fn fit_with(
         }
         boundary_tests.push(BoundaryTest {
             t: cells[p].t1,
-            orbit_before: orbits[cells[p].orbit].0,
-            orbit_after: orbits[cells[q].orbit].0,
+            orbit_before: orbits[cells[p].orbit].number,
+            orbit_after: orbits[cells[q].orbit].number,
             d,
             sigma,
             jump,
@@ -1098,8 +1116,8 @@ pub fn fit_with(
         }
         jumps.push(Jump {
             t: cells[p].t1,
-            orbit_before: orbits[cells[p].orbit].0,
-            orbit_after: orbits[cells[q].orbit].0,
+            orbit_before: orbits[cells[p].orbit].number,
+            orbit_after: orbits[cells[q].orbit].number,
             d,
             sigma,
         });
@@ -1116,7 +1134,8 @@ pub fn fit_with(
         let (lo, hi) = window_range(n, c, block);
         let s0 = seg_of_cell[prep.first_cell[lo]];
         let np = seg_of_cell[prep.first_cell[hi + 1] - 1] - s0 + 1;
-        let t_centre = orbits[c].1 + (orbits[c].2 - orbits[c].1) / 2;
+        let t_centre =
+            orbits[c].start_tt2000_ns + (orbits[c].end_tt2000_ns - orbits[c].start_tt2000_ns) / 2;
         let drift = cfg.fit_drift.then_some(t_centre);
         let piece = |k: usize| seg_of_cell[k] - s0;
         let with_step = [Terms {
@@ -1127,7 +1146,7 @@ pub fn fit_with(
         let f = match fit_window(&prep, lo, hi, &piece, np, drift, with_step, cfg) {
             Ok(f) => f,
             Err(_) => {
-                skipped_windows.push(orbits[c].0);
+                skipped_windows.push(orbits[c].number);
                 continue;
             }
         };
@@ -1154,7 +1173,7 @@ pub fn fit_with(
             match fit_window(&prep, lo, hi, &piece, np, drift, t2, cfg) {
                 Ok(f) => f,
                 Err(_) => {
-                    skipped_windows.push(orbits[c].0);
+                    skipped_windows.push(orbits[c].number);
                     continue;
                 }
             }
@@ -1177,8 +1196,8 @@ pub fn fit_with(
             .collect();
         let [f0, f1] = f;
         windows.push(WindowFit {
-            first_orbit: orbits[lo].0,
-            last_orbit: orbits[hi].0,
+            first_orbit: orbits[lo].number,
+            last_orbit: orbits[hi].number,
             t_centre,
             drift: [f0.drift, f1.drift],
             n_used: [f0.n_used, f1.n_used],
@@ -1227,8 +1246,8 @@ struct EvalCursor {
 
 impl TempModel {
     /// The segment (number of jumps at or before t) of time t.
-    pub fn segment_at(&self, t: i64) -> usize {
-        self.jumps.iter().filter(|j| j.t <= t).count()
+    pub fn segment_at(&self, t: Tt2000) -> usize {
+        self.jumps.iter().filter(|j| j.t <= t.0).count()
     }
 
     fn jump_times(&self) -> impl Iterator<Item = i64> + '_ {
@@ -1237,9 +1256,9 @@ impl TempModel {
 
     /// The lagged drive terms and the shadowed fraction at t for one axis (zeros
     /// without a response).
-    pub fn drive_at(&self, axis: usize, t: i64) -> ([f64; MAX_TERMS], f64) {
+    pub fn drive_at(&self, axis: usize, t: Tt2000) -> ([f64; MAX_TERMS], f64) {
         match &self.lagged[axis] {
-            Some(lg) => self.drive.at(lg, t),
+            Some(lg) => self.drive.at(lg, t.0),
             None => ([0.0; MAX_TERMS], 0.0),
         }
     }
@@ -1273,8 +1292,8 @@ impl TempModel {
     }
 
     /// o1, o2 at one time.
-    pub fn eval_at(&self, t: i64) -> [f64; 2] {
-        let r = self.eval(&[t]);
+    pub fn eval_at(&self, t: Tt2000) -> [f64; 2] {
+        let r = self.eval(&[t.0]);
         [r[0][0], r[1][0]]
     }
 
@@ -1286,7 +1305,7 @@ impl TempModel {
         }
         let nc = self.windows.partition_point(|w| w.t_centre <= t);
         for (axis, o) in out.iter_mut().enumerate() {
-            let (x, s) = self.drive_at(axis, t);
+            let (x, s) = self.drive_at(axis, Tt2000(t));
             *o = self.blend(nc, t, |w| w.response(axis, &x, s));
         }
         out
@@ -1295,7 +1314,8 @@ impl TempModel {
     /// Whether t lies in a thermal eclipse between its half-light entry and exit (the
     /// eclipse branch o^E = o^A + H; the response itself acts from the first loss of
     /// light on and decays after the eclipse).
-    pub fn is_eclipse(&self, t: i64) -> bool {
+    pub fn is_eclipse(&self, t: Tt2000) -> bool {
+        let t = t.0;
         self.eclipses.iter().any(|e| {
             e.thermal && t >= e.shadow.half_light_entry() && t < e.shadow.half_light_exit()
         })
@@ -1323,7 +1343,7 @@ impl TempModel {
         let nc = count_le(centres, t, &mut c.win);
         let mut out = [0.0; 2];
         for (axis, o) in out.iter_mut().enumerate() {
-            let (x, s) = self.drive_at(axis, t);
+            let (x, s) = self.drive_at(axis, Tt2000(t));
             *o = self.blend(nc, t, |w| w.value(axis, t, temp, seg, &x, s));
         }
         out

@@ -143,7 +143,10 @@ impl Drive {
             }
             t.sort_unstable();
             t.dedup();
-            let temps: Vec<f64> = t.iter().map(|&x| sm.temp_at(x)).collect();
+            let temps: Vec<f64> = t
+                .iter()
+                .map(|&x| sm.temp_at(crate::time::Tt2000(x)))
+                .collect();
             // Fill temperatures missing in housekeeping gaps from the nearest known one.
             let mut last = temps
                 .iter()

@@ -2,6 +2,7 @@
 //! and a contract-following writer that can break one rule at a time.
 #![allow(dead_code)]
 
+pub mod sim;
 pub mod truth;
 
 use chrono::NaiveDate;
@@ -9,6 +10,20 @@ use fgmcal::l1::L1Day;
 use fgmcal::time::Tt2000;
 use fgmcal::types::{Instrument, Spacecraft, Version};
 use std::path::{Path, PathBuf};
+
+/// The test venv's Python (made by `make test`, or FGMCAL_PYTHON); the tests
+/// that run Python readers or writers cannot pass without it.
+pub fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("FGMCAL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let local = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    assert!(
+        local.exists(),
+        "no test Python: run 'make test' (it creates the venv) or set FGMCAL_PYTHON"
+    );
+    local
+}
 
 pub const DATE: (i32, u32, u32) = (2016, 7, 2);
 
@@ -70,6 +85,50 @@ pub fn good_day() -> L1Day {
         spin_axis_gse: state_epoch.iter().map(|_| [0.0, 0.0, 1.0]).collect(),
         state_epoch,
     }
+}
+
+/// A four-day subset of the committed archive under `root/l1`: one instrument.
+pub fn four_days(root: &Path) -> PathBuf {
+    let src = truth::testdata().join("l1");
+    let l1 = root.join("l1");
+    let rel = Path::new("mms1/afg/srvy/l1/2016/07");
+    std::fs::create_dir_all(l1.join(rel)).unwrap();
+    std::fs::create_dir_all(l1.join("mms1/afg/cal")).unwrap();
+    for d in 1..=4 {
+        let n = format!("mms1_afg_srvy_l1_2016070{d}_v1.0.0.nc");
+        std::fs::copy(src.join(rel).join(&n), l1.join(rel).join(&n)).unwrap();
+    }
+    let prior = "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv";
+    std::fs::copy(src.join(prior), l1.join(prior)).unwrap();
+    l1
+}
+
+/// Every file under `dir` (links followed), sorted by path; nothing for a missing
+/// directory. The one tree walk of the tests.
+pub fn files_under(dir: &Path) -> Vec<PathBuf> {
+    walkdir::WalkDir::new(dir)
+        .follow_links(true)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file())
+        .map(walkdir::DirEntry::into_path)
+        .collect()
+}
+
+/// The bytes of every file under `root` whose path relative to it passes `keep`,
+/// by that relative path.
+pub fn contents_under(
+    root: &Path,
+    keep: impl Fn(&Path) -> bool,
+) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    files_under(root)
+        .into_iter()
+        .filter_map(|p| {
+            let rel = p.strip_prefix(root).ok()?.to_path_buf();
+            keep(&rel).then(|| (rel, std::fs::read(&p).unwrap()))
+        })
+        .collect()
 }
 
 /// A fresh `fgmcal-test-{tag}-{pid}` under the temp dir. Test outputs are kept for
