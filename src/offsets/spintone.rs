@@ -215,79 +215,69 @@ fn locate_weighted(
 /// Spins searched on each side of the split by [`refine_step`].
 pub const REFINE_SPINS: usize = 3;
 
-/// The step time to a sample: inside the `REFINE_SPINS` spins either side of
-/// `step.t_s` (the spin boundaries `sun`), the sample after which the tone is
-/// `before + d` instead of `before` that fits m(t) = α_k + β_k (t − t_k) + tone(t)·û(t)
-/// best, with a line per spin for the slow field. Returns `step.t_s` where the spins
-/// are missing.
+/// The step time to a sample: among the samples of the `REFINE_SPINS` spins either
+/// side of `step.t_s` (the spin boundaries `sun`), the one at which a step of `step.d`
+/// in the tone best explains its spin. Each spin is fitted on its own with
+/// m(t) = α + β (t − t_mid) + (c + Δ·[t ≥ t_s])·û(t), c free: the tone of a spin
+/// scatters by tens of pT from spin to spin (lobe fluctuations), so only the shape
+/// inside the spin that holds the step can place it, and a spin without the step
+/// gains nothing from a split. Returns `step.t_s` where no split inside a spin
+/// lowers its residual, or the spins are missing.
 pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneStep) -> f64 {
     let k = sun.partition_point(|&x| x < step.t_s - 1e-6);
     if k < REFINE_SPINS || k + REFINE_SPINS >= sun.len() {
         return step.t_s;
     }
-    let spins: Vec<(f64, f64)> = (k - REFINE_SPINS..k + REFINE_SPINS)
-        .map(|i| (sun[i], sun[i + 1]))
-        .collect();
-    // Per sample: spin index, t, m, û.
-    let mut pts: Vec<(usize, f64, f64, [f64; 2])> = Vec::new();
-    for (si, &(a, b)) in spins.iter().enumerate() {
+    let mut best = (0.0, step.t_s);
+    for i in k - REFINE_SPINS..k + REFINE_SPINS {
+        let (a, b) = (sun[i], sun[i + 1]);
+        let mid = 0.5 * (a + b);
+        // Per sample: t, m, û.
         let i0 = times.partition_point(|&t| t < a);
-        let i1 = times.partition_point(|&t| t < b);
-        for i in i0..i1.min(b_omb.len()) {
-            let v = b_omb[i];
-            let m = v[0].hypot(v[1]);
-            if m > 0.0 && m.is_finite() {
-                pts.push((si, times[i] - 0.5 * (a + b), m, [v[0] / m, v[1] / m]));
-            }
+        let i1 = times.partition_point(|&t| t < b).min(b_omb.len());
+        let pts: Vec<(f64, f64, [f64; 2])> = (i0..i1)
+            .filter_map(|j| {
+                let v = b_omb[j];
+                let m = v[0].hypot(v[1]);
+                (m > 0.0 && m.is_finite()).then(|| (times[j], m, [v[0] / m, v[1] / m]))
+            })
+            .collect();
+        if pts.len() < 16 {
+            continue;
         }
-    }
-    if pts.len() < 16 {
-        return step.t_s;
-    }
-    // RSS of the two per-spin lines fitted to y = m − tone·û.
-    let rss_for = |ts: f64, ti: &[f64]| -> f64 {
-        let mut total = 0.0;
-        for si in 0..spins.len() {
-            let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for (p, &t) in pts.iter().zip(ti) {
-                if p.0 != si {
-                    continue;
+        let rss_split = |ts: f64| -> Option<f64> {
+            let mut ata = [[0.0; 4]; 4];
+            let mut atb = [0.0; 4];
+            let mut yy = 0.0;
+            for &(t, m, u) in &pts {
+                let y = if t >= ts {
+                    m - (step.d[0] * u[0] + step.d[1] * u[1])
+                } else {
+                    m
+                };
+                let row = [1.0, t - mid, u[0], u[1]];
+                for r in 0..4 {
+                    for c in 0..4 {
+                        ata[r][c] += row[r] * row[c];
+                    }
+                    atb[r] += row[r] * y;
                 }
-                let after = t >= ts;
-                let d = [
-                    step.before[0] + if after { step.d[0] } else { 0.0 },
-                    step.before[1] + if after { step.d[1] } else { 0.0 },
-                ];
-                let y = p.2 - (d[0] * p.3[0] + d[1] * p.3[1]);
-                n += 1.0;
-                sx += p.1;
-                sy += y;
-                sxx += p.1 * p.1;
-                sxy += p.1 * y;
-                syy += y * y;
+                yy += y * y;
             }
-            if n < 3.0 {
-                continue;
+            let x = solve(ata, atb)?;
+            Some(yy - (0..4).map(|r| x[r] * atb[r]).sum::<f64>())
+        };
+        let Some(whole) = rss_split(f64::INFINITY) else {
+            continue;
+        };
+        // The first sample is a split at the spin's start: the same fit as none.
+        for &(t, _, _) in &pts[1..] {
+            if let Some(r) = rss_split(t) {
+                let gain = whole - r;
+                if gain > best.0 {
+                    best = (gain, t);
+                }
             }
-            let det = n * sxx - sx * sx;
-            let (a, b) = if det.abs() > 1e-12 {
-                ((sy * sxx - sx * sxy) / det, (n * sxy - sx * sy) / det)
-            } else {
-                (sy / n, 0.0)
-            };
-            total += syy - a * sy - b * sxy;
-        }
-        total
-    };
-    let ti: Vec<f64> = pts
-        .iter()
-        .map(|p| p.1 + 0.5 * (spins[p.0].0 + spins[p.0].1))
-        .collect();
-    let mut best = (rss_for(step.t_s, &ti), step.t_s);
-    for &t in &ti {
-        let r = rss_for(t, &ti);
-        if r < best.0 {
-            best = (r, t);
         }
     }
     best.1
@@ -300,7 +290,13 @@ mod tests {
     use rand_distr::StandardNormal;
 
     /// A rotating 30 nT spin-plane field with an offset error that steps at `t_jump`.
-    fn data(t_jump: f64, step: [f64; 2], noise: f64) -> (Vec<f64>, Vec<[f64; 3]>, Vec<f64>) {
+    /// `noise`: the per-spin scatter of the tone; `sample_noise`: white noise per sample.
+    fn data(
+        t_jump: f64,
+        step: [f64; 2],
+        noise: f64,
+        sample_noise: f64,
+    ) -> (Vec<f64>, Vec<[f64; 3]>, Vec<f64>) {
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let p = 20.0;
         let sun: Vec<f64> = (0..=180).map(|k| k as f64 * p).collect();
@@ -323,9 +319,10 @@ mod tests {
                     d[0] += step[0];
                     d[1] += step[1];
                 }
+                let w: [f64; 2] = [r.sample(StandardNormal), r.sample(StandardNormal)];
                 [
-                    30.0 * ph.cos() + d[0] + spin_noise[0],
-                    -30.0 * ph.sin() + d[1] + spin_noise[1],
+                    30.0 * ph.cos() + d[0] + spin_noise[0] + sample_noise * w[0],
+                    -30.0 * ph.sin() + d[1] + spin_noise[1] + sample_noise * w[1],
                     5.0,
                 ]
             })
@@ -335,7 +332,7 @@ mod tests {
 
     #[test]
     fn a_jump_is_placed_to_a_spin() {
-        let (t, b, sun) = data(1234.0, [0.1, -0.08], 0.05);
+        let (t, b, sun) = data(1234.0, [0.1, -0.08], 0.05, 0.0);
         let tones = per_spin_tones(&t, &b, &sun);
         assert_eq!(tones.len(), 180);
         let s = locate_step(&tones, 0.0, 1e9, 5).unwrap();
@@ -346,10 +343,17 @@ mod tests {
             "{s:?}"
         );
         assert!(s.significance > 5.0);
+        // Inside its spin the step is found to the sample (0.25 s) although the
+        // spin-to-spin scatter (50 pT) is half the step.
         let r = refine_step(&t, &b, &sun, &s);
-        assert!((r - 1234.0).abs() <= 2.0, "refined {r}");
+        assert!((r - 1234.0).abs() <= 0.25, "refined {r}");
+        // With 20 pT of white noise per sample as well: measured 1234.0 s.
+        let (t, b, sun) = data(1234.0, [0.1, -0.08], 0.05, 0.02);
+        let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();
+        let r = refine_step(&t, &b, &sun, &s);
+        assert!((r - 1234.0).abs() <= 0.5, "refined with sample noise {r}");
         // No step: the best split is not significant.
-        let (t, b, sun) = data(1e9, [0.0, 0.0], 0.05);
+        let (t, b, sun) = data(1e9, [0.0, 0.0], 0.05, 0.0);
         let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();
         assert!(s.significance < 5.0, "{s:?}");
     }
