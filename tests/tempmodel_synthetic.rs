@@ -201,6 +201,14 @@ fn offsets_jumps_boundaries_and_table() {
         w
     };
     let (dev_samples, dev_mid) = (worst(&st), worst(&mid));
+    // compress saw the node form, which differs from the model where the eclipse
+    // response's lag is curved between nodes (tests/tables_grid.rs bounds it).
+    let exact = m.eval_exact(&st);
+    let node_form = (0..st.len())
+        .map(|i| (o1[i] - exact[0][i]).abs().max((o2[i] - exact[1][i]).abs()))
+        .fold(0.0, f64::max);
+    // Measured 8.1e-7 nT.
+    assert!(node_form < 1.2e-6, "node form − model {node_form} nT");
     // And against the truth: the table's error is the model's plus at most 10 pT.
     let mut e = Vec::with_capacity(2 * st.len());
     for &t in &st {
@@ -218,7 +226,7 @@ fn offsets_jumps_boundaries_and_table() {
     let mean = c.knots.len() as f64 / h.orbits.len() as f64;
     println!(
         "table: {} rows for {} samples, per orbit mean {:.2} max {} {:?}; |table − model| ≤ {:.4} pT \
-         at the samples, ≤ {:.4} pT half-way between; table − truth RMS {:.2} pT",
+         at the samples, ≤ {:.4} pT half-way between (node form − model ≤ {:.2e} nT); table − truth RMS {:.2} pT",
         c.knots.len(),
         st.len(),
         mean,
@@ -226,11 +234,12 @@ fn offsets_jumps_boundaries_and_table() {
         per,
         dev_samples * 1e3,
         dev_mid * 1e3,
+        node_form,
         rms_truth * 1e3
     );
     assert!(
-        dev_samples <= 0.010,
-        "table − model at the samples {dev_samples} nT"
+        dev_samples <= 0.010 * (1.0 + 1e-9) + node_form,
+        "table − model at the samples {dev_samples} nT (node form {node_form} nT)"
     );
     assert!(
         dev_mid <= DEV_MID,
