@@ -113,6 +113,9 @@ pub struct ToneStep {
     pub before: [f64; 2],
     /// |Δ| over its standard error (from the residual scatter).
     pub significance: f64,
+    /// Variance of one spin's tone about the two-level model, per component, nT²:
+    /// the spin-to-spin scatter plus the tone's own estimation noise.
+    pub scatter: f64,
 }
 
 /// The spin boundary in (lo_s, hi_s) at which the tones step (see the module text),
@@ -207,6 +210,7 @@ fn locate_weighted(
             d,
             before,
             significance: d[0].hypot(d[1]) / se.max(1e-300),
+            scatter: s2,
         },
         res,
     ))
@@ -217,65 +221,112 @@ pub const REFINE_SPINS: usize = 3;
 
 /// The step time to a sample: among the samples of the `REFINE_SPINS` spins either
 /// side of `step.t_s` (the spin boundaries `sun`), the one at which a step of `step.d`
-/// in the tone best explains its spin. Each spin is fitted on its own with
-/// m(t) = α + β (t − t_mid) + (c + Δ·[t ≥ t_s])·û(t), c free: the tone of a spin
-/// scatters by tens of pT from spin to spin (lobe fluctuations), so only the shape
-/// inside the spin that holds the step can place it, and a spin without the step
-/// gains nothing from a split. Returns `step.t_s` where no split inside a spin
-/// lowers its residual, or the spins are missing.
+/// in the tone best explains the spins (docs/offsets.md §14). Each spin k is fitted
+/// with m(t) = α + β (t − t_mid) + (c_k + Δ·[t ≥ t_s])·û(t), and its tone c_k is a
+/// random effect about the two-level model: `before` ahead of the step, `before + d`
+/// after it, with the spin-to-spin variance σ_s² that the tones' scatter leaves once
+/// their estimation noise is taken out. Where σ_s² is small the neighbouring spins
+/// say which spin holds the step; where it is large only the shape inside a spin
+/// can. Returns `step.t_s` where the spins are missing.
 pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneStep) -> f64 {
     let k = sun.partition_point(|&x| x < step.t_s - 1e-6);
     if k < REFINE_SPINS || k + REFINE_SPINS >= sun.len() {
         return step.t_s;
     }
-    let mut best = (0.0, step.t_s);
-    for i in k - REFINE_SPINS..k + REFINE_SPINS {
-        let (a, b) = (sun[i], sun[i + 1]);
-        let mid = 0.5 * (a + b);
-        // Per sample: t, m, û.
-        let i0 = times.partition_point(|&t| t < a);
-        let i1 = times.partition_point(|&t| t < b).min(b_omb.len());
-        let pts: Vec<(f64, f64, [f64; 2])> = (i0..i1)
-            .filter_map(|j| {
-                let v = b_omb[j];
-                let m = v[0].hypot(v[1]);
-                (m > 0.0 && m.is_finite()).then(|| (times[j], m, [v[0] / m, v[1] / m]))
-            })
-            .collect();
-        if pts.len() < 16 {
-            continue;
-        }
-        let rss_split = |ts: f64| -> Option<f64> {
-            let mut ata = [[0.0; 4]; 4];
-            let mut atb = [0.0; 4];
-            let mut yy = 0.0;
-            for &(t, m, u) in &pts {
-                let y = if t >= ts {
-                    m - (step.d[0] * u[0] + step.d[1] * u[1])
-                } else {
-                    m
-                };
-                let row = [1.0, t - mid, u[0], u[1]];
-                for r in 0..4 {
-                    for c in 0..4 {
-                        ata[r][c] += row[r] * row[c];
-                    }
-                    atb[r] += row[r] * y;
+    // Per spin: its samples (t − t_mid, m, û).
+    type Pts = Vec<(f64, f64, [f64; 2])>;
+    let spins: Vec<(f64, f64, Pts)> = (k - REFINE_SPINS..k + REFINE_SPINS)
+        .map(|i| {
+            let (a, b) = (sun[i], sun[i + 1]);
+            let i0 = times.partition_point(|&t| t < a);
+            let i1 = times.partition_point(|&t| t < b).min(b_omb.len());
+            let pts = (i0..i1)
+                .filter_map(|j| {
+                    let v = b_omb[j];
+                    let m = v[0].hypot(v[1]);
+                    (m > 0.0 && m.is_finite()).then(|| (times[j], m, [v[0] / m, v[1] / m]))
+                })
+                .collect();
+            (a, b, pts)
+        })
+        .collect();
+    if spins.iter().any(|s| s.2.len() < 8) {
+        return step.t_s;
+    }
+    let after = [step.before[0] + step.d[0], step.before[1] + step.d[1]];
+    // Least-squares cost of one spin with its tone drawn toward c0 with weight lam,
+    // the step applied from ts on. Also returns the residual variance per sample and
+    // the tone's estimation variance (for the weight).
+    let cost = |pts: &Pts, mid: f64, ts: f64, c0: [f64; 2], lam: f64| -> Option<(f64, f64, f64)> {
+        let mut ata = [[0.0; 4]; 4];
+        let mut atb = [0.0; 4];
+        let mut yy = 0.0;
+        for &(t, m, u) in pts {
+            let y = if t >= ts {
+                m - (step.d[0] * u[0] + step.d[1] * u[1])
+            } else {
+                m
+            };
+            let row = [1.0, t - mid, u[0], u[1]];
+            for r in 0..4 {
+                for c in 0..4 {
+                    ata[r][c] += row[r] * row[c];
                 }
-                yy += y * y;
+                atb[r] += row[r] * y;
             }
-            let x = solve(ata, atb)?;
-            Some(yy - (0..4).map(|r| x[r] * atb[r]).sum::<f64>())
+            yy += y * y;
+        }
+        let n = pts.len() as f64;
+        let tr_inv = {
+            // Estimation variance of the tone per unit noise: (AᵀA)⁻¹ of the tone, averaged.
+            let e2 = solve(ata, [0.0, 0.0, 1.0, 0.0])?;
+            let e3 = solve(ata, [0.0, 0.0, 0.0, 1.0])?;
+            0.5 * (e2[2] + e3[3])
         };
-        let Some(whole) = rss_split(f64::INFINITY) else {
-            continue;
+        for c in 0..2 {
+            ata[2 + c][2 + c] += lam;
+            atb[2 + c] += lam * c0[c];
+        }
+        yy += lam * (c0[0] * c0[0] + c0[1] * c0[1]);
+        let x = solve(ata, atb)?;
+        let rss = yy - (0..4).map(|r| x[r] * atb[r]).sum::<f64>();
+        Some((rss, rss / (n - 4.0).max(1.0), tr_inv))
+    };
+    // The noise per sample and the tone's estimation variance, from free fits.
+    let mut noise = 0.0;
+    let mut est = 0.0;
+    for (a, b, pts) in &spins {
+        let Some((_, v, tr)) = cost(pts, 0.5 * (a + b), f64::INFINITY, [0.0; 2], 0.0) else {
+            return step.t_s;
         };
-        // The first sample is a split at the spin's start: the same fit as none.
-        for &(t, _, _) in &pts[1..] {
-            if let Some(r) = rss_split(t) {
-                let gain = whole - r;
-                if gain > best.0 {
-                    best = (gain, t);
+        noise += v / spins.len() as f64;
+        est += tr / spins.len() as f64;
+    }
+    // σ_s² = scatter − estimation noise (floored at a tenth of the scatter).
+    let var_s = (step.scatter - noise * est)
+        .max(0.1 * step.scatter)
+        .max(1e-12);
+    let lam = noise / var_s;
+    let mut whole = Vec::with_capacity(spins.len());
+    for (a, b, pts) in &spins {
+        let mid = 0.5 * (a + b);
+        let (Some(x0), Some(x1)) = (
+            cost(pts, mid, f64::INFINITY, step.before, lam),
+            cost(pts, mid, f64::INFINITY, after, lam),
+        ) else {
+            return step.t_s;
+        };
+        whole.push((x0.0, x1.0));
+    }
+    let mut best = (f64::INFINITY, step.t_s);
+    for (i, (a, b, pts)) in spins.iter().enumerate() {
+        let mid = 0.5 * (a + b);
+        let rest: f64 = whole[..i].iter().map(|w| w.0).sum::<f64>()
+            + whole[i + 1..].iter().map(|w| w.1).sum::<f64>();
+        for &(t, _, _) in pts {
+            if let Some((c, _, _)) = cost(pts, mid, t, step.before, lam) {
+                if rest + c < best.0 {
+                    best = (rest + c, t);
                 }
             }
         }
