@@ -66,7 +66,7 @@ demo: release
 # The committed test archive: mms1 AFG, 9 days (8 whole orbits) of 1x at 0.5/1 S/s.
 testdata: release
 	rm -rf testdata/sim1x
-	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 9 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 0.5 --rate-fast 1 --deflate 9
+	$(BIN) simulate --out testdata/sim1x --phase 1x --start 2016-07-01 --days 9 --spacecraft mms1 --instruments afg --seed 479 --rate-slow 0.5 --rate-fast 1 --deflate 9 --realism hard
 	$(BIN) validate testdata/sim1x/l1
 
 # The test archive on a private single-node Slurm cluster (root, Debian 12): a

@@ -203,6 +203,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         f.after_exit_rms = worst(&exits);
         f.around_entry_rms = worst(&entries);
+        if ev.eclipses.is_empty() {
+            // No eclipse: no edge or eclipse figure (NaN prints as such, and meets no goal test).
+            (f.eclipse_rms, f.after_exit_rms, f.around_entry_rms) = (f64::NAN, f64::NAN, f64::NAN);
+        }
         // Rows per orbit: the table's, and what the true offsets need at the same
         // tolerance (low-range samples, breaks at the true jumps).
         let rows: Vec<usize> = tab.per_orbit.iter().map(|o| o.rows).collect();
@@ -485,9 +489,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             format!("sunlit p99 {:.1} pT > 30", f.sunlit_p99 * 1e3),
         );
         let edge = f.after_exit_rms.max(f.around_entry_rms);
-        chk(edge <= 0.020, format!("edge rms {:.1} pT > 20", edge * 1e3));
         chk(
-            f.eclipse_rms <= 0.030,
+            !(edge > 0.020),
+            format!("edge rms {:.1} pT > 20", edge * 1e3),
+        );
+        chk(
+            !(f.eclipse_rms > 0.030),
             format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3),
         );
         chk(

@@ -1,6 +1,7 @@
-//! Calibrated with the true table (the prior's ten parameters, which the simulator
-//! uses, and the true offsets at every sample), L2 DMPA equals the simulator's true
-//! field to within the sensor noise and quantisation.
+//! Calibrated with the true table (the simulator's true ten parameters, which the
+//! hard archive's prior misses by up to 1.5e-3 and 0.05°, and the true offsets at
+//! every sample), L2 DMPA equals the simulator's true field to within the sensor
+//! noise and quantisation.
 //!
 //! The simulator and the calibration share `CalParams::matrix()`, so that test alone
 //! cannot see an error in the sensor model's convention. The sensor model and the
@@ -13,7 +14,7 @@ mod spawn;
 
 use common::truth;
 use fgmcal::calibrate::{self, CalibrateConfig, CalibrateInput};
-use fgmcal::l1::{load_span, parse_prior, read_prior, Archive};
+use fgmcal::l1::{load_span, parse_prior, Archive};
 use fgmcal::sensor::CalParams;
 use fgmcal::table::{CalRow, CalTable, TableEval};
 use fgmcal::time::Tt2000;
@@ -25,7 +26,6 @@ fn true_table_gives_the_true_field_within_noise() {
     let root = truth::testdata();
     let archive = Archive::scan(&root.join("l1")).unwrap();
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
-    let prior = read_prior(&archive.priors[&(sc, inst)].path).unwrap();
     let t = truth::load(&root, "mms1", "afg");
     let days = &archive.days[&(sc, inst)];
     let (d0, _) = days.iter().nth(2).unwrap();
@@ -37,12 +37,16 @@ fn true_table_gives_the_true_field_within_noise() {
     let r = t.span(t0.0, t1.0);
     for i in r.clone() {
         let range = FieldRange::from_code(t.range[i]).unwrap();
-        let mut p = prior.row_at(range, Tt2000(t.epoch[i])).unwrap().params;
-        p.o = [
+        // The true ten parameters (the hard archive's prior carries errors in them).
+        let o = [
             t.offsets[i][0] as f64,
             t.offsets[i][1] as f64,
             t.offsets[i][2] as f64,
         ];
+        let p = t
+            .events
+            .instrument_model
+            .params(range == FieldRange::High, o);
         rows.push(CalRow {
             valid_from: Tt2000(t.epoch[i]),
             range,
@@ -65,25 +69,29 @@ fn true_table_gives_the_true_field_within_noise() {
     let im = &t.events.instrument_model;
     let rate = 1.0; // the test archive's fast-survey rate; slow is 0.5 S/s
     let noise = (im.noise_asd_nt.powi(2) * rate / 2.0 + im.lsb_low_nt.powi(2) / 12.0).sqrt();
-    let mut sq = [0.0f64; 3];
+    // The spin-plane magnitude and the spin-axis component: the hard archive's sun
+    // pulses are jittered (3 ms, ~1e-3 rad of despin phase, ~40 pT of a 40 nT spin-plane
+    // field), and the contract's phase is linear between the pulses as recorded, so
+    // the DMPA x and y of L2 differ from the truth's by that rotation. The despin itself
+    // is checked against NumPy and hand values below.
+    let mut sq = [0.0f64; 2];
     let mut n = 0usize;
     for (k, i) in r.enumerate() {
         if f.flags[k] != 0 || t.range[i] != 0 {
             continue;
         }
-        for (c, s) in sq.iter_mut().enumerate() {
-            let d = f.dmpa[k][c] as f64 - t.b_dmpa[i][c] as f64;
-            *s += d * d;
-        }
+        let (b, tb) = (f.dmpa[k], t.b_dmpa[i]);
+        let perp = (b[0] as f64).hypot(b[1] as f64) - (tb[0] as f64).hypot(tb[1] as f64);
+        sq[0] += perp * perp;
+        sq[1] += (b[2] as f64 - tb[2] as f64).powi(2);
         n += 1;
     }
     assert!(n >= 30_000, "{n} good low-range samples");
     let rms: Vec<f64> = sq.iter().map(|s| (s / n as f64).sqrt()).collect();
     println!(
-        "true table, low range, {n} samples: DMPA - truth RMS x {:.2} y {:.2} z {:.2} pT; noise + quantisation per component at most {:.2} pT",
+        "true table, low range, {n} samples: DMPA - truth RMS |B_perp| {:.2} z {:.2} pT; noise + quantisation per component at most {:.2} pT",
         rms[0] * 1e3,
         rms[1] * 1e3,
-        rms[2] * 1e3,
         noise * 1e3
     );
     for x in rms {

@@ -14,20 +14,20 @@ use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 
 /// Fewest sample components (ROI, low range) and 15-min blocks the bounds may rest
 /// on: about half of what the committed archive gives (printed with --nocapture).
-/// Measured: 902080, 501526 and 444.
+/// Measured: 902080, 545108 and 432.
 const MIN_ROI: usize = 450_000;
 const MIN_ROI_DISTURBED: usize = 250_000;
 const MIN_TONE_BLOCKS: usize = 200;
-/// Bounds about 1.5x the figures measured on the committed archive; the targets of
-/// the temperature model (issue 4) and of L2 (issue 5) are looser (20 pT RMS, 50 pT
-/// p99, 20 pT p95 spin tone).
-/// Final table − truth in the ROI, nT: measured RMS 7.5 pT, p99 19.4 pT.
-const FINAL_RMS: f64 = 0.0115;
-const FINAL_P99: f64 = 0.030;
-/// 95th percentile of the residual spin tone of L2, nT: measured 13.5 pT.
-const TONE_P95: f64 = 0.020;
-/// Found − true jump size per axis, nT: measured at most 5.3 pT.
-const JUMP_SIZE: f64 = 0.008;
+/// Bounds about 1.5x the figures measured on the committed (hard) archive; the
+/// targets of issue 18 are 10 pT RMS and 30 pT p99 in the sunlit ROI and 20 pT for
+/// the largest spin tone of an ROI hour.
+/// Final table − truth in the ROI, nT: measured RMS 6.5 pT, p99 15.3 pT.
+const FINAL_RMS: f64 = 0.0098;
+const FINAL_P99: f64 = 0.023;
+/// 95th percentile of the residual spin tone of L2, nT: measured 10.9 pT.
+const TONE_P95: f64 = 0.0165;
+/// Found − true jump size per axis, nT: measured at most 3.4 pT.
+const JUMP_SIZE: f64 = 0.0051;
 
 #[test]
 fn final_table_and_l2_against_truth() {

@@ -113,6 +113,9 @@ fn warnings_are_summarised_and_stages_print_lines_without_a_terminal() {
         warnings,
         [
             "  warning: b_123: filled_samples in 4 files (mms1_afg_srvy_l1_20160701_v1.0.0.nc to \
+          mms1_afg_srvy_l1_20160704_v1.0.0.nc; each in --json, or with --log info)",
+            // The hard archive drops one sun pulse in ~2000.
+            "  warning: sun_epoch: missing_sun_pulses in 4 files (mms1_afg_srvy_l1_20160701_v1.0.0.nc to \
           mms1_afg_srvy_l1_20160704_v1.0.0.nc; each in --json, or with --log info)"
         ],
         "{stdout}"

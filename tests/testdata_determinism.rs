@@ -23,6 +23,7 @@ fn committed_archive_is_what_make_testdata_writes() {
     cfg.rate_slow = 0.5;
     cfg.rate_fast = 1.0;
     cfg.deflate = Some(9);
+    cfg.realism = fgmcal::sim::Realism::HARD;
     let s = simulate(&cfg, &|_, _| {}).unwrap();
     let root = common::truth::testdata();
     let mut n = 0;

@@ -63,6 +63,28 @@ impl Truth {
             .fold([0.0; 2], |a, o| [a[0] + o[0] as f64, a[1] + o[1] as f64]);
         [s[0] / n, s[1] / n]
     }
+    /// The offsets the spin-tone estimator sees with the archive's prior in [t0, t1):
+    /// the true O1, O2 plus the spin-axis leak κ_i·B_z of the prior's dTheta error,
+    /// κ_i = G_i (sin θ_i − sin θ_i,prior) (0 where the prior carries the true
+    /// parameters).
+    pub fn apparent_offsets(&self, t0: i64, t1: i64) -> [f64; 2] {
+        let o = self.mean_offsets(t0, t1);
+        let im = &self.events.instrument_model;
+        let Some(p) = im.prior_cal_low else {
+            return o;
+        };
+        let r = self.span(t0, t1);
+        let bz = self.b_dmpa[r.clone()]
+            .iter()
+            .map(|b| b[2] as f64)
+            .sum::<f64>()
+            / r.len() as f64;
+        let k = |a: usize| {
+            im.cal_low.g[a]
+                * (im.cal_low.dtheta[a].to_radians().sin() - p.dtheta[a].to_radians().sin())
+        };
+        [o[0] + k(0) * bz, o[1] + k(1) * bz]
+    }
     /// Fraction of [t0, t1) in active conditions; NaN where the span holds no
     /// sample, so that such an interval counts as neither quiet (== 0) nor active.
     pub fn active_fraction(&self, t0: i64, t1: i64) -> f64 {
