@@ -490,11 +490,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         let edge = f.after_exit_rms.max(f.around_entry_rms);
         chk(
-            !(edge > 0.020),
+            edge.is_nan() || edge <= 0.020,
             format!("edge rms {:.1} pT > 20", edge * 1e3),
         );
         chk(
-            !(f.eclipse_rms > 0.030),
+            f.eclipse_rms.is_nan() || f.eclipse_rms <= 0.030,
             format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3),
         );
         chk(
