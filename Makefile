@@ -56,7 +56,7 @@ test: lint test-rust test-python
 
 demo: release
 	rm -rf $(DEMO_DIR)
-	$(BIN) simulate --out $(DEMO_DIR)/sim --phase 1x --start 2016-07-01 --days 7 --spacecraft mms1 --instruments afg,dfg --seed 1
+	$(BIN) simulate --out $(DEMO_DIR)/sim --phase 1x --start 2016-07-01 --days 7 --spacecraft mms1 --instruments afg,dfg --seed 1 --realism hard
 	$(BIN) validate $(DEMO_DIR)/sim/l1 | tail -n 1
 	$(BIN) reprocess --l1 $(DEMO_DIR)/sim/l1 --out $(DEMO_DIR)/out
 	@echo "products under $(DEMO_DIR)/out, simulated archive and truth under $(DEMO_DIR)/sim"
