@@ -881,6 +881,13 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
                         .final_table
                         .as_ref()
                         .map_or(String::new(), |p| p.display().to_string());
+                    // The eclipses, as reprocess reports them, from the table's header.
+                    if let Some(p) = &x.final_table {
+                        match crate::io::calcsv::read(p) {
+                            Ok(t) => r.eclipses = super::tables_instrument::eclipses_of(&t),
+                            Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
+                        }
+                    }
                     r.jumps = x.jumps;
                     r.rows_per_orbit_mean = x.rows_per_orbit.iter().sum::<usize>() as f64
                         / x.rows_per_orbit.len().max(1) as f64;

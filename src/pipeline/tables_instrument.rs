@@ -203,17 +203,21 @@ pub fn reuse(
         None | Some("none") => 0,
         Some(v) => v.split("; ").count(),
     };
-    let eclipses = table
-        .table
-        .header_value(ECLIPSES_KEY)
-        .and_then(|v| serde_json::from_str::<Vec<EclipseReport>>(v).ok())
-        .unwrap_or_default();
+    let eclipses = eclipses_of(&table.table);
     Ok(Some(ReusedTable {
         table,
         jumps,
         per_orbit,
         eclipses,
     }))
+}
+
+/// The eclipses a final table's header lists (empty for tables written before the list).
+pub fn eclipses_of(table: &CalTable) -> Vec<EclipseReport> {
+    table
+        .header_value(ECLIPSES_KEY)
+        .and_then(|v| serde_json::from_str::<Vec<EclipseReport>>(v).ok())
+        .unwrap_or_default()
 }
 
 /// Options of [`run_tables_with`].
