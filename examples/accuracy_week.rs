@@ -20,6 +20,7 @@ use fgmcal::pipeline::products_instrument::{run_products, LevelJob};
 use fgmcal::pipeline::tables_instrument::run_tables;
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
+use fgmcal::sim::score::{rms, EdgeScore};
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
 use fgmcal::table::compress::{compress, CompressConfig};
 use fgmcal::table::TableEval;
@@ -29,10 +30,6 @@ use std::path::{Path, PathBuf};
 
 const MIN: i64 = 60_000_000_000;
 const HOUR: i64 = 60 * MIN;
-
-fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|e| e * e).sum::<f64>() / x.len().max(1) as f64).sqrt()
-}
 
 fn pct(x: &[f64], p: f64) -> f64 {
     let mut v: Vec<f64> = x.iter().map(|e| e.abs()).collect();
@@ -142,11 +139,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .iter()
                 .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
         };
-        let in_ecl = |x: i64| {
-            ev.eclipses
-                .iter()
-                .any(|e| x >= e.start_tt2000 && x < e.end_tt2000)
-        };
         let mut f = Figures {
             instrument: format!("{s} {i}"),
             eclipses: ev.eclipses.len(),
@@ -165,44 +157,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
-        let (mut sun, mut ecl) = (vec![], vec![]);
-        let mut exits: Vec<Vec<f64>> = vec![vec![]; ev.eclipses.len()];
-        let mut entries: Vec<Vec<f64>> = vec![vec![]; ev.eclipses.len()];
+        let mut score = EdgeScore::new(&ev);
         for k in 0..tt.len() {
-            let x = tt[k];
             if tr[k] != 0 {
                 continue;
             }
-            let Some(c) = fin.at(FieldRange::Low, Tt2000(x)) else {
+            let Some(c) = fin.at(FieldRange::Low, Tt2000(tt[k])) else {
                 continue;
             };
-            let e = [c.o[0] - to[k][0], c.o[1] - to[k][1]];
-            if in_ecl(x) {
-                ecl.extend(e);
-            } else if roi(x) {
-                sun.extend(e);
-            }
-            for (j, w) in ev.eclipses.iter().enumerate() {
-                if x >= w.end_tt2000 && x < w.end_tt2000 + 30 * MIN {
-                    exits[j].extend(e);
-                }
-                if (x - w.start_tt2000).abs() < 15 * MIN {
-                    entries[j].extend(e);
-                }
-            }
+            score.add(tt[k], [c.o[0] - to[k][0], c.o[1] - to[k][1]]);
         }
-        f.sunlit_rms = rms(&sun);
-        f.sunlit_p99 = pct(&sun, 0.99);
-        f.sunlit_max = pct(&sun, 1.0);
-        f.eclipse_rms = rms(&ecl);
-        let worst = |v: &[Vec<f64>]| {
-            v.iter()
-                .filter(|x| x.len() > 20)
-                .map(|x| rms(x))
-                .fold(0.0, f64::max)
-        };
-        f.after_exit_rms = worst(&exits);
-        f.around_entry_rms = worst(&entries);
+        f.sunlit_rms = rms(&score.sunlit);
+        f.sunlit_p99 = pct(&score.sunlit, 0.99);
+        f.sunlit_max = pct(&score.sunlit, 1.0);
+        f.eclipse_rms = rms(&score.eclipse);
+        f.after_exit_rms = score.worst_exit().1;
+        f.around_entry_rms = score.worst_entry().1;
         if ev.eclipses.is_empty() {
             // No eclipse: no edge or eclipse figure (NaN prints as such, and meets no goal test).
             (f.eclipse_rms, f.after_exit_rms, f.around_entry_rms) = (f64::NAN, f64::NAN, f64::NAN);

@@ -5,11 +5,10 @@
 
 mod common;
 
-use common::truth::{hard_archive, load, rms, run_chain_at};
+use common::truth::{hard_archive, load, run_chain_at};
+use fgmcal::sim::score::{rms, EdgeScore};
 use fgmcal::table::TableEval;
 use fgmcal::types::FieldRange;
-
-const MIN: i64 = 60_000_000_000;
 
 #[test]
 fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
@@ -18,15 +17,7 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
     let truth = load(&root, "mms1", "afg");
     let ev = &truth.events;
     let table = TableEval::new(&c.tab.table.table).unwrap();
-    let roi = |x: i64| {
-        ev.roi
-            .iter()
-            .any(|r| x >= r.start_tt2000 && x < r.end_tt2000)
-    };
-    let n_ecl = ev.eclipses.len();
-    let (mut sun, mut ecl) = (vec![], vec![]);
-    let mut exits: Vec<Vec<f64>> = vec![vec![]; n_ecl];
-    let mut entries: Vec<Vec<f64>> = vec![vec![]; n_ecl];
+    let mut score = EdgeScore::new(ev);
     for k in 0..truth.epoch.len() {
         let x = truth.epoch[k];
         if truth.range[k] != 0 {
@@ -35,41 +26,25 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
         let Some(row) = table.at(FieldRange::Low, fgmcal::time::Tt2000(x)) else {
             continue;
         };
-        let e = [
-            row.o[0] - truth.offsets[k][0] as f64,
-            row.o[1] - truth.offsets[k][1] as f64,
-        ];
-        let inside = ev
-            .eclipses
-            .iter()
-            .any(|w| x >= w.start_tt2000 && x < w.end_tt2000);
-        if inside {
-            ecl.extend(e);
-        } else if roi(x) {
-            sun.extend(e);
-        }
-        for (j, w) in ev.eclipses.iter().enumerate() {
-            if x >= w.end_tt2000 && x < w.end_tt2000 + 30 * MIN {
-                exits[j].extend(e);
-            }
-            if (x - w.start_tt2000).abs() < 15 * MIN {
-                entries[j].extend(e);
-            }
-        }
+        score.add(
+            x,
+            [
+                row.o[0] - truth.offsets[k][0] as f64,
+                row.o[1] - truth.offsets[k][1] as f64,
+            ],
+        );
     }
-    let worst = |v: &[Vec<f64>]| {
-        let r: Vec<f64> = v.iter().filter(|x| x.len() > 20).map(|x| rms(x)).collect();
-        (r.len(), r.into_iter().fold(0.0, f64::max))
-    };
-    let (n_exit, exit) = worst(&exits);
-    let (n_entry, entry) = worst(&entries);
+    let n_ecl = ev.eclipses.len();
+    let (ecl, sun) = (&score.eclipse, &score.sunlit);
+    let (n_exit, exit) = score.worst_exit();
+    let (n_entry, entry) = score.worst_entry();
     println!(
         "{n_ecl} eclipses: worst 30 min after exit {:.1} pT ({n_exit} exits), worst 30 min around entry {:.1} pT ({n_entry} entries), eclipse {:.1} pT ({} values), sunlit ROI {:.1} pT ({} values)",
         exit * 1e3,
         entry * 1e3,
-        rms(&ecl) * 1e3,
+        rms(ecl) * 1e3,
         ecl.len(),
-        rms(&sun) * 1e3,
+        rms(sun) * 1e3,
         sun.len()
     );
     // Every figure on real data: three eclipses, each edge scored.
@@ -83,8 +58,8 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
     // edges, 30 pT in eclipse, 10 pT sunlit).
     assert!(exit < EXIT_MAX, "after exit {exit} nT");
     assert!(entry < ENTRY_MAX, "around entry {entry} nT");
-    assert!(rms(&ecl) < ECLIPSE_MAX, "eclipse {} nT", rms(&ecl));
-    assert!(rms(&sun) < SUNLIT_MAX, "sunlit {} nT", rms(&sun));
+    assert!(rms(ecl) < ECLIPSE_MAX, "eclipse {} nT", rms(ecl));
+    assert!(rms(sun) < SUNLIT_MAX, "sunlit {} nT", rms(sun));
 }
 
 // Measured (release and debug alike): 8.1, 8.6, 8.0 and 6.5 pT.

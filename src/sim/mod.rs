@@ -21,6 +21,7 @@ pub mod instrument;
 pub mod orbit;
 pub mod realism;
 mod rng;
+pub mod score;
 pub mod thermal;
 /// The truth files are a format (`io::truth`); the simulator writes them.
 pub use crate::io::truth;
