@@ -4,7 +4,8 @@
 //! reading.
 
 use super::{Config, PipelineError};
-use crate::l1::{load_span, read_state, DayFile, B123_FILL};
+use crate::calibrate::{calibrate_sample, is_fill};
+use crate::l1::{load_span, read_state, DayFile};
 use crate::offsets::spintone::{locate_step, per_spin_tones, refine_step};
 use crate::sensor::mat_vec;
 use crate::shadow::{self, Eclipse};
@@ -90,20 +91,7 @@ pub fn place_jumps(
             .iter()
             .zip(&span.b_123)
             .zip(&span.range)
-            .map(|((&t, v), &r)| {
-                let ok = r == 0 && v.iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite());
-                match (ok, eval.at(FieldRange::Low, Tt2000(t))) {
-                    (true, Some(c)) => mat_vec(
-                        &c.minv,
-                        [
-                            v[0] as f64 - c.o[0],
-                            v[1] as f64 - c.o[1],
-                            v[2] as f64 - c.o[2],
-                        ],
-                    ),
-                    _ => [f64::NAN; 3],
-                }
-            })
+            .map(|((&t, v), &r)| prior_omb_low(&eval, t, v, r).unwrap_or([f64::NAN; 3]))
             .collect();
         let sec = |t: i64| (t - a) as f64 * 1e-9;
         let times: Vec<f64> = span.epoch.iter().map(|&t| sec(t)).collect();
@@ -141,6 +129,15 @@ pub fn place_jumps(
     Ok(out)
 }
 
+/// A low-range, valid sample in OMB with the prior calibration (None otherwise).
+fn prior_omb_low(eval: &TableEval, t: i64, b: &[f32; 3], range: u8) -> Option<[f64; 3]> {
+    if range != 0 || is_fill(b) {
+        return None;
+    }
+    let c = eval.at(FieldRange::Low, Tt2000(t))?;
+    Some(calibrate_sample(&c, b.map(f64::from)))
+}
+
 /// Fills each sample's mean spin-axis field `bz` (OMB z with the prior calibration,
 /// low-range valid samples of its interval), a day of L1 at a time; a sample without
 /// any such sample keeps NaN.
@@ -174,20 +171,9 @@ pub fn fill_bz(
         cum.push(s);
         cnt.push(c);
         for k in 0..ep.len() {
-            let ok = r[k] == 0 && b[k].iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite());
-            if ok {
-                if let Some(p) = eval.at(FieldRange::Low, Tt2000(ep[k])) {
-                    let v = mat_vec(
-                        &p.minv,
-                        [
-                            b[k][0] as f64 - p.o[0],
-                            b[k][1] as f64 - p.o[1],
-                            b[k][2] as f64 - p.o[2],
-                        ],
-                    );
-                    s += v[2];
-                    c += 1;
-                }
+            if let Some(v) = prior_omb_low(&eval, ep[k], &b[k], r[k]) {
+                s += v[2];
+                c += 1;
             }
             cum.push(s);
             cnt.push(c);

@@ -125,14 +125,7 @@ pub fn run_offsets_with(
         Some(limit) => super::tables_instrument::partial_orbits(days, &plan, limit)?,
         None => Vec::new(),
     };
-    let job = InstrumentJob {
-        archive,
-        days,
-        sc,
-        inst,
-        out,
-        cfg,
-    };
+    let job = InstrumentJob::new(archive, sc, inst, out, cfg);
     let (orbits, partial, skipped) =
         orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();

@@ -1,11 +1,11 @@
 //! Stage 1: dynamic spin-plane offsets of one orbit of one instrument.
 
 use super::{Config, PipelineError};
-use crate::l1::{load_span_cached, DayCache, DayFile, B123_FILL};
+use crate::calibrate::{calibrate_sample, is_fill};
+use crate::l1::{load_span_cached, DayCache, DayFile};
 use crate::offsets::{self, RejectReason};
 use crate::orbit::{self, Orbit};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
-use crate::sensor::mat_vec;
 use crate::table::{CalTable, TableEval};
 use crate::tempmodel::thermal;
 use crate::time::Tt2000;
@@ -106,14 +106,7 @@ pub fn orbit_offsets(
         .map(|((&t, b), &r)| {
             let range = FieldRange::from_code(r).unwrap_or(FieldRange::High);
             match eval.at(range, Tt2000(t)) {
-                Some(c) if b.iter().all(|&x| x > B123_FILL / 10.0 && x.is_finite()) => {
-                    let d = [
-                        b[0] as f64 - c.o[0],
-                        b[1] as f64 - c.o[1],
-                        b[2] as f64 - c.o[2],
-                    ];
-                    mat_vec(&c.minv, d)
-                }
+                Some(c) if !is_fill(b) => calibrate_sample(&c, b.map(f64::from)),
                 _ => [f64::NAN; 3],
             }
         })
