@@ -200,6 +200,19 @@ impl<'a> InstData<'a> {
     }
 
     /// A note when the refitted model is not the one the final table was made from.
+    /// [`InstData::fit`] for a figure: the refit and the figure's notes (this
+    /// instrument's, plus the check of the refit against the table on disk).
+    pub fn fit_with_notes(
+        &self,
+        archive: &crate::l1::Archive,
+        products: &std::path::Path,
+    ) -> Result<(ModelFit, Vec<String>), PlotError> {
+        let (fit, dev) = self.fit(archive, products)?;
+        let mut notes = self.notes.clone();
+        self.check_fit(dev, &mut notes);
+        Ok((fit, notes))
+    }
+
     pub fn check_fit(&self, dev: f64, notes: &mut Vec<String>) {
         let tol = self.cfg.compress.tolerance_nt;
         if dev.is_finite() && dev > 1.5 * tol {

@@ -15,9 +15,7 @@ const SPAN_MIN: f64 = 60.0;
 
 pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Edges;
-    let (fit, dev) = d.fit(req.archive, req.products)?;
-    let mut notes = d.notes.clone();
-    d.check_fit(dev, &mut notes);
+    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
     let m = &fit.model;
     let th = m.config.thermal.dtdt_threshold;
     let ecl: Vec<_> = m.eclipses.iter().filter(|e| e.thermal).collect();

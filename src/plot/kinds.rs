@@ -422,9 +422,7 @@ fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 
 
 pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Temperature;
-    let (fit, dev) = d.fit(req.archive, req.products)?;
-    let mut notes = d.notes.clone();
-    d.check_fit(dev, &mut notes);
+    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
     let m = &fit.model;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
     let w = window_for(&fit, &sel)
@@ -813,9 +811,7 @@ fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Epoch;
-    let (fit, dev) = d.fit(req.archive, req.products)?;
-    let mut notes = d.notes.clone();
-    d.check_fit(dev, &mut notes);
+    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
     let m = &fit.model;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
     // 7 orbits: those asked for, or the window around the middle one.
