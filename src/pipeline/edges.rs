@@ -5,7 +5,7 @@
 
 use super::{Config, PipelineError};
 use crate::calibrate::{calibrate_sample, is_fill};
-use crate::l1::{load_span, read_state, DayFile};
+use crate::l1::{load_span, DayFile};
 use crate::offsets::spintone::{locate_step, per_spin_tones, refine_step};
 use crate::sensor::mat_vec;
 use crate::shadow::{self, Eclipse};
@@ -27,19 +27,13 @@ pub fn eclipses_in(
     cfg: &Config,
 ) -> Result<Vec<Eclipse>, PipelineError> {
     const DAY: i64 = 86_400 * NS;
-    let d0 = Tt2000(a.saturating_sub(DAY)).utc_date().ok();
-    let d1 = Tt2000(b.saturating_add(DAY)).utc_date().ok();
-    let mut st: Vec<(i64, [f64; 3])> = Vec::new();
-    for (d, f) in days {
-        if d0.is_some_and(|x| *d < x) || d1.is_some_and(|x| *d > x) {
-            continue;
-        }
-        let (t, p) = read_state(&f.path)?;
-        st.extend(t.into_iter().zip(p));
-    }
-    st.sort_by_key(|x| x.0);
-    st.dedup_by_key(|x| x.0);
-    let (t, p): (Vec<i64>, Vec<[f64; 3]>) = st.into_iter().unzip();
+    let d0 = Tt2000(a.saturating_sub(DAY))
+        .utc_date()
+        .unwrap_or(NaiveDate::MIN);
+    let d1 = Tt2000(b.saturating_add(DAY))
+        .utc_date()
+        .unwrap_or(NaiveDate::MAX);
+    let (t, p) = super::plan::read_ephemeris(days, Some((d0, d1)))?;
     shadow::eclipses(&t, &p, &cfg.tempmodel.shadow)
         .map_err(|e| PipelineError::Plan(format!("eclipses from the ephemeris: {e}")))
 }

@@ -15,15 +15,20 @@ pub struct OrbitPlan {
     pub notes: Vec<String>,
 }
 
-pub fn plan_orbits(
+/// The state vectors (TT2000, `pos_gse` km) of the days in `dates` (inclusive; all days
+/// if None), sorted, one per time: each day's own samples, and margins only where a
+/// neighbour has no file (as load_span takes them); samples beyond the 10 min margin
+/// are ignored.
+pub fn read_ephemeris(
     days: &BTreeMap<NaiveDate, DayFile>,
-    cfg: &Config,
-) -> Result<OrbitPlan, PipelineError> {
+    dates: Option<(NaiveDate, NaiveDate)>,
+) -> Result<(Vec<i64>, Vec<[f64; 3]>), PipelineError> {
     let mut t = Vec::new();
     let mut p = Vec::new();
-    // Each day's own samples, and margins only where a neighbour has no file (as
-    // load_span takes them); samples beyond the 10 min margin are ignored.
     for (date, f) in days {
+        if dates.is_some_and(|(a, b)| *date < a || *date > b) {
+            continue;
+        }
         let (te, pe) = read_state(&f.path)?;
         let keep = AuxFilter::new(days, *date, 600_000_000_000);
         for (x, q) in te.into_iter().zip(pe) {
@@ -39,6 +44,14 @@ pub fn plan_orbits(
     idx.dedup_by_key(|i| t[*i]);
     let t: Vec<i64> = idx.iter().map(|&i| t[i]).collect();
     let p: Vec<[f64; 3]> = idx.iter().map(|&i| p[i]).collect();
+    Ok((t, p))
+}
+
+pub fn plan_orbits(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    cfg: &Config,
+) -> Result<OrbitPlan, PipelineError> {
+    let (t, p) = read_ephemeris(days, None)?;
     let ctx = || "orbit planning".to_string();
     let perigees = orbit::find_perigees(&t, &p, &cfg.orbit).map_err(|e| PipelineError::Orbit {
         context: ctx(),
