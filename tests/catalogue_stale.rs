@@ -166,11 +166,16 @@ fn rebuilt_catalogue_answers_the_same() {
     assert!(old
         .iter()
         .all(|(p, _)| p.path.starts_with("superseded/") && t.out.join(&p.path).is_file()));
-    // Offsets products are rewritten in place, so nothing of theirs is superseded.
-    assert!(rows
+    // Offsets products are never rewritten in place either: each orbit's changed
+    // product is its next version, the old one superseded.
+    let offsets: Vec<_> = rows.iter().filter(|(p, _)| p.kind == "offsets").collect();
+    let old_off: Vec<_> = offsets.iter().filter(|(p, _)| !p.current).collect();
+    assert_eq!(old_off.len() * 2, offsets.len(), "{offsets:?}");
+    assert!(old_off.iter().all(|(p, _)| p.version == "1.0.0"));
+    assert!(offsets
         .iter()
-        .filter(|(p, _)| p.kind == "offsets")
-        .all(|(p, _)| p.current));
+        .filter(|(p, _)| p.current)
+        .all(|(p, _)| p.version == "1.0.1" && !p.path.starts_with("superseded/")));
     let a = answers(&cat, &t);
     drop(cat);
     std::fs::remove_file(t.out.join("catalogue.sqlite")).unwrap();

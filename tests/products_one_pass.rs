@@ -61,8 +61,8 @@ fn one_pass_products_equal_two_pass_products() {
     // dynamic-offset product.
     let mut parents = pre_parents.clone();
     for o in &off.orbits {
-        let p = dynoff::dir(&b, sc, inst).join(o.file_name(OFFSETS_VERSION));
-        parents.push(input_ref(&b, &p, OFFSETS_VERSION).unwrap());
+        let p = dynoff::dir(&b, sc, inst).join(o.file_name(&OFFSETS_VERSION.to_string()));
+        parents.push(input_ref(&b, &p, &OFFSETS_VERSION.to_string()).unwrap());
     }
     let tab = run_tables(&job, &off.plan, &off.orbits, &off.prior, &parents).unwrap();
     let lj = LevelJob {

@@ -31,6 +31,7 @@ fn product() -> Record {
             path: "mms1/afg/cal/mms1_afg_cal_v1.2.0.csv".into(),
             sha256: "cd".repeat(32),
             parents: vec![input("mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv")],
+            rows_sha256: Some("ab".repeat(32)),
         }],
         prior: None,
         orbits: vec![479, 480],
@@ -100,6 +101,10 @@ fn malformed_fields_are_named() {
         (
             edit(&p, |v| v["tables"][0]["parents"][0]["sha256"] = 7.into()),
             "tables[0].parents[0].sha256",
+        ),
+        (
+            edit(&p, |v| v["tables"][0]["rows_sha256"] = "short".into()),
+            "tables[0].rows_sha256",
         ),
         (edit(&p, |v| v["orbits"][1] = "x".into()), "orbits[1]"),
         (

@@ -302,6 +302,7 @@ impl Auditor {
                 path: rel,
                 sha256: sha,
                 parents: vec![],
+                rows_sha256: None,
             };
             let mut n = self.table(&t, out.as_deref());
             n.path = shown;

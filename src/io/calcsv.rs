@@ -285,6 +285,17 @@ pub enum ReadError {
     Csv(#[from] CsvError),
 }
 
+/// SHA-256 of the rows of `table` that cover [t0, t1) ([`CalTable::covering`]), in
+/// their CSV form: what a product of those times depends on.
+pub fn rows_sha256(
+    table: &CalTable,
+    t0: Tt2000,
+    t1: Tt2000,
+) -> Result<String, crate::time::TimeError> {
+    let text = format(&table.covering(t0, t1))?;
+    Ok(super::hash::sha256_hex(text.as_bytes()))
+}
+
 /// The CSV text of a table: header lines, column row, rows low range first.
 /// Numbers use the shortest form that reads back to the same f64.
 pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {

@@ -11,6 +11,7 @@ pub mod lock;
 pub mod nc;
 pub mod stamp;
 pub mod truth;
+pub mod versions;
 
 /// libnetcdf and HDF5 probe for optional attributes; without this HDF5 prints each
 /// miss. HDF5's error reporting is per thread, so each thread silences its own.

@@ -20,7 +20,7 @@
 //! of its outputs and its part of the report) through temp-and-rename, and a task
 //! whose fragment is present and whose outputs are unchanged does nothing.
 
-use super::offsets_instrument::{load_prior, orbit_offsets_of, preliminary_table, OFFSETS_VERSION};
+use super::offsets_instrument::{load_prior, orbit_offsets_of, preliminary_table};
 use super::products_day::DayProduct;
 use super::products_instrument::{run_levels, LevelJob};
 use super::screen::{InputCheck, SampleAccounting};
@@ -289,12 +289,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
             reads.push(prior.clone());
             let mut writes: Vec<String> = block
                 .iter()
-                .map(|o| {
-                    format!(
-                        "{dyn_dir}/{}",
-                        dynoff::file_name(sc, inst, o.number, OFFSETS_VERSION)
-                    )
-                })
+                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*")))
                 .collect();
             writes.push(frag(&id));
             off_ids.push(id.clone());
@@ -313,12 +308,11 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         let tid = format!("tables-{}", pair(ip));
         let mut reads: Vec<String> = ip.days.iter().map(|d| format!("l1:{}", d.path)).collect();
         reads.push(prior.clone());
-        reads.extend(ip.orbits.iter().map(|o| {
-            format!(
-                "{dyn_dir}/{}",
-                dynoff::file_name(sc, inst, o.number, OFFSETS_VERSION)
-            )
-        }));
+        reads.extend(
+            ip.orbits
+                .iter()
+                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*"))),
+        );
         tables.push(Task {
             stage: "tables".into(),
             index: tables.len(),
@@ -658,7 +652,7 @@ pub fn run_task(
             files.extend(
                 orbits
                     .iter()
-                    .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION))),
+                    .filter_map(|o| dynoff::live_path(out, sc, inst, o.orbit)),
             );
         }
         "tables" => {
@@ -669,12 +663,13 @@ pub fn run_task(
             };
             let mut offs = Vec::new();
             for o in &oplan.orbits {
-                let p = dynoff::dir(out, sc, inst).join(dynoff::file_name(
-                    sc,
-                    inst,
-                    o.number,
-                    OFFSETS_VERSION,
-                ));
+                let p = dynoff::live_path(out, sc, inst, o.number).ok_or_else(|| {
+                    PipelineError::Plan(format!(
+                        "{sc} {inst} orbit {}: no dynamic-offsets product under {}; its offsets task has not run",
+                        o.number,
+                        dynoff::dir(out, sc, inst).display()
+                    ))
+                })?;
                 offs.push(dynoff::read(&p)?);
             }
             let parents = super::offsets_instrument::table_parents(

@@ -10,14 +10,15 @@ use crate::prelim;
 use crate::products::dynoff::{self, OrbitOffsets};
 use crate::provenance::{self, InputRef};
 use crate::table::CalTable;
-use crate::types::{Instrument, Spacecraft};
+use crate::types::{Instrument, Spacecraft, Version};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Version of the dynamic-offset product format.
-pub const OFFSETS_VERSION: &str = "1.0.0";
+/// The first version of a dynamic-offsets product; a changed one gets the next Z.
+pub const OFFSETS_VERSION: Version = Version(1, 0, 0);
 
 /// The final table's parents: the prior, then every orbit's dynamic-offsets
 /// product in plan order. `reprocess` and the cluster's tables task both take this
@@ -31,10 +32,16 @@ pub fn table_parents(
 ) -> Result<Vec<InputRef>, PipelineError> {
     let mut parents = vec![prior_ref.clone()];
     for orbit in orbits {
-        let p =
-            dynoff::dir(out, sc, inst).join(dynoff::file_name(sc, inst, orbit, OFFSETS_VERSION));
+        let slot = dynoff::slot(out, sc, inst, orbit);
+        let (v, p) = slot.newest_live().ok_or_else(|| {
+            PipelineError::Plan(format!(
+                "{sc} {inst} orbit {orbit}: no dynamic-offsets product {} under {}; run the offsets stage first",
+                slot.name(OFFSETS_VERSION),
+                slot.dir.display()
+            ))
+        })?;
         parents.push(
-            provenance::input_ref(out, &p, OFFSETS_VERSION)
+            provenance::input_ref(out, &p, &v.to_string())
                 .map_err(|e| crate::io::IoError::io(&p, e))?,
         );
     }
@@ -138,7 +145,7 @@ pub fn run_offsets_with(
         good: rows.iter().filter(|r| r.good).count(),
         files: orbits
             .iter()
-            .map(|o| dynoff::dir(out, sc, inst).join(o.file_name(OFFSETS_VERSION)))
+            .filter_map(|o| dynoff::live_path(out, sc, inst, o.orbit))
             .collect(),
         preliminary_table: Some(stored.path.clone()),
         notes: plan.notes.clone(),
@@ -199,12 +206,7 @@ pub fn orbit_offsets_of(
     let results: Vec<Result<Done, PipelineError>> = jobs
         .par_iter()
         .map(|&(o, whole)| {
-            let path = dynoff::dir(out, sc, inst).join(dynoff::file_name(
-                sc,
-                inst,
-                o.number,
-                OFFSETS_VERSION,
-            ));
+            let slot = dynoff::slot(out, sc, inst, o.number);
             let r = (|| -> Result<Done, PipelineError> {
                 if !whole {
                     return Ok(orbit_offsets(days, prior, o, cfg, Some(&cache))
@@ -237,22 +239,32 @@ pub fn orbit_offsets_of(
                     "prior": &prior_ref,
                     "orbits": [o.number],
                 });
-                // Up to date: the same inputs, prior, parameters and software.
-                if let Ok(old) = dynoff::read(&path) {
-                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {
-                        let same = ["inputs", "prior", "parameters", "orbits"]
-                            .iter()
-                            .all(|k| v[k] == record[k])
-                            && v["software"]["version"] == record["software"]["version"]
-                            && v["software"]["revision"] == record["software"]["revision"];
-                        if same {
-                            return Ok(Some((old, true, true)));
+                // Up to date: the newest live version has the same inputs, prior,
+                // parameters and software.
+                if let Some((_, live)) = slot.newest_live() {
+                    if let Ok(old) = dynoff::read(&live) {
+                        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {
+                            let same = ["inputs", "prior", "parameters", "orbits"]
+                                .iter()
+                                .all(|k| v[k] == record[k])
+                                && v["software"]["version"] == record["software"]["version"]
+                                && v["software"]["revision"] == record["software"]["revision"];
+                            if same {
+                                return Ok(Some((old, true, true)));
+                            }
                         }
                     }
                 }
                 let mut off = orbit_offsets(days, prior, o, cfg, Some(&cache))?.offsets;
                 off.provenance = record.to_string();
-                dynoff::write(&path, &off)?;
+                // A changed product is a new version; the old one moves to superseded/.
+                let v = crate::io::versions::next_version(
+                    std::slice::from_ref(&slot),
+                    OFFSETS_VERSION.0,
+                    OFFSETS_VERSION.1,
+                );
+                dynoff::write(&slot.path(v), &off)?;
+                slot.supersede_all_but(v)?;
                 Ok(Some((off, false, true)))
             })();
             progress(

@@ -3,8 +3,10 @@
 
 use super::{Config, InstrumentJob, PipelineError};
 use crate::calibrate::{self, CalibrateInput};
+use crate::io::calcsv;
 use crate::io::calstore::StoredTable;
 use crate::io::dataset::{self, Format};
+use crate::io::versions::{self, Slot};
 use crate::l1::{load_span, L1Span};
 use crate::products::{self, DayData, Level, ProductId, ProductMeta};
 use crate::provenance::{self, InputRef, Record, TableRef};
@@ -114,6 +116,111 @@ struct LevelPlan {
     id: ProductId,
     targets: Vec<PathBuf>,
     up_to_date: Option<Record>,
+    /// The formats to write (those of `targets` not yet there at this version).
+    todo: Vec<Format>,
+    /// SHA-256 of the table rows that cover the day.
+    rows_sha256: String,
+}
+
+/// The version slots of one product, one per format of `cfg`.
+fn slots(out: &Path, cfg: &Config, id: &ProductId) -> Vec<(Format, Slot)> {
+    cfg.products
+        .formats
+        .iter()
+        .map(|f| (*f, Slot::new(out, &id.dir(out), &id.stem(), f.ext())))
+        .collect()
+}
+
+/// Which version of one product a run writes, and in which formats. The newest
+/// live version whose files say they are up to date is kept, and a format missing
+/// at it (a killed run, a format newly asked for) is added at that version. Anything
+/// else gets the next free version: a version once written is never changed.
+#[allow(clippy::too_many_arguments)]
+fn plan_level(
+    out: &Path,
+    cfg: &Config,
+    (sc, inst, level, date): (
+        crate::types::Spacecraft,
+        crate::types::Instrument,
+        Level,
+        NaiveDate,
+    ),
+    inputs: &ProductInputs,
+    (t0, t1): (Tt2000, Tt2000),
+    l1_inputs: &[InputRef],
+    parameters: &serde_json::Value,
+    software: &provenance::Software,
+) -> Result<LevelPlan, PipelineError> {
+    let table = inputs.table;
+    let rows_sha256 = calcsv::rows_sha256(&table.table, t0, t1)
+        .map_err(|e| PipelineError::Plan(format!("{sc} {inst} {date}: table rows: {e}")))?;
+    let mut id = ProductId {
+        spacecraft: sc,
+        instrument: inst,
+        level,
+        date,
+        version: Version(PRODUCT_FORMAT, table.version.1, 0),
+    };
+    let slots = slots(out, cfg, &id);
+    // Up to date: the same inputs, the same rows for the day, parameters, software
+    // and orbits. A damaged file (CDF checksum) is never up to date.
+    let current = |p: &Path| -> Option<Record> {
+        if !p.exists() || !dataset::intact(p) {
+            return None;
+        }
+        let r: Record =
+            serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?).ok()?;
+        let same = r.inputs == l1_inputs
+            && r.tables.first().and_then(|t| t.rows_sha256.as_ref()) == Some(&rows_sha256)
+            && r.parameters == *parameters
+            && r.software.version == software.version
+            && r.software.revision == software.revision
+            && r.orbits == inputs.orbits;
+        same.then_some(r)
+    };
+    let mut live: Vec<Version> = slots
+        .iter()
+        .flat_map(|(_, s)| s.live().into_iter().map(|(v, _)| v))
+        .collect();
+    live.sort_unstable_by(|a, b| b.cmp(a));
+    live.dedup();
+    let mut keep: Option<(Version, Record, Vec<Format>)> = None;
+    for v in live.into_iter().filter(|v| v.0 == PRODUCT_FORMAT) {
+        let mut rec = None;
+        let mut missing = Vec::new();
+        let mut bad = false;
+        for (f, s) in &slots {
+            let p = s.path(v);
+            match current(&p) {
+                Some(r) => rec = rec.or(Some(r)),
+                None if p.exists() => bad = true,
+                None => missing.push(*f),
+            }
+        }
+        if let (Some(r), false) = (rec, bad) {
+            keep = Some((v, r, missing));
+        }
+        break;
+    }
+    let (up_to_date, todo) = match keep {
+        Some((v, r, missing)) => {
+            id.version = v;
+            (missing.is_empty().then_some(r), missing)
+        }
+        None => {
+            let s: Vec<Slot> = slots.iter().map(|(_, s)| s.clone()).collect();
+            id.version = versions::next_version(&s, PRODUCT_FORMAT, table.version.1);
+            (None, slots.iter().map(|(f, _)| *f).collect())
+        }
+    };
+    let targets = slots.iter().map(|(_, s)| s.path(id.version)).collect();
+    Ok(LevelPlan {
+        id,
+        targets,
+        up_to_date,
+        todo,
+        rows_sha256,
+    })
 }
 
 /// The products of one day at several levels (L2pre and L2) from one read of the
@@ -161,48 +268,18 @@ pub fn day_products(
     let plans: Vec<LevelPlan> = levels
         .iter()
         .map(|&(level, inputs)| {
-            let table = inputs.table;
-            let id = ProductId {
-                spacecraft: sc,
-                instrument: inst,
-                level,
-                date,
-                version: Version(PRODUCT_FORMAT, table.version.1, 0),
-            };
-            let targets: Vec<PathBuf> = cfg
-                .products
-                .formats
-                .iter()
-                .map(|f| id.path(out, f.ext()))
-                .collect();
-            // Skip a product whose embedded record says it is up to date.
-            let current = |p: &PathBuf| -> Option<Record> {
-                // A damaged file (CDF checksum) is rewritten whatever its record says.
-                if !dataset::intact(p) {
-                    return None;
-                }
-                let r: Record =
-                    serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?)
-                        .ok()?;
-                let same = r.inputs == l1_inputs
-                    && r.tables.first().map(|t| &t.sha256) == Some(&table.sha256)
-                    && r.parameters == parameters
-                    && r.software.version == software.version
-                    && r.software.revision == software.revision
-                    && r.orbits == inputs.orbits;
-                same.then_some(r)
-            };
-            let existing: Vec<Option<Record>> = targets.iter().map(current).collect();
-            let up_to_date = (!targets.is_empty() && existing.iter().all(Option::is_some))
-                .then(|| existing.into_iter().flatten().next())
-                .flatten();
-            LevelPlan {
-                id,
-                targets,
-                up_to_date,
-            }
+            plan_level(
+                out,
+                cfg,
+                (sc, inst, level, date),
+                inputs,
+                (t0, t1),
+                &l1_inputs,
+                &parameters,
+                &software,
+            )
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     let mut result: Vec<Option<DayProduct>> = plans
         .iter()
         .map(|p| {
@@ -313,9 +390,8 @@ pub fn day_products(
             ..base
         };
         let (level, inputs) = levels[k];
-        let id = &plans[k].id;
         let record = write_level(
-            id,
+            &plans[k],
             data,
             inputs,
             &l1_inputs,
@@ -355,7 +431,7 @@ pub fn day_products(
 /// it in every format of `cfg`; its record.
 #[allow(clippy::too_many_arguments)]
 fn write_level(
-    id: &ProductId,
+    plan: &LevelPlan,
     data: DayData,
     inputs: &ProductInputs,
     l1_inputs: &[InputRef],
@@ -364,7 +440,7 @@ fn write_level(
     out: &Path,
     cfg: &Config,
 ) -> Result<Record, PipelineError> {
-    let table = inputs.table;
+    let (id, table) = (&plan.id, inputs.table);
     // Provenance: every input with its hash, the table with its parents.
     let table_ref = TableRef {
         id: table.id(),
@@ -378,6 +454,7 @@ fn write_level(
             .into_owned(),
         sha256: table.sha256.clone(),
         parents: inputs.table_parents.clone(),
+        rows_sha256: Some(plan.rows_sha256.clone()),
     };
     let gen = provenance::generation_time();
     let mut record = Record {
@@ -417,48 +494,23 @@ fn write_level(
         p.globals
             .push((k, vec![crate::io::cdf::CdfValues::text(&v)]));
     }
-    for fmt in &cfg.products.formats {
-        let path = id.path(out, fmt.ext());
-        supersede(out, id, *fmt)?;
-        dataset::write(&path, &p, *fmt, &cfg.products.write)?;
+    for (fmt, slot) in slots(out, cfg, id) {
+        if !plan.todo.contains(&fmt) {
+            continue;
+        }
+        let path = slot.path(id.version);
+        if path.exists() {
+            return Err(PipelineError::Plan(format!(
+                "{}: exists; a version is never rewritten (planned as missing)",
+                path.display()
+            )));
+        }
+        dataset::write(&path, &p, fmt, &cfg.products.write)?;
+        // Older versions move to `<out>/superseded/`, so that the live tree holds one
+        // version per day (OUTPUT contract §1).
+        slot.supersede_all_but(id.version)?;
     }
     Ok(record)
-}
-
-/// Move older versions of the same product to `<out>/superseded/`, so that the live
-/// tree holds one version per day (OUTPUT contract §1).
-fn supersede(out: &Path, id: &ProductId, fmt: Format) -> Result<(), PipelineError> {
-    let dir = id.dir(out);
-    let Ok(rd) = std::fs::read_dir(&dir) else {
-        return Ok(());
-    };
-    let mine = id.logical_file_id();
-    let prefix = format!(
-        "{}_srvy_{}_{}_v",
-        id.prefix(),
-        id.level.as_str(),
-        id.date.format("%Y%m%d")
-    );
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with(&prefix)
-            && name.ends_with(&format!(".{}", fmt.ext()))
-            && !name.starts_with(&format!("{mine}."))
-        {
-            let rel = e
-                .path()
-                .strip_prefix(out)
-                .map(Path::to_path_buf)
-                .unwrap_or_default();
-            let dest = out.join("superseded").join(rel);
-            if let Some(d) = dest.parent() {
-                std::fs::create_dir_all(d).map_err(|x| crate::io::IoError::io(d, x))?;
-            }
-            // Through io::atomic, so that the catalogue records the move.
-            crate::io::atomic::move_file(&e.path(), &dest)?;
-        }
-    }
-    Ok(())
 }
 
 /// The arrays of a span that calibration reads.

@@ -48,8 +48,9 @@ pub fn read_offsets(
     let mut refs = Vec::new();
     for f in files {
         out.push(dynoff::read(&f)?);
+        let v = dynoff::version_of(&f).unwrap_or(super::offsets_instrument::OFFSETS_VERSION);
         refs.push(
-            provenance::input_ref(root, &f, super::offsets_instrument::OFFSETS_VERSION)
+            provenance::input_ref(root, &f, &v.to_string())
                 .map_err(|e| crate::io::IoError::io(&f, e))?,
         );
     }

@@ -39,6 +39,28 @@ pub fn file_name(sc: Spacecraft, inst: Instrument, orbit: i64, version: &str) ->
     format!("{sc}_{inst}_offsets_orbit{orbit:05}_v{version}.nc")
 }
 
+/// The version slot of one orbit's product: `<sc>_<inst>_offsets_orbit<NNNNN>`
+/// under [`dir`], every version live or superseded.
+pub fn slot(out: &Path, sc: Spacecraft, inst: Instrument, orbit: i64) -> crate::io::versions::Slot {
+    crate::io::versions::Slot::new(
+        out,
+        &dir(out, sc, inst),
+        &format!("{sc}_{inst}_offsets_orbit{orbit:05}"),
+        "nc",
+    )
+}
+
+/// The version in a product's file name (`…_v<X>.<Y>.<Z>.nc`).
+pub fn version_of(path: &Path) -> Option<crate::types::Version> {
+    let name = path.file_name()?.to_str()?;
+    name.strip_suffix(".nc")?.rsplit_once("_v")?.1.parse().ok()
+}
+
+/// The live (newest) product of one orbit, if there is one.
+pub fn live_path(out: &Path, sc: Spacecraft, inst: Instrument, orbit: i64) -> Option<PathBuf> {
+    slot(out, sc, inst, orbit).newest_live().map(|(_, p)| p)
+}
+
 /// `<out>/<sc>/<inst>/offsets/`.
 pub fn dir(out: &Path, sc: Spacecraft, inst: Instrument) -> PathBuf {
     out.join(sc.to_string()).join(inst.as_str()).join("offsets")

@@ -77,15 +77,18 @@ impl ProductId {
             Level::L2 => "fgm",
         }
     }
-    /// The file name without extension (the ISTP Logical_file_id).
-    pub fn logical_file_id(&self) -> String {
+    /// The file name up to its version: `<p>_srvy_<lvl>_<YYYYMMDD>`.
+    pub fn stem(&self) -> String {
         format!(
-            "{}_srvy_{}_{}_v{}",
+            "{}_srvy_{}_{}",
             self.prefix(),
             self.level.as_str(),
-            self.date.format("%Y%m%d"),
-            self.version
+            self.date.format("%Y%m%d")
         )
+    }
+    /// The file name without extension (the ISTP Logical_file_id).
+    pub fn logical_file_id(&self) -> String {
+        format!("{}_v{}", self.stem(), self.version)
     }
     /// `<out>/<sc>/<inst>/srvy/<lvl>/<YYYY>/<MM>/<name>.<ext>` (OUTPUT contract §1).
     pub fn path(&self, out: &Path, ext: &str) -> PathBuf {

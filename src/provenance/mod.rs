@@ -74,6 +74,10 @@ pub struct TableRef {
     pub path: String,
     pub sha256: String,
     pub parents: Vec<InputRef>,
+    /// SHA-256 of the rows that cover the product's day (`io::calcsv::rows_sha256`);
+    /// None in records written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rows_sha256: Option<String>,
 }
 
 /// The record of a product (`schemas/provenance.json`). L2pre/L2 products fill

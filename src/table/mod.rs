@@ -43,6 +43,36 @@ impl CalTable {
     }
 }
 
+impl CalTable {
+    /// The rows that decide the calibration of every time in [t0, t1), as a table
+    /// with the one header line that changes their meaning (`offset_interpolation`):
+    /// per range the row in force at t0 (the first row where none is), the rows
+    /// starting inside, and for linear tables the first row at or after t1, which
+    /// the values before t1 interpolate towards.
+    pub fn covering(&self, t0: Tt2000, t1: Tt2000) -> CalTable {
+        let linear = self.header_value("offset_interpolation") == Some("linear");
+        let mut rows = Vec::new();
+        for range in [FieldRange::Low, FieldRange::High] {
+            let all: Vec<&CalRow> = self.rows_of(range).collect();
+            let first = all
+                .partition_point(|r| r.valid_from <= t0)
+                .saturating_sub(1);
+            let end = all.partition_point(|r| r.valid_from < t1);
+            let last = if linear { end + 1 } else { end }.min(all.len());
+            rows.extend(all[first.min(last)..last].iter().map(|r| (*r).clone()));
+        }
+        CalTable {
+            header: self
+                .header
+                .iter()
+                .filter(|(k, _)| k == "offset_interpolation")
+                .cloned()
+                .collect(),
+            rows,
+        }
+    }
+}
+
 /// How O1 and O2 vary between the rows of a range (the `offset_interpolation` header).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OffsetInterpolation {
@@ -208,6 +238,18 @@ mod tests {
             e.at(FieldRange::Low, Tt2000(99)).unwrap().o,
             [0.0, 1.0, 0.5]
         );
+        // What covers [50, 100): the row of 0 and, linear, the row of 100 it
+        // interpolates towards; the high range's only row.
+        t.header[0].1 = "linear".into();
+        let c = t.covering(Tt2000(50), Tt2000(100));
+        let times: Vec<i64> = c.rows.iter().map(|r| r.valid_from.0).collect();
+        assert_eq!(times, [0, 100, 0]);
+        t.header[0].1 = "step".into();
+        let c = t.covering(Tt2000(50), Tt2000(100));
+        let times: Vec<i64> = c.rows.iter().map(|r| r.valid_from.0).collect();
+        assert_eq!(times, [0, 0]);
+        let c = t.covering(Tt2000(100), Tt2000(200));
+        assert_eq!(c.rows[0].valid_from.0, 100);
         t.header[0].1 = "cubic".into();
         assert!(TableEval::new(&t).is_err());
     }
