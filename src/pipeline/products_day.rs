@@ -184,8 +184,9 @@ fn plan_level(
         .collect();
     live.sort_unstable_by(|a, b| b.cmp(a));
     live.dedup();
+    // Only the newest live version can be kept: an older one was superseded.
     let mut keep: Option<(Version, Record, Vec<Format>)> = None;
-    for v in live.into_iter().filter(|v| v.0 == PRODUCT_FORMAT) {
+    if let Some(v) = live.into_iter().find(|v| v.0 == PRODUCT_FORMAT) {
         let mut rec = None;
         let mut missing = Vec::new();
         let mut bad = false;
@@ -200,7 +201,6 @@ fn plan_level(
         if let (Some(r), false) = (rec, bad) {
             keep = Some((v, r, missing));
         }
-        break;
     }
     let (up_to_date, todo) = match keep {
         Some((v, r, missing)) => {
