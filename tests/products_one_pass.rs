@@ -42,6 +42,7 @@ fn one_pass_products_equal_two_pass_products() {
         from: None,
         to: None,
         worker_of: None,
+        dry_run: false,
     };
     let report = reprocess_with(&archive, &a, &opts, &cfg, &|_| {}).unwrap();
     assert!(report.errors.is_empty(), "{:?}", report.errors);

@@ -100,6 +100,7 @@ fn from_to_limits_days_and_orbits() {
         from: Some(d("2016-07-03")),
         to: Some(d("2016-07-05")),
         worker_of: None,
+        dry_run: false,
     };
     let r = reprocess_with(&archive, &out, &opts, &Config::default(), &|_| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
@@ -137,6 +138,7 @@ fn from_to_limits_days_and_orbits() {
         from: Some(d("2016-07-05")),
         to: Some(d("2016-07-03")),
         worker_of: None,
+        dry_run: false,
     };
     let e = reprocess_with(&archive, &out, &bad, &Config::default(), &|_| {}).unwrap_err();
     assert!(e.to_string().contains("--from"), "{e}");

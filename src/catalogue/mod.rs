@@ -565,6 +565,26 @@ impl Catalogue {
         Ok(())
     }
 
+    /// Seconds per file registered by the newest finished run that registered any:
+    /// the rate `stale --cost` scales the plan by.
+    pub fn seconds_per_file(&self) -> Result<Option<f64>, CatalogueError> {
+        let c = self.lock();
+        let row: Option<(String, String, i64)> = c
+            .query_row(
+                "SELECT started, finished, registered FROM runs
+                 WHERE finished IS NOT NULL AND registered > 0 ORDER BY id DESC LIMIT 1",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        let t = |s: &str| chrono::DateTime::parse_from_rfc3339(s).ok();
+        Ok(row.and_then(|(a, b, n)| {
+            let (a, b) = (t(&a)?, t(&b)?);
+            Some((b - a).num_milliseconds() as f64 / 1e3 / n as f64)
+        }))
+    }
+
     /// The L1 root the newest run that knew one read from.
     pub fn last_l1_root(&self) -> Result<Option<PathBuf>, CatalogueError> {
         let c = self.lock();

@@ -46,6 +46,10 @@ pub struct Args {
     /// Machine-readable report on stdout.
     #[arg(long)]
     json: bool,
+    /// Compute what the run would compute, write nothing, and list every file it
+    /// would write with the reasons (the same list as `fgmcal stale`).
+    #[arg(long)]
+    dry_run: bool,
     /// Run as a worker of the reprocess with this process id (internal; from the
     /// environment, so that the command line the products record is the same in
     /// every run).
@@ -514,7 +518,7 @@ pub fn run(a: Args) -> i32 {
         .collect();
     let procs = jobs.min(pairs.len());
     let bars = Bars::new();
-    let r = if a.worker_of.is_none() && procs > 1 {
+    let r = if a.worker_of.is_none() && procs > 1 && !a.dry_run {
         // The instruments that also write L2 take about twice as long: they start
         // first, so that the run does not end on one of them alone.
         let mut pairs = pairs;
@@ -547,6 +551,7 @@ pub fn run(a: Args) -> i32 {
             from: a.from,
             to: a.to,
             worker_of: a.worker_of,
+            dry_run: a.dry_run,
         };
         let worker = a.worker_of.is_some();
         reprocess_with(&archive, &a.out, &opts, &cfg, &|p| {
@@ -573,8 +578,39 @@ pub fn run(a: Args) -> i32 {
         if let Err(rc) = crate::cli::print_json(&report) {
             return rc;
         }
+    } else if a.dry_run {
+        print_plan(&report);
     } else {
         print_report(&report);
     }
     i32::from(!report.errors.is_empty())
+}
+
+/// The files a dry run would write, with the reasons, and a count per kind.
+pub(crate) fn print_plan(r: &Report) {
+    let planned = r.planned.as_deref().unwrap_or(&[]);
+    for p in planned {
+        println!("{}", p.path);
+        for why in &p.reasons {
+            println!("  {:<8} {why}", p.kind);
+        }
+    }
+    for e in &r.errors {
+        println!("error: {e}");
+    }
+    let mut kinds: std::collections::BTreeMap<&str, usize> = Default::default();
+    for p in planned {
+        *kinds.entry(p.kind.as_str()).or_default() += 1;
+    }
+    let per: Vec<String> = kinds.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    if planned.is_empty() {
+        println!("nothing to do: every file is up to date (dry run, nothing written)");
+    } else {
+        println!(
+            "{} files would be written ({}); dry run, nothing written, {:.1} s",
+            planned.len(),
+            per.join(", "),
+            r.total_s
+        );
+    }
 }

@@ -92,7 +92,28 @@ pub fn store(
     dir: &Path,
     sc: Spacecraft,
     inst: Instrument,
+    table: CalTable,
+) -> Result<(StoredTable, bool), IoError> {
+    store_or_probe(dir, sc, inst, table, true)
+}
+
+/// What [`store`] would give, writing nothing: the stored table identical to
+/// `table`, or the new one with the version and path it would be written under.
+pub fn probe(
+    dir: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    table: CalTable,
+) -> Result<(StoredTable, bool), IoError> {
+    store_or_probe(dir, sc, inst, table, false)
+}
+
+fn store_or_probe(
+    dir: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
     mut table: CalTable,
+    write: bool,
 ) -> Result<(StoredTable, bool), IoError> {
     table.header.retain(|(k, _)| k != "version");
     let existing = list(dir, sc, inst)?;
@@ -138,7 +159,9 @@ pub fn store(
             path.display()
         )));
     }
-    atomic::write_bytes(&path, text.as_bytes())?;
+    if write {
+        atomic::write_bytes(&path, text.as_bytes())?;
+    }
     let table = calcsv::parse(&path, &text).map_err(|x| IoError::Schema(x.to_string()))?;
     Ok((
         StoredTable {

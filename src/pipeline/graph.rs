@@ -631,6 +631,7 @@ pub fn run_task(
         inst,
         out,
         cfg,
+        dry_run: None,
     };
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();

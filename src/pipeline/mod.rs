@@ -2,6 +2,7 @@
 //! each orbit or day needs from the archive, and hands arrays to the science
 //! modules.
 
+pub mod dryrun;
 pub mod edges;
 pub mod graph;
 pub mod offsets_instrument;
@@ -24,6 +25,8 @@ pub struct InstrumentJob<'a> {
     pub inst: Instrument,
     pub out: &'a Path,
     pub cfg: &'a Config,
+    /// Plan only: every writer hands its file to this instead of writing it.
+    pub dry_run: Option<&'a dryrun::DryRun>,
 }
 
 impl<'a> InstrumentJob<'a> {
@@ -42,6 +45,7 @@ impl<'a> InstrumentJob<'a> {
             inst,
             out,
             cfg,
+            dry_run: None,
         }
     }
 }

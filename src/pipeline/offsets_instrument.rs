@@ -30,8 +30,26 @@ pub fn table_parents(
     prior_ref: &InputRef,
     orbits: impl IntoIterator<Item = i64>,
 ) -> Result<Vec<InputRef>, PipelineError> {
+    table_parents_planned(out, sc, inst, prior_ref, orbits, None)
+}
+
+/// [`table_parents`], where a dry run has planned new versions of some orbits'
+/// products: those are named by their planned path, without a hash.
+pub fn table_parents_planned(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    prior_ref: &InputRef,
+    orbits: impl IntoIterator<Item = i64>,
+    dry: Option<&super::dryrun::DryRun>,
+) -> Result<Vec<InputRef>, PipelineError> {
     let mut parents = vec![prior_ref.clone()];
     for orbit in orbits {
+        if let Some(p) = dry.and_then(|d| d.offsets_of(&format!("{sc}_{inst}"), orbit)) {
+            let v = dynoff::version_of(&p).unwrap_or(OFFSETS_VERSION);
+            parents.push(super::dryrun::pending_ref(out, &p, &v.to_string()));
+            continue;
+        }
         let slot = dynoff::slot(out, sc, inst, orbit);
         let (v, p) = slot.newest_live().ok_or_else(|| {
             PipelineError::Plan(format!(
@@ -87,6 +105,8 @@ pub struct OffsetsOptions<'a> {
     pub partial: Option<Option<(i64, i64)>>,
     /// (orbits done, orbits total).
     pub progress: &'a (dyn Fn(u64, u64) + Sync),
+    /// Plan only (`reprocess --dry-run`).
+    pub dry_run: Option<&'a super::dryrun::DryRun>,
 }
 
 /// Run stages 1–2 for (sc, inst). `orbit_filter` keeps only the listed orbits.
@@ -103,6 +123,7 @@ pub fn run_offsets(
         orbit_filter,
         partial: None,
         progress,
+        dry_run: None,
     };
     run_offsets_with(archive, sc, inst, out, cfg, &opts)
 }
@@ -132,7 +153,10 @@ pub fn run_offsets_with(
         Some(limit) => super::tables_instrument::partial_orbits(days, &plan, limit)?,
         None => Vec::new(),
     };
-    let job = InstrumentJob::new(archive, sc, inst, out, cfg);
+    let job = InstrumentJob {
+        dry_run: opts.dry_run,
+        ..InstrumentJob::new(archive, sc, inst, out, cfg)
+    };
     let (orbits, partial, skipped) =
         orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
@@ -241,15 +265,22 @@ pub fn orbit_offsets_of(
                 });
                 // Up to date: the newest live version has the same inputs, prior,
                 // parameters and software.
+                let mut reasons = vec!["no product of this orbit yet".to_string()];
                 if let Some((_, live)) = slot.newest_live() {
+                    reasons = vec![format!("{} is unreadable", live.display())];
                     if let Ok(old) = dynoff::read(&live) {
                         if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {
-                            let same = ["inputs", "prior", "parameters", "orbits"]
-                                .iter()
-                                .all(|k| v[k] == record[k])
-                                && v["software"]["version"] == record["software"]["version"]
-                                && v["software"]["revision"] == record["software"]["revision"];
-                            if same {
+                            reasons = super::dryrun::json_diff(&v, &record, 8)
+                                .into_iter()
+                                .filter(|k| {
+                                    !k.starts_with("software.")
+                                        || k == "software.version"
+                                        || k == "software.revision"
+                                })
+                                .filter(|k| k != "schema")
+                                .map(|k| format!("{k} differs"))
+                                .collect();
+                            if reasons.is_empty() {
                                 return Ok(Some((old, true, true)));
                             }
                         }
@@ -263,6 +294,16 @@ pub fn orbit_offsets_of(
                     OFFSETS_VERSION.0,
                     OFFSETS_VERSION.1,
                 );
+                if let Some(dry) = job.dry_run {
+                    dry.add_offsets(
+                        out,
+                        &format!("{sc}_{inst}"),
+                        o.number,
+                        &slot.path(v),
+                        reasons,
+                    );
+                    return Ok(Some((off, false, true)));
+                }
                 dynoff::write(&slot.path(v), &off)?;
                 slot.supersede_all_but(v)?;
                 Ok(Some((off, false, true)))
@@ -324,7 +365,7 @@ pub fn preliminary_table(
     prior: &CalTable,
     prior_ref: &InputRef,
 ) -> Result<(StoredTable, Vec<prelim::OrbitConstant>), PipelineError> {
-    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
+    let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
     let prior_o = prior
         .rows_of(crate::types::FieldRange::Low)
@@ -357,8 +398,37 @@ pub fn preliminary_table(
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
     ];
     let table = prelim::table(prior, &values, header);
-    let (stored, _) = calstore::store(&calstore::cal_dir(out, sc, inst), sc, inst, table)?;
+    let (stored, _) = store_table(job, table)?;
     Ok((stored, values))
+}
+
+/// Store a table of the job's instrument; in a dry run, find the version it would
+/// get and hand it to the plan instead.
+pub fn store_table(
+    job: &InstrumentJob,
+    table: CalTable,
+) -> Result<(StoredTable, bool), PipelineError> {
+    let (sc, inst, out) = (job.sc, job.inst, job.out);
+    let dir = calstore::cal_dir(out, sc, inst);
+    let Some(dry) = job.dry_run else {
+        return Ok(calstore::store(&dir, sc, inst, table)?);
+    };
+    let kind = table.header_value("kind").unwrap_or("").to_string();
+    let (mut stored, new) = calstore::probe(&dir, sc, inst, table)?;
+    if new {
+        // Tables planned before this one in the same run take the versions before.
+        stored.version.1 += dry.reserve_table(&dir);
+        stored.path = dir.join(format!("{sc}_{inst}_cal_v{}.csv", stored.version));
+        dry.add(
+            out,
+            &stored.path,
+            "table",
+            vec![format!(
+                "a new {kind} table: its rows or its parents differ from every stored one"
+            )],
+        );
+    }
+    Ok((stored, new))
 }
 
 /// `479-486` or `479,481` style list.

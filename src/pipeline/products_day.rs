@@ -120,6 +120,8 @@ struct LevelPlan {
     todo: Vec<Format>,
     /// SHA-256 of the table rows that cover the day.
     rows_sha256: String,
+    /// Why the files are made (dry runs only).
+    reasons: Vec<String>,
 }
 
 /// The version slots of one product, one per format of `cfg`.
@@ -150,6 +152,7 @@ fn plan_level(
     l1_inputs: &[InputRef],
     parameters: &serde_json::Value,
     software: &provenance::Software,
+    dry: bool,
 ) -> Result<LevelPlan, PipelineError> {
     let table = inputs.table;
     let rows_sha256 = calcsv::rows_sha256(&table.table, t0, t1)
@@ -202,6 +205,7 @@ fn plan_level(
             keep = Some((v, r, missing));
         }
     }
+    let keep_version = keep.is_some();
     let (up_to_date, todo) = match keep {
         Some((v, r, missing)) => {
             id.version = v;
@@ -214,12 +218,38 @@ fn plan_level(
         }
     };
     let targets = slots.iter().map(|(_, s)| s.path(id.version)).collect();
+    let mut reasons = Vec::new();
+    if dry && up_to_date.is_none() {
+        // The newest live version's record, of whichever format has one.
+        let old: Option<Record> = slots
+            .iter()
+            .filter_map(|(_, s)| s.newest_live())
+            .max_by_key(|(v, _)| *v)
+            .and_then(|(_, p)| dataset::read_global_text(&p, "fgmcal_provenance"))
+            .and_then(|t| serde_json::from_str(&t).ok());
+        reasons = if keep_version {
+            vec![format!("format missing at v{}", id.version)]
+        } else {
+            super::dryrun::product_reasons(
+                old.as_ref(),
+                &super::dryrun::ProductKey {
+                    inputs: l1_inputs,
+                    parameters,
+                    software,
+                    orbits: &inputs.orbits,
+                    rows_sha256: &rows_sha256,
+                    table_version: table.version.to_string(),
+                },
+            )
+        };
+    }
     Ok(LevelPlan {
         id,
         targets,
         up_to_date,
         todo,
         rows_sha256,
+        reasons,
     })
 }
 
@@ -277,9 +307,46 @@ pub fn day_products(
                 &l1_inputs,
                 &parameters,
                 &software,
+                job.dry_run.is_some(),
             )
         })
         .collect::<Result<_, _>>()?;
+    // A dry run stops at the plan: the files each level would write, and why.
+    if let Some(dry) = job.dry_run {
+        return Ok(plans
+            .iter()
+            .map(|p| {
+                if p.up_to_date.is_none() {
+                    for f in &p.todo {
+                        let path = p.id.path(out, f.ext());
+                        dry.add(out, &path, p.id.level.as_str(), p.reasons.clone());
+                    }
+                }
+                Some(DayProduct {
+                    date,
+                    files: p.targets.clone(),
+                    skipped: p.up_to_date.is_some(),
+                    samples: 0,
+                    flagged: 0,
+                    read: 0,
+                    dropped_outside: 0,
+                    flags: Default::default(),
+                    warnings: vec![],
+                    record: p.up_to_date.clone().unwrap_or_else(|| Record {
+                        schema: provenance::RECORD_SCHEMA.into(),
+                        software: software.clone(),
+                        parameters: parameters.clone(),
+                        inputs: l1_inputs.clone(),
+                        tables: vec![],
+                        prior: None,
+                        orbits: vec![],
+                        generation_time: String::new(),
+                        data_sha256: String::new(),
+                    }),
+                })
+            })
+            .collect());
+    }
     let mut result: Vec<Option<DayProduct>> = plans
         .iter()
         .map(|p| {

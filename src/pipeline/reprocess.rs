@@ -85,6 +85,9 @@ pub struct Report {
     pub removed_temp_files: Vec<String>,
     /// Nothing was written: everything was up to date.
     pub nothing_to_do: bool,
+    /// A dry run: every file the run would write, with the reasons, by path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned: Option<Vec<super::dryrun::Planned>>,
     pub threads: usize,
     pub total_s: f64,
     pub errors: Vec<String>,
@@ -100,6 +103,9 @@ pub struct Options<'a> {
     /// Run as a worker of this process, which holds the lock on `<out>` and has
     /// swept it: take no lock, remove no temporary file (other workers' are live).
     pub worker_of: Option<u32>,
+    /// Plan only: compute what the run computes, write nothing, and list in
+    /// [`Report::planned`] every file the run would write, with the reasons.
+    pub dry_run: bool,
 }
 
 /// One progress event: `done` of `total` work items of a stage.
@@ -125,6 +131,7 @@ pub fn reprocess(
         from: None,
         to: None,
         worker_of: None,
+        dry_run: false,
     };
     reprocess_with(archive, out, &opts, cfg, &|p| {
         progress(p.stage, p.done, p.total)
@@ -230,7 +237,10 @@ pub fn reprocess_with(
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
+    let dry = opts.dry_run.then(super::dryrun::DryRun::default);
+    // A dry run writes nothing: no lock, no sweep, no catalogue session.
     let _lock = match opts.worker_of {
+        _ if dry.is_some() => None,
         Some(pid) => {
             OutLock::check_held_by(out, pid)?;
             None
@@ -245,10 +255,22 @@ pub fn reprocess_with(
     // The parent reconciles the catalogue with the tree; every process then records
     // each file it writes in the transaction of its rename.
     let params = Some(cfg.recorded_parameters());
-    let _catalogue = if opts.worker_of.is_some() {
-        crate::catalogue::Session::join(out, Some(&archive.root), params.as_ref(), "reprocess")?
+    let _catalogue = if dry.is_some() {
+        None
+    } else if opts.worker_of.is_some() {
+        Some(crate::catalogue::Session::join(
+            out,
+            Some(&archive.root),
+            params.as_ref(),
+            "reprocess",
+        )?)
     } else {
-        crate::catalogue::Session::start(out, Some(&archive.root), params.as_ref(), "reprocess")?
+        Some(crate::catalogue::Session::start(
+            out,
+            Some(&archive.root),
+            params.as_ref(),
+            "reprocess",
+        )?)
     };
     let ranged = opts.from.is_some() || opts.to.is_some();
     let dates = ranged.then(|| {
@@ -276,6 +298,7 @@ pub fn reprocess_with(
             inst,
             out,
             cfg,
+            dry_run: dry.as_ref(),
         };
         for f in &input.rejected {
             report
@@ -310,6 +333,7 @@ pub fn reprocess_with(
                 orbit_filter: filter.as_deref(),
                 partial: Some(limit),
                 progress: &|d, n| tell("offsets", d, n),
+                dry_run: dry.as_ref(),
             };
             let off =
                 super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
@@ -324,12 +348,13 @@ pub fn reprocess_with(
             let orbits = &off.plan.orbits;
             tell("tables", 0, 1);
             let t = Instant::now();
-            let parents = super::offsets_instrument::table_parents(
+            let parents = super::offsets_instrument::table_parents_planned(
                 out,
                 sc,
                 inst,
                 &off.prior_ref,
                 off.orbits.iter().map(|o| o.orbit),
+                dry.as_ref(),
             )?;
             let plan = if off.plan.orbits.is_empty() {
                 plan_orbits(days, cfg)?
@@ -421,6 +446,9 @@ pub fn reprocess_with(
     report.nothing_to_do = report.errors.is_empty()
         && report.removed_temp_files.is_empty()
         && report.instruments.iter().all(|i| i.written() == 0);
+    if let Some(d) = dry {
+        report.planned = Some(d.take());
+    }
     report.total_s = t_run.elapsed().as_secs_f64();
     Ok(report)
 }

@@ -360,7 +360,7 @@ pub fn run_tables_with(
     parents: &[InputRef],
     opts: &TablesOptions,
 ) -> Result<TablesRun, PipelineError> {
-    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
+    let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
@@ -516,12 +516,7 @@ pub fn run_tables_with(
         (ECLIPSES_KEY.into(), ecl_json),
     ];
     header.extend(key);
-    let (stored, written) = calstore::store(
-        &calstore::cal_dir(out, sc, inst),
-        sc,
-        inst,
-        CalTable { header, rows },
-    )?;
+    let (stored, written) = super::offsets_instrument::store_table(job, CalTable { header, rows })?;
     Ok(TablesRun {
         table: stored,
         written,

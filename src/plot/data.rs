@@ -190,6 +190,7 @@ impl<'a> InstData<'a> {
             inst: self.inst,
             out: products,
             cfg: &self.cfg,
+            dry_run: None,
         };
         let fit = fit_model(&job, &plan, &offs, &prior)?;
         let dev = match &self.final_table {

@@ -1,0 +1,211 @@
+//! `reprocess --dry-run` and `fgmcal stale`: a run that computes what a run
+//! computes (the offsets of the orbits that changed, the tables, the product
+//! plan of every day) and writes nothing. Each writer hands its file here instead,
+//! with the reasons, so the list is the run's own decision, not a prediction.
+
+use crate::provenance::{InputRef, Record};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// One file a run would write.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Planned {
+    /// Relative to the output root.
+    pub path: String,
+    /// `offsets`, `table`, `l2pre` or `l2`.
+    pub kind: String,
+    /// Why: what differs from the newest live version, or that there is none.
+    pub reasons: Vec<String>,
+}
+
+/// The files a dry run would write, collected from the writer threads.
+#[derive(Default)]
+pub struct DryRun {
+    files: Mutex<Vec<Planned>>,
+    /// Dynamic-offsets products planned, by (sc_inst, orbit): their path.
+    offsets: Mutex<BTreeMap<(String, i64), PathBuf>>,
+    /// New tables planned per table directory: each takes the next version.
+    tables: Mutex<BTreeMap<PathBuf, u32>>,
+}
+
+impl DryRun {
+    pub fn add(&self, out: &Path, path: &Path, kind: &str, reasons: Vec<String>) {
+        let rel = path.strip_prefix(out).unwrap_or(path);
+        let p = Planned {
+            path: rel.to_string_lossy().into_owned(),
+            kind: kind.to_string(),
+            reasons,
+        };
+        if let Ok(mut f) = self.files.lock() {
+            f.push(p);
+        }
+    }
+
+    /// A dynamic-offsets product of `orbit` that the run would write at `path`.
+    pub fn add_offsets(
+        &self,
+        out: &Path,
+        key: &str,
+        orbit: i64,
+        path: &Path,
+        reasons: Vec<String>,
+    ) {
+        self.add(out, path, "offsets", reasons);
+        if let Ok(mut m) = self.offsets.lock() {
+            m.insert((key.to_string(), orbit), path.to_path_buf());
+        }
+    }
+
+    /// How many new tables were planned in `dir` before this one (a run stores them
+    /// one after another, each at the next version).
+    pub fn reserve_table(&self, dir: &Path) -> u32 {
+        let Ok(mut m) = self.tables.lock() else {
+            return 0;
+        };
+        let n = m.entry(dir.to_path_buf()).or_default();
+        *n += 1;
+        *n - 1
+    }
+
+    /// The planned product of `orbit`, if the run would write one.
+    pub fn offsets_of(&self, key: &str, orbit: i64) -> Option<PathBuf> {
+        self.offsets
+            .lock()
+            .ok()?
+            .get(&(key.to_string(), orbit))
+            .cloned()
+    }
+
+    /// Every planned file, sorted by path.
+    pub fn take(&self) -> Vec<Planned> {
+        let mut v = self
+            .files
+            .lock()
+            .map(|mut f| std::mem::take(&mut *f))
+            .unwrap_or_default();
+        v.sort();
+        v
+    }
+}
+
+/// The reference a table records for a parent that the run has not written yet:
+/// its planned path, and no hash (a table with it is never the stored one).
+pub fn pending_ref(out: &Path, path: &Path, data_version: &str) -> InputRef {
+    InputRef {
+        path: path
+            .strip_prefix(out)
+            .unwrap_or(path)
+            .to_string_lossy()
+            .into_owned(),
+        size: 0,
+        sha256: "pending".into(),
+        data_version: data_version.to_string(),
+    }
+}
+
+/// Leaf paths where two JSON values differ (at most `max`).
+pub fn json_diff(a: &serde_json::Value, b: &serde_json::Value, max: usize) -> Vec<String> {
+    fn walk(
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        at: &str,
+        out: &mut Vec<String>,
+        max: usize,
+    ) {
+        use serde_json::Value::Object;
+        if out.len() >= max || a == b {
+            return;
+        }
+        match (a, b) {
+            (Object(x), Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let n = if at.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{at}.{k}")
+                    };
+                    match (x.get(k), y.get(k)) {
+                        (Some(p), Some(q)) => walk(p, q, &n, out, max),
+                        _ => out.push(n),
+                    }
+                }
+            }
+            _ => out.push(if at.is_empty() {
+                "(all)".into()
+            } else {
+                at.to_string()
+            }),
+        }
+    }
+    let mut out = Vec::new();
+    walk(a, b, "", &mut out, max);
+    out
+}
+
+/// What differs between the inputs a file recorded and those of this run.
+pub fn input_reasons(old: &[InputRef], new: &[InputRef]) -> Vec<String> {
+    let mut r = Vec::new();
+    for n in new {
+        match old.iter().find(|o| o.path == n.path) {
+            None => r.push(format!("input {} is new", n.path)),
+            Some(o) if o.sha256 != n.sha256 => r.push(format!("input {} changed", n.path)),
+            Some(_) => {}
+        }
+    }
+    for o in old {
+        if !new.iter().any(|n| n.path == o.path) {
+            r.push(format!("input {} is no longer read", o.path));
+        }
+    }
+    r
+}
+
+/// What a product of this run records, as far as its being up to date goes.
+pub struct ProductKey<'a> {
+    pub inputs: &'a [InputRef],
+    pub parameters: &'a serde_json::Value,
+    pub software: &'a crate::provenance::Software,
+    pub orbits: &'a [i64],
+    pub rows_sha256: &'a str,
+    /// The table's version, for the message.
+    pub table_version: String,
+}
+
+/// Why a product whose newest live version recorded `old` is made again.
+pub fn product_reasons(old: Option<&Record>, new: &ProductKey) -> Vec<String> {
+    let Some(old) = old else {
+        return vec!["no product of this day yet".into()];
+    };
+    let mut r = input_reasons(&old.inputs, new.inputs);
+    match old.tables.first() {
+        Some(t) if t.rows_sha256.as_deref() == Some(new.rows_sha256) => {}
+        Some(t) => r.push(format!(
+            "the table rows for the day changed ({} v{} to v{})",
+            t.kind, t.version, new.table_version
+        )),
+        None => r.push("no table recorded".into()),
+    }
+    if old.parameters != *new.parameters {
+        r.push(format!(
+            "parameters differ at {}",
+            json_diff(&old.parameters, new.parameters, 6).join(", ")
+        ));
+    }
+    let sw = new.software;
+    if old.software.version != sw.version || old.software.revision != sw.revision {
+        r.push(format!(
+            "software {} ({}) to {} ({})",
+            old.software.version, old.software.revision, sw.version, sw.revision
+        ));
+    }
+    if old.orbits != new.orbits {
+        r.push(format!("orbits {:?} to {:?}", old.orbits, new.orbits));
+    }
+    if r.is_empty() {
+        r.push("the newest version's files are damaged or disagree".into());
+    }
+    r
+}
