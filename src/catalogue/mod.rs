@@ -5,6 +5,7 @@
 //! the catalogue with the tree (`reconcile`).
 
 pub mod audit;
+pub mod diff;
 pub mod fragment;
 pub mod layout;
 mod scan;

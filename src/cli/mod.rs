@@ -3,6 +3,7 @@
 mod audit;
 mod catalogue;
 mod config;
+mod diff;
 mod inspect;
 mod offsets;
 mod plan;
@@ -63,6 +64,8 @@ enum Cmd {
     Audit(audit::Args),
     /// Current products whose inputs, tables, parameters or software are superseded.
     Stale(stale::Args),
+    /// What changed between two calibration tables or two daily products (any formats).
+    Diff(diff::Args),
     /// The SQLite catalogue of an output tree.
     Catalogue(catalogue::Args),
     /// The configuration file (TOML) of the pipeline parameters: defaults, checks.
@@ -90,6 +93,7 @@ pub fn run() -> i32 {
         Cmd::Plot(a) => plot::run(a),
         Cmd::Audit(a) => audit::run(a),
         Cmd::Stale(a) => stale::run(a),
+        Cmd::Diff(a) => diff::run(a),
         Cmd::Catalogue(a) => catalogue::run(a),
         Cmd::Config(a) => config::run(a),
     }

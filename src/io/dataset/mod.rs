@@ -218,6 +218,134 @@ pub fn intact(path: &Path) -> bool {
     }
 }
 
+/// Read a product file of any format into the model, told by its first bytes:
+/// NetCDF and HDF5 through libnetcdf (`read_nc`), CDF through the in-house reader.
+pub fn read(path: &Path) -> Result<Product, IoError> {
+    use super::inspect::Kind;
+    match super::inspect::kind(path)? {
+        Kind::Cdf => read_cdf(path),
+        Kind::Hdf5 | Kind::NetCdf3 => {
+            let mut p = read_nc(path)?;
+            name_h5_dims(&mut p);
+            Ok(p)
+        }
+        Kind::Unknown => Err(IoError::Schema(format!(
+            "{}: neither NetCDF/HDF5 nor CDF (unknown first bytes)",
+            path.display()
+        ))),
+    }
+}
+
+/// The HDF5 writer stores dimension names in a DIMENSION_NAMES attribute (libnetcdf
+/// sees phony dimensions); put them back, so the model is the one written.
+fn name_h5_dims(p: &mut Product) {
+    let named = p.vars.iter().any(|v| v.attr("DIMENSION_NAMES").is_some());
+    if !named {
+        return;
+    }
+    let phony = std::mem::take(&mut p.dims);
+    let len_of = |d: &str| phony.iter().find(|(n, _)| n == d).map(|(_, l)| *l);
+    let mut dims: Vec<(String, usize)> = Vec::new();
+    for v in &mut p.vars {
+        let Some(pos) = v.attrs.iter().position(|(k, _)| k == "DIMENSION_NAMES") else {
+            continue;
+        };
+        let names = v.attrs.remove(pos).1.as_text().unwrap_or_default();
+        let names: Vec<String> = names.split_whitespace().map(str::to_string).collect();
+        if names.len() != v.dims.len() {
+            continue;
+        }
+        for (old, new) in v.dims.iter().zip(&names) {
+            if let Some(l) = len_of(old) {
+                if !dims.iter().any(|(n, _)| n == new) {
+                    dims.push((new.clone(), l));
+                }
+            }
+        }
+        v.dims = names;
+    }
+    // Dimensions no variable named keep their phony names.
+    for (n, l) in phony {
+        if p.vars.iter().any(|v| v.dims.contains(&n)) {
+            dims.push((n, l));
+        }
+    }
+    p.dims = dims;
+}
+
+/// Read a CDF product into the model. CDF has no dimension names: a record dimension
+/// is named after the variable's DEPEND_0 (a time variable's after itself), the
+/// others `dim<len>`.
+fn read_cdf(path: &Path) -> Result<Product, IoError> {
+    use super::cdf::{CdfFile, DataType as D, Scope};
+    let e = |x: super::cdf::CdfError| IoError::Schema(format!("{}: CDF: {x}", path.display()));
+    let f = CdfFile::open(path).map_err(e)?;
+    let mut p = Product::default();
+    for a in f.attributes().iter().filter(|a| a.scope == Scope::Global) {
+        let entries = a.entries.iter().map(|(_, v)| v.clone()).collect();
+        p.globals.push((a.name.clone(), entries));
+    }
+    for v in f.variables() {
+        let data = match v.data_type {
+            D::TimeTt2000 => PData::Tt2000(f.read_i64(&v.name).map_err(e)?),
+            D::Int8 => PData::I64(f.read_i64(&v.name).map_err(e)?),
+            D::Real4 | D::Float => PData::F32(f.read_f32(&v.name).map_err(e)?),
+            D::Real8 | D::Double => PData::F64(f.read_f64(&v.name).map_err(e)?),
+            D::Uint4 => PData::U32(f.read_u32(&v.name).map_err(e)?),
+            D::Uint1 => PData::U8(f.read_u8(&v.name).map_err(e)?),
+            D::Char | D::Uchar => PData::Str(f.read_strings(&v.name).map_err(e)?),
+            other => {
+                return Err(IoError::Schema(format!(
+                    "{}: variable {} has type {}, which no product uses",
+                    path.display(),
+                    v.name,
+                    other.name()
+                )))
+            }
+        };
+        let mut dims = Vec::new();
+        if v.record_vary {
+            let own = format!("{}_records", v.name);
+            let rec = match v.attr("DEPEND_0").and_then(|x| x.as_text()) {
+                Some(d) => d,
+                None if v.data_type == D::TimeTt2000 => v.name.clone(),
+                None => own.clone(),
+            };
+            let n = v.num_records as usize;
+            // A name already taken with another length would make the model
+            // inconsistent: then the variable gets a record dimension of its own.
+            let rec = match p.dim_len(&rec) {
+                Some(l) if l != n => own,
+                _ => rec,
+            };
+            if p.dim_len(&rec).is_none() {
+                p.dims.push((rec.clone(), n));
+            }
+            dims.push(rec);
+        }
+        for &len in &v.dims {
+            let d = format!("dim{len}");
+            if p.dim_len(&d).is_none() {
+                p.dims.push((d.clone(), len));
+            }
+            dims.push(d);
+        }
+        p.vars.push(PVar {
+            name: v.name.clone(),
+            dims,
+            data,
+            attrs: v.attributes.clone(),
+            record_varying: v.record_vary,
+            str_width: if v.data_type.is_char() {
+                v.num_elems
+            } else {
+                0
+            },
+        });
+    }
+    Ok(p)
+}
+
 /// One global text attribute of a product file of any format, without reading the
 /// data (None where the file or the attribute is missing or unreadable).
 pub fn read_global_text(path: &Path, name: &str) -> Option<String> {
