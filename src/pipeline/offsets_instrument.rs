@@ -255,12 +255,20 @@ pub fn orbit_offsets_of(
                             .map_err(|e| crate::io::IoError::io(&f.path, e))
                     })
                     .collect::<Result<_, _>>()?;
+                // What of the prior the orbit uses: its rows over the orbit and margins.
+                let prior_rows = crate::io::calcsv::rows_sha256(
+                    prior,
+                    crate::time::Tt2000(o.start_tt2000_ns - m),
+                    crate::time::Tt2000(o.end_tt2000_ns + m),
+                )
+                .map_err(|e| PipelineError::Plan(format!("orbit {}: prior rows: {e}", o.number)))?;
                 let record = serde_json::json!({
                     "schema": provenance::RECORD_SCHEMA,
                     "software": &software,
                     "parameters": &parameters,
                     "inputs": inputs,
                     "prior": &prior_ref,
+                    "prior_rows_sha256": prior_rows,
                     "orbits": [o.number],
                 });
                 // Up to date: the newest live version has the same inputs, prior,
@@ -278,6 +286,8 @@ pub fn orbit_offsets_of(
                                         || k == "software.revision"
                                 })
                                 .filter(|k| k != "schema")
+                                // The prior counts by the rows the orbit uses.
+                                .filter(|k| k != "prior" && !k.starts_with("prior."))
                                 .map(|k| format!("{k} differs"))
                                 .collect();
                             if reasons.is_empty() {

@@ -1,0 +1,206 @@
+//! Incremental reprocessing (docs/reprocess.md): a new version of one L1 day, or a
+//! new prior row from one date on, is followed by a run whose `stale` plan lists
+//! exactly the files it then writes; no file is ever changed under its name, and
+//! the products outside the influence span keep their files.
+
+mod prov_common;
+mod spawn;
+
+use fgmcal::io::hash::sha256_hex;
+use fgmcal::l1::Archive;
+use fgmcal::pipeline::reprocess::reprocess;
+use fgmcal::pipeline::Config;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+struct Tree {
+    dir: PathBuf,
+    l1: PathBuf,
+    out: PathBuf,
+    cfg: Config,
+}
+
+impl Drop for Tree {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// The whole committed archive (9 days, one instrument), reprocessed, NetCDF only.
+fn tree(tag: &str) -> Tree {
+    let dir = std::env::temp_dir().join(format!("fgmcal-incr-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (l1, out) = (dir.join("l1"), dir.join("out"));
+    copy_dir(&prov_common::testdata(), &l1);
+    let mut cfg = Config::default();
+    cfg.products.formats = vec![fgmcal::io::dataset::Format::Nc];
+    let t = Tree { dir, l1, out, cfg };
+    run(&t);
+    t
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let p = e.path();
+        let q = to.join(e.file_name());
+        if p.is_dir() {
+            copy_dir(&p, &q);
+        } else {
+            std::fs::copy(&p, &q).unwrap();
+        }
+    }
+}
+
+fn run(t: &Tree) {
+    let archive = Archive::scan(&t.l1).unwrap();
+    let r = reprocess(&archive, &t.out, &|_, _| true, &t.cfg, &|_, _, _| {}).unwrap();
+    assert!(r.errors.is_empty(), "{:?}", r.errors);
+}
+
+/// Every file of the tree but the catalogue and the lock: relative path → SHA-256.
+fn files(out: &Path) -> BTreeMap<String, String> {
+    fn walk(root: &Path, d: &Path, m: &mut BTreeMap<String, String>) {
+        for e in std::fs::read_dir(d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(root, &p, m);
+                continue;
+            }
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+            if rel.starts_with("catalogue") || rel == ".lock" {
+                continue;
+            }
+            m.insert(rel, sha256_hex(&std::fs::read(&p).unwrap()));
+        }
+    }
+    let mut m = BTreeMap::new();
+    walk(out, out, &mut m);
+    m
+}
+
+/// `fgmcal stale --json`: the paths of the plan.
+fn plan(t: &Tree) -> BTreeSet<String> {
+    let o = spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
+        .args(["stale", "--json", "--format", "nc", "--l1"])
+        .arg(&t.l1)
+        .arg("--out")
+        .arg(&t.out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(j["errors"].as_array().unwrap().is_empty(), "{j}");
+    j["planned"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["path"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Run, and check the run against the plan and the never-overwrite rule: every
+/// file of `before` is still there, at its path or under superseded/, with its
+/// bytes. Returns the files written.
+fn run_against_plan(t: &Tree, before: &BTreeMap<String, String>) -> BTreeSet<String> {
+    let planned = plan(t);
+    assert_eq!(files(&t.out), *before, "stale wrote into the tree");
+    run(t);
+    let after = files(&t.out);
+    for (rel, sha) in before {
+        let kept =
+            after.get(rel) == Some(sha) || after.get(&format!("superseded/{rel}")) == Some(sha);
+        assert!(kept, "{rel} was changed under its name");
+    }
+    let written: BTreeSet<String> = after
+        .keys()
+        .filter(|k| !before.contains_key(*k) && !k.starts_with("superseded/"))
+        .cloned()
+        .collect();
+    assert_eq!(written, planned, "stale's plan and the files the run wrote");
+    written
+}
+
+/// The days (YYYYMMDD) of the written products of `kind` (`l2pre`, `l2`).
+fn days_of(written: &BTreeSet<String>, kind: &str) -> BTreeSet<String> {
+    written
+        .iter()
+        .filter(|p| p.contains(&format!("_srvy_{kind}_")))
+        .map(|p| p.rsplit('_').nth(1).unwrap().to_string())
+        .collect()
+}
+
+/// A new version of one L1 day: b_123 of sensors 1 and 2 moved by 0.05 nT.
+fn new_l1_version(t: &Tree, day: &str) {
+    let dir = t.l1.join("mms1/afg/srvy/l1/2016/07");
+    let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
+    let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
+    std::fs::rename(&old, &new).unwrap();
+    let mut f = netcdf::append(&new).unwrap();
+    f.add_attribute("data_version", "1.0.1").unwrap();
+    let mut v = f.variable_mut("b_123").unwrap();
+    let mut x: Vec<f32> = v.get_values(..).unwrap();
+    for (i, b) in x.iter_mut().enumerate() {
+        if i % 3 < 2 && b.is_finite() && b.abs() < 1e30 {
+            *b += 0.05;
+        }
+    }
+    let n = x.len() / 3;
+    v.put_values(&x, [0..n, 0..3]).unwrap();
+}
+
+#[test]
+fn new_l1_day_rewrites_its_influence_span_only() {
+    let t = tree("l1day");
+    let before = files(&t.out);
+    // Nothing changed: the plan is empty.
+    assert!(plan(&t).is_empty());
+    new_l1_version(&t, "20160701");
+    let written = run_against_plan(&t, &before);
+    // The preliminary table is orbit-constant: L2pre changes on the days whose
+    // orbits read the new day (the orbit of 1 July ends on the 2nd).
+    assert_eq!(
+        days_of(&written, "l2pre"),
+        BTreeSet::from(["20160701".to_string(), "20160702".to_string()])
+    );
+    // One dynamic-offsets product, the next version of the first whole orbit's.
+    let off: Vec<&String> = written.iter().filter(|p| p.contains("_offsets_")).collect();
+    assert_eq!(off.len(), 1, "{off:?}");
+    assert!(off[0].ends_with("_v1.0.1.nc"), "{off:?}");
+    // A run with nothing new plans and writes nothing.
+    let before = files(&t.out);
+    assert!(run_against_plan(&t, &before).is_empty());
+}
+
+#[test]
+fn new_prior_row_rewrites_from_its_date_on() {
+    let t = tree("prior");
+    let before = files(&t.out);
+    // A new prior version: the same rows, and a low-range row from 6 July on with
+    // G1 1e-3 higher.
+    let cal = t.l1.join("mms1/afg/cal");
+    let old = cal.join("mms1_afg_prior_cal_v1.0.0.csv");
+    let text = std::fs::read_to_string(&old).unwrap();
+    let low = text
+        .lines()
+        .find(|l| l.contains(",low,"))
+        .expect("a low-range row")
+        .to_string();
+    let mut f: Vec<String> = low.split(',').map(str::to_string).collect();
+    f[0] = "2016-07-06T00:00:00Z".into();
+    f[2] = format!("{}", f[2].parse::<f64>().unwrap() + 1e-3);
+    let new_text = text.replace("# version: 1.0.0", "# version: 1.0.1") + &f.join(",") + "\n";
+    std::fs::write(cal.join("mms1_afg_prior_cal_v1.0.1.csv"), new_text).unwrap();
+    std::fs::remove_file(&old).unwrap();
+    let written = run_against_plan(&t, &before);
+    let pre = days_of(&written, "l2pre");
+    // Days wholly before the orbit that holds 6 July keep their L2pre.
+    for d in ["20160701", "20160702", "20160703", "20160704"] {
+        assert!(!pre.contains(d), "{d} rewritten: {pre:?}");
+    }
+    for d in ["20160706", "20160707", "20160708", "20160709"] {
+        assert!(pre.contains(d), "{d} not rewritten: {pre:?}");
+    }
+}
