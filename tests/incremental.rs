@@ -6,6 +6,7 @@
 mod prov_common;
 mod spawn;
 
+use fgmcal::catalogue::audit::{audit_files, AuditOptions};
 use fgmcal::io::hash::sha256_hex;
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::reprocess::reprocess;
@@ -132,12 +133,13 @@ fn days_of(written: &BTreeSet<String>, kind: &str) -> BTreeSet<String> {
         .collect()
 }
 
-/// A new version of one L1 day: b_123 of sensors 1 and 2 moved by 0.05 nT.
+/// A new version of one L1 day beside the old one: b_123 of sensors 1 and 2 moved
+/// by 0.05 nT.
 fn new_l1_version(t: &Tree, day: &str) {
     let dir = t.l1.join("mms1/afg/srvy/l1/2016/07");
     let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
     let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
-    std::fs::rename(&old, &new).unwrap();
+    std::fs::copy(&old, &new).unwrap();
     let mut f = netcdf::append(&new).unwrap();
     f.add_attribute("data_version", "1.0.1").unwrap();
     let mut v = f.variable_mut("b_123").unwrap();
@@ -169,6 +171,16 @@ fn new_l1_day_rewrites_its_influence_span_only() {
     let off: Vec<&String> = written.iter().filter(|p| p.contains("_offsets_")).collect();
     assert_eq!(off.len(), 1, "{off:?}");
     assert!(off[0].ends_with("_v1.0.1.nc"), "{off:?}");
+    // Audit of every superseded file still resolves all its parents, from
+    // superseded/ where they moved.
+    let old: Vec<PathBuf> = files(&t.out)
+        .keys()
+        .filter(|k| k.starts_with("superseded/"))
+        .map(|k| t.out.join(k))
+        .collect();
+    assert!(old.len() > 2, "{old:?}");
+    let r = audit_files(&old, &AuditOptions::default());
+    assert!(r.ok, "{:#?}", r.problems);
     // A run with nothing new plans and writes nothing.
     let before = files(&t.out);
     assert!(run_against_plan(&t, &before).is_empty());

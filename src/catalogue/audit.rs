@@ -168,7 +168,13 @@ impl Auditor {
             };
             return n;
         };
-        let file = base.join(path);
+        let mut file = base.join(path);
+        // A superseded file of the output tree keeps its relative path under
+        // `superseded/` (OUTPUT contract §1): an old product's parents are there.
+        let moved = base.join("superseded").join(path);
+        if root == Root::Out && !file.is_file() && moved.is_file() {
+            file = moved;
+        }
         n.file = Some(file.clone());
         if !file.is_file() {
             n.status = Status::Missing;
