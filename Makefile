@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench accuracy test-fuzz fuzz-build test-slurm
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench bench-incremental accuracy test-fuzz fuzz-build test-slurm
 
 all: build
 
@@ -98,6 +98,10 @@ bench-cdf: release venv
 BENCH_CACHE ?= $(HOME)/.cache/fgmcal/bench
 bench: release venv
 	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) bash scripts/bench.sh $(BIN)
+
+# A one-day update on a 4-week archive against the full reprocess (docs/bench.md).
+bench-incremental: release venv
+	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) bash scripts/bench_incremental.sh $(BIN) 28
 
 # Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
 accuracy: release
