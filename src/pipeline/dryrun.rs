@@ -3,7 +3,10 @@
 //! plan of every day) and writes nothing. Each writer hands its file here instead,
 //! with the reasons, so the list is the run's own decision, not a prediction.
 
+use super::{InstrumentJob, PipelineError};
+use crate::io::calstore::{self, StoredTable};
 use crate::provenance::{InputRef, Record};
+use crate::table::CalTable;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -88,6 +91,35 @@ impl DryRun {
         v.sort();
         v
     }
+}
+
+/// Store a table of the job's instrument; in a dry run, find the version it would
+/// get and hand it to the plan instead.
+pub fn store_table(
+    job: &InstrumentJob,
+    table: CalTable,
+) -> Result<(StoredTable, bool), PipelineError> {
+    let (sc, inst, out) = (job.sc, job.inst, job.out);
+    let dir = calstore::cal_dir(out, sc, inst);
+    let Some(dry) = job.dry_run else {
+        return Ok(calstore::store(&dir, sc, inst, table)?);
+    };
+    let kind = table.header_value("kind").unwrap_or("").to_string();
+    let (mut stored, new) = calstore::probe(&dir, sc, inst, table)?;
+    if new {
+        // Tables planned before this one in the same run take the versions before.
+        stored.version.1 += dry.reserve_table(&dir);
+        stored.path = dir.join(format!("{sc}_{inst}_cal_v{}.csv", stored.version));
+        dry.add(
+            out,
+            &stored.path,
+            "table",
+            vec![format!(
+                "a new {kind} table: its rows or its parents differ from every stored one"
+            )],
+        );
+    }
+    Ok((stored, new))
 }
 
 /// The reference a table records for a parent that the run has not written yet:

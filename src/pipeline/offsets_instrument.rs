@@ -4,7 +4,7 @@
 use super::offsets_orbit::{orbit_offsets, reason_name};
 use super::plan::{plan_orbits, OrbitPlan};
 use super::{Config, InstrumentJob, PipelineError};
-use crate::io::calstore::{self, StoredTable};
+use crate::io::calstore::StoredTable;
 use crate::l1::{read_prior, Archive, DayCache};
 use crate::prelim;
 use crate::products::dynoff::{self, OrbitOffsets};
@@ -408,37 +408,8 @@ pub fn preliminary_table(
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
     ];
     let table = prelim::table(prior, &values, header);
-    let (stored, _) = store_table(job, table)?;
+    let (stored, _) = super::dryrun::store_table(job, table)?;
     Ok((stored, values))
-}
-
-/// Store a table of the job's instrument; in a dry run, find the version it would
-/// get and hand it to the plan instead.
-pub fn store_table(
-    job: &InstrumentJob,
-    table: CalTable,
-) -> Result<(StoredTable, bool), PipelineError> {
-    let (sc, inst, out) = (job.sc, job.inst, job.out);
-    let dir = calstore::cal_dir(out, sc, inst);
-    let Some(dry) = job.dry_run else {
-        return Ok(calstore::store(&dir, sc, inst, table)?);
-    };
-    let kind = table.header_value("kind").unwrap_or("").to_string();
-    let (mut stored, new) = calstore::probe(&dir, sc, inst, table)?;
-    if new {
-        // Tables planned before this one in the same run take the versions before.
-        stored.version.1 += dry.reserve_table(&dir);
-        stored.path = dir.join(format!("{sc}_{inst}_cal_v{}.csv", stored.version));
-        dry.add(
-            out,
-            &stored.path,
-            "table",
-            vec![format!(
-                "a new {kind} table: its rows or its parents differ from every stored one"
-            )],
-        );
-    }
-    Ok((stored, new))
 }
 
 /// `479-486` or `479,481` style list.

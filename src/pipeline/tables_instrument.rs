@@ -516,7 +516,7 @@ pub fn run_tables_with(
         (ECLIPSES_KEY.into(), ecl_json),
     ];
     header.extend(key);
-    let (stored, written) = super::offsets_instrument::store_table(job, CalTable { header, rows })?;
+    let (stored, written) = super::dryrun::store_table(job, CalTable { header, rows })?;
     Ok(TablesRun {
         table: stored,
         written,
