@@ -86,9 +86,9 @@ fn new_table_version_makes_exactly_its_products_stale() {
         assert_eq!(s.reasons[0].rule, "table");
         assert!(s.reasons[0].detail.contains(&new.version.to_string()));
     }
-    // Through the command line too (JSON), the same list.
+    // Through the command line too (JSON, the catalogue's view), the same list.
     let o = spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
-        .args(["stale", "--json", "--format", "nc", "--out"])
+        .args(["stale", "--from-catalogue", "--json", "--format", "nc", "--out"])
         .arg(&t.out)
         .output()
         .unwrap();
