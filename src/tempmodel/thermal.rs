@@ -271,9 +271,17 @@ pub fn smooth_zoned(
 
 /// Finds the interpolation bracket of `t` in a sorted series, remembering its position
 /// so that increasing query times cost O(1) each (any order is still correct).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(crate) struct Cursor {
     k: usize,
+}
+
+impl Default for Cursor {
+    /// No position yet: the first query searches (from index 0 it would walk the
+    /// series, O(n) for every one-off `temp_at`).
+    fn default() -> Self {
+        Cursor { k: usize::MAX }
+    }
 }
 
 impl Cursor {
