@@ -19,6 +19,16 @@
 //! after starts with a knot at tb on its first line, so the table reproduces the
 //! discontinuity within 1 ns.
 //!
+//! Pins ([`Compressor::with_pins`]): a knot the table must have at time t with exactly
+//! the value v. The final table is made of blocks of days compressed one by one
+//! (pipeline::tables_instrument); two neighbouring blocks both pin the same value at
+//! their shared edge, so each ends (starts) with that knot and the assembled table is
+//! continuous there although neither compression saw the other's samples. A pin is
+//! taken as a sample of tolerance ε·[`PIN_TOLERANCE_REL`], and every other sample's
+//! tolerance shrinks by as much; after the backward pass the knot at t (inserted if
+//! the segments put none there) is set to v exactly. That moves the table by at most
+//! the pin's tolerance, which the samples' shrunk tolerance leaves room for.
+//!
 //! Guarantee: every finite sample is within ε·(1 − `margin`) of the table in exact
 //! arithmetic; the result is checked with [`max_deviation`] and an error is returned
 //! if rounding ever broke the bound. Non-finite samples are skipped (not constrained).
@@ -33,6 +43,14 @@ pub struct CompressConfig {
     pub tolerance_nt: f64,
     /// Relative margin kept against rounding (default 1e-6).
     pub margin: f64,
+}
+
+impl CompressConfig {
+    /// How far a pin's value may lie from o(t) at a sample at the pin's time for the
+    /// bound to hold there (ε = tolerance·(1 − margin)).
+    pub fn pin_reach(&self) -> f64 {
+        self.tolerance_nt * (1.0 - self.margin)
+    }
 }
 
 impl Default for CompressConfig {
@@ -50,6 +68,18 @@ pub struct Knot {
     pub t: i64,
     pub o: [f64; 2],
 }
+
+/// A knot the table must have: at `t` with exactly the value `o` (module text).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pin {
+    pub t: i64,
+    pub o: [f64; 2],
+}
+
+/// Tolerance of a pin, relative to ε: tight enough that setting the knot to the exact
+/// value afterwards costs nothing measurable, loose enough for the polygon clipping
+/// (a band of 2·10⁻⁹ nT at the default tolerance).
+pub const PIN_TOLERANCE_REL: f64 = 1e-7;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Compressed {
@@ -72,6 +102,10 @@ pub enum CompressError {
     Infeasible { t: i64 },
     #[error("compress: rounding broke the bound: max deviation {dev} nT > {tol} nT")]
     Bound { dev: f64, tol: f64 },
+    #[error(
+        "compress: pin at {t}: a non-finite value, or another pin at that time with another value"
+    )]
+    Pin { t: i64 },
 }
 
 type Pt = (f64, f64);
@@ -221,6 +255,44 @@ impl Piece {
 
     /// Takes one more sample (time not before the previous one).
     fn push(&mut self, t: i64, y: [f64; 2], eps: f64) -> Result<(), CompressError> {
+        if t != self.t0 {
+            self.push_later(t, y, eps);
+            return Ok(());
+        }
+        // At the open segment's start (a repeated time): only the start values narrow.
+        self.t_end_sample = t;
+        let Piece {
+            iv,
+            poly,
+            have_poly,
+            trial,
+            tmp,
+            ..
+        } = self;
+        if *have_poly {
+            let mut ok = true;
+            for c in 0..2 {
+                clip(&poly[c], 0.0, y[c] - eps, y[c] + eps, &mut trial[c], tmp);
+                ok &= !trial[c].is_empty();
+            }
+            if !ok {
+                return Err(CompressError::Infeasible { t });
+            }
+            std::mem::swap(poly, trial);
+        } else {
+            for c in 0..2 {
+                iv[c] = (iv[c].0.max(y[c] - eps), iv[c].1.min(y[c] + eps));
+                if iv[c].0 > iv[c].1 {
+                    return Err(CompressError::Infeasible { t });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes a sample later than the open segment's start: always feasible (a new
+    /// segment starts where the polygon would empty).
+    fn push_later(&mut self, t: i64, y: [f64; 2], eps: f64) {
         self.t_end_sample = t;
         let Piece {
             segs,
@@ -235,28 +307,6 @@ impl Piece {
         } = self;
         loop {
             let tau = secs(t - *t0);
-            if tau == 0.0 {
-                if *have_poly {
-                    // Same time as a previous sample of a segment with extent: clip too.
-                    let mut ok = true;
-                    for c in 0..2 {
-                        clip(&poly[c], 0.0, y[c] - eps, y[c] + eps, &mut trial[c], tmp);
-                        ok &= !trial[c].is_empty();
-                    }
-                    if !ok {
-                        return Err(CompressError::Infeasible { t });
-                    }
-                    std::mem::swap(poly, trial);
-                } else {
-                    for c in 0..2 {
-                        iv[c] = (iv[c].0.max(y[c] - eps), iv[c].1.min(y[c] + eps));
-                        if iv[c].0 > iv[c].1 {
-                            return Err(CompressError::Infeasible { t });
-                        }
-                    }
-                }
-                return Ok(());
-            }
             if !*have_poly {
                 for c in 0..2 {
                     let (lo, hi) = iv[c];
@@ -271,7 +321,7 @@ impl Piece {
                 }
                 *have_poly = true;
                 *t_last = t;
-                return Ok(());
+                return;
             }
             let mut ok = true;
             for c in 0..2 {
@@ -283,7 +333,7 @@ impl Piece {
                 prune(&mut poly[0]);
                 prune(&mut poly[1]);
                 *t_last = t;
-                return Ok(());
+                return;
             }
             // Close the segment at t_last; the next starts there.
             let te = secs(*t_last - *t0);
@@ -375,10 +425,16 @@ impl Piece {
 /// memory is bounded by the knots, not by the samples. The knots are the same as
 /// [`compress`] gives on the concatenated samples.
 pub struct Compressor {
+    /// Tolerance of a sample (shrunk by a pin's when there are pins).
     eps: f64,
+    /// Tolerance of a pin.
+    eps_pin: f64,
     breaks: Vec<i64>,
     /// Index of the first break after the open piece's first sample.
     b: usize,
+    /// Sorted by time, one per time; `next_pin` is the first not yet taken.
+    pins: Vec<Pin>,
+    next_pin: usize,
     piece: Option<Piece>,
     /// No piece was started yet.
     first: bool,
@@ -390,6 +446,16 @@ pub struct Compressor {
 
 impl Compressor {
     pub fn new(breaks: &[i64], cfg: &CompressConfig) -> Result<Compressor, CompressError> {
+        Compressor::with_pins(breaks, &[], cfg)
+    }
+
+    /// Like [`Compressor::new`], and the table gets a knot at every pin's time with
+    /// exactly its value (module text). A pin at a break belongs to the piece after it.
+    pub fn with_pins(
+        breaks: &[i64],
+        pins: &[Pin],
+        cfg: &CompressConfig,
+    ) -> Result<Compressor, CompressError> {
         let tol_ok = cfg.tolerance_nt.is_finite() && cfg.tolerance_nt > 0.0;
         if !tol_ok || !(0.0..0.5).contains(&cfg.margin) {
             return Err(CompressError::Config);
@@ -397,10 +463,31 @@ impl Compressor {
         let mut br: Vec<i64> = breaks.to_vec();
         br.sort_unstable();
         br.dedup();
+        let mut pins = pins.to_vec();
+        pins.sort_by_key(|p| p.t);
+        pins.dedup();
+        if let Some(p) = pins
+            .iter()
+            .find(|p| !(p.o[0].is_finite() && p.o[1].is_finite()))
+        {
+            return Err(CompressError::Pin { t: p.t });
+        }
+        if let Some(w) = pins.windows(2).find(|w| w[0].t == w[1].t) {
+            return Err(CompressError::Pin { t: w[0].t });
+        }
+        let eps = cfg.pin_reach();
+        let eps_pin = if pins.is_empty() {
+            0.0
+        } else {
+            eps * PIN_TOLERANCE_REL
+        };
         Ok(Compressor {
-            eps: cfg.tolerance_nt * (1.0 - cfg.margin),
+            eps: eps - eps_pin,
+            eps_pin,
             breaks: br,
             b: 0,
+            pins,
+            next_pin: 0,
             piece: None,
             first: true,
             knots: Vec::new(),
@@ -426,23 +513,33 @@ impl Compressor {
                 });
             }
             self.last_t = Some(t[i]);
+            // Pins up to this time first (a pin before the samples at its time).
+            while let Some(&p) = self.pins.get(self.next_pin).filter(|p| p.t <= t[i]) {
+                self.next_pin += 1;
+                self.sample(p.t, p.o, self.eps_pin)?;
+            }
             if !(o1[i].is_finite() && o2[i].is_finite()) {
                 self.skipped += 1;
                 continue;
             }
-            self.sample(t[i], [o1[i], o2[i]])?;
+            self.sample(t[i], [o1[i], o2[i]], self.eps)?;
         }
         self.seen += t.len();
         Ok(())
     }
 
-    fn sample(&mut self, t: i64, y: [f64; 2]) -> Result<(), CompressError> {
+    fn sample(&mut self, t: i64, y: [f64; 2], eps: f64) -> Result<(), CompressError> {
         if let Some(p) = self.piece.as_mut() {
             if p.lim.is_none_or(|l| t < l) {
-                return p.push(t, y, self.eps);
+                return p.push(t, y, eps);
             }
         }
-        // A new piece: the first sample, or the first at or after the open one's break.
+        self.open_piece(t, y, eps);
+        Ok(())
+    }
+
+    /// A new piece: the first sample, or the first at or after the open one's break.
+    fn open_piece(&mut self, t: i64, y: [f64; 2], eps: f64) {
         if let Some(p) = self.piece.take() {
             p.finish(&mut self.knots);
         }
@@ -456,14 +553,30 @@ impl Compressor {
             br[self.b - 1].max(self.knots.last().map_or(i64::MIN, |k| k.t + 1))
         };
         self.first = false;
-        self.piece = Some(Piece::new(t, y, self.eps, start, br.get(self.b).copied()));
-        Ok(())
+        self.piece = Some(Piece::new(t, y, eps, start, br.get(self.b).copied()));
     }
 
     /// The knots, and the number of samples skipped for a non-finite value.
     pub fn finish(mut self) -> (Vec<Knot>, usize) {
+        // The pins after the last sample: each later than anything taken, so feasible.
+        for k in self.next_pin..self.pins.len() {
+            let p = self.pins[k];
+            match self.piece.as_mut() {
+                Some(q) if q.lim.is_none_or(|l| p.t < l) => q.push_later(p.t, p.o, self.eps_pin),
+                _ => self.open_piece(p.t, p.o, self.eps_pin),
+            }
+        }
         if let Some(p) = self.piece.take() {
             p.finish(&mut self.knots);
+        }
+        // Each pin's knot gets its exact value; the table passed within the pin's
+        // tolerance of it, so a knot inserted there moves it by no more.
+        for p in &self.pins {
+            let k = self.knots.partition_point(|k| k.t < p.t);
+            match self.knots.get_mut(k) {
+                Some(x) if x.t == p.t => x.o = p.o,
+                _ => self.knots.insert(k, Knot { t: p.t, o: p.o }),
+            }
         }
         (self.knots, self.skipped)
     }
@@ -558,6 +671,72 @@ mod tests {
         assert!(c.max_deviation <= 0.01);
         let none = compress(&t, &o1, &o2, &[], &CompressConfig::default()).unwrap();
         assert!(none.max_deviation <= 0.01);
+    }
+
+    /// Two blocks of one curve, each compressed alone with the shared edge pinned (the
+    /// two fits differ there by 8 pT, the pin is their mean), and a pin inside a block.
+    #[test]
+    fn pinned_blocks_meet_exactly() {
+        let cfg = CompressConfig::default();
+        let s = 1_000_000_000i64;
+        let f = |t: i64, d: f64| {
+            let x = t as f64 * 1e-9;
+            [0.3 * (x / 5000.0).sin() + d, 0.2 * (x / 3000.0).cos() - d]
+        };
+        let t: Vec<i64> = (0..17_280).map(|i| i * 10 * s + 3 * s).collect();
+        let tb = 86_400 * s;
+        let (da, db) = (0.004, -0.004);
+        let v = {
+            let (a, b) = (f(tb, da), f(tb, db));
+            [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
+        };
+        // Inside block A, between two samples, 3 pT off the curve.
+        let tm = 40_000 * s + 5 * s;
+        let vm = f(tm, da).map(|x| x + 0.003);
+        let run = |ts: &[i64], d: f64, pins: &[Pin]| {
+            let o: Vec<[f64; 2]> = ts.iter().map(|&x| f(x, d)).collect();
+            let (o1, o2): (Vec<f64>, Vec<f64>) = o.iter().map(|x| (x[0], x[1])).unzip();
+            let mut c = Compressor::with_pins(&[], pins, &cfg).unwrap();
+            // Two chunks, the second starting after the inner pin.
+            let h = ts.partition_point(|&x| x < tm + 100 * s);
+            c.push(&ts[..h], &o1[..h], &o2[..h]).unwrap();
+            c.push(&ts[h..], &o1[h..], &o2[h..]).unwrap();
+            let (k, _) = c.finish();
+            let dev = max_deviation(&k, ts, &o1, &o2);
+            assert!(dev <= cfg.tolerance_nt, "{dev} nT");
+            assert!(dev > 0.9 * cfg.tolerance_nt, "{dev} nT: the budget is used");
+            assert!(k.windows(2).all(|w| w[0].t < w[1].t));
+            k
+        };
+        let n = t.partition_point(|&x| x < tb);
+        let edge = Pin { t: tb, o: v };
+        let a = run(&t[..n], da, &[Pin { t: tm, o: vm }, edge]);
+        let b = run(&t[n..], db, &[edge]);
+        assert_eq!(*a.last().unwrap(), Knot { t: tb, o: v });
+        assert_eq!(b[0], Knot { t: tb, o: v });
+        assert!(a.contains(&Knot { t: tm, o: vm }));
+        // Bit for bit, as the CSV prints them.
+        assert_eq!(
+            format!("{}", a.last().unwrap().o[0]),
+            format!("{}", b[0].o[0])
+        );
+        // Unpinned, the two blocks would not meet.
+        let o: Vec<[f64; 2]> = t[n..].iter().map(|&x| f(x, db)).collect();
+        let (o1, o2): (Vec<f64>, Vec<f64>) = o.iter().map(|x| (x[0], x[1])).unzip();
+        let free = compress(&t[n..], &o1, &o2, &[], &cfg).unwrap();
+        assert_ne!(free.knots[0].o, v);
+        // A pin at a break starts the piece after it; a non-finite pin is refused.
+        let c = Compressor::with_pins(&[tb], &[edge], &cfg).unwrap();
+        let (k, _) = c.finish();
+        assert_eq!(k, vec![Knot { t: tb, o: v }]);
+        let bad = Pin {
+            t: 0,
+            o: [f64::NAN, 0.0],
+        };
+        assert_eq!(
+            Compressor::with_pins(&[], &[bad], &cfg).err(),
+            Some(CompressError::Pin { t: 0 })
+        );
     }
 
     #[test]
