@@ -410,17 +410,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 None => "0".into(),
             })
             .collect();
-        println!(
-            "   spin-axis coupling κ: found {:+.2e} ± {:.1e}, {:+.2e} ± {:.1e}; true {}, {}; τ {:.0} s, {:.0} s",
-            tab.model.coupling[0],
-            tab.model.coupling_sigma[0],
-            tab.model.coupling[1],
-            tab.model.coupling_sigma[1],
-            truek[0],
-            truek[1],
-            tab.model.tau_s[0],
-            tab.model.tau_s[1]
-        );
+        println!("   spin-axis coupling κ: true {}, {}", truek[0], truek[1]);
+        for b in &tab.blocks {
+            println!(
+                "   block {}: κ found {:+.2e} ± {:.1e}, {:+.2e} ± {:.1e}; τ {:.0} s, {:.0} s",
+                b.first_day,
+                b.coupling[0],
+                b.coupling_sigma[0],
+                b.coupling[1],
+                b.coupling_sigma[1],
+                b.tau_s[0],
+                b.tau_s[1]
+            );
+        }
         println!(
             "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
             f.instrument,

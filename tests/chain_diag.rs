@@ -19,6 +19,8 @@ use fgmcal::sim::read_truth_day;
 #[test]
 #[ignore]
 fn diagnostics() {
+    let chain = truth::run_chain("chain-diag");
+    let m = truth::block_models(&chain);
     let truth::Chain {
         root,
         cfg,
@@ -26,7 +28,7 @@ fn diagnostics() {
         tab,
         truth: t,
         ..
-    } = truth::run_chain("chain-diag");
+    } = chain;
     let dir = root.join("truth/mms1/afg");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -50,7 +52,6 @@ fn diagnostics() {
     let ho: Vec<[f64; 2]> = idx.iter().map(|&i| ho[i]).collect();
     let ha: Vec<[f64; 2]> = idx.iter().map(|&i| ha[i]).collect();
     let htemp: Vec<f64> = idx.iter().map(|&i| htemp[i]).collect();
-    let m = &tab.model;
     let [e1, e2] = m.eval(&ht);
     let h = 3_600_000_000_000i64;
     let ecl = &t.events.eclipses;
@@ -97,7 +98,10 @@ fn diagnostics() {
         let c = cat(ht[i]);
         errs[c].push(e1[i] - ho[i][0]);
         errs[c].push(e2[i] - ho[i][1]);
-        terr[c].push(m.smoothed.temp_at(Tt2000(ht[i])) - htemp[i]);
+        let temp = m
+            .at(ht[i])
+            .map_or(f64::NAN, |m| m.smoothed.temp_at(Tt2000(ht[i])));
+        terr[c].push(temp - htemp[i]);
         hval[c].push(ho[i][0] - ha[i][0]);
     }
     for c in 0..7 {
@@ -122,7 +126,9 @@ fn diagnostics() {
             }
             let tr = t.mean_offsets(r.t_start, r.t_end);
             let c = cat(r.t_center);
-            let mv = m.eval_at(Tt2000(r.t_center));
+            let mv = m
+                .at(r.t_center)
+                .map_or([f64::NAN; 2], |m| m.eval_at(Tt2000(r.t_center)));
             for k in 0..2 {
                 ds[c].push(r.o[k] - tr[k]);
                 ms[c].push(mv[k] - tr[k]);
@@ -196,8 +202,15 @@ fn diagnostics() {
             );
         }
     }
-    for s in &m.smoothed.stretches {
-        let [a, b] = m.eval(&[s.0 - 1, s.0, s.1 - 1, s.1]);
+    let stretches = m.in_force().into_iter().flat_map(|(lo, hi, b)| {
+        b.smoothed
+            .stretches
+            .iter()
+            .filter(move |s| s.0 >= lo && s.0 < hi)
+            .map(move |&s| (s, b))
+    });
+    for (s, b) in stretches {
+        let [a, b] = b.eval(&[s.0 - 1, s.0, s.1 - 1, s.1]);
         println!(
             "stretch {} – {}: step at entry {:+.1} {:+.1} pT, at exit {:+.1} {:+.1} pT",
             fgmcal::time::Tt2000(s.0),
@@ -226,7 +239,7 @@ fn diagnostics() {
             j.time, j.cause, j.d_o1, j.d_o2
         );
     }
-    for j in &m.jumps {
+    for j in &tab.model.jumps {
         println!(
             "model jump {} d {:+.4} {:+.4}",
             fgmcal::time::Tt2000(j.t),

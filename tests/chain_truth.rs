@@ -21,16 +21,19 @@ const MIN_TONE_BLOCKS: usize = 200;
 /// Bounds about 1.5x the figures measured on the committed (hard) archive; the
 /// targets of issue 18 are 10 pT RMS and 30 pT p99 in the sunlit ROI and 20 pT for
 /// the largest spin tone of an ROI hour.
-/// Final table − truth in the ROI, nT: measured RMS 6.5 pT, p99 15.3 pT.
+/// Final table − truth in the ROI, nT: measured RMS 6.1 pT, p99 14.6 pT (blocks of 2
+/// days; one fit of the whole archive gave 6.5 and 15.3 pT).
 const FINAL_RMS: f64 = 0.0098;
 const FINAL_P99: f64 = 0.023;
-/// 95th percentile of the residual spin tone of L2, nT: measured 10.9 pT.
+/// 95th percentile of the residual spin tone of L2, nT: measured 10.8 pT (10.9).
 const TONE_P95: f64 = 0.0165;
-/// Found − true jump size per axis, nT: measured at most 3.4 pT.
+/// Found − true jump size per axis, nT: measured at most 3.0 pT (3.4).
 const JUMP_SIZE: f64 = 0.0051;
 
 #[test]
 fn final_table_and_l2_against_truth() {
+    let chain = truth::run_chain("chain-truth");
+    let models = truth::block_models(&chain);
     let truth::Chain {
         archive,
         out,
@@ -39,7 +42,7 @@ fn final_table_and_l2_against_truth() {
         tab,
         truth: t,
         ..
-    } = truth::run_chain("chain-truth");
+    } = chain;
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
 
     // Jumps: every injected jump found within one interval (~908 s) and JUMP_SIZE per
@@ -153,20 +156,29 @@ fn final_table_and_l2_against_truth() {
         rows.iter().sum::<usize>() as f64 / rows.len() as f64,
         rows.iter().max().unwrap()
     );
-    // The true offsets are continuous at eclipse edges, and so is the model (seams).
+    // The true offsets are continuous at eclipse edges, and so is each block's model
+    // (seams) at the edges in its days.
     let mut edge_step: f64 = 0.0;
-    for s in &tab.model.smoothed.stretches {
-        for tb in [s.0, s.1] {
-            let [a, b] = tab.model.eval(&[tb - 1, tb]);
-            edge_step = edge_step.max((a[1] - a[0]).abs()).max((b[1] - b[0]).abs());
+    let mut stretches = 0;
+    for (lo, hi, m) in models.in_force() {
+        for s in m
+            .smoothed
+            .stretches
+            .iter()
+            .filter(|s| s.0 >= lo && s.0 < hi)
+        {
+            stretches += 1;
+            for tb in [s.0, s.1] {
+                let [a, b] = m.eval(&[tb - 1, tb]);
+                edge_step = edge_step.max((a[1] - a[0]).abs()).max((b[1] - b[0]).abs());
+            }
         }
     }
     println!(
-        "  largest step of o(t) at an eclipse edge: {:.3} pT ({} stretches)",
+        "  largest step of o(t) at an eclipse edge: {:.3} pT ({stretches} stretches)",
         edge_step * 1e3,
-        tab.model.smoothed.stretches.len()
     );
-    assert!(!tab.model.smoothed.stretches.is_empty() && edge_step < 1e-4);
+    assert!(stretches > 0 && edge_step < 1e-4);
 
     // L2 with the final table: residual spin tone of the despun field in the ROI.
     let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);

@@ -29,7 +29,8 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
         let (e, r) = read_epoch_range(&f.path).unwrap();
         epoch.extend(e.into_iter().zip(r).filter(|x| x.1 == 0).map(|x| x.0));
     }
-    let model = &c.tab.model;
+    // Each block's model in its days.
+    let model = common::truth::block_models(c);
     let [g1, g2] = model.eval(&epoch);
     let [x1, x2] = model.eval_exact(&epoch);
     // The table as written: read back, interpolated by the products' own lookup.

@@ -91,6 +91,8 @@ pub const KEYS: &[KeyDoc] = &[
     // Final table compression (src/table/compress.rs).
     k("compress.tolerance_nt", "nT", "largest deviation of the final table from the model o(t) at any sample"),
     k("compress.margin", "fraction", "relative margin kept against rounding"),
+    // Blocks of the final table (src/pipeline/tables_instrument.rs).
+    k("tables.block_days", "days", "UTC days per block of the final table, counted from 2015-01-01; each block is fitted on its orbits and half a fit window more on each side, compressed alone and pinned to its neighbours at the shared edges"),
     // Preliminary table (src/prelim.rs).
     k("prelim.min_intervals", "intervals", "fewest good ROI intervals for an orbit's own mean (else the previous orbit's)"),
     // Calibration (src/calibrate/).

@@ -68,6 +68,7 @@ use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
+use tables_instrument::TablesConfig;
 
 /// Every parameter that can change a number. Recorded in each product's provenance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,6 +80,8 @@ pub struct Config {
     pub estimator: EstimatorConfig,
     pub tempmodel: TempModelConfig,
     pub compress: CompressConfig,
+    /// The final table's blocks of days.
+    pub tables: TablesConfig,
     pub prelim: PrelimConfig,
     pub calibrate: CalibrateConfig,
     pub products: ProductsConfig,
@@ -132,6 +135,7 @@ impl Default for Config {
             estimator: EstimatorConfig::default(),
             tempmodel: TempModelConfig::default(),
             compress: CompressConfig::default(),
+            tables: TablesConfig::default(),
             prelim: PrelimConfig::default(),
             calibrate: CalibrateConfig::default(),
             products: ProductsConfig::default(),

@@ -1,5 +1,6 @@
 //! Stages 3–4 for one instrument: the temperature model fitted to the dynamic
-//! offsets, mapped to every low-range sample, compressed into the final table.
+//! offsets, mapped to every low-range sample, compressed into the final table, one
+//! block of days at a time (docs/temperature-model.md §11).
 
 use super::offsets_orbit::orbit_offsets;
 use super::plan::OrbitPlan;
@@ -9,16 +10,18 @@ use crate::l1::{read_epoch_range, read_hk, read_sun, AuxFilter, DayFile};
 use crate::orbit::Orbit;
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
-use crate::table::compress::{self, Knot};
+use crate::table::compress::{self, Knot, Pin};
 use crate::table::coverage::{sample_runs, SampleRun};
 use crate::table::{CalRow, CalTable};
 use crate::tempmodel::{self, Jump, OffsetSample};
 use crate::time::Tt2000;
 use crate::types::{FieldRange, Instrument, Spacecraft};
 use chrono::NaiveDate;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OrbitTableStats {
@@ -31,16 +34,88 @@ pub struct OrbitTableStats {
     pub eclipse_fraction: f64,
 }
 
+/// Settings of the final table's blocks (docs/temperature-model.md §11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TablesConfig {
+    /// Whole UTC days per block, counted from [`BLOCK_EPOCH`] (default 2).
+    pub block_days: u32,
+}
+
+impl Default for TablesConfig {
+    fn default() -> Self {
+        TablesConfig { block_days: 2 }
+    }
+}
+
 pub struct TablesRun {
+    /// The assembled table as stored: every block's rows, then the prior's high range.
     pub table: StoredTable,
     /// A new table was written (false: an identical one was already stored).
     pub written: bool,
-    pub model: tempmodel::TempModel,
+    /// The jumps and eclipses of the blocks' models, each from the block holding it.
+    pub model: AssembledModel,
+    /// The low-range knots of the assembled table.
     pub knots: Vec<Knot>,
     pub per_orbit: Vec<OrbitTableStats>,
     pub max_deviation_nt: f64,
     /// Every eclipse along the ephemeris of the span, in time order.
     pub eclipses: Vec<EclipseReport>,
+    /// The blocks, in time order.
+    pub blocks: Vec<BlockTable>,
+}
+
+/// What the blocks' fits found, each block's part (in its days), in time order.
+pub struct AssembledModel {
+    pub jumps: Vec<Jump>,
+    pub eclipses: Vec<tempmodel::ModelEclipse>,
+}
+
+/// One block of the final table: `days` UTC days from `first_day`, fitted on
+/// `orbits`, compressed alone.
+#[derive(Clone, Debug)]
+pub struct BlockTable {
+    pub first_day: NaiveDate,
+    pub days: u32,
+    /// [start, end): TT2000 of the first day's midnight and of the next block's.
+    pub start: i64,
+    pub end: i64,
+    /// The orbits the block's model is fitted on: those overlapping its days and
+    /// [`context_orbits`] more on each side. Another block's fit changes this block
+    /// only through a pin at a shared edge.
+    pub orbits: Vec<i64>,
+    /// The block's low-range rows: the first at `start` and the last at `end` where
+    /// the edge is pinned (the neighbour has a row there with the same offsets), at
+    /// `start` and `end` − 1 ns where it steps, at the first and last point where it
+    /// is open (the span's ends).
+    pub rows: Vec<CalRow>,
+    /// Figures of the parts of the orbits inside the block (rows in [start, end)).
+    pub per_orbit: Vec<OrbitTableStats>,
+    /// Largest |table − o(t)| at the block's points and pins, its own o(t), nT.
+    pub max_deviation_nt: f64,
+    /// The block model's jumps in its days.
+    pub jumps: Vec<Jump>,
+    /// The block model's response time constants and spin-axis coupling.
+    pub tau_s: [f64; 2],
+    pub coupling: [f64; 2],
+    pub coupling_sigma: [f64; 2],
+    /// How the block meets its neighbours: [left, right].
+    pub edges: [BlockEdge; 2],
+}
+
+/// How two neighbouring blocks meet at their shared boundary.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BlockEdge {
+    /// No neighbour there (the span's end, missing days), or neither fit has a value
+    /// there: the rows end at the block's last point.
+    Open,
+    /// Both blocks have a row at the boundary with these offsets: the mean of the two
+    /// fits there (the one fit with a value where the other has none). `seam_nt`: the
+    /// larger |difference| of the two fits there, nT (NaN where one has none).
+    Pinned { o: [f64; 2], seam_nt: f64 },
+    /// The table steps there, as at a jump: a forced break of either fit falls at the
+    /// boundary, or the fits differ there by more than twice the tolerance.
+    Step { seam_nt: f64 },
 }
 
 /// One eclipse as the tables stage reports it (the table's `eclipses` header line,
@@ -141,7 +216,7 @@ fn key_lines(
         ("parents".into(), parents_text.join(" ")),
         (
             "parameters".into(),
-            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress}).to_string(),
+            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress, "tables": cfg.tables}).to_string(),
         ),
         ("span".into(), span),
         (
@@ -348,10 +423,12 @@ fn day_bounds(d: NaiveDate) -> (i64, i64) {
     (a, b)
 }
 
-/// Like [`run_tables`], restricted to `opts.limit`. Memory is bounded by one day of
-/// sample times: the archive is read a day at a time, twice (compression, then the
-/// deviation check and per-orbit figures); only the housekeeping T_S (10 s cadence)
-/// and the dynamic offsets of the span are held whole.
+/// Like [`run_tables`], restricted to `opts.limit`. The table is made of blocks of
+/// `tables.block_days` UTC days (docs/temperature-model.md §11): each block's model
+/// is fitted on its own orbits and their context, and compressed on its own points,
+/// pinned to its neighbours' at the shared edges. The archive is read once for what
+/// every fit takes (housekeeping, candidates, B_z of the offsets); memory holds the
+/// points of every block and the models of the blocks being fitted (one per thread).
 pub fn run_tables_with(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -364,137 +441,169 @@ pub fn run_tables_with(
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
-    let ModelFit {
-        model,
-        orbits,
-        extra,
-        ..
-    } = fit_model_in(job, plan, offsets, prior, opts.limit, opts.extra)?;
-    // Forced breaks: every jump; a branch switch only where o(t) really steps there
-    // (the onset and recovery terms make it nearly continuous; a step the tolerance
-    // can absorb costs fewer rows than a break's two).
-    let jt: Vec<i64> = model.jumps.iter().map(|j| j.t).collect();
-    let breaks: Vec<i64> = model
-        .breaks()
-        .into_iter()
-        .filter(|&tb| {
-            if jt.contains(&tb) {
-                return true;
-            }
-            let [a, b] = model.eval(&[tb - 1, tb]);
-            let step = (a[1] - a[0]).abs().max((b[1] - b[0]).abs());
-            step.is_nan() || step > 0.5 * cfg.compress.tolerance_nt
-        })
-        .collect();
-    let cerr = |e| PipelineError::Compress {
-        context: ctx(),
-        source: e,
-    };
+    let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra)?;
+    let spans = block_spans(&span_days, &inputs.orbits, cfg)?;
+    if spans.is_empty() {
+        return Err(PipelineError::TempModel {
+            context: ctx(),
+            source: tempmodel::TempModelError::NoOrbits,
+        });
+    }
+    // Steps: the runs, a fit and a compression per block.
+    let total = 1 + 2 * spans.len() as u64;
+    let done = AtomicU64::new(0);
+    let step = || (opts.progress)(done.fetch_add(1, Ordering::Relaxed) + 1, total);
     // Where the table must hold: the runs of low-range samples of the span, from
     // the offsets of each orbit, read from L1 only where no orbit recorded them.
-    let runs = low_range_runs(&span_days, offsets, &extra, lim0, lim1)?;
-    (opts.progress)(1, 3);
-    // The points: every node of o(t) inside a run and the run's ends. o(t) is
-    // linear between consecutive nodes, and the table between consecutive points,
-    // so the bound at the points holds at every time of every run (tempmodel::grid).
-    let mut pt: Vec<i64> = Vec::with_capacity(model.grid.t.len() + 2 * runs.len());
-    for r in &runs {
-        pt.push(r.first);
-        let k = model.grid.range(r.first, r.last);
-        pt.extend(
-            model.grid.t[k]
-                .iter()
-                .filter(|&&t| t > r.first && t < r.last),
-        );
-        if r.last > r.first {
-            pt.push(r.last);
+    let runs = low_range_runs(&span_days, offsets, &inputs.extra, lim0, lim1)?;
+    step();
+    let fits: Vec<BlockFit> = spans
+        .par_iter()
+        .map(|s| {
+            let f = fit_block(job, prior, &inputs, s, &runs, opts.limit);
+            step();
+            f
+        })
+        .collect::<Result<_, _>>()?;
+    // How each pair of neighbouring blocks meets: edge k is the left edge of block k.
+    let mut edges: Vec<BlockEdge> = vec![BlockEdge::Open; fits.len() + 1];
+    for k in 1..fits.len() {
+        edges[k] = join(&fits[k - 1], &fits[k], &cfg.compress);
+    }
+    let parts: Vec<BlockPart> = fits
+        .par_iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let p = compress_block(f, [edges[k], edges[k + 1]], &runs, prior, cfg, &ctx);
+            step();
+            p
+        })
+        .collect::<Result<_, _>>()?;
+    // The assembled table: the blocks' rows, the knot two blocks share once (the
+    // right block's row, with its dTheta), then the prior's high-range rows.
+    let mut knots: Vec<Knot> = Vec::new();
+    let mut rows: Vec<CalRow> = Vec::new();
+    for p in &parts {
+        if let (Some(a), Some(b)) = (knots.last(), p.knots.first()) {
+            if a.t == b.t {
+                knots.pop();
+                rows.pop();
+            }
         }
+        knots.extend_from_slice(&p.knots);
+        rows.extend_from_slice(&p.rows);
     }
-    let [o1, o2] = model.eval(&pt);
-    let mut comp = compress::Compressor::new(&breaks, &cfg.compress).map_err(cerr)?;
-    comp.push(&pt, &o1, &o2).map_err(cerr)?;
-    let (knots, _) = comp.finish();
-    (opts.progress)(2, 3);
-    // The deviation of the table at the points, overall and per orbit, and the
-    // eclipse-branch fraction of the low-range samples per orbit.
-    let max_dev = compress::max_deviation(&knots, &pt, &o1, &o2);
-    // (samples, eclipse samples, max deviation) per orbit.
-    let acc: Vec<(u64, u64, f64)> = orbits
-        .iter()
-        .map(|o| {
-            let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
-            let i0 = pt.partition_point(|&t| t < a);
-            let i1 = pt.partition_point(|&t| t < b);
-            let dev = if i1 > i0 {
-                compress::max_deviation(&knots, &pt[i0..i1], &o1[i0..i1], &o2[i0..i1])
-            } else {
-                0.0
-            };
-            let mut ns = 0;
-            let mut ne = 0;
-            for r in runs.iter().filter(|r| r.last >= a && r.first < b) {
-                ns += r.count_in(a, b);
-                // The eclipse branch: between half-light entry and exit of a thermal
-                // eclipse (`TempModel::is_eclipse`).
-                for e in model.eclipses.iter().filter(|e| e.thermal) {
-                    let (e0, e1) = (e.shadow.half_light_entry(), e.shadow.half_light_exit());
-                    ne += r.count_in(a.max(e0), b.min(e1));
-                }
-            }
-            (ns, ne, dev)
-        })
-        .collect();
-    (opts.progress)(3, 3);
-    if max_dev > cfg.compress.tolerance_nt {
-        return Err(cerr(compress::CompressError::Bound {
-            dev: max_dev,
-            tol: cfg.compress.tolerance_nt,
-        }));
+    if let Some(w) = knots.windows(2).find(|w| w[1].t <= w[0].t) {
+        return Err(PipelineError::Plan(format!(
+            "{}: block rows out of order at {}",
+            ctx(),
+            Tt2000(w[1].t)
+        )));
     }
-    let base = |t: i64| {
-        prior
-            .row_at(FieldRange::Low, Tt2000(t))
-            .or_else(|| prior.rows_of(FieldRange::Low).next())
-            .map(|r| r.params)
-            .unwrap_or(crate::sensor::CalParams::IDENTITY)
-    };
-    let mut rows: Vec<CalRow> = knots
-        .iter()
-        .map(|k| {
-            let mut p = base(k.t);
-            p.o[0] = k.o[0];
-            p.o[1] = k.o[1];
-            // The spin-axis coupling the model found, as a correction of dTheta.
-            let dth = model.dtheta_correction_deg([p.g[0], p.g[1]]);
-            p.dtheta[0] += dth[0];
-            p.dtheta[1] += dth[1];
-            CalRow {
-                valid_from: Tt2000(k.t),
-                range: FieldRange::Low,
-                params: p,
-            }
-        })
-        .collect();
     rows.extend(prior.rows_of(FieldRange::High).cloned());
-    let first = orbits.first().map_or(0, |o| o.number);
-    let last = orbits.last().map_or(0, |o| o.number);
-    // Per-orbit figures: rows starting in the orbit, the deviation at its samples.
+    // Jumps and eclipses: each block's own (those in its days).
+    let starts: Vec<i64> = fits.iter().map(|f| f.span.start).collect();
+    let owner = |t: i64| starts.partition_point(|&s| s <= t).saturating_sub(1);
+    let mut model = AssembledModel {
+        jumps: Vec::new(),
+        eclipses: Vec::new(),
+    };
+    for (k, f) in fits.iter().enumerate() {
+        model
+            .jumps
+            .extend(f.jumps.iter().filter(|j| owner(j.t) == k).cloned());
+        model.eclipses.extend(
+            f.eclipses
+                .iter()
+                .filter(|e| owner(e.shadow.start) == k)
+                .cloned(),
+        );
+    }
+    let max_dev = parts.iter().map(|p| p.max_dev).fold(0.0, f64::max);
+    // Per-orbit figures over the blocks an orbit spans.
+    let orbits = &inputs.orbits;
     let per_orbit: Vec<OrbitTableStats> = orbits
         .iter()
-        .zip(&acc)
-        .map(|(o, &(ns, ne, dev))| OrbitTableStats {
-            orbit: o.number,
-            rows: knots.iter().filter(|k| o.contains(k.t)).count(),
-            max_deviation_nt: dev,
-            jumps: model.jumps.iter().filter(|j| o.contains(j.t)).count(),
-            eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
+        .map(|o| {
+            let (mut ns, mut ne, mut dev) = (0u64, 0u64, 0f64);
+            for x in parts.iter().flat_map(|p| &p.orbit_acc) {
+                if x.orbit == o.number {
+                    ns += x.samples;
+                    ne += x.eclipse_samples;
+                    dev = dev.max(x.dev);
+                }
+            }
+            OrbitTableStats {
+                orbit: o.number,
+                rows: knots.iter().filter(|k| o.contains(k.t)).count(),
+                max_deviation_nt: dev,
+                jumps: model.jumps.iter().filter(|j| o.contains(j.t)).count(),
+                eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
+            }
         })
         .collect();
+    let first = orbits.first().map_or(0, |o| o.number);
+    let last = orbits.last().map_or(0, |o| o.number);
     let stats = serde_json::to_string(&per_orbit)
         .map_err(|e| PipelineError::Plan(format!("{}: per-orbit figures: {e}", ctx())))?;
     let eclipses: Vec<EclipseReport> = model.eclipses.iter().map(EclipseReport::of).collect();
     let ecl_json = serde_json::to_string(&eclipses)
         .map_err(|e| PipelineError::Plan(format!("{}: eclipse list: {e}", ctx())))?;
+    let blocks: Vec<BlockTable> = fits
+        .iter()
+        .zip(parts)
+        .enumerate()
+        .map(|(k, (f, p))| BlockTable {
+            first_day: f.span.first_day,
+            days: f.span.days,
+            start: f.span.start,
+            end: f.span.end,
+            orbits: f.orbit_numbers.clone(),
+            rows: p.rows,
+            per_orbit: p
+                .orbit_acc
+                .iter()
+                .map(|x| OrbitTableStats {
+                    orbit: x.orbit,
+                    rows: x.rows,
+                    max_deviation_nt: x.dev,
+                    jumps: f
+                        .jumps
+                        .iter()
+                        .filter(|j| owner(j.t) == k && j.t >= x.from && j.t < x.to)
+                        .count(),
+                    eclipse_fraction: if x.samples > 0 {
+                        x.eclipse_samples as f64 / x.samples as f64
+                    } else {
+                        0.0
+                    },
+                })
+                .collect(),
+            max_deviation_nt: p.max_dev,
+            jumps: f
+                .jumps
+                .iter()
+                .filter(|j| owner(j.t) == k)
+                .cloned()
+                .collect(),
+            tau_s: f.tau_s,
+            coupling: f.coupling,
+            coupling_sigma: f.coupling_sigma,
+            edges: [edges[k], edges[k + 1]],
+        })
+        .collect();
+    // Each block's first day and its rows in the stored table (the shared knot
+    // counted in the block it starts).
+    let blocks_text: Vec<String> = blocks
+        .iter()
+        .map(|b| {
+            let n = knots
+                .iter()
+                .filter(|k| k.t >= b.start && k.t < b.end)
+                .count();
+            format!("{} {n} rows", b.first_day)
+        })
+        .collect();
     // parents, parameters, span, software: the lines that decide reuse; parents
     // where the contract's example has it.
     let mut key = key_lines(parents, plan, opts.limit, cfg);
@@ -507,13 +616,21 @@ pub fn run_tables_with(
         parents_line,
         (
             "method".into(),
-            "temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments".into(),
+            format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; fitted and compressed per block of {} UTC days (from {BLOCK_EPOCH}) on its orbits and {} more on each side, blocks pinned to the mean of both fits at their shared edges", cfg.tables.block_days, context_orbits(cfg)),
         ),
         ("orbits".into(), format!("{first}-{last}")),
         ("jumps".into(), jumps_text(&model.jumps)),
         ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
         (ORBIT_STATS_KEY.into(), stats),
         (ECLIPSES_KEY.into(), ecl_json),
+        (
+            BLOCKS_KEY.into(),
+            format!(
+                "{} days each: {}",
+                cfg.tables.block_days,
+                blocks_text.join(", ")
+            ),
+        ),
     ];
     header.extend(key);
     let (stored, written) = calstore::store(
@@ -530,11 +647,520 @@ pub fn run_tables_with(
         per_orbit,
         max_deviation_nt: max_dev,
         eclipses,
+        blocks,
     })
 }
 
-/// The temperature model of one instrument as the tables stage fits it, with what
-/// went into it; [`run_tables_with`] compresses and stores it, `fgmcal plot` draws it.
+/// Header key of the block list: each block's first day and its rows.
+const BLOCKS_KEY: &str = "blocks";
+
+/// Day 0 of the blocks: fixed, so that no boundary moves when the archive grows.
+pub const BLOCK_EPOCH: NaiveDate = match NaiveDate::from_ymd_opt(2015, 1, 1) {
+    Some(d) => d,
+    None => NaiveDate::MIN,
+};
+
+/// Whole orbits fitted on each side of a block's own: half the fit window, so the
+/// windows centred on the block's orbits are whole.
+pub fn context_orbits(cfg: &Config) -> usize {
+    cfg.tempmodel.block_orbits / 2
+}
+
+/// One block: `days` UTC days from `first_day`, [start, end) in TT2000, and the
+/// indices (into the span's orbits) of the orbits its model is fitted on.
+#[derive(Clone, Debug)]
+struct BlockSpan {
+    first_day: NaiveDate,
+    days: u32,
+    start: i64,
+    end: i64,
+    sel: std::ops::Range<usize>,
+}
+
+/// The blocks holding the span's days, in time order: each the orbits overlapping
+/// its days (the nearest one if none does) and `context_orbits` more on each side.
+fn block_spans(
+    span_days: &[(&NaiveDate, &DayFile)],
+    orbits: &[Orbit],
+    cfg: &Config,
+) -> Result<Vec<BlockSpan>, PipelineError> {
+    let b = cfg.tables.block_days;
+    if b == 0 {
+        return Err(PipelineError::Plan(
+            "tables.block_days must be at least 1".into(),
+        ));
+    }
+    let ctx = context_orbits(cfg);
+    let mut index: Vec<i64> = span_days
+        .iter()
+        .map(|(d, _)| (**d - BLOCK_EPOCH).num_days().div_euclid(i64::from(b)))
+        .collect();
+    index.dedup();
+    let mut out = Vec::with_capacity(index.len());
+    for k in index {
+        let first_day = BLOCK_EPOCH
+            .checked_add_signed(chrono::TimeDelta::days(k * i64::from(b)))
+            .ok_or_else(|| PipelineError::Plan(format!("block {k} of the final table: no date")))?;
+        let next = first_day
+            .checked_add_days(chrono::Days::new(u64::from(b)))
+            .ok_or_else(|| PipelineError::Plan(format!("block {k} of the final table: no date")))?;
+        let (start, _) = day_bounds(first_day);
+        let (end, _) = day_bounds(next);
+        let over: Vec<usize> = (0..orbits.len())
+            .filter(|&i| orbits[i].start_tt2000_ns < end && orbits[i].end_tt2000_ns > start)
+            .collect();
+        let (k0, k1) = match (over.first(), over.last()) {
+            (Some(&a), Some(&z)) => (a, z),
+            _ => {
+                let n = orbits
+                    .partition_point(|o| o.end_tt2000_ns <= start)
+                    .min(orbits.len().saturating_sub(1));
+                (n, n)
+            }
+        };
+        let sel = if orbits.is_empty() {
+            0..0
+        } else {
+            k0.saturating_sub(ctx)..(k1 + ctx + 1).min(orbits.len())
+        };
+        out.push(BlockSpan {
+            first_day,
+            days: b,
+            start,
+            end,
+            sel,
+        });
+    }
+    Ok(out)
+}
+
+/// What a block's fit leaves for its compression (the model itself is dropped).
+struct BlockFit {
+    span: BlockSpan,
+    orbit_numbers: Vec<i64>,
+    /// The orbits overlapping the block's days.
+    own_orbits: Vec<Orbit>,
+    /// The points inside the block and o(t) there.
+    pt: Vec<i64>,
+    o: [Vec<f64>; 2],
+    /// Forced breaks inside the block; whether one falls at its start, at its end.
+    breaks: Vec<i64>,
+    break_at: [bool; 2],
+    /// o(t) at the start, 1 ns before the end and at the end.
+    at_start: [f64; 2],
+    before_end: [f64; 2],
+    at_end: [f64; 2],
+    jumps: Vec<Jump>,
+    eclipses: Vec<tempmodel::ModelEclipse>,
+    tau_s: [f64; 2],
+    coupling: [f64; 2],
+    coupling_sigma: [f64; 2],
+}
+
+/// The forced breaks of a model: every jump; a branch switch only where o(t) really
+/// steps there (the onset and recovery terms make it nearly continuous; a step the
+/// tolerance can absorb costs fewer rows than a break's two).
+fn forced_breaks(model: &tempmodel::TempModel, tol: f64) -> Vec<i64> {
+    let jt: Vec<i64> = model.jumps.iter().map(|j| j.t).collect();
+    model
+        .breaks()
+        .into_iter()
+        .filter(|&tb| {
+            if jt.contains(&tb) {
+                return true;
+            }
+            let [a, b] = model.eval(&[tb - 1, tb]);
+            let step = (a[1] - a[0]).abs().max((b[1] - b[0]).abs());
+            step.is_nan() || step > 0.5 * tol
+        })
+        .collect()
+}
+
+/// The points of [a, b): every node of o(t) inside a run and the run's ends. o(t) is
+/// linear between consecutive nodes, and the table between consecutive points, so the
+/// bound at the points holds at every time of every run (tempmodel::grid). A run that
+/// crosses a block edge is closed there by the edge's pin or point ([`compress_block`]).
+fn block_points(model: &tempmodel::TempModel, runs: &[SampleRun], a: i64, b: i64) -> Vec<i64> {
+    let mut pt = Vec::new();
+    let k0 = runs.partition_point(|r| r.last < a);
+    for r in runs[k0..].iter().take_while(|r| r.first < b) {
+        if r.first >= a {
+            pt.push(r.first);
+        }
+        let k = model.grid.range(r.first.max(a), r.last.min(b - 1));
+        pt.extend(
+            model.grid.t[k]
+                .iter()
+                .filter(|&&t| t > r.first && t < r.last),
+        );
+        if r.last > r.first && r.last < b {
+            pt.push(r.last);
+        }
+    }
+    pt
+}
+
+/// Fits one block and evaluates what its compression needs.
+fn fit_block(
+    job: &InstrumentJob,
+    prior: &CalTable,
+    inputs: &SpanInputs,
+    span: &BlockSpan,
+    runs: &[SampleRun],
+    limit: Option<(i64, i64)>,
+) -> Result<BlockFit, PipelineError> {
+    let cfg = job.cfg;
+    let fit = fit_on(job, prior, inputs, span.sel.clone(), limit)?;
+    let model = &fit.model;
+    let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+    let (a, b) = (span.start.max(lim0), span.end.min(lim1));
+    let all_breaks = forced_breaks(model, cfg.compress.tolerance_nt);
+    let pt = block_points(model, runs, a, b);
+    let [o1, o2] = model.eval(&pt);
+    let [e1, e2] = model.eval(&[span.start, span.end - 1, span.end]);
+    Ok(BlockFit {
+        orbit_numbers: fit.orbits.iter().map(|o| o.number).collect(),
+        own_orbits: fit
+            .orbits
+            .iter()
+            .filter(|o| o.start_tt2000_ns < span.end && o.end_tt2000_ns > span.start)
+            .copied()
+            .collect(),
+        pt,
+        o: [o1, o2],
+        breaks: all_breaks
+            .iter()
+            .copied()
+            .filter(|&t| t >= span.start && t < span.end)
+            .collect(),
+        break_at: [
+            all_breaks.contains(&span.start),
+            all_breaks.contains(&span.end),
+        ],
+        at_start: [e1[0], e2[0]],
+        before_end: [e1[1], e2[1]],
+        at_end: [e1[2], e2[2]],
+        jumps: model.jumps.clone(),
+        eclipses: model.eclipses.clone(),
+        tau_s: model.tau_s,
+        coupling: model.coupling,
+        coupling_sigma: model.coupling_sigma,
+        span: span.clone(),
+    })
+}
+
+fn finite2(v: [f64; 2]) -> bool {
+    v[0].is_finite() && v[1].is_finite()
+}
+
+/// How blocks `l` and `r` meet: pinned to the mean of both fits at the boundary,
+/// unless a forced break falls there or the fits differ there by more than a pin can
+/// reach from both (then the table steps there, as at a jump).
+fn join(l: &BlockFit, r: &BlockFit, cc: &compress::CompressConfig) -> BlockEdge {
+    if l.span.end != r.span.start {
+        return BlockEdge::Open;
+    }
+    let (a, b) = (l.at_end, r.at_start);
+    let seam_nt = (a[0] - b[0]).abs().max((a[1] - b[1]).abs());
+    if l.break_at[1] || r.break_at[0] {
+        return BlockEdge::Step { seam_nt };
+    }
+    match (finite2(a), finite2(b)) {
+        (true, true) if 0.5 * seam_nt <= cc.pin_reach() => BlockEdge::Pinned {
+            o: [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])],
+            seam_nt,
+        },
+        (true, true) => BlockEdge::Step { seam_nt },
+        (true, false) => BlockEdge::Pinned { o: a, seam_nt },
+        (false, true) => BlockEdge::Pinned { o: b, seam_nt },
+        (false, false) => BlockEdge::Open,
+    }
+}
+
+/// Figures of the part of an orbit inside one block.
+struct OrbitPart {
+    orbit: i64,
+    /// [from, to): the orbit's part in the block.
+    from: i64,
+    to: i64,
+    rows: usize,
+    dev: f64,
+    samples: u64,
+    eclipse_samples: u64,
+}
+
+/// One compressed block.
+struct BlockPart {
+    knots: Vec<Knot>,
+    rows: Vec<CalRow>,
+    max_dev: f64,
+    orbit_acc: Vec<OrbitPart>,
+}
+
+/// Compresses one block on its points, with its edges: a pin at a joined edge, and
+/// at a stepping one the block's own o(t) there (1 ns before a right edge, which is
+/// then a break too), so the rows reach the boundary either way.
+fn compress_block(
+    f: &BlockFit,
+    edges: [BlockEdge; 2],
+    runs: &[SampleRun],
+    prior: &CalTable,
+    cfg: &Config,
+    ctx: &dyn Fn() -> String,
+) -> Result<BlockPart, PipelineError> {
+    let (start, end) = (f.span.start, f.span.end);
+    let cerr = |e| PipelineError::Compress {
+        context: format!("{}, block from {}", ctx(), f.span.first_day),
+        source: e,
+    };
+    let mut pins = Vec::new();
+    let mut breaks = f.breaks.clone();
+    // The samples: the block's points and, at a stepping edge, its own o(t) there;
+    // checked besides: its own o(t) at each pin.
+    let mut smp: Vec<(i64, [f64; 2])> = Vec::with_capacity(f.pt.len() + 2);
+    let mut own_at_pins: Vec<(i64, [f64; 2])> = Vec::new();
+    match edges[0] {
+        BlockEdge::Pinned { o, .. } => {
+            pins.push(Pin { t: start, o });
+            own_at_pins.push((start, f.at_start));
+        }
+        BlockEdge::Step { .. } if finite2(f.at_start) => smp.push((start, f.at_start)),
+        _ => {}
+    }
+    smp.extend(
+        f.pt.iter()
+            .zip(&f.o[0])
+            .zip(&f.o[1])
+            .map(|((&t, &a), &b)| (t, [a, b])),
+    );
+    match edges[1] {
+        BlockEdge::Pinned { o, .. } => {
+            pins.push(Pin { t: end, o });
+            own_at_pins.push((end, f.at_end));
+        }
+        BlockEdge::Step { .. } => {
+            breaks.push(end);
+            if finite2(f.before_end) {
+                smp.push((end - 1, f.before_end));
+            }
+        }
+        BlockEdge::Open => {}
+    }
+    let unzip = |v: &[(i64, [f64; 2])]| -> (Vec<i64>, Vec<f64>, Vec<f64>) {
+        (
+            v.iter().map(|x| x.0).collect(),
+            v.iter().map(|x| x.1[0]).collect(),
+            v.iter().map(|x| x.1[1]).collect(),
+        )
+    };
+    let (t, o1, o2) = unzip(&smp);
+    let mut comp = compress::Compressor::with_pins(&breaks, &pins, &cfg.compress).map_err(cerr)?;
+    comp.push(&t, &o1, &o2).map_err(cerr)?;
+    let (knots, _) = comp.finish();
+    drop((t, o1, o2));
+    smp.extend(own_at_pins);
+    smp.sort_by_key(|x| x.0);
+    let (ct, c1, c2) = unzip(&smp);
+    let max_dev = compress::max_deviation(&knots, &ct, &c1, &c2);
+    if max_dev > cfg.compress.tolerance_nt {
+        return Err(cerr(compress::CompressError::Bound {
+            dev: max_dev,
+            tol: cfg.compress.tolerance_nt,
+        }));
+    }
+    // Per orbit part: rows starting there, the deviation at its points (a pin at the
+    // end counts in the part that reaches it), the eclipse-branch fraction of its
+    // low-range samples (`TempModel::is_eclipse`: between half-light entry and exit
+    // of a thermal eclipse).
+    let orbit_acc = f
+        .own_orbits
+        .iter()
+        .map(|o| {
+            let (a, b) = (o.start_tt2000_ns.max(start), o.end_tt2000_ns.min(end));
+            let i0 = ct.partition_point(|&x| x < a);
+            let i1 = if b == end {
+                ct.partition_point(|&x| x <= b)
+            } else {
+                ct.partition_point(|&x| x < b)
+            };
+            let dev = if i1 > i0 {
+                compress::max_deviation(&knots, &ct[i0..i1], &c1[i0..i1], &c2[i0..i1])
+            } else {
+                0.0
+            };
+            let (mut ns, mut ne) = (0, 0);
+            for r in runs.iter().filter(|r| r.last >= a && r.first < b) {
+                ns += r.count_in(a, b);
+                for e in f.eclipses.iter().filter(|e| e.thermal) {
+                    let (e0, e1) = (e.shadow.half_light_entry(), e.shadow.half_light_exit());
+                    ne += r.count_in(a.max(e0), b.min(e1));
+                }
+            }
+            OrbitPart {
+                orbit: o.number,
+                from: a,
+                to: b,
+                rows: knots.iter().filter(|k| k.t >= a && k.t < b).count(),
+                dev,
+                samples: ns,
+                eclipse_samples: ne,
+            }
+        })
+        .collect();
+    let base = |t: i64| {
+        prior
+            .row_at(FieldRange::Low, Tt2000(t))
+            .or_else(|| prior.rows_of(FieldRange::Low).next())
+            .map(|r| r.params)
+            .unwrap_or(crate::sensor::CalParams::IDENTITY)
+    };
+    let rows = knots
+        .iter()
+        .map(|k| {
+            let mut p = base(k.t);
+            p.o[0] = k.o[0];
+            p.o[1] = k.o[1];
+            // The spin-axis coupling the block's fit found, as a correction of dTheta.
+            let dth = tempmodel::dtheta_correction_deg(f.coupling, [p.g[0], p.g[1]]);
+            p.dtheta[0] += dth[0];
+            p.dtheta[1] += dth[1];
+            CalRow {
+                valid_from: Tt2000(k.t),
+                range: FieldRange::Low,
+                params: p,
+            }
+        })
+        .collect();
+    Ok(BlockPart {
+        knots,
+        rows,
+        max_dev,
+        orbit_acc,
+    })
+}
+
+/// The temperature models of the blocks [`run_tables_with`] makes, each with its own
+/// days: for figures and checks, which need o(t) itself (the tables stage keeps
+/// none; fitting is deterministic, so these are its models). All are held at once.
+pub fn fit_blocks(
+    job: &InstrumentJob,
+    plan: &OrbitPlan,
+    offsets: &[OrbitOffsets],
+    prior: &CalTable,
+    opts: &TablesOptions,
+) -> Result<BlockModels, PipelineError> {
+    let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
+    let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(job.days, lim0, lim1, 0).collect();
+    let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra)?;
+    let spans = block_spans(&span_days, &inputs.orbits, job.cfg)?;
+    let blocks = spans
+        .par_iter()
+        .map(|s| {
+            Ok(BlockModel {
+                first_day: s.first_day,
+                start: s.start,
+                end: s.end,
+                fit: fit_on(job, prior, &inputs, s.sel.clone(), opts.limit)?,
+            })
+        })
+        .collect::<Result<Vec<_>, PipelineError>>()?;
+    Ok(BlockModels(blocks))
+}
+
+/// One block's model ([`fit_blocks`]); it holds o(t) in [start, end).
+pub struct BlockModel {
+    pub first_day: NaiveDate,
+    pub start: i64,
+    pub end: i64,
+    pub fit: ModelFit,
+}
+
+/// The block models in time order, evaluated each in its own days (before the
+/// first block: the first; in a gap: the block before).
+pub struct BlockModels(pub Vec<BlockModel>);
+
+impl BlockModels {
+    fn owner(&self, t: i64) -> usize {
+        self.0.partition_point(|b| b.start <= t).saturating_sub(1)
+    }
+
+    /// The model in force at `t`.
+    pub fn at(&self, t: i64) -> Option<&tempmodel::TempModel> {
+        self.0.get(self.owner(t)).map(|b| &b.fit.model)
+    }
+
+    fn eval_with(
+        &self,
+        t: &[i64],
+        f: impl Fn(&tempmodel::TempModel, &[i64]) -> [Vec<f64>; 2],
+    ) -> [Vec<f64>; 2] {
+        let mut out = [vec![f64::NAN; t.len()], vec![f64::NAN; t.len()]];
+        for (k, b) in self.0.iter().enumerate() {
+            let idx: Vec<usize> = (0..t.len()).filter(|&i| self.owner(t[i]) == k).collect();
+            let ts: Vec<i64> = idx.iter().map(|&i| t[i]).collect();
+            let [a, c] = f(&b.fit.model, &ts);
+            for (j, &i) in idx.iter().enumerate() {
+                out[0][i] = a[j];
+                out[1][i] = c[j];
+            }
+        }
+        out
+    }
+
+    /// o(t) on its nodes ([`tempmodel::TempModel::eval`]), each time by its block.
+    pub fn eval(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        self.eval_with(t, |m, x| m.eval(x))
+    }
+
+    /// o(t) composed exactly ([`tempmodel::TempModel::eval_exact`]).
+    pub fn eval_exact(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        self.eval_with(t, |m, x| m.eval_exact(x))
+    }
+
+    /// Each model with the span it is in force in, [lo, hi) (the first from the
+    /// start of time, the last to its end).
+    pub fn in_force(&self) -> Vec<(i64, i64, &tempmodel::TempModel)> {
+        let n = self.0.len();
+        (0..n)
+            .map(|k| {
+                let lo = if k == 0 { i64::MIN } else { self.0[k].start };
+                let hi = if k + 1 == n {
+                    i64::MAX
+                } else {
+                    self.0[k + 1].start
+                };
+                (lo, hi, &self.0[k].fit.model)
+            })
+            .collect()
+    }
+
+    /// The spans where the lag is curved, each block's inside its days, sorted.
+    pub fn curved_spans(&self) -> Vec<(i64, i64)> {
+        let mut v = Vec::new();
+        for (lo, hi, m) in self.in_force() {
+            v.extend(
+                m.curved_spans()
+                    .into_iter()
+                    .filter(|s| s.1 >= lo && s.0 < hi)
+                    .map(|s| (s.0.max(lo), s.1.min(hi))),
+            );
+        }
+        v
+    }
+
+    /// The models' breaks ([`tempmodel::TempModel::breaks`]), each block's in its days.
+    pub fn breaks(&self) -> Vec<i64> {
+        let mut v = Vec::new();
+        for (lo, hi, m) in self.in_force() {
+            v.extend(m.breaks().into_iter().filter(|&t| t >= lo && t < hi));
+        }
+        v
+    }
+}
+
+/// A temperature model as the tables stage fits it, with what went into it: one block's
+/// ([`fit_blocks`]), or one fit of the whole span ([`fit_model`], which `fgmcal plot`
+/// draws).
 pub struct ModelFit {
     pub model: tempmodel::TempModel,
     /// The eclipses along the ephemeris (every one, also those the model ignores).
@@ -551,8 +1177,8 @@ pub struct ModelFit {
     pub hk_v: Vec<f32>,
 }
 
-/// Fit the temperature model of the whole archive (stage 3), with its low-range
-/// sample times, for the figures.
+/// Fit one temperature model of the whole archive, with its low-range sample times,
+/// for the figures (the final table fits blocks instead: [`fit_blocks`]).
 pub fn fit_model(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -616,7 +1242,7 @@ pub fn partial_orbits(
 }
 
 /// The model fit on the samples in `limit` (None: the whole archive and its partial
-/// end orbits).
+/// end orbits): one fit over every orbit.
 fn fit_model_in(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -625,79 +1251,173 @@ fn fit_model_in(
     limit: Option<(i64, i64)>,
     given_extra: Option<&[OrbitOffsets]>,
 ) -> Result<ModelFit, PipelineError> {
+    let inputs = SpanInputs::read(job, plan, offsets, prior, limit, given_extra)?;
+    fit_on(job, prior, &inputs, 0..inputs.orbits.len(), limit)
+}
+
+/// What every fit of a span takes from the archive, read once: a block's fit takes
+/// the part of its orbits. Each item is local (a sample's B_z, an orbit's spin-period
+/// steps, a day's housekeeping), so a block's part is what reading it alone gives.
+struct SpanInputs {
+    /// The plan's orbits and the partial end orbits, in time order.
+    orbits: Vec<Orbit>,
+    /// Dynamic offsets of the partial orbits.
+    extra: Vec<OrbitOffsets>,
+    /// Candidate jump times inside each orbit of `orbits`.
+    candidates: Vec<Vec<i64>>,
+    /// The offset samples of each orbit (the offsets, then the partial orbits'), by
+    /// orbit number, with B_z.
+    samples: Vec<(i64, Vec<OffsetSample>)>,
+    /// Housekeeping T_S of each day of the span (and a day around it), as load_span
+    /// takes them: a neighbour's margin never interleaves a day's own.
+    hk: BTreeMap<NaiveDate, (Vec<i64>, Vec<f32>)>,
+    /// The eclipses along the ephemeris of the orbits.
+    eclipses: Vec<crate::shadow::Eclipse>,
+}
+
+impl SpanInputs {
+    fn read(
+        job: &InstrumentJob,
+        plan: &OrbitPlan,
+        offsets: &[OrbitOffsets],
+        prior: &CalTable,
+        limit: Option<(i64, i64)>,
+        given_extra: Option<&[OrbitOffsets]>,
+    ) -> Result<SpanInputs, PipelineError> {
+        let (days, cfg) = (job.days, job.cfg);
+        let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+        // The partial orbits before the first and after the last perigee get their
+        // dynamic offsets too, so the model (and its jumps) covers the whole archive.
+        let mut orbits: Vec<Orbit> = plan.orbits.clone();
+        let extra: Vec<OrbitOffsets> = match given_extra {
+            Some(x) => x.to_vec(),
+            None => partial_orbits(days, plan, limit)?
+                .iter()
+                .filter_map(|o| orbit_offsets(days, prior, o, cfg, None).ok())
+                .map(|run| run.offsets)
+                .collect(),
+        };
+        orbits.extend(extra.iter().map(|x| Orbit {
+            number: x.orbit,
+            start_tt2000_ns: x.orbit_start,
+            end_tt2000_ns: x.orbit_end,
+        }));
+        orbits.sort_by_key(|o| o.start_tt2000_ns);
+        // Candidate jump times inside orbits: steps of the spin period in the sun
+        // pulses, read an orbit at a time.
+        let mut candidates = Vec::with_capacity(orbits.len());
+        for o in &orbits {
+            let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
+            let mut sun = Vec::new();
+            for (_, f) in days_in(days, a, b, 0) {
+                sun.extend(read_sun(&f.path)?.into_iter().filter(|&t| t >= a && t < b));
+            }
+            sun.sort_unstable();
+            sun.dedup();
+            candidates.push(
+                tempmodel::spin::spin_period_steps(
+                    &sun,
+                    cfg.tempmodel.spin_step_half,
+                    cfg.tempmodel.spin_step_min_rel,
+                )
+                .into_iter()
+                .filter(|&t| t > a && t < b)
+                .collect(),
+            );
+        }
+        let mut all: Vec<OffsetSample> = Vec::new();
+        let mut groups: Vec<(i64, usize)> = Vec::new();
+        for o in offsets.iter().chain(extra.iter()) {
+            groups.push((o.orbit, o.rows.len()));
+            all.extend(o.rows.iter().map(|r| OffsetSample {
+                t: r.t_center,
+                t_start: r.t_start,
+                t_end: r.t_end,
+                orbit: r.orbit,
+                o: r.o,
+                sigma: r.sigma,
+                temp: r.temp_sensor,
+                dtdt: r.dtemp_dt,
+                good: r.good,
+                roi: r.roi,
+                bz: f64::NAN,
+            }));
+        }
+        super::edges::fill_bz(days, prior, &mut all)?;
+        let mut rest = all.into_iter();
+        let samples = groups
+            .into_iter()
+            .map(|(n, len)| (n, rest.by_ref().take(len).collect()))
+            .collect();
+        const DAY_NS: i64 = 86_400_000_000_000;
+        let mut hk = BTreeMap::new();
+        for (date, f) in days_in(days, lim0, lim1, DAY_NS) {
+            let (t, v) = read_hk(&f.path)?;
+            let keep = AuxFilter::new(days, *date, 600_000_000_000);
+            let (t, v): (Vec<i64>, Vec<f32>) =
+                t.into_iter().zip(v).filter(|&(x, _)| keep.keep(x)).unzip();
+            hk.insert(*date, (t, v));
+        }
+        let (t_first, t_last) = (
+            orbits.first().map_or(i64::MAX, |o| o.start_tt2000_ns),
+            orbits.last().map_or(i64::MIN, |o| o.end_tt2000_ns),
+        );
+        let eclipses = super::edges::eclipses_in(days, t_first, t_last, cfg)?;
+        Ok(SpanInputs {
+            orbits,
+            extra,
+            candidates,
+            samples,
+            hk,
+            eclipses,
+        })
+    }
+}
+
+/// The model fitted on the orbits `sel` of `inputs` (all of them: the whole span; a
+/// block's: its own and the context), with what went into it: housekeeping of the
+/// days they reach and a day around, the eclipses of those days; in-orbit jumps
+/// placed to a spin, then refitted.
+fn fit_on(
+    job: &InstrumentJob,
+    prior: &CalTable,
+    inputs: &SpanInputs,
+    sel: std::ops::Range<usize>,
+    limit: Option<(i64, i64)>,
+) -> Result<ModelFit, PipelineError> {
     let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
     const DAY_NS: i64 = 86_400_000_000_000;
-    // The partial orbits before the first and after the last perigee get their
-    // dynamic offsets too, so the model (and its jumps) covers the whole archive.
-    let mut all_orbits: Vec<Orbit> = plan.orbits.clone();
-    let extra: Vec<OrbitOffsets> = match given_extra {
-        Some(x) => x.to_vec(),
-        None => partial_orbits(days, plan, limit)?
-            .iter()
-            .filter_map(|o| orbit_offsets(days, prior, o, cfg, None).ok())
-            .map(|run| run.offsets)
-            .collect(),
-    };
-    all_orbits.extend(extra.iter().map(|x| Orbit {
-        number: x.orbit,
-        start_tt2000_ns: x.orbit_start,
-        end_tt2000_ns: x.orbit_end,
-    }));
-    all_orbits.sort_by_key(|o| o.start_tt2000_ns);
-    // Candidate jump times inside orbits: steps of the spin period in the sun pulses,
-    // read an orbit at a time.
-    let mut candidates = Vec::new();
-    for o in &all_orbits {
-        let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
-        let mut sun = Vec::new();
-        for (_, f) in days_in(days, a, b, 0) {
-            sun.extend(read_sun(&f.path)?.into_iter().filter(|&t| t >= a && t < b));
-        }
-        sun.sort_unstable();
-        sun.dedup();
-        candidates.extend(
-            tempmodel::spin::spin_period_steps(
-                &sun,
-                cfg.tempmodel.spin_step_half,
-                cfg.tempmodel.spin_step_min_rel,
-            )
-            .into_iter()
-            .filter(|&t| t > a && t < b),
-        );
-    }
-    let mut samples: Vec<OffsetSample> = offsets
+    let orbits: Vec<Orbit> = inputs.orbits[sel.clone()].to_vec();
+    let numbers: Vec<i64> = orbits.iter().map(|o| o.number).collect();
+    let candidates: Vec<i64> = inputs.candidates[sel].iter().flatten().copied().collect();
+    let samples: Vec<OffsetSample> = inputs
+        .samples
         .iter()
-        .chain(extra.iter())
-        .flat_map(|o| o.rows.iter())
-        .map(|r| OffsetSample {
-            t: r.t_center,
-            t_start: r.t_start,
-            t_end: r.t_end,
-            orbit: r.orbit,
-            o: r.o,
-            sigma: r.sigma,
-            temp: r.temp_sensor,
-            dtdt: r.dtemp_dt,
-            good: r.good,
-            roi: r.roi,
-            bz: f64::NAN,
-        })
+        .filter(|(n, _)| numbers.contains(n))
+        .flat_map(|(_, s)| s.iter().cloned())
         .collect();
-    super::edges::fill_bz(days, prior, &mut samples)?;
-    // Housekeeping of the span (and a day around it for the smoothing windows), one
-    // sample per time: 10 s cadence, small beside the samples.
+    let extra: Vec<OrbitOffsets> = inputs
+        .extra
+        .iter()
+        .filter(|x| numbers.contains(&x.orbit))
+        .cloned()
+        .collect();
+    let (t_first, t_last) = (
+        orbits.first().map_or(i64::MAX, |o| o.start_tt2000_ns),
+        orbits.last().map_or(i64::MIN, |o| o.end_tt2000_ns),
+    );
+    // Housekeeping of the days the orbits reach (and a day around them for the
+    // smoothing windows), one sample per time.
+    let date = |t: i64| Tt2000(t).utc_date().ok();
+    let d0 = date(t_first.max(lim0).saturating_sub(DAY_NS));
+    let d1 = date(t_last.min(lim1).saturating_add(DAY_NS));
     let (mut hk_t, mut hk_v) = (Vec::new(), Vec::new());
-    for (date, f) in days_in(days, lim0, lim1, DAY_NS) {
-        let (t, v) = read_hk(&f.path)?;
-        // As load_span takes them: a neighbour's margin never interleaves a day's own.
-        let keep = AuxFilter::new(days, *date, 600_000_000_000);
-        for (x, y) in t.into_iter().zip(v) {
-            if keep.keep(x) {
-                hk_t.push(x);
-                hk_v.push(y);
-            }
+    for (d, (t, v)) in &inputs.hk {
+        if d0.is_none_or(|x| *d >= x) && d1.is_none_or(|x| *d <= x) {
+            hk_t.extend_from_slice(t);
+            hk_v.extend_from_slice(v);
         }
     }
     let mut idx: Vec<usize> = (0..hk_t.len()).collect();
@@ -706,33 +1426,36 @@ fn fit_model_in(
     let hk_t: Vec<i64> = idx.iter().map(|&i| hk_t[i]).collect();
     let hk_v: Vec<f32> = idx.iter().map(|&i| hk_v[i]).collect();
     drop(idx);
-    let orbits = all_orbits;
-    // Eclipse edges from the ephemeris; in-orbit jumps placed to a spin, then refitted.
-    let (t_first, t_last) = (
-        orbits.first().map_or(i64::MAX, |o| o.start_tt2000_ns),
-        orbits.last().map_or(i64::MIN, |o| o.end_tt2000_ns),
-    );
-    let eclipses = super::edges::eclipses_in(days, t_first, t_last, cfg)?;
-    let mut inputs = tempmodel::FitInputs {
+    // The eclipses of the days the orbits reach and a day around (as
+    // `edges::eclipses_in` reads them).
+    let e0 = date(t_first.saturating_sub(DAY_NS)).map(day_bounds);
+    let e1 = date(t_last.saturating_add(DAY_NS)).map(day_bounds);
+    let eclipses: Vec<crate::shadow::Eclipse> = inputs
+        .eclipses
+        .iter()
+        .filter(|e| e0.is_none_or(|x| e.end >= x.0) && e1.is_none_or(|x| e.start < x.1))
+        .cloned()
+        .collect();
+    let mut fit_inputs = tempmodel::FitInputs {
         candidates: &candidates,
         eclipses: Some(&eclipses),
         placed_jumps: &[],
         tau_s: None,
     };
-    let fit = |inputs: &tempmodel::FitInputs| {
-        tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, inputs, &cfg.tempmodel).map_err(|e| {
+    let fit = |fi: &tempmodel::FitInputs| {
+        tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, fi, &cfg.tempmodel).map_err(|e| {
             PipelineError::TempModel {
                 context: ctx(),
                 source: e,
             }
         })
     };
-    let mut model = fit(&inputs)?;
+    let mut model = fit(&fit_inputs)?;
     let placed = super::edges::place_jumps(days, prior, &model, &orbits, cfg)?;
     if !placed.is_empty() {
-        inputs.placed_jumps = &placed;
-        inputs.tau_s = Some(model.tau_s);
-        model = fit(&inputs)?;
+        fit_inputs.placed_jumps = &placed;
+        fit_inputs.tau_s = Some(model.tau_s);
+        model = fit(&fit_inputs)?;
     }
     Ok(ModelFit {
         model,
@@ -743,4 +1466,103 @@ fn fit_model_in(
         hk_t,
         hk_v,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: i64 = 1_000_000_000;
+
+    /// A block of one day from `start` whose fit is the line a + b·t (nT, t in h).
+    fn block(start: i64, a: [f64; 2], b: f64) -> BlockFit {
+        let end = start + 86_400 * S;
+        let o = |t: i64| {
+            let h = (t - start) as f64 / 3600e9;
+            [a[0] + b * h, a[1] - b * h]
+        };
+        let pt: Vec<i64> = (0..96).map(|i| start + 60 * S + i * 900 * S).collect();
+        BlockFit {
+            span: BlockSpan {
+                first_day: BLOCK_EPOCH,
+                days: 1,
+                start,
+                end,
+                sel: 0..0,
+            },
+            orbit_numbers: vec![],
+            own_orbits: vec![],
+            o: [
+                pt.iter().map(|&t| o(t)[0]).collect(),
+                pt.iter().map(|&t| o(t)[1]).collect(),
+            ],
+            pt,
+            breaks: vec![],
+            break_at: [false, false],
+            at_start: o(start),
+            before_end: o(end - 1),
+            at_end: o(end),
+            jumps: vec![],
+            eclipses: vec![],
+            tau_s: [f64::NAN; 2],
+            coupling: [0.0; 2],
+            coupling_sigma: [0.0; 2],
+        }
+    }
+
+    fn both(l: &BlockFit, r: &BlockFit, cfg: &Config) -> (BlockEdge, BlockPart, BlockPart) {
+        let prior = CalTable {
+            header: vec![],
+            rows: vec![],
+        };
+        let e = join(l, r, &cfg.compress);
+        let ctx = || "test".to_string();
+        let a = compress_block(l, [BlockEdge::Open, e], &[], &prior, cfg, &ctx).unwrap();
+        let b = compress_block(r, [e, BlockEdge::Open], &[], &prior, cfg, &ctx).unwrap();
+        (e, a, b)
+    }
+
+    /// Fits 6 pT apart at the boundary meet on their mean; 30 pT apart (or with a
+    /// break there) the table steps, each side on its own fit.
+    #[test]
+    fn blocks_pin_or_step_at_their_edge() {
+        let cfg = Config::default();
+        let l = block(0, [1.0, -1.0], 0.01);
+        let tb = l.span.end;
+        let near = block(tb, [1.24 + 0.006, -1.24], -0.02);
+        let (e, a, b) = both(&l, &near, &cfg);
+        let BlockEdge::Pinned { o, seam_nt } = e else {
+            panic!("{e:?}");
+        };
+        assert!((seam_nt - 0.006).abs() < 1e-9, "{seam_nt}");
+        assert_eq!(*a.knots.last().unwrap(), Knot { t: tb, o });
+        assert_eq!(a.knots.last(), b.knots.first());
+        assert!(a.max_dev <= cfg.compress.tolerance_nt && b.max_dev <= cfg.compress.tolerance_nt);
+        assert!(
+            (a.max_dev - 0.003).abs() < 1e-6,
+            "{}: the pin's half seam",
+            a.max_dev
+        );
+
+        let far = block(tb, [1.24 + 0.03, -1.24], -0.02);
+        let (e, a, b) = both(&l, &far, &cfg);
+        assert!(matches!(e, BlockEdge::Step { seam_nt } if (seam_nt - 0.03).abs() < 1e-9));
+        let (x, y) = (a.knots.last().unwrap(), b.knots[0]);
+        assert_eq!((x.t, y.t), (tb - 1, tb));
+        assert!((x.o[0] - l.before_end[0]).abs() <= cfg.compress.tolerance_nt);
+        assert!((y.o[0] - far.at_start[0]).abs() <= cfg.compress.tolerance_nt);
+        assert!(y.o[0] - x.o[0] > 0.01, "the step is kept");
+
+        let mut jump = block(tb, [1.24 + 0.006, -1.24], -0.02);
+        jump.break_at[0] = true;
+        let (e, a, b) = both(&l, &jump, &cfg);
+        assert!(matches!(e, BlockEdge::Step { .. }));
+        assert_eq!((a.knots.last().unwrap().t, b.knots[0].t), (tb - 1, tb));
+
+        // Days missing between two blocks: each ends at its own last point.
+        let apart = block(tb + 86_400 * S, [1.0, -1.0], 0.0);
+        let (e, a, _) = both(&l, &apart, &cfg);
+        assert_eq!(e, BlockEdge::Open);
+        assert_eq!(a.knots.last().unwrap().t, *l.pt.last().unwrap());
+    }
 }

@@ -539,6 +539,19 @@ pub fn fit_with_candidates(
     fit_with(samples, hk_t, hk_temp, orbits, &inputs, cfg)
 }
 
+/// [`TempModel::dtheta_correction_deg`] for a coupling κ found elsewhere (a block of
+/// the final table keeps κ, not its model).
+pub fn dtheta_correction_deg(coupling: [f64; 2], g: [f64; 2]) -> [f64; 2] {
+    let f = |k: f64, g: f64| {
+        if k == 0.0 || g.is_nan() || g <= 0.0 {
+            0.0
+        } else {
+            (k / g).clamp(-1.0, 1.0).asin().to_degrees()
+        }
+    };
+    [f(coupling[0], g[0]), f(coupling[1], g[1])]
+}
+
 /// The chain's fit: [`fit_with`], then, with [`TempModelConfig::residual_steps`], once
 /// more with the candidates that the residuals' steps add (those not already within
 /// the placement window of a given candidate or a placed jump, nor within an hour of
@@ -1380,14 +1393,7 @@ impl TempModel {
     /// What to add to the prior's dTheta_1, dTheta_2 (degrees) so that the spin-axis
     /// field no longer leaks into the spin-plane sensors, for their gains `g`.
     pub fn dtheta_correction_deg(&self, g: [f64; 2]) -> [f64; 2] {
-        let f = |k: f64, g: f64| {
-            if k == 0.0 || g.is_nan() || g <= 0.0 {
-                0.0
-            } else {
-                (k / g).clamp(-1.0, 1.0).asin().to_degrees()
-            }
-        };
-        [f(self.coupling[0], g[0]), f(self.coupling[1], g[1])]
+        dtheta_correction_deg(self.coupling, g)
     }
 
     /// Times where o(t) may kink besides T_S's housekeeping samples: the edges of the

@@ -189,3 +189,24 @@ pub fn run_chain_at(root: PathBuf, tag: &str) -> Chain {
         truth,
     }
 }
+
+/// The block models of the chain's final table (refitted: the tables stage keeps
+/// none; the fit is deterministic).
+pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables_instrument::BlockModels {
+    use fgmcal::types::{Instrument, Spacecraft};
+    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+    let job = fgmcal::pipeline::InstrumentJob::new(&c.archive, sc, inst, &c.out, &c.cfg);
+    let opts = fgmcal::pipeline::tables_instrument::TablesOptions {
+        limit: None,
+        progress: &|_, _| {},
+        extra: None,
+    };
+    fgmcal::pipeline::tables_instrument::fit_blocks(
+        &job,
+        &c.off.plan,
+        &c.off.orbits,
+        &c.off.prior,
+        &opts,
+    )
+    .unwrap()
+}
