@@ -47,12 +47,15 @@ impl<'a> InstrumentJob<'a> {
 }
 
 // What the figures (and other readers of an output tree) use of the chain: the
-// orbits, the stored offsets and tables, and the model refit. The rest is internal
+// orbits, the stored offsets and tables, and the model refit (the final table's block
+// models). The rest is internal
 // (docs/architecture.md, allowed imports).
 pub use plan::plan_orbits;
 pub use products_day::calibrate_input;
 pub use products_instrument::{latest_table, read_offsets};
-pub use tables_instrument::{fit_model, ModelFit};
+pub use tables_instrument::{
+    fit_blocks, fit_model, BlockModel, BlockModels, ModelFit, TablesOptions,
+};
 
 use crate::calibrate::CalibrateConfig;
 use crate::io::dataset::{Format, WriteOptions};

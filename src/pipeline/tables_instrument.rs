@@ -1084,9 +1084,14 @@ impl BlockModels {
         self.0.partition_point(|b| b.start <= t).saturating_sub(1)
     }
 
+    /// The block in force at `t`.
+    pub fn block_at(&self, t: i64) -> Option<&BlockModel> {
+        self.0.get(self.owner(t))
+    }
+
     /// The model in force at `t`.
     pub fn at(&self, t: i64) -> Option<&tempmodel::TempModel> {
-        self.0.get(self.owner(t)).map(|b| &b.fit.model)
+        self.block_at(t).map(|b| &b.fit.model)
     }
 
     fn eval_with(

@@ -1,12 +1,13 @@
 //! What the figures read: the products of one instrument on disk, the L1
-//! housekeeping and ephemeris, the refitted temperature model and the simulator
-//! truth where given.
+//! housekeeping and ephemeris, the refitted temperature models of the final table's
+//! blocks and the simulator truth where given.
 
 use super::{PlotError, PlotRequest};
 use crate::io::calstore::StoredTable;
-use crate::l1::{read_hk, read_prior, read_state, DayFile};
+use crate::l1::{read_epoch_range, read_hk, read_prior, read_state, DayFile};
 use crate::pipeline::{
-    fit_model, latest_table, plan_orbits, read_offsets, Config, InstrumentJob, ModelFit,
+    fit_blocks, latest_table, plan_orbits, read_offsets, BlockModels, Config, InstrumentJob,
+    ModelFit, TablesOptions,
 };
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
 use crate::table::TableEval;
@@ -80,14 +81,25 @@ impl<'a> InstData<'a> {
             });
         let prelim = latest_table(req.products, sc, inst, "preliminary")?;
         let final_table = latest_table(req.products, sc, inst, "final")?;
-        // The temperature model's parameters as the final table records them.
-        if let Some(tm) = final_table
+        // The temperature model's parameters and the blocks as the final table records
+        // them.
+        let recorded = final_table
             .as_ref()
             .and_then(|t| t.table.header_value("parameters"))
-            .and_then(|p| serde_json::from_str::<serde_json::Value>(p).ok())
-            .and_then(|v| serde_json::from_value(v.get("tempmodel")?.clone()).ok())
-        {
-            cfg.tempmodel = tm;
+            .and_then(|p| serde_json::from_str::<serde_json::Value>(p).ok());
+        if let Some(v) = &recorded {
+            if let Some(tm) = v
+                .get("tempmodel")
+                .and_then(|x| serde_json::from_value(x.clone()).ok())
+            {
+                cfg.tempmodel = tm;
+            }
+            if let Some(tb) = v
+                .get("tables")
+                .and_then(|x| serde_json::from_value(x.clone()).ok())
+            {
+                cfg.tables = tb;
+            }
         }
         let (mut ht, mut hv) = (Vec::new(), Vec::new());
         let (mut st, mut sp) = (Vec::new(), Vec::new());
@@ -161,13 +173,13 @@ impl<'a> InstData<'a> {
             .flat_map(|x| x.rows.iter())
     }
 
-    /// Refit the temperature model as the tables stage does, and how far its o(t)
-    /// lies from the final table on disk (nT; NaN without a final table).
+    /// Refit the models of the final table's blocks as the tables stage does, and how
+    /// far their o(t) lies from the final table on disk (nT; NaN without a final table).
     pub fn fit(
         &self,
         archive: &crate::l1::Archive,
         products: &std::path::Path,
-    ) -> Result<(ModelFit, f64), PlotError> {
+    ) -> Result<(BlockModels, f64), PlotError> {
         let prior_file = archive.priors.get(&(self.sc, self.inst)).ok_or_else(|| {
             PlotError::NoData(format!(
                 "no prior calibration for {} {}",
@@ -191,12 +203,33 @@ impl<'a> InstData<'a> {
             out: products,
             cfg: &self.cfg,
         };
-        let fit = fit_model(&job, &plan, &offs, &prior)?;
+        let opts = TablesOptions {
+            limit: None,
+            progress: &|_, _| {},
+            extra: None,
+        };
+        let models = fit_blocks(&job, &plan, &offs, &prior, &opts)?;
         let dev = match &self.final_table {
-            Some(t) => table_deviation(t, &fit),
+            Some(t) => table_deviation(t, &models, self.days)?,
             None => f64::NAN,
         };
-        Ok((fit, dev))
+        Ok((models, dev))
+    }
+
+    /// The block model the final table was made from at the middle of `orbits` (the
+    /// first block's if those orbits have no products).
+    pub fn model_for<'m>(
+        &self,
+        models: &'m BlockModels,
+        orbits: &[i64],
+    ) -> Result<&'m ModelFit, PlotError> {
+        let mid = orbits.get(orbits.len() / 2).copied();
+        let (a, b) = self.span_of(&mid.into_iter().collect::<Vec<_>>());
+        let t = if a <= b { a / 2 + b / 2 } else { i64::MIN };
+        models
+            .block_at(t)
+            .map(|m| &m.fit)
+            .ok_or_else(|| PlotError::NoData(format!("{} {}: no fitted block", self.sc, self.inst)))
     }
 
     /// A note when the refitted model is not the one the final table was made from.
@@ -206,11 +239,11 @@ impl<'a> InstData<'a> {
         &self,
         archive: &crate::l1::Archive,
         products: &std::path::Path,
-    ) -> Result<(ModelFit, Vec<String>), PlotError> {
-        let (fit, dev) = self.fit(archive, products)?;
+    ) -> Result<(BlockModels, Vec<String>), PlotError> {
+        let (models, dev) = self.fit(archive, products)?;
         let mut notes = self.notes.clone();
         self.check_fit(dev, &mut notes);
-        Ok((fit, notes))
+        Ok((models, notes))
     }
 
     pub fn check_fit(&self, dev: f64, notes: &mut Vec<String>) {
@@ -242,19 +275,31 @@ impl<'a> InstData<'a> {
     }
 }
 
-/// Largest |final table − model| over the low-range samples, nT.
-fn table_deviation(t: &StoredTable, fit: &ModelFit) -> f64 {
+/// Largest |final table − model| over the low-range samples, nT (each sample against
+/// its block's model).
+fn table_deviation(
+    t: &StoredTable,
+    models: &BlockModels,
+    days: &BTreeMap<NaiveDate, DayFile>,
+) -> Result<f64, PlotError> {
     let Ok(eval) = TableEval::new(&t.table) else {
-        return f64::NAN;
+        return Ok(f64::NAN);
     };
-    let [o1, o2] = fit.model.eval(&fit.epoch);
+    let mut epoch = Vec::new();
+    for f in days.values() {
+        let (e, r) = read_epoch_range(&f.path).map_err(crate::pipeline::PipelineError::from)?;
+        epoch.extend(e.into_iter().zip(r).filter(|x| x.1 == 0).map(|x| x.0));
+    }
+    epoch.sort_unstable();
+    epoch.dedup();
+    let [o1, o2] = models.eval(&epoch);
     let mut m: f64 = 0.0;
-    for (k, &x) in fit.epoch.iter().enumerate() {
+    for (k, &x) in epoch.iter().enumerate() {
         if let (Some(c), true) = (eval.at(FieldRange::Low, Tt2000(x)), o1[k].is_finite()) {
             m = m.max((c.o[0] - o1[k]).abs()).max((c.o[1] - o2[k]).abs());
         }
     }
-    m
+    Ok(m)
 }
 
 /// Runs of `mask` as [start, end) spans, split at gaps longer than `max_gap`.

@@ -15,23 +15,31 @@ const SPAN_MIN: f64 = 60.0;
 
 pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Edges;
-    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
-    let m = &fit.model;
-    let th = m.config.thermal.dtdt_threshold;
-    let ecl: Vec<_> = m.eclipses.iter().filter(|e| e.thermal).collect();
+    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
+    let th = d.cfg.tempmodel.thermal.dtdt_threshold;
+    // Each thermal eclipse from the block whose days hold it, with that block's T_S.
+    let ecl: Vec<_> = models
+        .in_force()
+        .into_iter()
+        .flat_map(|(lo, hi, m)| {
+            m.eclipses
+                .iter()
+                .filter(move |e| e.thermal && e.shadow.start >= lo && e.shadow.start < hi)
+                .map(move |e| (e, &m.smoothed))
+        })
+        .collect();
     if ecl.is_empty() {
         return Err(PlotError::NoData(format!(
             "{} {}: no eclipse drives the model",
             d.sc, d.inst
         )));
     }
-    let sm = &m.smoothed;
     // Per side: curves (minutes from the edge, dT/dt in 1e-4 °C/s), the stretch edge,
     // the penumbra span.
     type Side = (Vec<(f64, f64)>, Option<f64>, (f64, f64));
     let mut sides: [Vec<Side>; 2] = [vec![], vec![]];
     let mut lags: [Vec<f64>; 2] = [vec![], vec![]];
-    for e in &ecl {
+    for &(e, sm) in &ecl {
         let s = &e.shadow;
         let (u0, u1) = s
             .umbra

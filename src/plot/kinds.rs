@@ -422,13 +422,14 @@ fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 
 
 pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Temperature;
-    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
-    let m = &fit.model;
+    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
-    let w = window_for(&fit, &sel)
+    let fit = d.model_for(&models, &sel)?;
+    let m = &fit.model;
+    let w = window_for(fit, &sel)
         .ok_or_else(|| PlotError::NoData("no fitted window for these orbits".into()))?;
     let block: Vec<i64> = (w.first_orbit..=w.last_orbit).collect();
-    let rows: Vec<&IntervalRow> = window_rows(d, &fit, w)
+    let rows: Vec<&IntervalRow> = window_rows(d, fit, w)
         .into_iter()
         .filter(|r| usable(r))
         .collect();
@@ -549,7 +550,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
                 .find(|&t| t > j.t)
                 .unwrap_or(i64::MAX);
             let t_after = (j.t + DAY_NS as i64).min(next_jump);
-            let all: Vec<&IntervalRow> = window_rows(d, &fit, wj)
+            let all: Vec<&IntervalRow> = window_rows(d, fit, wj)
                 .into_iter()
                 .chain(d.offsets.iter().flat_map(|o| o.rows.iter()))
                 .filter(|r| usable(r))
@@ -660,13 +661,14 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
             if has {
                 let r = (|| -> Result<_, PlotError> {
                     let d = InstData::load(req, sc, inst)?;
-                    let (fit, dev) = d.fit(req.archive, req.products)?;
+                    let (models, dev) = d.fit(req.archive, req.products)?;
                     d.check_fit(dev, &mut notes);
                     let sel = d.orbit_numbers(req.orbits.as_deref())?;
-                    let w = window_for(&fit, &sel)
+                    let fit = d.model_for(&models, &sel)?;
+                    let w = window_for(fit, &sel)
                         .ok_or_else(|| PlotError::NoData("no fitted window".into()))?
                         .clone();
-                    let rows: Vec<IntervalRow> = window_rows(&d, &fit, &w)
+                    let rows: Vec<IntervalRow> = window_rows(&d, fit, &w)
                         .into_iter()
                         .filter(|r| usable(r))
                         .cloned()
@@ -811,14 +813,15 @@ fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Epoch;
-    let (fit, notes) = d.fit_with_notes(req.archive, req.products)?;
-    let m = &fit.model;
+    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
+    let fit = d.model_for(&models, &sel)?;
+    let m = &fit.model;
     // 7 orbits: those asked for, or the window around the middle one.
     let block: Vec<i64> = match &req.orbits {
         Some(_) if sel.len() > 1 => sel.clone(),
         _ => {
-            let w = window_for(&fit, &sel)
+            let w = window_for(fit, &sel)
                 .ok_or_else(|| PlotError::NoData("no fitted window".into()))?;
             d.orbit_numbers(Some(&(w.first_orbit..=w.last_orbit).collect::<Vec<_>>()))?
         }

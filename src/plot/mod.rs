@@ -1,8 +1,9 @@
 //! Diagnostic figures (PNG) drawn from the products on disk: the dynamic-offset
 //! products, the calibration tables, L2pre/L2 and the L1 housekeeping
 //! (`docs/figures.md`). Where a figure needs the fitted temperature model it is
-//! refitted with the pipeline's own function (`pipeline::tables_instrument::fit_model`)
-//! and the parameters recorded in the products, never recomputed another way.
+//! refitted with the pipeline's own function (`pipeline::fit_blocks`, the models of the
+//! final table's blocks) and the parameters recorded in the products, never recomputed
+//! another way.
 
 pub mod data;
 mod draw;
