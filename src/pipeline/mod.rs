@@ -51,12 +51,15 @@ impl<'a> InstrumentJob<'a> {
 }
 
 // What the figures (and other readers of an output tree) use of the chain: the
-// orbits, the stored offsets and tables, and the model refit. The rest is internal
+// orbits, the stored offsets and tables, and the model refit (the final table's block
+// models). The rest is internal
 // (docs/architecture.md, allowed imports).
 pub use plan::plan_orbits;
 pub use products_day::calibrate_input;
 pub use products_instrument::{latest_table, read_offsets};
-pub use tables_instrument::{fit_model, ModelFit};
+pub use tables_instrument::{
+    fit_blocks, fit_model, BlockModel, BlockModels, ModelFit, TablesOptions,
+};
 
 use crate::calibrate::CalibrateConfig;
 use crate::io::dataset::{Format, WriteOptions};
@@ -72,6 +75,7 @@ use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
+use tables_instrument::TablesConfig;
 
 /// Every parameter that can change a number. Recorded in each product's provenance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -83,6 +87,8 @@ pub struct Config {
     pub estimator: EstimatorConfig,
     pub tempmodel: TempModelConfig,
     pub compress: CompressConfig,
+    /// The final table's blocks of days.
+    pub tables: TablesConfig,
     pub prelim: PrelimConfig,
     pub calibrate: CalibrateConfig,
     pub products: ProductsConfig,
@@ -136,6 +142,7 @@ impl Default for Config {
             estimator: EstimatorConfig::default(),
             tempmodel: TempModelConfig::default(),
             compress: CompressConfig::default(),
+            tables: TablesConfig::default(),
             prelim: PrelimConfig::default(),
             calibrate: CalibrateConfig::default(),
             products: ProductsConfig::default(),
