@@ -167,6 +167,17 @@ fn new_l1_day_rewrites_its_influence_span_only() {
         days_of(&written, "l2pre"),
         BTreeSet::from(["20160701".to_string(), "20160702".to_string()])
     );
+    // The final table comes in blocks of 2 days (2016-06-30 + 2k), each fitted on its
+    // orbits and 3 more on each side and pinned to its neighbours at the edges: the
+    // orbits of 1 July reach the blocks up to 4–5 July, and the pin the next block's
+    // first rows. L2 of 7–9 July keeps its files.
+    let l2 = days_of(&written, "l2");
+    for d in ["20160701", "20160702", "20160703", "20160704", "20160705"] {
+        assert!(l2.contains(d), "{d} not rewritten: {l2:?}");
+    }
+    for d in ["20160707", "20160708", "20160709"] {
+        assert!(!l2.contains(d), "{d} rewritten: {l2:?}");
+    }
     // One dynamic-offsets product, the next version of the first whole orbit's.
     let off: Vec<&String> = written.iter().filter(|p| p.contains("_offsets_")).collect();
     assert_eq!(off.len(), 1, "{off:?}");
