@@ -29,6 +29,15 @@ impl CalParams {
         o: [0.0; 3],
     };
 
+    /// The 12 values in the contract's column order: G1 G2 G3 dTheta1 dTheta2 dPhi1
+    /// dPhi2 U3a U3b O1 O2 O3 (the table CSV's columns).
+    pub fn columns(&self) -> [f64; 12] {
+        let (g, t, f, u, o) = (self.g, self.dtheta, self.dphi, self.u3, self.o);
+        [
+            g[0], g[1], g[2], t[0], t[1], f[0], f[1], u[0], u[1], o[0], o[1], o[2],
+        ]
+    }
+
     /// The sensor matrix M (maps B_OMB to the non-orthogonal 1-2-3 readings).
     pub fn matrix(&self) -> Mat3 {
         let row = |g: f64, theta_deg: f64, phi_deg: f64| {

@@ -88,7 +88,14 @@ fn new_table_version_makes_exactly_its_products_stale() {
     }
     // Through the command line too (JSON, the catalogue's view), the same list.
     let o = spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
-        .args(["stale", "--from-catalogue", "--json", "--format", "nc", "--out"])
+        .args([
+            "stale",
+            "--from-catalogue",
+            "--json",
+            "--format",
+            "nc",
+            "--out",
+        ])
         .arg(&t.out)
         .output()
         .unwrap();

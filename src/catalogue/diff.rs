@@ -210,21 +210,7 @@ pub struct DayOffsets {
 
 /// The 12 parameter columns of a row, in the contract's order.
 fn columns(r: &CalRow) -> [f64; 12] {
-    let p = &r.params;
-    [
-        p.g[0],
-        p.g[1],
-        p.g[2],
-        p.dtheta[0],
-        p.dtheta[1],
-        p.dphi[0],
-        p.dphi[1],
-        p.u3[0],
-        p.u3[1],
-        p.o[0],
-        p.o[1],
-        p.o[2],
-    ]
+    r.params.columns()
 }
 
 fn row_ref(r: &CalRow) -> RowRef {

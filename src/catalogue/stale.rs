@@ -42,6 +42,13 @@ pub struct StaleReport {
 }
 
 /// Leaf paths where two JSON values differ (at most `max`).
+/// Leaf paths where two JSON values differ (at most `max`).
+pub fn json_diff(a: &serde_json::Value, b: &serde_json::Value, max: usize) -> Vec<String> {
+    let mut out = Vec::new();
+    diff(a, b, "", &mut out, max);
+    out
+}
+
 fn diff(a: &serde_json::Value, b: &serde_json::Value, at: &str, out: &mut Vec<String>, max: usize) {
     use serde_json::Value::Object;
     if out.len() >= max || a == b {

@@ -310,20 +310,7 @@ pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {
         for row in table.rows_of(r) {
             let p = &row.params;
             let _ = write!(s, "{},{}", row.valid_from.format_utc()?, r.as_str());
-            for x in [
-                p.g[0],
-                p.g[1],
-                p.g[2],
-                p.dtheta[0],
-                p.dtheta[1],
-                p.dphi[0],
-                p.dphi[1],
-                p.u3[0],
-                p.u3[1],
-                p.o[0],
-                p.o[1],
-                p.o[2],
-            ] {
+            for x in p.columns() {
                 let _ = write!(s, ",{x}");
             }
             s.push('\n');

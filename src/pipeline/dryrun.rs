@@ -137,45 +137,7 @@ pub fn pending_ref(out: &Path, path: &Path, data_version: &str) -> InputRef {
     }
 }
 
-/// Leaf paths where two JSON values differ (at most `max`).
-pub fn json_diff(a: &serde_json::Value, b: &serde_json::Value, max: usize) -> Vec<String> {
-    fn walk(
-        a: &serde_json::Value,
-        b: &serde_json::Value,
-        at: &str,
-        out: &mut Vec<String>,
-        max: usize,
-    ) {
-        use serde_json::Value::Object;
-        if out.len() >= max || a == b {
-            return;
-        }
-        match (a, b) {
-            (Object(x), Object(y)) => {
-                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
-                for k in keys {
-                    let n = if at.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{at}.{k}")
-                    };
-                    match (x.get(k), y.get(k)) {
-                        (Some(p), Some(q)) => walk(p, q, &n, out, max),
-                        _ => out.push(n),
-                    }
-                }
-            }
-            _ => out.push(if at.is_empty() {
-                "(all)".into()
-            } else {
-                at.to_string()
-            }),
-        }
-    }
-    let mut out = Vec::new();
-    walk(a, b, "", &mut out, max);
-    out
-}
+pub use crate::catalogue::stale::json_diff;
 
 /// What differs between the inputs a file recorded and those of this run.
 pub fn input_reasons(old: &[InputRef], new: &[InputRef]) -> Vec<String> {

@@ -48,6 +48,25 @@ pub struct DayProduct {
     pub record: Record,
 }
 
+impl DayProduct {
+    /// A day's product that this run does not write: up to date (skipped), or
+    /// planned by a dry run.
+    fn unwritten(date: NaiveDate, plan: &LevelPlan, record: Record) -> DayProduct {
+        DayProduct {
+            date,
+            files: plan.targets.clone(),
+            skipped: plan.up_to_date.is_some(),
+            samples: 0,
+            flagged: 0,
+            read: 0,
+            dropped_outside: 0,
+            flags: Default::default(),
+            warnings: vec![],
+            record,
+        }
+    }
+}
+
 /// Interpolate a series linearly onto `t` (NaN outside or across a gap > max_gap).
 fn interp(ts: &[i64], v: &[f32], t: &[i64], max_gap: i64) -> Vec<f32> {
     let mut k = 0usize;
@@ -322,17 +341,10 @@ pub fn day_products(
                         dry.add(out, &path, p.id.level.as_str(), p.reasons.clone());
                     }
                 }
-                Some(DayProduct {
+                Some(DayProduct::unwritten(
                     date,
-                    files: p.targets.clone(),
-                    skipped: p.up_to_date.is_some(),
-                    samples: 0,
-                    flagged: 0,
-                    read: 0,
-                    dropped_outside: 0,
-                    flags: Default::default(),
-                    warnings: vec![],
-                    record: p.up_to_date.clone().unwrap_or_else(|| Record {
+                    p,
+                    p.up_to_date.clone().unwrap_or_else(|| Record {
                         schema: provenance::RECORD_SCHEMA.into(),
                         software: software.clone(),
                         parameters: parameters.clone(),
@@ -343,25 +355,16 @@ pub fn day_products(
                         generation_time: String::new(),
                         data_sha256: String::new(),
                     }),
-                })
+                ))
             })
             .collect());
     }
     let mut result: Vec<Option<DayProduct>> = plans
         .iter()
         .map(|p| {
-            p.up_to_date.as_ref().map(|r| DayProduct {
-                date,
-                files: p.targets.clone(),
-                skipped: true,
-                samples: 0,
-                flagged: 0,
-                read: 0,
-                dropped_outside: 0,
-                flags: Default::default(),
-                warnings: vec![],
-                record: r.clone(),
-            })
+            p.up_to_date
+                .as_ref()
+                .map(|r| DayProduct::unwritten(date, p, r.clone()))
         })
         .collect();
     let todo: Vec<usize> = (0..plans.len())
