@@ -9,14 +9,19 @@ BIN=$(realpath "$1"); DAYS=${2:-28}
 PY=${BENCH_PYTHON:-python3}
 CACHE=${BENCH_CACHE:-$HOME/.cache/fgmcal/bench}/incr-$DAYS
 WORK=${BENCH_WORK:-build/bench-incremental}
-T="/usr/bin/time -f %e"
+# Wall seconds of a command (its output to $1.log, its stderr to $1.err).
+timed() {
+  local tag=$1; shift
+  /usr/bin/time -f %e -o "$WORK/$tag.time" "$@" > "$WORK/$tag.log" 2> "$WORK/$tag.err"
+  cat "$WORK/$tag.time"
+}
 if [ ! -d "$CACHE/sim/l1" ]; then
   rm -rf "$CACHE"; mkdir -p "$CACHE"
   "$BIN" simulate --out "$CACHE/sim" --days "$DAYS" --spacecraft mms1 --instruments afg --realism hard > /dev/null
 fi
 rm -rf "$WORK"; mkdir -p "$WORK"
 cp -r "$CACHE/sim/l1" "$WORK/l1"
-full=$( { $T "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out" > "$WORK/full.log"; } 2>&1 )
+full=$(timed full "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out")
 day=$(ls "$WORK"/l1/mms1/afg/srvy/l1/*/*/*.nc | sort | sed -n "$((DAYS / 2))p")
 "$PY" - "$day" <<'PY'
 import sys, shutil, netCDF4
@@ -26,11 +31,10 @@ with netCDF4.Dataset(dst, 'a') as d:
     m = abs(x) < 1e30; m[:, 2] = False; x[m] += 0.05; v[:] = x
     d.setncattr('data_version', '1.0.1')
 PY
-stale=$( { $T "$BIN" stale --l1 "$WORK/l1" --out "$WORK/out" --cost > "$WORK/stale.txt"; } 2>&1 )
-upd=$( { $T "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out" > "$WORK/update.log"; } 2>&1 )
-products=$(find "$WORK/out" -path "$WORK/out/superseded" -prune -o -name "*_srvy_l2*" -type f -print | wc -l)
+stale=$(timed stale "$BIN" stale --l1 "$WORK/l1" --out "$WORK/out" --cost)
+upd=$(timed update "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out")
 echo "archive: $DAYS days, one instrument; changed: $(basename "$day")"
 echo "full reprocess: ${full} s, $(grep -o '[0-9]* products written' "$WORK/full.log")"
-echo "stale (the plan): ${stale} s; $(tail -2 "$WORK/stale.txt" | head -1)"
+echo "stale (the plan): ${stale} s; $(tail -2 "$WORK/stale.log" | head -1)"
 echo "update run: ${upd} s, $(grep -o '[0-9]* products written, [0-9]* skipped' "$WORK/update.log")"
 "$PY" -c "print(f'update / full: {float(\"$upd\") / float(\"$full\"):.2f}')"

@@ -945,11 +945,17 @@ fn damaged_outputs() {
             );
             let r = reprocess_fmt(&root, &out, "nc,cdf").unwrap();
             ok(&r, 2, &what);
+            // A version is never rewritten: the day's next version holds the data, and
+            // the damaged file moved to superseded/.
+            let q = prod(level, date, ext);
+            assert_ne!(q, p, "{what}: rewritten under its old name");
+            let rel = p.strip_prefix(&out).unwrap();
+            assert!(out.join("superseded").join(rel).is_file(), "{what}");
             let b = &fx.baseline[&(level.to_string(), date.to_string())];
             let again = if ext == "cdf" {
-                cdf_hash(&p)
+                cdf_hash(&q)
             } else {
-                h5(|| read_prod(&p)).record.data_sha256
+                h5(|| read_prod(&q)).record.data_sha256
             };
             assert_eq!(again, b.record.data_sha256, "{what}: rewritten data");
             n += 1;

@@ -95,7 +95,12 @@ impl CommitHook for Hook {
             n == 0
         };
         let entry = if missing {
-            Some(read_entry(from, b.clone()).map_err(to_io)?)
+            match read_entry(from, b.clone()) {
+                Ok(e) => Some(e),
+                // A damaged file (cut short, no record) was never a product of the
+                // catalogue: it moves to superseded/ unregistered, as reconcile left it.
+                Err(_) => return rename(),
+            }
         } else {
             None
         };
