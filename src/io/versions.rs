@@ -119,9 +119,9 @@ impl Slot {
 /// The next free version X.Y.Z for format `x` and table version `y` among the
 /// versions of every slot in `slots` (the formats of one product share versions):
 /// Z one above the highest written with the same X and Y, or 0.
-pub fn next_version(slots: &[Slot], x: u32, y: u32) -> Version {
+pub fn next_version<'a>(slots: impl IntoIterator<Item = &'a Slot>, x: u32, y: u32) -> Version {
     let z = slots
-        .iter()
+        .into_iter()
         .flat_map(|s| s.all())
         .filter(|v| v.0 == x && v.1 == y)
         .map(|v| v.2 + 1)
@@ -158,6 +158,6 @@ mod tests {
         assert_eq!(s.live().len(), 1);
         std::fs::remove_file(s.path(Version(1, 0, 1))).unwrap();
         // v1.0.0 is only superseded now, and still counts.
-        assert_eq!(next_version(&[s], 1, 0), Version(1, 0, 1));
+        assert_eq!(next_version([&s], 1, 0), Version(1, 0, 1));
     }
 }

@@ -4,6 +4,7 @@
 //! with the reasons, so the list is the run's own decision, not a prediction.
 
 use super::{InstrumentJob, PipelineError};
+use crate::catalogue::stale::json_diff;
 use crate::io::calstore::{self, StoredTable};
 use crate::provenance::{InputRef, Record};
 use crate::table::CalTable;
@@ -137,15 +138,14 @@ pub fn pending_ref(out: &Path, path: &Path, data_version: &str) -> InputRef {
     }
 }
 
-pub use crate::catalogue::stale::json_diff;
-
-/// What differs between the inputs a file recorded and those of this run.
+/// What differs between the inputs a file recorded and those of this run (every
+/// difference named; the lists equal exactly when this is empty).
 pub fn input_reasons(old: &[InputRef], new: &[InputRef]) -> Vec<String> {
     let mut r = Vec::new();
     for n in new {
         match old.iter().find(|o| o.path == n.path) {
             None => r.push(format!("input {} is new", n.path)),
-            Some(o) if o.sha256 != n.sha256 => r.push(format!("input {} changed", n.path)),
+            Some(o) if o != n => r.push(format!("input {} changed", n.path)),
             Some(_) => {}
         }
     }
@@ -153,6 +153,9 @@ pub fn input_reasons(old: &[InputRef], new: &[InputRef]) -> Vec<String> {
         if !new.iter().any(|n| n.path == o.path) {
             r.push(format!("input {} is no longer read", o.path));
         }
+    }
+    if r.is_empty() && old != new {
+        r.push("the inputs are recorded in another order".into());
     }
     r
 }
@@ -168,38 +171,64 @@ pub struct ProductKey<'a> {
     pub table_version: String,
 }
 
-/// Why a product whose newest live version recorded `old` is made again.
-pub fn product_reasons(old: Option<&Record>, new: &ProductKey) -> Vec<String> {
-    let Some(old) = old else {
-        return vec!["no product of this day yet".into()];
-    };
-    let mut r = input_reasons(&old.inputs, new.inputs);
-    match old.tables.first() {
-        Some(t) if t.rows_sha256.as_deref() == Some(new.rows_sha256) => {}
-        Some(t) => r.push(format!(
-            "the table rows for the day changed ({} v{} to v{})",
-            t.kind, t.version, new.table_version
-        )),
-        None => r.push("no table recorded".into()),
+impl ProductKey<'_> {
+    /// How a product that recorded `old` differs from one of this run; empty: it is
+    /// up to date (the one test `reprocess` and its dry run both use).
+    pub fn differences(&self, old: &Record) -> Vec<String> {
+        let mut r = input_reasons(&old.inputs, self.inputs);
+        match old.tables.first() {
+            Some(t) if t.rows_sha256.as_deref() == Some(self.rows_sha256) => {}
+            Some(t) => r.push(format!(
+                "the table rows for the day changed ({} v{} to v{})",
+                t.kind, t.version, self.table_version
+            )),
+            None => r.push("no table recorded".into()),
+        }
+        if old.parameters != *self.parameters {
+            r.push(format!(
+                "parameters differ at {}",
+                json_diff(&old.parameters, self.parameters, 6).join(", ")
+            ));
+        }
+        let sw = self.software;
+        if old.software.version != sw.version || old.software.revision != sw.revision {
+            r.push(format!(
+                "software {} ({}) to {} ({})",
+                old.software.version, old.software.revision, sw.version, sw.revision
+            ));
+        }
+        if old.orbits != self.orbits {
+            r.push(format!("orbits {:?} to {:?}", old.orbits, self.orbits));
+        }
+        r
     }
-    if old.parameters != *new.parameters {
-        r.push(format!(
-            "parameters differ at {}",
-            json_diff(&old.parameters, new.parameters, 6).join(", ")
-        ));
+
+    /// Why a product whose newest live version recorded `old` is made again.
+    pub fn reasons(&self, old: Option<&Record>) -> Vec<String> {
+        let Some(old) = old else {
+            return vec!["no product of this day yet".into()];
+        };
+        let r = self.differences(old);
+        if r.is_empty() {
+            return vec!["the newest version's files are damaged or disagree".into()];
+        }
+        r
     }
-    let sw = new.software;
-    if old.software.version != sw.version || old.software.revision != sw.revision {
-        r.push(format!(
-            "software {} ({}) to {} ({})",
-            old.software.version, old.software.revision, sw.version, sw.revision
-        ));
-    }
-    if old.orbits != new.orbits {
-        r.push(format!("orbits {:?} to {:?}", old.orbits, new.orbits));
-    }
-    if r.is_empty() {
-        r.push("the newest version's files are damaged or disagree".into());
+}
+
+/// How a dynamic-offsets product's record `old` differs from this run's `new`:
+/// inputs, the prior's rows over the orbit (not the prior file), parameters,
+/// orbits, software version and revision. Empty: up to date.
+pub fn offsets_differences(old: &serde_json::Value, new: &serde_json::Value) -> Vec<String> {
+    let mut r: Vec<String> = ["inputs", "prior_rows_sha256", "parameters", "orbits"]
+        .iter()
+        .filter(|k| old[**k] != new[**k])
+        .map(|k| format!("{k} differs"))
+        .collect();
+    for k in ["version", "revision"] {
+        if old["software"][k] != new["software"][k] {
+            r.push(format!("software.{k} differs"));
+        }
     }
     r
 }

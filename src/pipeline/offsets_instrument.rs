@@ -271,25 +271,14 @@ pub fn orbit_offsets_of(
                     "prior_rows_sha256": prior_rows,
                     "orbits": [o.number],
                 });
-                // Up to date: the newest live version has the same inputs, prior,
+                // Up to date: the newest live version has the same inputs, prior rows,
                 // parameters and software.
                 let mut reasons = vec!["no product of this orbit yet".to_string()];
                 if let Some((_, live)) = slot.newest_live() {
                     reasons = vec![format!("{} is unreadable", live.display())];
                     if let Ok(old) = dynoff::read(&live) {
                         if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {
-                            reasons = super::dryrun::json_diff(&v, &record, 8)
-                                .into_iter()
-                                .filter(|k| {
-                                    !k.starts_with("software.")
-                                        || k == "software.version"
-                                        || k == "software.revision"
-                                })
-                                .filter(|k| k != "schema")
-                                // The prior counts by the rows the orbit uses.
-                                .filter(|k| k != "prior" && !k.starts_with("prior."))
-                                .map(|k| format!("{k} differs"))
-                                .collect();
+                            reasons = super::dryrun::offsets_differences(&v, &record);
                             if reasons.is_empty() {
                                 return Ok(Some((old, true, true)));
                             }
@@ -300,7 +289,7 @@ pub fn orbit_offsets_of(
                 off.provenance = record.to_string();
                 // A changed product is a new version; the old one moves to superseded/.
                 let v = crate::io::versions::next_version(
-                    std::slice::from_ref(&slot),
+                    [&slot],
                     OFFSETS_VERSION.0,
                     OFFSETS_VERSION.1,
                 );

@@ -184,21 +184,25 @@ fn plan_level(
         version: Version(PRODUCT_FORMAT, table.version.1, 0),
     };
     let slots = slots(out, cfg, &id);
+    let key = super::dryrun::ProductKey {
+        inputs: l1_inputs,
+        parameters,
+        software,
+        orbits: &inputs.orbits,
+        rows_sha256: &rows_sha256,
+        table_version: table.version.to_string(),
+    };
+    let record_of = |p: &Path| -> Option<Record> {
+        serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?).ok()
+    };
     // Up to date: the same inputs, the same rows for the day, parameters, software
     // and orbits. A damaged file (CDF checksum) is never up to date.
     let current = |p: &Path| -> Option<Record> {
         if !p.exists() || !dataset::intact(p) {
             return None;
         }
-        let r: Record =
-            serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?).ok()?;
-        let same = r.inputs == l1_inputs
-            && r.tables.first().and_then(|t| t.rows_sha256.as_ref()) == Some(&rows_sha256)
-            && r.parameters == *parameters
-            && r.software.version == software.version
-            && r.software.revision == software.revision
-            && r.orbits == inputs.orbits;
-        same.then_some(r)
+        let r = record_of(p)?;
+        key.differences(&r).is_empty().then_some(r)
     };
     let mut live: Vec<Version> = slots
         .iter()
@@ -231,35 +235,27 @@ fn plan_level(
             (missing.is_empty().then_some(r), missing)
         }
         None => {
-            let s: Vec<Slot> = slots.iter().map(|(_, s)| s.clone()).collect();
-            id.version = versions::next_version(&s, PRODUCT_FORMAT, table.version.1);
+            id.version = versions::next_version(
+                slots.iter().map(|(_, s)| s),
+                PRODUCT_FORMAT,
+                table.version.1,
+            );
             (None, slots.iter().map(|(f, _)| *f).collect())
         }
     };
     let targets = slots.iter().map(|(_, s)| s.path(id.version)).collect();
     let mut reasons = Vec::new();
     if dry && up_to_date.is_none() {
-        // The newest live version's record, of whichever format has one.
-        let old: Option<Record> = slots
-            .iter()
-            .filter_map(|(_, s)| s.newest_live())
-            .max_by_key(|(v, _)| *v)
-            .and_then(|(_, p)| dataset::read_global_text(&p, "fgmcal_provenance"))
-            .and_then(|t| serde_json::from_str(&t).ok());
         reasons = if keep_version {
             vec![format!("format missing at v{}", id.version)]
         } else {
-            super::dryrun::product_reasons(
-                old.as_ref(),
-                &super::dryrun::ProductKey {
-                    inputs: l1_inputs,
-                    parameters,
-                    software,
-                    orbits: &inputs.orbits,
-                    rows_sha256: &rows_sha256,
-                    table_version: table.version.to_string(),
-                },
-            )
+            // The newest live version's record, of whichever format has one.
+            let old = slots
+                .iter()
+                .filter_map(|(_, s)| s.newest_live())
+                .max_by_key(|(v, _)| *v)
+                .and_then(|(_, p)| record_of(&p));
+            key.reasons(old.as_ref())
         };
     }
     Ok(LevelPlan {
