@@ -131,7 +131,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &off.prior,
             std::slice::from_ref(&off.prior_ref),
         )?;
-        let fin = TableEval::new(&tab.table.table)?;
+        let fin = TableEval::new(&tab.tables.assembled())?;
         let tdir = dir.join("sim/truth").join(s.to_string()).join(i.as_str());
         let ev = read_events(&tdir.join(format!("{s}_{i}_truth_events.json")))?;
         let roi = |x: i64| {
@@ -306,7 +306,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // L2 with the final table: the spin tone of L2 − truth per ROI hour.
         let lj = LevelJob {
             level: Level::L2,
-            table: &tab.table,
+            table: &tab.tables,
             table_parents: &[],
         };
         run_products(&job, &lj, &[], &|_, _| {})?;

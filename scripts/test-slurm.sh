@@ -128,8 +128,9 @@ import json, sys
 def norm(p):
     r = json.load(open(p))
     for i in r["instruments"]:
-        i.pop("times"); i["preliminary_table"] = i["preliminary_table"].split("/out/")[-1].removeprefix("out/")
-        i["final_table"] = i["final_table"].split("/out/")[-1].removeprefix("out/")
+        i.pop("times")
+        for k in ("preliminary_tables", "final_tables"):
+            i[k] = [p.split("/out/")[-1].removeprefix("out/") for p in i[k]]
     for k in ("total_s", "threads"): r.pop(k)
     return r
 a, b = norm(sys.argv[1]), norm(sys.argv[2])

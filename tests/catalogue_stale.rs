@@ -47,39 +47,46 @@ fn new_table_version_makes_exactly_its_products_stale() {
     let r = stale(&cat, &opts(&t, &t.cfg)).unwrap();
     assert!(r.stale.is_empty(), "{:#?}", r.stale);
     assert!(r.checked > 0);
-    // A new final table: the next version of the same id, another method line.
+    // A new version of the final block of 2–3 July: the next version of the same
+    // id, one row moved by 1 pT.
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
     let dir = calstore::cal_dir(&t.out, sc, inst);
+    let day = chrono::NaiveDate::from_ymd_opt(2016, 7, 2).unwrap();
     let fin = calstore::list(&dir, sc, inst)
         .unwrap()
         .into_iter()
-        .rfind(|x| x.table.header_value("kind") == Some("final"))
+        .rfind(|x| x.table.header_value("kind") == Some("final") && x.block == Some(day))
         .unwrap();
     let mut table = fin.table.clone();
-    for (k, v) in table.header.iter_mut() {
-        if k == "method" {
-            v.push_str(" (hand-edited)");
-        }
-    }
-    let (new, written) = calstore::store(&dir, sc, inst, table).unwrap();
+    table.rows[0].params.o[0] += 0.001;
+    let (new, written) = calstore::store(&dir, sc, inst, day, table).unwrap();
     assert!(written && new.version > fin.version);
     // The new table is not yet in the catalogue: refresh registers it.
     let (cat, rec) = refresh(&t.out).unwrap();
     assert_eq!(
         rec.added,
-        vec![format!("mms1/afg/cal/mms1_afg_cal_v{}.csv", new.version)]
+        vec![format!(
+            "mms1/afg/cal/mms1_afg_cal_20160702_v{}.csv",
+            new.version
+        )]
     );
     let r = stale(&cat, &opts(&t, &t.cfg)).unwrap();
     let got: BTreeSet<String> = r.stale.iter().map(|s| s.product.path.clone()).collect();
     let want: BTreeSet<String> = cat
-        .products_with_table("mms1_afg_cal", &fin.version.to_string())
+        .products_with_table("mms1_afg_cal_20160702", &fin.version.to_string())
         .unwrap()
         .into_iter()
         .filter(|p| p.current)
         .map(|p| p.path)
         .collect();
     assert_eq!(got, want);
-    assert_eq!(want.len(), prov_common::DAYS.len(), "{want:?}");
+    // The block's two days, and no other.
+    assert_eq!(want.len(), 2, "{want:?}");
+    assert!(
+        want.iter()
+            .all(|p| p.contains("_20160702_") || p.contains("_20160703_")),
+        "{want:?}"
+    );
     assert!(got.iter().all(|p| p.contains("_l2_")), "{got:?}");
     for s in &r.stale {
         assert_eq!(s.reasons.len(), 1, "{:?}", s.reasons);

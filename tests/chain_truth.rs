@@ -88,8 +88,8 @@ fn final_table_and_l2_against_truth() {
     );
 
     // Offsets of both tables at every low-range ROI sample, against truth.
-    let fin = TableEval::new(&tab.table.table).unwrap();
-    let pre = TableEval::new(&off.preliminary.table).unwrap();
+    let fin = TableEval::new(&tab.tables.assembled()).unwrap();
+    let pre = TableEval::new(&off.preliminary.assembled()).unwrap();
     let in_roi = |x: i64| {
         t.events
             .roi
@@ -184,7 +184,7 @@ fn final_table_and_l2_against_truth() {
     let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);
     let lj = fgmcal::pipeline::products_instrument::LevelJob {
         level: Level::L2,
-        table: &tab.table,
+        table: &tab.tables,
         table_parents: &[],
     };
     run_products(&job, &lj, &[], &|_, _| {}).unwrap();

@@ -639,7 +639,8 @@ fn real_products_one_sample_changed_and_other_format_and_level() {
 fn real_final_table_one_row_changed_ramps_between_its_neighbours() {
     use fgmcal::io::calcsv;
     use fgmcal::types::FieldRange;
-    let old = real_out().join("mms1/afg/cal/mms1_afg_cal_v1.2.0.csv");
+    // The final block of 2–3 July (its preliminary one is v1.1.0).
+    let old = real_out().join("mms1/afg/cal/mms1_afg_cal_20160702_v1.2.0.csv");
     let mut tab = calcsv::read(&old).unwrap();
     assert_eq!(tab.header_value("offset_interpolation"), Some("linear"));
     let day = NaiveDate::from_ymd_opt(2016, 7, 3).unwrap();

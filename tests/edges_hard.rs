@@ -16,7 +16,7 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
     let c = run_chain_at(root.clone(), "edges-hard-out");
     let truth = load(&root, "mms1", "afg");
     let ev = &truth.events;
-    let table = TableEval::new(&c.tab.table.table).unwrap();
+    let table = TableEval::new(&c.tab.tables.assembled()).unwrap();
     let mut score = EdgeScore::new(ev);
     for k in 0..truth.epoch.len() {
         let x = truth.epoch[k];

@@ -55,10 +55,11 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-fn run(t: &Tree) {
+fn run(t: &Tree) -> fgmcal::pipeline::reprocess::Report {
     let archive = Archive::scan(&t.l1).unwrap();
     let r = reprocess(&archive, &t.out, &|_, _| true, &t.cfg, &|_, _, _| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
+    r
 }
 
 /// Every file of the tree but the catalogue and the lock: relative path → SHA-256.
@@ -104,11 +105,14 @@ fn plan(t: &Tree) -> BTreeSet<String> {
 
 /// Run, and check the run against the plan and the never-overwrite rule: every
 /// file of `before` is still there, at its path or under superseded/, with its
-/// bytes. Returns the files written.
-fn run_against_plan(t: &Tree, before: &BTreeMap<String, String>) -> BTreeSet<String> {
+/// bytes. Returns the files written and the run's report.
+fn run_against_plan(
+    t: &Tree,
+    before: &BTreeMap<String, String>,
+) -> (BTreeSet<String>, fgmcal::pipeline::reprocess::Report) {
     let planned = plan(t);
     assert_eq!(files(&t.out), *before, "stale wrote into the tree");
-    run(t);
+    let report = run(t);
     let after = files(&t.out);
     for (rel, sha) in before {
         let kept =
@@ -121,7 +125,16 @@ fn run_against_plan(t: &Tree, before: &BTreeMap<String, String>) -> BTreeSet<Str
         .cloned()
         .collect();
     assert_eq!(written, planned, "stale's plan and the files the run wrote");
+    (written, report)
+}
+
+/// The first days (YYYYMMDD) of the table blocks written.
+fn blocks_of(written: &BTreeSet<String>) -> BTreeSet<String> {
     written
+        .iter()
+        .filter_map(|p| p.strip_prefix("mms1/afg/cal/mms1_afg_cal_"))
+        .map(|p| p.split('_').next().unwrap().to_string())
+        .collect()
 }
 
 /// The days (YYYYMMDD) of the written products of `kind` (`l2pre`, `l2`).
@@ -160,7 +173,7 @@ fn new_l1_day_rewrites_its_influence_span_only() {
     // Nothing changed: the plan is empty.
     assert!(plan(&t).is_empty());
     new_l1_version(&t, "20160701");
-    let written = run_against_plan(&t, &before);
+    let (written, report) = run_against_plan(&t, &before);
     // The preliminary table is orbit-constant: L2pre changes on the days whose
     // orbits read the new day (the orbit of 1 July ends on the 2nd).
     assert_eq!(
@@ -178,6 +191,53 @@ fn new_l1_day_rewrites_its_influence_span_only() {
     for d in ["20160707", "20160708", "20160709"] {
         assert!(!l2.contains(d), "{d} rewritten: {l2:?}");
     }
+    // The table blocks written are those of the days rewritten: a block whose rows
+    // are the same keeps its version, and so do its days' products. Blocks whose fits
+    // and neighbours' fits see no changed orbit are not fitted at all.
+    let blocks = blocks_of(&written);
+    assert!(
+        blocks.contains("20160630") && !blocks.contains("20160708"),
+        "{blocks:?}"
+    );
+    let i = &report.instruments[0];
+    assert!(
+        i.blocks_reused >= 1 && i.blocks_fitted + i.blocks_reused == i.final_tables.len(),
+        "fitted {}, reused {}",
+        i.blocks_fitted,
+        i.blocks_reused
+    );
+    // A written L2 product's Y is the version of the final block covering its day; a
+    // kept one's may be older (the newer block has the same rows for its day).
+    let (sc, inst) = (
+        fgmcal::types::Spacecraft::new(1).unwrap(),
+        fgmcal::types::Instrument::Afg,
+    );
+    let dir = fgmcal::io::calstore::cal_dir(&t.out, sc, inst);
+    let fin = fgmcal::io::calstore::TableSet::newest(&dir, sc, inst, "final").unwrap();
+    for p in files(&t.out)
+        .keys()
+        .filter(|p| p.contains("_srvy_l2_") && !p.starts_with("superseded/"))
+    {
+        let day = p.rsplit('_').nth(1).unwrap();
+        let d = chrono::NaiveDate::parse_from_str(day, "%Y%m%d").unwrap();
+        let t0 = fgmcal::time::Tt2000::from_date(d).unwrap();
+        let t1 = fgmcal::time::Tt2000::from_date(d.succ_opt().unwrap()).unwrap();
+        let block = fin.covering(t0, t1).unwrap();
+        let y: u32 = p
+            .rsplit("_v")
+            .next()
+            .unwrap()
+            .split('.')
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap();
+        if written.contains(p) {
+            assert_eq!(y, block.version.1, "{p} against {}", block.path.display());
+        } else {
+            assert!(y <= block.version.1, "{p} against {}", block.path.display());
+        }
+    }
     // One dynamic-offsets product, the next version of the first whole orbit's.
     let off: Vec<&String> = written.iter().filter(|p| p.contains("_offsets_")).collect();
     assert_eq!(off.len(), 1, "{off:?}");
@@ -194,7 +254,9 @@ fn new_l1_day_rewrites_its_influence_span_only() {
     assert!(r.ok, "{:#?}", r.problems);
     // A run with nothing new plans and writes nothing.
     let before = files(&t.out);
-    assert!(run_against_plan(&t, &before).is_empty());
+    let (again, report) = run_against_plan(&t, &before);
+    assert!(again.is_empty(), "{again:?}");
+    assert_eq!(report.instruments[0].blocks_fitted, 0);
 }
 
 #[test]
@@ -217,7 +279,7 @@ fn new_prior_row_rewrites_from_its_date_on() {
     let new_text = text.replace("# version: 1.0.0", "# version: 1.0.1") + &f.join(",") + "\n";
     std::fs::write(cal.join("mms1_afg_prior_cal_v1.0.1.csv"), new_text).unwrap();
     std::fs::remove_file(&old).unwrap();
-    let written = run_against_plan(&t, &before);
+    let (written, _) = run_against_plan(&t, &before);
     let pre = days_of(&written, "l2pre");
     // Days wholly before the orbit that holds 6 July keep their L2pre.
     for d in ["20160701", "20160702", "20160703", "20160704"] {

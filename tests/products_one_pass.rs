@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     common::contents_under(root, |rel| {
         let n = rel.to_string_lossy();
-        n.contains("_l2") || n.contains("_cal_v")
+        n.contains("_l2") || n.contains("/cal/")
     })
 }
 
@@ -68,7 +68,7 @@ fn one_pass_products_equal_two_pass_products() {
     let tab = run_tables(&job, &off.plan, &off.orbits, &off.prior, &parents).unwrap();
     let lj = LevelJob {
         level: Level::L2,
-        table: &tab.table,
+        table: &tab.tables,
         table_parents: &parents,
     };
     let l2 = run_products_in(&job, &lj, &orbits, None, &|_, _| {}).unwrap();

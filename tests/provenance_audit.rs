@@ -63,20 +63,23 @@ fn changed_byte_fails_audit_and_names_the_file() {
     std::fs::write(&l1_file, orig).unwrap();
     assert!(audit_files(std::slice::from_ref(l2), &opts).ok);
 
-    // One byte of the final table.
-    let table = t.find("mms1_afg_cal_v1.2.0.csv");
+    // One byte of the final table's block that the product names.
+    let rec = fgmcal::provenance::read_record(l2).unwrap();
+    let rel = rec.tables[0].path.clone();
+    assert!(
+        rel.starts_with("mms1/afg/cal/mms1_afg_cal_2016") && rel.ends_with(".csv"),
+        "{rel}"
+    );
+    let table = t.find(rel.rsplit('/').next().unwrap());
     let orig = prov_common::flip_byte(&table[0]);
     let r = audit_files(std::slice::from_ref(l2), &opts);
     assert_eq!(r.problems.len(), 1, "{:#?}", r.problems);
-    assert_eq!(r.problems[0].path, "mms1/afg/cal/mms1_afg_cal_v1.2.0.csv");
+    assert_eq!(r.problems[0].path, rel);
     assert_eq!(r.problems[0].status, Status::Mismatch);
     let (rc, text) = cli_audit(l2, &["--json"]);
     assert_eq!(rc, 1);
     let j: serde_json::Value = serde_json::from_str(&text).unwrap();
-    assert_eq!(
-        j["problems"][0]["path"],
-        "mms1/afg/cal/mms1_afg_cal_v1.2.0.csv"
-    );
+    assert_eq!(j["problems"][0]["path"], rel.as_str());
     std::fs::write(&table[0], orig).unwrap();
     assert!(audit_files(std::slice::from_ref(l2), &opts).ok);
 

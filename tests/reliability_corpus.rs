@@ -975,8 +975,8 @@ fn damaged_outputs() {
         i["orbits"].as_u64().unwrap(),
         "{i}"
     );
-    // A calibration table with one row changed: refused through its data hash.
-    let table = PathBuf::from(i["final_table"].as_str().unwrap());
+    // A calibration table block with one row changed: refused through its data hash.
+    let table = PathBuf::from(i["final_tables"][0].as_str().unwrap());
     let text = std::fs::read_to_string(&table).unwrap();
     assert!(text.contains("# data_sha256: "), "{text}");
     let row = text.lines().rfind(|l| l.contains(",low,")).unwrap();

@@ -32,7 +32,16 @@ fn second_run_writes_nothing() {
     let i1 = &r1.instruments[0];
     assert!(i1.products_written > 0 && i1.products_skipped == 0);
     assert!(!r1.nothing_to_do);
-    assert!(!i1.tables_reused && i1.tables_written == 1);
+    // Every block of both tables is new, every final block fitted.
+    assert!(!i1.tables_reused && i1.final_tables.len() > 2);
+    assert_eq!(
+        i1.tables_written,
+        i1.preliminary_tables.len() + i1.final_tables.len()
+    );
+    assert_eq!(
+        (i1.blocks_fitted, i1.blocks_reused),
+        (i1.final_tables.len(), 0)
+    );
     let mut before = BTreeMap::new();
     mtimes(&out, &mut before);
     let r2 = reprocess(&archive, &out, &|_, _| true, &cfg, &|_, _, _| {}).unwrap();
@@ -51,9 +60,14 @@ fn second_run_writes_nothing() {
     // figures in the report.
     assert!(i2.tables_reused, "the stored final table must be reused");
     assert_eq!(
-        (&i2.final_table, i2.jumps, i2.rows_per_orbit_max),
-        (&i1.final_table, i1.jumps, i1.rows_per_orbit_max)
+        (i2.blocks_fitted, i2.blocks_reused),
+        (0, i1.final_tables.len())
     );
+    assert_eq!(
+        (&i2.final_tables, i2.jumps, i2.rows_per_orbit_max),
+        (&i1.final_tables, i1.jumps, i1.rows_per_orbit_max)
+    );
+    assert_eq!(i2.preliminary_tables, i1.preliminary_tables);
     assert_eq!(i2.rows_per_orbit_mean, i1.rows_per_orbit_mean);
     let mut after = BTreeMap::new();
     mtimes(&out, &mut after);
@@ -74,20 +88,28 @@ fn second_run_writes_nothing() {
     cfg4.compress.tolerance_nt *= 0.5;
     let r4 = reprocess(&archive, &out, &|_, _| true, &cfg4, &|_, _, _| {}).unwrap();
     let i4 = &r4.instruments[0];
-    assert!(!i4.tables_reused && i4.tables_written == 1);
-    assert_ne!(i4.final_table, r3.instruments[0].final_table);
-    // A stored table whose software line differs from this build's is not taken.
-    let text = std::fs::read_to_string(&i4.final_table).unwrap();
+    // Every final block has new rows (the preliminary ones do not change).
+    assert!(!i4.tables_reused && i4.tables_written == i4.final_tables.len());
+    for (a, b) in i4.final_tables.iter().zip(&r3.instruments[0].final_tables) {
+        assert_ne!(a, b);
+    }
+    // A stored block whose software line differs from this build's is not taken: it
+    // and its two neighbours (whose pins it sets) are fitted again. Their rows are
+    // the same, so no block gets a new version.
+    let k = i4.final_tables.len() / 2;
+    let text = std::fs::read_to_string(&i4.final_tables[k]).unwrap();
     let line = text.lines().find(|l| l.starts_with("# software:")).unwrap();
     std::fs::write(
-        &i4.final_table,
+        &i4.final_tables[k],
         text.replace(line, "# software: fgmcal 0.0.0 other"),
     )
     .unwrap();
     let r5 = reprocess(&archive, &out, &|_, _| true, &cfg4, &|_, _, _| {}).unwrap();
     let i5 = &r5.instruments[0];
-    assert!(!i5.tables_reused && i5.tables_written == 1);
-    assert_ne!(i5.final_table, i4.final_table);
+    assert!(!i5.tables_reused);
+    assert_eq!((i5.blocks_fitted, i5.tables_written), (3, 0));
+    assert_eq!(i5.final_tables, i4.final_tables);
+    assert_eq!(r5.instruments[0].products_written, 0);
 }
 
 #[test]

@@ -101,7 +101,7 @@ fn blocks_are_local_and_meet_continuously() {
 
     // Continuity: every boundary of the committed archive is pinned; both blocks end
     // on the pinned knot, the stored table has it once, and is continuous there.
-    let stored = calcsv::read(&base.table.path).unwrap();
+    let stored = base.tables.assembled();
     let eval = TableEval::new(&stored).unwrap();
     let mut worst_seam: f64 = 0.0;
     for w in blocks.windows(2) {
@@ -142,12 +142,25 @@ fn blocks_are_local_and_meet_continuously() {
         worst_seam * 1e3
     );
     assert!(worst_seam < 0.004, "seam {worst_seam} nT");
-    // The stored table is the blocks' rows, the shared knot once.
+    // Each block is its own file with its range; together they hold the blocks'
+    // rows, the shared knot once.
     let n_low = stored.rows_of(FieldRange::Low).count();
     let n_blocks: usize = blocks.iter().map(|b| b.rows.len()).sum();
     assert_eq!(n_low, n_blocks - (blocks.len() - 1));
-    let listed = stored.header_value("blocks").unwrap();
-    assert!(listed.starts_with("2 days each: 2016-06-30 "), "{listed}");
+    assert_eq!(base.tables.tables.len(), blocks.len());
+    for (t, b) in base.tables.tables.iter().zip(blocks) {
+        let name = t.path.file_name().unwrap().to_string_lossy().into_owned();
+        let day = b.first_day.format("%Y%m%d");
+        assert_eq!(t.block, Some(b.first_day));
+        assert!(
+            name.starts_with(&format!("mms1_afg_cal_{day}_v1.")),
+            "{name}"
+        );
+        assert_eq!(t.range(), (b.start, b.end), "{name}");
+        let low: Vec<CalRow> = t.table.rows_of(FieldRange::Low).cloned().collect();
+        assert_eq!(csv_rows(&low), csv_rows(&b.rows), "{name}");
+    }
+    assert_eq!(blocks[0].first_day.to_string(), "2016-06-30");
 
     // Locality: the dynamic offsets of the first whole orbit moved by 0.05 nT.
     let moved = off.plan.orbits[0].number;
@@ -159,7 +172,7 @@ fn blocks_are_local_and_meet_continuously() {
     }
     let out2 = common::tmpdir("table-blocks-moved");
     let other = tables(&archive, &out2, &cfg, &off, &orbits);
-    let stored2 = calcsv::read(&other.table.path).unwrap();
+    let stored2 = other.tables.assembled();
     let (mut same, mut changed) = (0, 0);
     for (k, (a, b)) in blocks.iter().zip(&other.blocks).enumerate() {
         assert_eq!((a.start, &a.orbits), (b.start, &b.orbits));

@@ -34,7 +34,7 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
     let [g1, g2] = model.eval(&epoch);
     let [x1, x2] = model.eval_exact(&epoch);
     // The table as written: read back, interpolated by the products' own lookup.
-    let stored = fgmcal::io::calcsv::read(&c.tab.table.path).unwrap();
+    let stored = c.tab.tables.assembled();
     let eval = TableEval::new(&stored).unwrap();
     let tol = c.cfg.compress.tolerance_nt;
     let spans = model.curved_spans();

@@ -77,11 +77,7 @@ pub fn classify(rel: &str) -> Option<OutFile> {
     };
     match parts.as_slice() {
         [sc, inst, "cal", _] => {
-            let v: Version = name
-                .strip_prefix(&format!("{sc}_{inst}_cal_v"))?
-                .strip_suffix(".csv")?
-                .parse()
-                .ok()?;
+            let (_, v) = crate::io::calstore::parse_name(name, sc, inst)?;
             Some(mk(FileKind::Table, sc, inst, v))
         }
         [sc, inst, "offsets", _] => {
@@ -196,6 +192,9 @@ mod tests {
                 .kind,
             FileKind::Table
         );
+        let b = classify("mms1/afg/cal/mms1_afg_cal_20160121_v1.3.0.csv").unwrap();
+        assert_eq!((b.kind, b.version.as_str()), (FileKind::Table, "1.3.0"));
+        assert!(classify("mms1/afg/cal/mms1_afg_cal_2016012_v1.3.0.csv").is_none());
         assert!(classify("mms1/afg/cal/.mms1_afg_cal_v1.3.0.csv.77.tmp").is_none());
         assert!(classify("catalogue.sqlite").is_none());
         assert!(

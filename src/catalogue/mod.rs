@@ -194,6 +194,11 @@ pub(crate) enum EntryBody {
     },
 }
 
+/// The file name of a relative path.
+fn content_name(rel: &str) -> Option<&str> {
+    rel.rsplit('/').next()
+}
+
 pub(crate) fn mtime_ns(m: &std::fs::Metadata) -> i64 {
     m.modified()
         .ok()
@@ -215,7 +220,12 @@ pub(crate) fn read_entry(content: &Path, file: OutFile) -> Result<Entry, Catalog
             let parents = provenance::table_parents(&get("parents").unwrap_or_default())
                 .map_err(|e| e.in_file(content))?;
             EntryBody::Table {
-                table_id: format!("{}_{}_cal", file.sc, file.instrument),
+                table_id: content_name(&file.rel)
+                    .and_then(crate::io::calstore::table_id_of)
+                    .map_or_else(
+                        || format!("{}_{}_cal", file.sc, file.instrument),
+                        String::from,
+                    ),
                 kind: get("kind").unwrap_or_default(),
                 header: serde_json::to_string(&header).unwrap_or_default(),
                 parents,

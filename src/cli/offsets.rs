@@ -44,7 +44,7 @@ pub fn run(a: Args) -> i32 {
                         s.intervals,
                         s.good,
                         100.0 * s.good as f64 / s.intervals.max(1) as f64,
-                        run.preliminary.path.display()
+                        run.preliminary.describe()
                     );
                     for (k, v) in &s.rejected {
                         println!("  rejected {v:5} {k}");

@@ -74,7 +74,7 @@ pub fn run(a: Args) -> i32 {
                     "{sc} {inst} {}: {} days, {samples} samples ({flagged} flagged), table {}",
                     level.as_str(),
                     v.len(),
-                    t.path.display()
+                    t.describe()
                 );
                 for p in &v {
                     for f in &p.files {

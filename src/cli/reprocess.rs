@@ -193,16 +193,21 @@ pub(crate) fn print_report(r: &Report) {
                 pen
             );
         }
+        let blocks = |v: &[String]| match (v.first(), v.last()) {
+            (Some(a), Some(b)) if v.len() > 1 => format!(
+                "{a} … {} ({} blocks)",
+                b.rsplit('/').next().unwrap_or(b),
+                v.len()
+            ),
+            (Some(a), _) => a.clone(),
+            _ => "none".into(),
+        };
         println!(
-            "  final table {} ({})",
-            i.final_table,
-            if i.tables_reused {
-                "stored, up to date: not fitted again"
-            } else if i.tables_written > 0 {
-                "new"
-            } else {
-                "fitted; an identical table was stored"
-            }
+            "  final table {} ({} fitted, {} stored and up to date; {} table blocks written)",
+            blocks(&i.final_tables),
+            i.blocks_fitted,
+            i.blocks_reused,
+            i.tables_written
         );
         for n in &i.notes {
             println!("  note: {n}");

@@ -60,7 +60,7 @@ pub fn run(a: Args) -> i32 {
             Ok(t) => {
                 println!(
                     "{sc} {inst}: final table {} ({} low-range rows, max deviation {:.2} pT)",
-                    t.table.path.display(),
+                    t.tables.describe(),
                     t.knots.len(),
                     t.max_deviation_nt * 1e3
                 );

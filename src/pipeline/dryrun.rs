@@ -8,6 +8,7 @@ use crate::catalogue::stale::json_diff;
 use crate::io::calstore::{self, StoredTable};
 use crate::provenance::{InputRef, Record};
 use crate::table::CalTable;
+use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -62,13 +63,13 @@ impl DryRun {
         }
     }
 
-    /// How many new tables were planned in `dir` before this one (a run stores them
-    /// one after another, each at the next version).
-    pub fn reserve_table(&self, dir: &Path) -> u32 {
+    /// How many new tables were planned in `slot` (a block's) before this one (a run
+    /// stores them one after another, each at the next version).
+    pub fn reserve_table(&self, slot: &Path) -> u32 {
         let Ok(mut m) = self.tables.lock() else {
             return 0;
         };
-        let n = m.entry(dir.to_path_buf()).or_default();
+        let n = m.entry(slot.to_path_buf()).or_default();
         *n += 1;
         *n - 1
     }
@@ -98,25 +99,27 @@ impl DryRun {
 /// get and hand it to the plan instead.
 pub fn store_table(
     job: &InstrumentJob,
+    first_day: NaiveDate,
     table: CalTable,
 ) -> Result<(StoredTable, bool), PipelineError> {
     let (sc, inst, out) = (job.sc, job.inst, job.out);
     let dir = calstore::cal_dir(out, sc, inst);
     let Some(dry) = job.dry_run else {
-        return Ok(calstore::store(&dir, sc, inst, table)?);
+        return Ok(calstore::store(&dir, sc, inst, first_day, table)?);
     };
     let kind = table.header_value("kind").unwrap_or("").to_string();
-    let (mut stored, new) = calstore::probe(&dir, sc, inst, table)?;
+    let (mut stored, new) = calstore::probe(&dir, sc, inst, first_day, table)?;
     if new {
-        // Tables planned before this one in the same run take the versions before.
-        stored.version.1 += dry.reserve_table(&dir);
-        stored.path = dir.join(format!("{sc}_{inst}_cal_v{}.csv", stored.version));
+        // Tables of the block planned before this one in the same run take the
+        // versions before.
+        stored.version.1 += dry.reserve_table(&stored.path_slot());
+        stored.path = dir.join(calstore::block_name(sc, inst, first_day, stored.version));
         dry.add(
             out,
             &stored.path,
             "table",
             vec![format!(
-                "a new {kind} table: its rows or its parents differ from every stored one"
+                "a new {kind} block from {first_day}: its rows differ from every stored version"
             )],
         );
     }

@@ -27,7 +27,7 @@ use super::screen::{InputCheck, SampleAccounting};
 use super::tables_instrument::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::catalogue::fragment::{self, FragmentEntry};
-use crate::io::calstore::{self, StoredTable};
+use crate::io::calstore::{self, TableSet};
 use crate::l1::{Archive, DayFile};
 use crate::orbit::Orbit;
 use crate::products::{dynoff, Level};
@@ -465,8 +465,15 @@ pub struct TaskReport {
     pub offsets_skipped: usize,
     pub tables_written: usize,
     pub tables_reused: bool,
-    pub preliminary_table: Option<PathBuf>,
-    pub final_table: Option<PathBuf>,
+    #[serde(default)]
+    pub blocks_fitted: usize,
+    #[serde(default)]
+    pub blocks_reused: usize,
+    /// The blocks of the preliminary and of the final table, in time order.
+    #[serde(default)]
+    pub preliminary_tables: Vec<PathBuf>,
+    #[serde(default)]
+    pub final_tables: Vec<PathBuf>,
     /// The final table's parents (prior, dynamic offsets) for the products tasks.
     pub pre_parents: Vec<InputRef>,
     pub final_parents: Vec<InputRef>,
@@ -582,22 +589,29 @@ fn orbits_of(ip: &InstrumentPlan, only: Option<&[i64]>) -> Vec<Orbit> {
         .collect()
 }
 
-/// The stored table at `path`.
-fn stored_at(
+/// The stored tables at `paths`, in their order.
+fn set_at(
     out: &Path,
     sc: Spacecraft,
     inst: Instrument,
-    path: &Path,
-) -> Result<StoredTable, PipelineError> {
-    calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?
-        .into_iter()
-        .find(|t| t.path == path)
-        .ok_or_else(|| {
-            PipelineError::Plan(format!(
-                "{}: table named by the tables task is missing; fix: run the tables task again",
-                path.display()
-            ))
+    paths: &[PathBuf],
+) -> Result<TableSet, PipelineError> {
+    let all = calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?;
+    let tables = paths
+        .iter()
+        .map(|path| {
+            all.iter()
+                .find(|t| &t.path == path)
+                .cloned()
+                .ok_or_else(|| {
+                    PipelineError::Plan(format!(
+                    "{}: table named by the tables task is missing; fix: run the tables task again",
+                    path.display()
+                ))
+                })
         })
+        .collect::<Result<_, _>>()?;
+    Ok(TableSet { tables })
 }
 
 /// Run one task of `plan`. Every file goes through temp-and-rename; the catalogue
@@ -680,30 +694,26 @@ pub fn run_task(
                 &prior_ref,
                 oplan.orbits.iter().map(|o| o.number),
             )?;
-            let (pre, _) = preliminary_table(&job, &oplan, &offs, &prior, &prior_ref)?;
-            files.push(pre.path.clone());
-            rep.preliminary_table = Some(pre.path.clone());
+            let (pre, _, pre_written) = preliminary_table(&job, &oplan, &offs, &prior, &prior_ref)?;
+            rep.preliminary_tables = pre.tables.iter().map(|t| t.path.clone()).collect();
+            files.extend(rep.preliminary_tables.iter().cloned());
+            rep.tables_written = pre_written;
             rep.pre_parents = vec![prior_ref.clone()];
-            let fitted = (|| -> Result<_, PipelineError> {
-                if let Some(u) =
-                    super::tables_instrument::reuse(out, sc, inst, &oplan, &parents, cfg, ip.limit)?
-                {
-                    rep.tables_reused = true;
-                    return Ok((u.table, u.jumps, u.per_orbit));
-                }
-                let topts = TablesOptions {
-                    limit: ip.limit,
-                    progress,
-                    extra: None,
-                };
-                let tab = run_tables_with(&job, &oplan, &offs, &prior, &parents, &topts)?;
-                rep.tables_written = usize::from(tab.written);
-                Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
-            })();
-            match fitted {
-                Ok((table, jumps, per_orbit)) => {
-                    files.push(table.path.clone());
-                    rep.final_table = Some(table.path);
+            let topts = TablesOptions {
+                limit: ip.limit,
+                progress,
+                extra: None,
+                reuse: true,
+            };
+            match run_tables_with(&job, &oplan, &offs, &prior, &parents, &topts) {
+                Ok(tab) => {
+                    rep.tables_written += tab.written;
+                    rep.blocks_fitted = tab.tables.tables.len() - tab.reused;
+                    rep.blocks_reused = tab.reused;
+                    rep.tables_reused = rep.blocks_fitted == 0;
+                    rep.final_tables = tab.tables.tables.iter().map(|t| t.path.clone()).collect();
+                    files.extend(rep.final_tables.iter().cloned());
+                    let (jumps, per_orbit) = super::tables_instrument::summary_of_set(&tab.tables);
                     rep.jumps = jumps;
                     rep.rows_per_orbit = per_orbit.iter().map(|o| o.rows).collect();
                     rep.final_parents = parents;
@@ -716,13 +726,15 @@ pub fn run_task(
         "products" => {
             let tid = format!("tables-{}", pair(ip));
             let tf = Fragment::read(&plan.fragment_path(&tid))?;
-            let pre_path = tf.report.preliminary_table.clone().ok_or_else(|| {
-                PipelineError::Plan(format!("{tid}: no preliminary table in its fragment"))
-            })?;
-            let pre = stored_at(out, sc, inst, &pre_path)?;
-            let fin = match &tf.report.final_table {
-                Some(p) if inst == cfg.products.survey_instrument => {
-                    Some(stored_at(out, sc, inst, p)?)
+            if tf.report.preliminary_tables.is_empty() {
+                return Err(PipelineError::Plan(format!(
+                    "{tid}: no preliminary table in its fragment"
+                )));
+            }
+            let pre = set_at(out, sc, inst, &tf.report.preliminary_tables)?;
+            let fin = match &tf.report.final_tables {
+                p if inst == cfg.products.survey_instrument && !p.is_empty() => {
+                    Some(set_at(out, sc, inst, p)?)
                 }
                 _ => None,
             };
@@ -869,20 +881,17 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
                 "tables" => {
                     r.tables_written += x.tables_written;
                     r.tables_reused = x.tables_reused;
-                    r.preliminary_table = x
-                        .preliminary_table
-                        .as_ref()
-                        .map_or(String::new(), |p| p.display().to_string());
-                    r.final_table = x
-                        .final_table
-                        .as_ref()
-                        .map_or(String::new(), |p| p.display().to_string());
-                    // The eclipses, as reprocess reports them, from the table's header.
-                    if let Some(p) = &x.final_table {
-                        match crate::io::calcsv::read(p) {
-                            Ok(t) => r.eclipses = super::tables_instrument::eclipses_of(&t),
-                            Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
-                        }
+                    r.blocks_fitted += x.blocks_fitted;
+                    r.blocks_reused += x.blocks_reused;
+                    let text = |v: &[PathBuf]| -> Vec<String> {
+                        v.iter().map(|p| p.display().to_string()).collect()
+                    };
+                    r.preliminary_tables = text(&x.preliminary_tables);
+                    r.final_tables = text(&x.final_tables);
+                    // The eclipses, as reprocess reports them, from the blocks' headers.
+                    match set_at(&plan.out, sc, inst, &x.final_tables) {
+                        Ok(set) => r.eclipses = super::tables_instrument::eclipses_of_set(&set),
+                        Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
                     }
                     r.jumps = x.jumps;
                     r.rows_per_orbit_mean = x.rows_per_orbit.iter().sum::<usize>() as f64

@@ -4,13 +4,15 @@
 use super::offsets_orbit::{orbit_offsets, reason_name};
 use super::plan::{plan_orbits, OrbitPlan};
 use super::{Config, InstrumentJob, PipelineError};
-use crate::io::calstore::StoredTable;
+use crate::io::calstore::TableSet;
 use crate::l1::{read_prior, Archive, DayCache};
 use crate::prelim;
 use crate::products::dynoff::{self, OrbitOffsets};
 use crate::provenance::{self, InputRef};
 use crate::table::CalTable;
-use crate::types::{Instrument, Spacecraft, Version};
+use crate::time::Tt2000;
+use crate::types::{FieldRange, Instrument, Spacecraft, Version};
+use chrono::NaiveDate;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -76,7 +78,8 @@ pub struct OffsetsSummary {
     /// Rejected intervals per reason.
     pub rejected: BTreeMap<String, usize>,
     pub files: Vec<PathBuf>,
-    pub preliminary_table: Option<PathBuf>,
+    /// The preliminary table's blocks used (written now or stored before).
+    pub preliminary_tables: Vec<PathBuf>,
     /// Orbit products already up to date (not recomputed).
     pub skipped: usize,
     pub notes: Vec<String>,
@@ -91,7 +94,9 @@ pub struct OffsetsRun {
     pub partial: Vec<OrbitOffsets>,
     pub prior: CalTable,
     pub prior_ref: InputRef,
-    pub preliminary: StoredTable,
+    pub preliminary: TableSet,
+    /// Blocks of the preliminary table written now.
+    pub preliminary_written: usize,
     pub prelim_values: Vec<prelim::OrbitConstant>,
     pub summary: OffsetsSummary,
 }
@@ -160,7 +165,8 @@ pub fn run_offsets_with(
     let (orbits, partial, skipped) =
         orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
-    let (stored, values) = preliminary_table(&job, &plan, &orbits, &prior, &prior_ref)?;
+    let (stored, values, preliminary_written) =
+        preliminary_table(&job, &plan, &orbits, &prior, &prior_ref)?;
     let mut summary = OffsetsSummary {
         spacecraft: sc.to_string(),
         instrument: inst.to_string(),
@@ -171,7 +177,7 @@ pub fn run_offsets_with(
             .iter()
             .filter_map(|o| dynoff::live_path(out, sc, inst, o.orbit))
             .collect(),
-        preliminary_table: Some(stored.path.clone()),
+        preliminary_tables: stored.tables.iter().map(|t| t.path.clone()).collect(),
         notes: plan.notes.clone(),
         skipped,
         ..Default::default()
@@ -189,6 +195,7 @@ pub fn run_offsets_with(
         prior,
         prior_ref,
         preliminary: stored,
+        preliminary_written,
         prelim_values: values,
         summary,
     })
@@ -354,16 +361,17 @@ pub fn load_prior(
 }
 
 /// Store the preliminary (orbit-constant) table of the orbits of `plan` from their
-/// dynamic offsets `orbits` (in orbit order). The same table whether the offsets
-/// are in memory (`reprocess`) or read back from their products (the tables task
-/// of `fgmcal plan`).
+/// dynamic offsets `orbits` (in orbit order), in the final table's blocks of days
+/// (`tables_instrument::block_of`), each block its own file and versions. The same
+/// table whether the offsets are in memory (`reprocess`) or read back from their
+/// products (the tables task of `fgmcal plan`).
 pub fn preliminary_table(
     job: &InstrumentJob,
     plan: &OrbitPlan,
     orbits: &[OrbitOffsets],
     prior: &CalTable,
     prior_ref: &InputRef,
-) -> Result<(StoredTable, Vec<prelim::OrbitConstant>), PipelineError> {
+) -> Result<(TableSet, Vec<prelim::OrbitConstant>, usize), PipelineError> {
     let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
     let prior_o = prior
@@ -396,9 +404,48 @@ pub fn preliminary_table(
         ("orbits".into(), orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
     ];
-    let table = prelim::table(prior, &values, header);
-    let (stored, _) = super::dryrun::store_table(job, table)?;
-    Ok((stored, values))
+    let whole = prelim::table(prior, &values, header);
+    let mut blocks: Vec<(NaiveDate, i64, i64)> = Vec::new();
+    for d in days.keys() {
+        let b = super::tables_instrument::block_of(*d, cfg)?;
+        if blocks.last() != Some(&b) {
+            blocks.push(b);
+        }
+    }
+    let mut tables = Vec::with_capacity(blocks.len());
+    let mut written = 0;
+    for (first_day, start, end) in blocks {
+        let (t0, t1) = (Tt2000(start), Tt2000(end));
+        let mut rows = whole.block_rows(FieldRange::Low, t0, t1);
+        rows.extend(whole.block_rows(FieldRange::High, t0, t1));
+        // The orbits whose values the block's rows hold.
+        let held: Vec<i64> = values
+            .iter()
+            .enumerate()
+            .filter(|(i, v)| {
+                let next = values.get(i + 1).map_or(i64::MAX, |w| w.start);
+                v.start < end && next > start
+            })
+            .map(|(_, v)| v.orbit)
+            .collect();
+        let mut header = whole.header.clone();
+        for (k, v) in &mut header {
+            if k == "orbits" {
+                *v = orbit_list(&held);
+            }
+        }
+        let range = crate::io::calstore::format_range(start, end)
+            .map_err(|e| PipelineError::Plan(format!("{sc} {inst} preliminary table: {e}")))?;
+        let at = header
+            .iter()
+            .position(|(k, _)| k == "method")
+            .map_or(header.len(), |i| i + 1);
+        header.insert(at, (crate::io::calstore::RANGE_KEY.into(), range));
+        let (stored, new) = super::dryrun::store_table(job, first_day, CalTable { header, rows })?;
+        written += usize::from(new);
+        tables.push(stored);
+    }
+    Ok((TableSet { tables }, values, written))
 }
 
 /// `479-486` or `479,481` style list.

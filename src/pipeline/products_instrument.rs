@@ -3,7 +3,7 @@
 
 use super::products_day::{day_products, DayProduct, ProductInputs};
 use super::{InstrumentJob, PipelineError};
-use crate::io::calstore::{self, StoredTable};
+use crate::io::calstore::{self, StoredTable, TableSet};
 use crate::orbit::Orbit;
 use crate::products::dynoff::{self, OrbitOffsets};
 use crate::products::Level;
@@ -14,17 +14,16 @@ use chrono::NaiveDate;
 use rayon::prelude::*;
 use std::path::Path;
 
-/// The newest table of a kind (`preliminary` or `final`) in `<out>/<sc>/<inst>/cal`.
+/// The newest table of a kind (`preliminary` or `final`) in `<out>/<sc>/<inst>/cal`:
+/// each block's newest version of that kind. None where there is none.
 pub fn latest_table(
     out: &Path,
     sc: Spacecraft,
     inst: Instrument,
     kind: &str,
-) -> Result<Option<StoredTable>, PipelineError> {
-    let all = calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?;
-    Ok(all
-        .into_iter()
-        .rfind(|t| t.table.header_value("kind") == Some(kind)))
+) -> Result<Option<TableSet>, PipelineError> {
+    let set = TableSet::newest(&calstore::cal_dir(out, sc, inst), sc, inst, kind)?;
+    Ok((!set.is_empty()).then_some(set))
 }
 
 /// Every dynamic-offset product of (sc, inst) under `root`, by orbit, and their
@@ -85,9 +84,43 @@ pub fn run_products_in(
 #[derive(Clone, Copy)]
 pub struct LevelJob<'a> {
     pub level: Level,
-    pub table: &'a StoredTable,
-    /// The table's own parents (the prior, the dynamic-offset products).
+    /// The table's blocks; each day takes the one covering it.
+    pub table: &'a TableSet,
+    /// References of the tables' parents (the prior, the dynamic-offset products)
+    /// where the caller has them; a block's own are those its header names.
     pub table_parents: &'a [InputRef],
+}
+
+/// The parents a block's header names, as references: from `known` where it has
+/// the file with that hash, else from the header (the size from the file where it
+/// is still in the output tree, live or superseded).
+pub fn parents_of(table: &StoredTable, known: &[InputRef], out: &Path) -> Vec<InputRef> {
+    let named = table
+        .table
+        .header_value("parents")
+        .and_then(|v| provenance::table_parents(v).ok())
+        .unwrap_or_default();
+    named
+        .into_iter()
+        .map(|(path, sha256)| {
+            if let Some(k) = known.iter().find(|k| k.path == path && k.sha256 == sha256) {
+                return k.clone();
+            }
+            let size = [out.join(&path), out.join("superseded").join(&path)]
+                .iter()
+                .find_map(|p| std::fs::metadata(p).ok())
+                .map_or(0, |m| m.len());
+            let data_version = dynoff::version_of(Path::new(&path))
+                .map(|v| v.to_string())
+                .unwrap_or_default();
+            InputRef {
+                path,
+                size,
+                sha256,
+                data_version,
+            }
+        })
+        .collect()
 }
 
 /// The products of every day of (sc, inst) in `dates` at each level of `jobs`, in
@@ -126,13 +159,22 @@ pub fn run_levels(
                 .collect();
             let inputs: Vec<ProductInputs> = jobs
                 .iter()
-                .map(|j| ProductInputs {
-                    l1_root: &archive.root,
-                    table: j.table,
-                    table_parents: j.table_parents.to_vec(),
-                    orbits: day_orbits.clone(),
+                .map(|j| {
+                    let table = j.table.covering(Tt2000(t0), Tt2000(t1)).ok_or_else(|| {
+                        PipelineError::Plan(format!(
+                            "{sc} {inst} {d}: no {} table block covers the day under {}; fix: run the tables stage (`fgmcal reprocess`) for it",
+                            j.level.as_str(),
+                            calstore::cal_dir(job.out, sc, inst).display()
+                        ))
+                    })?;
+                    Ok(ProductInputs {
+                        l1_root: &archive.root,
+                        table,
+                        table_parents: parents_of(table, j.table_parents, job.out),
+                        orbits: day_orbits.clone(),
+                    })
                 })
-                .collect();
+                .collect::<Result<_, PipelineError>>()?;
             let levels: Vec<(Level, &ProductInputs)> =
                 jobs.iter().map(|j| j.level).zip(inputs.iter()).collect();
             let r = day_products(job, d, &levels);

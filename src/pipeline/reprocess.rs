@@ -49,14 +49,23 @@ pub struct InstrumentReport {
     pub products_skipped: usize,
     pub offsets_written: usize,
     pub offsets_skipped: usize,
-    /// Tables newly stored (an identical table already stored is not written again).
+    /// Table blocks newly stored, preliminary and final (a block whose rows equal a
+    /// stored version's is not written again).
     pub tables_written: usize,
-    /// The final table was taken from the store without fitting again: a stored one
-    /// has this run's inputs, parameters, software and span.
+    /// Every final block was taken from the store without fitting again: each has
+    /// a stored version with this run's inputs, parameters, software and span.
     #[serde(default)]
     pub tables_reused: bool,
-    pub preliminary_table: String,
-    pub final_table: String,
+    /// Final blocks fitted in this run, and taken as stored.
+    #[serde(default)]
+    pub blocks_fitted: usize,
+    #[serde(default)]
+    pub blocks_reused: usize,
+    /// The blocks of the preliminary and of the final table, in time order.
+    #[serde(default)]
+    pub preliminary_tables: Vec<String>,
+    #[serde(default)]
+    pub final_tables: Vec<String>,
     /// Every eclipse of the span (from the final table's fit or its header).
     #[serde(default)]
     pub eclipses: Vec<super::tables_instrument::EclipseReport>,
@@ -344,7 +353,8 @@ pub fn reprocess_with(
             r.offsets_skipped = off.summary.skipped;
             r.offsets_written = off.summary.orbits - off.summary.skipped;
             r.notes = off.summary.notes.clone();
-            r.preliminary_table = off.preliminary.path.display().to_string();
+            r.preliminary_tables = paths_of(&off.preliminary);
+            r.tables_written += off.preliminary_written;
             let orbits = &off.plan.orbits;
             tell("tables", 0, 1);
             let t = Instant::now();
@@ -361,33 +371,29 @@ pub fn reprocess_with(
             } else {
                 off.plan.clone()
             };
-            // A stored final table with this run's inputs, parameters, software and
-            // span is what the fit would give again: take it. A table that cannot be
-            // made leaves L2pre alone to the products pass, and the error reported.
-            let fitted = (|| -> Result<_, PipelineError> {
-                if let Some(u) =
-                    super::tables_instrument::reuse(out, sc, inst, &plan, &parents, cfg, limit)?
-                {
-                    tell("tables", 1, 1);
-                    r.tables_reused = true;
-                    r.eclipses = u.eclipses;
-                    return Ok((u.table, u.jumps, u.per_orbit));
-                }
-                let topts = TablesOptions {
-                    limit,
-                    progress: &|d, n| tell("tables", d, n),
-                    extra: Some(&off.partial),
-                };
-                let tab = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts)?;
-                r.tables_written = usize::from(tab.written);
-                r.eclipses = tab.eclipses;
-                Ok((tab.table, tab.model.jumps.len(), tab.per_orbit))
-            })();
+            // A stored block with this run's inputs, parameters, software and span
+            // (and neighbours that are) is what the fit would give again: it is taken.
+            // A table that cannot be made leaves L2pre alone to the products pass,
+            // and the error reported.
+            let topts = TablesOptions {
+                limit,
+                progress: &|d, n| tell("tables", d, n),
+                extra: Some(&off.partial),
+                reuse: true,
+            };
+            let fitted = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts);
             r.times.tables_s = t.elapsed().as_secs_f64();
             let final_table = match fitted {
-                Ok((table, jumps, per_orbit)) => {
-                    r.final_table = table.path.display().to_string();
+                Ok(tab) => {
+                    r.tables_written += tab.written;
+                    r.blocks_fitted = tab.tables.tables.len() - tab.reused;
+                    r.blocks_reused = tab.reused;
+                    r.tables_reused = r.blocks_fitted == 0;
+                    r.eclipses = tab.eclipses;
+                    r.final_tables = paths_of(&tab.tables);
+                    let (jumps, per_orbit) = super::tables_instrument::summary_of_set(&tab.tables);
                     r.jumps = jumps;
+                    let table = tab.tables;
                     let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
                     r.rows_per_orbit_mean =
                         rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
@@ -451,6 +457,13 @@ pub fn reprocess_with(
     }
     report.total_s = t_run.elapsed().as_secs_f64();
     Ok(report)
+}
+
+fn paths_of(set: &crate::io::calstore::TableSet) -> Vec<String> {
+    set.tables
+        .iter()
+        .map(|t| t.path.display().to_string())
+        .collect()
 }
 
 fn count(r: &mut InstrumentReport, v: &[super::products_day::DayProduct]) {

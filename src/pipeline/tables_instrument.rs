@@ -15,7 +15,7 @@ use crate::table::coverage::{sample_runs, SampleRun};
 use crate::table::{CalRow, CalTable};
 use crate::tempmodel::{self, Jump, OffsetSample};
 use crate::time::Tt2000;
-use crate::types::{FieldRange, Instrument, Spacecraft};
+use crate::types::FieldRange;
 use chrono::NaiveDate;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -49,11 +49,14 @@ impl Default for TablesConfig {
 }
 
 pub struct TablesRun {
-    /// The assembled table as stored: every block's rows, then the prior's high range.
-    pub table: StoredTable,
-    /// A new table was written (false: an identical one was already stored).
-    pub written: bool,
-    /// The jumps and eclipses of the blocks' models, each from the block holding it.
+    /// The blocks as stored, in time order: each its own file and version.
+    pub tables: calstore::TableSet,
+    /// Blocks written now (the others had a stored version with the same rows).
+    pub written: usize,
+    /// Blocks taken as stored without a fit (`TablesOptions::reuse`).
+    pub reused: usize,
+    /// The jumps and eclipses of the models of the blocks fitted, each from the
+    /// block holding it.
     pub model: AssembledModel,
     /// The low-range knots of the assembled table.
     pub knots: Vec<Knot>,
@@ -61,7 +64,7 @@ pub struct TablesRun {
     pub max_deviation_nt: f64,
     /// Every eclipse along the ephemeris of the span, in time order.
     pub eclipses: Vec<EclipseReport>,
-    /// The blocks, in time order.
+    /// The blocks fitted (every block without `reuse`), in time order.
     pub blocks: Vec<BlockTable>,
 }
 
@@ -190,35 +193,53 @@ fn jumps_text(j: &[Jump]) -> String {
     }
 }
 
-/// Header keys whose values decide a final table: its inputs (the prior and the
-/// dynamic offsets products, whose own records carry the L1 hashes), the
-/// parameters, the software, and the span modelled. Equal values give an equal
-/// table, which [`reuse`] then takes instead of fitting again.
-fn key_lines(
+/// Header keys whose values decide a final block: its inputs (the prior and the
+/// dynamic offsets products of the orbits it is fitted on, whose own records carry
+/// the L1 hashes), the parameters, the software, and the span modelled. A stored
+/// block with equal values is what fitting again would give ([`run_tables_with`]
+/// takes it with `reuse`).
+fn block_key(
     parents: &[InputRef],
-    plan: &OrbitPlan,
+    span: &BlockSpan,
+    orbits: &[Orbit],
     limit: Option<(i64, i64)>,
     cfg: &Config,
 ) -> Vec<(String, String)> {
+    let sel = &orbits[span.sel.clone()];
     let parents_text: Vec<String> = parents
         .iter()
+        .take(1)
+        .chain(sel.iter().filter_map(|o| parent_of(parents, o.number)))
         .map(|p| format!("{} sha256:{}", p.path, p.sha256))
         .collect();
-    let orbits = match (plan.orbits.first(), plan.orbits.last()) {
-        (Some(a), Some(b)) => format!("orbits {}-{}", a.number, b.number),
-        _ => "no orbits".into(),
-    };
-    let span = match limit {
-        Some((a, b)) => format!("{orbits}, samples in [{}, {})", Tt2000(a), Tt2000(b)),
-        None => format!("{orbits}, the whole archive"),
-    };
+    // The fitted orbits with their extents: a partial orbit at an archive end has no
+    // product, so its extent stands for it.
+    let fitted: Vec<String> = sel
+        .iter()
+        .map(|o| {
+            if parent_of(parents, o.number).is_some() {
+                o.number.to_string()
+            } else {
+                format!("{} [{}, {})", o.number, o.start_tt2000_ns, o.end_tt2000_ns)
+            }
+        })
+        .collect();
+    let mut span_text = format!(
+        "block {} ({} days), orbits {}",
+        span.first_day,
+        span.days,
+        fitted.join(" ")
+    );
+    if let Some((a, b)) = limit {
+        span_text.push_str(&format!(", samples in [{}, {})", Tt2000(a), Tt2000(b)));
+    }
     vec![
         ("parents".into(), parents_text.join(" ")),
         (
             "parameters".into(),
             serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress, "tables": cfg.tables}).to_string(),
         ),
-        ("span".into(), span),
+        ("span".into(), span_text),
         (
             "software".into(),
             format!(
@@ -230,61 +251,105 @@ fn key_lines(
     ]
 }
 
-/// Header key of the per-orbit figures (JSON), read back by [`reuse`].
-const ORBIT_STATS_KEY: &str = "orbit_stats";
-
-/// A stored final table that [`run_tables_with`] would write again unchanged.
-pub struct ReusedTable {
-    pub table: StoredTable,
-    pub jumps: usize,
-    pub per_orbit: Vec<OrbitTableStats>,
-    /// The eclipses its header lists (empty for tables written before the list).
-    pub eclipses: Vec<EclipseReport>,
+/// The parent (dynamic-offsets product) of `orbit` among a table's parents.
+fn parent_of(parents: &[InputRef], orbit: i64) -> Option<&InputRef> {
+    let stem = format!("_offsets_orbit{orbit:05}_v");
+    parents.iter().find(|p| {
+        Path::new(&p.path)
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.contains(&stem))
+    })
 }
 
-/// The newest stored final table whose key lines ([`key_lines`]) equal this run's,
-/// if any: the fit is deterministic, so fitting again would store the same table.
-pub fn reuse(
-    out: &Path,
-    sc: Spacecraft,
-    inst: Instrument,
-    plan: &OrbitPlan,
-    parents: &[InputRef],
-    cfg: &Config,
-    limit: Option<(i64, i64)>,
-) -> Result<Option<ReusedTable>, PipelineError> {
-    let key = key_lines(parents, plan, limit, cfg);
-    let mut found: Vec<StoredTable> = calstore::list(&calstore::cal_dir(out, sc, inst), sc, inst)?
-        .into_iter()
-        .filter(|s| {
-            s.table.header_value("kind") == Some("final")
-                && key
-                    .iter()
-                    .all(|(k, v)| s.table.header_value(k) == Some(v.as_str()))
+/// Header key of the per-orbit figures of a block's parts (JSON of [`PartStats`]).
+const ORBIT_STATS_KEY: &str = "orbit_stats";
+/// Header key of what a block's own fit gives at its edges ([`FitEdges`]), which a
+/// neighbour's pin takes when the block is not fitted again.
+const FIT_EDGES_KEY: &str = "fit_edges";
+/// Header key of how the block meets its neighbours.
+const EDGES_KEY: &str = "edges";
+/// Header key of the block fit's response time constants and coupling.
+const RESPONSE_KEY: &str = "response";
+
+/// Figures of the part of one orbit inside one block, as its header keeps them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartStats {
+    pub orbit: i64,
+    /// [from, to): the orbit's part in the block.
+    pub from: i64,
+    pub to: i64,
+    pub rows: usize,
+    pub max_deviation_nt: f64,
+    pub jumps: usize,
+    pub samples: u64,
+    pub eclipse_samples: u64,
+}
+
+/// The per-orbit figures of the blocks' parts, orbit by orbit.
+fn merge_parts<'a>(parts: impl IntoIterator<Item = &'a PartStats>) -> Vec<OrbitTableStats> {
+    let mut by: BTreeMap<i64, (usize, f64, usize, u64, u64)> = BTreeMap::new();
+    for p in parts {
+        let e = by.entry(p.orbit).or_default();
+        e.0 += p.rows;
+        e.1 = e.1.max(p.max_deviation_nt);
+        e.2 += p.jumps;
+        e.3 += p.samples;
+        e.4 += p.eclipse_samples;
+    }
+    by.into_iter()
+        .map(|(orbit, (rows, dev, jumps, ns, ne))| OrbitTableStats {
+            orbit,
+            rows,
+            max_deviation_nt: dev,
+            jumps,
+            eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
         })
-        .collect();
-    found.sort_by_key(|s| s.version);
-    let Some(table) = found.pop() else {
-        return Ok(None);
-    };
-    let Some(per_orbit) = table
-        .table
-        .header_value(ORBIT_STATS_KEY)
-        .and_then(|v| serde_json::from_str::<Vec<OrbitTableStats>>(v).ok())
-    else {
-        return Ok(None);
-    };
-    let jumps = match table.table.header_value("jumps") {
-        None | Some("none") => 0,
-        Some(v) => v.split("; ").count(),
-    };
-    let eclipses = eclipses_of(&table.table);
-    Ok(Some(ReusedTable {
-        table,
-        jumps,
-        per_orbit,
-        eclipses,
-    }))
+        .collect()
+}
+
+/// A block's own fit at its edges: o(t) at the start, 1 ns before the end and at
+/// the end, and whether a forced break falls at the start, at the end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FitEdges {
+    at_start: [f64; 2],
+    before_end: [f64; 2],
+    at_end: [f64; 2],
+    break_at: [bool; 2],
+}
+
+impl FitEdges {
+    /// `a b; a b; a b; s e`: f64 in their shortest exact form (NaN as `NaN`).
+    fn text(&self) -> String {
+        let p = |v: [f64; 2]| format!("{} {}", v[0], v[1]);
+        format!(
+            "{}; {}; {}; {} {}",
+            p(self.at_start),
+            p(self.before_end),
+            p(self.at_end),
+            u8::from(self.break_at[0]),
+            u8::from(self.break_at[1])
+        )
+    }
+
+    fn parse(v: &str) -> Option<FitEdges> {
+        let parts: Vec<&str> = v.split(';').map(str::trim).collect();
+        let pair = |s: &str| -> Option<[f64; 2]> {
+            let mut it = s.split_whitespace().map(|x| x.parse::<f64>());
+            let v = [it.next()?.ok()?, it.next()?.ok()?];
+            it.next().is_none().then_some(v)
+        };
+        let [a, b, c, d] = parts.as_slice() else {
+            return None;
+        };
+        let flags = pair(d)?;
+        Some(FitEdges {
+            at_start: pair(a)?,
+            before_end: pair(b)?,
+            at_end: pair(c)?,
+            break_at: [flags[0] != 0.0, flags[1] != 0.0],
+        })
+    }
 }
 
 /// The eclipses a final table's header lists (empty for tables written before the list).
@@ -293,6 +358,38 @@ pub fn eclipses_of(table: &CalTable) -> Vec<EclipseReport> {
         .header_value(ECLIPSES_KEY)
         .and_then(|v| serde_json::from_str::<Vec<EclipseReport>>(v).ok())
         .unwrap_or_default()
+}
+
+/// The eclipses of every block of a final table set, in time order.
+pub fn eclipses_of_set(set: &calstore::TableSet) -> Vec<EclipseReport> {
+    let mut v: Vec<EclipseReport> = set
+        .tables
+        .iter()
+        .flat_map(|t| eclipses_of(&t.table))
+        .collect();
+    v.sort_by_key(|e| e.start_tt2000);
+    v.dedup();
+    v
+}
+
+/// The jumps and per-orbit figures of a final table set, from its blocks' headers.
+pub fn summary_of_set(set: &calstore::TableSet) -> (usize, Vec<OrbitTableStats>) {
+    let mut parts: Vec<PartStats> = Vec::new();
+    let mut jumps = 0;
+    for t in &set.tables {
+        jumps += match t.table.header_value("jumps") {
+            None | Some("none") => 0,
+            Some(v) => v.split("; ").count(),
+        };
+        if let Some(p) = t
+            .table
+            .header_value(ORBIT_STATS_KEY)
+            .and_then(|v| serde_json::from_str::<Vec<PartStats>>(v).ok())
+        {
+            parts.extend(p);
+        }
+    }
+    (jumps, merge_parts(&parts))
 }
 
 /// Options of [`run_tables_with`].
@@ -306,6 +403,8 @@ pub struct TablesOptions<'a> {
     /// caller has them already (the offsets stage of `reprocess`); None: computed
     /// here from L1.
     pub extra: Option<&'a [OrbitOffsets]>,
+    /// Take a stored block whose key lines match instead of fitting it again.
+    pub reuse: bool,
 }
 
 pub fn run_tables(
@@ -319,6 +418,7 @@ pub fn run_tables(
         limit: None,
         progress: &|_, _| {},
         extra: None,
+        reuse: false,
     };
     run_tables_with(job, plan, offsets, prior, parents, &opts)
 }
@@ -424,11 +524,13 @@ fn day_bounds(d: NaiveDate) -> (i64, i64) {
 }
 
 /// Like [`run_tables`], restricted to `opts.limit`. The table is made of blocks of
-/// `tables.block_days` UTC days (docs/temperature-model.md §11): each block's model
-/// is fitted on its own orbits and their context, and compressed on its own points,
-/// pinned to its neighbours' at the shared edges. The archive is read once for what
-/// every fit takes (housekeeping, candidates, B_z of the offsets); memory holds the
-/// points of every block and the models of the blocks being fitted (one per thread).
+/// `tables.block_days` UTC days (docs/temperature-model.md §11), each stored as its
+/// own file with its own versions: each block's model is fitted on its own orbits
+/// and their context, and compressed on its own points, pinned to its neighbours'
+/// at the shared edges. With `opts.reuse`, a block whose key lines ([`block_key`])
+/// match a stored one, and whose neighbours' do, is taken as stored; only the
+/// others and their neighbours (whose pins they move) are fitted, and the archive is
+/// read only for those fits (housekeeping, candidates, B_z of the offsets).
 pub fn run_tables_with(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -441,58 +543,271 @@ pub fn run_tables_with(
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
-    let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra)?;
-    let spans = block_spans(&span_days, &inputs.orbits, cfg)?;
+    let orbits = span_orbits(job, plan, opts.limit, opts.extra)?;
+    let spans = block_spans(&span_days, &orbits, cfg)?;
     if spans.is_empty() {
         return Err(PipelineError::TempModel {
             context: ctx(),
             source: tempmodel::TempModelError::NoOrbits,
         });
     }
-    // Steps: the runs, a fit and a compression per block.
-    let total = 1 + 2 * spans.len() as u64;
-    let done = AtomicU64::new(0);
-    let step = || (opts.progress)(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-    // Where the table must hold: the runs of low-range samples of the span, from
-    // the offsets of each orbit, read from L1 only where no orbit recorded them.
-    let runs = low_range_runs(&span_days, offsets, &inputs.extra, lim0, lim1)?;
-    step();
-    let fits: Vec<BlockFit> = spans
-        .par_iter()
-        .map(|s| {
-            let f = fit_block(job, prior, &inputs, s, &runs, opts.limit);
-            step();
-            f
+    let n = spans.len();
+    let keys: Vec<Vec<(String, String)>> = spans
+        .iter()
+        .map(|s| block_key(parents, s, &orbits, opts.limit, cfg))
+        .collect();
+    // The stored blocks with this run's key lines, newest first, and their fits' edges.
+    let stored_all = if opts.reuse {
+        calstore::list(&calstore::cal_dir(job.out, sc, inst), sc, inst)?
+    } else {
+        Vec::new()
+    };
+    let mut found: Vec<Option<(StoredTable, FitEdges)>> = spans
+        .iter()
+        .zip(&keys)
+        .map(|(s, key)| {
+            stored_all.iter().rev().find_map(|t| {
+                let h = |k: &str| t.table.header_value(k);
+                let same = t.block == Some(s.first_day)
+                    && h("kind") == Some("final")
+                    && key.iter().all(|(k, v)| h(k) == Some(v.as_str()));
+                same.then(|| FitEdges::parse(h(FIT_EDGES_KEY)?).map(|e| (t.clone(), e)))
+                    .flatten()
+            })
         })
-        .collect::<Result<_, _>>()?;
-    // How each pair of neighbouring blocks meets: edge k is the left edge of block k.
-    let mut edges: Vec<BlockEdge> = vec![BlockEdge::Open; fits.len() + 1];
-    for k in 1..fits.len() {
-        edges[k] = join(&fits[k - 1], &fits[k], &cfg.compress);
-    }
-    let parts: Vec<BlockPart> = fits
-        .par_iter()
-        .enumerate()
-        .map(|(k, f)| {
-            let p = compress_block(f, [edges[k], edges[k + 1]], &runs, prior, cfg, &ctx);
-            step();
-            p
-        })
-        .collect::<Result<_, _>>()?;
-    // The assembled table: the blocks' rows, the knot two blocks share once (the
-    // right block's row, with its dTheta), then the prior's high-range rows.
-    let mut knots: Vec<Knot> = Vec::new();
-    let mut rows: Vec<CalRow> = Vec::new();
-    for p in &parts {
-        if let (Some(a), Some(b)) = (knots.last(), p.knots.first()) {
-            if a.t == b.t {
-                knots.pop();
-                rows.pop();
+        .collect();
+    drop(stored_all);
+    // Fitted: every block without a stored match and its neighbours. A stored block
+    // is kept only if its edges are what its neighbours' fits give now (it may have
+    // been stored beside another fit of a neighbour); otherwise it is fitted too.
+    let refit = loop {
+        let mut refit = vec![false; n];
+        for k in (0..n).filter(|&k| found[k].is_none()) {
+            for r in &mut refit[k.saturating_sub(1)..(k + 2).min(n)] {
+                *r = true;
             }
         }
-        knots.extend_from_slice(&p.knots);
-        rows.extend_from_slice(&p.rows);
+        let stale: Vec<usize> = (0..n)
+            .filter(|&k| !refit[k])
+            .filter(|&k| {
+                let Some((t, own)) = &found[k] else {
+                    return false;
+                };
+                let side = |j: Option<usize>, left: bool| -> BlockEdge {
+                    let Some((_, other)) = j.and_then(|j| found[j].as_ref()) else {
+                        return BlockEdge::Open;
+                    };
+                    let j = j.unwrap_or(k);
+                    if left {
+                        join((spans[j].end, other), (spans[k].start, own), &cfg.compress)
+                    } else {
+                        join((spans[k].end, own), (spans[j].start, other), &cfg.compress)
+                    }
+                };
+                let now = [
+                    side(k.checked_sub(1), true),
+                    side((k + 1 < n).then_some(k + 1), false),
+                ];
+                t.table.header_value(EDGES_KEY) != Some(edges_text(&now).as_str())
+            })
+            .collect();
+        if stale.is_empty() {
+            break refit;
+        }
+        for k in stale {
+            found[k] = None;
+        }
+    };
+    let n_fit = refit.iter().filter(|&&r| r).count();
+    // Steps: the runs, a fit and a compression per block fitted.
+    let total = 1 + 2 * n_fit as u64;
+    let done = AtomicU64::new(0);
+    let step = || (opts.progress)(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+    let mut fits: Vec<Option<BlockFit>> = (0..n).map(|_| None).collect();
+    let mut parts: Vec<Option<BlockPart>> = (0..n).map(|_| None).collect();
+    let mut edges: Vec<BlockEdge> = vec![BlockEdge::Open; n + 1];
+    if n_fit > 0 {
+        let mut need = vec![false; orbits.len()];
+        for k in (0..n).filter(|&k| refit[k]) {
+            for x in &mut need[spans[k].sel.clone()] {
+                *x = true;
+            }
+        }
+        let inputs = SpanInputs::read(
+            job,
+            plan,
+            offsets,
+            prior,
+            opts.limit,
+            opts.extra,
+            Some(&need),
+        )?;
+        // Where the table must hold: the runs of low-range samples of the span, from
+        // the offsets of each orbit, read from L1 only where no orbit recorded them.
+        let runs = low_range_runs(&span_days, offsets, &inputs.extra, lim0, lim1)?;
+        step();
+        let fitted: Vec<(usize, BlockFit)> = (0..n)
+            .filter(|&k| refit[k])
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|&k| {
+                let f = fit_block(job, prior, &inputs, &spans[k], &runs, opts.limit);
+                step();
+                f.map(|f| (k, f))
+            })
+            .collect::<Result<_, _>>()?;
+        for (k, f) in fitted {
+            fits[k] = Some(f);
+        }
+        // How each pair of neighbouring blocks meets: edge k is the left edge of block k.
+        let edge_of = |k: usize| -> Option<FitEdges> {
+            fits[k]
+                .as_ref()
+                .map(|f| f.edges)
+                .or_else(|| found[k].as_ref().map(|x| x.1))
+        };
+        for k in 1..n {
+            if let (Some(l), Some(r)) = (edge_of(k - 1), edge_of(k)) {
+                edges[k] = join((spans[k - 1].end, &l), (spans[k].start, &r), &cfg.compress);
+            }
+        }
+        let done_parts: Vec<(usize, BlockPart)> = (0..n)
+            .filter(|&k| refit[k])
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|&k| {
+                let f = fits[k].as_ref().ok_or_else(|| {
+                    PipelineError::Plan(format!("{}: block {k} not fitted", ctx()))
+                })?;
+                let p = compress_block(f, [edges[k], edges[k + 1]], &runs, prior, cfg, &ctx);
+                step();
+                p.map(|p| (k, p))
+            })
+            .collect::<Result<_, _>>()?;
+        for (k, p) in done_parts {
+            parts[k] = Some(p);
+        }
     }
+    // Each fitted block stored (its version moves only if its rows did), each other
+    // taken as stored.
+    let mut tables = Vec::with_capacity(n);
+    let mut written = 0;
+    let mut blocks = Vec::new();
+    let mut model = AssembledModel {
+        jumps: Vec::new(),
+        eclipses: Vec::new(),
+    };
+    for k in 0..n {
+        let (Some(f), Some(p)) = (fits[k].take(), parts[k].take()) else {
+            let (t, _) = found[k].take().ok_or_else(|| {
+                PipelineError::Plan(format!("{}: block {k} neither fitted nor stored", ctx()))
+            })?;
+            tables.push(t);
+            continue;
+        };
+        let s = &spans[k];
+        let own = |t: i64| t >= s.start && t < s.end;
+        let jumps: Vec<Jump> = f.jumps.iter().filter(|j| own(j.t)).cloned().collect();
+        let eclipses: Vec<tempmodel::ModelEclipse> = f
+            .eclipses
+            .iter()
+            .filter(|e| own(e.shadow.start))
+            .cloned()
+            .collect();
+        let part_stats: Vec<PartStats> = p
+            .orbit_acc
+            .iter()
+            .map(|x| PartStats {
+                orbit: x.orbit,
+                from: x.from,
+                to: x.to,
+                rows: x.rows,
+                max_deviation_nt: x.dev,
+                jumps: jumps.iter().filter(|j| j.t >= x.from && j.t < x.to).count(),
+                samples: x.samples,
+                eclipse_samples: x.eclipse_samples,
+            })
+            .collect();
+        let ecl: Vec<EclipseReport> = eclipses.iter().map(EclipseReport::of).collect();
+        let json = |v: serde_json::Result<String>, what: &str| {
+            v.map_err(|e| PipelineError::Plan(format!("{}: {what}: {e}", ctx())))
+        };
+        let block_edges = [edges[k], edges[k + 1]];
+        let mut key = keys[k].clone();
+        let parents_line = key.remove(0);
+        let range = calstore::format_range(s.start, s.end)
+            .map_err(|e| PipelineError::Plan(format!("{}: block range: {e}", ctx())))?;
+        let mut header: Vec<(String, String)> = vec![
+            ("sc".into(), sc.to_string()),
+            ("inst".into(), inst.to_string()),
+            ("kind".into(), "final".into()),
+            ("offset_interpolation".into(), "linear".into()),
+            parents_line,
+            (
+                "method".into(),
+                format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
+            ),
+            (calstore::RANGE_KEY.into(), range),
+            ("orbits".into(), orbit_range_text(&f.orbit_numbers)),
+            ("jumps".into(), jumps_text(&jumps)),
+            ("max_deviation_nt".into(), format!("{:.6}", p.max_dev)),
+            (
+                ORBIT_STATS_KEY.into(),
+                json(serde_json::to_string(&part_stats), "per-orbit figures")?,
+            ),
+            (
+                ECLIPSES_KEY.into(),
+                json(serde_json::to_string(&ecl), "eclipse list")?,
+            ),
+            (EDGES_KEY.into(), edges_text(&block_edges)),
+            (FIT_EDGES_KEY.into(), f.edges.text()),
+            (
+                RESPONSE_KEY.into(),
+                format!(
+                    "tau_s {} {}; coupling {} {} ± {} {}",
+                    f.tau_s[0],
+                    f.tau_s[1],
+                    f.coupling[0],
+                    f.coupling[1],
+                    f.coupling_sigma[0],
+                    f.coupling_sigma[1]
+                ),
+            ),
+        ];
+        header.extend(key);
+        let mut rows = p.rows.clone();
+        rows.extend(prior.block_rows(FieldRange::High, Tt2000(s.start), Tt2000(s.end)));
+        let (stored, new) =
+            super::dryrun::store_table(job, s.first_day, CalTable { header, rows })?;
+        written += usize::from(new);
+        tables.push(stored);
+        model.jumps.extend(jumps.iter().cloned());
+        model.eclipses.extend(eclipses);
+        blocks.push(BlockTable {
+            first_day: s.first_day,
+            days: s.days,
+            start: s.start,
+            end: s.end,
+            orbits: f.orbit_numbers.clone(),
+            rows: p.rows,
+            per_orbit: merge_parts(&part_stats),
+            max_deviation_nt: p.max_dev,
+            jumps,
+            tau_s: f.tau_s,
+            coupling: f.coupling,
+            coupling_sigma: f.coupling_sigma,
+            edges: block_edges,
+        });
+    }
+    let set = calstore::TableSet { tables };
+    let knots: Vec<Knot> = set
+        .assembled()
+        .rows_of(FieldRange::Low)
+        .map(|r| Knot {
+            t: r.valid_from.0,
+            o: [r.params.o[0], r.params.o[1]],
+        })
+        .collect();
     if let Some(w) = knots.windows(2).find(|w| w[1].t <= w[0].t) {
         return Err(PipelineError::Plan(format!(
             "{}: block rows out of order at {}",
@@ -500,160 +815,76 @@ pub fn run_tables_with(
             Tt2000(w[1].t)
         )));
     }
-    rows.extend(prior.rows_of(FieldRange::High).cloned());
-    // Jumps and eclipses: each block's own (those in its days).
-    let starts: Vec<i64> = fits.iter().map(|f| f.span.start).collect();
-    let owner = |t: i64| starts.partition_point(|&s| s <= t).saturating_sub(1);
-    let mut model = AssembledModel {
-        jumps: Vec::new(),
-        eclipses: Vec::new(),
-    };
-    for (k, f) in fits.iter().enumerate() {
-        model
-            .jumps
-            .extend(f.jumps.iter().filter(|j| owner(j.t) == k).cloned());
-        model.eclipses.extend(
-            f.eclipses
-                .iter()
-                .filter(|e| owner(e.shadow.start) == k)
-                .cloned(),
-        );
-    }
-    let max_dev = parts.iter().map(|p| p.max_dev).fold(0.0, f64::max);
-    // Per-orbit figures over the blocks an orbit spans.
-    let orbits = &inputs.orbits;
-    let per_orbit: Vec<OrbitTableStats> = orbits
+    let (_, per_orbit) = summary_of_set(&set);
+    let max_dev = set
+        .tables
         .iter()
-        .map(|o| {
-            let (mut ns, mut ne, mut dev) = (0u64, 0u64, 0f64);
-            for x in parts.iter().flat_map(|p| &p.orbit_acc) {
-                if x.orbit == o.number {
-                    ns += x.samples;
-                    ne += x.eclipse_samples;
-                    dev = dev.max(x.dev);
-                }
-            }
-            OrbitTableStats {
-                orbit: o.number,
-                rows: knots.iter().filter(|k| o.contains(k.t)).count(),
-                max_deviation_nt: dev,
-                jumps: model.jumps.iter().filter(|j| o.contains(j.t)).count(),
-                eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
-            }
+        .filter_map(|t| {
+            t.table
+                .header_value("max_deviation_nt")?
+                .parse::<f64>()
+                .ok()
         })
-        .collect();
-    let first = orbits.first().map_or(0, |o| o.number);
-    let last = orbits.last().map_or(0, |o| o.number);
-    let stats = serde_json::to_string(&per_orbit)
-        .map_err(|e| PipelineError::Plan(format!("{}: per-orbit figures: {e}", ctx())))?;
-    let eclipses: Vec<EclipseReport> = model.eclipses.iter().map(EclipseReport::of).collect();
-    let ecl_json = serde_json::to_string(&eclipses)
-        .map_err(|e| PipelineError::Plan(format!("{}: eclipse list: {e}", ctx())))?;
-    let blocks: Vec<BlockTable> = fits
-        .iter()
-        .zip(parts)
-        .enumerate()
-        .map(|(k, (f, p))| BlockTable {
-            first_day: f.span.first_day,
-            days: f.span.days,
-            start: f.span.start,
-            end: f.span.end,
-            orbits: f.orbit_numbers.clone(),
-            rows: p.rows,
-            per_orbit: p
-                .orbit_acc
-                .iter()
-                .map(|x| OrbitTableStats {
-                    orbit: x.orbit,
-                    rows: x.rows,
-                    max_deviation_nt: x.dev,
-                    jumps: f
-                        .jumps
-                        .iter()
-                        .filter(|j| owner(j.t) == k && j.t >= x.from && j.t < x.to)
-                        .count(),
-                    eclipse_fraction: if x.samples > 0 {
-                        x.eclipse_samples as f64 / x.samples as f64
-                    } else {
-                        0.0
-                    },
-                })
-                .collect(),
-            max_deviation_nt: p.max_dev,
-            jumps: f
-                .jumps
-                .iter()
-                .filter(|j| owner(j.t) == k)
-                .cloned()
-                .collect(),
-            tau_s: f.tau_s,
-            coupling: f.coupling,
-            coupling_sigma: f.coupling_sigma,
-            edges: [edges[k], edges[k + 1]],
-        })
-        .collect();
-    // Each block's first day and its rows in the stored table (the shared knot
-    // counted in the block it starts).
-    let blocks_text: Vec<String> = blocks
-        .iter()
-        .map(|b| {
-            let n = knots
-                .iter()
-                .filter(|k| k.t >= b.start && k.t < b.end)
-                .count();
-            format!("{} {n} rows", b.first_day)
-        })
-        .collect();
-    // parents, parameters, span, software: the lines that decide reuse; parents
-    // where the contract's example has it.
-    let mut key = key_lines(parents, plan, opts.limit, cfg);
-    let parents_line = key.remove(0);
-    let mut header: Vec<(String, String)> = vec![
-        ("sc".into(), sc.to_string()),
-        ("inst".into(), inst.to_string()),
-        ("kind".into(), "final".into()),
-        ("offset_interpolation".into(), "linear".into()),
-        parents_line,
-        (
-            "method".into(),
-            format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; fitted and compressed per block of {} UTC days (from {BLOCK_EPOCH}) on its orbits and {} more on each side, blocks pinned to the mean of both fits at their shared edges", cfg.tables.block_days, context_orbits(cfg)),
-        ),
-        ("orbits".into(), format!("{first}-{last}")),
-        ("jumps".into(), jumps_text(&model.jumps)),
-        ("max_deviation_nt".into(), format!("{:.6}", max_dev)),
-        (ORBIT_STATS_KEY.into(), stats),
-        (ECLIPSES_KEY.into(), ecl_json),
-        (
-            BLOCKS_KEY.into(),
-            format!(
-                "{} days each: {}",
-                cfg.tables.block_days,
-                blocks_text.join(", ")
-            ),
-        ),
-    ];
-    header.extend(key);
-    let (stored, written) = super::dryrun::store_table(job, CalTable { header, rows })?;
+        .fold(0.0, f64::max);
     Ok(TablesRun {
-        table: stored,
+        eclipses: eclipses_of_set(&set),
+        tables: set,
         written,
+        reused: n - n_fit,
         model,
         knots,
         per_orbit,
         max_deviation_nt: max_dev,
-        eclipses,
         blocks,
     })
 }
 
-/// Header key of the block list: each block's first day and its rows.
-const BLOCKS_KEY: &str = "blocks";
+/// `479-486` for consecutive orbits, else `479 481 …`.
+fn orbit_range_text(o: &[i64]) -> String {
+    match (o.first(), o.last()) {
+        (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
+        _ => o
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+    }
+}
+
+/// How a block meets its neighbours, as its header states it.
+fn edges_text(e: &[BlockEdge; 2]) -> String {
+    let one = |e: &BlockEdge| match e {
+        BlockEdge::Open => "open".to_string(),
+        BlockEdge::Pinned { o, seam_nt } => format!("pinned {} {} seam {}", o[0], o[1], seam_nt),
+        BlockEdge::Step { seam_nt } => format!("step seam {seam_nt}"),
+    };
+    format!("{}; {}", one(&e[0]), one(&e[1]))
+}
 
 /// Day 0 of the blocks: fixed, so that no boundary moves when the archive grows.
 pub const BLOCK_EPOCH: NaiveDate = match NaiveDate::from_ymd_opt(2015, 1, 1) {
     Some(d) => d,
     None => NaiveDate::MIN,
 };
+
+/// The block holding day `d`: its first day and [start, end) in TT2000.
+pub fn block_of(d: NaiveDate, cfg: &Config) -> Result<(NaiveDate, i64, i64), PipelineError> {
+    let b = cfg.tables.block_days;
+    if b == 0 {
+        return Err(PipelineError::Plan(
+            "tables.block_days must be at least 1".into(),
+        ));
+    }
+    let k = (d - BLOCK_EPOCH).num_days().div_euclid(i64::from(b));
+    let bad = || PipelineError::Plan(format!("block {k} of the tables: no date"));
+    let first_day = BLOCK_EPOCH
+        .checked_add_signed(chrono::TimeDelta::days(k * i64::from(b)))
+        .ok_or_else(bad)?;
+    let next = first_day
+        .checked_add_days(chrono::Days::new(u64::from(b)))
+        .ok_or_else(bad)?;
+    Ok((first_day, day_bounds(first_day).0, day_bounds(next).0))
+}
 
 /// Whole orbits fitted on each side of a block's own: half the fit window, so the
 /// windows centred on the block's orbits are whole.
@@ -680,27 +911,14 @@ fn block_spans(
     cfg: &Config,
 ) -> Result<Vec<BlockSpan>, PipelineError> {
     let b = cfg.tables.block_days;
-    if b == 0 {
-        return Err(PipelineError::Plan(
-            "tables.block_days must be at least 1".into(),
-        ));
-    }
     let ctx = context_orbits(cfg);
-    let mut index: Vec<i64> = span_days
+    let mut index: Vec<(NaiveDate, i64, i64)> = span_days
         .iter()
-        .map(|(d, _)| (**d - BLOCK_EPOCH).num_days().div_euclid(i64::from(b)))
-        .collect();
+        .map(|(d, _)| block_of(**d, cfg))
+        .collect::<Result<_, _>>()?;
     index.dedup();
     let mut out = Vec::with_capacity(index.len());
-    for k in index {
-        let first_day = BLOCK_EPOCH
-            .checked_add_signed(chrono::TimeDelta::days(k * i64::from(b)))
-            .ok_or_else(|| PipelineError::Plan(format!("block {k} of the final table: no date")))?;
-        let next = first_day
-            .checked_add_days(chrono::Days::new(u64::from(b)))
-            .ok_or_else(|| PipelineError::Plan(format!("block {k} of the final table: no date")))?;
-        let (start, _) = day_bounds(first_day);
-        let (end, _) = day_bounds(next);
+    for (first_day, start, end) in index {
         let over: Vec<usize> = (0..orbits.len())
             .filter(|&i| orbits[i].start_tt2000_ns < end && orbits[i].end_tt2000_ns > start)
             .collect();
@@ -738,13 +956,10 @@ struct BlockFit {
     /// The points inside the block and o(t) there.
     pt: Vec<i64>,
     o: [Vec<f64>; 2],
-    /// Forced breaks inside the block; whether one falls at its start, at its end.
+    /// Forced breaks inside the block.
     breaks: Vec<i64>,
-    break_at: [bool; 2],
-    /// o(t) at the start, 1 ns before the end and at the end.
-    at_start: [f64; 2],
-    before_end: [f64; 2],
-    at_end: [f64; 2],
+    /// o(t) at the edges, and the forced breaks there.
+    edges: FitEdges,
     jumps: Vec<Jump>,
     eclipses: Vec<tempmodel::ModelEclipse>,
     tau_s: [f64; 2],
@@ -828,13 +1043,15 @@ fn fit_block(
             .copied()
             .filter(|&t| t >= span.start && t < span.end)
             .collect(),
-        break_at: [
-            all_breaks.contains(&span.start),
-            all_breaks.contains(&span.end),
-        ],
-        at_start: [e1[0], e2[0]],
-        before_end: [e1[1], e2[1]],
-        at_end: [e1[2], e2[2]],
+        edges: FitEdges {
+            break_at: [
+                all_breaks.contains(&span.start),
+                all_breaks.contains(&span.end),
+            ],
+            at_start: [e1[0], e2[0]],
+            before_end: [e1[1], e2[1]],
+            at_end: [e1[2], e2[2]],
+        },
         jumps: model.jumps.clone(),
         eclipses: model.eclipses.clone(),
         tau_s: model.tau_s,
@@ -851,8 +1068,12 @@ fn finite2(v: [f64; 2]) -> bool {
 /// How blocks `l` and `r` meet: pinned to the mean of both fits at the boundary,
 /// unless a forced break falls there or the fits differ there by more than a pin can
 /// reach from both (then the table steps there, as at a jump).
-fn join(l: &BlockFit, r: &BlockFit, cc: &compress::CompressConfig) -> BlockEdge {
-    if l.span.end != r.span.start {
+fn join(
+    (l_end, l): (i64, &FitEdges),
+    (r_start, r): (i64, &FitEdges),
+    cc: &compress::CompressConfig,
+) -> BlockEdge {
+    if l_end != r_start {
         return BlockEdge::Open;
     }
     let (a, b) = (l.at_end, r.at_start);
@@ -886,7 +1107,6 @@ struct OrbitPart {
 
 /// One compressed block.
 struct BlockPart {
-    knots: Vec<Knot>,
     rows: Vec<CalRow>,
     max_dev: f64,
     orbit_acc: Vec<OrbitPart>,
@@ -917,9 +1137,9 @@ fn compress_block(
     match edges[0] {
         BlockEdge::Pinned { o, .. } => {
             pins.push(Pin { t: start, o });
-            own_at_pins.push((start, f.at_start));
+            own_at_pins.push((start, f.edges.at_start));
         }
-        BlockEdge::Step { .. } if finite2(f.at_start) => smp.push((start, f.at_start)),
+        BlockEdge::Step { .. } if finite2(f.edges.at_start) => smp.push((start, f.edges.at_start)),
         _ => {}
     }
     smp.extend(
@@ -931,12 +1151,12 @@ fn compress_block(
     match edges[1] {
         BlockEdge::Pinned { o, .. } => {
             pins.push(Pin { t: end, o });
-            own_at_pins.push((end, f.at_end));
+            own_at_pins.push((end, f.edges.at_end));
         }
         BlockEdge::Step { .. } => {
             breaks.push(end);
-            if finite2(f.before_end) {
-                smp.push((end - 1, f.before_end));
+            if finite2(f.edges.before_end) {
+                smp.push((end - 1, f.edges.before_end));
             }
         }
         BlockEdge::Open => {}
@@ -1027,7 +1247,6 @@ fn compress_block(
         })
         .collect();
     Ok(BlockPart {
-        knots,
         rows,
         max_dev,
         orbit_acc,
@@ -1046,7 +1265,7 @@ pub fn fit_blocks(
 ) -> Result<BlockModels, PipelineError> {
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(job.days, lim0, lim1, 0).collect();
-    let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra)?;
+    let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra, None)?;
     let spans = block_spans(&span_days, &inputs.orbits, job.cfg)?;
     let blocks = spans
         .par_iter()
@@ -1251,8 +1470,29 @@ fn fit_model_in(
     limit: Option<(i64, i64)>,
     given_extra: Option<&[OrbitOffsets]>,
 ) -> Result<ModelFit, PipelineError> {
-    let inputs = SpanInputs::read(job, plan, offsets, prior, limit, given_extra)?;
+    let inputs = SpanInputs::read(job, plan, offsets, prior, limit, given_extra, None)?;
     fit_on(job, prior, &inputs, 0..inputs.orbits.len(), limit)
+}
+
+/// The plan's orbits and the partial end orbits (`given_extra`'s, or found from the
+/// span's first and last samples), in time order: the orbits the blocks are cut from.
+fn span_orbits(
+    job: &InstrumentJob,
+    plan: &OrbitPlan,
+    limit: Option<(i64, i64)>,
+    given_extra: Option<&[OrbitOffsets]>,
+) -> Result<Vec<Orbit>, PipelineError> {
+    let mut orbits: Vec<Orbit> = plan.orbits.clone();
+    match given_extra {
+        Some(x) => orbits.extend(x.iter().map(|x| Orbit {
+            number: x.orbit,
+            start_tt2000_ns: x.orbit_start,
+            end_tt2000_ns: x.orbit_end,
+        })),
+        None => orbits.extend(partial_orbits(job.days, plan, limit)?),
+    }
+    orbits.sort_by_key(|o| o.start_tt2000_ns);
+    Ok(orbits)
 }
 
 /// What every fit of a span takes from the archive, read once: a block's fit takes
@@ -1276,6 +1516,8 @@ struct SpanInputs {
 }
 
 impl SpanInputs {
+    /// What the fits of the orbits `need` marks (aligned with [`span_orbits`]; None:
+    /// all) take; the other orbits are listed but not read.
     fn read(
         job: &InstrumentJob,
         plan: &OrbitPlan,
@@ -1283,30 +1525,35 @@ impl SpanInputs {
         prior: &CalTable,
         limit: Option<(i64, i64)>,
         given_extra: Option<&[OrbitOffsets]>,
+        need: Option<&[bool]>,
     ) -> Result<SpanInputs, PipelineError> {
         let (days, cfg) = (job.days, job.cfg);
         let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+        let orbits = span_orbits(job, plan, limit, given_extra)?;
+        let needed = |i: usize| need.is_none_or(|m| m.get(i).copied().unwrap_or(false));
+        let wanted: Vec<i64> = (0..orbits.len())
+            .filter(|&i| needed(i))
+            .map(|i| orbits[i].number)
+            .collect();
         // The partial orbits before the first and after the last perigee get their
         // dynamic offsets too, so the model (and its jumps) covers the whole archive.
-        let mut orbits: Vec<Orbit> = plan.orbits.clone();
         let extra: Vec<OrbitOffsets> = match given_extra {
             Some(x) => x.to_vec(),
             None => partial_orbits(days, plan, limit)?
                 .iter()
+                .filter(|o| wanted.contains(&o.number))
                 .filter_map(|o| orbit_offsets(days, prior, o, cfg, None).ok())
                 .map(|run| run.offsets)
                 .collect(),
         };
-        orbits.extend(extra.iter().map(|x| Orbit {
-            number: x.orbit,
-            start_tt2000_ns: x.orbit_start,
-            end_tt2000_ns: x.orbit_end,
-        }));
-        orbits.sort_by_key(|o| o.start_tt2000_ns);
         // Candidate jump times inside orbits: steps of the spin period in the sun
         // pulses, read an orbit at a time.
         let mut candidates = Vec::with_capacity(orbits.len());
-        for o in &orbits {
+        for (i, o) in orbits.iter().enumerate() {
+            if !needed(i) {
+                candidates.push(Vec::new());
+                continue;
+            }
             let (a, b) = (o.start_tt2000_ns, o.end_tt2000_ns);
             let mut sun = Vec::new();
             for (_, f) in days_in(days, a, b, 0) {
@@ -1327,7 +1574,11 @@ impl SpanInputs {
         }
         let mut all: Vec<OffsetSample> = Vec::new();
         let mut groups: Vec<(i64, usize)> = Vec::new();
-        for o in offsets.iter().chain(extra.iter()) {
+        for o in offsets
+            .iter()
+            .chain(extra.iter())
+            .filter(|o| wanted.contains(&o.orbit))
+        {
             groups.push((o.orbit, o.rows.len()));
             all.extend(o.rows.iter().map(|r| OffsetSample {
                 t: r.t_center,
@@ -1350,19 +1601,48 @@ impl SpanInputs {
             .map(|(n, len)| (n, rest.by_ref().take(len).collect()))
             .collect();
         const DAY_NS: i64 = 86_400_000_000_000;
+        // The span of the orbits read, and a day around it for the smoothing windows.
+        let (t_first, t_last) =
+            (0..orbits.len())
+                .filter(|&i| needed(i))
+                .fold((i64::MAX, i64::MIN), |(a, b), i| {
+                    (
+                        a.min(orbits[i].start_tt2000_ns),
+                        b.max(orbits[i].end_tt2000_ns),
+                    )
+                });
         let mut hk = BTreeMap::new();
-        for (date, f) in days_in(days, lim0, lim1, DAY_NS) {
+        for (date, f) in days_in(
+            days,
+            lim0.max(t_first.saturating_sub(DAY_NS)),
+            lim1.min(t_last.saturating_add(DAY_NS)),
+            DAY_NS,
+        ) {
             let (t, v) = read_hk(&f.path)?;
             let keep = AuxFilter::new(days, *date, 600_000_000_000);
             let (t, v): (Vec<i64>, Vec<f32>) =
                 t.into_iter().zip(v).filter(|&(x, _)| keep.keep(x)).unzip();
             hk.insert(*date, (t, v));
         }
-        let (t_first, t_last) = (
+        // The eclipses of the orbits' span, 3 days wider than what a fit keeps of
+        // them (fit_on), within the whole span: as a read of every orbit gives them.
+        let (g0, g1) = (
             orbits.first().map_or(i64::MAX, |o| o.start_tt2000_ns),
             orbits.last().map_or(i64::MIN, |o| o.end_tt2000_ns),
         );
-        let eclipses = super::edges::eclipses_in(days, t_first, t_last, cfg)?;
+        let (e0, e1) = if need.is_some() {
+            (
+                g0.max(t_first.saturating_sub(3 * DAY_NS)),
+                g1.min(t_last.saturating_add(3 * DAY_NS)),
+            )
+        } else {
+            (g0, g1)
+        };
+        let eclipses = if e0 < e1 {
+            super::edges::eclipses_in(days, e0, e1, cfg)?
+        } else {
+            Vec::new()
+        };
         Ok(SpanInputs {
             orbits,
             extra,
@@ -1498,10 +1778,12 @@ mod tests {
             ],
             pt,
             breaks: vec![],
-            break_at: [false, false],
-            at_start: o(start),
-            before_end: o(end - 1),
-            at_end: o(end),
+            edges: FitEdges {
+                break_at: [false, false],
+                at_start: o(start),
+                before_end: o(end - 1),
+                at_end: o(end),
+            },
             jumps: vec![],
             eclipses: vec![],
             tau_s: [f64::NAN; 2],
@@ -1515,11 +1797,40 @@ mod tests {
             header: vec![],
             rows: vec![],
         };
-        let e = join(l, r, &cfg.compress);
+        let e = join(
+            (l.span.end, &l.edges),
+            (r.span.start, &r.edges),
+            &cfg.compress,
+        );
         let ctx = || "test".to_string();
         let a = compress_block(l, [BlockEdge::Open, e], &[], &prior, cfg, &ctx).unwrap();
         let b = compress_block(r, [e, BlockEdge::Open], &[], &prior, cfg, &ctx).unwrap();
         (e, a, b)
+    }
+
+    fn knots(p: &BlockPart) -> Vec<Knot> {
+        p.rows
+            .iter()
+            .map(|r| Knot {
+                t: r.valid_from.0,
+                o: [r.params.o[0], r.params.o[1]],
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fit_edges_read_back_exactly() {
+        let e = FitEdges {
+            at_start: [0.1 + 0.2, -1.0 / 3.0],
+            before_end: [f64::NAN, 2.5e-17],
+            at_end: [-0.0, 1e300],
+            break_at: [true, false],
+        };
+        let back = FitEdges::parse(&e.text()).unwrap();
+        assert_eq!(back.text(), e.text());
+        assert_eq!(back.at_start, e.at_start);
+        assert!(back.before_end[0].is_nan() && back.break_at == e.break_at);
+        assert!(FitEdges::parse("1 2; 3 4; 5").is_none());
     }
 
     /// Fits 6 pT apart at the boundary meet on their mean; 30 pT apart (or with a
@@ -1535,8 +1846,9 @@ mod tests {
             panic!("{e:?}");
         };
         assert!((seam_nt - 0.006).abs() < 1e-9, "{seam_nt}");
-        assert_eq!(*a.knots.last().unwrap(), Knot { t: tb, o });
-        assert_eq!(a.knots.last(), b.knots.first());
+        let (ka, kb) = (knots(&a), knots(&b));
+        assert_eq!(*ka.last().unwrap(), Knot { t: tb, o });
+        assert_eq!(ka.last(), kb.first());
         assert!(a.max_dev <= cfg.compress.tolerance_nt && b.max_dev <= cfg.compress.tolerance_nt);
         assert!(
             (a.max_dev - 0.003).abs() < 1e-6,
@@ -1547,22 +1859,23 @@ mod tests {
         let far = block(tb, [1.24 + 0.03, -1.24], -0.02);
         let (e, a, b) = both(&l, &far, &cfg);
         assert!(matches!(e, BlockEdge::Step { seam_nt } if (seam_nt - 0.03).abs() < 1e-9));
-        let (x, y) = (a.knots.last().unwrap(), b.knots[0]);
+        let (ka, kb) = (knots(&a), knots(&b));
+        let (x, y) = (ka.last().unwrap(), kb[0]);
         assert_eq!((x.t, y.t), (tb - 1, tb));
-        assert!((x.o[0] - l.before_end[0]).abs() <= cfg.compress.tolerance_nt);
-        assert!((y.o[0] - far.at_start[0]).abs() <= cfg.compress.tolerance_nt);
+        assert!((x.o[0] - l.edges.before_end[0]).abs() <= cfg.compress.tolerance_nt);
+        assert!((y.o[0] - far.edges.at_start[0]).abs() <= cfg.compress.tolerance_nt);
         assert!(y.o[0] - x.o[0] > 0.01, "the step is kept");
 
         let mut jump = block(tb, [1.24 + 0.006, -1.24], -0.02);
-        jump.break_at[0] = true;
+        jump.edges.break_at[0] = true;
         let (e, a, b) = both(&l, &jump, &cfg);
         assert!(matches!(e, BlockEdge::Step { .. }));
-        assert_eq!((a.knots.last().unwrap().t, b.knots[0].t), (tb - 1, tb));
+        assert_eq!((knots(&a).last().unwrap().t, knots(&b)[0].t), (tb - 1, tb));
 
         // Days missing between two blocks: each ends at its own last point.
         let apart = block(tb + 86_400 * S, [1.0, -1.0], 0.0);
         let (e, a, _) = both(&l, &apart, &cfg);
         assert_eq!(e, BlockEdge::Open);
-        assert_eq!(a.knots.last().unwrap().t, *l.pt.last().unwrap());
+        assert_eq!(knots(&a).last().unwrap().t, *l.pt.last().unwrap());
     }
 }

@@ -3,13 +3,14 @@
 //! blocks and the simulator truth where given.
 
 use super::{PlotError, PlotRequest};
-use crate::io::calstore::StoredTable;
+use crate::io::calstore::TableSet;
 use crate::l1::{read_epoch_range, read_hk, read_prior, read_state, DayFile};
 use crate::pipeline::{
     fit_blocks, latest_table, plan_orbits, read_offsets, BlockModels, Config, InstrumentJob,
     ModelFit, TablesOptions,
 };
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
+use crate::table::CalTable;
 use crate::table::TableEval;
 use crate::tempmodel::{thermal, Smoothed};
 use crate::time::Tt2000;
@@ -27,8 +28,8 @@ pub struct InstData<'a> {
     pub cfg: Config,
     /// Every orbit's dynamic offsets on disk, by orbit.
     pub offsets: Vec<OrbitOffsets>,
-    pub prelim: Option<StoredTable>,
-    pub final_table: Option<StoredTable>,
+    pub prelim: Option<TableView>,
+    pub final_table: Option<TableView>,
     /// L1 housekeeping T_S of the whole archive, sorted, one sample per time.
     pub hk_t: Vec<i64>,
     pub hk_v: Vec<f32>,
@@ -79,8 +80,8 @@ impl<'a> InstData<'a> {
                 notes.push("no parameters in the offsets' provenance: defaults used".into());
                 Config::default()
             });
-        let prelim = latest_table(req.products, sc, inst, "preliminary")?;
-        let final_table = latest_table(req.products, sc, inst, "final")?;
+        let prelim = latest_table(req.products, sc, inst, "preliminary")?.map(TableView::of);
+        let final_table = latest_table(req.products, sc, inst, "final")?.map(TableView::of);
         // The temperature model's parameters and the blocks as the final table records
         // them.
         let recorded = final_table
@@ -208,6 +209,7 @@ impl<'a> InstData<'a> {
             limit: None,
             progress: &|_, _| {},
             extra: None,
+            reuse: false,
         };
         let models = fit_blocks(&job, &plan, &offs, &prior, &opts)?;
         let dev = match &self.final_table {
@@ -264,7 +266,7 @@ impl<'a> InstData<'a> {
 
     /// Table versions for titles: "prelim v1.1.0, final v1.2.0".
     pub fn table_label(&self) -> String {
-        let v = |t: &Option<StoredTable>| {
+        let v = |t: &Option<TableView>| {
             t.as_ref()
                 .map_or("none".to_string(), |t| format!("v{}", t.version))
         };
@@ -279,7 +281,7 @@ impl<'a> InstData<'a> {
 /// Largest |final table − model| over the low-range samples, nT (each sample against
 /// its block's model).
 fn table_deviation(
-    t: &StoredTable,
+    t: &TableView,
     models: &BlockModels,
     days: &BTreeMap<NaiveDate, DayFile>,
 ) -> Result<f64, PlotError> {
@@ -326,8 +328,31 @@ pub fn spans(t: &[i64], mask: &[bool], max_gap: i64) -> Vec<(i64, i64)> {
     out
 }
 
+/// A table's blocks as one, for the figures: their rows, and their versions.
+pub struct TableView {
+    pub table: CalTable,
+    /// `1.2.0`, or `1.1.0–1.3.0 (14 blocks)` where the blocks' versions differ.
+    pub version: String,
+}
+
+impl TableView {
+    pub fn of(set: TableSet) -> TableView {
+        let lo = set.tables.iter().map(|t| t.version).min();
+        let hi = set.tables.iter().map(|t| t.version).max();
+        let version = match (lo, hi) {
+            (Some(a), Some(b)) if a == b => a.to_string(),
+            (Some(a), Some(b)) => format!("{a}–{b} ({} blocks)", set.tables.len()),
+            _ => "none".into(),
+        };
+        TableView {
+            table: set.assembled(),
+            version,
+        }
+    }
+}
+
 /// The low-range rows of a table as (t, O1, O2).
-pub fn low_rows(t: &StoredTable) -> Vec<(i64, f64, f64)> {
+pub fn low_rows(t: &TableView) -> Vec<(i64, f64, f64)> {
     t.table
         .rows_of(FieldRange::Low)
         .map(|r| (r.valid_from.0, r.params.o[0], r.params.o[1]))

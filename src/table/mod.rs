@@ -37,6 +37,27 @@ impl CalTable {
         self.rows.iter().filter(move |r| r.range == range)
     }
 
+    /// The rows of `range` that decide [start, end) under step semantics, as a block
+    /// holds them: the row in force at `start`, moved to `start`, then the rows
+    /// starting inside.
+    pub fn block_rows(&self, range: FieldRange, start: Tt2000, end: Tt2000) -> Vec<CalRow> {
+        let all: Vec<&CalRow> = self.rows_of(range).collect();
+        let first = all.partition_point(|r| r.valid_from <= start);
+        let mut out = Vec::new();
+        if first > 0 {
+            let mut r = all[first - 1].clone();
+            r.valid_from = start;
+            out.push(r);
+        }
+        out.extend(
+            all[first..]
+                .iter()
+                .take_while(|r| r.valid_from < end)
+                .map(|r| (*r).clone()),
+        );
+        out
+    }
+
     /// The row in force at `t` for `range` (the last at or before t), step semantics.
     pub fn row_at(&self, range: FieldRange, t: Tt2000) -> Option<&CalRow> {
         self.rows_of(range).take_while(|r| r.valid_from <= t).last()

@@ -200,6 +200,7 @@ pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables_instrument::BlockMode
         limit: None,
         progress: &|_, _| {},
         extra: None,
+        reuse: false,
     };
     fgmcal::pipeline::tables_instrument::fit_blocks(
         &job,
