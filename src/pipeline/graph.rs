@@ -7,10 +7,10 @@
 //!
 //! - `offsets`: the dynamic offsets of a block of whole orbits of one instrument
 //!   (`offsets_instrument::orbit_offsets_of`); each orbit is independent of the others;
-//! - `tables`: the preliminary and the final table of one instrument. The table
-//!   block is the instrument's span: its 7-orbit windows see the same neighbours as
-//!   in `reprocess`, so the table is the same (blocks of time with continuity at
-//!   their edges are issue 21's);
+//! - `tables`: the preliminary and the final table of one instrument, in its blocks of
+//!   days (`tables_instrument::run_tables_with`, as `reprocess` runs it: a block whose
+//!   parents and neighbours are unchanged is taken as stored). One task holds every
+//!   block of the instrument, because a block's pins take its neighbours' fits;
 //! - `products`: L2pre and L2 of a block of days of one instrument
 //!   (`products_instrument::run_levels`); each day is independent of the others;
 //! - `merge`: folds the tasks' catalogue fragments into `<out>/catalogue.sqlite`
