@@ -128,6 +128,38 @@ fn run_against_plan(
     (written, report)
 }
 
+/// Per live table block and product, without its version: the block's rows section,
+/// the product's data hash.
+fn live_content(out: &Path) -> BTreeMap<String, String> {
+    let mut m: BTreeMap<String, String> = files(out)
+        .keys()
+        .filter(|k| k.contains("/srvy/") && !k.starts_with("superseded/"))
+        .map(|k| {
+            let (slot, _) = k.rsplit_once("_v").unwrap();
+            let r = fgmcal::provenance::read_record(&out.join(k)).unwrap();
+            (slot.to_string(), r.data_sha256)
+        })
+        .collect();
+    let (sc, inst) = (
+        fgmcal::types::Spacecraft::new(1).unwrap(),
+        fgmcal::types::Instrument::Afg,
+    );
+    let dir = fgmcal::io::calstore::cal_dir(out, sc, inst);
+    for kind in ["preliminary", "final"] {
+        for t in fgmcal::io::calstore::TableSet::newest(&dir, sc, inst, kind)
+            .unwrap()
+            .tables
+        {
+            let text = std::fs::read_to_string(&t.path).unwrap();
+            m.insert(
+                format!("{kind} {:?}", t.block),
+                fgmcal::io::calcsv::rows_section(&text).to_string(),
+            );
+        }
+    }
+    m
+}
+
 /// The first days (YYYYMMDD) of the table blocks written.
 fn blocks_of(written: &BTreeSet<String>) -> BTreeSet<String> {
     written
@@ -238,6 +270,13 @@ fn new_l1_day_rewrites_its_influence_span_only() {
             assert!(y <= block.version.1, "{p} against {}", block.path.display());
         }
     }
+    // The update is what a run from scratch on the new archive gives: every live
+    // table block has the same rows, every live product the same data.
+    let fresh = t.dir.join("fresh");
+    let archive = Archive::scan(&t.l1).unwrap();
+    let r = reprocess(&archive, &fresh, &|_, _| true, &t.cfg, &|_, _, _| {}).unwrap();
+    assert!(r.errors.is_empty(), "{:?}", r.errors);
+    assert_eq!(live_content(&t.out), live_content(&fresh));
     // One dynamic-offsets product, the next version of the first whole orbit's.
     let off: Vec<&String> = written.iter().filter(|p| p.contains("_offsets_")).collect();
     assert_eq!(off.len(), 1, "{off:?}");

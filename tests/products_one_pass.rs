@@ -78,10 +78,15 @@ fn one_pass_products_equal_two_pass_products() {
     let n_days = job.days.len();
     assert_eq!(pre.len(), n_days);
     assert_eq!(l2.len(), n_days);
-    // 2 levels x 2 formats a day, a preliminary and a final table.
+    // 2 levels x 2 formats a day, a preliminary and a final table per block of days.
+    let n_blocks = tab.tables.tables.len();
+    assert_eq!(
+        n_blocks, 5,
+        "blocks from 2016-06-30, 2 days each, over 1-9 July"
+    );
     assert_eq!(
         fa.len(),
-        4 * n_days + 2,
+        4 * n_days + 2 * n_blocks,
         "{:?}",
         fa.keys().collect::<Vec<_>>()
     );

@@ -426,14 +426,15 @@ pub fn audit_files(files: &[PathBuf], opts: &AuditOptions) -> AuditReport {
     }
 }
 
-/// Products made with table `spec` (`<sc>_<inst>_cal@X.Y.Z`), from the catalogue.
+/// Products made with table `spec` (`<sc>_<inst>_cal_<YYYYMMDD>@X.Y.Z`, a block; or
+/// `<sc>_<inst>_cal@X.Y.Z`, a whole-span table of an older tree), from the catalogue.
 pub fn products_with_table(
     out: &Path,
     spec: &str,
 ) -> Result<Vec<super::ProductRow>, CatalogueError> {
     let (id, version) = spec.split_once('@').ok_or_else(|| CatalogueError::File {
         path: PathBuf::from(spec),
-        what: "not a table id: expected <sc>_<inst>_cal@X.Y.Z, e.g. mms1_afg_cal@1.2.0".into(),
+        what: "not a table id: expected <sc>_<inst>_cal_<YYYYMMDD>@X.Y.Z (a block, named by its first day), e.g. mms1_afg_cal_20160702@1.2.0".into(),
     })?;
     let cat = Catalogue::open_existing(out)?.ok_or_else(|| CatalogueError::File {
         path: out.join(super::FILE_NAME),

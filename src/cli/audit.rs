@@ -8,7 +8,7 @@ use std::path::PathBuf;
 pub struct Args {
     /// Products, dynamic-offset products or tables to audit.
     files: Vec<PathBuf>,
-    /// List the products made with this table (e.g. mms1_afg_cal@1.2.0); needs --out.
+    /// List the products made with this table block (e.g. mms1_afg_cal_20160702@1.2.0); needs --out.
     #[arg(long, value_name = "ID@VERSION")]
     table: Option<String>,
     /// L1 archive root the recorded L1 paths are relative to (default: the one the
