@@ -22,7 +22,7 @@ use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
 use fgmcal::sim::score::{rms, EdgeScore};
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
-use fgmcal::table::compress::{compress, CompressConfig};
+use fgmcal::table::compress::{compress, CompressConfig, Compressor, Pin};
 use fgmcal::table::TableEval;
 use fgmcal::time::Tt2000;
 use fgmcal::types::FieldRange;
@@ -69,6 +69,9 @@ struct Figures {
     rows_per_orbit: f64,
     rows_max: usize,
     truth_rows_per_orbit: f64,
+    /// The true offsets compressed in the table's blocks, each alone and pinned to
+    /// the true value at its edges, as the stored table must be.
+    truth_block_rows_per_orbit: f64,
     l2_tone_max: f64,
     jumps_found: usize,
     jumps_true: usize,
@@ -195,6 +198,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let cc = CompressConfig::default();
         let truth_knots = compress(&lt, &l1, &l2, &jt, &cc)?.knots;
         f.truth_rows_per_orbit = truth_knots.len() as f64 / n_orb;
+        f.truth_block_rows_per_orbit =
+            truth_in_blocks(&tab.blocks, &lt, &l1, &l2, &jt, &cc)? as f64 / n_orb;
         if std::env::var("ACC_ROWS").is_ok() {
             let per: Vec<String> = tab
                 .per_orbit
@@ -424,7 +429,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
+            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} (blocks {:4.1}) | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
             f.instrument,
             f.sunlit_rms * 1e3,
             f.sunlit_p99 * 1e3,
@@ -435,6 +440,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             f.rows_per_orbit,
             f.rows_max,
             f.truth_rows_per_orbit,
+            f.truth_block_rows_per_orbit,
             f.l2_tone_max * 1e3,
             f.jumps_found,
             f.jumps_true,
@@ -470,10 +476,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             format!("eclipse rms {:.1} pT > 30", f.eclipse_rms * 1e3),
         );
         chk(
-            f.rows_per_orbit <= f.truth_rows_per_orbit + 1e-9,
+            f.rows_per_orbit <= f.truth_block_rows_per_orbit + 1e-9,
             format!(
-                "rows/orbit {:.1} > truth {:.1}",
-                f.rows_per_orbit, f.truth_rows_per_orbit
+                "rows/orbit {:.1} > truth in the same blocks {:.1} (free {:.1})",
+                f.rows_per_orbit, f.truth_block_rows_per_orbit, f.truth_rows_per_orbit
             ),
         );
         chk(
@@ -492,4 +498,48 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     Ok(())
+}
+
+/// Rows the true offsets need in the table's blocks: each block's low-range samples
+/// compressed alone, with breaks at the true jumps, pinned at each edge it shares
+/// with a neighbour to the true value there (linear between the samples around it),
+/// the shared row counted once.
+fn truth_in_blocks(
+    blocks: &[fgmcal::pipeline::tables_instrument::BlockTable],
+    t: &[i64],
+    o1: &[f64],
+    o2: &[f64],
+    jumps: &[i64],
+    cc: &CompressConfig,
+) -> Result<usize, Box<dyn std::error::Error>> {
+    let at = |x: i64| -> Option<[f64; 2]> {
+        let k = t.partition_point(|&s| s < x);
+        if k == 0 || k >= t.len() {
+            return None;
+        }
+        let w = (x - t[k - 1]) as f64 / (t[k] - t[k - 1]) as f64;
+        let f = |o: &[f64]| o[k - 1] + w * (o[k] - o[k - 1]);
+        Some([f(o1), f(o2)])
+    };
+    let mut n = 0;
+    for (i, b) in blocks.iter().enumerate() {
+        let left = i > 0 && blocks[i - 1].end == b.start;
+        let right = blocks.get(i + 1).is_some_and(|r| r.start == b.end);
+        let mut pins = Vec::new();
+        for (shared, tb) in [(left, b.start), (right, b.end)] {
+            if let (true, Some(o)) = (shared, at(tb)) {
+                pins.push(Pin { t: tb, o });
+            }
+        }
+        let (i0, i1) = (
+            t.partition_point(|&s| s < b.start),
+            t.partition_point(|&s| s < b.end),
+        );
+        let mut c = Compressor::with_pins(jumps, &pins, cc)?;
+        c.push(&t[i0..i1], &o1[i0..i1], &o2[i0..i1])?;
+        let (knots, _) = c.finish();
+        // The knot at a shared right edge is the next block's first.
+        n += knots.iter().filter(|k| !(right && k.t == b.end)).count();
+    }
+    Ok(n)
 }
