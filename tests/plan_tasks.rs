@@ -50,63 +50,59 @@ fn plan_json(out: &Path) -> PathBuf {
     runs[0].clone()
 }
 
-#[test]
-fn tasks_one_at_a_time_equal_reprocess() {
-    let root = std::env::temp_dir().join(format!("fgmcal-plan-tasks-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    let (r, t) = (root.join("ref"), root.join("tasks"));
-    std::fs::create_dir_all(&r).unwrap();
-    std::fs::create_dir_all(&t).unwrap();
-    std::fs::write(
-        root.join("blocks.toml"),
-        "[plan]\noffsets_block_orbits = 3\nproducts_block_days = 4\n",
-    )
-    .unwrap();
-    let l1 = l1();
-    let l1 = l1.to_str().unwrap();
-    let spec = ["--l1", l1, "--out", "out", "--config", "../blocks.toml"];
-    let mut a = vec!["reprocess", "--jobs", "2"];
-    a.extend(spec);
-    let (ok, so, se) = fgmcal(&r, &a);
-    assert!(ok, "{so}\n{se}");
-
-    let mut a = vec!["plan"];
-    a.extend(spec);
-    let (ok, so, se) = fgmcal(&t, &a);
-    assert!(ok, "{so}\n{se}");
-    let plan_path = plan_json(&t.join("out"));
+/// Every task of the plan at `plan_path`, stage after stage; the merge's report.
+fn run_all(cwd: &Path, plan_path: &Path) -> serde_json::Value {
     let plan: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(plan_path).unwrap()).unwrap();
     let tasks = plan["tasks"].as_array().unwrap();
-    let count = |s: &str| tasks.iter().filter(|x| x["stage"] == s).count();
-    // 8 orbits in blocks of 3, 9 days in blocks of 4.
-    assert_eq!(
-        (
-            count("offsets"),
-            count("tables"),
-            count("products"),
-            count("merge")
-        ),
-        (3, 1, 3, 1),
-        "{so}"
-    );
     let p = plan_path.to_str().unwrap();
-    for st in ["offsets", "tables", "products", "merge"] {
-        for i in 0..count(st) {
+    let mut report = serde_json::Value::Null;
+    for st in ["offsets", "fits", "tables", "products", "merge"] {
+        let n = tasks.iter().filter(|x| x["stage"] == st).count();
+        for i in 0..n {
             let i = i.to_string();
             let (ok, so, se) = fgmcal(
-                &t,
+                cwd,
                 &[
-                    "task", "--plan", p, "--stage", st, "--index", &i, "--jobs", "2",
+                    "task", "--plan", p, "--stage", st, "--index", &i, "--jobs", "2", "--json",
                 ],
             );
             assert!(ok, "task {st} {i}: {so}\n{se}");
+            if st == "merge" {
+                report = serde_json::from_str(&so).unwrap();
+            }
         }
     }
+    report
+}
+
+/// A run report without what differs between runs: times, threads, the output root
+/// in the tables' paths.
+fn norm(mut r: serde_json::Value) -> serde_json::Value {
+    let o = r.as_object_mut().unwrap();
+    o.remove("total_s");
+    o.remove("threads");
+    for i in o["instruments"].as_array_mut().unwrap() {
+        let i = i.as_object_mut().unwrap();
+        i.remove("times");
+        for k in ["preliminary_tables", "final_tables"] {
+            for p in i[k].as_array_mut().unwrap() {
+                let path = p.as_str().unwrap();
+                let rel = path.rsplit_once("/out/").map_or(path, |x| x.1);
+                *p = serde_json::Value::String(rel.trim_start_matches("out/").to_string());
+            }
+        }
+    }
+    r
+}
+
+/// The two output trees hold the same bytes (at least `min` files) and their
+/// catalogues dump equal.
+fn same_trees(r: &Path, t: &Path, min: usize) {
     let (mut fa, mut fb) = (BTreeMap::new(), BTreeMap::new());
     files(&r.join("out"), &mut fa);
     files(&t.join("out"), &mut fb);
-    assert!(fa.len() > 20, "{:?}", fa.keys().collect::<Vec<_>>());
+    assert!(fa.len() >= min, "{:?}", fa.keys().collect::<Vec<_>>());
     assert_eq!(
         fa.keys().collect::<Vec<_>>(),
         fb.keys().collect::<Vec<_>>(),
@@ -120,9 +116,79 @@ fn tasks_one_at_a_time_equal_reprocess() {
         assert!(ok, "{se}");
         so
     };
-    let (da, db) = (dump(&r), dump(&t));
+    let (da, db) = (dump(r), dump(t));
     assert!(da.contains("l2pre"), "{da}");
     assert_eq!(da, db, "catalogue dumps differ");
+}
+
+/// A new version of one L1 day beside the old one: b_123 of sensors 1 and 2 moved
+/// by 0.05 nT.
+fn new_l1_version(l1: &Path, day: &str) {
+    let dir = l1.join("mms1/afg/srvy/l1/2016/07");
+    let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
+    let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
+    std::fs::copy(&old, &new).unwrap();
+    let mut f = netcdf::append(&new).unwrap();
+    f.add_attribute("data_version", "1.0.1").unwrap();
+    let mut v = f.variable_mut("b_123").unwrap();
+    let mut x: Vec<f32> = v.get_values(..).unwrap();
+    for (i, b) in x.iter_mut().enumerate() {
+        if i % 3 < 2 && b.is_finite() && b.abs() < 1e30 {
+            *b += 0.05;
+        }
+    }
+    let n = x.len() / 3;
+    v.put_values(&x, [0..n, 0..3]).unwrap();
+}
+
+#[test]
+fn tasks_one_at_a_time_equal_reprocess() {
+    let root = std::env::temp_dir().join(format!("fgmcal-plan-tasks-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (r, t) = (root.join("ref"), root.join("tasks"));
+    std::fs::create_dir_all(&r).unwrap();
+    std::fs::create_dir_all(&t).unwrap();
+    std::fs::write(
+        root.join("blocks.toml"),
+        "[plan]\noffsets_block_orbits = 3\nfits_task_blocks = 2\nproducts_block_days = 4\n",
+    )
+    .unwrap();
+    let l1 = l1();
+    let l1 = l1.to_str().unwrap();
+    let spec = ["--l1", l1, "--out", "out", "--config", "../blocks.toml"];
+    let mut a = vec!["reprocess", "--jobs", "2", "--json"];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&r, &a);
+    assert!(ok, "{so}\n{se}");
+    let ref_report: serde_json::Value = serde_json::from_str(&so).unwrap();
+
+    let mut a = vec!["plan"];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&t, &a);
+    assert!(ok, "{so}\n{se}");
+    let plan_path = plan_json(&t.join("out"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    let tasks = plan["tasks"].as_array().unwrap();
+    let count = |s: &str| tasks.iter().filter(|x| x["stage"] == s).count();
+    // 8 orbits in blocks of 3; 9 days (2016-07-01 to 09) in the 5 table blocks of 2
+    // days from 2016-06-30, fitted 2 a task; in products blocks of 4.
+    assert_eq!(
+        (
+            count("offsets"),
+            count("fits"),
+            count("tables"),
+            count("products"),
+            count("merge")
+        ),
+        (3, 3, 5, 3, 1),
+        "{so}"
+    );
+    let report = run_all(&t, &plan_path);
+    same_trees(&r, &t, 40);
+    assert_eq!(norm(report), norm(ref_report.clone()), "run reports differ");
+    assert_eq!(ref_report["instruments"][0]["blocks_fitted"], 5);
+    let p = plan_path.to_str().unwrap();
 
     // Done tasks do nothing again.
     let (ok, _, se) = fgmcal(
@@ -171,5 +237,85 @@ fn tasks_one_at_a_time_equal_reprocess() {
         se.contains("changed since the plan") && se.contains(&day),
         "{se}"
     );
+
+    // A new version of one L1 day, in both trees: the cluster fits again the blocks
+    // `reprocess` fits again, takes the others as stored, and both write the same.
+    let l1b = root.join("l1b");
+    assert!(std::process::Command::new("cp")
+        .args(["-a", l1, l1b.to_str().unwrap()])
+        .status()
+        .unwrap()
+        .success());
+    new_l1_version(&l1b, "20160709");
+    let l1b = l1b.to_str().unwrap();
+    let spec = ["--l1", l1b, "--out", "out", "--config", "../blocks.toml"];
+    let mut a = vec!["reprocess", "--jobs", "2", "--json"];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&r, &a);
+    assert!(ok, "{so}\n{se}");
+    let ref_report: serde_json::Value = serde_json::from_str(&so).unwrap();
+    let plan3 = root.join("plan3.json");
+    let mut a = vec!["plan", "--write", plan3.to_str().unwrap()];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&t, &a);
+    assert!(ok, "{so}\n{se}");
+    let report = run_all(&t, &plan3);
+    same_trees(&r, &t, 40);
+    let x = &ref_report["instruments"][0];
+    let (fitted, reused) = (x["blocks_fitted"].as_u64(), x["blocks_reused"].as_u64());
+    assert!(
+        fitted.is_some_and(|n| n > 0) && reused.is_some_and(|n| n > 0),
+        "{x}"
+    );
+    assert_eq!(norm(report), norm(ref_report), "run reports differ");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A run over some days (`--from/--to`): the preliminary table still covers every
+/// day, so the blocks outside the span get a tables task of their own without a
+/// fit; the cluster writes what `reprocess` writes.
+#[test]
+fn ranged_tasks_equal_reprocess() {
+    let root = std::env::temp_dir().join(format!("fgmcal-plan-ranged-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (r, t) = (root.join("ref"), root.join("tasks"));
+    std::fs::create_dir_all(&r).unwrap();
+    std::fs::create_dir_all(&t).unwrap();
+    let l1 = l1();
+    let spec = [
+        "--l1",
+        l1.to_str().unwrap(),
+        "--out",
+        "out",
+        "--from",
+        "2016-07-04",
+        "--to",
+        "2016-07-05",
+        "--format",
+        "nc",
+    ];
+    let mut a = vec!["reprocess", "--jobs", "2", "--json"];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&r, &a);
+    assert!(ok, "{so}\n{se}");
+    let ref_report: serde_json::Value = serde_json::from_str(&so).unwrap();
+    let mut a = vec!["plan"];
+    a.extend(spec);
+    let (ok, so, se) = fgmcal(&t, &a);
+    assert!(ok, "{so}\n{se}");
+    let plan_path = plan_json(&t.join("out"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    let tasks = plan["tasks"].as_array().unwrap();
+    let of =
+        |s: &str| -> Vec<&serde_json::Value> { tasks.iter().filter(|x| x["stage"] == s).collect() };
+    // Fewer final blocks than preliminary ones: those of the orbits of 4–5 July.
+    let (fits, tabs) = (of("fits"), of("tables"));
+    assert_eq!(tabs.len(), 5, "{so}");
+    assert!(!fits.is_empty() && fits.len() < tabs.len(), "{so}");
+    let report = run_all(&t, &plan_path);
+    // 5 preliminary and 3 final blocks, 3 orbits, L2pre and L2 of 2 days.
+    same_trees(&r, &t, 15);
+    assert_eq!(norm(report), norm(ref_report), "run reports differ");
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -8,7 +8,7 @@ pub struct Args {
     /// The plan (`fgmcal plan`, or `<out>/slurm/<run-id>/plan.json`).
     #[arg(long)]
     plan: PathBuf,
-    /// offsets, tables, products or merge.
+    /// offsets, fits, tables, products or merge.
     #[arg(long)]
     stage: String,
     /// The task's index in its stage (a Slurm array task's SLURM_ARRAY_TASK_ID).

@@ -110,5 +110,6 @@ pub const KEYS: &[KeyDoc] = &[
     k("products.write.cdf_checksum", "bool", "write the optional CDF MD5 checksum"),
     // Task graph (src/pipeline/graph.rs, docs/cluster.md); not recorded in products.
     k("plan.offsets_block_orbits", "orbits", "whole orbits per offsets task of `fgmcal plan` (each orbit is independent: any size gives the same files)"),
+    k("plan.fits_task_blocks", "blocks", "consecutive final-table blocks per fits task of `fgmcal plan` (each block is fitted alone: any size gives the same files)"),
     k("plan.products_block_days", "days", "UTC days per products task of `fgmcal plan` (each day is independent: any size gives the same files)"),
 ];

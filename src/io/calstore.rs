@@ -129,7 +129,9 @@ pub fn list(dir: &Path, sc: Spacecraft, inst: Instrument) -> Result<Vec<StoredTa
     list_where(dir, sc, inst, |_| true)
 }
 
-fn list_where(
+/// [`list`], of the blocks `keep` takes (by first day; None: a whole-span table)
+/// only: the others are not read.
+pub fn list_where(
     dir: &Path,
     sc: Spacecraft,
     inst: Instrument,

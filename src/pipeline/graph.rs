@@ -7,10 +7,17 @@
 //!
 //! - `offsets`: the dynamic offsets of a block of whole orbits of one instrument
 //!   (`offsets_instrument::orbit_offsets_of`); each orbit is independent of the others;
-//! - `tables`: the preliminary and the final table of one instrument, in its blocks of
-//!   days (`tables_instrument::run_tables_with`, as `reprocess` runs it: a block whose
-//!   parents and neighbours are unchanged is taken as stored). One task holds every
-//!   block of the instrument, because a block's pins take its neighbours' fits;
+//! - `fits`: the temperature model of one block of the final table of one instrument
+//!   (or of `plan.fits_task_blocks` consecutive ones), fitted alone on its orbits and
+//!   their context (`tables_instrument::fit_alone`), unless the block is taken as
+//!   stored (`tables_instrument::plan_blocks`, the decision `reprocess` makes); what
+//!   the block's compression takes goes to its fit file (`fit_file`);
+//! - `tables`: one block of the tables of one instrument, the same blocks as the
+//!   stored ones: its block of the preliminary table
+//!   (`offsets_instrument::preliminary_block`) and of the final table, compressed
+//!   with the pins its fit and its neighbours' give at its edges
+//!   (`tables_instrument::compress_and_store`); it waits for the fits of the block
+//!   and of its two neighbours;
 //! - `products`: L2pre and L2 of a block of days of one instrument
 //!   (`products_instrument::run_levels`); each day is independent of the others;
 //! - `merge`: folds the tasks' catalogue fragments into `<out>/catalogue.sqlite`
@@ -20,18 +27,22 @@
 //! of its outputs and its part of the report) through temp-and-rename, and a task
 //! whose fragment is present and whose outputs are unchanged does nothing.
 
-use super::offsets_instrument::{load_prior, orbit_offsets_of, preliminary_table};
+use super::fit_file::{FitFile, FitOutcome, FIT_SCHEMA};
+use super::offsets_instrument::{load_prior, orbit_offsets_of, preliminary_block, table_parents};
+use super::plan::OrbitPlan;
 use super::products_day::DayProduct;
 use super::products_instrument::{run_levels, LevelJob};
 use super::screen::{InputCheck, SampleAccounting};
-use super::tables_instrument::{run_tables_with, TablesOptions};
-use super::{Config, PipelineError};
+use super::tables_instrument::{self as tables, BlockEdge};
+use super::{Config, InstrumentJob, PipelineError};
 use crate::catalogue::fragment::{self, FragmentEntry};
 use crate::io::calstore::{self, TableSet};
 use crate::l1::{Archive, DayFile};
 use crate::orbit::Orbit;
-use crate::products::{dynoff, Level};
+use crate::products::dynoff::{self, OrbitOffsets};
+use crate::products::Level;
 use crate::provenance::{self, InputRef};
+use crate::table::CalTable;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
@@ -39,11 +50,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub const PLAN_SCHEMA: &str = "fgmcal/plan/1";
-pub const FRAGMENT_SCHEMA: &str = "fgmcal/fragment/1";
+pub const PLAN_SCHEMA: &str = "fgmcal/plan/2";
+pub const FRAGMENT_SCHEMA: &str = "fgmcal/fragment/2";
 
 /// The stages, in the order they run; each waits for the one before.
-pub const STAGES: [&str; 4] = ["offsets", "tables", "products", "merge"];
+pub const STAGES: [&str; 5] = ["offsets", "fits", "tables", "products", "merge"];
 
 /// An L1 file the plan relies on, with its stamp at planning time.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -88,6 +99,9 @@ pub struct Task {
     /// Products: the first and last day of the block, inclusive.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub days: Option<(NaiveDate, NaiveDate)>,
+    /// Fits and tables: the first days of the table blocks, in time order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blocks: Vec<NaiveDate>,
     /// Paths relative to the L1 root (`l1:`) or the output root (`out:`); patterns
     /// (`*` for a version) where the name is decided at run time.
     pub reads: Vec<String>,
@@ -152,9 +166,12 @@ pub fn make_plan(
             )));
         }
     }
-    if cfg.plan.offsets_block_orbits == 0 || cfg.plan.products_block_days == 0 {
+    if cfg.plan.offsets_block_orbits == 0
+        || cfg.plan.fits_task_blocks == 0
+        || cfg.plan.products_block_days == 0
+    {
         return Err(PipelineError::Plan(
-            "plan.offsets_block_orbits and plan.products_block_days must be at least 1".into(),
+            "plan.offsets_block_orbits, plan.fits_task_blocks and plan.products_block_days must be at least 1".into(),
         ));
     }
     let abs = |p: &Path| std::path::absolute(p).map_err(|e| crate::io::IoError::io(p, e));
@@ -235,7 +252,7 @@ pub fn make_plan(
         instruments,
         tasks: Vec::new(),
     };
-    plan.tasks = cut_tasks(&plan, archive);
+    plan.tasks = cut_tasks(&plan, archive)?;
     check_writes(&plan.tasks)?;
     let text =
         serde_json::to_string(&plan).map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
@@ -261,11 +278,24 @@ fn utc_day(t: i64) -> NaiveDate {
     crate::time::Tt2000(t).utc_date().unwrap_or(NaiveDate::MIN)
 }
 
-fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
+/// The orbits overlapping [a, b) and `ctx` more on each side.
+fn fitted_on(orbits: &[Orbit], ctx: usize, a: i64, b: i64) -> &[Orbit] {
+    let over: Vec<usize> = (0..orbits.len())
+        .filter(|&i| orbits[i].start_tt2000_ns < b && orbits[i].end_tt2000_ns > a)
+        .collect();
+    match (over.first(), over.last()) {
+        (Some(&i), Some(&j)) => &orbits[i.saturating_sub(ctx)..(j + ctx + 1).min(orbits.len())],
+        _ => &[],
+    }
+}
+
+fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError> {
     let cfg = &plan.config;
     let frag = |id: &str| format!("out:slurm/<run-id>/fragments/{id}.json");
+    let ymd = |d: NaiveDate| d.format("%Y%m%d").to_string();
     let mut offsets = Vec::new();
-    let mut tables = Vec::new();
+    let mut fits = Vec::new();
+    let mut tabs = Vec::new();
     let mut products = Vec::new();
     for (k, ip) in plan.instruments.iter().enumerate() {
         if ip.error.is_some() {
@@ -277,7 +307,12 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
             .get(&(sc, inst))
             .map(|p| format!("l1:{}", rel_l1(&archive.root, &p.path)))
             .unwrap_or_else(|| format!("l1:{sc}/{inst}/cal/<missing prior>"));
-        let dyn_dir = format!("out:{sc}/{inst}/dynoff");
+        let dyn_dir = format!("out:{sc}/{inst}/offsets");
+        let dyn_of =
+            |o: &Orbit| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*"));
+        let cal_of =
+            |d: NaiveDate| format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_{}_v*.csv", ymd(d));
+        let fit_of = |d: NaiveDate| format!("out:slurm/<run-id>/fits/{}_{}.json", pair(ip), ymd(d));
         let mut off_ids = Vec::new();
         for block in ip.orbits.chunks(cfg.plan.offsets_block_orbits) {
             let id = format!("offsets-{}-{:04}", pair(ip), offsets.len());
@@ -287,10 +322,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
             );
             let mut reads = l1_reads(ip, a, b);
             reads.push(prior.clone());
-            let mut writes: Vec<String> = block
-                .iter()
-                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*")))
-                .collect();
+            let mut writes: Vec<String> = block.iter().map(dyn_of).collect();
             writes.push(frag(&id));
             off_ids.push(id.clone());
             offsets.push(Task {
@@ -300,33 +332,106 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
                 instrument: Some(k),
                 orbits: block.iter().map(|o| o.number).collect(),
                 days: None,
+                blocks: Vec::new(),
                 reads,
                 writes,
                 waits_for: Vec::new(),
             });
         }
-        let tid = format!("tables-{}", pair(ip));
-        let mut reads: Vec<String> = ip.days.iter().map(|d| format!("l1:{}", d.path)).collect();
-        reads.push(prior.clone());
-        reads.extend(
-            ip.orbits
-                .iter()
-                .map(|o| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*"))),
-        );
-        tables.push(Task {
-            stage: "tables".into(),
-            index: tables.len(),
-            id: tid.clone(),
-            instrument: Some(k),
-            orbits: Vec::new(),
-            days: None,
-            reads,
-            writes: vec![
-                format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_v*.csv (preliminary, final)"),
-                frag(&tid),
-            ],
-            waits_for: off_ids,
-        });
+        // The table blocks: the final table's (the span's days) and the preliminary
+        // table's (every day); each final block is a preliminary one too.
+        let dates: Vec<NaiveDate> = ip.days.iter().map(|d| d.date).collect();
+        let finals = tables::table_blocks(&dates, ip.limit, cfg)?;
+        let prelims = tables::table_blocks(&dates, None, cfg)?;
+        // The whole orbits a window of blocks is fitted on: those overlapping it and
+        // the context on each side (the partial end orbits are found from L1).
+        let ctx = tables::context_orbits(cfg);
+        let fitted_on = |a: i64, b: i64| fitted_on(&ip.orbits, ctx, a, b);
+        let edge_days: Vec<String> = [ip.days.first(), ip.days.last()]
+            .into_iter()
+            .flatten()
+            .map(|d| format!("l1:{}", d.path))
+            .collect();
+        // The fits task of each final block.
+        let mut fits_of: Vec<String> = Vec::with_capacity(finals.len());
+        for (g, group) in finals.chunks(cfg.plan.fits_task_blocks).enumerate() {
+            let first = g * cfg.plan.fits_task_blocks;
+            let id = format!("fits-{}-{}", pair(ip), ymd(group[0].0));
+            let fitted = fitted_on(group[0].1, group[group.len() - 1].2);
+            let mut reads = match (fitted.first(), fitted.last()) {
+                (Some(a), Some(b)) => {
+                    l1_reads(ip, utc_day(a.start_tt2000_ns), utc_day(b.end_tt2000_ns))
+                }
+                _ => Vec::new(),
+            };
+            reads.extend(edge_days.iter().cloned());
+            reads.push(prior.clone());
+            // The reuse decision takes the stored blocks up to two away, and their
+            // parents.
+            let window =
+                &finals[first.saturating_sub(2)..(first + group.len() + 2).min(finals.len())];
+            reads.extend(
+                fitted_on(window[0].1, window[window.len() - 1].2)
+                    .iter()
+                    .map(dyn_of),
+            );
+            reads.extend(window.iter().map(|b| cal_of(b.0)));
+            reads.sort();
+            reads.dedup();
+            let mut writes: Vec<String> = group.iter().map(|b| fit_of(b.0)).collect();
+            writes.push(frag(&id));
+            fits_of.extend(group.iter().map(|_| id.clone()));
+            fits.push(Task {
+                stage: "fits".into(),
+                index: fits.len(),
+                id,
+                instrument: Some(k),
+                orbits: Vec::new(),
+                days: None,
+                blocks: group.iter().map(|b| b.0).collect(),
+                reads,
+                writes,
+                waits_for: off_ids.clone(),
+            });
+        }
+        // The tables task of each block.
+        let mut tab_ids = Vec::with_capacity(prelims.len());
+        for b in &prelims {
+            let id = format!("tables-{}-{}", pair(ip), ymd(b.0));
+            let mut reads = vec![prior.clone()];
+            // The orbits in force in the block (and those before them back to the
+            // last with a preliminary value of its own).
+            reads.extend(
+                ip.orbits
+                    .iter()
+                    .filter(|o| o.start_tt2000_ns < b.2 && o.end_tt2000_ns > b.1)
+                    .map(dyn_of),
+            );
+            let (waits_for, what) = match finals.iter().position(|f| f == b) {
+                Some(j) => {
+                    let near = j.saturating_sub(1)..(j + 2).min(finals.len());
+                    reads.extend(finals[near.clone()].iter().map(|f| fit_of(f.0)));
+                    let mut w: Vec<String> = fits_of[near].to_vec();
+                    w.dedup();
+                    (w, "preliminary, final")
+                }
+                None => (off_ids.clone(), "preliminary"),
+            };
+            let writes = vec![format!("{} ({what})", cal_of(b.0)), frag(&id)];
+            tab_ids.push(id.clone());
+            tabs.push(Task {
+                stage: "tables".into(),
+                index: tabs.len(),
+                id,
+                instrument: Some(k),
+                orbits: Vec::new(),
+                days: None,
+                blocks: vec![b.0],
+                reads,
+                writes,
+                waits_for,
+            });
+        }
         let levels: Vec<&str> = if inst == cfg.products.survey_instrument {
             vec!["l2pre", "l2"]
         } else {
@@ -337,8 +442,8 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
             let id = format!("products-{}-{:04}", pair(ip), products.len());
             let (a, b) = (block[0], block[block.len() - 1]);
             let mut reads = l1_reads(ip, a, b);
-            reads.push(format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_v*.csv"));
-            reads.push(frag(&tid));
+            reads.push(format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_*_v*.csv"));
+            reads.extend(tab_ids.iter().map(|t| frag(t)));
             let mut writes = Vec::new();
             for d in block {
                 for l in &levels {
@@ -362,13 +467,19 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
                 instrument: Some(k),
                 orbits: Vec::new(),
                 days: Some((a, b)),
+                blocks: Vec::new(),
                 reads,
                 writes,
-                waits_for: vec![tid.clone()],
+                waits_for: tab_ids.clone(),
             });
         }
     }
-    let mut all: Vec<Task> = offsets.into_iter().chain(tables).chain(products).collect();
+    let mut all: Vec<Task> = offsets
+        .into_iter()
+        .chain(fits)
+        .chain(tabs)
+        .chain(products)
+        .collect();
     let merge = Task {
         stage: "merge".into(),
         index: 0,
@@ -376,6 +487,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         instrument: None,
         orbits: Vec::new(),
         days: None,
+        blocks: Vec::new(),
         reads: all.iter().map(|t| frag(&t.id)).collect(),
         writes: vec![
             "out:catalogue.sqlite".into(),
@@ -384,7 +496,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Vec<Task> {
         waits_for: all.iter().map(|t| t.id.clone()).collect(),
     };
     all.push(merge);
-    all
+    Ok(all)
 }
 
 /// No two tasks write one file (or one product slot).
@@ -436,6 +548,13 @@ impl Plan {
             .join(format!("{task_id}.json"))
     }
 
+    /// The fit file of the final table's block from `first_day` (a fits task's).
+    pub fn fit_path(&self, sc: Spacecraft, inst: Instrument, first_day: NaiveDate) -> PathBuf {
+        self.run_dir()
+            .join("fits")
+            .join(format!("{sc}_{inst}_{}.json", first_day.format("%Y%m%d")))
+    }
+
     pub fn read(path: &Path) -> Result<Plan, PipelineError> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
         let p: Plan = serde_json::from_str(&text).map_err(|e| {
@@ -463,22 +582,18 @@ pub struct TaskReport {
     pub good: usize,
     pub offsets_written: usize,
     pub offsets_skipped: usize,
+    /// Table blocks stored now (a tables task's preliminary and final block).
     pub tables_written: usize,
-    pub tables_reused: bool,
-    #[serde(default)]
+    /// Final blocks fitted, and taken as stored (a fits task's).
     pub blocks_fitted: usize,
-    #[serde(default)]
     pub blocks_reused: usize,
-    /// The blocks of the preliminary and of the final table, in time order.
-    #[serde(default)]
+    /// A tables task's block of the preliminary and of the final table.
     pub preliminary_tables: Vec<PathBuf>,
-    #[serde(default)]
     pub final_tables: Vec<PathBuf>,
-    /// The final table's parents (prior, dynamic offsets) for the products tasks.
+    /// The tables' parents (prior; for the final block, the dynamic offsets it is
+    /// fitted on), for the products tasks.
     pub pre_parents: Vec<InputRef>,
     pub final_parents: Vec<InputRef>,
-    pub jumps: usize,
-    pub rows_per_orbit: Vec<usize>,
     /// Products by level (`l2pre`, `l2`), by day.
     pub products: BTreeMap<String, Vec<DayProduct>>,
     pub seconds: f64,
@@ -494,7 +609,33 @@ pub struct Fragment {
     pub run_id: String,
     pub task: String,
     pub entries: Vec<FragmentEntry>,
+    /// Files the task left in the run's directory for later tasks (a fits task's fit
+    /// files): checked like the entries, never catalogued.
+    pub run_files: Vec<RunFile>,
     pub report: TaskReport,
+}
+
+/// A file in the run's directory with its stamp, relative to the output root.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunFile {
+    pub path: String,
+    pub size: u64,
+    pub mtime_ns: i64,
+}
+
+impl RunFile {
+    fn of(out: &Path, p: &Path) -> Result<RunFile, PipelineError> {
+        let (size, mtime_ns) = stamp_of(p)?;
+        Ok(RunFile {
+            path: p
+                .strip_prefix(out)
+                .unwrap_or(p)
+                .to_string_lossy()
+                .into_owned(),
+            size,
+            mtime_ns,
+        })
+    }
 }
 
 impl Fragment {
@@ -514,10 +655,14 @@ impl Fragment {
         if f.schema != FRAGMENT_SCHEMA || f.run_id != plan.run_id {
             return None;
         }
-        f.entries
-            .iter()
-            .all(|e| stamp_of(&plan.out.join(&e.path)).is_ok_and(|s| s == (e.size, e.mtime_ns)))
-            .then_some(f)
+        let same = |p: &str, size: u64, mtime_ns: i64| {
+            stamp_of(&plan.out.join(p)).is_ok_and(|s| s == (size, mtime_ns))
+        };
+        (f.entries.iter().all(|e| same(&e.path, e.size, e.mtime_ns))
+            && f.run_files
+                .iter()
+                .all(|r| same(&r.path, r.size, r.mtime_ns)))
+        .then_some(f)
     }
 }
 
@@ -614,6 +759,279 @@ fn set_at(
     Ok(TableSet { tables })
 }
 
+/// The dynamic offsets of `orbits` from their products.
+fn read_offsets(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    orbits: &[i64],
+) -> Result<Vec<OrbitOffsets>, PipelineError> {
+    orbits
+        .iter()
+        .map(|&n| {
+            let p = dynoff::live_path(out, sc, inst, n).ok_or_else(|| {
+                PipelineError::Plan(format!(
+                    "{sc} {inst} orbit {n}: no dynamic-offsets product under {}; its offsets task has not run",
+                    dynoff::dir(out, sc, inst).display()
+                ))
+            })?;
+            Ok(dynoff::read(&p)?)
+        })
+        .collect()
+}
+
+/// The orbits of the plan the tables stage works on, as `reprocess` plans them.
+fn orbit_plan(ip: &InstrumentPlan) -> OrbitPlan {
+    OrbitPlan {
+        orbits: orbits_of(ip, None),
+        perigees: Vec::new(),
+        notes: ip.notes.clone(),
+    }
+}
+
+/// Why a fits task leaves a block without a fit.
+enum FitsError {
+    /// What it reads is not in place (an offsets task has not run): the task fails.
+    Task(PipelineError),
+    /// The final table cannot be made, as `reprocess` finds (reported there, and
+    /// L2pre made alone): the task is done, its fit files say why.
+    Table(PipelineError),
+}
+
+/// A fits task: for each of its blocks, whether it is taken as stored or fitted
+/// (`tables_instrument::plan_blocks`, as `reprocess` decides it), and the block's fit
+/// file. Returns the fit files written.
+fn fits_task(
+    plan: &Plan,
+    task: &Task,
+    ip: &InstrumentPlan,
+    job: &InstrumentJob,
+    prior: &CalTable,
+    prior_ref: &InputRef,
+    rep: &mut TaskReport,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    let (sc, inst, out) = (job.sc, job.inst, job.out);
+    let file = |first_day: NaiveDate, key, parents, outcome| FitFile {
+        schema: FIT_SCHEMA.into(),
+        run_id: plan.run_id.clone(),
+        spacecraft: sc,
+        instrument: inst,
+        first_day,
+        key,
+        parents,
+        outcome,
+    };
+    let oplan = orbit_plan(ip);
+    let made = (|| -> Result<Vec<FitFile>, FitsError> {
+        let layout = tables::block_layout(job, &oplan, ip.limit, None).map_err(FitsError::Table)?;
+        let ks: Vec<usize> = task
+            .blocks
+            .iter()
+            .map(|d| {
+                layout.index_of(*d).ok_or_else(|| {
+                    FitsError::Task(PipelineError::Plan(format!(
+                        "{sc} {inst}: the archive has no table block from {d} now; fix: plan again"
+                    )))
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let (Some(&a), Some(&z)) = (ks.first(), ks.last()) else {
+            return Ok(Vec::new());
+        };
+        if ks != (a..z + 1).collect::<Vec<_>>() {
+            return Err(FitsError::Task(PipelineError::Plan(format!(
+                "{}: its blocks are not consecutive; fix: plan again",
+                task.id
+            ))));
+        }
+        let in_plan = |numbers: Vec<i64>| -> Vec<i64> {
+            oplan
+                .orbits
+                .iter()
+                .map(|o| o.number)
+                .filter(|n| numbers.contains(n))
+                .collect()
+        };
+        // The decision takes the key lines of the blocks up to two away, so the
+        // parents of the orbits they are fitted on.
+        let near = in_plan(layout.fitted_orbits(a.saturating_sub(2)..z + 3));
+        let parents = table_parents(out, sc, inst, prior_ref, near).map_err(FitsError::Task)?;
+        let planned = tables::plan_blocks(job, &layout, &parents, true, a..z + 1)
+            .map_err(FitsError::Table)?;
+        let fit_ks: Vec<usize> = (a..=z)
+            .filter(|&k| planned[k - a].stored.is_none())
+            .collect();
+        let mut fits = Vec::new();
+        if !fit_ks.is_empty() {
+            let mut need = Vec::new();
+            for &k in &fit_ks {
+                need.extend(layout.fitted_orbits(k..k + 1));
+            }
+            let offs = read_offsets(out, sc, inst, &in_plan(need)).map_err(FitsError::Task)?;
+            fits = tables::fit_alone(job, &oplan, &offs, prior, &layout, &fit_ks)
+                .map_err(FitsError::Table)?;
+        }
+        let mut fits = fits.into_iter();
+        Ok(planned
+            .into_iter()
+            .zip(a..=z)
+            .map(|(b, k)| {
+                let outcome = match b.stored {
+                    Some((t, e)) => FitOutcome::Reused {
+                        path: t.path,
+                        fit_edges: super::fit_file::Edges::of(&e),
+                    },
+                    None => match fits.next() {
+                        Some((f, runs)) => {
+                            FitOutcome::Fitted(Box::new(super::fit_file::Fit::of(&f, &runs)))
+                        }
+                        None => FitOutcome::Failed {
+                            error: format!("block {k} was not fitted"),
+                        },
+                    },
+                };
+                file(
+                    task.blocks[k - a],
+                    b.key,
+                    layout.own_parents(&parents, k),
+                    outcome,
+                )
+            })
+            .collect())
+    })();
+    let made = match made {
+        Ok(v) => v,
+        Err(FitsError::Task(e)) => return Err(e),
+        Err(FitsError::Table(e)) => {
+            rep.errors.push(format!(
+                "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
+            ));
+            let error = e.to_string();
+            task.blocks
+                .iter()
+                .map(|&d| {
+                    file(
+                        d,
+                        Vec::new(),
+                        Vec::new(),
+                        FitOutcome::Failed {
+                            error: error.clone(),
+                        },
+                    )
+                })
+                .collect()
+        }
+    };
+    let mut written = Vec::with_capacity(made.len());
+    for f in &made {
+        match f.outcome {
+            FitOutcome::Reused { .. } => rep.blocks_reused += 1,
+            FitOutcome::Fitted(_) => rep.blocks_fitted += 1,
+            FitOutcome::Failed { .. } => {}
+        }
+        let path = plan.fit_path(sc, inst, f.first_day);
+        f.write(&path)?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// A tables task: its block of the preliminary table and, where the block is one
+/// of the final table's, of the final table: as stored, or compressed from its fit
+/// with the pins its fit and its neighbours' give at the shared edges (the fit
+/// files), as `reprocess` stores it. Returns the tables it leaves.
+fn tables_task(
+    plan: &Plan,
+    task: &Task,
+    ip: &InstrumentPlan,
+    job: &InstrumentJob,
+    prior: &CalTable,
+    prior_ref: &InputRef,
+    rep: &mut TaskReport,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    let (sc, inst, out, cfg) = (job.sc, job.inst, job.out, job.cfg);
+    let day = *task
+        .blocks
+        .first()
+        .ok_or_else(|| PipelineError::Plan(format!("{}: no table block in the plan", task.id)))?;
+    let dates: Vec<NaiveDate> = ip.days.iter().map(|d| d.date).collect();
+    let block = tables::table_blocks(&dates, None, cfg)?
+        .into_iter()
+        .find(|b| b.0 == day)
+        .ok_or_else(|| {
+            PipelineError::Plan(format!(
+                "{sc} {inst}: the archive has no table block from {day}; fix: plan again"
+            ))
+        })?;
+    let oplan = orbit_plan(ip);
+    let offsets_of = |n: i64| -> Result<OrbitOffsets, PipelineError> {
+        read_offsets(out, sc, inst, &[n])?
+            .pop()
+            .ok_or_else(|| PipelineError::Plan(format!("{sc} {inst} orbit {n}: no offsets")))
+    };
+    let (pre, new) = preliminary_block(job, &oplan, &offsets_of, prior, prior_ref, block)?;
+    let mut files = vec![pre.path.clone()];
+    rep.preliminary_tables = vec![pre.path];
+    rep.tables_written = usize::from(new);
+    rep.pre_parents = vec![prior_ref.clone()];
+    let finals = tables::table_blocks(&dates, ip.limit, cfg)?;
+    let Some(k) = finals.iter().position(|b| b.0 == day) else {
+        return Ok(files);
+    };
+    let read = |j: usize| {
+        FitFile::read(
+            &plan.fit_path(sc, inst, finals[j].0),
+            &plan.run_id,
+            finals[j].0,
+        )
+    };
+    let own = read(k)?;
+    let left = k.checked_sub(1).map(read).transpose()?;
+    let right = (k + 1 < finals.len()).then(|| read(k + 1)).transpose()?;
+    match &own.outcome {
+        // Its fits task reported why.
+        FitOutcome::Failed { .. } => {}
+        FitOutcome::Reused { path, .. } => {
+            files.push(path.clone());
+            rep.final_tables = vec![path.clone()];
+            rep.final_parents = own.parents.clone();
+        }
+        FitOutcome::Fitted(fit) => {
+            let (f, runs) = fit.get(day);
+            // A neighbour whose fit failed leaves no pin here: no final block, as
+            // `reprocess` stores none (the neighbour's fits task reported why).
+            let side = |n: &Option<FitFile>| match n {
+                None => Some(None),
+                Some(x) => x.fit_edges().map(Some),
+            };
+            let (Some(l), Some(r)) = (side(&left), side(&right)) else {
+                return Ok(files);
+            };
+            let cc = &cfg.compress;
+            let edges = [
+                l.map_or(BlockEdge::Open, |l| {
+                    tables::join((finals[k - 1].2, &l), (f.span.start, &f.edges), cc)
+                }),
+                r.map_or(BlockEdge::Open, |r| {
+                    tables::join((f.span.end, &f.edges), (finals[k + 1].1, &r), cc)
+                }),
+            ];
+            match tables::compress_and_store(job, prior, &own.key, &f, &runs, edges) {
+                Ok(b) => {
+                    rep.tables_written += usize::from(b.new);
+                    files.push(b.stored.path.clone());
+                    rep.final_tables = vec![b.stored.path];
+                    rep.final_parents = own.parents.clone();
+                }
+                Err(e) => rep.errors.push(format!(
+                    "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
+                )),
+            }
+        }
+    }
+    Ok(files)
+}
+
 /// Run one task of `plan`. Every file goes through temp-and-rename; the catalogue
 /// is not opened (the merge folds the fragments into it).
 pub fn run_task(
@@ -638,7 +1056,7 @@ pub fn run_task(
     let (sc, inst) = (ip.spacecraft, ip.instrument);
     let archive = planned_archive(plan)?;
     let days = archive.days.get(&(sc, inst)).cloned().unwrap_or_default();
-    let job = super::InstrumentJob {
+    let job = InstrumentJob {
         archive: &archive,
         days: &days,
         sc,
@@ -650,6 +1068,7 @@ pub fn run_task(
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();
     let mut files: Vec<PathBuf> = Vec::new();
+    let mut run_files: Vec<RunFile> = Vec::new();
     match stage {
         "offsets" => {
             let whole = orbits_of(ip, Some(&task.orbits));
@@ -670,84 +1089,71 @@ pub fn run_task(
                     .filter_map(|o| dynoff::live_path(out, sc, inst, o.orbit)),
             );
         }
-        "tables" => {
-            let oplan = super::plan::OrbitPlan {
-                orbits: orbits_of(ip, None),
-                perigees: Vec::new(),
-                notes: ip.notes.clone(),
-            };
-            let mut offs = Vec::new();
-            for o in &oplan.orbits {
-                let p = dynoff::live_path(out, sc, inst, o.number).ok_or_else(|| {
-                    PipelineError::Plan(format!(
-                        "{sc} {inst} orbit {}: no dynamic-offsets product under {}; its offsets task has not run",
-                        o.number,
-                        dynoff::dir(out, sc, inst).display()
-                    ))
-                })?;
-                offs.push(dynoff::read(&p)?);
-            }
-            let parents = super::offsets_instrument::table_parents(
-                out,
-                sc,
-                inst,
-                &prior_ref,
-                oplan.orbits.iter().map(|o| o.number),
-            )?;
-            let (pre, _, pre_written) = preliminary_table(&job, &oplan, &offs, &prior, &prior_ref)?;
-            rep.preliminary_tables = pre.tables.iter().map(|t| t.path.clone()).collect();
-            files.extend(rep.preliminary_tables.iter().cloned());
-            rep.tables_written = pre_written;
-            rep.pre_parents = vec![prior_ref.clone()];
-            let topts = TablesOptions {
-                limit: ip.limit,
-                progress,
-                extra: None,
-                reuse: true,
-            };
-            match run_tables_with(&job, &oplan, &offs, &prior, &parents, &topts) {
-                Ok(tab) => {
-                    rep.tables_written += tab.written;
-                    rep.blocks_fitted = tab.tables.tables.len() - tab.reused;
-                    rep.blocks_reused = tab.reused;
-                    rep.tables_reused = rep.blocks_fitted == 0;
-                    rep.final_tables = tab.tables.tables.iter().map(|t| t.path.clone()).collect();
-                    files.extend(rep.final_tables.iter().cloned());
-                    let (jumps, per_orbit) = super::tables_instrument::summary_of_set(&tab.tables);
-                    rep.jumps = jumps;
-                    rep.rows_per_orbit = per_orbit.iter().map(|o| o.rows).collect();
-                    rep.final_parents = parents;
-                }
-                Err(e) => rep.errors.push(format!(
-                    "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
-                )),
-            }
+        "fits" => {
+            let written = fits_task(plan, task, ip, &job, &prior, &prior_ref, &mut rep)?;
+            run_files = written
+                .iter()
+                .map(|p| RunFile::of(out, p))
+                .collect::<Result<_, _>>()?;
         }
+        "tables" => files = tables_task(plan, task, ip, &job, &prior, &prior_ref, &mut rep)?,
         "products" => {
-            let tid = format!("tables-{}", pair(ip));
-            let tf = Fragment::read(&plan.fragment_path(&tid))?;
-            if tf.report.preliminary_tables.is_empty() {
+            // The tables of the instrument's days, from its tables tasks, in time order.
+            let frags: Vec<Fragment> = plan
+                .stage("tables")
+                .into_iter()
+                .filter(|t| t.instrument == task.instrument)
+                .map(|t| Fragment::read(&plan.fragment_path(&t.id)))
+                .collect::<Result<_, _>>()?;
+            let pre_paths: Vec<PathBuf> = frags
+                .iter()
+                .flat_map(|f| f.report.preliminary_tables.iter().cloned())
+                .collect();
+            if pre_paths.is_empty() {
                 return Err(PipelineError::Plan(format!(
-                    "{tid}: no preliminary table in its fragment"
+                    "{}: no preliminary table in its tables tasks' fragments",
+                    pair(ip)
                 )));
             }
-            let pre = set_at(out, sc, inst, &tf.report.preliminary_tables)?;
-            let fin = match &tf.report.final_tables {
-                p if inst == cfg.products.survey_instrument && !p.is_empty() => {
-                    Some(set_at(out, sc, inst, p)?)
+            let pre = set_at(out, sc, inst, &pre_paths)?;
+            let pre_parents = frags
+                .first()
+                .map_or(Vec::new(), |f| f.report.pre_parents.clone());
+            // L2 takes the final table only whole, as `reprocess` makes it or none.
+            let final_blocks: usize = plan
+                .stage("fits")
+                .iter()
+                .filter(|t| t.instrument == task.instrument)
+                .map(|t| t.blocks.len())
+                .sum();
+            let fin_paths: Vec<PathBuf> = frags
+                .iter()
+                .flat_map(|f| f.report.final_tables.iter().cloned())
+                .collect();
+            let mut fin_parents: Vec<InputRef> = Vec::new();
+            for p in frags.iter().flat_map(|f| &f.report.final_parents) {
+                if !fin_parents.contains(p) {
+                    fin_parents.push(p.clone());
                 }
-                _ => None,
+            }
+            let fin = if inst == cfg.products.survey_instrument
+                && final_blocks > 0
+                && fin_paths.len() == final_blocks
+            {
+                Some(set_at(out, sc, inst, &fin_paths)?)
+            } else {
+                None
             };
             let mut jobs = vec![LevelJob {
                 level: Level::L2pre,
                 table: &pre,
-                table_parents: &tf.report.pre_parents,
+                table_parents: &pre_parents,
             }];
             if let Some(t) = &fin {
                 jobs.push(LevelJob {
                     level: Level::L2,
                     table: t,
-                    table_parents: &tf.report.final_parents,
+                    table_parents: &fin_parents,
                 });
             }
             let per_level = run_levels(&job, &jobs, &ip.orbits, task.days, progress)?;
@@ -767,6 +1173,7 @@ pub fn run_task(
         run_id: plan.run_id.clone(),
         task: task.id.clone(),
         entries,
+        run_files,
         report: rep,
     };
     let text = serde_json::to_vec_pretty(&frag)
@@ -867,6 +1274,10 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
             .filter_map(|t| frags.get(&t.id).map(|f| (t, f)))
             .collect();
         let mut levels: BTreeMap<String, Vec<DayProduct>> = BTreeMap::new();
+        // The blocks of the tables in time order (the tables tasks are), and whether
+        // the final table failed.
+        let (mut pre_tables, mut final_tables) = (Vec::new(), Vec::new());
+        let mut table_failed = false;
         for (t, f) in &mine {
             let x = &f.report;
             match t.stage.as_str() {
@@ -878,25 +1289,18 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
                     r.offsets_skipped += x.offsets_skipped;
                     r.times.offsets_s += x.seconds;
                 }
-                "tables" => {
-                    r.tables_written += x.tables_written;
-                    r.tables_reused = x.tables_reused;
+                "fits" => {
                     r.blocks_fitted += x.blocks_fitted;
                     r.blocks_reused += x.blocks_reused;
-                    let text = |v: &[PathBuf]| -> Vec<String> {
-                        v.iter().map(|p| p.display().to_string()).collect()
-                    };
-                    r.preliminary_tables = text(&x.preliminary_tables);
-                    r.final_tables = text(&x.final_tables);
-                    // The eclipses, as reprocess reports them, from the blocks' headers.
-                    match set_at(&plan.out, sc, inst, &x.final_tables) {
-                        Ok(set) => r.eclipses = super::tables_instrument::eclipses_of_set(&set),
-                        Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
-                    }
-                    r.jumps = x.jumps;
-                    r.rows_per_orbit_mean = x.rows_per_orbit.iter().sum::<usize>() as f64
-                        / x.rows_per_orbit.len().max(1) as f64;
-                    r.rows_per_orbit_max = x.rows_per_orbit.iter().copied().max().unwrap_or(0);
+                    table_failed |= !x.errors.is_empty();
+                    r.times.tables_s += x.seconds;
+                    report.errors.extend(x.errors.iter().cloned());
+                }
+                "tables" => {
+                    r.tables_written += x.tables_written;
+                    pre_tables.extend(x.preliminary_tables.iter().cloned());
+                    final_tables.extend(x.final_tables.iter().cloned());
+                    table_failed |= !x.errors.is_empty();
                     r.times.tables_s += x.seconds;
                     report.errors.extend(x.errors.iter().cloned());
                 }
@@ -912,6 +1316,31 @@ pub fn merge(plan: &Plan) -> Result<super::reprocess::Report, PipelineError> {
             }
         }
         r.good_fraction /= r.intervals.max(1) as f64;
+        let text =
+            |v: &[PathBuf]| -> Vec<String> { v.iter().map(|p| p.display().to_string()).collect() };
+        r.preliminary_tables = text(&pre_tables);
+        if table_failed {
+            // As `reprocess` reports a final table it could not make.
+            r.blocks_fitted = 0;
+            r.blocks_reused = 0;
+        } else {
+            r.tables_reused = r.blocks_fitted == 0;
+            r.final_tables = text(&final_tables);
+            // The eclipses, jumps and rows per orbit, as reprocess reports them, from
+            // the blocks' headers.
+            match set_at(&plan.out, sc, inst, &final_tables) {
+                Ok(set) => {
+                    r.eclipses = tables::eclipses_of_set(&set);
+                    let (jumps, per_orbit) = tables::summary_of_set(&set);
+                    r.jumps = jumps;
+                    let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
+                    r.rows_per_orbit_mean =
+                        rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
+                    r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
+                }
+                Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
+            }
+        }
         for level in ["l2pre", "l2"] {
             let Some(v) = levels.get_mut(level) else {
                 continue;
@@ -958,6 +1387,7 @@ mod tests {
             instrument: Some(0),
             orbits: Vec::new(),
             days: None,
+            blocks: Vec::new(),
             reads: Vec::new(),
             writes: writes.iter().map(|s| s.to_string()).collect(),
             waits_for: Vec::new(),

@@ -4,6 +4,7 @@
 
 pub mod dryrun;
 pub mod edges;
+pub mod fit_file;
 pub mod graph;
 pub mod offsets_instrument;
 pub mod offsets_orbit;
@@ -97,14 +98,17 @@ pub struct Config {
     pub plan: PlanConfig,
 }
 
-/// Block sizes of the task graph (docs/cluster.md). The orbits of an offsets block
-/// and the days of a products block are independent of each other, so any sizes
-/// give the same files.
+/// Block sizes of the task graph (docs/cluster.md). The orbits of an offsets block,
+/// the table blocks of a fits task and the days of a products block are independent
+/// of each other, so any sizes give the same files.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PlanConfig {
     /// Whole orbits per offsets task.
     pub offsets_block_orbits: usize,
+    /// Consecutive blocks of the final table per fits task (their orbits overlap, so
+    /// a task of several reads the archive once for them).
+    pub fits_task_blocks: usize,
     /// UTC days per products task.
     pub products_block_days: usize,
 }
@@ -113,6 +117,7 @@ impl Default for PlanConfig {
     fn default() -> Self {
         PlanConfig {
             offsets_block_orbits: 4,
+            fits_task_blocks: 1,
             products_block_days: 4,
         }
     }

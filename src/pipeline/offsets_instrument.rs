@@ -4,7 +4,7 @@
 use super::offsets_orbit::{orbit_offsets, reason_name};
 use super::plan::{plan_orbits, OrbitPlan};
 use super::{Config, InstrumentJob, PipelineError};
-use crate::io::calstore::TableSet;
+use crate::io::calstore::{StoredTable, TableSet};
 use crate::l1::{read_prior, Archive, DayCache};
 use crate::prelim;
 use crate::products::dynoff::{self, OrbitOffsets};
@@ -364,7 +364,7 @@ pub fn load_prior(
 /// dynamic offsets `orbits` (in orbit order), in the final table's blocks of days
 /// (`tables_instrument::block_of`), each block its own file and versions. The same
 /// table whether the offsets are in memory (`reprocess`) or read back from their
-/// products (the tables task of `fgmcal plan`).
+/// products (the tables tasks of `fgmcal plan`, a block each: [`preliminary_block`]).
 pub fn preliminary_table(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -372,25 +372,111 @@ pub fn preliminary_table(
     prior: &CalTable,
     prior_ref: &InputRef,
 ) -> Result<(TableSet, Vec<prelim::OrbitConstant>, usize), PipelineError> {
-    let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
+    let (days, cfg) = (job.days, job.cfg);
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
-    let prior_o = prior
-        .rows_of(crate::types::FieldRange::Low)
-        .next()
-        .map_or([0.0; 2], |r| [r.params.o[0], r.params.o[1]]);
+    let values = prelim::orbit_constant(
+        &prelim_starts(job, plan),
+        &rows,
+        prior_o(prior),
+        &cfg.prelim,
+    );
+    let whole = prelim::table(prior, &values, prelim_header(job, prior_ref, &values));
+    let blocks = super::tables_instrument::table_blocks(days.keys(), None, cfg)?;
+    let mut tables = Vec::with_capacity(blocks.len());
+    let mut written = 0;
+    for block in blocks {
+        let (stored, new) = store_preliminary_block(job, &whole, &values, block)?;
+        written += usize::from(new);
+        tables.push(stored);
+    }
+    Ok((TableSet { tables }, values, written))
+}
+
+/// One block of the preliminary table (its first day and [start, end), as
+/// `tables_instrument::table_blocks` gives it), stored alone: the file
+/// [`preliminary_table`] stores for it. An orbit's
+/// value takes the orbits before it only back to the last with a mean of its own
+/// (`prelim::orbit_constant`), so the offsets read (`offsets_of`, by orbit) are those
+/// of the orbits whose values the block holds and of the orbits before them back
+/// to that one.
+pub fn preliminary_block(
+    job: &InstrumentJob,
+    plan: &OrbitPlan,
+    offsets_of: &dyn Fn(i64) -> Result<OrbitOffsets, PipelineError>,
+    prior: &CalTable,
+    prior_ref: &InputRef,
+    block: (NaiveDate, i64, i64),
+) -> Result<(StoredTable, bool), PipelineError> {
+    let cfg = job.cfg;
+    let (_, start, end) = block;
+    let starts = prelim_starts(job, plan);
+    let po = prior_o(prior);
+    let held: Vec<usize> = (0..starts.len())
+        .filter(|&i| {
+            let next = starts.get(i + 1).map_or(i64::MAX, |w| w.1);
+            starts[i].1 < end && next > start
+        })
+        .collect();
+    let values = match (held.first(), held.last()) {
+        (Some(&a), Some(&z)) => {
+            let mut read = Vec::new();
+            let mut j0 = a;
+            loop {
+                let o = offsets_of(starts[j0].0)?;
+                let own = prelim::orbit_constant(&starts[j0..=j0], &o.rows, po, &cfg.prelim)
+                    .first()
+                    .is_some_and(|v| v.source == prelim::Source::Own);
+                read.push(o);
+                if own || j0 == 0 {
+                    break;
+                }
+                j0 -= 1;
+            }
+            read.reverse();
+            for &(orbit, _) in &starts[a + 1..=z] {
+                read.push(offsets_of(orbit)?);
+            }
+            let rows: Vec<_> = read.iter().flat_map(|o| o.rows.iter().cloned()).collect();
+            prelim::orbit_constant(&starts[j0..=z], &rows, po, &cfg.prelim)
+        }
+        _ => Vec::new(),
+    };
+    let whole = prelim::table(prior, &values, prelim_header(job, prior_ref, &values));
+    store_preliminary_block(job, &whole, &values, block)
+}
+
+/// Each orbit of `plan` with its start; the first holds from the start of the
+/// archive's data, before the first perigee.
+fn prelim_starts(job: &InstrumentJob, plan: &OrbitPlan) -> Vec<(i64, i64)> {
     let mut starts: Vec<(i64, i64)> = plan
         .orbits
         .iter()
         .map(|o| (o.number, o.start_tt2000_ns))
         .collect();
-    // The first row holds from the start of the archive's data, before the first perigee.
-    if let (Some(first), Some(d)) = (starts.first_mut(), days.keys().next()) {
+    if let (Some(first), Some(d)) = (starts.first_mut(), job.days.keys().next()) {
         if let Ok(t) = crate::time::Tt2000::from_date(*d) {
             first.1 = first.1.min(t.0);
         }
     }
-    let values = prelim::orbit_constant(&starts, &rows, prior_o, &cfg.prelim);
-    let header = vec![
+    starts
+}
+
+/// The prior's offsets, which orbits without a value of their own take.
+fn prior_o(prior: &CalTable) -> [f64; 2] {
+    prior
+        .rows_of(crate::types::FieldRange::Low)
+        .next()
+        .map_or([0.0; 2], |r| [r.params.o[0], r.params.o[1]])
+}
+
+/// The header of the preliminary table of `values`.
+fn prelim_header(
+    job: &InstrumentJob,
+    prior_ref: &InputRef,
+    values: &[prelim::OrbitConstant],
+) -> Vec<(String, String)> {
+    let (sc, inst, cfg) = (job.sc, job.inst, job.cfg);
+    vec![
         ("sc".into(), sc.to_string()),
         ("inst".into(), inst.to_string()),
         ("kind".into(), "preliminary".into()),
@@ -403,49 +489,46 @@ pub fn preliminary_table(
         ("parameters".into(), serde_json::json!({ "prelim": cfg.prelim, "roi_min_re": cfg.orbit.roi_min_re }).to_string()),
         ("orbits".into(), orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
-    ];
-    let whole = prelim::table(prior, &values, header);
-    let mut blocks: Vec<(NaiveDate, i64, i64)> = Vec::new();
-    for d in days.keys() {
-        let b = super::tables_instrument::block_of(*d, cfg)?;
-        if blocks.last() != Some(&b) {
-            blocks.push(b);
+    ]
+}
+
+/// Store one block of `whole`, the preliminary table of `values` (consecutive
+/// orbits, holding every one whose value the block holds): its rows and the orbits
+/// they hold.
+fn store_preliminary_block(
+    job: &InstrumentJob,
+    whole: &CalTable,
+    values: &[prelim::OrbitConstant],
+    (first_day, start, end): (NaiveDate, i64, i64),
+) -> Result<(StoredTable, bool), PipelineError> {
+    let (sc, inst) = (job.sc, job.inst);
+    let (t0, t1) = (Tt2000(start), Tt2000(end));
+    let mut rows = whole.block_rows(FieldRange::Low, t0, t1);
+    rows.extend(whole.block_rows(FieldRange::High, t0, t1));
+    // The orbits whose values the block's rows hold.
+    let held: Vec<i64> = values
+        .iter()
+        .enumerate()
+        .filter(|(i, v)| {
+            let next = values.get(i + 1).map_or(i64::MAX, |w| w.start);
+            v.start < end && next > start
+        })
+        .map(|(_, v)| v.orbit)
+        .collect();
+    let mut header = whole.header.clone();
+    for (k, v) in &mut header {
+        if k == "orbits" {
+            *v = orbit_list(&held);
         }
     }
-    let mut tables = Vec::with_capacity(blocks.len());
-    let mut written = 0;
-    for (first_day, start, end) in blocks {
-        let (t0, t1) = (Tt2000(start), Tt2000(end));
-        let mut rows = whole.block_rows(FieldRange::Low, t0, t1);
-        rows.extend(whole.block_rows(FieldRange::High, t0, t1));
-        // The orbits whose values the block's rows hold.
-        let held: Vec<i64> = values
-            .iter()
-            .enumerate()
-            .filter(|(i, v)| {
-                let next = values.get(i + 1).map_or(i64::MAX, |w| w.start);
-                v.start < end && next > start
-            })
-            .map(|(_, v)| v.orbit)
-            .collect();
-        let mut header = whole.header.clone();
-        for (k, v) in &mut header {
-            if k == "orbits" {
-                *v = orbit_list(&held);
-            }
-        }
-        let range = crate::io::calstore::format_range(start, end)
-            .map_err(|e| PipelineError::Plan(format!("{sc} {inst} preliminary table: {e}")))?;
-        let at = header
-            .iter()
-            .position(|(k, _)| k == "method")
-            .map_or(header.len(), |i| i + 1);
-        header.insert(at, (crate::io::calstore::RANGE_KEY.into(), range));
-        let (stored, new) = super::dryrun::store_table(job, first_day, CalTable { header, rows })?;
-        written += usize::from(new);
-        tables.push(stored);
-    }
-    Ok((TableSet { tables }, values, written))
+    let range = crate::io::calstore::format_range(start, end)
+        .map_err(|e| PipelineError::Plan(format!("{sc} {inst} preliminary table: {e}")))?;
+    let at = header
+        .iter()
+        .position(|(k, _)| k == "method")
+        .map_or(header.len(), |i| i + 1);
+    header.insert(at, (crate::io::calstore::RANGE_KEY.into(), range));
+    super::dryrun::store_table(job, first_day, CalTable { header, rows })
 }
 
 /// `479-486` or `479,481` style list.
@@ -457,5 +540,156 @@ fn orbit_list(o: &[i64]) -> String {
             .map(|x| x.to_string())
             .collect::<Vec<_>>()
             .join(","),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::l1::DayFile;
+    use crate::offsets::IntervalRow;
+    use crate::sensor::CalParams;
+    use crate::table::CalRow;
+
+    const H: i64 = 3_600_000_000_000;
+
+    fn offsets(orbit: i64, start: i64, good: usize, o: f64) -> OrbitOffsets {
+        let row = |i: usize| IntervalRow {
+            t_center: start + i as i64 * H,
+            t_start: start + i as i64 * H,
+            t_end: start + i as i64 * H + H / 2,
+            o: [o + i as f64 * 1e-3, -o],
+            sigma: [0.01; 2],
+            good: true,
+            reason: 0,
+            temp_sensor: 20.0,
+            dtemp_dt: 0.0,
+            orbit,
+            roi: true,
+            range: 0,
+            n_samples: 100,
+            n_spins: 10,
+        };
+        OrbitOffsets {
+            spacecraft: Spacecraft::ALL[0],
+            instrument: Instrument::Afg,
+            orbit,
+            orbit_start: start,
+            orbit_end: start + 20 * H,
+            reason_codes: String::new(),
+            provenance: String::new(),
+            rows: (0..good).map(row).collect(),
+            low_runs: None,
+        }
+    }
+
+    fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| {
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+            .collect()
+    }
+
+    /// Each block of the preliminary table stored alone is the file the whole table
+    /// stores for it, where orbits without a mean of their own take a value from
+    /// before the block; only the orbits back to the last own mean are read.
+    #[test]
+    fn a_preliminary_block_alone_is_the_whole_tables_block() {
+        let (sc, inst) = (Spacecraft::ALL[0], Instrument::Afg);
+        let d0 = NaiveDate::from_ymd_opt(2016, 7, 1).unwrap();
+        let mut archive = Archive::default();
+        let days: BTreeMap<NaiveDate, DayFile> = (0..7)
+            .map(|i| {
+                let d = d0 + chrono::Days::new(i);
+                let f = DayFile {
+                    path: PathBuf::from(format!("unused_{i}.nc")),
+                    version: Version(1, 0, 0),
+                };
+                (d, f)
+            })
+            .collect();
+        archive.days.insert((sc, inst), days);
+        let t0 = Tt2000::from_date(d0).unwrap().0;
+        // Orbits of 20 h from 06:00; orbits 3, 4 and 5 have too few good intervals.
+        let good = [8, 6, 7, 1, 0, 2, 9, 6];
+        let plan = OrbitPlan {
+            orbits: (0..good.len() as i64)
+                .map(|i| crate::types::Orbit {
+                    number: 100 + i,
+                    start_tt2000_ns: t0 + 6 * H + i * 20 * H,
+                    end_tt2000_ns: t0 + 6 * H + (i + 1) * 20 * H,
+                })
+                .collect(),
+            perigees: Vec::new(),
+            notes: Vec::new(),
+        };
+        let offs: Vec<OrbitOffsets> = plan
+            .orbits
+            .iter()
+            .zip(good)
+            .map(|(o, g)| offsets(o.number, o.start_tt2000_ns, g, 0.1 * o.number as f64))
+            .collect();
+        let prior = CalTable {
+            header: vec![],
+            rows: vec![
+                CalRow {
+                    valid_from: Tt2000(t0 - 86_400 * 1_000_000_000),
+                    range: FieldRange::Low,
+                    params: CalParams::IDENTITY,
+                },
+                CalRow {
+                    valid_from: Tt2000(t0 - 86_400 * 1_000_000_000),
+                    range: FieldRange::High,
+                    params: CalParams::IDENTITY,
+                },
+            ],
+        };
+        let prior_ref = InputRef {
+            path: "mms1/afg/cal/mms1_afg_prior_cal_v1.0.0.csv".into(),
+            size: 1,
+            sha256: "ab".into(),
+            data_version: "1.0.0".into(),
+        };
+        let cfg = Config::default();
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let job = |out| InstrumentJob::new(&archive, sc, inst, out, &cfg);
+        let (set, values, written) =
+            preliminary_table(&job(a.path()), &plan, &offs, &prior, &prior_ref).unwrap();
+        assert_eq!(written, 4);
+        assert_eq!(set.tables.len(), 4);
+        assert!(values[3..6]
+            .iter()
+            .all(|v| v.source == prelim::Source::PreviousOrbit && v.o == values[2].o));
+        let read = std::sync::Mutex::new(Vec::new());
+        let of = |n: i64| {
+            read.lock().unwrap().push(n);
+            Ok(offs[(n - 100) as usize].clone())
+        };
+        let blocks =
+            crate::pipeline::tables_instrument::table_blocks(job(b.path()).days.keys(), None, &cfg)
+                .unwrap();
+        for (k, block) in blocks.iter().enumerate() {
+            read.lock().unwrap().clear();
+            let (t, new) =
+                preliminary_block(&job(b.path()), &plan, &of, &prior, &prior_ref, *block).unwrap();
+            assert!(new);
+            assert_eq!(t.path.file_name(), set.tables[k].path.file_name());
+            let mut r = read.lock().unwrap().clone();
+            r.sort_unstable();
+            if block.0 == NaiveDate::from_ymd_opt(2016, 7, 4).unwrap() {
+                // Orbits 103-105 are in force there: read back to 102, the last own mean.
+                assert_eq!(r, vec![102, 103, 104, 105]);
+            }
+        }
+        let dir = |p: &Path| crate::io::calstore::cal_dir(p, sc, inst);
+        let (fa, fb) = (files(&dir(a.path())), files(&dir(b.path())));
+        assert_eq!(fa.len(), 4);
+        assert_eq!(fa, fb);
     }
 }

@@ -206,10 +206,7 @@ fn block_key(
     cfg: &Config,
 ) -> Vec<(String, String)> {
     let sel = &orbits[span.sel.clone()];
-    let parents_text: Vec<String> = parents
-        .iter()
-        .take(1)
-        .chain(sel.iter().filter_map(|o| parent_of(parents, o.number)))
+    let parents_text: Vec<String> = own_parents(parents, span, orbits)
         .map(|p| format!("{} sha256:{}", p.path, p.sha256))
         .collect();
     // The fitted orbits with their extents: a partial orbit at an archive end has no
@@ -249,6 +246,20 @@ fn block_key(
             ),
         ),
     ]
+}
+
+/// A block's own parents among the table's: the prior, then the products of the
+/// orbits it is fitted on (those that have one).
+fn own_parents<'a>(
+    parents: &'a [InputRef],
+    span: &BlockSpan,
+    orbits: &'a [Orbit],
+) -> impl Iterator<Item = &'a InputRef> {
+    parents.iter().take(1).chain(
+        orbits[span.sel.clone()]
+            .iter()
+            .filter_map(|o| parent_of(parents, o.number)),
+    )
 }
 
 /// The parent (dynamic-offsets product) of `orbit` among a table's parents.
@@ -311,11 +322,11 @@ fn merge_parts<'a>(parts: impl IntoIterator<Item = &'a PartStats>) -> Vec<OrbitT
 /// A block's own fit at its edges: o(t) at the start, 1 ns before the end and at
 /// the end, and whether a forced break falls at the start, at the end.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct FitEdges {
-    at_start: [f64; 2],
-    before_end: [f64; 2],
-    at_end: [f64; 2],
-    break_at: [bool; 2],
+pub(crate) struct FitEdges {
+    pub(crate) at_start: [f64; 2],
+    pub(crate) before_end: [f64; 2],
+    pub(crate) at_end: [f64; 2],
+    pub(crate) break_at: [bool; 2],
 }
 
 impl FitEdges {
@@ -528,9 +539,9 @@ fn day_bounds(d: NaiveDate) -> (i64, i64) {
 /// own file with its own versions: each block's model is fitted on its own orbits
 /// and their context, and compressed on its own points, pinned to its neighbours'
 /// at the shared edges. With `opts.reuse`, a block whose key lines ([`block_key`])
-/// match a stored one, and whose neighbours' do, is taken as stored; only the
-/// others and their neighbours (whose pins they move) are fitted, and the archive is
-/// read only for those fits (housekeeping, candidates, B_z of the offsets).
+/// match a stored one, and whose neighbours' do, is taken as stored ([`plan_blocks`]);
+/// only the others and their neighbours (whose pins they move) are fitted, and the
+/// archive is read only for those fits (housekeeping, candidates, B_z of the offsets).
 pub fn run_tables_with(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -543,81 +554,14 @@ pub fn run_tables_with(
     let ctx = || format!("{sc} {inst} temperature model");
     let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
     let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(days, lim0, lim1, 0).collect();
-    let orbits = span_orbits(job, plan, opts.limit, opts.extra)?;
-    let spans = block_spans(&span_days, &orbits, cfg)?;
-    if spans.is_empty() {
-        return Err(PipelineError::TempModel {
-            context: ctx(),
-            source: tempmodel::TempModelError::NoOrbits,
-        });
-    }
+    let layout = block_layout(job, plan, opts.limit, opts.extra)?;
+    let (orbits, spans) = (&layout.orbits, &layout.spans);
     let n = spans.len();
-    let keys: Vec<Vec<(String, String)>> = spans
-        .iter()
-        .map(|s| block_key(parents, s, &orbits, opts.limit, cfg))
-        .collect();
-    // The stored blocks with this run's key lines, newest first, and their fits' edges.
-    let stored_all = if opts.reuse {
-        calstore::list(&calstore::cal_dir(job.out, sc, inst), sc, inst)?
-    } else {
-        Vec::new()
-    };
-    let mut found: Vec<Option<(StoredTable, FitEdges)>> = spans
-        .iter()
-        .zip(&keys)
-        .map(|(s, key)| {
-            stored_all.iter().rev().find_map(|t| {
-                let h = |k: &str| t.table.header_value(k);
-                let same = t.block == Some(s.first_day)
-                    && h("kind") == Some("final")
-                    && key.iter().all(|(k, v)| h(k) == Some(v.as_str()));
-                same.then(|| FitEdges::parse(h(FIT_EDGES_KEY)?).map(|e| (t.clone(), e)))
-                    .flatten()
-            })
-        })
-        .collect();
-    drop(stored_all);
-    // Fitted: every block without a stored match and its neighbours. A stored block
-    // is kept only if its edges are what its neighbours' fits give now (it may have
-    // been stored beside another fit of a neighbour); otherwise it is fitted too.
-    let refit = loop {
-        let mut refit = vec![false; n];
-        for k in (0..n).filter(|&k| found[k].is_none()) {
-            for r in &mut refit[k.saturating_sub(1)..(k + 2).min(n)] {
-                *r = true;
-            }
-        }
-        let stale: Vec<usize> = (0..n)
-            .filter(|&k| !refit[k])
-            .filter(|&k| {
-                let Some((t, own)) = &found[k] else {
-                    return false;
-                };
-                let side = |j: Option<usize>, left: bool| -> BlockEdge {
-                    let Some((_, other)) = j.and_then(|j| found[j].as_ref()) else {
-                        return BlockEdge::Open;
-                    };
-                    let j = j.unwrap_or(k);
-                    if left {
-                        join((spans[j].end, other), (spans[k].start, own), &cfg.compress)
-                    } else {
-                        join((spans[k].end, own), (spans[j].start, other), &cfg.compress)
-                    }
-                };
-                let now = [
-                    side(k.checked_sub(1), true),
-                    side((k + 1 < n).then_some(k + 1), false),
-                ];
-                t.table.header_value(EDGES_KEY) != Some(edges_text(&now).as_str())
-            })
-            .collect();
-        if stale.is_empty() {
-            break refit;
-        }
-        for k in stale {
-            found[k] = None;
-        }
-    };
+    let (keys, mut found): (Vec<_>, Vec<_>) = plan_blocks(job, &layout, parents, opts.reuse, 0..n)?
+        .into_iter()
+        .map(|b| (b.key, b.stored))
+        .unzip();
+    let refit: Vec<bool> = found.iter().map(Option::is_none).collect();
     let n_fit = refit.iter().filter(|&&r| r).count();
     // Steps: the runs, a fit and a compression per block fitted.
     let total = 1 + 2 * n_fit as u64;
@@ -705,99 +649,12 @@ pub fn run_tables_with(
             tables.push(t);
             continue;
         };
-        let s = &spans[k];
-        let own = |t: i64| t >= s.start && t < s.end;
-        let jumps: Vec<Jump> = f.jumps.iter().filter(|j| own(j.t)).cloned().collect();
-        let eclipses: Vec<tempmodel::ModelEclipse> = f
-            .eclipses
-            .iter()
-            .filter(|e| own(e.shadow.start))
-            .cloned()
-            .collect();
-        let part_stats: Vec<PartStats> = p
-            .orbit_acc
-            .iter()
-            .map(|x| PartStats {
-                orbit: x.orbit,
-                from: x.from,
-                to: x.to,
-                rows: x.rows,
-                max_deviation_nt: x.dev,
-                jumps: jumps.iter().filter(|j| j.t >= x.from && j.t < x.to).count(),
-                samples: x.samples,
-                eclipse_samples: x.eclipse_samples,
-            })
-            .collect();
-        let ecl: Vec<EclipseReport> = eclipses.iter().map(EclipseReport::of).collect();
-        let json = |v: serde_json::Result<String>, what: &str| {
-            v.map_err(|e| PipelineError::Plan(format!("{}: {what}: {e}", ctx())))
-        };
-        let block_edges = [edges[k], edges[k + 1]];
-        let mut key = keys[k].clone();
-        let parents_line = key.remove(0);
-        let range = calstore::format_range(s.start, s.end)
-            .map_err(|e| PipelineError::Plan(format!("{}: block range: {e}", ctx())))?;
-        let mut header: Vec<(String, String)> = vec![
-            ("sc".into(), sc.to_string()),
-            ("inst".into(), inst.to_string()),
-            ("kind".into(), "final".into()),
-            ("offset_interpolation".into(), "linear".into()),
-            parents_line,
-            (
-                "method".into(),
-                format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
-            ),
-            (calstore::RANGE_KEY.into(), range),
-            ("orbits".into(), orbit_range_text(&f.orbit_numbers)),
-            ("jumps".into(), jumps_text(&jumps)),
-            ("max_deviation_nt".into(), format!("{:.6}", p.max_dev)),
-            (
-                ORBIT_STATS_KEY.into(),
-                json(serde_json::to_string(&part_stats), "per-orbit figures")?,
-            ),
-            (
-                ECLIPSES_KEY.into(),
-                json(serde_json::to_string(&ecl), "eclipse list")?,
-            ),
-            (EDGES_KEY.into(), edges_text(&block_edges)),
-            (FIT_EDGES_KEY.into(), f.edges.text()),
-            (
-                RESPONSE_KEY.into(),
-                format!(
-                    "tau_s {} {}; coupling {} {} ± {} {}",
-                    f.tau_s[0],
-                    f.tau_s[1],
-                    f.coupling[0],
-                    f.coupling[1],
-                    f.coupling_sigma[0],
-                    f.coupling_sigma[1]
-                ),
-            ),
-        ];
-        header.extend(key);
-        let mut rows = p.rows.clone();
-        rows.extend(prior.block_rows(FieldRange::High, Tt2000(s.start), Tt2000(s.end)));
-        let (stored, new) =
-            super::dryrun::store_table(job, s.first_day, CalTable { header, rows })?;
-        written += usize::from(new);
-        tables.push(stored);
-        model.jumps.extend(jumps.iter().cloned());
-        model.eclipses.extend(eclipses);
-        blocks.push(BlockTable {
-            first_day: s.first_day,
-            days: s.days,
-            start: s.start,
-            end: s.end,
-            orbits: f.orbit_numbers.clone(),
-            rows: p.rows,
-            per_orbit: merge_parts(&part_stats),
-            max_deviation_nt: p.max_dev,
-            jumps,
-            tau_s: f.tau_s,
-            coupling: f.coupling,
-            coupling_sigma: f.coupling_sigma,
-            edges: block_edges,
-        });
+        let b = store_block(job, prior, &keys[k], &f, p, [edges[k], edges[k + 1]])?;
+        written += usize::from(b.new);
+        tables.push(b.stored);
+        model.jumps.extend(b.table.jumps.iter().cloned());
+        model.eclipses.extend(b.eclipses);
+        blocks.push(b.table);
     }
     let set = calstore::TableSet { tables };
     let knots: Vec<Knot> = set
@@ -837,6 +694,407 @@ pub fn run_tables_with(
         max_deviation_nt: max_dev,
         blocks,
     })
+}
+
+/// The blocks of a span and the orbits they are cut from ([`block_layout`]).
+pub(crate) struct BlockLayout {
+    /// The plan's orbits and the partial end orbits, in time order.
+    orbits: Vec<Orbit>,
+    spans: Vec<BlockSpan>,
+    limit: Option<(i64, i64)>,
+}
+
+impl BlockLayout {
+    pub(crate) fn len(&self) -> usize {
+        self.spans.len()
+    }
+
+    /// The index of the block from `first_day`.
+    pub(crate) fn index_of(&self, first_day: NaiveDate) -> Option<usize> {
+        self.spans.iter().position(|s| s.first_day == first_day)
+    }
+
+    /// The numbers of the orbits the blocks `r` are fitted on, in time order.
+    pub(crate) fn fitted_orbits(&self, r: std::ops::Range<usize>) -> Vec<i64> {
+        let r = r.start.min(self.len())..r.end.min(self.len());
+        let mut sel = 0..0;
+        for s in &self.spans[r] {
+            sel = if sel.is_empty() {
+                s.sel.clone()
+            } else {
+                sel.start.min(s.sel.start)..sel.end.max(s.sel.end)
+            };
+        }
+        self.orbits[sel].iter().map(|o| o.number).collect()
+    }
+
+    /// The parents of block `k` among the table's: the prior and the products of
+    /// the orbits it is fitted on.
+    pub(crate) fn own_parents(&self, parents: &[InputRef], k: usize) -> Vec<InputRef> {
+        self.spans.get(k).map_or(Vec::new(), |s| {
+            own_parents(parents, s, &self.orbits).cloned().collect()
+        })
+    }
+}
+
+/// The blocks holding the days of the span (`limit`; None: the whole archive) and
+/// the orbits they are cut from: the plan's and the partial ones at the span's ends
+/// (`extra`'s, where the caller has their offsets, else found from L1).
+pub(crate) fn block_layout(
+    job: &InstrumentJob,
+    plan: &OrbitPlan,
+    limit: Option<(i64, i64)>,
+    extra: Option<&[OrbitOffsets]>,
+) -> Result<BlockLayout, PipelineError> {
+    let (sc, inst, cfg) = (job.sc, job.inst, job.cfg);
+    let orbits = span_orbits(job, plan, limit, extra)?;
+    let spans = block_spans(&table_blocks(job.days.keys(), limit, cfg)?, &orbits, cfg);
+    if spans.is_empty() {
+        return Err(PipelineError::TempModel {
+            context: format!("{sc} {inst} temperature model"),
+            source: tempmodel::TempModelError::NoOrbits,
+        });
+    }
+    Ok(BlockLayout {
+        orbits,
+        spans,
+        limit,
+    })
+}
+
+/// A block as [`plan_blocks`] decides it.
+pub(crate) struct PlannedBlock {
+    /// Its key lines ([`block_key`]).
+    pub(crate) key: Vec<(String, String)>,
+    /// The stored block taken instead of a fit, and what its fit gave at its edges;
+    /// None: the block is fitted.
+    pub(crate) stored: Option<(StoredTable, FitEdges)>,
+}
+
+/// Whether each block of `want` (indices into `layout`'s blocks) is taken as stored
+/// or fitted, as [`run_tables_with`] decides for all of them and a fits task of
+/// the cluster for its own: with `reuse`, the newest stored final block with the
+/// block's key lines is its match; every block without a match, and its neighbours,
+/// are fitted ([`decide`]). A block's decision takes the matches of the blocks up to
+/// two away only, so only those are looked for.
+pub(crate) fn plan_blocks(
+    job: &InstrumentJob,
+    layout: &BlockLayout,
+    parents: &[InputRef],
+    reuse: bool,
+    want: std::ops::Range<usize>,
+) -> Result<Vec<PlannedBlock>, PipelineError> {
+    let (sc, inst, cfg) = (job.sc, job.inst, job.cfg);
+    let n = layout.len();
+    let want = want.start.min(n)..want.end.min(n);
+    let w = want.start.saturating_sub(2)..(want.end + 2).min(n);
+    let spans = &layout.spans[w.clone()];
+    let keys: Vec<Vec<(String, String)>> = spans
+        .iter()
+        .map(|s| block_key(parents, s, &layout.orbits, layout.limit, cfg))
+        .collect();
+    // The stored blocks with these key lines, newest first, and their fits' edges:
+    // every stored table read for all blocks (as `reprocess` always did), those of
+    // the window's days only for a window.
+    let stored_all = if reuse {
+        let every = w == (0..n);
+        let firsts: Vec<NaiveDate> = spans.iter().map(|s| s.first_day).collect();
+        calstore::list_where(&calstore::cal_dir(job.out, sc, inst), sc, inst, |d| {
+            every || d.is_some_and(|d| firsts.binary_search(&d).is_ok())
+        })?
+    } else {
+        Vec::new()
+    };
+    let found: Vec<Option<(StoredTable, FitEdges)>> = spans
+        .iter()
+        .zip(&keys)
+        .map(|(s, key)| {
+            stored_all.iter().rev().find_map(|t| {
+                let h = |k: &str| t.table.header_value(k);
+                let same = t.block == Some(s.first_day)
+                    && h("kind") == Some("final")
+                    && key.iter().all(|(k, v)| h(k) == Some(v.as_str()));
+                same.then(|| FitEdges::parse(h(FIT_EDGES_KEY)?).map(|e| (t.clone(), e)))
+                    .flatten()
+            })
+        })
+        .collect();
+    drop(stored_all);
+    let bounds: Vec<(i64, i64)> = spans.iter().map(|s| (s.start, s.end)).collect();
+    let lines: Vec<Option<(Option<&str>, FitEdges)>> = found
+        .iter()
+        .map(|f| {
+            f.as_ref()
+                .map(|(t, e)| (t.table.header_value(EDGES_KEY), *e))
+        })
+        .collect();
+    let refit = decide(&bounds, &lines, &cfg.compress);
+    drop(lines);
+    Ok(keys
+        .into_iter()
+        .zip(found)
+        .zip(refit)
+        .skip(want.start - w.start)
+        .take(want.len())
+        .map(|((key, stored), refit)| PlannedBlock {
+            key,
+            stored: if refit { None } else { stored },
+        })
+        .collect())
+}
+
+/// Which blocks are fitted, given each block's stored match (its `edges` header line
+/// and its fit's edges; `bounds`: each block's [start, end)): every block without a
+/// match and its neighbours. A match is kept only if its edges are what its
+/// neighbours' matches give now (it may have been stored beside another fit of a
+/// neighbour); otherwise it is fitted too, and so are its neighbours.
+///
+/// A match is checked only while it and both neighbours have one, and those do not
+/// change before it is dropped, so a block's decision depends on the matches of
+/// the blocks up to two away: any window holding those gives it.
+fn decide(
+    bounds: &[(i64, i64)],
+    found: &[Option<(Option<&str>, FitEdges)>],
+    cc: &compress::CompressConfig,
+) -> Vec<bool> {
+    let n = found.len();
+    let mut have: Vec<bool> = found.iter().map(Option::is_some).collect();
+    loop {
+        let mut refit = vec![false; n];
+        for k in (0..n).filter(|&k| !have[k]) {
+            for r in &mut refit[k.saturating_sub(1)..(k + 2).min(n)] {
+                *r = true;
+            }
+        }
+        let stale: Vec<usize> = (0..n)
+            .filter(|&k| !refit[k])
+            .filter(|&k| {
+                let Some((line, own)) = &found[k] else {
+                    return false;
+                };
+                let side = |j: Option<usize>, left: bool| -> BlockEdge {
+                    let Some((j, (_, other))) = j
+                        .filter(|&j| have[j])
+                        .and_then(|j| found[j].as_ref().map(|x| (j, x)))
+                    else {
+                        return BlockEdge::Open;
+                    };
+                    if left {
+                        join((bounds[j].1, other), (bounds[k].0, own), cc)
+                    } else {
+                        join((bounds[k].1, own), (bounds[j].0, other), cc)
+                    }
+                };
+                let now = [
+                    side(k.checked_sub(1), true),
+                    side((k + 1 < n).then_some(k + 1), false),
+                ];
+                *line != Some(edges_text(&now).as_str())
+            })
+            .collect();
+        if stale.is_empty() {
+            return refit;
+        }
+        for k in stale {
+            have[k] = false;
+        }
+    }
+}
+
+/// A fitted block as stored ([`store_block`]).
+pub(crate) struct StoredBlock {
+    pub(crate) stored: StoredTable,
+    /// Written now (no stored version had its rows).
+    pub(crate) new: bool,
+    pub(crate) table: BlockTable,
+    /// The model's eclipses starting in the block's days.
+    pub(crate) eclipses: Vec<tempmodel::ModelEclipse>,
+}
+
+/// Store a fitted block compressed as `p` with `edges`: its header (the key lines,
+/// how it meets its neighbours, its fit's edges, figures, jumps and eclipses in its
+/// days) over its rows and the prior's high range, as the block's next version
+/// unless a stored one has the same rows.
+fn store_block(
+    job: &InstrumentJob,
+    prior: &CalTable,
+    key: &[(String, String)],
+    f: &BlockFit,
+    p: BlockPart,
+    block_edges: [BlockEdge; 2],
+) -> Result<StoredBlock, PipelineError> {
+    let (sc, inst, cfg) = (job.sc, job.inst, job.cfg);
+    let ctx = || format!("{sc} {inst} temperature model");
+    let s = &f.span;
+    let own = |t: i64| t >= s.start && t < s.end;
+    let jumps: Vec<Jump> = f.jumps.iter().filter(|j| own(j.t)).cloned().collect();
+    let eclipses: Vec<tempmodel::ModelEclipse> = f
+        .eclipses
+        .iter()
+        .filter(|e| own(e.shadow.start))
+        .cloned()
+        .collect();
+    let part_stats: Vec<PartStats> = p
+        .orbit_acc
+        .iter()
+        .map(|x| PartStats {
+            orbit: x.orbit,
+            from: x.from,
+            to: x.to,
+            rows: x.rows,
+            max_deviation_nt: x.dev,
+            jumps: jumps.iter().filter(|j| j.t >= x.from && j.t < x.to).count(),
+            samples: x.samples,
+            eclipse_samples: x.eclipse_samples,
+        })
+        .collect();
+    let ecl: Vec<EclipseReport> = eclipses.iter().map(EclipseReport::of).collect();
+    let json = |v: serde_json::Result<String>, what: &str| {
+        v.map_err(|e| PipelineError::Plan(format!("{}: {what}: {e}", ctx())))
+    };
+    let mut key = key.to_vec();
+    if key.is_empty() {
+        return Err(PipelineError::Plan(format!(
+            "{}: block from {}: no key lines",
+            ctx(),
+            s.first_day
+        )));
+    }
+    let parents_line = key.remove(0);
+    let range = calstore::format_range(s.start, s.end)
+        .map_err(|e| PipelineError::Plan(format!("{}: block range: {e}", ctx())))?;
+    let mut header: Vec<(String, String)> = vec![
+        ("sc".into(), sc.to_string()),
+        ("inst".into(), inst.to_string()),
+        ("kind".into(), "final".into()),
+        ("offset_interpolation".into(), "linear".into()),
+        parents_line,
+        (
+            "method".into(),
+            format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
+        ),
+        (calstore::RANGE_KEY.into(), range),
+        ("orbits".into(), orbit_range_text(&f.orbit_numbers)),
+        ("jumps".into(), jumps_text(&jumps)),
+        ("max_deviation_nt".into(), format!("{:.6}", p.max_dev)),
+        (
+            ORBIT_STATS_KEY.into(),
+            json(serde_json::to_string(&part_stats), "per-orbit figures")?,
+        ),
+        (
+            ECLIPSES_KEY.into(),
+            json(serde_json::to_string(&ecl), "eclipse list")?,
+        ),
+        (EDGES_KEY.into(), edges_text(&block_edges)),
+        (FIT_EDGES_KEY.into(), f.edges.text()),
+        (
+            RESPONSE_KEY.into(),
+            format!(
+                "tau_s {} {}; coupling {} {} ± {} {}",
+                f.tau_s[0],
+                f.tau_s[1],
+                f.coupling[0],
+                f.coupling[1],
+                f.coupling_sigma[0],
+                f.coupling_sigma[1]
+            ),
+        ),
+    ];
+    header.extend(key);
+    let mut rows = p.rows.clone();
+    rows.extend(prior.block_rows(FieldRange::High, Tt2000(s.start), Tt2000(s.end)));
+    let (stored, new) = super::dryrun::store_table(job, s.first_day, CalTable { header, rows })?;
+    let table = BlockTable {
+        first_day: s.first_day,
+        days: s.days,
+        start: s.start,
+        end: s.end,
+        orbits: f.orbit_numbers.clone(),
+        rows: p.rows,
+        per_orbit: merge_parts(&part_stats),
+        max_deviation_nt: p.max_dev,
+        jumps,
+        tau_s: f.tau_s,
+        coupling: f.coupling,
+        coupling_sigma: f.coupling_sigma,
+        edges: block_edges,
+    };
+    Ok(StoredBlock {
+        stored,
+        new,
+        table,
+        eclipses,
+    })
+}
+
+/// The fits of blocks `ks` of `layout`, each alone, as a fits task of the cluster
+/// makes them: the archive read once for their orbits, as [`run_tables_with`] reads
+/// it for the blocks it fits, and each block's runs of low-range samples from its own
+/// days and the orbits overlapping them (a run lies inside the orbit that recorded
+/// it, or inside its day where read from L1, so these are the span's runs that
+/// reach the block). Each fit with those runs, all its compression counts.
+pub(crate) fn fit_alone(
+    job: &InstrumentJob,
+    plan: &OrbitPlan,
+    offsets: &[OrbitOffsets],
+    prior: &CalTable,
+    layout: &BlockLayout,
+    ks: &[usize],
+) -> Result<Vec<(BlockFit, Vec<SampleRun>)>, PipelineError> {
+    let cfg = job.cfg;
+    let limit = layout.limit;
+    let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+    let spans: Vec<&BlockSpan> = ks
+        .iter()
+        .map(|&k| {
+            layout.spans.get(k).ok_or_else(|| {
+                PipelineError::Plan(format!(
+                    "{} {}: no table block {k} of {}",
+                    job.sc,
+                    job.inst,
+                    layout.len()
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut need = vec![false; layout.orbits.len()];
+    for s in &spans {
+        for x in &mut need[s.sel.clone()] {
+            *x = true;
+        }
+    }
+    let inputs = SpanInputs::read(job, plan, offsets, prior, limit, None, Some(&need))?;
+    spans
+        .par_iter()
+        .map(|s| {
+            let own_days: Vec<(&NaiveDate, &DayFile)> = days_in(job.days, lim0, lim1, 0)
+                .filter(|(d, _)| block_of(**d, cfg).is_ok_and(|b| b.0 == s.first_day))
+                .collect();
+            let runs: Vec<SampleRun> =
+                low_range_runs(&own_days, offsets, &inputs.extra, lim0, lim1)?
+                    .into_iter()
+                    .filter(|r| r.last >= s.start && r.first < s.end)
+                    .collect();
+            let f = fit_block(job, prior, &inputs, s, &runs, limit)?;
+            Ok((f, runs))
+        })
+        .collect()
+}
+
+/// A fitted block compressed with `edges` and stored ([`compress_block`],
+/// [`store_block`]): a tables task of the cluster.
+pub(crate) fn compress_and_store(
+    job: &InstrumentJob,
+    prior: &CalTable,
+    key: &[(String, String)],
+    f: &BlockFit,
+    runs: &[SampleRun],
+    edges: [BlockEdge; 2],
+) -> Result<StoredBlock, PipelineError> {
+    let (sc, inst) = (job.sc, job.inst);
+    let ctx = || format!("{sc} {inst} temperature model");
+    let p = compress_block(f, edges, runs, prior, job.cfg, &ctx)?;
+    store_block(job, prior, key, f, p, edges)
 }
 
 /// `479-486` for consecutive orbits, else `479 481 …`.
@@ -895,30 +1153,46 @@ pub fn context_orbits(cfg: &Config) -> usize {
 /// One block: `days` UTC days from `first_day`, [start, end) in TT2000, and the
 /// indices (into the span's orbits) of the orbits its model is fitted on.
 #[derive(Clone, Debug)]
-struct BlockSpan {
-    first_day: NaiveDate,
-    days: u32,
-    start: i64,
-    end: i64,
-    sel: std::ops::Range<usize>,
+pub(crate) struct BlockSpan {
+    pub(crate) first_day: NaiveDate,
+    pub(crate) days: u32,
+    pub(crate) start: i64,
+    pub(crate) end: i64,
+    pub(crate) sel: std::ops::Range<usize>,
 }
 
-/// The blocks holding the span's days, in time order: each the orbits overlapping
-/// its days (the nearest one if none does) and `context_orbits` more on each side.
-fn block_spans(
-    span_days: &[(&NaiveDate, &DayFile)],
-    orbits: &[Orbit],
+/// The blocks holding the days `dates` (sorted) inside `limit` (None: all), in time
+/// order: first day, [start, end) in TT2000. The final table's blocks are those of
+/// the span's days, the preliminary table's those of every day.
+pub fn table_blocks<'a>(
+    dates: impl IntoIterator<Item = &'a NaiveDate>,
+    limit: Option<(i64, i64)>,
     cfg: &Config,
-) -> Result<Vec<BlockSpan>, PipelineError> {
+) -> Result<Vec<(NaiveDate, i64, i64)>, PipelineError> {
+    let (lim0, lim1) = limit.unwrap_or((i64::MIN, i64::MAX));
+    // The days whose files can hold samples in the limit, as `days_in` takes them.
+    let d0 = Tt2000(lim0).utc_date().ok();
+    let d1 = Tt2000(lim1).utc_date().ok();
+    let mut v: Vec<(NaiveDate, i64, i64)> = Vec::new();
+    for d in dates {
+        if d0.is_some_and(|x| *d < x) || d1.is_some_and(|x| *d > x) {
+            continue;
+        }
+        let b = block_of(*d, cfg)?;
+        if v.last() != Some(&b) {
+            v.push(b);
+        }
+    }
+    Ok(v)
+}
+
+/// The blocks `index` ([`table_blocks`]), each with the orbits overlapping its days
+/// (the nearest one if none does) and `context_orbits` more on each side.
+fn block_spans(index: &[(NaiveDate, i64, i64)], orbits: &[Orbit], cfg: &Config) -> Vec<BlockSpan> {
     let b = cfg.tables.block_days;
     let ctx = context_orbits(cfg);
-    let mut index: Vec<(NaiveDate, i64, i64)> = span_days
-        .iter()
-        .map(|(d, _)| block_of(**d, cfg))
-        .collect::<Result<_, _>>()?;
-    index.dedup();
     let mut out = Vec::with_capacity(index.len());
-    for (first_day, start, end) in index {
+    for &(first_day, start, end) in index {
         let over: Vec<usize> = (0..orbits.len())
             .filter(|&i| orbits[i].start_tt2000_ns < end && orbits[i].end_tt2000_ns > start)
             .collect();
@@ -944,27 +1218,27 @@ fn block_spans(
             sel,
         });
     }
-    Ok(out)
+    out
 }
 
 /// What a block's fit leaves for its compression (the model itself is dropped).
-struct BlockFit {
-    span: BlockSpan,
-    orbit_numbers: Vec<i64>,
+pub(crate) struct BlockFit {
+    pub(crate) span: BlockSpan,
+    pub(crate) orbit_numbers: Vec<i64>,
     /// The orbits overlapping the block's days.
-    own_orbits: Vec<Orbit>,
+    pub(crate) own_orbits: Vec<Orbit>,
     /// The points inside the block and o(t) there.
-    pt: Vec<i64>,
-    o: [Vec<f64>; 2],
+    pub(crate) pt: Vec<i64>,
+    pub(crate) o: [Vec<f64>; 2],
     /// Forced breaks inside the block.
-    breaks: Vec<i64>,
+    pub(crate) breaks: Vec<i64>,
     /// o(t) at the edges, and the forced breaks there.
-    edges: FitEdges,
-    jumps: Vec<Jump>,
-    eclipses: Vec<tempmodel::ModelEclipse>,
-    tau_s: [f64; 2],
-    coupling: [f64; 2],
-    coupling_sigma: [f64; 2],
+    pub(crate) edges: FitEdges,
+    pub(crate) jumps: Vec<Jump>,
+    pub(crate) eclipses: Vec<tempmodel::ModelEclipse>,
+    pub(crate) tau_s: [f64; 2],
+    pub(crate) coupling: [f64; 2],
+    pub(crate) coupling_sigma: [f64; 2],
 }
 
 /// The forced breaks of a model: every jump; a branch switch only where o(t) really
@@ -1068,7 +1342,7 @@ fn finite2(v: [f64; 2]) -> bool {
 /// How blocks `l` and `r` meet: pinned to the mean of both fits at the boundary,
 /// unless a forced break falls there or the fits differ there by more than a pin can
 /// reach from both (then the table steps there, as at a jump).
-fn join(
+pub(crate) fn join(
     (l_end, l): (i64, &FitEdges),
     (r_start, r): (i64, &FitEdges),
     cc: &compress::CompressConfig,
@@ -1106,16 +1380,16 @@ struct OrbitPart {
 }
 
 /// One compressed block.
-struct BlockPart {
-    rows: Vec<CalRow>,
-    max_dev: f64,
+pub(crate) struct BlockPart {
+    pub(crate) rows: Vec<CalRow>,
+    pub(crate) max_dev: f64,
     orbit_acc: Vec<OrbitPart>,
 }
 
 /// Compresses one block on its points, with its edges: a pin at a joined edge, and
 /// at a stepping one the block's own o(t) there (1 ns before a right edge, which is
 /// then a break too), so the rows reach the boundary either way.
-fn compress_block(
+pub(crate) fn compress_block(
     f: &BlockFit,
     edges: [BlockEdge; 2],
     runs: &[SampleRun],
@@ -1263,10 +1537,9 @@ pub fn fit_blocks(
     prior: &CalTable,
     opts: &TablesOptions,
 ) -> Result<BlockModels, PipelineError> {
-    let (lim0, lim1) = opts.limit.unwrap_or((i64::MIN, i64::MAX));
-    let span_days: Vec<(&NaiveDate, &DayFile)> = days_in(job.days, lim0, lim1, 0).collect();
     let inputs = SpanInputs::read(job, plan, offsets, prior, opts.limit, opts.extra, None)?;
-    let spans = block_spans(&span_days, &inputs.orbits, job.cfg)?;
+    let index = table_blocks(job.days.keys(), opts.limit, job.cfg)?;
+    let spans = block_spans(&index, &inputs.orbits, job.cfg);
     let blocks = spans
         .par_iter()
         .map(|s| {
@@ -1831,6 +2104,91 @@ mod tests {
         assert_eq!(back.at_start, e.at_start);
         assert!(back.before_end[0].is_nan() && back.break_at == e.break_at);
         assert!(FitEdges::parse("1 2; 3 4; 5").is_none());
+    }
+
+    /// A block's reuse decision from a window of blocks up to two away on each side
+    /// is the decision over all blocks: random stored matches (some missing, some
+    /// whose edges line no longer fits their neighbours), every window.
+    #[test]
+    fn a_window_of_blocks_decides_as_all_of_them() {
+        let cc = compress::CompressConfig::default();
+        let day = 86_400 * S;
+        let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut rnd = |m: u64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed % m
+        };
+        let levels = [0.0, 0.004, 0.05, f64::NAN];
+        let mut fitted_somewhere = 0;
+        let mut reused_somewhere = 0;
+        for _ in 0..300 {
+            let n = 3 + rnd(10) as usize;
+            // Contiguous blocks, with now and then a gap of a day.
+            let mut bounds = Vec::new();
+            let mut t = 0;
+            for _ in 0..n {
+                if rnd(8) == 0 {
+                    t += day;
+                }
+                bounds.push((t, t + 2 * day));
+                t += 2 * day;
+            }
+            let edges: Vec<FitEdges> = (0..n)
+                .map(|_| {
+                    let mut v = || [levels[rnd(4) as usize], levels[rnd(3) as usize]];
+                    FitEdges {
+                        at_start: v(),
+                        before_end: v(),
+                        at_end: v(),
+                        break_at: [rnd(6) == 0, rnd(6) == 0],
+                    }
+                })
+                .collect();
+            let has: Vec<bool> = (0..n).map(|_| rnd(5) != 0).collect();
+            // The edges line each stored block holds: as its neighbours' give it now,
+            // or (stored beside another fit of a neighbour) another.
+            let lines: Vec<String> = (0..n)
+                .map(|k| {
+                    let side = |j: Option<usize>, left: bool| match j {
+                        Some(j) if has[j] && left => {
+                            join((bounds[j].1, &edges[j]), (bounds[k].0, &edges[k]), &cc)
+                        }
+                        Some(j) if has[j] => {
+                            join((bounds[k].1, &edges[k]), (bounds[j].0, &edges[j]), &cc)
+                        }
+                        _ => BlockEdge::Open,
+                    };
+                    let mut e = [
+                        side(k.checked_sub(1), true),
+                        side((k + 1 < n).then_some(k + 1), false),
+                    ];
+                    if rnd(4) == 0 {
+                        e[rnd(2) as usize] = BlockEdge::Step { seam_nt: 0.5 };
+                    }
+                    edges_text(&e)
+                })
+                .collect();
+            let found: Vec<Option<(Option<&str>, FitEdges)>> = (0..n)
+                .map(|k| has[k].then(|| (Some(lines[k].as_str()), edges[k])))
+                .collect();
+            let all = decide(&bounds, &found, &cc);
+            fitted_somewhere += all.iter().filter(|&&r| r).count();
+            reused_somewhere += all.iter().filter(|&&r| !r).count();
+            for a in 0..n {
+                for b in a + 1..(a + 4).min(n + 1) {
+                    let w = a.saturating_sub(2)..(b + 2).min(n);
+                    let part = decide(&bounds[w.clone()], &found[w.clone()], &cc);
+                    assert_eq!(
+                        &part[a - w.start..b - w.start],
+                        &all[a..b],
+                        "blocks {a}..{b} of {n}: {has:?} {lines:?}"
+                    );
+                }
+            }
+        }
+        assert!(fitted_somewhere > 300 && reused_somewhere > 300);
     }
 
     /// Fits 6 pT apart at the boundary meet on their mean; 30 pT apart (or with a
