@@ -155,6 +155,23 @@ fn from_to_limits_days_and_orbits() {
     assert!(!orbits
         .iter()
         .any(|o| o.contains("orbit00479") || o.contains("orbit00486")));
+    // Table blocks, preliminary and final, of the days the run reaches only: a block
+    // outside them would be a new version holding the selected orbits' values.
+    let blocks: std::collections::BTreeSet<String> = m
+        .keys()
+        .filter_map(|p| {
+            let n = p.file_name()?.to_string_lossy().into_owned();
+            Some(n.strip_prefix("mms1_afg_cal_")?.get(..8)?.to_string())
+        })
+        .collect();
+    assert!(
+        blocks.contains("20160702") && blocks.contains("20160704"),
+        "{blocks:?}"
+    );
+    assert!(
+        !blocks.contains("20160630") && !blocks.contains("20160708"),
+        "{blocks:?}"
+    );
     let bad = Options {
         select: &|_, _| true,
         from: Some(d("2016-07-05")),

@@ -165,8 +165,11 @@ pub fn run_offsets_with(
     let (orbits, partial, skipped) =
         orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
+    // A `--from/--to` run stores the blocks of its own days only: the others would
+    // get new versions holding the selected orbits' values.
+    let limit = opts.partial.flatten();
     let (stored, values, preliminary_written) =
-        preliminary_table(&job, &plan, &orbits, &prior, &prior_ref)?;
+        preliminary_table(&job, &plan, &orbits, &prior, &prior_ref, limit)?;
     let mut summary = OffsetsSummary {
         spacecraft: sc.to_string(),
         instrument: inst.to_string(),
@@ -365,12 +368,15 @@ pub fn load_prior(
 /// (`tables_instrument::block_of`), each block its own file and versions. The same
 /// table whether the offsets are in memory (`reprocess`) or read back from their
 /// products (the tables tasks of `fgmcal plan`, a block each: [`preliminary_block`]).
+/// With `limit` (a `--from/--to` run), only the blocks of the days it reaches, as
+/// the final table's (`tables_instrument::table_blocks`).
 pub fn preliminary_table(
     job: &InstrumentJob,
     plan: &OrbitPlan,
     orbits: &[OrbitOffsets],
     prior: &CalTable,
     prior_ref: &InputRef,
+    limit: Option<(i64, i64)>,
 ) -> Result<(TableSet, Vec<prelim::OrbitConstant>, usize), PipelineError> {
     let (days, cfg) = (job.days, job.cfg);
     let rows: Vec<_> = orbits.iter().flat_map(|o| o.rows.iter().cloned()).collect();
@@ -381,7 +387,7 @@ pub fn preliminary_table(
         &cfg.prelim,
     );
     let whole = prelim::table(prior, &values, prelim_header(job, prior_ref, &values));
-    let blocks = super::tables_instrument::table_blocks(days.keys(), None, cfg)?;
+    let blocks = super::tables_instrument::table_blocks(days.keys(), limit, cfg)?;
     let mut tables = Vec::with_capacity(blocks.len());
     let mut written = 0;
     for block in blocks {
@@ -660,7 +666,7 @@ mod tests {
         let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
         let job = |out| InstrumentJob::new(&archive, sc, inst, out, &cfg);
         let (set, values, written) =
-            preliminary_table(&job(a.path()), &plan, &offs, &prior, &prior_ref).unwrap();
+            preliminary_table(&job(a.path()), &plan, &offs, &prior, &prior_ref, None).unwrap();
         assert_eq!(written, 4);
         assert_eq!(set.tables.len(), 4);
         assert!(values[3..6]
