@@ -309,13 +309,13 @@ fn ranged_tasks_equal_reprocess() {
     let tasks = plan["tasks"].as_array().unwrap();
     let of =
         |s: &str| -> Vec<&serde_json::Value> { tasks.iter().filter(|x| x["stage"] == s).collect() };
-    // Fewer final blocks than preliminary ones: those of the orbits of 4–5 July.
+    // The blocks of the days the run reaches (4–5 July and the orbits around them),
+    // the same for both tables: a fits and a tables task each.
     let (fits, tabs) = (of("fits"), of("tables"));
-    assert_eq!(tabs.len(), 5, "{so}");
-    assert!(!fits.is_empty() && fits.len() < tabs.len(), "{so}");
+    assert_eq!((fits.len(), tabs.len()), (3, 3), "{so}");
     let report = run_all(&t, &plan_path);
-    // 5 preliminary and 3 final blocks, 3 orbits, L2pre and L2 of 2 days.
-    same_trees(&r, &t, 15);
+    // 3 preliminary and 3 final blocks, 3 orbits, L2pre and L2 of 2 days.
+    same_trees(&r, &t, 13);
     assert_eq!(norm(report), norm(ref_report), "run reports differ");
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -338,11 +338,10 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError>
                 waits_for: Vec::new(),
             });
         }
-        // The table blocks: the final table's (the span's days) and the preliminary
-        // table's (every day); each final block is a preliminary one too.
+        // The table blocks of the span's days, final and preliminary alike (a
+        // `--from/--to` run stores no block outside them, as `reprocess`).
         let dates: Vec<NaiveDate> = ip.days.iter().map(|d| d.date).collect();
         let finals = tables::table_blocks(&dates, ip.limit, cfg)?;
-        let prelims = tables::table_blocks(&dates, None, cfg)?;
         // The whole orbits a window of blocks is fitted on: those overlapping it and
         // the context on each side (the partial end orbits are found from L1).
         let ctx = tables::context_orbits(cfg);
@@ -395,8 +394,8 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError>
             });
         }
         // The tables task of each block.
-        let mut tab_ids = Vec::with_capacity(prelims.len());
-        for b in &prelims {
+        let mut tab_ids = Vec::with_capacity(finals.len());
+        for b in &finals {
             let id = format!("tables-{}-{}", pair(ip), ymd(b.0));
             let mut reads = vec![prior.clone()];
             // The orbits in force in the block (and those before them back to the
@@ -955,7 +954,7 @@ fn tables_task(
         .first()
         .ok_or_else(|| PipelineError::Plan(format!("{}: no table block in the plan", task.id)))?;
     let dates: Vec<NaiveDate> = ip.days.iter().map(|d| d.date).collect();
-    let block = tables::table_blocks(&dates, None, cfg)?
+    let block = tables::table_blocks(&dates, ip.limit, cfg)?
         .into_iter()
         .find(|b| b.0 == day)
         .ok_or_else(|| {
