@@ -170,8 +170,13 @@ submit kill > "$W/kill.txt" 2>&1 || { cat "$W/kill.txt" >&2; fail "submit failed
 f=$(wait_tmp 120 "$W/kill/out" '.*_l2*.tmp') || fail "SIGKILL case: no products task was seen mid-write"
 pid=$(basename "$f" | sed -E 's/.*\.([0-9]+)\.tmp$/\1/')
 kill -9 "$pid" || fail "cannot kill task process $pid"
-[ -e "$f" ] || fail "SIGKILL case: $(basename "$f") was renamed before the kill landed (not mid-write)"
-log "  killed process $pid while it wrote $(basename "$f") (left partial)"
+sleep 0.2
+# The file seen may have been renamed between the look and the kill; a temporary file
+# of the same process left behind (that one, or the next it had begun) still proves
+# the kill came mid-write.
+left=$(find "$W/kill/out" -name "*.$pid.tmp" ! -path '*/slurm/*' 2>/dev/null | head -n 1)
+[ -n "$left" ] || fail "SIGKILL case: process $pid left no temporary file ($(basename "$f") was renamed before the kill landed, and no other was begun)"
+log "  killed process $pid while it wrote $(basename "$left") (left partial)"
 wait_jobs 120 "$W/kill.txt"
 RUN=$(awk '/^plan /{print $2; exit}' "$W/kill.txt")
 "$BIN" slurm status "$RUN" --out "$W/kill/out" > "$W/kill.status"
