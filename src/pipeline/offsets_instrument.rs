@@ -538,7 +538,7 @@ fn store_preliminary_block(
 }
 
 /// `479-486` or `479,481` style list.
-fn orbit_list(o: &[i64]) -> String {
+pub(super) fn orbit_list(o: &[i64]) -> String {
     match (o.first(), o.last()) {
         (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
         _ => o

@@ -974,7 +974,7 @@ fn store_block(
             format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
         ),
         (calstore::RANGE_KEY.into(), range),
-        ("orbits".into(), orbit_range_text(&f.orbit_numbers)),
+        ("orbits".into(), super::offsets_instrument::orbit_list(&f.orbit_numbers)),
         ("jumps".into(), jumps_text(&jumps)),
         ("max_deviation_nt".into(), format!("{:.6}", p.max_dev)),
         (
@@ -1095,18 +1095,6 @@ pub(crate) fn compress_and_store(
     let ctx = || format!("{sc} {inst} temperature model");
     let p = compress_block(f, edges, runs, prior, job.cfg, &ctx)?;
     store_block(job, prior, key, f, p, edges)
-}
-
-/// `479-486` for consecutive orbits, else `479 481 …`.
-fn orbit_range_text(o: &[i64]) -> String {
-    match (o.first(), o.last()) {
-        (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
-        _ => o
-            .iter()
-            .map(|x| x.to_string())
-            .collect::<Vec<_>>()
-            .join(" "),
-    }
 }
 
 /// How a block meets its neighbours, as its header states it.
