@@ -431,6 +431,19 @@ pub fn orbit_info(
         .collect())
 }
 
+/// Orbit numbers as a table header states them: `479-486` when consecutive, else
+/// `479,481`.
+pub fn orbit_list(o: &[i64]) -> String {
+    match (o.first(), o.last()) {
+        (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
+        _ => o
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

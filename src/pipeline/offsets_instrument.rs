@@ -493,7 +493,7 @@ fn prelim_header(
             "orbit-constant: mean of the good dynamic offsets in the ROI, previous orbit where fewer than min_intervals".into(),
         ),
         ("parameters".into(), serde_json::json!({ "prelim": cfg.prelim, "roi_min_re": cfg.orbit.roi_min_re }).to_string()),
-        ("orbits".into(), orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
+        ("orbits".into(), crate::orbit::orbit_list(&values.iter().map(|v| v.orbit).collect::<Vec<_>>())),
         ("software".into(), format!("fgmcal {} {}", env!("CARGO_PKG_VERSION"), env!("FGMCAL_SOURCE_REVISION"))),
     ]
 }
@@ -524,7 +524,7 @@ fn store_preliminary_block(
     let mut header = whole.header.clone();
     for (k, v) in &mut header {
         if k == "orbits" {
-            *v = orbit_list(&held);
+            *v = crate::orbit::orbit_list(&held);
         }
     }
     let range = crate::io::calstore::format_range(start, end)
@@ -535,18 +535,6 @@ fn store_preliminary_block(
         .map_or(header.len(), |i| i + 1);
     header.insert(at, (crate::io::calstore::RANGE_KEY.into(), range));
     super::dryrun::store_table(job, first_day, CalTable { header, rows })
-}
-
-/// `479-486` or `479,481` style list.
-pub(super) fn orbit_list(o: &[i64]) -> String {
-    match (o.first(), o.last()) {
-        (Some(a), Some(b)) if o.len() as i64 == b - a + 1 => format!("{a}-{b}"),
-        _ => o
-            .iter()
-            .map(|x| x.to_string())
-            .collect::<Vec<_>>()
-            .join(","),
-    }
 }
 
 #[cfg(test)]

@@ -974,7 +974,7 @@ fn store_block(
             format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
         ),
         (calstore::RANGE_KEY.into(), range),
-        ("orbits".into(), super::offsets_instrument::orbit_list(&f.orbit_numbers)),
+        ("orbits".into(), crate::orbit::orbit_list(&f.orbit_numbers)),
         ("jumps".into(), jumps_text(&jumps)),
         ("max_deviation_nt".into(), format!("{:.6}", p.max_dev)),
         (
