@@ -3,6 +3,7 @@
 //! exactly the files it then writes; no file is ever changed under its name, and
 //! the products outside the influence span keep their files.
 
+mod common;
 mod prov_common;
 mod spawn;
 
@@ -178,33 +179,13 @@ fn days_of(written: &BTreeSet<String>, kind: &str) -> BTreeSet<String> {
         .collect()
 }
 
-/// A new version of one L1 day beside the old one: b_123 of sensors 1 and 2 moved
-/// by 0.05 nT.
-fn new_l1_version(t: &Tree, day: &str) {
-    let dir = t.l1.join("mms1/afg/srvy/l1/2016/07");
-    let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
-    let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
-    std::fs::copy(&old, &new).unwrap();
-    let mut f = netcdf::append(&new).unwrap();
-    f.add_attribute("data_version", "1.0.1").unwrap();
-    let mut v = f.variable_mut("b_123").unwrap();
-    let mut x: Vec<f32> = v.get_values(..).unwrap();
-    for (i, b) in x.iter_mut().enumerate() {
-        if i % 3 < 2 && b.is_finite() && b.abs() < 1e30 {
-            *b += 0.05;
-        }
-    }
-    let n = x.len() / 3;
-    v.put_values(&x, [0..n, 0..3]).unwrap();
-}
-
 #[test]
 fn new_l1_day_rewrites_its_influence_span_only() {
     let t = tree("l1day");
     let before = files(&t.out);
     // Nothing changed: the plan is empty.
     assert!(plan(&t).is_empty());
-    new_l1_version(&t, "20160701");
+    common::new_l1_version(&t.l1, "20160701");
     let (written, report) = run_against_plan(&t, &before);
     // The preliminary table is orbit-constant: L2pre changes on the days whose
     // orbits read the new day (the orbit of 1 July ends on the 2nd).

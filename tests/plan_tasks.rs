@@ -121,26 +121,6 @@ fn same_trees(r: &Path, t: &Path, min: usize) {
     assert_eq!(da, db, "catalogue dumps differ");
 }
 
-/// A new version of one L1 day beside the old one: b_123 of sensors 1 and 2 moved
-/// by 0.05 nT.
-fn new_l1_version(l1: &Path, day: &str) {
-    let dir = l1.join("mms1/afg/srvy/l1/2016/07");
-    let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
-    let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
-    std::fs::copy(&old, &new).unwrap();
-    let mut f = netcdf::append(&new).unwrap();
-    f.add_attribute("data_version", "1.0.1").unwrap();
-    let mut v = f.variable_mut("b_123").unwrap();
-    let mut x: Vec<f32> = v.get_values(..).unwrap();
-    for (i, b) in x.iter_mut().enumerate() {
-        if i % 3 < 2 && b.is_finite() && b.abs() < 1e30 {
-            *b += 0.05;
-        }
-    }
-    let n = x.len() / 3;
-    v.put_values(&x, [0..n, 0..3]).unwrap();
-}
-
 #[test]
 fn tasks_one_at_a_time_equal_reprocess() {
     let root = std::env::temp_dir().join(format!("fgmcal-plan-tasks-{}", std::process::id()));
@@ -246,7 +226,7 @@ fn tasks_one_at_a_time_equal_reprocess() {
         .status()
         .unwrap()
         .success());
-    new_l1_version(&l1b, "20160709");
+    common::new_l1_version(&l1b, "20160709");
     let l1b = l1b.to_str().unwrap();
     let spec = ["--l1", l1b, "--out", "out", "--config", "../blocks.toml"];
     let mut a = vec!["reprocess", "--jobs", "2", "--json"];

@@ -320,3 +320,23 @@ pub const PRIOR: &str = "# sc: mms1\n# inst: afg\n# version: 1.0.0\n\
 valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
 2016-01-01T00:00:00Z,low,1.0012,0.9987,1.0003,0.012,-0.008,0.021,-0.015,0.0011,-0.0007,0.10,-0.20,-1.25\n\
 2016-01-01T00:00:00Z,high,1.0020,0.9979,1.0010,0.015,-0.006,0.020,-0.013,0.0012,-0.0006,2.10,-1.40,-3.00\n";
+
+/// A new version of one L1 day beside the old one: b_123 of sensors 1 and 2 moved
+/// by 0.05 nT.
+pub fn new_l1_version(l1: &Path, day: &str) {
+    let dir = l1.join("mms1/afg/srvy/l1/2016/07");
+    let old = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.0.nc"));
+    let new = dir.join(format!("mms1_afg_srvy_l1_{day}_v1.0.1.nc"));
+    std::fs::copy(&old, &new).unwrap();
+    let mut f = netcdf::append(&new).unwrap();
+    f.add_attribute("data_version", "1.0.1").unwrap();
+    let mut v = f.variable_mut("b_123").unwrap();
+    let mut x: Vec<f32> = v.get_values(..).unwrap();
+    for (i, b) in x.iter_mut().enumerate() {
+        if i % 3 < 2 && b.is_finite() && b.abs() < 1e30 {
+            *b += 0.05;
+        }
+    }
+    let n = x.len() / 3;
+    v.put_values(&x, [0..n, 0..3]).unwrap();
+}
