@@ -395,7 +395,7 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError>
         }
         // The tables task of each block.
         let mut tab_ids = Vec::with_capacity(finals.len());
-        for b in &finals {
+        for (j, b) in finals.iter().enumerate() {
             let id = format!("tables-{}-{}", pair(ip), ymd(b.0));
             let mut reads = vec![prior.clone()];
             // The orbits in force in the block (and those before them back to the
@@ -406,17 +406,13 @@ fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError>
                     .filter(|o| o.start_tt2000_ns < b.2 && o.end_tt2000_ns > b.1)
                     .map(dyn_of),
             );
-            let (waits_for, what) = match finals.iter().position(|f| f == b) {
-                Some(j) => {
-                    let near = j.saturating_sub(1)..(j + 2).min(finals.len());
-                    reads.extend(finals[near.clone()].iter().map(|f| fit_of(f.0)));
-                    let mut w: Vec<String> = fits_of[near].to_vec();
-                    w.dedup();
-                    (w, "preliminary, final")
-                }
-                None => (off_ids.clone(), "preliminary"),
-            };
-            let writes = vec![format!("{} ({what})", cal_of(b.0)), frag(&id)];
+            // Every block is a final and a preliminary one: it waits for its own and
+            // its neighbours' fits.
+            let near = j.saturating_sub(1)..(j + 2).min(finals.len());
+            reads.extend(finals[near.clone()].iter().map(|f| fit_of(f.0)));
+            let mut waits_for: Vec<String> = fits_of[near].to_vec();
+            waits_for.dedup();
+            let writes = vec![format!("{} (preliminary, final)", cal_of(b.0)), frag(&id)];
             tab_ids.push(id.clone());
             tabs.push(Task {
                 stage: "tables".into(),
