@@ -43,6 +43,7 @@ fn one_pass_products_equal_two_pass_products() {
         to: None,
         worker_of: None,
         dry_run: false,
+        reread: false,
     };
     let report = reprocess_with(&archive, &a, &opts, &cfg, &|_| {}).unwrap();
     assert!(report.errors.is_empty(), "{:?}", report.errors);

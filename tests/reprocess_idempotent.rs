@@ -51,6 +51,11 @@ fn second_run_writes_nothing() {
         (0, i1.products_written)
     );
     assert_eq!(i2.offsets_skipped, i1.orbits);
+    // The first run screened every L1 file; the second took each screening from the
+    // catalogue (the files are unchanged), decoding none.
+    assert_eq!(i1.inputs.files_remembered, 0);
+    assert!(i2.inputs.files_checked > 0);
+    assert_eq!(i2.inputs.files_remembered, i2.inputs.files_checked);
     assert!(
         r2.nothing_to_do,
         "the report must say there was nothing to do"
@@ -110,6 +115,51 @@ fn second_run_writes_nothing() {
     assert_eq!((i5.blocks_fitted, i5.tables_written), (3, 0));
     assert_eq!(i5.final_tables, i4.final_tables);
     assert_eq!(r5.instruments[0].products_written, 0);
+    // The block keeps its header, but the catalogue remembers that a fit under this
+    // run's key lines gave its rows: the next run fits nothing.
+    let r6 = reprocess(&archive, &out, &|_, _| true, &cfg4, &|_, _, _| {}).unwrap();
+    let i6 = &r6.instruments[0];
+    assert_eq!((i6.blocks_fitted, i6.tables_written), (0, 0));
+    assert!(r6.nothing_to_do);
+    // A parameter of the products alone: every product and offsets product gets a
+    // new version, so every block's parents line changes, yet no block's rows do.
+    // The blocks are fitted once, kept, and taken as stored from then on.
+    let mut cfg7 = cfg4.clone();
+    cfg7.products.write.cdf_gzip = if cfg7.products.write.cdf_gzip == 6 {
+        5
+    } else {
+        6
+    };
+    let r7 = reprocess(&archive, &out, &|_, _| true, &cfg7, &|_, _, _| {}).unwrap();
+    let i7 = &r7.instruments[0];
+    assert!(i7.products_written > 0 && i7.offsets_written > 0);
+    assert_eq!(
+        (i7.blocks_fitted, i7.tables_written),
+        (i7.final_tables.len(), 0)
+    );
+    assert_eq!(i7.final_tables, i4.final_tables);
+    let r8 = reprocess(&archive, &out, &|_, _| true, &cfg7, &|_, _, _| {}).unwrap();
+    let i8 = &r8.instruments[0];
+    assert_eq!(
+        (i8.blocks_fitted, i8.blocks_reused),
+        (0, i8.final_tables.len())
+    );
+    assert!(r8.nothing_to_do);
+    // `--reread` takes nothing from the catalogue: every file is screened, every
+    // product read, and every block whose header is not this run's fitted again.
+    let opts = Options {
+        select: &|_, _| true,
+        from: None,
+        to: None,
+        worker_of: None,
+        dry_run: false,
+        reread: true,
+    };
+    let r9 = reprocess_with(&archive, &out, &opts, &cfg7, &|_| {}).unwrap();
+    let i9 = &r9.instruments[0];
+    assert_eq!(i9.inputs.files_remembered, 0);
+    assert_eq!(i9.blocks_fitted, i9.final_tables.len());
+    assert!(r9.nothing_to_do);
 }
 
 #[test]
@@ -123,6 +173,7 @@ fn from_to_limits_days_and_orbits() {
         to: Some(d("2016-07-05")),
         worker_of: None,
         dry_run: false,
+        reread: false,
     };
     let r = reprocess_with(&archive, &out, &opts, &Config::default(), &|_| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
@@ -178,6 +229,7 @@ fn from_to_limits_days_and_orbits() {
         to: Some(d("2016-07-03")),
         worker_of: None,
         dry_run: false,
+        reread: false,
     };
     let e = reprocess_with(&archive, &out, &bad, &Config::default(), &|_| {}).unwrap_err();
     assert!(e.to_string().contains("--from"), "{e}");

@@ -7,11 +7,13 @@
 pub mod audit;
 pub mod diff;
 pub mod fragment;
+mod known;
 pub mod layout;
 mod scan;
 mod session;
 pub mod stale;
 
+pub use known::{BlockMemo, Known, Screened};
 pub use scan::{rebuild, reconcile, refresh, ReconcileReport};
 pub use session::Session;
 
@@ -266,6 +268,7 @@ impl Catalogue {
         conn.execute_batch("PRAGMA journal_mode=DELETE; PRAGMA synchronous=FULL;")
             .map_err(sql)?;
         conn.execute_batch(SCHEMA).map_err(sql)?;
+        conn.execute_batch(known::SCHEMA).map_err(sql)?;
         // Insert-or-keep, then read: two processes creating one catalogue at once
         // (the workers of `reprocess --jobs N` on a fresh tree) must not race a
         // check and an insert.
@@ -274,6 +277,35 @@ impl Catalogue {
             [SCHEMA_VERSION],
         )
         .map_err(sql)?;
+        let v: String = conn
+            .query_row(
+                "SELECT value FROM meta WHERE key='schema_version'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(sql)?;
+        if v != SCHEMA_VERSION {
+            return Err(CatalogueError::Version {
+                path: path.to_path_buf(),
+                found: v,
+            });
+        }
+        Ok(Catalogue {
+            path: path.to_path_buf(),
+            conn: Mutex::new(conn),
+        })
+    }
+
+    /// Open an existing catalogue for reading only (a dry run changes nothing).
+    pub fn open_read_only(path: &Path) -> Result<Catalogue, CatalogueError> {
+        let sql = |e| CatalogueError::Sql {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let conn = Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(sql)?;
+        conn.busy_timeout(std::time::Duration::from_secs(30))
+            .map_err(sql)?;
         let v: String = conn
             .query_row(
                 "SELECT value FROM meta WHERE key='schema_version'",

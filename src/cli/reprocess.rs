@@ -50,6 +50,11 @@ pub struct Args {
     /// would write with the reasons (the same list as `fgmcal stale`).
     #[arg(long)]
     dry_run: bool,
+    /// Read and check every input and product again, as a first run does, instead of
+    /// taking what the catalogue remembers of files unchanged since (their
+    /// screening, hashes, embedded records and table fits). `audit` always rereads.
+    #[arg(long)]
+    reread: bool,
     /// Run as a worker of the reprocess with this process id (internal; from the
     /// environment, so that the command line the products record is the same in
     /// every run).
@@ -346,6 +351,9 @@ fn run_pool(
                 if let Some(d) = a.to {
                     c.args(["--to", &d.to_string()]);
                 }
+                if a.reread {
+                    c.arg("--reread");
+                }
                 if let Some(f) = &a.format {
                     let v: Vec<&str> = f.iter().map(|x| x.ext()).collect();
                     c.args(["--format", &v.join(",")]);
@@ -557,6 +565,7 @@ pub fn run(a: Args) -> i32 {
             to: a.to,
             worker_of: a.worker_of,
             dry_run: a.dry_run,
+            reread: a.reread,
         };
         let worker = a.worker_of.is_some();
         reprocess_with(&archive, &a.out, &opts, &cfg, &|p| {

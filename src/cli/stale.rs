@@ -95,6 +95,7 @@ pub fn run(a: Args) -> i32 {
         to: None,
         worker_of: None,
         dry_run: true,
+        reread: false,
     };
     let report = match reprocess_with(&archive, &a.out, &opts, &cfg, &|_| {}) {
         Ok(r) => r,

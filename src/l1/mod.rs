@@ -16,8 +16,8 @@ pub use archive::{
 };
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 pub use read::{
-    check_hdf5_container, parse_prior, read_day, read_day_aux, read_epoch_range, read_field,
-    read_hk, read_prior, read_state, read_sun, validate_day, L1Read,
+    check_hdf5_container, check_unambiguous, parse_prior, read_day, read_day_aux, read_epoch_range,
+    read_field, read_hk, read_prior, read_state, read_sun, validate_day, L1Read,
 };
 pub use span::{load_span, load_span_cached, AuxFilter, DayCache, L1Span};
 pub use write_cdf::write_day_cdf;

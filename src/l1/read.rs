@@ -138,7 +138,7 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
             format!("'{fname}' is not <sc>_<inst>_srvy_l1_<YYYYMMDD>_v<X>.<Y>.<Z>.nc (or .cdf)"),
         ));
     };
-    ambiguous(path)?;
+    check_unambiguous(path)?;
     let (h, mut cols) = match sniff(path) {
         Container::Cdf => super::read_cdf::decode(&mut cx, path, part)?,
         Container::Other => decode_nc(&mut cx, path, part)?,
@@ -224,7 +224,9 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
 }
 
 /// A day that exists in both encodings with one version is refused (§2a).
-fn ambiguous(path: &Path) -> Result<(), L1Errors> {
+/// The rule that reads beside the file: no other encoding of its day and version
+/// (§2a). A remembered screening must still check it: a sibling may have come.
+pub fn check_unambiguous(path: &Path) -> Result<(), L1Errors> {
     match super::archive::same_version_other_format(path) {
         None => Ok(()),
         Some(other) => Err(L1Errors(vec![L1Error {
@@ -967,7 +969,7 @@ fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
         errors: Vec::new(),
         warnings: Vec::new(),
     };
-    ambiguous(path)?;
+    check_unambiguous(path)?;
     if sniff(path) == Container::Cdf {
         return super::read_cdf::read_some(path, names);
     }

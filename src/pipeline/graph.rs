@@ -178,11 +178,14 @@ pub fn make_plan(
     let l1_root = abs(&archive.root)?;
     let out = abs(out)?;
     let mut instruments = Vec::new();
+    // Screenings a `reprocess` of this tree kept (the plan writes nothing).
+    let known = crate::catalogue::Known::read_only(&out);
     for &(sc, inst) in archive.days.keys() {
         if !(opts.select)(sc, inst) {
             continue;
         }
-        let (screened, input) = super::screen::screen(archive, sc, inst);
+        let s = super::screen::screen(archive, sc, inst, Some(&known));
+        let (screened, input) = (s.archive, s.check);
         let days = screened.days.get(&(sc, inst)).cloned().unwrap_or_default();
         let mut ip = InstrumentPlan {
             spacecraft: sc,
@@ -1059,6 +1062,7 @@ pub fn run_task(
         out,
         cfg,
         dry_run: None,
+        known: None,
     };
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();

@@ -28,6 +28,8 @@ pub struct InstrumentJob<'a> {
     pub cfg: &'a Config,
     /// Plan only: every writer hands its file to this instead of writing it.
     pub dry_run: Option<&'a dryrun::DryRun>,
+    /// The catalogue's rows for files unchanged since they were read.
+    pub known: Option<&'a crate::catalogue::Known>,
 }
 
 impl<'a> InstrumentJob<'a> {
@@ -47,6 +49,7 @@ impl<'a> InstrumentJob<'a> {
             out,
             cfg,
             dry_run: None,
+            known: None,
         }
     }
 }

@@ -158,21 +158,16 @@ fn slots(out: &Path, cfg: &Config, id: &ProductId) -> Vec<(Format, Slot)> {
 /// else gets the next free version: a version once written is never changed.
 #[allow(clippy::too_many_arguments)]
 fn plan_level(
-    out: &Path,
-    cfg: &Config,
-    (sc, inst, level, date): (
-        crate::types::Spacecraft,
-        crate::types::Instrument,
-        Level,
-        NaiveDate,
-    ),
+    job: &InstrumentJob,
+    (level, date): (Level, NaiveDate),
     inputs: &ProductInputs,
     (t0, t1): (Tt2000, Tt2000),
     l1_inputs: &[InputRef],
     parameters: &serde_json::Value,
     software: &provenance::Software,
-    dry: bool,
 ) -> Result<LevelPlan, PipelineError> {
+    let (out, cfg, sc, inst) = (job.out, job.cfg, job.sc, job.inst);
+    let dry = job.dry_run.is_some();
     let table = inputs.table;
     let rows_sha256 = calcsv::rows_sha256(&table.table, t0, t1)
         .map_err(|e| PipelineError::Plan(format!("{sc} {inst} {date}: table rows: {e}")))?;
@@ -196,12 +191,19 @@ fn plan_level(
         serde_json::from_str(&dataset::read_global_text(p, "fgmcal_provenance")?).ok()
     };
     // Up to date: the same inputs, the same rows for the day, parameters, software
-    // and orbits. A damaged file (CDF checksum) is never up to date.
+    // and orbits. A damaged file (CDF checksum) is never up to date. A file that
+    // this software wrote and that has not changed since is whole: its record is
+    // the catalogue's, and neither decoded nor checksummed again.
     let current = |p: &Path| -> Option<Record> {
-        if !p.exists() || !dataset::intact(p) {
-            return None;
-        }
-        let r = record_of(p)?;
+        let r = match job.known.and_then(|k| k.record(out, p)) {
+            Some(text) => serde_json::from_str(text).ok()?,
+            None => {
+                if !p.exists() || !dataset::intact(p) {
+                    return None;
+                }
+                record_of(p)?
+            }
+        };
         key.differences(&r).is_empty().then_some(r)
     };
     let mut live: Vec<Version> = slots
@@ -314,15 +316,13 @@ pub fn day_products(
         .iter()
         .map(|&(level, inputs)| {
             plan_level(
-                out,
-                cfg,
-                (sc, inst, level, date),
+                job,
+                (level, date),
                 inputs,
                 (t0, t1),
                 &l1_inputs,
                 &parameters,
                 &software,
-                job.dry_run.is_some(),
             )
         })
         .collect::<Result<_, _>>()?;

@@ -115,6 +115,9 @@ pub struct Options<'a> {
     /// Plan only: compute what the run computes, write nothing, and list in
     /// [`Report::planned`] every file the run would write, with the reasons.
     pub dry_run: bool,
+    /// Read and check every file again, as a first run does: take nothing the
+    /// catalogue remembers of unchanged files (screenings, hashes, records, fits).
+    pub reread: bool,
 }
 
 /// One progress event: `done` of `total` work items of a stage.
@@ -141,6 +144,7 @@ pub fn reprocess(
         to: None,
         worker_of: None,
         dry_run: false,
+        reread: false,
     };
     reprocess_with(archive, out, &opts, cfg, &|p| {
         progress(p.stage, p.done, p.total)
@@ -288,6 +292,16 @@ pub fn reprocess_with(
             opts.to.unwrap_or(NaiveDate::MAX),
         )
     });
+    // What the catalogue vouches for: files unchanged since a run read them are
+    // not read again (their screening, hashes and product records).
+    let known = match &_catalogue {
+        _ if opts.reread => Default::default(),
+        Some(c) => c.catalogue().known().unwrap_or_else(|e| {
+            tracing::warn!("{e}: every file is read again");
+            Default::default()
+        }),
+        None => crate::catalogue::Known::read_only(out),
+    };
     for (&(sc, inst), days) in &archive.days {
         if !(opts.select)(sc, inst) {
             continue;
@@ -298,7 +312,14 @@ pub fn reprocess_with(
             ..Default::default()
         };
         // A file that breaks a rule is left out and reported; its day is a gap.
-        let (screened, mut input) = super::screen::screen(archive, sc, inst);
+        let s = super::screen::screen(archive, sc, inst, Some(&known));
+        if let Some(c) = &_catalogue {
+            // A cache: a run that cannot store it only screens again next time.
+            if let Err(e) = c.catalogue().put_screened(&s.new_rows) {
+                tracing::warn!("{e}: screenings not kept");
+            }
+        }
+        let (screened, mut input) = (s.archive, s.check);
         let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
         let job = super::InstrumentJob {
             archive,
@@ -308,6 +329,7 @@ pub fn reprocess_with(
             out,
             cfg,
             dry_run: dry.as_ref(),
+            known: Some(&known),
         };
         for f in &input.rejected {
             report
@@ -385,6 +407,11 @@ pub fn reprocess_with(
             r.times.tables_s = t.elapsed().as_secs_f64();
             let final_table = match fitted {
                 Ok(tab) => {
+                    if let Some(c) = &_catalogue {
+                        if let Err(e) = c.catalogue().put_block_fits(out, &tab.memos) {
+                            tracing::warn!("{e}: fits not remembered");
+                        }
+                    }
                     r.tables_written += tab.written;
                     r.blocks_fitted = tab.tables.tables.len() - tab.reused;
                     r.blocks_reused = tab.reused;

@@ -7,13 +7,17 @@
 
 use super::products_day::DayProduct;
 use crate::calibrate::FlagCounts;
-use crate::l1::{read_day, read_epoch_range, Archive, L1Error, L1Warning};
+use crate::catalogue::{Known, Screened};
+use crate::io::stamp::stamp;
+use crate::l1::{
+    check_unambiguous, read_day, read_epoch_range, Archive, L1Error, L1Rule, L1Warning,
+};
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// An L1 file left out of the run.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -29,6 +33,10 @@ pub struct RejectedFile {
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct InputCheck {
     pub files_checked: usize,
+    /// Of those, files unchanged since a run screened them: their outcome is the
+    /// catalogue's (`--reread` screens every file again).
+    #[serde(default)]
+    pub files_remembered: usize,
     pub files_accepted: usize,
     pub rejected: Vec<RejectedFile>,
     /// Warnings of the accepted files (their products flag what they name).
@@ -48,44 +56,142 @@ impl InputCheck {
     }
 }
 
+/// What screening found of one file, as the catalogue keeps it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+enum Outcome {
+    Accepted {
+        samples: usize,
+        warnings: Vec<L1Warning>,
+    },
+    Rejected {
+        samples: Option<usize>,
+        errors: Vec<L1Error>,
+    },
+}
+
+/// The rules' identity: another build may judge a file otherwise.
+fn rules() -> String {
+    let s = crate::provenance::Software::this();
+    format!("{} {}", s.version, s.revision)
+}
+
+/// Screen one file: decode it with the contract's checks and hash it, under one
+/// stamp (a row is kept only where the file did not change while read).
+fn screen_file(path: &Path, rules: &str) -> (Outcome, Option<Screened>) {
+    let before = stamp(path);
+    let outcome = match read_day(path) {
+        Ok(r) => Outcome::Accepted {
+            samples: r.day.epoch.len(),
+            warnings: r.warnings,
+        },
+        Err(e) => Outcome::Rejected {
+            samples: read_epoch_range(path).ok().map(|(t, _)| t.len()),
+            errors: e.0,
+        },
+    };
+    // An ambiguous file was not decoded at all: nothing to remember.
+    let ambiguous = matches!(&outcome, Outcome::Rejected { errors, .. }
+        if errors.iter().any(|e| e.rule == L1Rule::AmbiguousVersion));
+    let row = (|| {
+        let st = before.filter(|_| !ambiguous)?;
+        let (sha256, size) = crate::provenance::hash_file(path).ok()?;
+        (stamp(path)? == st).then_some(())?;
+        crate::provenance::remember_input_hash(path, st, &sha256, size);
+        Some(Screened {
+            path: std::path::absolute(path)
+                .ok()?
+                .to_string_lossy()
+                .into_owned(),
+            stamp: st,
+            software: rules.to_string(),
+            sha256,
+            size,
+            outcome: serde_json::to_string(&outcome).ok()?,
+        })
+    })();
+    (outcome, row)
+}
+
+/// The remembered outcome of `path`, where its stamp and the rules are those it
+/// was screened under. The one rule that looks beside the file is checked again;
+/// where it fails, the file is screened anew (which reports it).
+fn remembered(path: &Path, known: &Known, rules: &str) -> Option<Outcome> {
+    let st = stamp(path)?;
+    let abs = std::path::absolute(path).ok()?;
+    let row = known.screened(&abs.to_string_lossy(), &st, rules)?;
+    check_unambiguous(path).ok()?;
+    let outcome: Outcome = serde_json::from_str(&row.outcome).ok()?;
+    crate::provenance::remember_input_hash(path, st, &row.sha256, row.size);
+    Some(outcome)
+}
+
+/// What [`screen`] found, and the screenings it made anew, for the catalogue.
+pub struct Screening {
+    pub archive: Archive,
+    pub check: InputCheck,
+    pub new_rows: Vec<Screened>,
+}
+
 /// Validate every day of (sc, inst); return the archive without the refused days.
-pub fn screen(archive: &Archive, sc: Spacecraft, inst: Instrument) -> (Archive, InputCheck) {
+/// A file whose stamp is that of a screening in `known` is not decoded again.
+pub fn screen(
+    archive: &Archive,
+    sc: Spacecraft,
+    inst: Instrument,
+    known: Option<&Known>,
+) -> Screening {
     let mut out = archive.clone();
     let mut check = InputCheck::default();
+    let mut new_rows = Vec::new();
     let Some(days) = out.days.get_mut(&(sc, inst)) else {
-        return (out, check);
+        return Screening {
+            archive: out,
+            check,
+            new_rows,
+        };
     };
     let files: Vec<(NaiveDate, PathBuf)> = days.iter().map(|(d, f)| (*d, f.path.clone())).collect();
+    let rules = rules();
     // Each decoded day is reduced to its count and warnings at once: holding the
     // days would make memory grow with the archive.
     let results: Vec<_> = files
         .par_iter()
-        .map(|(d, p)| {
-            let r = read_day(p).map(|r| (r.day.epoch.len(), r.warnings));
-            (*d, p.clone(), r)
-        })
+        .map(
+            |(d, p)| match known.and_then(|k| remembered(p, k, &rules)) {
+                Some(o) => (*d, p.clone(), o, None, true),
+                None => {
+                    let (o, row) = screen_file(p, &rules);
+                    (*d, p.clone(), o, row, false)
+                }
+            },
+        )
         .collect();
     check.files_checked = results.len();
-    for (date, path, r) in results {
-        match r {
-            Ok((n, warnings)) => {
+    for (date, path, outcome, row, kept) in results {
+        new_rows.extend(row);
+        check.files_remembered += usize::from(kept);
+        match outcome {
+            Outcome::Accepted { samples, warnings } => {
                 check.files_accepted += 1;
-                check.samples.insert(date, n);
+                check.samples.insert(date, samples);
                 check.warnings.extend(warnings);
             }
-            Err(e) => {
+            Outcome::Rejected { samples, errors } => {
                 days.remove(&date);
-                let samples = read_epoch_range(&path).ok().map(|(t, _)| t.len());
                 check.rejected.push(RejectedFile {
                     path,
                     date,
                     samples,
-                    errors: e.0,
+                    errors,
                 });
             }
         }
     }
-    (out, check)
+    Screening {
+        archive: out,
+        check,
+        new_rows,
+    }
 }
 
 /// Where the samples of one product level went. Every sample read from L1 is

@@ -66,6 +66,8 @@ pub struct TablesRun {
     pub eclipses: Vec<EclipseReport>,
     /// The blocks fitted (every block without `reuse`), in time order.
     pub blocks: Vec<BlockTable>,
+    /// Fits that gave a stored block's rows under other key lines, for the catalogue.
+    pub memos: Vec<crate::catalogue::BlockMemo>,
 }
 
 /// What the blocks' fits found, each block's part (in its days), in time order.
@@ -246,6 +248,12 @@ fn block_key(
             ),
         ),
     ]
+}
+
+/// SHA-256 of a block's key lines, as the catalogue's memo of a fit names them.
+pub(crate) fn key_sha256(key: &[(String, String)]) -> String {
+    let text: String = key.iter().map(|(k, v)| format!("{k}: {v}\n")).collect();
+    crate::io::hash::sha256_hex(text.as_bytes())
 }
 
 /// A block's own parents among the table's: the prior, then the products of the
@@ -637,6 +645,7 @@ pub fn run_tables_with(
     let mut tables = Vec::with_capacity(n);
     let mut written = 0;
     let mut blocks = Vec::new();
+    let mut memos = Vec::new();
     let mut model = AssembledModel {
         jumps: Vec::new(),
         eclipses: Vec::new(),
@@ -651,6 +660,16 @@ pub fn run_tables_with(
         };
         let b = store_block(job, prior, &keys[k], &f, p, [edges[k], edges[k + 1]])?;
         written += usize::from(b.new);
+        // Same rows under other key lines: the block is kept, and the fit remembered.
+        let h = |x: &str| b.stored.table.header_value(x);
+        if !b.new && !keys[k].iter().all(|(x, v)| h(x) == Some(v.as_str())) {
+            memos.push(crate::catalogue::BlockMemo {
+                path: b.stored.path.clone(),
+                key_sha256: key_sha256(&keys[k]),
+                fit_edges: f.edges.text(),
+                edges: edges_text(&[edges[k], edges[k + 1]]),
+            });
+        }
         tables.push(b.stored);
         model.jumps.extend(b.table.jumps.iter().cloned());
         model.eclipses.extend(b.eclipses);
@@ -693,6 +712,7 @@ pub fn run_tables_with(
         per_orbit,
         max_deviation_nt: max_dev,
         blocks,
+        memos,
     })
 }
 
@@ -805,17 +825,24 @@ pub(crate) fn plan_blocks(
     } else {
         Vec::new()
     };
-    let found: Vec<Option<(StoredTable, FitEdges)>> = spans
+    // A match: the header's key lines are the block's, or a fit under the block's
+    // key lines gave the stored rows (the catalogue's memo, with that fit's edges).
+    let found: Vec<Option<(StoredTable, FitEdges, Option<String>)>> = spans
         .iter()
         .zip(&keys)
         .map(|(s, key)| {
+            let key_sha = key_sha256(key);
             stored_all.iter().rev().find_map(|t| {
                 let h = |k: &str| t.table.header_value(k);
-                let same = t.block == Some(s.first_day)
-                    && h("kind") == Some("final")
-                    && key.iter().all(|(k, v)| h(k) == Some(v.as_str()));
-                same.then(|| FitEdges::parse(h(FIT_EDGES_KEY)?).map(|e| (t.clone(), e)))
-                    .flatten()
+                if t.block != Some(s.first_day) || h("kind") != Some("final") {
+                    return None;
+                }
+                if key.iter().all(|(k, v)| h(k) == Some(v.as_str())) {
+                    let e = FitEdges::parse(h(FIT_EDGES_KEY)?)?;
+                    return Some((t.clone(), e, h(EDGES_KEY).map(String::from)));
+                }
+                let (fe, edges) = job.known?.block_fit(job.out, &t.path, &key_sha)?;
+                Some((t.clone(), FitEdges::parse(fe)?, Some(edges.to_string())))
             })
         })
         .collect();
@@ -823,10 +850,7 @@ pub(crate) fn plan_blocks(
     let bounds: Vec<(i64, i64)> = spans.iter().map(|s| (s.start, s.end)).collect();
     let lines: Vec<Option<(Option<&str>, FitEdges)>> = found
         .iter()
-        .map(|f| {
-            f.as_ref()
-                .map(|(t, e)| (t.table.header_value(EDGES_KEY), *e))
-        })
+        .map(|f| f.as_ref().map(|(_, e, l)| (l.as_deref(), *e)))
         .collect();
     let refit = decide(&bounds, &lines, &cfg.compress);
     drop(lines);
@@ -838,7 +862,11 @@ pub(crate) fn plan_blocks(
         .take(want.len())
         .map(|((key, stored), refit)| PlannedBlock {
             key,
-            stored: if refit { None } else { stored },
+            stored: if refit {
+                None
+            } else {
+                stored.map(|(t, e, _)| (t, e))
+            },
         })
         .collect())
 }

@@ -204,6 +204,7 @@ impl<'a> InstData<'a> {
             out: products,
             cfg: &self.cfg,
             dry_run: None,
+            known: None,
         };
         let opts = TablesOptions {
             limit: None,

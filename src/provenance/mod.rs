@@ -192,17 +192,35 @@ pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
         .unwrap_or_else(chrono::Utc::now)
 }
 
+type HashCache = std::sync::Mutex<
+    std::collections::HashMap<std::path::PathBuf, (crate::io::stamp::FileStamp, String, u64)>,
+>;
+
+fn hash_cache() -> &'static HashCache {
+    static CACHE: std::sync::OnceLock<HashCache> = std::sync::OnceLock::new();
+    CACHE.get_or_init(Default::default)
+}
+
+/// Tell the process the SHA-256 and size of `path` under `stamp`, as hashed by an
+/// earlier run and kept in the catalogue (or just now while screening).
+pub fn remember_input_hash(
+    path: &Path,
+    stamp: crate::io::stamp::FileStamp,
+    sha256: &str,
+    size: u64,
+) {
+    if let Ok(mut c) = hash_cache().lock() {
+        c.insert(path.to_path_buf(), (stamp, sha256.to_string(), size));
+    }
+}
+
 /// [`hash_file`], remembered for the process while the file's stamp holds: each
 /// L1 file is an input of its orbits' offsets, of three days' products per level
 /// (its own and, for the aux margins, its neighbours'), and of the tables stage.
 /// `audit` always hashes again.
 fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
-    use crate::io::stamp::{read_stable, stamp, FileStamp};
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    type Cache = Mutex<HashMap<std::path::PathBuf, (FileStamp, String, u64)>>;
-    static CACHE: OnceLock<Cache> = OnceLock::new();
-    let cache = CACHE.get_or_init(Default::default);
+    use crate::io::stamp::{read_stable, stamp};
+    let cache = hash_cache();
     if let (Some(st), Ok(c)) = (stamp(path), cache.lock()) {
         if let Some((s, h, n)) = c.get(path) {
             if *s == st {
@@ -211,8 +229,8 @@ fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
         }
     }
     let ((h, n), st) = read_stable(path, || hash_file(path))?;
-    if let (Some(st), Ok(mut c)) = (st, cache.lock()) {
-        c.insert(path.to_path_buf(), (st, h.clone(), n));
+    if let Some(st) = st {
+        remember_input_hash(path, st, &h, n);
     }
     Ok((h, n))
 }
