@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench bench-incremental accuracy test-fuzz fuzz-build test-slurm
+.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm
 
 all: build
 
@@ -102,6 +102,12 @@ bench: release venv
 # A one-day update on a 4-week archive against the full reprocess (docs/bench.md).
 bench-incremental: release venv
 	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) bash scripts/bench_incremental.sh $(BIN) 28
+
+# The same on a simulated year, sampled at 2/4 S/s to fit a disk (about 25 GB of
+# products; docs/bench.md says why the lower rate only raises the ratio).
+bench-incremental-year: release venv
+	BENCH_CACHE=$(BENCH_CACHE) BENCH_PYTHON=$(PY) BENCH_WORK=build/bench-incremental-year \
+	  BENCH_SIM_ARGS="--rate-slow 2 --rate-fast 4" bash scripts/bench_incremental.sh $(BIN) 365
 
 # Final tables against truth for all 8 instruments on simulated 1x and 1a weeks (not a test).
 accuracy: release

@@ -2,12 +2,15 @@
 # One-day update on a 4-week archive against the full reprocess (docs/bench.md,
 # "Incremental reprocessing"): simulate 28 days of one instrument (cached), reprocess
 # it whole, add a new version of one mid-archive L1 day (b_123 of sensors 1 and 2
-# +0.05 nT), then time `stale` (the plan) and the update run, and count the files.
+# +0.05 nT), then time `stale` (the plan), the update run and a run with nothing to
+# do, and count the files. BENCH_SIM_ARGS adds simulate options (the year case
+# samples at 2/4 S/s to fit a disk: docs/bench.md says why that bounds the ratio).
 # Usage: scripts/bench_incremental.sh FGMCAL [DAYS]
 set -euo pipefail
 BIN=$(realpath "$1"); DAYS=${2:-28}
 PY=${BENCH_PYTHON:-python3}
-CACHE=${BENCH_CACHE:-$HOME/.cache/fgmcal/bench}/incr-$DAYS
+SIM_ARGS=${BENCH_SIM_ARGS:-}
+CACHE=${BENCH_CACHE:-$HOME/.cache/fgmcal/bench}/incr-$DAYS$(echo "$SIM_ARGS" | tr -d ' -')
 WORK=${BENCH_WORK:-build/bench-incremental}
 # Wall seconds of a command (its output to $1.log, its stderr to $1.err).
 timed() {
@@ -17,7 +20,8 @@ timed() {
 }
 if [ ! -d "$CACHE/sim/l1" ]; then
   rm -rf "$CACHE"; mkdir -p "$CACHE"
-  "$BIN" simulate --out "$CACHE/sim" --days "$DAYS" --spacecraft mms1 --instruments afg --realism hard > /dev/null
+  # shellcheck disable=SC2086
+  "$BIN" simulate --out "$CACHE/sim" --days "$DAYS" --spacecraft mms1 --instruments afg --realism hard $SIM_ARGS > /dev/null
 fi
 rm -rf "$WORK"; mkdir -p "$WORK"
 cp -r "$CACHE/sim/l1" "$WORK/l1"
@@ -33,8 +37,10 @@ with netCDF4.Dataset(dst, 'a') as d:
 PY
 stale=$(timed stale "$BIN" stale --l1 "$WORK/l1" --out "$WORK/out" --cost)
 upd=$(timed update "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out")
+noop=$(timed noop "$BIN" reprocess --l1 "$WORK/l1" --out "$WORK/out")
 echo "archive: $DAYS days, one instrument; changed: $(basename "$day")"
 echo "full reprocess: ${full} s, $(grep -o '[0-9]* products written' "$WORK/full.log")"
 echo "stale (the plan): ${stale} s; $(tail -2 "$WORK/stale.log" | head -1)"
 echo "update run: ${upd} s, $(grep -o '[0-9]* products written, [0-9]* skipped' "$WORK/update.log")"
-"$PY" -c "print(f'update / full: {float(\"$upd\") / float(\"$full\"):.2f}')"
+echo "no-op run: ${noop} s, $(grep -o 'nothing to do.*' "$WORK/noop.log")"
+"$PY" -c "print(f'update / full: {float(\"$upd\") / float(\"$full\"):.4f}; no-op / full: {float(\"$noop\") / float(\"$full\"):.4f}')"

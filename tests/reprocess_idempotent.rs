@@ -248,3 +248,62 @@ fn lock_keeps_a_second_run_out() {
     drop(held);
     OutLock::take(&out).unwrap();
 }
+
+/// The current L2 CDF files of a tree, by path.
+fn l2_cdfs(out: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = walkdir::WalkDir::new(out)
+        .into_iter()
+        .map(Result::unwrap)
+        .map(|e| e.path().to_path_buf())
+        .filter(|p| {
+            let n = p.file_name().unwrap().to_string_lossy();
+            n.contains("_srvy_l2_") && n.ends_with(".cdf")
+        })
+        .filter(|p| !p.components().any(|c| c.as_os_str() == "superseded"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A product changed after a run wrote it is read again where its size or mtime
+/// shows it. With a byte flipped and the mtime put back, a run takes the record the
+/// catalogue registered from the file it wrote (only `audit` rereads everything);
+/// once `catalogue rebuild` has read the tree, nothing it read is taken, so the
+/// checksum is verified and the day rewritten.
+#[test]
+fn changed_products_are_read_again() {
+    let l1 = common::truth::testdata().join("l1");
+    let archive = Archive::scan(&l1).unwrap();
+    let out = common::tmpdir("reprocess-changed-products");
+    let cfg = Config::default();
+    let run = || reprocess(&archive, &out, &|_, _| true, &cfg, &|_, _, _| {}).unwrap();
+    let written = |r: &fgmcal::pipeline::reprocess::Report| r.instruments[0].products_written;
+    assert!(written(&run()) > 0);
+    let cdfs = l2_cdfs(&out);
+    assert!(cdfs.len() > 2);
+    // Cut short by one byte: a new version of that day, both formats.
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&cdfs[0])
+        .unwrap();
+    f.set_len(f.metadata().unwrap().len() - 1).unwrap();
+    drop(f);
+    assert_eq!(written(&run()), 2);
+    // A byte flipped, the mtime put back.
+    let p = &cdfs[1];
+    let mtime = std::fs::metadata(p).unwrap().modified().unwrap();
+    let mut b = std::fs::read(p).unwrap();
+    let i = b.len() / 2;
+    b[i] ^= 0x10;
+    std::fs::write(p, &b).unwrap();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(p)
+        .unwrap()
+        .set_modified(mtime)
+        .unwrap();
+    assert!(!fgmcal::io::dataset::intact(p));
+    assert_eq!(written(&run()), 0);
+    fgmcal::catalogue::rebuild(&out, Some(&l1)).unwrap();
+    assert_eq!(written(&run()), 2);
+}

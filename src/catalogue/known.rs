@@ -1,7 +1,8 @@
 //! What the catalogue already vouches for, so that a run does not read again a
 //! file that has not changed since it was read:
-//! - the embedded record of each product that fgmcal itself wrote (a file is
-//!   registered from its finished temporary file, so it was whole);
+//! - the embedded record of each product that a run of fgmcal wrote (a file is
+//!   registered from its finished temporary file, so it was whole; rows that a
+//!   reconciliation or `catalogue rebuild` read from the tree are not taken);
 //! - the screening outcome and SHA-256 of each L1 file.
 //!
 //! A row is used only while the file's stamp is the one it was read under, so a
@@ -160,7 +161,12 @@ impl Catalogue {
         let sql = |e| self.sql(e);
         let mut k = Known::default();
         let mut q = c
-            .prepare("SELECT path, size, mtime_ns, record FROM products WHERE run IS NOT NULL")
+            // Rows a writing run registered from its own finished file; not those a
+            // reconciliation or a rebuild read from a file it did not write.
+            .prepare(
+                "SELECT path, size, mtime_ns, record FROM products WHERE run IS NOT NULL
+                 AND run NOT IN (SELECT id FROM runs WHERE kind = 'rebuild')",
+            )
             .map_err(sql)?;
         let rows = q
             .query_map([], |r| {
