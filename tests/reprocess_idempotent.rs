@@ -56,6 +56,8 @@ fn second_run_writes_nothing() {
     assert_eq!(i1.inputs.files_remembered, 0);
     assert!(i2.inputs.files_checked > 0);
     assert_eq!(i2.inputs.files_remembered, i2.inputs.files_checked);
+    // So was the orbit plan (the same files, the same settings).
+    assert!(!i1.orbit_plan_remembered && i2.orbit_plan_remembered);
     assert!(
         r2.nothing_to_do,
         "the report must say there was nothing to do"
@@ -158,6 +160,7 @@ fn second_run_writes_nothing() {
     let r9 = reprocess_with(&archive, &out, &opts, &cfg7, &|_| {}).unwrap();
     let i9 = &r9.instruments[0];
     assert_eq!(i9.inputs.files_remembered, 0);
+    assert!(!i9.orbit_plan_remembered);
     assert_eq!(i9.blocks_fitted, i9.final_tables.len());
     assert!(r9.nothing_to_do);
 }

@@ -33,6 +33,10 @@ CREATE TABLE IF NOT EXISTS block_fits(
   fit_edges TEXT NOT NULL,
   edges TEXT NOT NULL,
   PRIMARY KEY(path, key_sha256));
+CREATE TABLE IF NOT EXISTS orbit_plans(
+  instrument TEXT PRIMARY KEY,
+  key_sha256 TEXT NOT NULL,
+  plan TEXT NOT NULL);
 ";
 
 /// A fit that gave exactly the rows of a stored table block under key lines other
@@ -71,6 +75,8 @@ pub struct Known {
     /// Relative path → (size, mtime_ns, record text).
     products: HashMap<String, (i64, i64, String)>,
     l1: HashMap<String, Screened>,
+    /// Instrument → (key SHA-256, orbit plan JSON): the last plan of each.
+    orbit_plans: HashMap<String, (String, String)>,
     /// (relative path, key SHA-256) → (size, mtime_ns, fit edges, edges).
     block_fits: HashMap<(String, String), (i64, i64, String, String)>,
 }
@@ -149,6 +155,12 @@ impl Known {
             .filter(|s| s.stamp == *stamp && s.software == software)
     }
 
+    /// The orbit plan kept for `instrument` under `key_sha256`.
+    pub fn orbit_plan(&self, instrument: &str, key_sha256: &str) -> Option<&str> {
+        let (k, plan) = self.orbit_plans.get(instrument)?;
+        (k == key_sha256).then_some(plan.as_str())
+    }
+
     pub fn products(&self) -> usize {
         self.products.len()
     }
@@ -180,13 +192,23 @@ impl Catalogue {
         // A catalogue opened read-only may predate these tables.
         let has: i64 = c
             .query_row(
-                "SELECT COUNT(*) FROM sqlite_master WHERE type='table' AND name IN ('l1_screened', 'block_fits')",
+                "SELECT COUNT(*) FROM sqlite_master WHERE type='table' AND name IN ('l1_screened', 'block_fits', 'orbit_plans')",
                 [],
                 |r| r.get(0),
             )
             .map_err(sql)?;
-        if has < 2 {
+        if has < 3 {
             return Ok(k);
+        }
+        let mut q = c
+            .prepare("SELECT instrument, key_sha256, plan FROM orbit_plans")
+            .map_err(sql)?;
+        let rows = q
+            .query_map([], |r| Ok((r.get::<_, String>(0)?, (r.get(1)?, r.get(2)?))))
+            .map_err(sql)?;
+        for r in rows {
+            let (who, v) = r.map_err(sql)?;
+            k.orbit_plans.insert(who, v);
         }
         let mut q = c
             .prepare("SELECT path, key_sha256, size, mtime_ns, fit_edges, edges FROM block_fits")
@@ -234,6 +256,23 @@ impl Catalogue {
             }
         }
         Ok(k)
+    }
+
+    /// Keep `instrument`'s orbit plan (replacing its last).
+    pub fn put_orbit_plan(
+        &self,
+        instrument: &str,
+        key_sha256: &str,
+        plan: &str,
+    ) -> Result<(), CatalogueError> {
+        self.transaction(|tx| {
+            tx.execute(
+                "INSERT OR REPLACE INTO orbit_plans(instrument, key_sha256, plan) VALUES(?1,?2,?3)",
+                params![instrument, key_sha256, plan],
+            )
+            .map_err(|e| self.sql(e))?;
+            Ok(())
+        })
     }
 
     /// Remember fits that confirmed stored blocks (files under the output root `out`).

@@ -8,6 +8,18 @@ use super::IoError;
 use crate::types::Version;
 use std::path::{Path, PathBuf};
 
+/// The file names in `dir` (none where it cannot be read).
+pub fn names_in(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir).map_or_else(
+        |_| Vec::new(),
+        |rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        },
+    )
+}
+
 /// One file slot: every version of `<dir>/<stem>_v<X>.<Y>.<Z>.<ext>`, live and
 /// superseded.
 #[derive(Clone, Debug)]
@@ -62,6 +74,15 @@ impl Slot {
             .collect();
         v.sort();
         v
+    }
+
+    /// [`Slot::newest_live`] from a listing of the live directory ([`names_in`]),
+    /// for many slots of one directory: one listing, not one per slot.
+    pub fn newest_live_in(&self, names: &[String]) -> Option<(Version, PathBuf)> {
+        names
+            .iter()
+            .filter_map(|n| self.parse(n).map(|v| (v, self.dir.join(n))))
+            .max()
     }
 
     /// The live versions, oldest first.

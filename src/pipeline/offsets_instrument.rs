@@ -112,6 +112,8 @@ pub struct OffsetsOptions<'a> {
     pub progress: &'a (dyn Fn(u64, u64) + Sync),
     /// Plan only (`reprocess --dry-run`).
     pub dry_run: Option<&'a super::dryrun::DryRun>,
+    /// The orbit plan of the archive's days, where the caller has it already.
+    pub plan: Option<&'a OrbitPlan>,
 }
 
 /// Run stages 1–2 for (sc, inst). `orbit_filter` keeps only the listed orbits.
@@ -129,6 +131,7 @@ pub fn run_offsets(
         partial: None,
         progress,
         dry_run: None,
+        plan: None,
     };
     run_offsets_with(archive, sc, inst, out, cfg, &opts)
 }
@@ -150,7 +153,10 @@ pub fn run_offsets_with(
         ))
     })?;
     let (prior, prior_ref) = load_prior(archive, sc, inst)?;
-    let mut plan = plan_orbits(days, cfg)?;
+    let mut plan = match opts.plan {
+        Some(p) => p.clone(),
+        None => plan_orbits(days, cfg)?,
+    };
     if let Some(f) = orbit_filter {
         plan.orbits.retain(|o| f.contains(&o.number));
     }
@@ -237,6 +243,12 @@ pub fn orbit_offsets_of(
     // (offsets, up to date already, whole orbit); None: a partial orbit that could
     // not be estimated, left out as the tables stage does.
     type Done = Option<(OrbitOffsets, bool, bool)>;
+    // One listing of the products' directory for all orbits (each orbit's check
+    // looks at its own slot only, which nothing else writes meanwhile).
+    let listing = jobs
+        .first()
+        .map(|(o, _)| crate::io::versions::names_in(&dynoff::slot(out, sc, inst, o.number).dir))
+        .unwrap_or_default();
     let results: Vec<Result<Done, PipelineError>> = jobs
         .par_iter()
         .map(|&(o, whole)| {
@@ -284,7 +296,7 @@ pub fn orbit_offsets_of(
                 // Up to date: the newest live version has the same inputs, prior rows,
                 // parameters and software.
                 let mut reasons = vec!["no product of this orbit yet".to_string()];
-                if let Some((_, live)) = slot.newest_live() {
+                if let Some((_, live)) = slot.newest_live_in(&listing) {
                     reasons = vec![format!("{} is unreadable", live.display())];
                     if let Ok(old) = dynoff::read(&live) {
                         if let Ok(v) = serde_json::from_str::<serde_json::Value>(&old.provenance) {

@@ -8,7 +8,7 @@ use chrono::NaiveDate;
 use std::collections::BTreeMap;
 
 /// The orbits of one instrument's archive, with a note where numbering needed help.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct OrbitPlan {
     pub orbits: Vec<Orbit>,
     pub perigees: Vec<Perigee>,
@@ -45,6 +45,51 @@ pub fn read_ephemeris(
     let t: Vec<i64> = idx.iter().map(|&i| t[i]).collect();
     let p: Vec<[f64; 3]> = idx.iter().map(|&i| p[i]).collect();
     Ok((t, p))
+}
+
+/// What decides an orbit plan, hashed: the days and their files' SHA-256 (from the
+/// process's hash cache, filled by the screening), the orbit settings and the software.
+fn plan_key(days: &BTreeMap<NaiveDate, DayFile>, cfg: &Config) -> Option<String> {
+    let files: Vec<(String, String)> = days
+        .iter()
+        .map(|(d, f)| {
+            Some((
+                d.to_string(),
+                crate::provenance::hash_input(&f.path).ok()?.0,
+            ))
+        })
+        .collect::<Option<_>>()?;
+    let s = crate::provenance::Software::this();
+    let key = serde_json::json!({
+        "software": [s.version, s.revision],
+        "orbit": cfg.orbit,
+        "anchor": cfg.anchor,
+        "files": files,
+    });
+    Some(crate::io::hash::sha256_hex(key.to_string().as_bytes()))
+}
+
+/// [`plan_orbits`], taken from `known` where an earlier run planned the same files
+/// with the same settings (`who` names the instrument). Else planned from the
+/// ephemeris, with the (key, plan) row to keep where it can be keyed.
+pub fn plan_orbits_known(
+    days: &BTreeMap<NaiveDate, DayFile>,
+    cfg: &Config,
+    known: Option<&crate::catalogue::Known>,
+    who: &str,
+) -> Result<(OrbitPlan, Option<(String, String)>), PipelineError> {
+    let key = plan_key(days, cfg);
+    if let (Some(k), Some(key)) = (known, &key) {
+        if let Some(p) = k
+            .orbit_plan(who, key)
+            .and_then(|t| serde_json::from_str(t).ok())
+        {
+            return Ok((p, None));
+        }
+    }
+    let plan = plan_orbits(days, cfg)?;
+    let row = key.and_then(|k| Some((k, serde_json::to_string(&plan).ok()?)));
+    Ok((plan, row))
 }
 
 pub fn plan_orbits(

@@ -1,7 +1,7 @@
 //! The whole chain for every spacecraft and instrument of an archive, skipping
 //! what is up to date, under a lock on the output tree.
 
-use super::plan::{plan_orbits, OrbitPlan};
+use super::plan::OrbitPlan;
 use super::products_instrument::{run_levels, LevelJob};
 use super::tables_instrument::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
@@ -56,6 +56,10 @@ pub struct InstrumentReport {
     /// a stored version with this run's inputs, parameters, software and span.
     #[serde(default)]
     pub tables_reused: bool,
+    /// The orbit plan was the catalogue's (the same files and settings as a run
+    /// before), not read again from every day's ephemeris.
+    #[serde(default)]
+    pub orbit_plan_remembered: bool,
     /// Final blocks fitted in this run, and taken as stored.
     #[serde(default)]
     pub blocks_fitted: usize,
@@ -351,20 +355,32 @@ pub fn reprocess_with(
                     "no L1 file passed validation: nothing to process".into(),
                 ));
             }
+            tell("offsets", 0, 1);
+            let t = Instant::now();
+            // The orbits, planned once per run (from the catalogue where an earlier
+            // run planned the same files with the same settings).
+            let who = format!("{sc}_{inst}");
+            let (orbit_plan, new_plan) =
+                super::plan::plan_orbits_known(days, cfg, Some(&known), &who)?;
+            r.orbit_plan_remembered = new_plan.is_none();
+            if let (Some(c), Some((key, text))) = (&_catalogue, &new_plan) {
+                if let Err(e) = c.catalogue().put_orbit_plan(&who, key, text) {
+                    tracing::warn!("{e}: orbit plan not kept");
+                }
+            }
             let (filter, limit) = if ranged {
                 let data = data_span(days);
-                let (f, l) = select_orbits(&plan_orbits(days, cfg)?, data, opts.from, opts.to)?;
+                let (f, l) = select_orbits(&orbit_plan, data, opts.from, opts.to)?;
                 (Some(f), Some(l))
             } else {
                 (None, None)
             };
-            tell("offsets", 0, 1);
-            let t = Instant::now();
             let oopts = super::offsets_instrument::OffsetsOptions {
                 orbit_filter: filter.as_deref(),
                 partial: Some(limit),
                 progress: &|d, n| tell("offsets", d, n),
                 dry_run: dry.as_ref(),
+                plan: Some(&orbit_plan),
             };
             let off =
                 super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
@@ -389,7 +405,7 @@ pub fn reprocess_with(
                 dry.as_ref(),
             )?;
             let plan = if off.plan.orbits.is_empty() {
-                plan_orbits(days, cfg)?
+                orbit_plan.clone()
             } else {
                 off.plan.clone()
             };

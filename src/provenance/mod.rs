@@ -218,7 +218,7 @@ pub fn remember_input_hash(
 /// L1 file is an input of its orbits' offsets, of three days' products per level
 /// (its own and, for the aux margins, its neighbours'), and of the tables stage.
 /// `audit` always hashes again.
-fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
+pub fn hash_input(path: &Path) -> std::io::Result<(String, u64)> {
     use crate::io::stamp::{read_stable, stamp};
     let cache = hash_cache();
     if let (Some(st), Ok(c)) = (stamp(path), cache.lock()) {
