@@ -277,13 +277,21 @@ impl Catalogue {
             [SCHEMA_VERSION],
         )
         .map_err(sql)?;
+        Catalogue::checked(path, conn)
+    }
+
+    /// The catalogue on `conn`, if its schema version is this build's.
+    fn checked(path: &Path, conn: Connection) -> Result<Catalogue, CatalogueError> {
         let v: String = conn
             .query_row(
                 "SELECT value FROM meta WHERE key='schema_version'",
                 [],
                 |r| r.get(0),
             )
-            .map_err(sql)?;
+            .map_err(|e| CatalogueError::Sql {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
         if v != SCHEMA_VERSION {
             return Err(CatalogueError::Version {
                 path: path.to_path_buf(),
@@ -306,23 +314,7 @@ impl Catalogue {
             .map_err(sql)?;
         conn.busy_timeout(std::time::Duration::from_secs(30))
             .map_err(sql)?;
-        let v: String = conn
-            .query_row(
-                "SELECT value FROM meta WHERE key='schema_version'",
-                [],
-                |r| r.get(0),
-            )
-            .map_err(sql)?;
-        if v != SCHEMA_VERSION {
-            return Err(CatalogueError::Version {
-                path: path.to_path_buf(),
-                found: v,
-            });
-        }
-        Ok(Catalogue {
-            path: path.to_path_buf(),
-            conn: Mutex::new(conn),
-        })
+        Catalogue::checked(path, conn)
     }
 
     /// Open the catalogue of an output tree if it exists (never creates one).
