@@ -250,6 +250,12 @@ fn block_key(
     ]
 }
 
+/// Whether a stored block's header holds exactly these key lines.
+fn has_key_lines(t: &CalTable, key: &[(String, String)]) -> bool {
+    key.iter()
+        .all(|(k, v)| t.header_value(k) == Some(v.as_str()))
+}
+
 /// SHA-256 of a block's key lines, as the catalogue's memo of a fit names them.
 pub(crate) fn key_sha256(key: &[(String, String)]) -> String {
     let text: String = key.iter().map(|(k, v)| format!("{k}: {v}\n")).collect();
@@ -661,8 +667,7 @@ pub fn run_tables_with(
         let b = store_block(job, prior, &keys[k], &f, p, [edges[k], edges[k + 1]])?;
         written += usize::from(b.new);
         // Same rows under other key lines: the block is kept, and the fit remembered.
-        let h = |x: &str| b.stored.table.header_value(x);
-        if !b.new && !keys[k].iter().all(|(x, v)| h(x) == Some(v.as_str())) {
+        if !b.new && !has_key_lines(&b.stored.table, &keys[k]) {
             memos.push(crate::catalogue::BlockMemo {
                 path: b.stored.path.clone(),
                 key_sha256: key_sha256(&keys[k]),
@@ -837,7 +842,7 @@ pub(crate) fn plan_blocks(
                 if t.block != Some(s.first_day) || h("kind") != Some("final") {
                     return None;
                 }
-                if key.iter().all(|(k, v)| h(k) == Some(v.as_str())) {
+                if has_key_lines(&t.table, key) {
                     let e = FitEdges::parse(h(FIT_EDGES_KEY)?)?;
                     return Some((t.clone(), e, h(EDGES_KEY).map(String::from)));
                 }
