@@ -160,10 +160,6 @@ impl Known {
         let (k, plan) = self.orbit_plans.get(instrument)?;
         (k == key_sha256).then_some(plan.as_str())
     }
-
-    pub fn products(&self) -> usize {
-        self.products.len()
-    }
 }
 
 impl Catalogue {

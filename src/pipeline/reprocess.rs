@@ -272,7 +272,7 @@ pub fn reprocess_with(
     // The parent reconciles the catalogue with the tree; every process then records
     // each file it writes in the transaction of its rename.
     let params = Some(cfg.recorded_parameters());
-    let _catalogue = if dry.is_some() {
+    let catalogue_session = if dry.is_some() {
         None
     } else if opts.worker_of.is_some() {
         Some(crate::catalogue::Session::join(
@@ -297,8 +297,8 @@ pub fn reprocess_with(
         )
     });
     // What the catalogue vouches for: files unchanged since a run read them are
-    // not read again (their screening, hashes and product records).
-    let known = match &_catalogue {
+    // not read again (screenings and hashes, product records, orbit plans, fits).
+    let known = match &catalogue_session {
         _ if opts.reread => Default::default(),
         Some(c) => c.catalogue().known().unwrap_or_else(|e| {
             tracing::warn!("{e}: every file is read again");
@@ -317,7 +317,7 @@ pub fn reprocess_with(
         };
         // A file that breaks a rule is left out and reported; its day is a gap.
         let s = super::screen::screen(archive, sc, inst, Some(&known));
-        if let Some(c) = &_catalogue {
+        if let Some(c) = &catalogue_session {
             // A cache: a run that cannot store it only screens again next time.
             if let Err(e) = c.catalogue().put_screened(&s.new_rows) {
                 tracing::warn!("{e}: screenings not kept");
@@ -363,7 +363,7 @@ pub fn reprocess_with(
             let (orbit_plan, new_plan) =
                 super::plan::plan_orbits_known(days, cfg, Some(&known), &who)?;
             r.orbit_plan_remembered = new_plan.is_none();
-            if let (Some(c), Some((key, text))) = (&_catalogue, &new_plan) {
+            if let (Some(c), Some((key, text))) = (&catalogue_session, &new_plan) {
                 if let Err(e) = c.catalogue().put_orbit_plan(&who, key, text) {
                     tracing::warn!("{e}: orbit plan not kept");
                 }
@@ -423,7 +423,7 @@ pub fn reprocess_with(
             r.times.tables_s = t.elapsed().as_secs_f64();
             let final_table = match fitted {
                 Ok(tab) => {
-                    if let Some(c) = &_catalogue {
+                    if let Some(c) = &catalogue_session {
                         if let Err(e) = c.catalogue().put_block_fits(out, &tab.memos) {
                             tracing::warn!("{e}: fits not remembered");
                         }
