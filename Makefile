@@ -47,7 +47,10 @@ lint: deps
 test-rust: deps venv
 	FGMCAL_PYTHON=$(PY) $(CARGO) test
 
-test-python: deps venv build
+# The binary and examples built as `cargo test` builds them (dev-dependency features
+# unified), so that after test-rust no dependency is compiled a second time.
+test-python: deps venv
+	$(CARGO) build --bins --examples
 	@if ls tests/python/test_*.py >/dev/null 2>&1; then \
 	  FGMCAL_BIN=$(abspath $(TARGET_DIR))/debug/fgmcal FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
 	else echo "no Python tests"; fi
