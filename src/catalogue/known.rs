@@ -167,24 +167,18 @@ impl Catalogue {
     pub fn known(&self) -> Result<Known, CatalogueError> {
         let c = self.lock();
         let sql = |e| self.sql(e);
-        let mut k = Known::default();
-        let mut q = c
+        let mut k = Known {
             // Rows a writing run registered from its own finished file; not those a
             // reconciliation or a rebuild read from a file it did not write.
-            .prepare(
+            products: all_rows(
+                &c,
                 "SELECT path, size, mtime_ns, record FROM products WHERE run IS NOT NULL
                  AND run NOT IN (SELECT id FROM runs WHERE kind = 'rebuild')",
+                |r| Ok((r.get(0)?, (r.get(1)?, r.get(2)?, r.get(3)?))),
             )
-            .map_err(sql)?;
-        let rows = q
-            .query_map([], |r| {
-                Ok((r.get::<_, String>(0)?, (r.get(1)?, r.get(2)?, r.get(3)?)))
-            })
-            .map_err(sql)?;
-        for r in rows {
-            let (p, v) = r.map_err(sql)?;
-            k.products.insert(p, v);
-        }
+            .map_err(sql)?,
+            ..Known::default()
+        };
         // A catalogue opened read-only may predate these tables.
         let has: i64 = c
             .query_row(
@@ -196,48 +190,39 @@ impl Catalogue {
         if has < 3 {
             return Ok(k);
         }
-        let mut q = c
-            .prepare("SELECT instrument, key_sha256, plan FROM orbit_plans")
-            .map_err(sql)?;
-        let rows = q
-            .query_map([], |r| Ok((r.get::<_, String>(0)?, (r.get(1)?, r.get(2)?))))
-            .map_err(sql)?;
-        for r in rows {
-            let (who, v) = r.map_err(sql)?;
-            k.orbit_plans.insert(who, v);
-        }
-        let mut q = c
-            .prepare("SELECT path, key_sha256, size, mtime_ns, fit_edges, edges FROM block_fits")
-            .map_err(sql)?;
-        let rows = q
-            .query_map([], |r| {
+        k.orbit_plans = all_rows(
+            &c,
+            "SELECT instrument, key_sha256, plan FROM orbit_plans",
+            |r| Ok((r.get(0)?, (r.get(1)?, r.get(2)?))),
+        )
+        .map_err(sql)?;
+        k.block_fits = all_rows(
+            &c,
+            "SELECT path, key_sha256, size, mtime_ns, fit_edges, edges FROM block_fits",
+            |r| {
                 Ok((
-                    (r.get::<_, String>(0)?, r.get::<_, String>(1)?),
+                    (r.get(0)?, r.get(1)?),
                     (r.get(2)?, r.get(3)?, r.get(4)?, r.get(5)?),
                 ))
-            })
-            .map_err(sql)?;
-        for r in rows {
-            let (key, v) = r.map_err(sql)?;
-            k.block_fits.insert(key, v);
-        }
-        let mut q = c
-            .prepare("SELECT path, stamp, software, sha256, size, outcome FROM l1_screened")
-            .map_err(sql)?;
-        let rows = q
-            .query_map([], |r| {
+            },
+        )
+        .map_err(sql)?;
+        let screened: Vec<(String, String, String, String, i64, String)> = all_rows(
+            &c,
+            "SELECT path, stamp, software, sha256, size, outcome FROM l1_screened",
+            |r| {
                 Ok((
-                    r.get::<_, String>(0)?,
-                    r.get::<_, String>(1)?,
-                    r.get::<_, String>(2)?,
-                    r.get::<_, String>(3)?,
-                    r.get::<_, i64>(4)?,
-                    r.get::<_, String>(5)?,
+                    r.get(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
                 ))
-            })
-            .map_err(sql)?;
-        for r in rows {
-            let (path, stamp, software, sha256, size, outcome) = r.map_err(sql)?;
+            },
+        )
+        .map_err(sql)?;
+        for (path, stamp, software, sha256, size, outcome) in screened {
             // A row this build cannot parse is a miss, not an error.
             if let Some(stamp) = parse_stamp(&stamp) {
                 let s = Screened {
@@ -316,6 +301,15 @@ impl Catalogue {
             Ok(())
         })
     }
+}
+
+/// Every row of `query` (no parameters), mapped by `f`, in any collection.
+fn all_rows<T, C: FromIterator<T>>(
+    c: &rusqlite::Connection,
+    query: &str,
+    f: impl FnMut(&rusqlite::Row<'_>) -> rusqlite::Result<T>,
+) -> rusqlite::Result<C> {
+    c.prepare(query)?.query_map([], f)?.collect()
 }
 
 #[cfg(test)]
