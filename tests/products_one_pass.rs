@@ -37,15 +37,7 @@ fn one_pass_products_equal_two_pass_products() {
     cfg.products.formats = vec![Format::Nc, Format::Cdf];
 
     let a = common::tmpdir("one-pass");
-    let opts = Options {
-        select: &|_, _| true,
-        from: None,
-        to: None,
-        worker_of: None,
-        dry_run: false,
-        reread: false,
-    };
-    let report = reprocess_with(&archive, &a, &opts, &cfg, &|_| {}).unwrap();
+    let report = reprocess_with(&archive, &a, &Options::new(&|_, _| true), &cfg, &|_| {}).unwrap();
     assert!(report.errors.is_empty(), "{:?}", report.errors);
 
     let b = common::tmpdir("two-pass");

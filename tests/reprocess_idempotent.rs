@@ -150,12 +150,8 @@ fn second_run_writes_nothing() {
     // `--reread` takes nothing from the catalogue: every file is screened, every
     // product read, and every block whose header is not this run's fitted again.
     let opts = Options {
-        select: &|_, _| true,
-        from: None,
-        to: None,
-        worker_of: None,
-        dry_run: false,
         reread: true,
+        ..Options::new(&|_, _| true)
     };
     let r9 = reprocess_with(&archive, &out, &opts, &cfg7, &|_| {}).unwrap();
     let i9 = &r9.instruments[0];
@@ -171,12 +167,9 @@ fn from_to_limits_days_and_orbits() {
     let out = common::tmpdir("reprocess-range");
     let d = |s: &str| chrono::NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap();
     let opts = Options {
-        select: &|_, _| true,
         from: Some(d("2016-07-03")),
         to: Some(d("2016-07-05")),
-        worker_of: None,
-        dry_run: false,
-        reread: false,
+        ..Options::new(&|_, _| true)
     };
     let r = reprocess_with(&archive, &out, &opts, &Config::default(), &|_| {}).unwrap();
     assert!(r.errors.is_empty(), "{:?}", r.errors);
@@ -227,12 +220,9 @@ fn from_to_limits_days_and_orbits() {
         "{blocks:?}"
     );
     let bad = Options {
-        select: &|_, _| true,
         from: Some(d("2016-07-05")),
         to: Some(d("2016-07-03")),
-        worker_of: None,
-        dry_run: false,
-        reread: false,
+        ..Options::new(&|_, _| true)
     };
     let e = reprocess_with(&archive, &out, &bad, &Config::default(), &|_| {}).unwrap_err();
     assert!(e.to_string().contains("--from"), "{e}");

@@ -90,12 +90,8 @@ pub fn run(a: Args) -> i32 {
     };
     let select = |sc, inst| a.select.matches(sc, inst);
     let opts = Options {
-        select: &select,
-        from: None,
-        to: None,
-        worker_of: None,
         dry_run: true,
-        reread: false,
+        ..Options::new(&select)
     };
     let report = match reprocess_with(&archive, &a.out, &opts, &cfg, &|_| {}) {
         Ok(r) => r,

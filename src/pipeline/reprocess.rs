@@ -124,6 +124,21 @@ pub struct Options<'a> {
     pub reread: bool,
 }
 
+impl<'a> Options<'a> {
+    /// A writing run over the whole archive of the selected instruments, taking what
+    /// the catalogue remembers; set the other fields with struct update syntax.
+    pub fn new(select: &'a dyn Fn(Spacecraft, Instrument) -> bool) -> Self {
+        Options {
+            select,
+            from: None,
+            to: None,
+            worker_of: None,
+            dry_run: false,
+            reread: false,
+        }
+    }
+}
+
 /// One progress event: `done` of `total` work items of a stage.
 pub struct Progress<'a> {
     pub spacecraft: Spacecraft,
@@ -142,15 +157,7 @@ pub fn reprocess(
     cfg: &Config,
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Report, PipelineError> {
-    let opts = Options {
-        select,
-        from: None,
-        to: None,
-        worker_of: None,
-        dry_run: false,
-        reread: false,
-    };
-    reprocess_with(archive, out, &opts, cfg, &|p| {
+    reprocess_with(archive, out, &Options::new(select), cfg, &|p| {
         progress(p.stage, p.done, p.total)
     })
 }
