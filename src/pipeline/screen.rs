@@ -8,7 +8,7 @@
 use super::products_day::DayProduct;
 use crate::calibrate::FlagCounts;
 use crate::catalogue::{Known, Screened};
-use crate::io::stamp::stamp;
+use crate::io::stamp::{read_stable, stamp};
 use crate::l1::{
     check_unambiguous, read_day, read_epoch_range, Archive, L1Error, L1Rule, L1Warning,
 };
@@ -78,24 +78,31 @@ fn rules() -> String {
 /// Screen one file: decode it with the contract's checks and hash it, under one
 /// stamp (a row is kept only where the file did not change while read).
 fn screen_file(path: &Path, rules: &str) -> (Outcome, Option<Screened>) {
-    let before = stamp(path);
-    let outcome = match read_day(path) {
-        Ok(r) => Outcome::Accepted {
-            samples: r.day.epoch.len(),
-            warnings: r.warnings,
-        },
-        Err(e) => Outcome::Rejected {
-            samples: read_epoch_range(path).ok().map(|(t, _)| t.len()),
-            errors: e.0,
-        },
+    let read = || -> Result<_, std::convert::Infallible> {
+        let outcome = match read_day(path) {
+            Ok(r) => Outcome::Accepted {
+                samples: r.day.epoch.len(),
+                warnings: r.warnings,
+            },
+            Err(e) => Outcome::Rejected {
+                samples: read_epoch_range(path).ok().map(|(t, _)| t.len()),
+                errors: e.0,
+            },
+        };
+        // An ambiguous file was not decoded at all: nothing to remember.
+        let ambiguous = matches!(&outcome, Outcome::Rejected { errors, .. }
+            if errors.iter().any(|e| e.rule == L1Rule::AmbiguousVersion));
+        let hashed = (!ambiguous)
+            .then(|| crate::provenance::hash_file(path).ok())
+            .flatten();
+        Ok((outcome, hashed))
     };
-    // An ambiguous file was not decoded at all: nothing to remember.
-    let ambiguous = matches!(&outcome, Outcome::Rejected { errors, .. }
-        if errors.iter().any(|e| e.rule == L1Rule::AmbiguousVersion));
+    let ((outcome, hashed), st) = match read_stable(path, read) {
+        Ok(x) => x,
+        Err(never) => match never {},
+    };
     let row = (|| {
-        let st = before.filter(|_| !ambiguous)?;
-        let (sha256, size) = crate::provenance::hash_file(path).ok()?;
-        (stamp(path)? == st).then_some(())?;
+        let (st, (sha256, size)) = (st?, hashed?);
         crate::provenance::remember_input_hash(path, st, &sha256, size);
         Some(Screened {
             path: std::path::absolute(path)
