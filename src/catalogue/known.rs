@@ -3,7 +3,9 @@
 //! - the embedded record of each product that a run of fgmcal wrote (a file is
 //!   registered from its finished temporary file, so it was whole; rows that a
 //!   reconciliation or `catalogue rebuild` read from the tree are not taken);
-//! - the screening outcome and SHA-256 of each L1 file.
+//! - the screening outcome and SHA-256 of each L1 file;
+//! - each instrument's last orbit plan, keyed by its files and settings;
+//! - fits that gave a stored table block's rows under other key lines.
 //!
 //! A row is used only while the file's stamp is the one it was read under, so a
 //! rewrite, a replacement or a touch makes the run read the file again. `audit`
@@ -15,8 +17,8 @@ use rusqlite::params;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// The screening cache table; created on open, so an older catalogue gains it
-/// without a rebuild (it is a cache: empty after a rebuild, refilled by a run).
+/// The cache tables; created on open, so an older catalogue gains them without a
+/// rebuild (they are caches: empty after a rebuild, refilled by a run).
 pub(super) const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS l1_screened(
   path TEXT PRIMARY KEY,
