@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm
+.PHONY: all deps venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm
 
 all: build
 
@@ -46,6 +46,11 @@ lint: deps
 
 test-rust: deps venv
 	FGMCAL_PYTHON=$(PY) $(CARGO) test
+
+# The slow end-to-end suites (Cargo.toml: test = false): the bad-input corpus and the
+# kill-and-resume runs, about 3 min. CI runs them after `make test`.
+test-e2e: deps venv
+	FGMCAL_PYTHON=$(PY) $(CARGO) test --test reliability_corpus --test reprocess_kill
 
 # The binary and examples built as `cargo test` builds them (dev-dependency features
 # unified), so that after test-rust no dependency is compiled a second time.

@@ -81,6 +81,11 @@ struct Figures {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // RUST_LOG=fgmcal=debug shows, e.g., each jump placement's search.
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
     let a: Vec<String> = std::env::args().collect();
     let phase: Phase = a.get(1).map_or("1x", |s| s.as_str()).parse()?;
     let days: u32 = a.get(2).map_or(Ok(7), |s| s.parse())?;

@@ -42,6 +42,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let archive = Archive::scan(&dir.join("sim/l1"))?;
     let mut cfg = Config::default();
     cfg.products.formats = vec![fgmcal::io::dataset::Format::Nc];
+    // ACC_TEMPMODEL (JSON) sets temperature-model parameters, as in accuracy_week.
+    if let Ok(j) = std::env::var("ACC_TEMPMODEL") {
+        cfg.tempmodel = serde_json::from_str(&j)?;
+    }
     println!("orbit held out: rms of o(t) − truth (pT) less the orbit's mean, sunlit ROI and eclipse + 30 min after exit, fitted with / without the orbit");
     let mut total = [(0.0, 0usize); 4];
     for &(s, i) in archive.days.keys() {
