@@ -216,6 +216,42 @@ fn locate_weighted(
     ))
 }
 
+/// How much the residuals of the spins' free fits (m = α + β (t − t_mid) + c·û) are
+/// worth less than white noise: (1 + ρ)/(1 − ρ), ρ their pooled lag-one
+/// autocorrelation clamped to [0, 0.9] (so 1 ≤ F ≤ 19). The sky's fluctuations are
+/// red, so the samples of one spin say less about where a step lies than their count
+/// suggests (docs/offsets.md §14).
+fn red_factor(spins: &[(f64, f64, Vec<(f64, f64, [f64; 2])>)]) -> f64 {
+    let (mut c0, mut c1) = (0.0, 0.0);
+    for (a, b, pts) in spins {
+        let mid = 0.5 * (a + b);
+        let mut ata = [[0.0; 4]; 4];
+        let mut atb = [0.0; 4];
+        for &(t, m, u) in pts {
+            let row = [1.0, t - mid, u[0], u[1]];
+            for r in 0..4 {
+                for c in 0..4 {
+                    ata[r][c] += row[r] * row[c];
+                }
+                atb[r] += row[r] * m;
+            }
+        }
+        let Some(x) = solve(ata, atb) else { continue };
+        let res: Vec<f64> = pts
+            .iter()
+            .map(|&(t, m, u)| m - (x[0] + x[1] * (t - mid) + x[2] * u[0] + x[3] * u[1]))
+            .collect();
+        c0 += res.iter().map(|r| r * r).sum::<f64>();
+        c1 += res.windows(2).map(|w| w[0] * w[1]).sum::<f64>();
+    }
+    let rho = if c0 > 0.0 {
+        (c1 / c0).clamp(0.0, 0.9)
+    } else {
+        0.0
+    };
+    (1.0 + rho) / (1.0 - rho)
+}
+
 /// Spins searched on each side of the split by [`refine_step`].
 pub const REFINE_SPINS: usize = 3;
 
@@ -225,7 +261,8 @@ pub const REFINE_SPINS: usize = 3;
 /// with m(t) = α + β (t − t_mid) + (c_k + Δ·[t ≥ t_s])·û(t), and its tone c_k is a
 /// random effect about the two-level model: `before` ahead of the step, `before + d`
 /// after it, with the spin-to-spin variance σ_s² that the tones' scatter leaves once
-/// their estimation noise is taken out. Where σ_s² is small the neighbouring spins
+/// their estimation noise is taken out, and the spins' data weighed down by
+/// [`red_factor`]. Where σ_s² is small the neighbouring spins
 /// say which spin holds the step; where it is large only the shape inside a spin
 /// can. Returns `step.t_s` where the spins are missing.
 pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneStep) -> f64 {
@@ -306,7 +343,7 @@ pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneSt
     let var_s = (step.scatter - noise * est)
         .max(0.1 * step.scatter)
         .max(1e-12);
-    let lam = noise / var_s;
+    let lam = noise * red_factor(&spins) / var_s;
     let mut whole = Vec::with_capacity(spins.len());
     for (a, b, pts) in &spins {
         let mid = 0.5 * (a + b);
@@ -348,6 +385,18 @@ mod tests {
         noise: f64,
         sample_noise: f64,
     ) -> (Vec<f64>, Vec<[f64; 3]>, Vec<f64>) {
+        data_ar(t_jump, step, noise, sample_noise, 0.0)
+    }
+
+    /// As [`data`], with the sample noise red: AR(1) with coefficient `ar` per sample.
+    fn data_ar(
+        t_jump: f64,
+        step: [f64; 2],
+        noise: f64,
+        sample_noise: f64,
+        ar: f64,
+    ) -> (Vec<f64>, Vec<[f64; 3]>, Vec<f64>) {
+        let mut prev = [0.0f64; 2];
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let p = 20.0;
         let sun: Vec<f64> = (0..=180).map(|k| k as f64 * p).collect();
@@ -370,7 +419,9 @@ mod tests {
                     d[0] += step[0];
                     d[1] += step[1];
                 }
-                let w: [f64; 2] = [r.sample(StandardNormal), r.sample(StandardNormal)];
+                let n: [f64; 2] = [r.sample(StandardNormal), r.sample(StandardNormal)];
+                let w = [0, 1].map(|c| ar * prev[c] + (1.0 - ar * ar).sqrt() * n[c]);
+                prev = w;
                 [
                     30.0 * ph.cos() + d[0] + spin_noise[0] + sample_noise * w[0],
                     -30.0 * ph.sin() + d[1] + spin_noise[1] + sample_noise * w[1],
@@ -407,5 +458,53 @@ mod tests {
         let (t, b, sun) = data(1e9, [0.0, 0.0], 0.05, 0.0);
         let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();
         assert!(s.significance < 5.0, "{s:?}");
+    }
+
+    /// The spins of `refine_step` around the boundary at `t_s`, for [`red_factor`].
+    fn spins_at(
+        times: &[f64],
+        b: &[[f64; 3]],
+        sun: &[f64],
+        t_s: f64,
+    ) -> Vec<(f64, f64, Vec<(f64, f64, [f64; 2])>)> {
+        let k = sun.partition_point(|&x| x < t_s - 1e-6);
+        (k - REFINE_SPINS..k + REFINE_SPINS)
+            .map(|i| {
+                let (a, e) = (sun[i], sun[i + 1]);
+                let pts = (0..times.len())
+                    .filter(|&j| times[j] >= a && times[j] < e)
+                    .map(|j| {
+                        let m = b[j][0].hypot(b[j][1]);
+                        (times[j], m, [b[j][0] / m, b[j][1] / m])
+                    })
+                    .collect();
+                (a, e, pts)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn red_sample_noise_is_weighed_as_such() {
+        // White sample noise: the factor stays near 1 (measured 1.03).
+        let (t, b, sun) = data_ar(1234.0, [0.1, -0.08], 0.05, 0.04, 0.0);
+        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0));
+        eprintln!("white factor {f:.3}");
+        assert!((1.0..1.15).contains(&f), "white: {f}");
+        // AR(1) at 0.8 per 0.25-s sample (9 for an unfitted series; the fit of α, β
+        // and the tone in each spin takes some out): measured 4.72.
+        let (t, b, sun) = data_ar(1234.0, [0.1, -0.08], 0.05, 0.04, 0.8);
+        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0));
+        assert!((4.2..5.2).contains(&f), "red: {f}");
+        // The step is still placed within a spin or two (measured 1249.75 s, the same
+        // without the factor here: on the hard 1a week the factor is what moved mms1
+        // AFG from 50 s to 10 s, docs/offsets.md §14).
+        let s = locate_step(&per_spin_tones(&t, &b, &sun), 0.0, 1e9, 5).unwrap();
+        let r = refine_step(&t, &b, &sun, &s);
+        assert!(
+            (r - 1234.0).abs() <= 40.0,
+            "refined with red noise {r}, split {}",
+            s.t_s
+        );
+        eprintln!("red factor {f:.2}, split {} refined {r}", s.t_s);
     }
 }
