@@ -216,12 +216,17 @@ fn locate_weighted(
     ))
 }
 
+/// One spin's samples: (t, m = |B⊥|, û = B⊥/|B⊥|).
+type SpinPts = Vec<(f64, f64, [f64; 2])>;
+/// A spin: its start and end (s) and its samples.
+type Spin = (f64, f64, SpinPts);
+
 /// How much the residuals of the spins' free fits (m = α + β (t − t_mid) + c·û) are
 /// worth less than white noise: (1 + ρ)/(1 − ρ), ρ their pooled lag-one
 /// autocorrelation clamped to [0, 0.9] (so 1 ≤ F ≤ 19). The sky's fluctuations are
 /// red, so the samples of one spin say less about where a step lies than their count
 /// suggests (docs/offsets.md §14).
-fn red_factor(spins: &[(f64, f64, Vec<(f64, f64, [f64; 2])>)]) -> f64 {
+fn red_factor(spins: &[Spin]) -> f64 {
     let (mut c0, mut c1) = (0.0, 0.0);
     for (a, b, pts) in spins {
         let mid = 0.5 * (a + b);
@@ -271,8 +276,7 @@ pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneSt
         return step.t_s;
     }
     // Per spin: its samples (t − t_mid, m, û).
-    type Pts = Vec<(f64, f64, [f64; 2])>;
-    let spins: Vec<(f64, f64, Pts)> = (k - REFINE_SPINS..k + REFINE_SPINS)
+    let spins: Vec<Spin> = (k - REFINE_SPINS..k + REFINE_SPINS)
         .map(|i| {
             let (a, b) = (sun[i], sun[i + 1]);
             let i0 = times.partition_point(|&t| t < a);
@@ -294,41 +298,42 @@ pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneSt
     // Least-squares cost of one spin with its tone drawn toward c0 with weight lam,
     // the step applied from ts on. Also returns the residual variance per sample and
     // the tone's estimation variance (for the weight).
-    let cost = |pts: &Pts, mid: f64, ts: f64, c0: [f64; 2], lam: f64| -> Option<(f64, f64, f64)> {
-        let mut ata = [[0.0; 4]; 4];
-        let mut atb = [0.0; 4];
-        let mut yy = 0.0;
-        for &(t, m, u) in pts {
-            let y = if t >= ts {
-                m - (step.d[0] * u[0] + step.d[1] * u[1])
-            } else {
-                m
-            };
-            let row = [1.0, t - mid, u[0], u[1]];
-            for r in 0..4 {
-                for c in 0..4 {
-                    ata[r][c] += row[r] * row[c];
+    let cost =
+        |pts: &SpinPts, mid: f64, ts: f64, c0: [f64; 2], lam: f64| -> Option<(f64, f64, f64)> {
+            let mut ata = [[0.0; 4]; 4];
+            let mut atb = [0.0; 4];
+            let mut yy = 0.0;
+            for &(t, m, u) in pts {
+                let y = if t >= ts {
+                    m - (step.d[0] * u[0] + step.d[1] * u[1])
+                } else {
+                    m
+                };
+                let row = [1.0, t - mid, u[0], u[1]];
+                for r in 0..4 {
+                    for c in 0..4 {
+                        ata[r][c] += row[r] * row[c];
+                    }
+                    atb[r] += row[r] * y;
                 }
-                atb[r] += row[r] * y;
+                yy += y * y;
             }
-            yy += y * y;
-        }
-        let n = pts.len() as f64;
-        let tr_inv = {
-            // Estimation variance of the tone per unit noise: (AᵀA)⁻¹ of the tone, averaged.
-            let e2 = solve(ata, [0.0, 0.0, 1.0, 0.0])?;
-            let e3 = solve(ata, [0.0, 0.0, 0.0, 1.0])?;
-            0.5 * (e2[2] + e3[3])
+            let n = pts.len() as f64;
+            let tr_inv = {
+                // Estimation variance of the tone per unit noise: (AᵀA)⁻¹ of the tone, averaged.
+                let e2 = solve(ata, [0.0, 0.0, 1.0, 0.0])?;
+                let e3 = solve(ata, [0.0, 0.0, 0.0, 1.0])?;
+                0.5 * (e2[2] + e3[3])
+            };
+            for c in 0..2 {
+                ata[2 + c][2 + c] += lam;
+                atb[2 + c] += lam * c0[c];
+            }
+            yy += lam * (c0[0] * c0[0] + c0[1] * c0[1]);
+            let x = solve(ata, atb)?;
+            let rss = yy - (0..4).map(|r| x[r] * atb[r]).sum::<f64>();
+            Some((rss, rss / (n - 4.0).max(1.0), tr_inv))
         };
-        for c in 0..2 {
-            ata[2 + c][2 + c] += lam;
-            atb[2 + c] += lam * c0[c];
-        }
-        yy += lam * (c0[0] * c0[0] + c0[1] * c0[1]);
-        let x = solve(ata, atb)?;
-        let rss = yy - (0..4).map(|r| x[r] * atb[r]).sum::<f64>();
-        Some((rss, rss / (n - 4.0).max(1.0), tr_inv))
-    };
     // The noise per sample and the tone's estimation variance, from free fits.
     let mut noise = 0.0;
     let mut est = 0.0;
@@ -461,12 +466,7 @@ mod tests {
     }
 
     /// The spins of `refine_step` around the boundary at `t_s`, for [`red_factor`].
-    fn spins_at(
-        times: &[f64],
-        b: &[[f64; 3]],
-        sun: &[f64],
-        t_s: f64,
-    ) -> Vec<(f64, f64, Vec<(f64, f64, [f64; 2])>)> {
+    fn spins_at(times: &[f64], b: &[[f64; 3]], sun: &[f64], t_s: f64) -> Vec<Spin> {
         let k = sun.partition_point(|&x| x < t_s - 1e-6);
         (k - REFINE_SPINS..k + REFINE_SPINS)
             .map(|i| {
