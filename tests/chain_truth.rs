@@ -21,13 +21,15 @@ const MIN_TONE_BLOCKS: usize = 200;
 /// Bounds about 1.5x the figures measured on the committed (hard) archive; the
 /// targets of issue 18 are 10 pT RMS and 30 pT p99 in the sunlit ROI and 20 pT for
 /// the largest spin tone of an ROI hour.
-/// Final table − truth in the ROI, nT: measured RMS 6.1 pT, p99 14.6 pT (blocks of 2
-/// days; one fit of the whole archive gave 6.5 and 15.3 pT).
+/// Final table − truth in the ROI, nT: measured RMS 6.3 pT, p99 14.2 pT (blocks of 2
+/// days, with the cooling-rate terms of the eclipse drive; 6.1 and 14.6 pT without
+/// them; one fit of the whole archive gave 6.5 and 15.3 pT).
 const FINAL_RMS: f64 = 0.0098;
 const FINAL_P99: f64 = 0.023;
-/// 95th percentile of the residual spin tone of L2, nT: measured 10.8 pT (10.9).
+/// 95th percentile of the residual spin tone of L2, nT: measured 10.6 pT (10.8 without
+/// the cooling-rate terms, 10.9 in one piece).
 const TONE_P95: f64 = 0.0165;
-/// Found − true jump size per axis, nT: measured at most 3.0 pT (3.4).
+/// Found − true jump size per axis, nT: measured at most 3.2 pT (3.0, 3.4).
 const JUMP_SIZE: f64 = 0.0051;
 
 #[test]

@@ -62,7 +62,8 @@ fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
     assert!(rms(sun) < SUNLIT_MAX, "sunlit {} nT", rms(sun));
 }
 
-// Measured (release and debug alike): 8.1, 8.6, 8.0 and 6.5 pT.
+// Measured (debug): 8.6, 9.6, 8.0 and 7.1 pT; 8.1, 8.6, 8.0 and 6.5 pT without the
+// cooling-rate terms of the eclipse drive (docs/temperature-model.md §10).
 const EXIT_MAX: f64 = 0.012;
 const ENTRY_MAX: f64 = 0.013;
 const ECLIPSE_MAX: f64 = 0.012;

@@ -104,7 +104,8 @@ fn final_table_holds_at_every_low_range_sample() {
     // Away from the eclipse response the model is linear between nodes but for the
     // blend of two windows: measured 4.7e-10 nT on the committed archive.
     assert!(m.flat < 1e-9, "node form - model = {} nT", m.flat);
-    // Where the lag is curved (nodes ≤ 10 s apart): measured 3.7e-6 nT.
+    // Where the lag is curved (nodes ≤ 10 s apart): measured 4.86e-6 nT (3.7e-6 before the
+    // cooling-rate inputs of the eclipse drive).
     assert!(
         m.n_curved > 10_000,
         "{} samples in curved spans",
@@ -134,7 +135,7 @@ fn final_table_holds_on_a_hard_archive() {
     );
     let m = check(&c, 150_000);
     // Here every sample lies where the lag is curved (an eclipse a day, 12 τ ≈ 13 h,
-    // and the cooling spells): measured 1.65e-5 nT (0.017 pT, beside the 10 pT
+    // and the cooling spells): measured 1.76e-5 nT (0.018 pT, beside the 10 pT
     // tolerance), before the end of a sunlit cooling spell, whose hinge inputs are
     // larger than the eclipse's.
     assert!(

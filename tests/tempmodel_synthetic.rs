@@ -207,8 +207,10 @@ fn offsets_jumps_boundaries_and_table() {
     let node_form = (0..st.len())
         .map(|i| (o1[i] - exact[0][i]).abs().max((o2[i] - exact[1][i]).abs()))
         .fold(0.0, f64::max);
-    // Measured 8.1e-7 nT.
-    assert!(node_form < 1.2e-6, "node form − model {node_form} nT");
+    // Measured 1.77e-5 nT (8.1e-7 before the cooling-rate inputs: the rate,
+    // interpolated between housekeeping samples, times the T_S polynomial is curved
+    // between nodes; 0.018 pT beside the 10 pT tolerance).
+    assert!(node_form < 2.7e-5, "node form − model {node_form} nT");
     // And against the truth: the table's error is the model's plus at most 10 pT.
     let mut e = Vec::with_capacity(2 * st.len());
     for &t in &st {

@@ -55,6 +55,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("tempmodel.a_bin_width", "degC", "knot spacing of the adiabatic branch o^A(T)"),
     k("tempmodel.a_penalty", "x mean weight", "second-difference penalty of o^A"),
     k("tempmodel.response_terms", "terms", "terms of the eclipse drive s_eff*((T_S - T_ref)/10 degC)^p, p < this (0: no eclipse response; at most 4)"),
+    k("tempmodel.response_rate_terms", "terms", "eclipse drive terms in the cooling rate s_eff*(-dT_S/dt / 1e-3 degC/s)*((T_S - T_ref)/10 degC)^q, q < this (at most 2)"),
     k("tempmodel.response_tau_min_s", "s", "shortest time constant tau of the lagged eclipse response (chosen per axis by chi2)"),
     k("tempmodel.response_tau_max_s", "s", "longest tau tried"),
     k("tempmodel.response_tau_steps", "count", "log-spaced tau values tried, then refined between the best neighbours"),

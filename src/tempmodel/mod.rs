@@ -92,6 +92,9 @@ pub struct TempModelConfig {
     /// Terms of the eclipse drive, s·((T_S − T_ref)/10 °C)^p for p < this (default 3;
     /// 0: no eclipse response, at most 4).
     pub response_terms: usize,
+    /// Eclipse drive terms in the cooling rate, s·(−dT_S/dt / 10⁻³ °C/s)·((T_S −
+    /// T_ref)/10 °C)^q for q < this (default 2, at most 2).
+    pub response_rate_terms: usize,
     /// The response time constant τ is chosen per axis from this range, s ...
     pub response_tau_min_s: f64,
     pub response_tau_max_s: f64,
@@ -156,6 +159,7 @@ impl Default for TempModelConfig {
             a_bin_width: 1.0,
             a_penalty: 1.0,
             response_terms: 3,
+            response_rate_terms: 2,
             response_tau_min_s: 600.0,
             response_tau_max_s: 14_400.0,
             response_tau_steps: 12,
@@ -235,12 +239,15 @@ impl TempModelConfig {
         if self.response_terms > 4 {
             return bad("response_terms must be ≤ 4");
         }
+        if self.response_rate_terms > 2 {
+            return bad("response_rate_terms must be ≤ 2");
+        }
         let h = &self.cooling_hinges_degc_s;
-        if h.len() + self.response_terms > MAX_TERMS
+        if h.len() + self.response_terms + self.response_rate_terms > MAX_TERMS
             || h.iter().any(|v| !(v.is_finite() && *v > 0.0))
             || !(self.cooling_margin_s.is_finite() && self.cooling_margin_s >= 0.0)
         {
-            return bad("cooling_hinges_degc_s: at most 8 − response_terms values > 0; cooling_margin_s ≥ 0");
+            return bad("cooling_hinges_degc_s: at most 8 − response_terms − response_rate_terms values > 0; cooling_margin_s ≥ 0");
         }
         let (a, b) = (self.response_tau_min_s, self.response_tau_max_s);
         if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) || self.response_tau_steps == 0 {
@@ -757,6 +764,7 @@ pub fn fit_with(
         &smoothed,
         &DriveSpec {
             eclipse_terms: cfg.response_terms,
+            rate_terms: cfg.response_rate_terms,
             t_ref,
             hinges: cfg.cooling_hinges_degc_s.clone(),
             margin_s: cfg.cooling_margin_s,

@@ -58,6 +58,8 @@ struct Grid {
 pub struct DriveSpec {
     /// Eclipse polynomial terms s·((T_S − T_ref)/10)^p, p < this.
     pub eclipse_terms: usize,
+    /// Eclipse cooling-rate terms s·(−dT_S/dt / 10⁻³ °C/s)·((T_S − T_ref)/10)^q, q < this.
+    pub rate_terms: usize,
     pub t_ref: f64,
     /// Cooling-rate hinges r_j, °C/s (positive: cooling faster than r_j drives).
     pub hinges: Vec<f64>,
@@ -85,6 +87,7 @@ impl Drive {
             sm,
             &DriveSpec {
                 eclipse_terms: terms,
+                rate_terms: 0,
                 t_ref,
                 hinges: Vec::new(),
                 margin_s: 0.0,
@@ -100,7 +103,9 @@ impl Drive {
         sm: &Smoothed,
         spec: &DriveSpec,
     ) -> Self {
-        let et = spec.eclipse_terms.min(MAX_TERMS);
+        let ep = spec.eclipse_terms.min(MAX_TERMS);
+        let er = spec.rate_terms.min(MAX_TERMS - ep);
+        let et = ep + er;
         let nh = spec.hinges.len().min(MAX_TERMS - et);
         let terms = et + nh;
         let t_ref = spec.t_ref;
@@ -147,6 +152,18 @@ impl Drive {
                 .iter()
                 .map(|&x| sm.temp_at(crate::time::Tt2000(x)))
                 .collect();
+            // The cooling rate, 10⁻³ °C/s (0 where warming or unknown).
+            let rates: Vec<f64> = t
+                .iter()
+                .map(|&x| {
+                    let d = sm.dtdt_at(crate::time::Tt2000(x));
+                    if d.is_finite() {
+                        (-d / 1e-3).max(0.0)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
             // Fill temperatures missing in housekeeping gaps from the nearest known one.
             let mut last = temps
                 .iter()
@@ -181,7 +198,8 @@ impl Drive {
                 .iter()
                 .zip(&temps)
                 .zip(&t)
-                .map(|((&s, &tt), &x)| {
+                .zip(&rates)
+                .map(|(((&s, &tt), &x), &r)| {
                     let s = match cut {
                         Some((a, b, sa, sb)) => {
                             let c = if x <= a {
@@ -198,9 +216,14 @@ impl Drive {
                     let z = (tt - t_ref) / 10.0;
                     let mut v = [0.0; MAX_TERMS];
                     let mut zp = 1.0;
-                    for x in v.iter_mut().take(et) {
+                    for x in v.iter_mut().take(ep) {
                         *x = s * zp;
                         zp *= z;
+                    }
+                    let mut zq = 1.0;
+                    for x in v.iter_mut().skip(ep).take(er) {
+                        *x = s * r * zq;
+                        zq *= z;
                     }
                     v
                 })
