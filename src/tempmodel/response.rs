@@ -14,7 +14,15 @@
 //! its equilibrium half-lit already near it, so the cooling stops well before full
 //! light (s* ≈ 0.7 measured on the hard 1x archive), at the entry near s* ≈ 0.1–0.2.
 //!
-//! and the response is the first-order lag of each input with one time constant τ:
+//! Two more inputs carry the cooling rate itself, which is what builds the gradient
+//! (`response_rate_terms`):
+//!
+//!   w_q(t) = s_eff(t)·ṙ(t)·((T_S(t) − T_ref)/10 °C)^q,   q = 0 … Q−1,
+//!
+//! ṙ = max(0, −dT_S/dt)/10⁻³ °C/s: in eclipse the rate is (T_S − T_eq)/τ_T, nearly a
+//! function of T_S, but T_eq moves with orbit phase, which u_p cannot follow.
+//!
+//! The response is the first-order lag of each input with one time constant τ:
 //!
 //!   dx_p/dt = (u_p − x_p)/τ,   H(t) = Σ_p c_p x_p(t)  (+ c_s s(t), the step term).
 //!
@@ -152,16 +160,17 @@ impl Drive {
                 .iter()
                 .map(|&x| sm.temp_at(crate::time::Tt2000(x)))
                 .collect();
-            // The cooling rate, 10⁻³ °C/s (0 where warming or unknown).
+            // The cooling rate, 10⁻³ °C/s (0 where warming), carried across
+            // housekeeping gaps from the last known value as the temperatures are.
+            let mut last_rate = 0.0;
             let rates: Vec<f64> = t
                 .iter()
                 .map(|&x| {
                     let d = sm.dtdt_at(crate::time::Tt2000(x));
                     if d.is_finite() {
-                        (-d / 1e-3).max(0.0)
-                    } else {
-                        0.0
+                        last_rate = (-d / 1e-3).max(0.0);
                     }
+                    last_rate
                 })
                 .collect();
             // Fill temperatures missing in housekeeping gaps from the nearest known one.
