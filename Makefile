@@ -47,10 +47,12 @@ lint: deps
 test-rust: deps venv
 	FGMCAL_PYTHON=$(PY) $(CARGO) test
 
-# The slow end-to-end suites (Cargo.toml: test = false): the bad-input corpus and the
-# kill-and-resume runs, about 3 min. CI runs them after `make test`.
+# The slow end-to-end suites (Cargo.toml: test = false): the bad-input corpus, the
+# kill-and-resume runs, the no-op rerun and the determinism runs, about 5 min. CI runs
+# them after `make test`.
 test-e2e: deps venv
-	FGMCAL_PYTHON=$(PY) $(CARGO) test --test reliability_corpus --test reprocess_kill
+	FGMCAL_PYTHON=$(PY) $(CARGO) test --test reliability_corpus --test reprocess_kill \
+	  --test reprocess_idempotent --test determinism
 
 # The binary and examples built as `cargo test` builds them (dev-dependency features
 # unified), so that after test-rust no dependency is compiled a second time.
