@@ -221,6 +221,55 @@ type SpinPts = Vec<(f64, f64, [f64; 2])>;
 /// A spin: its start and end (s) and its samples.
 type Spin = (f64, f64, SpinPts);
 
+/// The normal equations of y = α + β (t − mid) + c·û over one spin's samples, with
+/// y = `y(t, m, û)`, and Σy².
+fn spin_normal(
+    pts: &SpinPts,
+    mid: f64,
+    y: impl Fn(f64, f64, [f64; 2]) -> f64,
+) -> ([[f64; 4]; 4], [f64; 4], f64) {
+    let mut ata = [[0.0; 4]; 4];
+    let mut atb = [0.0; 4];
+    let mut yy = 0.0;
+    for &(t, m, u) in pts {
+        let y = y(t, m, u);
+        let row = [1.0, t - mid, u[0], u[1]];
+        for r in 0..4 {
+            for c in 0..4 {
+                ata[r][c] += row[r] * row[c];
+            }
+            atb[r] += row[r] * y;
+        }
+        yy += y * y;
+    }
+    (ata, atb, yy)
+}
+
+/// The `REFINE_SPINS` whole spins either side of the sun pulse at `t_s`, each with its
+/// valid samples; None where the pulses do not reach that far.
+fn spins_at(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], t_s: f64) -> Option<Vec<Spin>> {
+    let k = sun.partition_point(|&x| x < t_s - 1e-6);
+    if k < REFINE_SPINS || k + REFINE_SPINS >= sun.len() {
+        return None;
+    }
+    let spins = (k - REFINE_SPINS..k + REFINE_SPINS)
+        .map(|i| {
+            let (a, b) = (sun[i], sun[i + 1]);
+            let i0 = times.partition_point(|&t| t < a);
+            let i1 = times.partition_point(|&t| t < b).min(b_omb.len());
+            let pts = (i0..i1)
+                .filter_map(|j| {
+                    let v = b_omb[j];
+                    let m = v[0].hypot(v[1]);
+                    (m > 0.0 && m.is_finite()).then(|| (times[j], m, [v[0] / m, v[1] / m]))
+                })
+                .collect();
+            (a, b, pts)
+        })
+        .collect();
+    Some(spins)
+}
+
 /// How much the residuals of the spins' free fits (m = α + β (t − t_mid) + c·û) are
 /// worth less than white noise: (1 + ρ)/(1 − ρ), ρ their pooled lag-one
 /// autocorrelation clamped to [0, 0.9] (so 1 ≤ F ≤ 19). The sky's fluctuations are
@@ -230,17 +279,7 @@ fn red_factor(spins: &[Spin]) -> f64 {
     let (mut c0, mut c1) = (0.0, 0.0);
     for (a, b, pts) in spins {
         let mid = 0.5 * (a + b);
-        let mut ata = [[0.0; 4]; 4];
-        let mut atb = [0.0; 4];
-        for &(t, m, u) in pts {
-            let row = [1.0, t - mid, u[0], u[1]];
-            for r in 0..4 {
-                for c in 0..4 {
-                    ata[r][c] += row[r] * row[c];
-                }
-                atb[r] += row[r] * m;
-            }
-        }
+        let (ata, atb, _) = spin_normal(pts, mid, |_, m, _| m);
         let Some(x) = solve(ata, atb) else { continue };
         let res: Vec<f64> = pts
             .iter()
@@ -271,26 +310,9 @@ pub const REFINE_SPINS: usize = 3;
 /// say which spin holds the step; where it is large only the shape inside a spin
 /// can. Returns `step.t_s` where the spins are missing.
 pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneStep) -> f64 {
-    let k = sun.partition_point(|&x| x < step.t_s - 1e-6);
-    if k < REFINE_SPINS || k + REFINE_SPINS >= sun.len() {
+    let Some(spins) = spins_at(times, b_omb, sun, step.t_s) else {
         return step.t_s;
-    }
-    // Per spin: its samples (t − t_mid, m, û).
-    let spins: Vec<Spin> = (k - REFINE_SPINS..k + REFINE_SPINS)
-        .map(|i| {
-            let (a, b) = (sun[i], sun[i + 1]);
-            let i0 = times.partition_point(|&t| t < a);
-            let i1 = times.partition_point(|&t| t < b).min(b_omb.len());
-            let pts = (i0..i1)
-                .filter_map(|j| {
-                    let v = b_omb[j];
-                    let m = v[0].hypot(v[1]);
-                    (m > 0.0 && m.is_finite()).then(|| (times[j], m, [v[0] / m, v[1] / m]))
-                })
-                .collect();
-            (a, b, pts)
-        })
-        .collect();
+    };
     if spins.iter().any(|s| s.2.len() < 8) {
         return step.t_s;
     }
@@ -300,24 +322,13 @@ pub fn refine_step(times: &[f64], b_omb: &[[f64; 3]], sun: &[f64], step: &ToneSt
     // the tone's estimation variance (for the weight).
     let cost =
         |pts: &SpinPts, mid: f64, ts: f64, c0: [f64; 2], lam: f64| -> Option<(f64, f64, f64)> {
-            let mut ata = [[0.0; 4]; 4];
-            let mut atb = [0.0; 4];
-            let mut yy = 0.0;
-            for &(t, m, u) in pts {
-                let y = if t >= ts {
+            let (mut ata, mut atb, mut yy) = spin_normal(pts, mid, |t, m, u| {
+                if t >= ts {
                     m - (step.d[0] * u[0] + step.d[1] * u[1])
                 } else {
                     m
-                };
-                let row = [1.0, t - mid, u[0], u[1]];
-                for r in 0..4 {
-                    for c in 0..4 {
-                        ata[r][c] += row[r] * row[c];
-                    }
-                    atb[r] += row[r] * y;
                 }
-                yy += y * y;
-            }
+            });
             let n = pts.len() as f64;
             let tr_inv = {
                 // Estimation variance of the tone per unit noise: (AᵀA)⁻¹ of the tone, averaged.
@@ -465,35 +476,17 @@ mod tests {
         assert!(s.significance < 5.0, "{s:?}");
     }
 
-    /// The spins of `refine_step` around the boundary at `t_s`, for [`red_factor`].
-    fn spins_at(times: &[f64], b: &[[f64; 3]], sun: &[f64], t_s: f64) -> Vec<Spin> {
-        let k = sun.partition_point(|&x| x < t_s - 1e-6);
-        (k - REFINE_SPINS..k + REFINE_SPINS)
-            .map(|i| {
-                let (a, e) = (sun[i], sun[i + 1]);
-                let pts = (0..times.len())
-                    .filter(|&j| times[j] >= a && times[j] < e)
-                    .map(|j| {
-                        let m = b[j][0].hypot(b[j][1]);
-                        (times[j], m, [b[j][0] / m, b[j][1] / m])
-                    })
-                    .collect();
-                (a, e, pts)
-            })
-            .collect()
-    }
-
     #[test]
     fn red_sample_noise_is_weighed_as_such() {
         // White sample noise: the factor stays near 1 (measured 1.03).
         let (t, b, sun) = data_ar(1234.0, [0.1, -0.08], 0.05, 0.04, 0.0);
-        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0));
+        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0).unwrap());
         eprintln!("white factor {f:.3}");
         assert!((1.0..1.15).contains(&f), "white: {f}");
         // AR(1) at 0.8 per 0.25-s sample (9 for an unfitted series; the fit of α, β
         // and the tone in each spin takes some out): measured 4.72.
         let (t, b, sun) = data_ar(1234.0, [0.1, -0.08], 0.05, 0.04, 0.8);
-        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0));
+        let f = red_factor(&spins_at(&t, &b, &sun, 1240.0).unwrap());
         assert!((4.2..5.2).contains(&f), "red: {f}");
         // The step is still placed within a spin or two (measured 1249.75 s, the same
         // without the factor here: on the hard 1a week the factor is what moved mms1

@@ -49,6 +49,20 @@ pub const MAX_TERMS: usize = 8;
 /// (e^{−25} < 1.4·10⁻¹¹ of its value at exit).
 const DECAY_CUT: f64 = 25.0;
 
+/// `v` with every non-finite value replaced by the last finite one before it (`start`
+/// before the first).
+fn carry_forward(v: impl IntoIterator<Item = f64>, start: f64) -> Vec<f64> {
+    let mut last = start;
+    v.into_iter()
+        .map(|x| {
+            if x.is_finite() {
+                last = x;
+            }
+            last
+        })
+        .collect()
+}
+
 /// One thermal eclipse on its node grid.
 #[derive(Clone, Debug)]
 struct Grid {
@@ -156,38 +170,25 @@ impl Drive {
             }
             t.sort_unstable();
             t.dedup();
-            let temps: Vec<f64> = t
-                .iter()
-                .map(|&x| sm.temp_at(crate::time::Tt2000(x)))
-                .collect();
-            // The cooling rate, 10⁻³ °C/s (0 where warming), carried across
-            // housekeeping gaps from the last known value as the temperatures are.
-            let mut last_rate = 0.0;
-            let rates: Vec<f64> = t
-                .iter()
-                .map(|&x| {
-                    let d = sm.dtdt_at(crate::time::Tt2000(x));
-                    if d.is_finite() {
-                        last_rate = (-d / 1e-3).max(0.0);
-                    }
-                    last_rate
-                })
-                .collect();
-            // Fill temperatures missing in housekeeping gaps from the nearest known one.
-            let mut last = temps
+            // T_S and the cooling rate (10⁻³ °C/s, 0 where warming) at the nodes,
+            // carried across housekeeping gaps from the last known value; the
+            // temperatures before the first known one take that one.
+            let (temps, dtdt) = sm.eval(&t);
+            let first = temps
                 .iter()
                 .copied()
                 .find(|v| v.is_finite())
                 .unwrap_or(t_ref);
-            let temps: Vec<f64> = temps
-                .into_iter()
-                .map(|v| {
-                    if v.is_finite() {
-                        last = v;
-                    }
-                    last
-                })
-                .collect();
+            let temps = carry_forward(temps, first);
+            // (f64::max would turn a NaN into 0: keep it for carry_forward.)
+            let rate = |d: f64| {
+                if d.is_finite() {
+                    (-d / 1e-3).max(0.0)
+                } else {
+                    d
+                }
+            };
+            let rates = carry_forward(dtdt.into_iter().map(rate), 0.0);
             // At the two ends the values just inside the eclipse (a sharp edge is a
             // step of the input there; the lag starts from 0 at `start`).
             let s: Vec<f64> = t
