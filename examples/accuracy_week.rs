@@ -10,7 +10,10 @@
 //! L2 − true field (DMPA x, y) over the ROI hours; the jumps found; the eclipse edges
 //! from the ephemeris against the simulator's. The goals of issue 18 are checked at the
 //! end. ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments;
-//! ACC_TEMPMODEL (JSON) sets temperature-model parameters.
+//! ACC_TEMPMODEL (JSON) sets temperature-model parameters. Diagnostics of the rows:
+//! ACC_ROWS=1 prints rows per orbit (table/truth), ACC_ROWS=ORBIT also that orbit's row
+//! times, with ACC_DUMP=1 its rows and the table − truth every 10 min; ACC_SEAMS=1
+//! prints how the blocks meet and the rows near each block edge.
 
 use chrono::NaiveDate;
 use fgmcal::io::dataset::{read_nc, Format, PData};
@@ -22,7 +25,7 @@ use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
 use fgmcal::sim::score::{rms, EdgeScore};
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
-use fgmcal::table::compress::{compress, CompressConfig, Compressor, Pin};
+use fgmcal::table::compress::{compress, CompressConfig, Compressor, Knot, Pin};
 use fgmcal::table::TableEval;
 use fgmcal::time::Tt2000;
 use fgmcal::types::FieldRange;
@@ -205,6 +208,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         f.truth_rows_per_orbit = truth_knots.len() as f64 / n_orb;
         f.truth_block_rows_per_orbit =
             truth_in_blocks(&tab.blocks, &lt, &l1, &l2, &jt, &cc)? as f64 / n_orb;
+        if std::env::var("ACC_SEAMS").is_ok() {
+            // How the blocks meet, and the rows within 2 h of each edge.
+            for b in &tab.blocks {
+                let near = |x: i64| (x - b.start).abs() < 7_200_000_000_000;
+                let m = tab.knots.iter().filter(|k| near(k.t)).count();
+                let t = truth_knots.iter().filter(|k| near(k.t)).count();
+                println!(
+                    "   block edge {}: {:?}; rows within 2 h: table {m}, truth (one piece) {t}",
+                    Tt2000(b.start),
+                    b.edges[0]
+                );
+            }
+        }
         if std::env::var("ACC_ROWS").is_ok() {
             let per: Vec<String> = tab
                 .per_orbit
@@ -241,7 +257,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         .filter(|k| k.t >= a && k.t < b)
                         .map(|k| format!("{:.2}", rel(k.t)))
                         .collect();
-                    let tr: Vec<String> = truth_knots
+                    let trs: Vec<String> = truth_knots
                         .iter()
                         .filter(|k| k.t >= a && k.t < b)
                         .map(|k| format!("{:.2}", rel(k.t)))
@@ -252,8 +268,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     );
                     println!(
                         "   orbit {o} rows (h from eclipse start): truth {}",
-                        tr.join(" ")
+                        trs.join(" ")
                     );
+                    if std::env::var("ACC_DUMP").is_ok() {
+                        dump_orbit(&tab.knots, &truth_knots, (a, b), &rel);
+                        // The table − truth every 10 min of the orbit's low range, pT.
+                        let mut next = a;
+                        for k in 0..tt.len() {
+                            if tr[k] != 0 || tt[k] < next || tt[k] >= b {
+                                continue;
+                            }
+                            next = tt[k] + 600_000_000_000;
+                            if let Some(c) = fin.at(FieldRange::Low, Tt2000(tt[k])) {
+                                let e = |i: usize| (c.o[i] - to[k][i]) * 1e3;
+                                println!(
+                                    "    error {:7.3} h {:+6.1} {:+6.1} pT",
+                                    rel(tt[k]),
+                                    e(0),
+                                    e(1)
+                                );
+                            }
+                        }
+                    }
                 }
             }
         }
@@ -503,6 +539,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     Ok(())
+}
+
+/// The rows of the table and of the compressed truth in [a, b): time, hours from the
+/// eclipse start (or the orbit start), O1, O2 in nT.
+fn dump_orbit(table: &[Knot], truth: &[Knot], (a, b): (i64, i64), rel: &dyn Fn(i64) -> f64) {
+    for (name, ks) in [("table", table), ("truth", truth)] {
+        for k in ks.iter().filter(|k| k.t >= a && k.t < b) {
+            println!(
+                "    {name} row {} {:8.4} h {:+.5} {:+.5}",
+                Tt2000(k.t),
+                rel(k.t),
+                k.o[0],
+                k.o[1]
+            );
+        }
+    }
 }
 
 /// Rows the true offsets need in the table's blocks: each block's low-range samples

@@ -1004,7 +1004,7 @@ fn store_block(
         parents_line,
         (
             "method".into(),
-            format!("temperature model: o^A(T_S) (1 degC bins) plus the lagged eclipse response (eclipses from the ephemeris, cut at the dT_S/dt stretches) and spin-axis coupling on 7-orbit windows, jumps normalised (in-orbit ones placed to a spin), mapped through T_S(t), compressed to connected linear segments; one block of {} UTC days (from {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, pinned to the mean of both fits at the edges it shares", cfg.tables.block_days, context_orbits(cfg)),
+            method_text(cfg),
         ),
         (calstore::RANGE_KEY.into(), range),
         ("orbits".into(), crate::orbit::orbit_list(&f.orbit_numbers)),
@@ -1260,6 +1260,36 @@ pub(crate) struct BlockFit {
     pub(crate) tau_s: [f64; 2],
     pub(crate) coupling: [f64; 2],
     pub(crate) coupling_sigma: [f64; 2],
+}
+
+/// The `method` line of a final block's header, from the parameters it was made with.
+fn method_text(cfg: &Config) -> String {
+    let tm = &cfg.tempmodel;
+    let hinges = if tm.cooling_hinges_degc_s.is_empty() {
+        ""
+    } else {
+        ", the sunlit cooling hinges"
+    };
+    let coupling = if tm.coupling {
+        " and the spin-axis coupling"
+    } else {
+        ""
+    };
+    format!(
+        "temperature model: o^A(T_S) ({} degC bins) plus the lagged eclipse response \
+         ({} temperature and {} cooling-rate drive terms; eclipses from the ephemeris, cut \
+         at the dT_S/dt stretches){hinges}{coupling}, on {}-orbit \
+         windows, jumps normalised (in-orbit ones placed to a spin), mapped through \
+         T_S(t), compressed to connected linear segments; one block of {} UTC days (from \
+         {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, \
+         pinned to the mean of both fits at the edges it shares",
+        tm.a_bin_width,
+        tm.response_terms,
+        tm.response_rate_terms,
+        tm.block_orbits,
+        cfg.tables.block_days,
+        context_orbits(cfg)
+    )
 }
 
 /// The forced breaks of a model: every jump; a branch switch only where o(t) really
@@ -2110,6 +2140,24 @@ mod tests {
                 o: [r.params.o[0], r.params.o[1]],
             })
             .collect()
+    }
+
+    #[test]
+    fn method_line_follows_the_parameters() {
+        let mut cfg = Config::default();
+        let d = method_text(&cfg);
+        assert!(d.contains("(1 degC bins)"), "{d}");
+        assert!(d.contains("3 temperature and 2 cooling-rate drive terms"), "{d}");
+        assert!(d.contains("sunlit cooling hinges and the spin-axis coupling, on 7-orbit"));
+        cfg.tempmodel.a_bin_width = 2.0;
+        cfg.tempmodel.response_rate_terms = 0;
+        cfg.tempmodel.block_orbits = 5;
+        cfg.tempmodel.cooling_hinges_degc_s.clear();
+        cfg.tempmodel.coupling = false;
+        let m = method_text(&cfg);
+        assert!(m.contains("(2 degC bins)"), "{m}");
+        assert!(m.contains("3 temperature and 0 cooling-rate drive terms"), "{m}");
+        assert!(m.contains("stretches), on 5-orbit windows"), "{m}");
     }
 
     #[test]
