@@ -1002,10 +1002,7 @@ fn store_block(
         ("kind".into(), "final".into()),
         ("offset_interpolation".into(), "linear".into()),
         parents_line,
-        (
-            "method".into(),
-            method_text(cfg),
-        ),
+        ("method".into(), method_text(cfg)),
         (calstore::RANGE_KEY.into(), range),
         ("orbits".into(), crate::orbit::orbit_list(&f.orbit_numbers)),
         ("jumps".into(), jumps_text(&jumps)),
@@ -2040,11 +2037,13 @@ fn fit_on(
         .filter(|e| e0.is_none_or(|x| e.end >= x.0) && e1.is_none_or(|x| e.start < x.1))
         .cloned()
         .collect();
+    let smooth_cache = tempmodel::thermal::SmoothCache::default();
     let mut fit_inputs = tempmodel::FitInputs {
         candidates: &candidates,
         eclipses: Some(&eclipses),
         placed_jumps: &[],
         tau_s: None,
+        smooth_cache: Some(&smooth_cache),
     };
     let fit = |fi: &tempmodel::FitInputs| {
         tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, fi, &cfg.tempmodel).map_err(|e| {
@@ -2147,7 +2146,10 @@ mod tests {
         let mut cfg = Config::default();
         let d = method_text(&cfg);
         assert!(d.contains("(1 degC bins)"), "{d}");
-        assert!(d.contains("3 temperature and 2 cooling-rate drive terms"), "{d}");
+        assert!(
+            d.contains("3 temperature and 2 cooling-rate drive terms"),
+            "{d}"
+        );
         assert!(d.contains("sunlit cooling hinges and the spin-axis coupling, on 7-orbit"));
         cfg.tempmodel.a_bin_width = 2.0;
         cfg.tempmodel.response_rate_terms = 0;
@@ -2156,7 +2158,10 @@ mod tests {
         cfg.tempmodel.coupling = false;
         let m = method_text(&cfg);
         assert!(m.contains("(2 degC bins)"), "{m}");
-        assert!(m.contains("3 temperature and 0 cooling-rate drive terms"), "{m}");
+        assert!(
+            m.contains("3 temperature and 0 cooling-rate drive terms"),
+            "{m}"
+        );
         assert!(m.contains("stretches), on 5-orbit windows"), "{m}");
     }
 

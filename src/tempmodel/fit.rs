@@ -92,6 +92,58 @@ fn a_knots(temps: impl Iterator<Item = f64>, h: f64) -> Vec<f64> {
     (0..m).map(|j| (k0 + j as f64) * h).collect()
 }
 
+/// The A part of each observation's design row: the mean of its sub-points' linear
+/// B-spline weights on `knots`, one entry per column.
+#[derive(Default)]
+struct ARows {
+    knots: Vec<f64>,
+    entries: Vec<(usize, f64)>,
+    /// Observation i's entries are `entries[start[i]..start[i + 1]]`.
+    start: Vec<usize>,
+}
+
+impl ARows {
+    fn new(obs: &[Obs], knots: Vec<f64>) -> Self {
+        let ma = knots.len();
+        let mut entries = Vec::with_capacity(obs.len() * 3);
+        let mut start = Vec::with_capacity(obs.len() + 1);
+        let mut row: Vec<(usize, f64)> = Vec::with_capacity(2 * NSUB);
+        for o in obs {
+            start.push(entries.len());
+            row.clear();
+            let f = 1.0 / o.nsub as f64;
+            for &tt in &o.temps[..o.nsub] {
+                let (j, w) = PwLinear::basis(&knots, tt);
+                row.push((j, f * (1.0 - w)));
+                if ma > 1 {
+                    row.push((j + 1, f * w));
+                }
+            }
+            // Merge the entries of one column from several sub-points.
+            row.sort_unstable_by_key(|e| e.0);
+            row.dedup_by(|b, a| {
+                if a.0 == b.0 {
+                    a.1 += b.1;
+                    true
+                } else {
+                    false
+                }
+            });
+            entries.extend_from_slice(&row);
+        }
+        start.push(entries.len());
+        ARows {
+            knots,
+            entries,
+            start,
+        }
+    }
+
+    fn row(&self, i: usize) -> &[(usize, f64)] {
+        &self.entries[self.start[i]..self.start[i + 1]]
+    }
+}
+
 pub(crate) fn fit_axis(
     obs: &[Obs],
     n_pieces: usize,
@@ -101,6 +153,9 @@ pub(crate) fn fit_axis(
 ) -> Result<AxisFit, FitFail> {
     let mut active = vec![true; obs.len()];
     let mut iter = 0;
+    // The A entries of every observation's row, kept while the knots stay the same
+    // (they change only when clipping moves the temperature range).
+    let mut a_rows = ARows::default();
     loop {
         let used: Vec<usize> = (0..obs.len()).filter(|&i| active[i]).collect();
         if used.len() < cfg.min_window_points.max(3) {
@@ -112,6 +167,9 @@ pub(crate) fn fit_axis(
             cfg.a_bin_width,
         );
         let ma = ak.len();
+        if a_rows.knots != ak {
+            a_rows = ARows::new(obs, ak.clone());
+        }
         // Response columns only for the terms the window's samples feel.
         let active_r: Vec<usize> = (0..terms.response)
             .filter(|&p| used.iter().any(|&i| obs[i].x[p].abs() > 1e-9))
@@ -148,26 +206,10 @@ pub(crate) fn fit_axis(
         let mut rhs = vec![0.0; np];
         let mut wsum = 0.0;
         let mut row: Vec<(usize, f64)> = Vec::with_capacity(2 * NSUB + 8);
-        let design = |o: &Obs, row: &mut Vec<(usize, f64)>| {
+        let design = |i: usize, row: &mut Vec<(usize, f64)>| {
+            let o = &obs[i];
             row.clear();
-            let f = 1.0 / o.nsub as f64;
-            for &tt in &o.temps[..o.nsub] {
-                let (j, w) = PwLinear::basis(&ak, tt);
-                row.push((j, f * (1.0 - w)));
-                if ma > 1 {
-                    row.push((j + 1, f * w));
-                }
-            }
-            // Merge the A entries (same column from several sub-points).
-            row.sort_unstable_by_key(|e| e.0);
-            row.dedup_by(|b, a| {
-                if a.0 == b.0 {
-                    a.1 += b.1;
-                    true
-                } else {
-                    false
-                }
-            });
+            row.extend_from_slice(a_rows.row(i));
             for (j, &p) in active_r.iter().enumerate() {
                 row.push((r0 + j, o.x[p]));
             }
@@ -186,7 +228,7 @@ pub(crate) fn fit_axis(
         };
         for &i in &used {
             let o = &obs[i];
-            design(o, &mut row);
+            design(i, &mut row);
             for &(r, xr) in &row {
                 rhs[r] += o.w * xr * o.y;
                 for &(c, xc) in &row {
@@ -218,7 +260,7 @@ pub(crate) fn fit_axis(
         let mut z = vec![0.0; obs.len()];
         let mut chi2 = 0.0;
         for (i, o) in obs.iter().enumerate() {
-            design(o, &mut row);
+            design(i, &mut row);
             let pred: f64 = row.iter().map(|&(c, v)| v * x[c]).sum();
             z[i] = (o.y - pred) * o.w.sqrt();
             if active[i] {

@@ -367,6 +367,9 @@ pub struct FitInputs<'a> {
     /// The response time constants per axis, s, where a previous fit of the same data
     /// chose them (skips the search; NaN or None: search).
     pub tau_s: Option<[f64; 2]>,
+    /// Where the T_S smoothings of earlier fits of the same housekeeping are kept
+    /// (None: smooth every time).
+    pub smooth_cache: Option<&'a thermal::SmoothCache>,
 }
 
 /// The fitted model; evaluate it with [`TempModel::eval`].
@@ -722,9 +725,23 @@ pub fn fit_with(
     }
     // The dT_S/dt stretches (the poster's criterion), then the eclipses they confirm;
     // T_S is smoothed again with its window cut at those eclipses' edges.
-    let first = thermal::smooth(hk_t, hk_temp, &cfg.thermal)?;
+    let smooth = |edges: Option<&[i64]>| match inputs.smooth_cache {
+        Some(c) => c.smooth_zoned(hk_t, hk_temp, &cfg.thermal, edges),
+        None => thermal::smooth_zoned(hk_t, hk_temp, &cfg.thermal, edges),
+    };
+    // Without an ephemeris the stretches are the eclipses and T_S is cut there; with
+    // one, the stretches alone first (T_S is cut at the eclipses they confirm).
+    let unzoned = match inputs.eclipses {
+        None => Some(smooth(None)?),
+        Some(_) => None,
+    };
+    let first_stretches = match (&unzoned, inputs.smooth_cache) {
+        (Some(sm), _) => sm.stretches.clone(),
+        (None, Some(c)) => c.stretches(hk_t, hk_temp, &cfg.thermal)?,
+        (None, None) => thermal::stretches(hk_t, hk_temp, &cfg.thermal)?,
+    };
     let (eclipses, unmatched_stretches) =
-        model_eclipses(inputs.eclipses, &first.stretches, cfg.eclipse_match_s);
+        model_eclipses(inputs.eclipses, &first_stretches, cfg.eclipse_match_s);
     let thermal_ecl: Vec<Eclipse> = eclipses
         .iter()
         .filter(|e| e.thermal)
@@ -735,12 +752,9 @@ pub fn fit_with(
         .flat_map(|e| [e.half_light_entry(), e.half_light_exit()])
         .collect();
     zone_edges.sort_unstable();
-    let smoothed = if inputs.eclipses.is_some() {
-        let mut sm = thermal::smooth_zoned(hk_t, hk_temp, &cfg.thermal, Some(&zone_edges))?;
-        sm.stretches = first.stretches.clone();
-        sm
-    } else {
-        first
+    let smoothed = match unzoned {
+        Some(sm) => sm,
+        None => smooth(Some(&zone_edges))?,
     };
     let finite: Vec<f64> = smoothed
         .t_s

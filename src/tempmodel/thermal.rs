@@ -224,6 +224,27 @@ pub fn smooth_zoned(
     cfg: &ThermalConfig,
     edges: Option<&[i64]>,
 ) -> Result<Smoothed, ThermalError> {
+    let (mut sm, y) = slope_pass(hk_t, temp, cfg)?;
+    level_pass(&mut sm, &y, cfg, edges);
+    Ok(sm)
+}
+
+/// The eclipse-branch stretches of the series alone ([`smooth`] without its T_S).
+pub fn stretches(
+    hk_t: &[i64],
+    temp: &[f32],
+    cfg: &ThermalConfig,
+) -> Result<Vec<(i64, i64)>, ThermalError> {
+    Ok(slope_pass(hk_t, temp, cfg)?.0.stretches)
+}
+
+/// The finite samples, dT_S/dt and the stretches (T_S left empty), and the finite
+/// temperatures.
+fn slope_pass(
+    hk_t: &[i64],
+    temp: &[f32],
+    cfg: &ThermalConfig,
+) -> Result<(Smoothed, Vec<f64>), ThermalError> {
     cfg.validate()?;
     if hk_t.len() != temp.len() {
         return Err(ThermalError::Length {
@@ -240,9 +261,15 @@ pub fn smooth_zoned(
         .filter(|(_, v)| v.is_finite())
         .map(|(&t, &v)| (t, v as f64))
         .unzip();
-    let half = |w: f64| (w * 0.5 * NS) as i64;
     let max_gap_ns = (cfg.max_gap_s * NS) as i64;
-    let (_, dtdt) = local_fit(&t, &y, half(cfg.dtdt_window_s), cfg.min_points, 1, None);
+    let (_, dtdt) = local_fit(
+        &t,
+        &y,
+        half_window(cfg.dtdt_window_s),
+        cfg.min_points,
+        1,
+        None,
+    );
     let mut sm = Smoothed {
         t,
         t_s: Vec::new(),
@@ -252,8 +279,16 @@ pub fn smooth_zoned(
         max_gap_ns,
     };
     sm.stretches = sm.find_stretches(cfg.dtdt_threshold, cfg.min_stretch_s);
-    // Zones between stretch edges: the temperature window never crosses an edge,
-    // where dT/dt jumps.
+    Ok((sm, y))
+}
+
+fn half_window(w: f64) -> i64 {
+    (w * 0.5 * NS) as i64
+}
+
+/// T_S and its slow slope on `sm` from the finite temperatures `y`, the window cut at
+/// `edges` (None: at the stretch edges), where dT/dt jumps.
+fn level_pass(sm: &mut Smoothed, y: &[f64], cfg: &ThermalConfig, edges: Option<&[i64]>) {
     let mut edges: Vec<i64> = match edges {
         Some(e) => e.to_vec(),
         None => sm.stretches.iter().flat_map(|s| [s.0, s.1]).collect(),
@@ -263,10 +298,103 @@ pub fn smooth_zoned(
         sm.t.iter()
             .map(|&x| edges.partition_point(|&e| e <= x))
             .collect();
-    let (t_s, slow) = local_fit(&sm.t, &y, half(cfg.temp_window_s), 3, 2, Some(&zone));
+    let (t_s, slow) = local_fit(&sm.t, y, half_window(cfg.temp_window_s), 3, 2, Some(&zone));
     sm.t_s = t_s;
     sm.dtdt_slow = slow;
-    Ok(sm)
+}
+
+/// Smoothings of one housekeeping series, kept for the fits that repeat it: a block
+/// of the final table fits its model two to four times (residual-step candidates,
+/// jumps placed to a spin) on the same T_S. A call with another series or
+/// configuration drops what is kept and starts again, so a hit is always the same
+/// computation.
+#[derive(Debug, Default)]
+pub struct SmoothCache {
+    inner: std::sync::Mutex<CacheInner>,
+}
+
+#[derive(Debug, Default)]
+struct CacheInner {
+    hk_t: Vec<i64>,
+    temp_bits: Vec<u32>,
+    cfg: Option<ThermalConfig>,
+    /// The slope pass and the finite temperatures.
+    slope: Option<(Smoothed, Vec<f64>)>,
+    /// Whole smoothings by their window edges.
+    done: Vec<(Option<Vec<i64>>, Smoothed)>,
+}
+
+impl CacheInner {
+    fn holds(&self, hk_t: &[i64], temp: &[f32], cfg: &ThermalConfig) -> bool {
+        self.cfg.as_ref() == Some(cfg)
+            && self.hk_t == hk_t
+            && self.temp_bits.len() == temp.len()
+            && self
+                .temp_bits
+                .iter()
+                .zip(temp)
+                .all(|(&b, v)| b == v.to_bits())
+    }
+
+    /// The slope pass of this series, computed once (what was kept for another
+    /// series is dropped).
+    fn slope(
+        &mut self,
+        hk_t: &[i64],
+        temp: &[f32],
+        cfg: &ThermalConfig,
+    ) -> Result<&(Smoothed, Vec<f64>), ThermalError> {
+        if !self.holds(hk_t, temp, cfg) {
+            *self = CacheInner {
+                hk_t: hk_t.to_vec(),
+                temp_bits: temp.iter().map(|v| v.to_bits()).collect(),
+                cfg: Some(cfg.clone()),
+                slope: None,
+                done: Vec::new(),
+            };
+        }
+        if self.slope.is_none() {
+            self.slope = Some(slope_pass(hk_t, temp, cfg)?);
+        }
+        Ok(self.slope.as_ref().expect("just filled"))
+    }
+}
+
+impl SmoothCache {
+    fn lock(&self) -> std::sync::MutexGuard<'_, CacheInner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// [`smooth_zoned`], from the cache where these arguments were smoothed before.
+    pub fn smooth_zoned(
+        &self,
+        hk_t: &[i64],
+        temp: &[f32],
+        cfg: &ThermalConfig,
+        edges: Option<&[i64]>,
+    ) -> Result<Smoothed, ThermalError> {
+        let mut c = self.lock();
+        if c.holds(hk_t, temp, cfg) {
+            if let Some((_, sm)) = c.done.iter().find(|(e, _)| e.as_deref() == edges) {
+                return Ok(sm.clone());
+            }
+        }
+        let (sm, y) = c.slope(hk_t, temp, cfg)?;
+        let mut sm = sm.clone();
+        level_pass(&mut sm, y, cfg, edges);
+        c.done.push((edges.map(<[i64]>::to_vec), sm.clone()));
+        Ok(sm)
+    }
+
+    /// [`stretches`], from the cache.
+    pub fn stretches(
+        &self,
+        hk_t: &[i64],
+        temp: &[f32],
+        cfg: &ThermalConfig,
+    ) -> Result<Vec<(i64, i64)>, ThermalError> {
+        Ok(self.lock().slope(hk_t, temp, cfg)?.0.stretches.clone())
+    }
 }
 
 /// Finds the interpolation bracket of `t` in a sorted series, remembering its position
@@ -425,6 +553,48 @@ mod tests {
         assert!(s.temp_at(Tt2000(t[199] + 10_000 * 1_000_000_000)).is_nan());
         let st = s.find_stretches(-0.0005, 600.0);
         assert_eq!(st.len(), 1);
+    }
+
+    #[test]
+    fn cache_gives_what_smoothing_gives() {
+        // A cooling spell in the middle, so the stretches and the zones matter.
+        let t: Vec<i64> = (0..2000).map(|i| i * 10_000_000_000).collect();
+        let temp = |i: usize| {
+            let x = i as f32;
+            if (800..1400).contains(&i) {
+                20.0 - 0.01 * (x - 800.0)
+            } else if i >= 1400 {
+                14.0 + 0.002 * (x - 1400.0)
+            } else {
+                20.0 + 0.3 * (x * 0.01).sin()
+            }
+        };
+        let y: Vec<f32> = (0..2000).map(temp).collect();
+        let c = ThermalConfig::default();
+        let cache = SmoothCache::default();
+        let edges = [7_000_000_000_000, 14_500_000_000_000];
+        let direct = smooth_zoned(&t, &y, &c, Some(&edges)).unwrap();
+        let st = stretches(&t, &y, &c).unwrap();
+        assert_eq!(st.len(), 1);
+        assert_eq!(cache.stretches(&t, &y, &c).unwrap(), st);
+        for _ in 0..2 {
+            let hit = cache.smooth_zoned(&t, &y, &c, Some(&edges)).unwrap();
+            assert_eq!(hit.t_s, direct.t_s);
+            assert_eq!(hit.dtdt, direct.dtdt);
+            assert_eq!(hit.stretches, direct.stretches);
+        }
+        let unzoned = cache.smooth_zoned(&t, &y, &c, None).unwrap();
+        assert_eq!(unzoned.t_s, smooth(&t, &y, &c).unwrap().t_s);
+        assert_ne!(unzoned.t_s, direct.t_s);
+        // Another series (one value changed) is smoothed afresh, not taken from before.
+        let mut y2 = y.clone();
+        y2[1000] += 1.0;
+        let other = cache.smooth_zoned(&t, &y2, &c, Some(&edges)).unwrap();
+        assert_eq!(
+            other.t_s,
+            smooth_zoned(&t, &y2, &c, Some(&edges)).unwrap().t_s
+        );
+        assert_ne!(other.t_s, direct.t_s);
     }
 
     #[test]
