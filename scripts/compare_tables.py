@@ -61,16 +61,42 @@ def read_table(path):
 
 
 def tables_of(out, sc, inst):
-    """{kind: path of the highest version}."""
+    """{kind: [paths]}: the highest version of each table; a final table stored in
+    blocks of days (`{sc}_{inst}_cal_YYYYMMDD_v*.csv`) gives one path per block."""
     found = {}
-    for p in glob.glob(os.path.join(out, sc, inst, "cal", f"{sc}_{inst}_cal_v*.csv")):
-        m = re.search(r"_v(\d+)\.(\d+)\.(\d+)\.csv$", p)
+    pat = re.compile(r"_cal_(?:(\d{8})_)?v(\d+)\.(\d+)\.(\d+)\.csv$")
+    for p in glob.glob(os.path.join(out, sc, inst, "cal", f"{sc}_{inst}_cal_*.csv")):
+        m = pat.search(p)
+        if not m:
+            continue
         with open(p) as fh:
             kind = next((x.split(":", 1)[1].strip() for x in fh if x.startswith("# kind:")), None)
-        v = tuple(int(x) for x in m.groups())
-        if kind and (kind not in found or v > found[kind][0]):
-            found[kind] = (v, p)
-    return {k: v[1] for k, v in found.items()}
+        key = (kind, m.group(1))
+        v = tuple(int(x) for x in m.groups()[1:])
+        if kind and (key not in found or v > found[key][0]):
+            found[key] = (v, p)
+    out_ = {}
+    for (kind, _), (_, p) in sorted(found.items(), key=lambda kv: (kv[0][0], kv[0][1] or "")):
+        out_.setdefault(kind, []).append(p)
+    return out_
+
+
+def read_tables(paths):
+    """The blocks' headers and their low-range rows in time order, a row that two
+    neighbouring blocks share at their edge taken once."""
+    heads, ts, os_ = [], [], []
+    for p in paths:
+        h, t, o = read_table(p)
+        heads.append(h)
+        ts.append(t)
+        os_.append(o)
+    t = np.concatenate(ts) if ts else np.zeros(0, np.int64)
+    o = np.concatenate(os_) if os_ else np.zeros((0, 2))
+    k = np.argsort(t, kind="stable")
+    t, o = t[k], o[k]
+    keep = np.ones(len(t), bool)
+    keep[1:] = ~((t[1:] == t[:-1]) & np.all(o[1:] == o[:-1], axis=1))
+    return heads, t[keep], o[keep]
 
 
 def eval_linear(t, o, x):
@@ -139,8 +165,8 @@ def compare(fg_out, np_out, sc, inst, grid_s):
                           "max": float(ds.max()) if len(ds) else float("nan")}
     ta, tb = tables_of(fg_out, sc, inst), tables_of(np_out, sc, inst)
     if "preliminary" in ta and "preliminary" in tb:
-        _, t1, o1 = read_table(ta["preliminary"])
-        _, t2, o2 = read_table(tb["preliminary"])
+        _, t1, o1 = read_tables(ta["preliminary"])
+        _, t2, o2 = read_tables(tb["preliminary"])
         if len(t1) == len(t2) and np.array_equal(t1, t2):
             r["preliminary_max_diff_pT"] = float(1e3 * np.abs(o1 - o2).max())
         else:
@@ -148,8 +174,9 @@ def compare(fg_out, np_out, sc, inst, grid_s):
     if "final" not in ta or "final" not in tb:
         r["error"] = "final table missing in " + ("fgmcal" if "final" not in ta else "NumPy") + " output"
         return r
-    h1, t1, o1 = read_table(ta["final"])
-    h2, t2, o2 = read_table(tb["final"])
+    hs1, t1, o1 = read_tables(ta["final"])
+    hs2, t2, o2 = read_tables(tb["final"])
+    r["final_blocks"] = [len(hs1), len(hs2)]
     lo, hi = max(t1[0], t2[0]), min(t1[-1], t2[-1])
     x = np.arange(lo, hi, int(grid_s * 1e9), dtype=np.int64)
     d = 1e3 * (eval_linear(t1, o1, x) - eval_linear(t2, o2, x))
@@ -158,7 +185,8 @@ def compare(fg_out, np_out, sc, inst, grid_s):
     r["final_rms_pT"] = float(np.sqrt(np.mean(d ** 2)))
     r["final_max_pT"] = float(np.abs(d).max())
     r["final_p99_pT"] = pct(np.abs(d).ravel(), 99)
-    r["max_deviation_nt"] = [h1.get("max_deviation_nt"), h2.get("max_deviation_nt")]
+    r["max_deviation_nt"] = [max((h.get("max_deviation_nt", "nan") for h in hs), key=float)
+                             for hs in (hs1, hs2)]
 
     mp = os.path.join(np_out, sc, inst, "cal", f"{sc}_{inst}_model_numpy.npz")
     if os.path.exists(mp):
@@ -171,7 +199,8 @@ def compare(fg_out, np_out, sc, inst, grid_s):
     def jumps(h):
         v = h.get("jumps", "none")
         return [] if v == "none" else v.split("; ")
-    j1, j2 = jumps(h1), jumps(h2)
+    j1 = sorted({j for h in hs1 for j in jumps(h)})
+    j2 = sorted({j for h in hs2 for j in jumps(h)})
     r["jumps"] = [len(j1), len(j2)]
     r["jumps_identical_text"] = j1 == j2
     return r
