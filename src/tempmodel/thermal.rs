@@ -353,10 +353,11 @@ impl CacheInner {
                 done: Vec::new(),
             };
         }
-        if self.slope.is_none() {
-            self.slope = Some(slope_pass(hk_t, temp, cfg)?);
-        }
-        Ok(self.slope.as_ref().expect("just filled"))
+        let s = match self.slope.take() {
+            Some(s) => s,
+            None => slope_pass(hk_t, temp, cfg)?,
+        };
+        Ok(&*self.slope.insert(s))
     }
 }
 
