@@ -725,20 +725,24 @@ pub fn fit_with(
     }
     // The dT_S/dt stretches (the poster's criterion), then the eclipses they confirm;
     // T_S is smoothed again with its window cut at those eclipses' edges.
-    let smooth = |edges: Option<&[i64]>| match inputs.smooth_cache {
-        Some(c) => c.smooth_zoned(hk_t, hk_temp, &cfg.thermal, edges),
-        None => thermal::smooth_zoned(hk_t, hk_temp, &cfg.thermal, edges),
+    let own_cache;
+    let cache = match inputs.smooth_cache {
+        Some(c) => c,
+        None => {
+            own_cache = thermal::SmoothCache::default();
+            &own_cache
+        }
     };
+    let smooth = |edges: Option<&[i64]>| cache.smooth_zoned(hk_t, hk_temp, &cfg.thermal, edges);
     // Without an ephemeris the stretches are the eclipses and T_S is cut there; with
     // one, the stretches alone first (T_S is cut at the eclipses they confirm).
     let unzoned = match inputs.eclipses {
         None => Some(smooth(None)?),
         Some(_) => None,
     };
-    let first_stretches = match (&unzoned, inputs.smooth_cache) {
-        (Some(sm), _) => sm.stretches.clone(),
-        (None, Some(c)) => c.stretches(hk_t, hk_temp, &cfg.thermal)?,
-        (None, None) => thermal::stretches(hk_t, hk_temp, &cfg.thermal)?,
+    let first_stretches = match &unzoned {
+        Some(sm) => sm.stretches.clone(),
+        None => cache.stretches(hk_t, hk_temp, &cfg.thermal)?,
     };
     let (eclipses, unmatched_stretches) =
         model_eclipses(inputs.eclipses, &first_stretches, cfg.eclipse_match_s);

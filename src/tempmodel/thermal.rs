@@ -229,15 +229,6 @@ pub fn smooth_zoned(
     Ok(sm)
 }
 
-/// The eclipse-branch stretches of the series alone ([`smooth`] without its T_S).
-pub fn stretches(
-    hk_t: &[i64],
-    temp: &[f32],
-    cfg: &ThermalConfig,
-) -> Result<Vec<(i64, i64)>, ThermalError> {
-    Ok(slope_pass(hk_t, temp, cfg)?.0.stretches)
-}
-
 /// The finite samples, dT_S/dt and the stretches (T_S left empty), and the finite
 /// temperatures.
 fn slope_pass(
@@ -387,7 +378,8 @@ impl SmoothCache {
         Ok(sm)
     }
 
-    /// [`stretches`], from the cache.
+    /// The eclipse-branch stretches of the series alone ([`smooth`] without its T_S),
+    /// from the cache.
     pub fn stretches(
         &self,
         hk_t: &[i64],
@@ -575,7 +567,7 @@ mod tests {
         let cache = SmoothCache::default();
         let edges = [7_000_000_000_000, 14_500_000_000_000];
         let direct = smooth_zoned(&t, &y, &c, Some(&edges)).unwrap();
-        let st = stretches(&t, &y, &c).unwrap();
+        let st = smooth(&t, &y, &c).unwrap().stretches;
         assert_eq!(st.len(), 1);
         assert_eq!(cache.stretches(&t, &y, &c).unwrap(), st);
         for _ in 0..2 {
