@@ -10,7 +10,8 @@
 //! L2 − true field (DMPA x, y) over the ROI hours; the jumps found; the eclipse edges
 //! from the ephemeris against the simulator's. The goals of issue 18 are checked at the
 //! end. ACC_REUSE=1 keeps an existing simulation; ACC_ONLY=mms3:dfg picks instruments;
-//! ACC_TEMPMODEL (JSON) sets temperature-model parameters. Diagnostics of the rows:
+//! ACC_TEMPMODEL (JSON) sets temperature-model parameters, ACC_SIGMA (JSON) the
+//! storage of the table's σ (`compress.sigma`). Diagnostics of the rows:
 //! ACC_ROWS=1 prints rows per orbit (table/truth), ACC_ROWS=ORBIT also that orbit's row
 //! times, with ACC_DUMP=1 its rows and the table − truth every 10 min; ACC_SEAMS=1
 //! prints how the blocks meet and the rows near each block edge.
@@ -23,7 +24,7 @@ use fgmcal::pipeline::products_instrument::{run_products, LevelJob};
 use fgmcal::pipeline::tables_instrument::run_tables;
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
-use fgmcal::sim::score::{rms, EdgeScore};
+use fgmcal::sim::score::{rms, Coverage, EdgeScore, COVERAGE_CLASSES};
 use fgmcal::sim::{read_events, read_truth_day, simulate, Phase, Realism, SimConfig};
 use fgmcal::table::compress::{compress, CompressConfig, Compressor, Knot, Pin};
 use fgmcal::table::TableEval;
@@ -81,6 +82,13 @@ struct Figures {
     jump_dt_max_s: f64,
     edge_dt_max_s: f64,
     eclipses: usize,
+    /// Fraction of low-range values with |table − truth| ≤ 2σ per class
+    /// ([`COVERAGE_CLASSES`]; NaN: no value in the class).
+    coverage: Vec<f64>,
+    /// The largest mean |error|/σ over 30 min.
+    worst_30min_sigma: f64,
+    /// Fraction of L2 samples with flag bit 12 (σ above the threshold).
+    l2_flagged_uncertain: f64,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -104,7 +112,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sc = SimConfig::new(
         dir.join("sim"),
         phase,
-        NaiveDate::from_ymd_opt(2016, 7, 1).ok_or("date")?,
+        match std::env::var("ACC_START") {
+            Ok(d) => NaiveDate::parse_from_str(&d, "%Y-%m-%d")?,
+            Err(_) => NaiveDate::from_ymd_opt(2016, 7, 1).ok_or("date")?,
+        },
         days,
     );
     sc.rate_slow = slow;
@@ -124,6 +135,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // ACC_TEMPMODEL='{"cooling_hinges_degc_s": []}' changes temperature-model parameters.
     if let Ok(j) = std::env::var("ACC_TEMPMODEL") {
         cfg.tempmodel = serde_json::from_str(&j)?;
+    }
+    // ACC_SIGMA='{"rel": 1.0}' changes how the table's σ is stored (compress.sigma).
+    if let Ok(j) = std::env::var("ACC_SIGMA") {
+        cfg.compress.sigma = serde_json::from_str(&j)?;
     }
     let mut all: Vec<Figures> = Vec::new();
     for (&(s, i), days) in &archive.days {
@@ -169,6 +184,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         let mut score = EdgeScore::new(&ev);
+        let mut cov = Coverage::new(&ev);
         for k in 0..tt.len() {
             if tr[k] != 0 {
                 continue;
@@ -176,7 +192,49 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let Some(c) = fin.at(FieldRange::Low, Tt2000(tt[k])) else {
                 continue;
             };
-            score.add(tt[k], [c.o[0] - to[k][0], c.o[1] - to[k][1]]);
+            let e = [c.o[0] - to[k][0], c.o[1] - to[k][1]];
+            score.add(tt[k], e);
+            cov.add(tt[k], e, c.sigma);
+        }
+        f.coverage = (0..COVERAGE_CLASSES.len())
+            .map(|c| cov.fraction(c))
+            .collect();
+        let (w30, w30_at) = cov.worst_30min();
+        f.worst_30min_sigma = w30;
+        println!(
+            "   2σ coverage {} ({} values without σ); worst 30 min {:.2} σ from {}",
+            COVERAGE_CLASSES
+                .iter()
+                .zip(&f.coverage)
+                .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+                .collect::<Vec<_>>()
+                .join(", "),
+            cov.no_sigma,
+            w30,
+            Tt2000(w30_at)
+        );
+        if let Ok(p) = std::env::var("ACC_ERRORS") {
+            // table − truth every 60 s of low range and the table's σ: t, e1, e2, σ1, σ2 (nT).
+            use std::io::Write;
+            let mut w = std::io::BufWriter::new(std::fs::File::create(format!("{p}-{s}-{i}.csv"))?);
+            let mut next = i64::MIN;
+            for k in 0..tt.len() {
+                if tr[k] != 0 || tt[k] < next {
+                    continue;
+                }
+                if let Some(c) = fin.at(FieldRange::Low, Tt2000(tt[k])) {
+                    next = tt[k] + 60_000_000_000;
+                    writeln!(
+                        w,
+                        "{},{},{},{},{}",
+                        tt[k],
+                        c.o[0] - to[k][0],
+                        c.o[1] - to[k][1],
+                        c.sigma[0],
+                        c.sigma[1]
+                    )?;
+                }
+            }
         }
         f.sunlit_rms = rms(&score.sunlit);
         f.sunlit_p99 = pct(&score.sunlit, 0.99);
@@ -375,6 +433,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let sname = s.to_string();
         let mut tone_hour = 0i64;
+        let (mut n_l2, mut n_unc) = (0usize, 0usize);
         for p in walk(&out.join(&sname).join("fgm/srvy/l2"), "nc") {
             let prod = read_nc(&p)?;
             let (Some(PData::Tt2000(ep)), Some(PData::F32(b)), Some(PData::U32(fl))) = (
@@ -386,6 +445,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ) else {
                 return Err(format!("{}: missing variables", p.display()).into());
             };
+            n_l2 += fl.len();
+            n_unc += fl
+                .iter()
+                .filter(|&&x| x & fgmcal::calibrate::flag::UNCERTAIN != 0)
+                .count();
             let mut k = 0;
             while k < ep.len() {
                 let h0 = ep[k] - ep[k].rem_euclid(HOUR);
@@ -422,6 +486,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 k = k1;
             }
         }
+        f.l2_flagged_uncertain = n_unc as f64 / n_l2.max(1) as f64;
         // The table's offset error over that hour (mean per axis, low range).
         let (mut e, mut ne) = ([0.0f64; 2], 0usize);
         let r0 = tt.partition_point(|&x| x < tone_hour);
@@ -470,7 +535,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} (blocks {:4.1}) | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | {:.0} s",
+            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} (blocks {:4.1}) | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | 2σ {:.1}% worst30 {:.2}σ flagged {:.2}% | {:.0} s",
             f.instrument,
             f.sunlit_rms * 1e3,
             f.sunlit_p99 * 1e3,
@@ -487,6 +552,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             f.jumps_true,
             f.jump_dt_max_s,
             f.edge_dt_max_s,
+            f.coverage[0] * 100.0,
+            f.worst_30min_sigma,
+            f.l2_flagged_uncertain * 100.0,
             t0.elapsed().as_secs_f64()
         );
         all.push(f);
@@ -526,6 +594,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         chk(
             f.l2_tone_max <= 0.020,
             format!("L2 tone {:.1} pT > 20", f.l2_tone_max * 1e3),
+        );
+        for (c, v) in f.coverage.iter().enumerate() {
+            let (lo, hi) = if c == 0 { (0.90, 0.99) } else { (0.85, 0.995) };
+            chk(
+                v.is_nan() || (*v >= lo && *v <= hi),
+                format!(
+                    "2σ coverage {} {:.1}% outside [{:.1}, {:.1}]%",
+                    COVERAGE_CLASSES[c],
+                    v * 100.0,
+                    lo * 100.0,
+                    hi * 100.0
+                ),
+            );
+        }
+        chk(
+            f.worst_30min_sigma <= 3.0,
+            format!("worst 30 min {:.2} σ > 3", f.worst_30min_sigma),
         );
     }
     let json = serde_json::to_string_pretty(&all)?;

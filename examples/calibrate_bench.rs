@@ -99,6 +99,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 valid_from: Tt2000(t0 + k * 600 * S),
                 range,
                 params: p,
+                sigma: None,
             });
         }
     }

@@ -104,6 +104,7 @@ pub fn table(
             valid_from: Tt2000(v.start),
             range: FieldRange::Low,
             params: p,
+            sigma: None,
         });
     }
     rows.extend(prior.rows_of(FieldRange::High).cloned());

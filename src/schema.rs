@@ -145,6 +145,9 @@ pub struct TableSchema {
     #[serde(default)]
     pub header_optional: Vec<String>,
     pub columns: Vec<ColumnSpec>,
+    /// Columns a table may add after the last of `columns` (the σ of a final table).
+    #[serde(default)]
+    pub optional_columns: Vec<ColumnSpec>,
 }
 
 fn parse<T: for<'de> Deserialize<'de>>(name: &str, text: &str) -> T {
@@ -289,6 +292,8 @@ mod tests {
         }
         let t = cal_table();
         assert_eq!(t.columns.len(), 14);
+        let opt: Vec<&str> = t.optional_columns.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(opt, ["O1_sigma", "O2_sigma"]);
         for k in [
             "aux_margin_s",
             "fill_threshold",

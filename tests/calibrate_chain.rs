@@ -53,6 +53,7 @@ fn table(header: &[(&str, &str)], rows: Vec<(i64, FieldRange, CalParams)>) -> Ca
                 valid_from: Tt2000(t),
                 range,
                 params,
+                sigma: None,
             })
             .collect(),
     }

@@ -59,6 +59,7 @@ fn table(valid_from: i64) -> TableEval {
             valid_from: Tt2000(valid_from),
             range,
             params: CalParams::IDENTITY,
+            sigma: None,
         })
         .collect();
     TableEval::new(&CalTable {

@@ -51,6 +51,7 @@ fn true_table_gives_the_true_field_within_noise() {
             valid_from: Tt2000(t.epoch[i]),
             range,
             params: p,
+            sigma: None,
         });
     }
     rows.sort_by_key(|r| (r.range, r.valid_from));
@@ -353,6 +354,7 @@ fn omb(p: CalParams, b: [f64; 3]) -> [f64; 3] {
             valid_from: Tt2000(0),
             range,
             params: p,
+            sigma: None,
         })
         .to_vec();
     let eval = TableEval::new(&CalTable {
@@ -415,6 +417,7 @@ fn sensor_model_hand_computed_values() {
             valid_from: Tt2000(0),
             range: FieldRange::Low,
             params: CalParams::IDENTITY,
+            sigma: None,
         }],
     })
     .unwrap();

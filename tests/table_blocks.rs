@@ -96,7 +96,9 @@ fn blocks_are_local_and_meet_continuously() {
             b.coupling[0],
             b.coupling[1]
         );
-        assert!(b.max_deviation_nt <= cfg.compress.tolerance_nt);
+        // tolerance_nt, widened by the model's σ by at most widen_max.
+        let widest = cfg.compress.tolerance_nt * (1.0 + cfg.compress.sigma.widen_max);
+        assert!(b.max_deviation_nt <= widest, "{}", b.max_deviation_nt);
     }
 
     // Continuity: every boundary of the committed archive is pinned; both blocks end

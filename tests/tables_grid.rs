@@ -17,6 +17,8 @@ struct Measured {
     curved: f64,
     /// Low-range samples inside the curved spans.
     n_curved: usize,
+    /// Sample axes beyond tol (inside their widened tolerance).
+    widened: usize,
 }
 
 /// The table against o(t) at every low-range sample, and o(t)'s node form against
@@ -37,12 +39,14 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
     let stored = c.tab.tables.assembled();
     let eval = TableEval::new(&stored).unwrap();
     let tol = c.cfg.compress.tolerance_nt;
+    let (widen, widen_max) = (c.cfg.compress.sigma.widen, c.cfg.compress.sigma.widen_max);
     let spans = model.curved_spans();
     let (mut n, mut dev_grid, mut dev_exact) = (0usize, 0f64, 0f64);
     let mut m = Measured {
         flat: 0.0,
         curved: 0.0,
         n_curved: 0,
+        widened: 0,
     };
     for (i, &t) in epoch.iter().enumerate() {
         if !(g1[i].is_finite() && g2[i].is_finite()) {
@@ -52,8 +56,24 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
             );
             continue;
         }
-        let o = eval.at(FieldRange::Low, Tt2000(t)).unwrap().o;
+        let cal = eval.at(FieldRange::Low, Tt2000(t)).unwrap();
+        let o = cal.o;
         n += 1;
+        // Beyond tol only where the model's σ widened it: the stored σ, an envelope
+        // of the model's, is at least the widening the deviation needs.
+        for a in 0..2 {
+            let d = (o[a] - [g1[i], g2[i]][a]).abs();
+            if d > tol * (1.0 + 1e-9) {
+                let need = (d * d - tol * tol).sqrt() / widen;
+                assert!(
+                    cal.sigma[a] >= need * (1.0 - 1e-6),
+                    "O{} off o(t) by {d} nT at {t} with a stored σ of {} nT (< {need})",
+                    a + 1,
+                    cal.sigma[a]
+                );
+                m.widened += 1;
+            }
+        }
         dev_grid = dev_grid.max((o[0] - g1[i]).abs()).max((o[1] - g2[i]).abs());
         dev_exact = dev_exact
             .max((o[0] - x1[i]).abs())
@@ -69,13 +89,14 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
     }
     println!(
         "{n} of {} low-range samples ({} where the lag is curved): table - o(t) max {:.4} pT, \
-         table - exact model max {:.4} pT, node form - exact model max {:.2e} pT (elsewhere {:.2e} pT)",
+         table - exact model max {:.4} pT, node form - exact model max {:.2e} pT (elsewhere {:.2e} pT); {} sample axes beyond tol",
         epoch.len(),
         m.n_curved,
         dev_grid * 1e3,
         dev_exact * 1e3,
         m.curved * 1e3,
-        m.flat * 1e3
+        m.flat * 1e3,
+        m.widened
     );
     assert!(
         epoch.len() > min_samples,
@@ -83,15 +104,16 @@ fn check(c: &common::truth::Chain, min_samples: usize) -> Measured {
         epoch.len()
     );
     assert_eq!(n, epoch.len(), "samples without a model value");
-    // The bound itself, at every sample (the CSV keeps every digit of the knots).
+    // The bound itself, at every sample (the CSV keeps every digit of the knots):
+    // tol, widened by the model's σ by at most widen_max.
     assert!(
-        dev_grid <= tol * (1.0 + 1e-9),
+        dev_grid <= tol * (1.0 + widen_max) * (1.0 + 1e-9),
         "table - o(t) = {dev_grid} nT > {tol}"
     );
     // The compressor uses its whole budget: the table is not trivially exact.
     assert!(dev_grid > 0.9 * tol, "max deviation {dev_grid} nT");
     assert!(
-        dev_exact <= tol * (1.0 + 1e-9) + m.curved.max(m.flat),
+        dev_exact <= tol * (1.0 + widen_max) * (1.0 + 1e-9) + m.curved.max(m.flat),
         "table - model = {dev_exact} nT"
     );
     m

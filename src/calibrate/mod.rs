@@ -49,6 +49,9 @@ pub mod flag {
     /// Bit 11: no attitude (outside the state coverage or across a state gap);
     /// GSE and GSM NaN.
     pub const NO_ATTITUDE: u32 = 1 << 11;
+    /// Bit 12: the final table's σ of O1 or O2 at the sample exceeds
+    /// `calibrate.sigma_flag_nt` (the calibration may be off by more there).
+    pub const UNCERTAIN: u32 = 1 << 12;
     /// The saturation bit of component i (0, 1, 2).
     pub const SAT: [u32; 3] = [SAT_B1, SAT_B2, SAT_B3];
     /// Every bit fgmcal defines.
@@ -60,7 +63,8 @@ pub mod flag {
         | FILL
         | NO_CALIBRATION
         | NO_SPIN_PHASE
-        | NO_ATTITUDE;
+        | NO_ATTITUDE
+        | UNCERTAIN;
 }
 
 /// The L1 fill value of b_123; anything at or below −1e30 counts as fill.
@@ -137,6 +141,14 @@ pub struct CalibrateConfig {
     pub max_state_gap_s: f64,
     /// Samples per parallel work item.
     pub chunk_len: usize,
+    /// A sample whose table gives O1 or O2 a σ above this (nT) gets flag bit 12
+    /// (final tables carry σ; default 0.05).
+    #[serde(default = "default_sigma_flag_nt")]
+    pub sigma_flag_nt: f64,
+}
+
+fn default_sigma_flag_nt() -> f64 {
+    0.05
 }
 
 impl Default for CalibrateConfig {
@@ -148,6 +160,7 @@ impl Default for CalibrateConfig {
             max_pulse_gap_spins: spin::DEFAULT_MAX_GAP_SPINS,
             max_state_gap_s: 300.0,
             chunk_len: 8192,
+            sigma_flag_nt: default_sigma_flag_nt(),
         }
     }
 }
@@ -179,6 +192,12 @@ impl CalibrateConfig {
         }
         if self.chunk_len == 0 {
             return bad("chunk_len must be ≥ 1".into());
+        }
+        if !(self.sigma_flag_nt.is_finite() && self.sigma_flag_nt > 0.0) {
+            return bad(format!(
+                "sigma_flag_nt must be > 0, got {}",
+                self.sigma_flag_nt
+            ));
         }
         Ok(())
     }
@@ -216,6 +235,9 @@ pub struct FlagCounts {
     pub no_calibration: usize,
     pub no_spin_phase: usize,
     pub no_attitude: usize,
+    /// Bit 12: the table's offset σ above the threshold.
+    #[serde(default)]
+    pub uncertain: usize,
 }
 
 impl FlagCounts {
@@ -231,6 +253,7 @@ impl FlagCounts {
                 no_calibration: b(flag::NO_CALIBRATION),
                 no_spin_phase: b(flag::NO_SPIN_PHASE),
                 no_attitude: b(flag::NO_ATTITUDE),
+                uncertain: b(flag::UNCERTAIN),
             }
         };
         flags
@@ -253,6 +276,7 @@ impl FlagCounts {
             no_calibration: self.no_calibration + o.no_calibration,
             no_spin_phase: self.no_spin_phase + o.no_spin_phase,
             no_attitude: self.no_attitude + o.no_attitude,
+            uncertain: self.uncertain + o.uncertain,
         }
     }
 }
@@ -314,6 +338,7 @@ struct Ctx<'a> {
     windows: Vec<(i64, i64)>,
     sat: [f64; 2],
     alpha: f64,
+    sigma_flag: f64,
 }
 
 struct Out<'o> {
@@ -379,6 +404,10 @@ fn run_chunk(ctx: &Ctx, start: usize, outs: &mut [Out]) -> Result<(), CalibrateE
                 o.flags[j] = f | flag::NO_CALIBRATION;
                 continue;
             };
+            // NaN (a table without σ) never flags.
+            if cal.sigma[0] > ctx.sigma_flag || cal.sigma[1] > ctx.sigma_flag {
+                f |= flag::UNCERTAIN;
+            }
             let omb = calibrate_sample(&cal, [b[0] as f64, b[1] as f64, b[2] as f64]);
             let mag = (omb[0] * omb[0] + omb[1] * omb[1] + omb[2] * omb[2]).sqrt();
             o.bcs[j] = with_mag(omb, mag);
@@ -463,6 +492,7 @@ pub fn calibrate_many(
             cfg.saturation_fraction * cfg.range_limit_nt[1],
         ],
         alpha: input.sensor1_azimuth_deg.to_radians(),
+        sigma_flag: cfg.sigma_flag_nt,
     };
     let mut frames: Vec<Frames> = evals
         .iter()

@@ -46,6 +46,12 @@ pub struct Args {
     /// Encoding of the L1 files: nc (NetCDF-4) or cdf (contract §2a, GZIP at --deflate).
     #[arg(long, default_value = "nc")]
     l1_format: fgmcal::l1::L1Format,
+    /// Storms placed on the run's eclipses where the temperature model is hardest to
+    /// constrain: none (default) or thin-ends (the archive ends a few hours after its
+    /// longest eclipse, under storms; storms after the first exit; one eclipse with no
+    /// good interval; docs/simulator.md, "Thin data").
+    #[arg(long, default_value = "none")]
+    scenario: String,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -65,6 +71,13 @@ pub fn run(a: Args) -> i32 {
     cfg.rate_fast = a.rate_fast;
     cfg.deflate = (a.deflate > 0).then_some(a.deflate);
     cfg.l1_format = a.l1_format;
+    cfg.scenario = match fgmcal::sim::Scenario::named(&a.scenario, a.days) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: --scenario {e}");
+            return 2;
+        }
+    };
     let pb = crate::cli::progress(1, "simulate");
     let t = std::time::Instant::now();
     let r = simulate(&cfg, &|done, total| {

@@ -78,6 +78,13 @@ pub const KEYS: &[KeyDoc] = &[
     k("tempmodel.spin_step_half", "spins", "spin-period steps (jump candidates) compare this many spins on each side of a sun pulse"),
     k("tempmodel.spin_step_min_rel", "relative", "smallest relative spin-period step that is a candidate"),
     k("tempmodel.residual_steps", "-", "refit once with candidate jump times from steps in the residuals inside orbits"),
+    k("tempmodel.sigma.stat_scale", "factor", "scale of the fit's covariance in the model's sigma"),
+    k("tempmodel.sigma.coupling_scale", "factor", "scale of the coupling term sigma_kappa*|B_z| in the model's sigma"),
+    k("tempmodel.sigma.window_spread", "factor", "weight of the blended windows' disagreement |F_c - F_c+1| in the model's sigma"),
+    k("tempmodel.sigma.misfit_half_s", "s", "half-width of the kernel gathering the good intervals' residuals into the local misfit (and the mean B_z)"),
+    k("tempmodel.sigma.jump_span", "bool", "a jump counts whole in sigma inside the span where the data leave its time open"),
+    k("tempmodel.sigma.jump_span_min_s", "s", "... where that span is at least this long"),
+    k("tempmodel.sigma.perigee_jump_s", "s", "a jump found at an orbit boundary lies within this of the perigee"),
     k("tempmodel.shadow.earth_radius_km", "km", "equatorial radius of the Earth for the shadow cone"),
     k("tempmodel.shadow.atmosphere_km", "km", "height added to the Earth for the refracting and absorbing atmosphere"),
     k("tempmodel.shadow.sun_radius_km", "km", "radius of the solar photosphere"),
@@ -92,6 +99,12 @@ pub const KEYS: &[KeyDoc] = &[
     // Final table compression (src/table/compress.rs).
     k("compress.tolerance_nt", "nT", "largest deviation of the final table from the model o(t) at any sample"),
     k("compress.margin", "fraction", "relative margin kept against rounding"),
+    k("compress.sigma.rel", "fraction", "the rows' sigma lies at most rel*sigma + abs_nt above the model's (total) sigma ..."),
+    k("compress.sigma.abs_nt", "nT", "... (absolute part) ..."),
+    k("compress.sigma.free_nt", "nT", "... or at most at free_nt where that is more: below it a sigma may be overstated rather than cost a row"),
+    k("compress.sigma.dev_scale", "factor", "each row adds this times the rms of the table's deviation from o(t) over its two segments to sigma, in quadrature"),
+    k("compress.sigma.widen", "factor", "a point's tolerance is sqrt(tolerance_nt^2 + (widen*sigma_model)^2) ..."),
+    k("compress.sigma.widen_max", "fraction", "... at most (1 + widen_max)*tolerance_nt"),
     // Blocks of the final table (src/pipeline/tables_instrument.rs).
     k("tables.block_days", "days", "UTC days per block of the final table, counted from 2015-01-01; each block is fitted on its orbits and half a fit window more on each side, compressed alone and pinned to its neighbours at the shared edges"),
     // Preliminary table (src/prelim.rs).
@@ -103,6 +116,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("calibrate.max_pulse_gap_spins", "spins", "usable sun-pulse intervals lie within [P/g, g P] of the local spin period P"),
     k("calibrate.max_state_gap_s", "s", "longest state gap the spin axis is interpolated across"),
     k("calibrate.chunk_len", "samples", "samples per parallel work item"),
+    k("calibrate.sigma_flag_nt", "nT", "flag bit 12 where the final table's 1-sigma of O1 or O2 exceeds this"),
     // Products (src/products/, src/io/dataset/).
     k("products.formats", "-", "formats written: any of \"nc\", \"cdf\", \"h5\" (--format overrides)"),
     k("products.survey_instrument", "-", "the instrument L2 is made from: \"afg\" or \"dfg\""),

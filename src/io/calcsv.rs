@@ -32,6 +32,7 @@ pub enum CsvRule {
     OutOfBounds,
     Unsorted,
     MissingRows,
+    SigmaPair,
     DataHash,
 }
 
@@ -41,13 +42,20 @@ impl std::fmt::Display for CsvRule {
             CsvRule::MissingHeaderKey => "missing header key (add a '# key: value' line)",
             CsvRule::BadHeaderLine => "header line is not '# key: value'",
             CsvRule::MissingColumn => "missing column (the header row must list all 14 columns)",
-            CsvRule::UnknownColumn => "unknown column (only the 14 contract columns are allowed)",
+            CsvRule::UnknownColumn => {
+                "unknown column (only the 14 contract columns, and after them O1_sigma and \
+                 O2_sigma, are allowed)"
+            }
             CsvRule::DuplicateColumn => "a column appears twice (list each of the 14 once)",
             CsvRule::WrongFieldCount => "row has the wrong number of fields",
             CsvRule::BadValue => "value does not parse",
             CsvRule::OutOfBounds => "value out of physical bounds",
             CsvRule::Unsorted => "rows of a range must be in strictly increasing time order",
             CsvRule::MissingRows => "no rows for a range (both low and high are required)",
+            CsvRule::SigmaPair => {
+                "O1_sigma and O2_sigma come together: as columns, and in each row both \
+                 values or both empty"
+            }
             CsvRule::DataHash => {
                 "the rows differ from the header's data_sha256: the table was changed after it \
                  was written (tables are never edited; restore it, or move it away so that a new \
@@ -166,8 +174,14 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             "no header row".into(),
         )
     })?;
+    let known = |c: &str| {
+        spec.columns
+            .iter()
+            .chain(&spec.optional_columns)
+            .any(|s| s.name == c)
+    };
     for (i, c) in cols.iter().enumerate() {
-        if !spec.columns.iter().any(|s| &s.name == c) {
+        if !known(c) {
             return Err(err(hn, c, CsvRule::UnknownColumn, format!("column '{c}'")));
         }
         // Two columns of one name: which one holds the value would be a guess.
@@ -193,6 +207,24 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
         })?;
         idx.push(i);
     }
+    // The σ columns (both or neither), found by name like every other.
+    let opt: Vec<Option<usize>> = spec
+        .optional_columns
+        .iter()
+        .map(|s| cols.iter().position(|c| c == &s.name))
+        .collect();
+    let sigma_idx = match opt.as_slice() {
+        [Some(a), Some(b)] => Some([*a, *b]),
+        [None, None] => None,
+        _ => {
+            return Err(err(
+                hn,
+                "O1_sigma",
+                CsvRule::SigmaPair,
+                "the header row has one of O1_sigma, O2_sigma without the other".into(),
+            ))
+        }
+    };
     for (n, line) in lines {
         let t = line.trim();
         if t.is_empty() || t.starts_with('#') {
@@ -238,6 +270,46 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             u3: [v[7], v[8]],
             o: [v[9], v[10], v[11]],
         };
+        let sigma = match sigma_idx {
+            None => None,
+            Some(ix) => {
+                let mut out = [0.0f64; 2];
+                let mut empty = 0;
+                for (k, (&i, slot)) in ix.iter().zip(out.iter_mut()).enumerate() {
+                    let s = &spec.optional_columns[k];
+                    let f = fields[i];
+                    if f.is_empty() {
+                        empty += 1;
+                        continue;
+                    }
+                    let x: f64 = f
+                        .parse()
+                        .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{f}'")))?;
+                    let (lo, hi) = (s.min.unwrap_or(0.0), s.max.unwrap_or(f64::INFINITY));
+                    if !x.is_finite() || x < lo || x > hi {
+                        return Err(err(
+                            n,
+                            &s.name,
+                            CsvRule::OutOfBounds,
+                            format!("{x} outside [{lo}, {hi}] {}", s.units),
+                        ));
+                    }
+                    *slot = x;
+                }
+                match empty {
+                    0 => Some(out),
+                    2 => None,
+                    _ => {
+                        return Err(err(
+                            n,
+                            "O1_sigma",
+                            CsvRule::SigmaPair,
+                            "one of O1_sigma, O2_sigma is empty".into(),
+                        ))
+                    }
+                }
+            }
+        };
         if let Some(prev) = table.rows_of(range).last() {
             if prev.valid_from >= valid_from {
                 return Err(err(
@@ -256,6 +328,7 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             valid_from,
             range,
             params,
+            sigma,
         });
     }
     for r in [FieldRange::Low, FieldRange::High] {
@@ -297,14 +370,19 @@ pub fn rows_sha256(
 }
 
 /// The CSV text of a table: header lines, column row, rows low range first.
-/// Numbers use the shortest form that reads back to the same f64.
+/// Numbers use the shortest form that reads back to the same f64. Where any row has
+/// σ, the columns `O1_sigma,O2_sigma` follow `O3`, empty in the rows without.
 pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {
     let spec = schema::cal_table();
     let mut s = String::new();
     for (k, v) in &table.header {
         let _ = writeln!(s, "# {k}: {v}");
     }
-    let names: Vec<&str> = spec.columns.iter().map(|c| c.name.as_str()).collect();
+    let with_sigma = table.rows.iter().any(|r| r.sigma.is_some());
+    let mut names: Vec<&str> = spec.columns.iter().map(|c| c.name.as_str()).collect();
+    if with_sigma {
+        names.extend(spec.optional_columns.iter().map(|c| c.name.as_str()));
+    }
     let _ = writeln!(s, "{}", names.join(","));
     for r in [FieldRange::Low, FieldRange::High] {
         for row in table.rows_of(r) {
@@ -312,6 +390,13 @@ pub fn format(table: &CalTable) -> Result<String, crate::time::TimeError> {
             let _ = write!(s, "{},{}", row.valid_from.format_utc()?, r.as_str());
             for x in p.columns() {
                 let _ = write!(s, ",{x}");
+            }
+            match (with_sigma, row.sigma) {
+                (true, Some([a, b])) => {
+                    let _ = write!(s, ",{a},{b}");
+                }
+                (true, None) => s.push_str(",,"),
+                (false, _) => {}
             }
             s.push('\n');
         }
@@ -380,6 +465,52 @@ valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
             PRIOR.replace(",-1.25\n", "\n"),
             CsvRule::WrongFieldCount,
             "*",
+        );
+    }
+
+    #[test]
+    fn sigma_columns_are_found_by_name_and_round_trip() {
+        let p = Path::new("s.csv");
+        // A final table's σ after O3, empty on the high row (its O1, O2 are the prior's).
+        let with = PRIOR
+            .replace(",O3\n", ",O3,O1_sigma,O2_sigma\n")
+            .replace("-1.25\n", "-1.25,0.0061,0.0072\n")
+            .replace("-3.00\n", "-3.00,,\n");
+        let t = parse(p, &with).unwrap();
+        assert_eq!(t.rows[0].sigma, Some([0.0061, 0.0072]));
+        assert_eq!(t.rows[1].sigma, None);
+        let text = format(&t).unwrap();
+        assert!(text.contains(",O3,O1_sigma,O2_sigma\n"), "{text}");
+        assert_eq!(parse(p, &text).unwrap(), t);
+        // Columns in another order are read by name.
+        let swapped = with
+            .replace("O1_sigma,O2_sigma", "O2_sigma,O1_sigma")
+            .replace("0.0061,0.0072", "0.0072,0.0061");
+        assert_eq!(parse(p, &swapped).unwrap(), t);
+        // A table without them has none, and writes none.
+        let prior = parse(p, PRIOR).unwrap();
+        assert!(prior.rows.iter().all(|r| r.sigma.is_none()));
+        assert!(!format(&prior).unwrap().contains("sigma"));
+        let case = |text: String, rule: CsvRule, col: &str| {
+            let e = parse(p, &text).unwrap_err();
+            assert_eq!((e.rule, e.column.as_str()), (rule, col), "{e}");
+        };
+        case(
+            with.replace(",O2_sigma\n", "\n")
+                .replace(",0.0072\n", "\n")
+                .replace(",,\n", ",\n"),
+            CsvRule::SigmaPair,
+            "O1_sigma",
+        );
+        case(
+            with.replace("0.0061,0.0072", "0.0061,"),
+            CsvRule::SigmaPair,
+            "O1_sigma",
+        );
+        case(
+            with.replace("0.0061,0.0072", "-0.0061,0.0072"),
+            CsvRule::OutOfBounds,
+            "O1_sigma",
         );
     }
 

@@ -116,7 +116,15 @@ pub struct ToneStep {
     /// Variance of one spin's tone about the two-level model, per component, nT²:
     /// the spin-to-spin scatter plus the tone's own estimation noise.
     pub scatter: f64,
+    /// The splits the tones do not tell from the best, s: the first and last spin
+    /// boundary whose residual sum lies within [`SPLIT_DRSS`] scatter variances of the
+    /// least (a likelihood-ratio interval of the split, both components).
+    pub span_s: (f64, f64),
 }
+
+/// Residual sum, in scatter variances, by which a split may exceed the best one and
+/// still be taken as possible (about 99 % for the two components' χ²₂).
+pub const SPLIT_DRSS: f64 = 9.2;
 
 /// The spin boundary in (lo_s, hi_s) at which the tones step (see the module text),
 /// with at least `min_side` spins on each side; None with too few spins. Spins are
@@ -159,6 +167,7 @@ fn locate_weighted(
     // For split j (first spin after the step) fit both components with (1, x, [k ≥ j]).
     type Best = (f64, usize, [f64; 2], Vec<f64>, [f64; 2]);
     let mut best: Option<Best> = None;
+    let mut profile: Vec<(f64, f64)> = Vec::new();
     for j in min_side..=n - min_side {
         let tb = tones[j].start_s;
         if tb <= lo_s || tb >= hi_s {
@@ -191,6 +200,7 @@ fn locate_weighted(
             })
             .collect();
         let rss: f64 = res.iter().zip(wt).map(|(r, w)| w * r * r).sum();
+        profile.push((tb, rss));
         if best.as_ref().is_none_or(|b| rss < b.0) {
             let xb = tones[j].start_s - tc;
             let before = [p0[0] + p0[1] * xb, p1[0] + p1[1] * xb];
@@ -204,6 +214,15 @@ fn locate_weighted(
     let (wb, wa) = (wt[..j].iter().sum::<f64>(), wt[j..].iter().sum::<f64>());
     let s2 = rss / (2.0 * (wsum - 3.0)).max(1.0);
     let se = (s2 * (1.0 / wb.max(1e-9) + 1.0 / wa.max(1e-9))).sqrt();
+    let near: Vec<f64> = profile
+        .iter()
+        .filter(|p| p.1 <= rss + SPLIT_DRSS * s2)
+        .map(|p| p.0)
+        .collect();
+    let span_s = (
+        near.iter().copied().fold(tones[j].start_s, f64::min),
+        near.iter().copied().fold(tones[j].start_s, f64::max),
+    );
     Some((
         ToneStep {
             t_s: tones[j].start_s,
@@ -211,6 +230,7 @@ fn locate_weighted(
             before,
             significance: d[0].hypot(d[1]) / se.max(1e-300),
             scatter: s2,
+            span_s,
         },
         res,
     ))

@@ -45,17 +45,25 @@ const PLACE_HALF_S: f64 = 1_800.0;
 /// interval centres, ~900 s apart), s.
 const SEARCH_HALF_S: f64 = 1_000.0;
 
+/// A jump placed to a spin: its time, and the span [lo, hi) the spin tone leaves
+/// for it (the splits it cannot tell from the best, and a spin on each side).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placed {
+    pub t: i64,
+    pub span: (i64, i64),
+}
+
 /// Each jump of `model` that lies inside an orbit (not at an orbit boundary), moved to
 /// the spin boundary where the spin tone of the L1 field steps, when that step is
 /// significant (≥ `jump_nsigma`) and points the way of the jump. Returns the placed
-/// times (sorted); jumps it cannot place are left out.
+/// jumps (sorted); jumps it cannot place are left out.
 pub fn place_jumps(
     days: &BTreeMap<NaiveDate, DayFile>,
     prior: &CalTable,
     model: &TempModel,
     orbits: &[Orbit],
     cfg: &Config,
-) -> Result<Vec<i64>, PipelineError> {
+) -> Result<Vec<Placed>, PipelineError> {
     let eval = TableEval::new(prior).map_err(|e| PipelineError::Table {
         context: "jump placement".into(),
         source: e,
@@ -116,10 +124,18 @@ pub fn place_jumps(
         );
         if step.significance >= cfg.tempmodel.jump_nsigma && agrees {
             let ts = refine_step(&times, &b_omb, &sun, &step);
-            out.push(a + (ts * 1e9).round() as i64);
+            let mut periods: Vec<f64> = sun.windows(2).map(|w| w[1] - w[0]).collect();
+            periods.sort_by(f64::total_cmp);
+            let spin = periods.get(periods.len() / 2).copied().unwrap_or(20.0);
+            let ns = |x: f64| a + (x * 1e9).round() as i64;
+            let (lo, hi) = (step.span_s.0.min(ts) - spin, step.span_s.1.max(ts) + spin);
+            out.push(Placed {
+                t: ns(ts),
+                span: (ns(lo), ns(hi)),
+            });
         }
     }
-    out.sort_unstable();
+    out.sort_unstable_by_key(|p| p.t);
     Ok(out)
 }
 

@@ -178,6 +178,8 @@ pub struct Fit {
     pub own_orbits: Vec<Orbit>,
     pub pt: Vec<i64>,
     pub o: [Vec<Exact>; 2],
+    /// σ of o(t) at the points.
+    pub sigma: [Vec<Exact>; 2],
     pub breaks: Vec<i64>,
     pub edges: Edges,
     pub jumps: Vec<JumpFile>,
@@ -197,6 +199,8 @@ pub struct JumpFile {
     pub orbit_after: i64,
     pub d: [Exact; 2],
     pub sigma: [Exact; 2],
+    pub t_lo: i64,
+    pub t_hi: i64,
 }
 
 /// [`ModelEclipse`] and its [`Eclipse`] in the file.
@@ -221,6 +225,7 @@ impl Fit {
             own_orbits,
             pt,
             o,
+            sigma,
             breaks,
             edges,
             jumps,
@@ -238,6 +243,7 @@ impl Fit {
             own_orbits: own_orbits.clone(),
             pt: pt.clone(),
             o: [exs(&o[0]), exs(&o[1])],
+            sigma: [exs(&sigma[0]), exs(&sigma[1])],
             breaks: breaks.clone(),
             edges: Edges::of(edges),
             jumps: jumps
@@ -249,6 +255,8 @@ impl Fit {
                         orbit_after,
                         d,
                         sigma,
+                        t_lo,
+                        t_hi,
                     } = *j;
                     JumpFile {
                         t,
@@ -256,6 +264,8 @@ impl Fit {
                         orbit_after,
                         d: ex2(d),
                         sigma: ex2(sigma),
+                        t_lo,
+                        t_hi,
                     }
                 })
                 .collect(),
@@ -310,6 +320,7 @@ impl Fit {
             own_orbits: self.own_orbits.clone(),
             pt: self.pt.clone(),
             o: [fs(&self.o[0]), fs(&self.o[1])],
+            sigma: [fs(&self.sigma[0]), fs(&self.sigma[1])],
             breaks: self.breaks.clone(),
             edges: self.edges.get(),
             jumps: self
@@ -321,6 +332,8 @@ impl Fit {
                     orbit_after: j.orbit_after,
                     d: f2(j.d),
                     sigma: f2(j.sigma),
+                    t_lo: j.t_lo,
+                    t_hi: j.t_hi,
                 })
                 .collect(),
             eclipses: self
@@ -469,6 +482,18 @@ mod tests {
                 pt.iter().map(|&t| o(t)[0]).collect(),
                 pt.iter().map(|&t| o(t)[1]).collect(),
             ],
+            sigma: [
+                pt.iter().map(|&t| 0.005 + 1e-3 * o(t)[0].abs()).collect(),
+                pt.iter()
+                    .map(|&t| {
+                        if t > start + 50_000 * S {
+                            f64::NAN
+                        } else {
+                            0.007
+                        }
+                    })
+                    .collect(),
+            ],
             breaks: vec![start + 40_000 * S],
             edges: FitEdges {
                 at_start: o(start),
@@ -483,6 +508,8 @@ mod tests {
                 orbit_after: 483,
                 d: [0.0123, -0.004],
                 sigma: [f64::NAN, 0.001],
+                t_lo: start + 39_000 * S,
+                t_hi: start + 41_234 * S,
             }],
             eclipses: vec![ModelEclipse {
                 shadow: Eclipse {
@@ -562,6 +589,8 @@ mod tests {
         assert!(a.rows.len() > 4, "{}", a.rows.len());
         assert_eq!(a.rows, b.rows);
         assert_eq!(a.max_dev.to_bits(), b.max_dev.to_bits());
-        assert!(a.max_dev > 0.0 && a.max_dev <= cfg.compress.tolerance_nt);
+        // The tolerance widens with the model's σ, by at most widen_max.
+        let widest = cfg.compress.tolerance_nt * (1.0 + cfg.compress.sigma.widen_max);
+        assert!(a.max_dev > 0.0 && a.max_dev <= widest, "{}", a.max_dev);
     }
 }

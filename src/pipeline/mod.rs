@@ -13,6 +13,7 @@ pub mod products_day;
 pub mod products_instrument;
 pub mod reprocess;
 pub mod screen;
+pub mod table_sigma;
 pub mod tables_instrument;
 
 /// One instrument of an archive as the stages take it: its chosen L1 files, where

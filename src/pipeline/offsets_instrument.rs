@@ -648,11 +648,13 @@ mod tests {
                     valid_from: Tt2000(t0 - 86_400 * 1_000_000_000),
                     range: FieldRange::Low,
                     params: CalParams::IDENTITY,
+                    sigma: None,
                 },
                 CalRow {
                     valid_from: Tt2000(t0 - 86_400 * 1_000_000_000),
                     range: FieldRange::High,
                     params: CalParams::IDENTITY,
+                    sigma: None,
                 },
             ],
         };

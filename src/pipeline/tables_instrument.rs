@@ -1245,9 +1245,10 @@ pub(crate) struct BlockFit {
     pub(crate) orbit_numbers: Vec<i64>,
     /// The orbits overlapping the block's days.
     pub(crate) own_orbits: Vec<Orbit>,
-    /// The points inside the block and o(t) there.
+    /// The points inside the block and o(t) there, and its σ.
     pub(crate) pt: Vec<i64>,
     pub(crate) o: [Vec<f64>; 2],
+    pub(crate) sigma: [Vec<f64>; 2],
     /// Forced breaks inside the block.
     pub(crate) breaks: Vec<i64>,
     /// o(t) at the edges, and the forced breaks there.
@@ -1349,6 +1350,7 @@ fn fit_block(
     let all_breaks = forced_breaks(model, cfg.compress.tolerance_nt);
     let pt = block_points(model, runs, a, b);
     let [o1, o2] = model.eval(&pt);
+    let sigma = model.eval_sigma(&pt);
     let [e1, e2] = model.eval(&[span.start, span.end - 1, span.end]);
     Ok(BlockFit {
         orbit_numbers: fit.orbits.iter().map(|o| o.number).collect(),
@@ -1360,6 +1362,7 @@ fn fit_block(
             .collect(),
         pt,
         o: [o1, o2],
+        sigma,
         breaks: all_breaks
             .iter()
             .copied()
@@ -1491,15 +1494,32 @@ pub(crate) fn compress_block(
         )
     };
     let (t, o1, o2) = unzip(&smp);
-    let mut comp = compress::Compressor::with_pins(&breaks, &pins, &cfg.compress).map_err(cerr)?;
-    comp.push(&t, &o1, &o2).map_err(cerr)?;
-    let (knots, _) = comp.finish();
+    let ms = super::table_sigma::ModelSigma {
+        pt: &f.pt,
+        sigma: [&f.sigma[0], &f.sigma[1]],
+        jumps: &f.jumps,
+        span: (f.span.start, f.span.end),
+    };
+    let sr = super::table_sigma::compress_with_sigma(&ms, &t, [&o1, &o2], &breaks, &pins, cfg)
+        .map_err(|e| match e {
+            super::table_sigma::Fail::Compress(e) => cerr(e),
+            super::table_sigma::Fail::Sigma(e) => {
+                PipelineError::Plan(format!("{}, block from {}: {e}", ctx(), f.span.first_day))
+            }
+        })?;
+    let (knots, srows) = (sr.rows.knots.clone(), sr.rows.sigma.clone());
     drop((t, o1, o2));
     smp.extend(own_at_pins);
     smp.sort_by_key(|x| x.0);
     let (ct, c1, c2) = unzip(&smp);
+    // Every point within its own tolerance, and a pin's o(t) within the plain one.
+    let tol: Vec<f64> = ct
+        .iter()
+        .map(|x| sr.tolerance_at(*x, cfg.compress.tolerance_nt))
+        .collect();
+    let excess = compress::max_excess(&knots, &ct, &c1, &c2, &tol);
     let max_dev = compress::max_deviation(&knots, &ct, &c1, &c2);
-    if max_dev > cfg.compress.tolerance_nt {
+    if excess > 0.0 {
         return Err(cerr(compress::CompressError::Bound {
             dev: max_dev,
             tol: cfg.compress.tolerance_nt,
@@ -1553,7 +1573,8 @@ pub(crate) fn compress_block(
     };
     let rows = knots
         .iter()
-        .map(|k| {
+        .zip(&srows)
+        .map(|(k, &sg)| {
             let mut p = base(k.t);
             p.o[0] = k.o[0];
             p.o[1] = k.o[1];
@@ -1565,6 +1586,7 @@ pub(crate) fn compress_block(
                 valid_from: Tt2000(k.t),
                 range: FieldRange::Low,
                 params: p,
+                sigma: Some(sg),
             }
         })
         .collect();
@@ -2044,6 +2066,7 @@ fn fit_on(
         placed_jumps: &[],
         tau_s: None,
         smooth_cache: Some(&smooth_cache),
+        placed_spans: &[],
     };
     let fit = |fi: &tempmodel::FitInputs| {
         tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, fi, &cfg.tempmodel).map_err(|e| {
@@ -2055,8 +2078,11 @@ fn fit_on(
     };
     let mut model = fit(&fit_inputs)?;
     let placed = super::edges::place_jumps(days, prior, &model, &orbits, cfg)?;
+    let placed_t: Vec<i64> = placed.iter().map(|p| p.t).collect();
+    let placed_spans: Vec<(i64, i64)> = placed.iter().map(|p| p.span).collect();
     if !placed.is_empty() {
-        fit_inputs.placed_jumps = &placed;
+        fit_inputs.placed_jumps = &placed_t;
+        fit_inputs.placed_spans = &placed_spans;
         fit_inputs.tau_s = Some(model.tau_s);
         model = fit(&fit_inputs)?;
     }
@@ -2099,6 +2125,7 @@ mod tests {
                 pt.iter().map(|&t| o(t)[0]).collect(),
                 pt.iter().map(|&t| o(t)[1]).collect(),
             ],
+            sigma: [vec![0.005; pt.len()], vec![0.005; pt.len()]],
             pt,
             breaks: vec![],
             edges: FitEdges {

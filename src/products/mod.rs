@@ -369,6 +369,7 @@ mod tests {
             (9, flag::NO_CALIBRATION),
             (10, flag::NO_SPIN_PHASE),
             (11, flag::NO_ATTITUDE),
+            (12, flag::UNCERTAIN),
         ];
         let bits: Vec<(u32, u32)> = crate::schema::l2()
             .flag_bits

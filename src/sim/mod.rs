@@ -21,6 +21,7 @@ pub mod instrument;
 pub mod orbit;
 pub mod realism;
 mod rng;
+pub mod scenario;
 pub mod score;
 pub mod thermal;
 /// The truth files are a format (`io::truth`); the simulator writes them.
@@ -28,6 +29,7 @@ pub use crate::io::truth;
 
 pub use events::{read_events, TruthEvents};
 pub use realism::Realism;
+pub use scenario::Scenario;
 pub use truth::{read_truth_day, TruthDay};
 
 use crate::io::{atomic, calcsv, IoError};
@@ -103,6 +105,8 @@ pub struct SimConfig {
     pub deflate: Option<i32>,
     /// Encoding of the L1 files (contract §2 or §2a); the truth stays NetCDF-4.
     pub l1_format: l1::L1Format,
+    /// Storms placed on the eclipses, and the eclipse geometry (default: none).
+    pub scenario: Scenario,
 }
 
 impl SimConfig {
@@ -121,6 +125,7 @@ impl SimConfig {
             rate_fast: 16.0,
             deflate: Some(1),
             l1_format: l1::L1Format::Nc,
+            scenario: Scenario::default(),
         }
     }
 }
@@ -317,7 +322,15 @@ pub fn simulate(
         Phase::P1a => Orientation::Dayside,
         Phase::P1x => Orientation::Nightside,
     };
-    let long = cfg.realism.long_eclipses.then_some(orbit::LONG_ECLIPSES);
+    let long = cfg.realism.long_eclipses.then(|| orbit::LongEclipses {
+        apogee_after_ref_days: cfg
+            .scenario
+            .eclipse_peak_day
+            .map_or(orbit::LONG_ECLIPSES.apogee_after_ref_days, |d| {
+                d - (t_ref - t_start) as f64 / DAY_NS as f64
+            }),
+        ..orbit::LONG_ECLIPSES
+    });
     let design =
         orbit::design_with(orientation, t_ref, horizon, long).ok_or_else(|| SimError::Design {
             phase: cfg.phase,
@@ -327,7 +340,23 @@ pub fn simulate(
                     .into(),
         })?;
     let field = FieldModel::generate(cfg.seed, t_start);
-    let actives = fluct::active_periods(cfg.seed, t_start, -1, cfg.days as i64 + 1);
+    let mut actives = fluct::active_periods(cfg.seed, t_start, -1, cfg.days as i64 + 1);
+    if !cfg.scenario.storms.is_empty() {
+        let first = Orbit::new(
+            &design,
+            &orbit::tetra(sorted_unique(&cfg.spacecraft)[0].number()),
+        );
+        let ecl: Vec<(i64, i64)> = if cfg.realism.penumbra {
+            orbit::shadow_passes(&first, t_start - DAY_NS, t_end + DAY_NS)
+                .iter()
+                .map(|p| (p.start, p.end))
+                .collect()
+        } else {
+            orbit::eclipses(&first, t_start - DAY_NS, t_end + DAY_NS)
+        };
+        actives.extend(cfg.scenario.active_periods(&ecl, t_start, t_end));
+        actives.sort_by_key(|p| p.start_tt2000);
+    }
     let waves = if cfg.realism.waves {
         fluct::wave_packets(cfg.seed, &actives)
     } else {
@@ -631,6 +660,8 @@ fn plan_inst(
     // MAX_PERIGEES_WITHOUT_JUMP perigees in a row without one.
     let mut jumps = Vec::new();
     let mut without = 0;
+    let last_k = (orbit.orbit_number(run.t_start)..=orbit.orbit_number(run.t_end))
+        .rfind(|&k| orbit.perigee_time(k) < run.t_end);
     for k in orbit.orbit_number(run.t_start)..=orbit.orbit_number(run.t_end) {
         let tp = orbit.perigee_time(k);
         if tp < run.t_start || tp >= run.t_end {
@@ -640,7 +671,8 @@ fn plan_inst(
         let u: f64 = r.gen();
         let dt = (rng::uniform(&mut r, -900.0, 900.0) * 1e9) as i64;
         let d_o = instrument::draw_jump(&mut r);
-        if u < PERIGEE_JUMP_PROB || without >= MAX_PERIGEES_WITHOUT_JUMP {
+        let forced = run.cfg.scenario.last_perigee_jump && Some(k) == last_k;
+        if u < PERIGEE_JUMP_PROB || without >= MAX_PERIGEES_WITHOUT_JUMP || forced {
             jumps.push(Jump {
                 tt2000: tp + dt,
                 d_o,
@@ -1142,11 +1174,13 @@ fn write_inst_files(
                 valid_from,
                 range: FieldRange::Low,
                 params: m.prior_params(false),
+                sigma: None,
             },
             CalRow {
                 valid_from,
                 range: FieldRange::High,
                 params: m.prior_params(true),
+                sigma: None,
             },
         ],
     };

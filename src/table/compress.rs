@@ -43,6 +43,8 @@ pub struct CompressConfig {
     pub tolerance_nt: f64,
     /// Relative margin kept against rounding (default 1e-6).
     pub margin: f64,
+    /// How far a final table's stored σ may lie above the model's (`table::sigma`).
+    pub sigma: SigmaBound,
 }
 
 impl CompressConfig {
@@ -58,7 +60,53 @@ impl Default for CompressConfig {
         CompressConfig {
             tolerance_nt: 0.010,
             margin: 1e-6,
+            sigma: SigmaBound::default(),
         }
+    }
+}
+
+/// How a final table's σ is made and stored (docs/temperature-model.md §12).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct SigmaBound {
+    /// The rows' envelope of the model's σ lies at most `rel`·σ + `abs_nt` above it,
+    /// or, where that is less, at most at `free_nt` (defaults 0.5, 0.003 nT and 0.04
+    /// nT: below `free_nt` a σ may be overstated rather than cost a row; it stays below
+    /// the flag's threshold) ...
+    pub rel: f64,
+    pub abs_nt: f64,
+    pub free_nt: f64,
+    /// ... and each row adds the compression's part in quadrature: `dev_scale` times
+    /// the rms of the table's deviation from o(t) over the row's two segments
+    /// (default 0.7).
+    pub dev_scale: f64,
+    /// A point's tolerance is √(tolerance_nt² + (widen·σ_model)²), at most
+    /// (1 + `widen_max`)·tolerance_nt: the table need not follow o(t) more closely
+    /// than o(t) knows itself (defaults 2 and 0.12).
+    pub widen: f64,
+    pub widen_max: f64,
+}
+
+impl Default for SigmaBound {
+    fn default() -> Self {
+        SigmaBound {
+            rel: 0.5,
+            abs_nt: 0.003,
+            free_nt: 0.04,
+            dev_scale: 0.7,
+            widen: 2.0,
+            widen_max: 0.12,
+        }
+    }
+}
+
+impl SigmaBound {
+    /// The most an envelope of the target σ may store at a point: the largest S with
+    /// √(S² + f²) ≤ (1 + rel)·√(target² + f²) + abs_nt, f the part added in
+    /// quadrature afterwards (the bound holds on the total σ the row will carry).
+    pub fn upper(&self, target: f64, f: f64) -> f64 {
+        let total = ((1.0 + self.rel) * target.hypot(f) + self.abs_nt).max(self.free_nt);
+        (total * total - f * f).max(target * target).sqrt()
     }
 }
 
@@ -499,7 +547,22 @@ impl Compressor {
 
     /// Takes the next samples (times sorted, and not before the previous chunk's).
     pub fn push(&mut self, t: &[i64], o1: &[f64], o2: &[f64]) -> Result<(), CompressError> {
-        if t.len() != o1.len() || t.len() != o2.len() {
+        self.push_widened(t, o1, o2, &[])
+    }
+
+    /// As [`Compressor::push`], each sample i with the tolerance √(ε² + widen_i²)
+    /// (`widen` empty: ε everywhere; a non-finite widen_i: ε).
+    pub fn push_widened(
+        &mut self,
+        t: &[i64],
+        o1: &[f64],
+        o2: &[f64],
+        widen: &[f64],
+    ) -> Result<(), CompressError> {
+        if t.len() != o1.len()
+            || t.len() != o2.len()
+            || !(widen.is_empty() || widen.len() == t.len())
+        {
             return Err(CompressError::Length {
                 t: t.len(),
                 o1: o1.len(),
@@ -522,7 +585,11 @@ impl Compressor {
                 self.skipped += 1;
                 continue;
             }
-            self.sample(t[i], [o1[i], o2[i]], self.eps)?;
+            let eps = match widen.get(i) {
+                Some(&w) if w.is_finite() => self.eps.hypot(w),
+                _ => self.eps,
+            };
+            self.sample(t[i], [o1[i], o2[i]], eps)?;
         }
         self.seen += t.len();
         Ok(())
@@ -616,6 +683,19 @@ pub fn compress(
         skipped,
         max_deviation: dev,
     })
+}
+
+/// Independent check of per-sample tolerances: the largest |table − o| − tol_i over
+/// every finite sample and both components (≤ 0: every sample within its own).
+pub fn max_excess(knots: &[Knot], t: &[i64], o1: &[f64], o2: &[f64], tol: &[f64]) -> f64 {
+    let mut worst = f64::NEG_INFINITY;
+    for i in 0..t.len().min(o1.len()).min(o2.len()).min(tol.len()) {
+        let d = max_deviation(knots, &t[i..=i], &o1[i..=i], &o2[i..=i]);
+        if (o1[i].is_finite() && o2[i].is_finite()) || d.is_infinite() {
+            worst = worst.max(d - tol[i]);
+        }
+    }
+    worst
 }
 
 /// Independent check: the largest |table − o| over every finite sample and both

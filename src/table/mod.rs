@@ -3,6 +3,8 @@
 
 pub mod compress;
 pub mod coverage;
+pub mod refine;
+pub mod sigma;
 
 use crate::sensor::CalParams;
 use crate::time::Tt2000;
@@ -15,6 +17,21 @@ pub struct CalRow {
     pub valid_from: Tt2000,
     pub range: FieldRange,
     pub params: CalParams,
+    /// 1σ of O1, O2 at the row, nT (a final table's `O1_sigma`, `O2_sigma`; None in the
+    /// prior and the preliminary table).
+    pub sigma: Option<[f64; 2]>,
+}
+
+impl CalRow {
+    /// A row without σ columns.
+    pub fn new(valid_from: Tt2000, range: FieldRange, params: CalParams) -> CalRow {
+        CalRow {
+            valid_from,
+            range,
+            params,
+            sigma: None,
+        }
+    }
 }
 
 /// A calibration table: `key: value` header lines and rows (sorted per range).
@@ -139,6 +156,8 @@ impl CalTable {
 }
 
 struct RangeRows {
+    /// σ of O1, O2 per row (NaN where the table has none).
+    sigma: Vec<[f64; 2]>,
     times: Vec<i64>,
     params: Vec<CalParams>,
     minv: Vec<crate::sensor::Mat3>,
@@ -156,6 +175,8 @@ pub struct TableEval {
 pub struct SampleCal {
     pub minv: crate::sensor::Mat3,
     pub o: [f64; 3],
+    /// 1σ of O1, O2 at the sample, nT, interpolated like them (NaN: the table has none).
+    pub sigma: [f64; 2],
 }
 
 impl TableEval {
@@ -166,6 +187,7 @@ impl TableEval {
                 times: vec![],
                 params: vec![],
                 minv: vec![],
+                sigma: vec![],
             };
             for row in table.rows_of(range) {
                 let minv = row
@@ -179,6 +201,7 @@ impl TableEval {
                 r.times.push(row.valid_from.0);
                 r.params.push(row.params);
                 r.minv.push(minv);
+                r.sigma.push(row.sigma.unwrap_or([f64::NAN; 2]));
             }
             Ok(r)
         };
@@ -195,14 +218,21 @@ impl TableEval {
         let k = r.times.partition_point(|&x| x <= t).checked_sub(1)?;
         let p = &r.params[k];
         let mut o = p.o;
+        let mut sigma = r.sigma[k];
         if self.interp == OffsetInterpolation::Linear && k + 1 < r.times.len() {
             let (ta, tb) = (r.times[k], r.times[k + 1]);
             let w = (t - ta) as f64 / (tb - ta) as f64;
             let q = &r.params[k + 1];
             o[0] = p.o[0] + w * (q.o[0] - p.o[0]);
             o[1] = p.o[1] + w * (q.o[1] - p.o[1]);
+            let (sa, sb) = (r.sigma[k], r.sigma[k + 1]);
+            sigma = [sa[0] + w * (sb[0] - sa[0]), sa[1] + w * (sb[1] - sa[1])];
         }
-        Some(SampleCal { minv: r.minv[k], o })
+        Some(SampleCal {
+            minv: r.minv[k],
+            o,
+            sigma,
+        })
     }
 
     /// The parameters of the row in force (step semantics for every parameter).
@@ -226,6 +256,7 @@ mod tests {
             valid_from: Tt2000(t),
             range,
             params,
+            sigma: None,
         }
     }
 

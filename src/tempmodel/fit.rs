@@ -44,6 +44,43 @@ pub(crate) struct Terms {
     pub step: bool,
     /// The spin-axis coupling κ·B_z.
     pub coupling: bool,
+    /// Also the covariance of the parameters a prediction takes ([`ParamCov`]): the
+    /// final windows' fits, whose σ the table carries.
+    pub cov: bool,
+}
+
+/// The covariance of the parameters that o(t) takes (A, the drive terms, the step,
+/// the levels, the drift; not κ, which o(t) does not hold), and where each sits.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct ParamCov {
+    /// Parameters (rows and columns of `m`).
+    pub n: usize,
+    /// A's knots are columns 0..ma.
+    pub ma: usize,
+    /// Column of each lagged drive term (None: not active in the window).
+    pub resp: Vec<Option<usize>>,
+    pub step: Option<usize>,
+    /// Column of each piece's level (None: no data there, or the first piece with
+    /// data, whose level is fixed at 0).
+    pub level: Vec<Option<usize>>,
+    pub drift: Option<usize>,
+    /// N⁻¹·max(1, χ²/dof), n × n, row-major (N the penalised normal matrix: the
+    /// penalty acts as a prior, so unconstrained parts keep a large variance).
+    pub m: Vec<f64>,
+}
+
+impl ParamCov {
+    /// gᵀ·M·g for a sparse design row g of (column, value).
+    pub fn quad(&self, g: &[(usize, f64)]) -> f64 {
+        let mut v = 0.0;
+        for &(i, a) in g {
+            let row = &self.m[i * self.n..(i + 1) * self.n];
+            for &(j, b) in g {
+                v += a * b * row[j];
+            }
+        }
+        v.max(0.0)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -70,6 +107,8 @@ pub(crate) struct AxisFit {
     /// Σ min(z², clip_nsigma²) over every point: comparable between fits whatever
     /// they clipped (used to choose τ).
     pub loss: f64,
+    /// With [`Terms::cov`]: the parameters' covariance.
+    pub cov: Option<ParamCov>,
 }
 
 pub(crate) enum FitFail {
@@ -323,6 +362,27 @@ pub(crate) fn fit_axis(
         for (j, &p) in active_r.iter().enumerate() {
             c[p] = x[r0 + j];
         }
+        let param_cov = terms.cov.then(|| {
+            let mut m = vec![0.0; np * np];
+            for k in 0..np {
+                for (i, v) in inv_col(k).into_iter().enumerate() {
+                    m[i * np + k] = v * s2;
+                }
+            }
+            let mut resp = vec![None; terms.response];
+            for (j, &p) in active_r.iter().enumerate() {
+                resp[p] = Some(r0 + j);
+            }
+            ParamCov {
+                n: np,
+                ma,
+                resp,
+                step: (ms == 1).then_some(s0),
+                level: col.clone(),
+                drift: dcol,
+                m,
+            }
+        });
         return Ok(AxisFit {
             a: PwLinear {
                 knots: ak,
@@ -339,6 +399,7 @@ pub(crate) fn fit_axis(
             chi_red,
             chi2,
             loss,
+            cov: param_cov,
         });
     }
 }

@@ -21,6 +21,8 @@ use super::TempModel;
 pub struct NodeGrid {
     pub t: Vec<i64>,
     pub o: [Vec<f64>; 2],
+    /// σ of o1, o2 at the nodes ([`super::sigma`]); empty until computed.
+    pub s: [Vec<f64>; 2],
 }
 
 impl NodeGrid {
@@ -38,9 +40,27 @@ impl NodeGrid {
         [o1, o2]
     }
 
+    /// σ1(t), σ2(t), interpolated like o (NaN before σ is computed).
+    pub fn eval_sigma(&self, t: &[i64]) -> [Vec<f64>; 2] {
+        let mut s1 = Vec::with_capacity(t.len());
+        let mut s2 = Vec::with_capacity(t.len());
+        let mut k = 0usize;
+        for &x in t {
+            let [a, b] = self.interp(&self.s, x, &mut k);
+            s1.push(a);
+            s2.push(b);
+        }
+        [s1, s2]
+    }
+
     /// One value, with a forward-moving cursor `k` (any order is correct).
     #[inline]
     pub fn at(&self, x: i64, k: &mut usize) -> [f64; 2] {
+        self.interp(&self.o, x, k)
+    }
+
+    #[inline]
+    fn interp(&self, v: &[Vec<f64>; 2], x: i64, k: &mut usize) -> [f64; 2] {
         let ts = &self.t;
         let n = ts.len();
         if n == 0 || x < ts[0] || x > ts[n - 1] {
@@ -54,12 +74,15 @@ impl NodeGrid {
             }
         }
         let i = *k;
+        if v[0].len() != n || v[1].len() != n {
+            return [f64::NAN; 2];
+        }
         if ts[i] == x || i + 1 == n {
-            return [self.o[0][i], self.o[1][i]];
+            return [v[0][i], v[1][i]];
         }
         let w = (x - ts[i]) as f64 / (ts[i + 1] - ts[i]) as f64;
         let lerp = |v: &[f64]| v[i] + w * (v[i + 1] - v[i]);
-        [lerp(&self.o[0]), lerp(&self.o[1])]
+        [lerp(&v[0]), lerp(&v[1])]
     }
 
     /// The nodes in [a, b] (indices into `t` and `o`).
@@ -117,8 +140,16 @@ impl TempModel {
                 v.push(t0 + (f * (t1 - t0) as f64) as i64);
             }
         }
-        // Both sides of every jump and forced break, every kink of the eclipses.
-        for t in self.jumps.iter().map(|j| j.t).chain(self.breaks()) {
+        // Both sides of every jump, of its time span (where σ steps) and of every
+        // forced break, every kink of the eclipses.
+        let spans = self.jumps.iter().flat_map(|j| [j.t_lo, j.t_hi]);
+        for t in self
+            .jumps
+            .iter()
+            .map(|j| j.t)
+            .chain(self.breaks())
+            .chain(spans)
+        {
             v.push(t.saturating_sub(1));
             v.push(t);
         }
@@ -171,6 +202,10 @@ impl TempModel {
     pub(crate) fn build_grid(&self) -> NodeGrid {
         let t = self.node_times();
         let [o1, o2] = self.eval_exact(&t);
-        NodeGrid { t, o: [o1, o2] }
+        NodeGrid {
+            t,
+            o: [o1, o2],
+            s: [Vec::new(), Vec::new()],
+        }
     }
 }

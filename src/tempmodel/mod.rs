@@ -25,6 +25,7 @@ pub mod fit;
 pub mod grid;
 pub mod pwlin;
 pub mod response;
+pub mod sigma;
 pub mod spin;
 pub mod steps;
 pub mod synth;
@@ -37,6 +38,7 @@ use fit::{fit_axis, AxisFit, FitFail, Obs, Terms, NSUB};
 pub use pwlin::PwLinear;
 use response::{Drive, DriveSpec, Lagged, MAX_TERMS};
 use serde::{Deserialize, Serialize};
+pub use sigma::SigmaConfig;
 use std::collections::HashMap;
 pub use thermal::{Smoothed, ThermalConfig, ThermalError};
 
@@ -147,6 +149,8 @@ pub struct TempModelConfig {
     /// Refit once with candidate jump times from steps in the residuals inside orbits
     /// (see [`steps`]), for jumps no spin-period step announced (default true).
     pub residual_steps: bool,
+    /// How σ of o(t) is made ([`sigma`]).
+    pub sigma: SigmaConfig,
 }
 
 impl Default for TempModelConfig {
@@ -182,6 +186,7 @@ impl Default for TempModelConfig {
             spin_step_half: 30,
             spin_step_min_rel: 1e-4,
             residual_steps: true,
+            sigma: SigmaConfig::default(),
         }
     }
 }
@@ -209,6 +214,7 @@ pub enum TempModelError {
 impl TempModelConfig {
     pub fn validate(&self) -> Result<(), TempModelError> {
         self.thermal.validate()?;
+        self.sigma.validate().map_err(TempModelError::Config)?;
         let bad = |m: &str| Err(TempModelError::Config(m.to_string()));
         if self.block_orbits == 0 || self.block_stride == 0 {
             return bad("block_orbits and block_stride must be ≥ 1");
@@ -270,6 +276,12 @@ pub struct Jump {
     pub d: [f64; 2],
     /// 1σ of `d`, nT.
     pub sigma: [f64; 2],
+    /// Where the jump may lie, [t_lo, t_hi): between the good intervals around it, or
+    /// the span its placement to a spin leaves (σ of o(t) takes the jump there).
+    #[serde(default)]
+    pub t_lo: i64,
+    #[serde(default)]
+    pub t_hi: i64,
 }
 
 /// The level-difference test at one boundary between consecutive orbits with data.
@@ -305,6 +317,9 @@ pub struct WindowFit {
     pub n_clipped: [usize; 2],
     /// √(χ²/dof) per axis.
     pub chi_red: [f64; 2],
+    /// The parameters' covariance per axis ([`sigma`]).
+    #[serde(skip)]
+    pub cov: [Option<sigma::WindowCov>; 2],
 }
 
 impl WindowFit {
@@ -370,6 +385,9 @@ pub struct FitInputs<'a> {
     /// Where the T_S smoothings of earlier fits of the same housekeeping are kept
     /// (None: smooth every time).
     pub smooth_cache: Option<&'a thermal::SmoothCache>,
+    /// The span each placed jump may lie in, aligned with `placed_jumps` (missing:
+    /// between the good intervals around it).
+    pub placed_spans: &'a [(i64, i64)],
 }
 
 /// The fitted model; evaluate it with [`TempModel::eval`].
@@ -400,6 +418,9 @@ pub struct TempModel {
     lagged: [Option<Lagged>; 2],
     /// o(t) at its nodes: what [`TempModel::eval`] interpolates.
     pub grid: grid::NodeGrid,
+    /// Per axis, the usable intervals' excess of squared residual over σ², by time
+    /// ([`sigma`]).
+    pub misfit: [Vec<sigma::MisfitPoint>; 2],
 }
 
 const DAY_NS: f64 = 86_400e9;
@@ -877,6 +898,7 @@ pub fn fit_with(
         response: resp_terms,
         step: false,
         coupling: false,
+        cov: false,
     }; 2];
     let terms_k = [Terms {
         coupling: with_coupling,
@@ -1153,12 +1175,31 @@ pub fn fit_with(
                 sigma[a] = s;
             }
         }
+        let tb = cells[p].t1;
+        let (t_lo, t_hi) = inputs
+            .placed_jumps
+            .iter()
+            .position(|&x| x == tb)
+            .and_then(|k| inputs.placed_spans.get(k).copied())
+            .unwrap_or_else(|| {
+                let (lo, hi) = data_bracket(&all, &spans, tb);
+                // A jump at an orbit boundary is a perigee's (the plan's orbits run
+                // from perigee to perigee): within the window around it.
+                if tb == orbits[cells[p].orbit].end_tt2000_ns {
+                    let w = (cfg.sigma.perigee_jump_s * 1e9) as i64;
+                    (lo.max(tb - w), hi.min(tb + w))
+                } else {
+                    (lo, hi)
+                }
+            });
         jumps.push(Jump {
-            t: cells[p].t1,
+            t: tb,
             orbit_before: orbits[cells[p].orbit].number,
             orbit_after: orbits[cells[q].orbit].number,
             d,
             sigma,
+            t_lo: t_lo.min(tb),
+            t_hi: t_hi.max(tb),
         });
     }
 
@@ -1181,6 +1222,7 @@ pub fn fit_with(
             response: resp_terms,
             step: cfg.edge_step && with_response,
             coupling: false,
+            cov: true,
         }; 2];
         let f = match fit_window(&prep, lo, hi, &piece, np, drift, with_step, cfg) {
             Ok(f) => f,
@@ -1233,6 +1275,20 @@ pub fn fit_with(
                 out
             })
             .collect();
+        let cov = [0, 1].map(|a| {
+            f[a].cov.clone().map(|p| {
+                let seg_col = (0..n_seg)
+                    .map(|sg| {
+                        let local = sg.saturating_sub(s0).min(np - 1);
+                        (0..np)
+                            .filter(|&q| f[a].levels[q].is_some())
+                            .min_by_key(|&q| q.abs_diff(local))
+                            .and_then(|q| p.level[q])
+                    })
+                    .collect();
+                sigma::WindowCov { p, seg_col }
+            })
+        });
         let [f0, f1] = f;
         windows.push(WindowFit {
             first_orbit: orbits[lo].number,
@@ -1246,6 +1302,7 @@ pub fn fit_with(
             c: [f0.c, f1.c],
             step: [f0.step.map(|x| x.0), f1.step.map(|x| x.0)],
             levels,
+            cov,
         });
     }
     if windows.is_empty() {
@@ -1271,9 +1328,46 @@ pub fn fit_with(
         drive,
         lagged,
         grid: grid::NodeGrid::default(),
+        misfit: [Vec::new(), Vec::new()],
     };
     model.grid = model.build_grid();
+    let obs: [Vec<sigma::ObsPoint>; 2] = [0, 1].map(|a| {
+        all[a]
+            .iter()
+            .zip(&spans[a])
+            .map(|(o, &(ta, tb))| sigma::ObsPoint {
+                t: o.0,
+                a: ta,
+                b: tb,
+                y: o.2.y,
+                sigma: o.2.w.sqrt().recip(),
+                bz: o.2.bz,
+            })
+            .collect()
+    });
+    model.misfit = sigma::misfit_points(&model, &obs);
+    model.grid.s = model.node_sigma();
     Ok(model)
+}
+
+/// The end of the last usable interval before `t` and the start of the first after
+/// it (on either axis): where the data cannot tell when a jump at `t` happened.
+fn data_bracket(
+    all: &[Vec<(i64, usize, Obs)>; 2],
+    spans: &[Vec<(i64, i64)>; 2],
+    t: i64,
+) -> (i64, i64) {
+    let (mut lo, mut hi) = (i64::MIN, i64::MAX);
+    for a in 0..2 {
+        let k = all[a].partition_point(|o| o.0 < t);
+        if k > 0 {
+            lo = lo.max(spans[a][k - 1].1);
+        }
+        if k < spans[a].len() {
+            hi = hi.min(spans[a][k].0);
+        }
+    }
+    (lo.min(t), hi.max(t))
 }
 
 /// Evaluation state for increasing times (any order is still correct, just slower).
