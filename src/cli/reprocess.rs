@@ -220,6 +220,9 @@ pub(crate) fn print_report(r: &Report) {
         for line in warning_summary(&i.inputs.warnings) {
             println!("  warning: {line}");
         }
+        for line in uncertain_lines(&i.uncertain_days) {
+            println!("  {line}");
+        }
         for a in &i.accounting {
             println!(
                 "  {}: {} samples read, {} written, {} in up-to-date products, dropped {:?}, {} flagged{}",
@@ -257,6 +260,44 @@ pub(crate) fn print_report(r: &Report) {
     for e in &r.errors {
         println!("error: {e}");
     }
+}
+
+/// The days with samples flagged uncertain (bit 12): one warning line per level with
+/// the count per day, and one line per day whose final table is uncertain over a whole
+/// ROI pass (written all the same).
+fn uncertain_lines(days: &[fgmcal::pipeline::reprocess::UncertainDay]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut levels: Vec<&str> = days.iter().map(|d| d.level.as_str()).collect();
+    levels.dedup();
+    for level in levels {
+        let v: Vec<_> = days.iter().filter(|d| d.level == level).collect();
+        let total: usize = v.iter().map(|d| d.uncertain).sum();
+        let threshold_nt = v.iter().map(|d| d.threshold_nt).fold(0.0, f64::max);
+        let per_day: Vec<String> = v
+            .iter()
+            .map(|d| {
+                format!(
+                    "{} {} ({:.1} %)",
+                    d.date,
+                    d.uncertain,
+                    100.0 * d.uncertain as f64 / d.samples.max(1) as f64
+                )
+            })
+            .collect();
+        out.push(format!(
+            "warning: {level}: {total} samples flagged uncertain (bit 12: calibration sigma > {:.0} pT) on {} day(s): {}",
+            threshold_nt * 1e3,
+            v.len(),
+            per_day.join(", ")
+        ));
+        for d in v.iter().filter(|d| d.whole_roi_pass) {
+            out.push(format!(
+                "warning: {level} {}: the final table is uncertain over a whole ROI pass; the day is written, flagged (bit 12), not final quality there",
+                d.date
+            ));
+        }
+    }
+    out
 }
 
 /// One line per kind of input warning (rule and variable): a kind met in one file

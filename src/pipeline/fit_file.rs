@@ -183,6 +183,9 @@ pub struct Fit {
     pub breaks: Vec<i64>,
     pub edges: Edges,
     pub jumps: Vec<JumpFile>,
+    /// [`BlockFit::sigma_spans`].
+    #[serde(default)]
+    pub sigma_spans: Vec<(i64, i64)>,
     pub eclipses: Vec<EclipseFile>,
     pub tau_s: [Exact; 2],
     pub coupling: [Exact; 2],
@@ -229,6 +232,7 @@ impl Fit {
             breaks,
             edges,
             jumps,
+            sigma_spans,
             eclipses,
             tau_s,
             coupling,
@@ -269,6 +273,7 @@ impl Fit {
                     }
                 })
                 .collect(),
+            sigma_spans: sigma_spans.clone(),
             eclipses: eclipses
                 .iter()
                 .map(|e| {
@@ -336,6 +341,7 @@ impl Fit {
                     t_hi: j.t_hi,
                 })
                 .collect(),
+            sigma_spans: self.sigma_spans.clone(),
             eclipses: self
                 .eclipses
                 .iter()
@@ -511,6 +517,7 @@ mod tests {
                 t_lo: start + 39_000 * S,
                 t_hi: start + 41_234 * S,
             }],
+            sigma_spans: vec![(start + 39_000 * S, start + 41_234 * S)],
             eclipses: vec![ModelEclipse {
                 shadow: Eclipse {
                     start: start + 50_000 * S,

@@ -43,6 +43,11 @@ pub struct DayProduct {
     pub read: usize,
     pub dropped_outside: usize,
     pub flags: crate::calibrate::FlagCounts,
+    /// A whole ROI pass of the day (at least an hour of it) has every sample with data
+    /// flagged uncertain (bit 12): the day is written, but its calibration there is not
+    /// final quality.
+    #[serde(default)]
+    pub uncertain_roi_pass: bool,
     /// What only the whole span shows (files that disagree at a day boundary).
     pub warnings: Vec<crate::l1::L1Warning>,
     pub record: Record,
@@ -61,6 +66,7 @@ impl DayProduct {
             read: 0,
             dropped_outside: 0,
             flags: Default::default(),
+            uncertain_roi_pass: false,
             warnings: vec![],
             record,
         }
@@ -412,6 +418,7 @@ pub fn day_products(
     .collect();
     let mode = mode_of(&span.epoch);
     let state_epoch = span.state_epoch[s0..s1].to_vec();
+    let roi = roi_of(&span.epoch, &state_epoch, &pos.r_gse, cfg.orbit.roi_min_re);
     let rdelta = {
         let mut d: Vec<i64> = state_epoch.windows(2).map(|w| w[1] - w[0]).collect();
         d.sort_unstable();
@@ -441,6 +448,8 @@ pub fn day_products(
         let samples = span.epoch.len();
         let flagged = f.flags.iter().filter(|&&x| x != 0).count();
         let flags = f.counts;
+        let uncertain_roi_pass =
+            flags.uncertain > 0 && roi_pass_uncertain(&span.epoch, &f.flags, &roi);
         // The last level takes the shared arrays, the others a copy.
         let base = if j + 1 == n_todo {
             shared.take().unwrap_or_default()
@@ -481,6 +490,7 @@ pub fn day_products(
             read: span.own_samples,
             dropped_outside: span.dropped_outside,
             flags,
+            uncertain_roi_pass,
             warnings: span
                 .warnings
                 .iter()
@@ -491,6 +501,44 @@ pub fn day_products(
         });
     }
     Ok(result)
+}
+
+/// Per sample, whether it lies in the ROI (r ≥ `roi_min_re`, from the last ephemeris
+/// record at or before it; |r| in km is the positions' last column).
+fn roi_of(epoch: &[i64], state_epoch: &[i64], r: &[[f32; 4]], roi_min_re: f64) -> Vec<bool> {
+    epoch
+        .iter()
+        .map(|&t| {
+            let k = state_epoch.partition_point(|&x| x <= t).saturating_sub(1);
+            r.get(k)
+                .is_some_and(|p| f64::from(p[3]) / crate::orbit::EARTH_RADIUS_KM >= roi_min_re)
+        })
+        .collect()
+}
+
+/// Whether an ROI pass of the day (a run of ROI samples at least an hour long within
+/// the day) has every sample that holds data flagged uncertain, and some do.
+fn roi_pass_uncertain(epoch: &[i64], flags: &[u32], roi: &[bool]) -> bool {
+    const MIN_PASS_NS: i64 = 3_600_000_000_000;
+    let whole = |r: (i64, i64, bool, bool)| r.2 && r.3 && r.1 - r.0 >= MIN_PASS_NS;
+    // (start, end, every data sample uncertain, any is) of the current ROI run.
+    let mut run: Option<(i64, i64, bool, bool)> = None;
+    for ((&t, &f), &inside) in epoch.iter().zip(flags).zip(roi) {
+        if inside {
+            let r = run.get_or_insert((t, t, true, false));
+            r.1 = t;
+            if f & calibrate::flag::FILL == 0 {
+                let unc = f & calibrate::flag::UNCERTAIN != 0;
+                r.2 &= unc;
+                r.3 |= unc;
+            }
+        } else if let Some(r) = run.take() {
+            if whole(r) {
+                return true;
+            }
+        }
+    }
+    run.is_some_and(whole)
 }
 
 /// Build the product of one level from its data, attach its provenance and write

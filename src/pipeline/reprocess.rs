@@ -79,6 +79,42 @@ pub struct InstrumentReport {
     pub inputs: super::screen::InputCheck,
     /// Per product level, where every L1 sample went.
     pub accounting: Vec<super::screen::SampleAccounting>,
+    /// Days written with samples flagged uncertain (bit 12), per level.
+    #[serde(default)]
+    pub uncertain_days: Vec<UncertainDay>,
+}
+
+/// A day written with samples whose calibration σ is above `calibrate.sigma_flag_nt`.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct UncertainDay {
+    pub level: String,
+    pub date: NaiveDate,
+    pub samples: usize,
+    pub uncertain: usize,
+    /// `calibrate.sigma_flag_nt` of the run.
+    pub threshold_nt: f64,
+    /// Every sample of a whole ROI pass (≥ 1 h of it in the day) is uncertain.
+    pub whole_roi_pass: bool,
+}
+
+impl UncertainDay {
+    pub(crate) fn of(
+        level: &str,
+        v: &[super::products_day::DayProduct],
+        threshold_nt: f64,
+    ) -> Vec<UncertainDay> {
+        v.iter()
+            .filter(|p| !p.skipped && p.flags.uncertain > 0)
+            .map(|p| UncertainDay {
+                level: level.to_string(),
+                date: p.date,
+                samples: p.samples,
+                uncertain: p.flags.uncertain,
+                threshold_nt,
+                whole_roi_pass: p.uncertain_roi_pass,
+            })
+            .collect()
+    }
 }
 
 impl InstrumentReport {
@@ -489,6 +525,11 @@ pub fn reprocess_with(
                     lj.level.as_str(),
                     &input,
                     v,
+                ));
+                r.uncertain_days.extend(UncertainDay::of(
+                    lj.level.as_str(),
+                    v,
+                    cfg.calibrate.sigma_flag_nt,
                 ));
             }
             Ok(())

@@ -266,6 +266,7 @@ impl SampleAccounting {
             ("no_calibration", flags.no_calibration),
             ("no_spin_phase", flags.no_spin_phase),
             ("no_attitude", flags.no_attitude),
+            ("uncertain_calibration", flags.uncertain),
         ] {
             a.flagged.insert(k.into(), v);
         }

@@ -7,7 +7,6 @@
 //! o(t) over the row's two segments.
 
 use super::Config;
-use crate::tempmodel::Jump;
 use crate::table::compress::{self, CompressError, Knot, Pin};
 use crate::table::sigma::{self, SigmaError, SigmaRows};
 
@@ -35,11 +34,12 @@ impl CompressedBlock {
 }
 
 /// What the σ of a block's rows is made from: the fit's points with the model's σ at
-/// each, its jumps (their time spans) and the block's own span [start, end).
+/// each, the spans where σ steps (open jump times, unverified orbits) and the block's
+/// own span [start, end).
 pub(crate) struct ModelSigma<'a> {
     pub pt: &'a [i64],
     pub sigma: [&'a [f64]; 2],
-    pub jumps: &'a [Jump],
+    pub spans: &'a [(i64, i64)],
     pub span: (i64, i64),
 }
 
@@ -115,14 +115,13 @@ pub(crate) fn compress_with_sigma(
     let dev: Vec<[f64; 2]> = (0..t.len())
         .map(|i| [tab[i][0] - o[0][i], tab[i][1] - o[1][i]])
         .collect();
-    // σ steps where a jump's time span holds points (a perigee's lies in high range).
-    let min_span = (cfg.tempmodel.sigma.jump_span_min_s * 1e9) as i64;
+    // σ steps at the edges of the spans that hold points (a perigee's jump span lies
+    // in high range).
     let sbreaks: Vec<i64> = f
-        .jumps
+        .spans
         .iter()
-        .filter(|j| j.t_hi - j.t_lo >= min_span)
-        .filter(|j| t.partition_point(|&x| x < j.t_lo) < t.partition_point(|&x| x < j.t_hi))
-        .flat_map(|j| [j.t_lo, j.t_hi])
+        .filter(|j| t.partition_point(|&x| x < j.0) < t.partition_point(|&x| x < j.1))
+        .flat_map(|j| [j.0, j.1])
         .filter(|&x| x > f.span.0 && x < f.span.1)
         .collect();
     // The envelope's limit holds on the total σ: the block's rms deviation stands in

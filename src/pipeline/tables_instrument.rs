@@ -1029,6 +1029,7 @@ fn store_block(
                 f.coupling_sigma[1]
             ),
         ),
+        (SIGMA_KEY.into(), sigma_text(cfg, &p.rows)),
     ];
     header.extend(key);
     let mut rows = p.rows.clone();
@@ -1254,10 +1255,46 @@ pub(crate) struct BlockFit {
     /// o(t) at the edges, and the forced breaks there.
     pub(crate) edges: FitEdges,
     pub(crate) jumps: Vec<Jump>,
+    /// Where σ steps: the time spans of jumps the data leave open (at least
+    /// `sigma.jump_span_min_s`) and the unverified orbits.
+    pub(crate) sigma_spans: Vec<(i64, i64)>,
     pub(crate) eclipses: Vec<tempmodel::ModelEclipse>,
     pub(crate) tau_s: [f64; 2],
     pub(crate) coupling: [f64; 2],
     pub(crate) coupling_sigma: [f64; 2],
+}
+
+/// The header key stating what O1_sigma, O2_sigma hold.
+pub(crate) const SIGMA_KEY: &str = "sigma";
+
+/// The `sigma` line of a final block's header: what the columns hold, the model's
+/// terms, the bound of the stored σ and the block's largest σ per axis.
+fn sigma_text(cfg: &Config, rows: &[CalRow]) -> String {
+    let (m, b) = (&cfg.tempmodel.sigma, &cfg.compress.sigma);
+    let max = |a: usize| {
+        rows.iter()
+            .filter_map(|r| r.sigma.map(|s| s[a]))
+            .fold(0.0f64, f64::max)
+    };
+    format!(
+        "1-sigma of O1 O2 in nT, linear between rows like O; model: the fit's covariance x {} \
+         (scaled by the residual scatter), windows' spread x {}, local misfit of the good \
+         intervals (+-{} s), whole jumps inside their open time spans (>= {} s), coupling \
+         sigma_kappa*|B_z| x {}; stored: an envelope >= the model's sigma and <= \
+         (1 + {})*sigma + {} nT or {} nT, plus {} x the rms of the table's deviation from \
+         the model over each row's two segments, in quadrature; max {:.4} {:.4} nT",
+        m.stat_scale,
+        m.window_spread,
+        m.misfit_half_s,
+        m.jump_span_min_s,
+        m.coupling_scale,
+        b.rel,
+        b.abs_nt,
+        b.free_nt,
+        b.dev_scale,
+        max(0),
+        max(1)
+    )
 }
 
 /// The `method` line of a final block's header, from the parameters it was made with.
@@ -1278,13 +1315,17 @@ fn method_text(cfg: &Config) -> String {
          ({} temperature and {} cooling-rate drive terms; eclipses from the ephemeris, cut \
          at the dT_S/dt stretches){hinges}{coupling}, on {}-orbit \
          windows, jumps normalised (in-orbit ones placed to a spin), mapped through \
-         T_S(t), compressed to connected linear segments; one block of {} UTC days (from \
+         T_S(t), compressed to connected linear segments within {} nT, widened where the \
+         model's own sigma is large (by {}*sigma in quadrature, at most {}x); one block of {} UTC days (from \
          {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, \
          pinned to the mean of both fits at the edges it shares",
         tm.a_bin_width,
         tm.response_terms,
         tm.response_rate_terms,
         tm.block_orbits,
+        cfg.compress.tolerance_nt,
+        cfg.compress.sigma.widen,
+        1.0 + cfg.compress.sigma.widen_max,
         cfg.tables.block_days,
         context_orbits(cfg)
     )
@@ -1378,6 +1419,16 @@ fn fit_block(
             at_end: [e1[2], e2[2]],
         },
         jumps: model.jumps.clone(),
+        sigma_spans: {
+            let min_span = (cfg.tempmodel.sigma.jump_span_min_s * 1e9) as i64;
+            model
+                .jumps
+                .iter()
+                .filter(|j| j.t_hi - j.t_lo >= min_span)
+                .map(|j| (j.t_lo, j.t_hi))
+                .chain(model.unverified.iter().copied())
+                .collect()
+        },
         eclipses: model.eclipses.clone(),
         tau_s: model.tau_s,
         coupling: model.coupling,
@@ -1497,7 +1548,7 @@ pub(crate) fn compress_block(
     let ms = super::table_sigma::ModelSigma {
         pt: &f.pt,
         sigma: [&f.sigma[0], &f.sigma[1]],
-        jumps: &f.jumps,
+        spans: &f.sigma_spans,
         span: (f.span.start, f.span.end),
     };
     let sr = super::table_sigma::compress_with_sigma(&ms, &t, [&o1, &o2], &breaks, &pins, cfg)
@@ -2135,6 +2186,7 @@ mod tests {
                 at_end: o(end),
             },
             jumps: vec![],
+            sigma_spans: vec![],
             eclipses: vec![],
             tau_s: [f64::NAN; 2],
             coupling: [0.0; 2],

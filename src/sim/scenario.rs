@@ -203,7 +203,10 @@ mod tests {
             (111 * h + h / 2, 120 * h)
         );
         // The first eclipse of the run is the one at 10 h.
-        assert_eq!((a[2].start_tt2000, a[2].end_tt2000), (13 * h - 3 * h / 10, 16 * h));
+        assert_eq!(
+            (a[2].start_tt2000, a[2].end_tt2000),
+            (13 * h - 3 * h / 10, 16 * h)
+        );
         // Eclipse 2 of the run (index 2) lies inside its storm.
         assert_eq!((a[3].start_tt2000, a[3].end_tt2000), (105 * h, 110 * h));
         assert!(Scenario::named("none", 5).unwrap().is_none());

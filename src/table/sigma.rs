@@ -17,8 +17,8 @@
 //! Repeated until nothing changes. The stored σ is then within the bound of the
 //! target at every point, and at or above it.
 
-pub use super::compress::SigmaBound;
 use super::compress::Knot;
+pub use super::compress::SigmaBound;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SigmaError {

@@ -142,7 +142,11 @@ impl TempModel {
         }
         // Both sides of every jump, of its time span (where σ steps) and of every
         // forced break, every kink of the eclipses.
-        let spans = self.jumps.iter().flat_map(|j| [j.t_lo, j.t_hi]);
+        let spans = self
+            .jumps
+            .iter()
+            .flat_map(|j| [j.t_lo, j.t_hi])
+            .chain(self.unverified.iter().flat_map(|u| [u.0, u.1]));
         for t in self
             .jumps
             .iter()

@@ -94,6 +94,9 @@ pub struct TempModelConfig {
     /// Terms of the eclipse drive, s·((T_S − T_ref)/10 °C)^p for p < this (default 3;
     /// 0: no eclipse response, at most 4).
     pub response_terms: usize,
+    /// Where the fit's own σ exceeds this anywhere, nT, the fit is tried again with one
+    /// temperature term of the drive ([`fit_auto`]; default 0.1, 0: never).
+    pub response_fallback_nt: f64,
     /// Eclipse drive terms in the cooling rate, s·(−dT_S/dt / 10⁻³ °C/s)·((T_S −
     /// T_ref)/10 °C)^q for q < this (default 2, at most 2).
     pub response_rate_terms: usize,
@@ -163,6 +166,7 @@ impl Default for TempModelConfig {
             a_bin_width: 1.0,
             a_penalty: 1.0,
             response_terms: 3,
+            response_fallback_nt: 0.1,
             response_rate_terms: 2,
             response_tau_min_s: 600.0,
             response_tau_max_s: 14_400.0,
@@ -233,6 +237,7 @@ impl TempModelConfig {
             self.edge_step_min_nt,
             self.edge_step_nsigma,
             self.eclipse_match_s,
+            self.response_fallback_nt,
         ];
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return bad(
@@ -421,6 +426,9 @@ pub struct TempModel {
     /// Per axis, the usable intervals' excess of squared residual over σ², by time
     /// ([`sigma`]).
     pub misfit: [Vec<sigma::MisfitPoint>; 2],
+    /// Orbits whose level no jump test could check ([`sigma`]): σ is at least
+    /// `sigma.unverified_nt` there.
+    pub unverified: Vec<(i64, i64)>,
 }
 
 const DAY_NS: f64 = 86_400e9;
@@ -583,11 +591,51 @@ pub fn dtheta_correction_deg(coupling: [f64; 2], g: [f64; 2]) -> [f64; 2] {
     [f(coupling[0], g[0]), f(coupling[1], g[1])]
 }
 
-/// The chain's fit: [`fit_with`], then, with [`TempModelConfig::residual_steps`], once
+/// The chain's fit ([`fit_auto_once`]), falling back on the eclipse drive's constant
+/// term alone where the full drive is not constrained: if the fit's own σ (the
+/// covariance term) exceeds [`TempModelConfig::response_fallback_nt`] anywhere, the
+/// higher powers of (T_S − T_ref) extrapolate an eclipse that the data do not cover
+/// (the coldest of the window, say, under wave activity). The fit with one temperature
+/// term, whose response all the window's eclipses share, is then taken if its own
+/// largest σ is smaller (docs/temperature-model.md §12.4).
+pub fn fit_auto(
+    samples: &[OffsetSample],
+    hk_t: &[i64],
+    hk_temp: &[f32],
+    orbits: &[Orbit],
+    inputs: &FitInputs,
+    cfg: &TempModelConfig,
+) -> Result<TempModel, TempModelError> {
+    let m = fit_auto_once(samples, hk_t, hk_temp, orbits, inputs, cfg)?;
+    if cfg.response_terms <= 1 || cfg.response_fallback_nt <= 0.0 {
+        return Ok(m);
+    }
+    let worst = m.max_stat_sigma();
+    if worst <= cfg.response_fallback_nt {
+        return Ok(m);
+    }
+    let simple = TempModelConfig {
+        response_terms: 1,
+        ..cfg.clone()
+    };
+    match fit_auto_once(samples, hk_t, hk_temp, orbits, inputs, &simple) {
+        Ok(s) if s.max_stat_sigma() < worst => {
+            tracing::info!(
+                full_nt = worst,
+                simple_nt = s.max_stat_sigma(),
+                "eclipse response not constrained: one temperature term"
+            );
+            Ok(s)
+        }
+        _ => Ok(m),
+    }
+}
+
+/// One fit: [`fit_with`], then, with [`TempModelConfig::residual_steps`], once
 /// more with the candidates that the residuals' steps add (those not already within
 /// the placement window of a given candidate or a placed jump, nor within an hour of
 /// a found jump or an orbit boundary).
-pub fn fit_auto(
+pub fn fit_auto_once(
     samples: &[OffsetSample],
     hk_t: &[i64],
     hk_temp: &[f32],
@@ -1329,6 +1377,18 @@ pub fn fit_with(
         lagged,
         grid: grid::NodeGrid::default(),
         misfit: [Vec::new(), Vec::new()],
+        unverified: {
+            let ot: Vec<(i64, i64)> = orbits
+                .iter()
+                .map(|o| (o.start_tt2000_ns, o.end_tt2000_ns))
+                .collect();
+            let times = [0, 1].map(|a| all[a].iter().map(|o| o.0).collect::<Vec<i64>>());
+            sigma::unverified_orbits(
+                &ot,
+                [&times[0], &times[1]],
+                cfg.sigma.unverified_min_intervals,
+            )
+        },
     };
     model.grid = model.build_grid();
     let obs: [Vec<sigma::ObsPoint>; 2] = [0, 1].map(|a| {

@@ -47,6 +47,12 @@ pub struct SigmaConfig {
     /// 3600: MMS offsets jump near perigee, inside the high range, where the final
     /// table's low-range rows do not reach).
     pub perigee_jump_s: f64,
+    /// An orbit with fewer than `unverified_min_intervals` usable intervals (default
+    /// 3) cannot show a jump at its perigees: its level is unverified and σ there is
+    /// at least `unverified_nt` (default 0.1 nT, the mission's perigee jumps being
+    /// 0.1–0.2 nT).
+    pub unverified_min_intervals: usize,
+    pub unverified_nt: f64,
 }
 
 impl Default for SigmaConfig {
@@ -59,6 +65,8 @@ impl Default for SigmaConfig {
             jump_span: true,
             jump_span_min_s: 600.0,
             perigee_jump_s: 3600.0,
+            unverified_min_intervals: 3,
+            unverified_nt: 0.1,
         }
     }
 }
@@ -73,11 +81,12 @@ impl SigmaConfig {
             self.misfit_half_s,
             self.jump_span_min_s,
             self.perigee_jump_s,
+            self.unverified_nt,
         ]
         .into_iter()
         .all(ok)
         {
-            return Err("sigma: stat_scale, coupling_scale, window_spread, misfit_half_s, jump_span_min_s, perigee_jump_s must be finite and ≥ 0".into());
+            return Err("sigma: stat_scale, coupling_scale, window_spread, misfit_half_s, jump_span_min_s, perigee_jump_s, unverified_nt must be finite and ≥ 0".into());
         }
         Ok(())
     }
@@ -182,6 +191,8 @@ pub struct SigmaTerms {
     pub jump: f64,
     /// The coupling's σ times the local mean B_z (o(t) is the offset less κ·B_z).
     pub coupling: f64,
+    /// An orbit whose level no jump test could check (too few usable intervals).
+    pub unverified: f64,
 }
 
 impl SigmaTerms {
@@ -190,9 +201,31 @@ impl SigmaTerms {
             + self.spread * self.spread
             + self.misfit * self.misfit
             + self.jump * self.jump
-            + self.coupling * self.coupling)
+            + self.coupling * self.coupling
+            + self.unverified * self.unverified)
             .sqrt()
     }
+}
+
+/// The orbits (as [start, end)) with fewer than `min_n` usable intervals on an axis,
+/// `obs` being each axis's sorted interval times. Only where the model has a
+/// neighbouring orbit: a lone orbit has no perigee jump to miss.
+pub(crate) fn unverified_orbits(
+    orbits: &[(i64, i64)],
+    obs: [&[i64]; 2],
+    min_n: usize,
+) -> Vec<(i64, i64)> {
+    if orbits.len() < 2 {
+        return Vec::new();
+    }
+    orbits
+        .iter()
+        .copied()
+        .filter(|&(a, b)| {
+            obs.iter()
+                .any(|t| t.partition_point(|&x| x < b) - t.partition_point(|&x| x < a) < min_n)
+        })
+        .collect()
 }
 
 /// One usable interval as the local misfit takes it: its time, residual and σ.
@@ -253,6 +286,16 @@ fn local_misfit(pts: &[(f64, MisfitPoint)]) -> f64 {
 }
 
 impl TempModel {
+    /// The largest covariance term of σ at the grid's nodes, either axis, nT.
+    pub fn max_stat_sigma(&self) -> f64 {
+        self.sigma_terms(&self.grid.t)
+            .iter()
+            .flatten()
+            .flat_map(|v| [v[0].stat, v[1].stat])
+            .filter(|x| x.is_finite())
+            .fold(0.0, f64::max)
+    }
+
     /// σ of o1, o2 at the grid's nodes (module text).
     pub(crate) fn node_sigma(&self) -> [Vec<f64>; 2] {
         let terms = self.sigma_terms(&self.grid.t);
@@ -331,6 +374,11 @@ impl TempModel {
                         .map(|j| j.d[axis].abs())
                         .filter(|d| d.is_finite())
                         .fold(0.0, f64::max);
+                }
+            }
+            if self.unverified.iter().any(|&(a, b)| x >= a && x < b) {
+                for term in &mut v {
+                    term.unverified = cfg.unverified_nt;
                 }
             }
             out.push(Some(v));
