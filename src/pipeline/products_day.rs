@@ -639,3 +639,41 @@ pub fn calibrate_input(s: &L1Span) -> CalibrateInput<'_> {
         sensor1_azimuth_deg: s.sensor1_azimuth_deg,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{roi_of, roi_pass_uncertain};
+    use crate::calibrate::flag::{FILL, UNCERTAIN};
+
+    const MIN: i64 = 60_000_000_000;
+
+    #[test]
+    fn a_whole_roi_pass_uncertain_is_seen_and_a_partial_one_is_not() {
+        // 3 h at one sample a minute; the ROI from 0:30 to 2:30 (r = 12 R_E there).
+        let t: Vec<i64> = (0..180).map(|i| i * MIN).collect();
+        let state: Vec<i64> = (0..=6).map(|i| i * 30 * MIN).collect();
+        let r_km = |re: f32| [0.0, 0.0, 0.0, re * crate::orbit::EARTH_RADIUS_KM as f32];
+        let r: Vec<[f32; 4]> = [5.0, 12.0, 12.0, 12.0, 12.0, 5.0, 5.0].map(r_km).to_vec();
+        let roi = roi_of(&t, &state, &r, 9.0);
+        assert_eq!(roi.iter().filter(|&&x| x).count(), 120);
+        let mut f = vec![0u32; t.len()];
+        // Uncertain over the whole pass, one sample of it fill: seen.
+        for (k, x) in f.iter_mut().enumerate() {
+            if roi[k] {
+                *x = UNCERTAIN;
+            }
+        }
+        f[60] = FILL;
+        assert!(roi_pass_uncertain(&t, &f, &roi));
+        // One certain sample in the pass: not.
+        f[100] = 0;
+        assert!(!roi_pass_uncertain(&t, &f, &roi));
+        // All fill: no data, not uncertain.
+        let fill: Vec<u32> = roi.iter().map(|&x| if x { FILL } else { 0 }).collect();
+        assert!(!roi_pass_uncertain(&t, &fill, &roi));
+        // A pass shorter than an hour inside the day: not a whole pass.
+        let short: Vec<bool> = (0..180).map(|k| (30..80).contains(&k)).collect();
+        let unc = vec![UNCERTAIN; t.len()];
+        assert!(!roi_pass_uncertain(&t, &unc, &short));
+    }
+}
