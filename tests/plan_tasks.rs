@@ -57,7 +57,15 @@ fn run_all(cwd: &Path, plan_path: &Path) -> serde_json::Value {
     let tasks = plan["tasks"].as_array().unwrap();
     let p = plan_path.to_str().unwrap();
     let mut report = serde_json::Value::Null;
-    for st in ["offsets", "fits", "tables", "products", "merge"] {
+    for st in [
+        "offsets",
+        "fits",
+        "tables",
+        "products",
+        "merge",
+        "reconcile",
+        "fold",
+    ] {
         let n = tasks.iter().filter(|x| x["stage"] == st).count();
         for i in 0..n {
             let i = i.to_string();
@@ -68,7 +76,7 @@ fn run_all(cwd: &Path, plan_path: &Path) -> serde_json::Value {
                 ],
             );
             assert!(ok, "task {st} {i}: {so}\n{se}");
-            if st == "merge" {
+            if st == "fold" {
                 report = serde_json::from_str(&so).unwrap();
             }
         }
@@ -152,16 +160,19 @@ fn tasks_one_at_a_time_equal_reprocess() {
     let tasks = plan["tasks"].as_array().unwrap();
     let count = |s: &str| tasks.iter().filter(|x| x["stage"] == s).count();
     // 8 orbits in blocks of 3; 9 days (2016-07-01 to 09) in the 5 table blocks of 2
-    // days from 2016-06-30, fitted 2 a task; in products blocks of 4.
+    // days from 2016-06-30, fitted 2 a task; in products blocks of 4; a merge task
+    // per stage, a reconcile task for mms1/afg and mms1/fgm, the fold.
     assert_eq!(
         (
             count("offsets"),
             count("fits"),
             count("tables"),
             count("products"),
-            count("merge")
+            count("merge"),
+            count("reconcile"),
+            count("fold")
         ),
-        (3, 3, 5, 3, 1),
+        (3, 3, 5, 3, 4, 2, 1),
         "{so}"
     );
     let report = run_all(&t, &plan_path);

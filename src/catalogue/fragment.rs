@@ -81,7 +81,7 @@ pub fn entries_of(out: &Path, files: &[PathBuf]) -> Result<Vec<FragmentEntry>, C
 
 /// Back to the catalogue's entry; `None` if the file is no longer the one the
 /// fragment describes (another size or mtime): it is then read again.
-fn to_entry(out: &Path, f: &FragmentEntry) -> Result<Option<Entry>, CatalogueError> {
+pub(super) fn to_entry(out: &Path, f: &FragmentEntry) -> Result<Option<Entry>, CatalogueError> {
     let abs = out.join(&f.path);
     let meta = std::fs::metadata(&abs).map_err(|e| IoError::io(&abs, e))?;
     if meta.len() != f.size || mtime_ns(&meta) != f.mtime_ns {

@@ -134,6 +134,33 @@ impl Known {
         }
     }
 
+    /// The screenings of `<out>/catalogue.sqlite` alone (what a plan needs), without
+    /// changing it; empty where there is none or it cannot be read.
+    pub fn screenings(out: &Path) -> Known {
+        let path = out.join(super::FILE_NAME);
+        if !path.is_file() {
+            return Known::default();
+        }
+        match Catalogue::open_read_only(&path).and_then(|c| c.screened_rows()) {
+            Ok(l1) => Known {
+                l1,
+                ..Known::default()
+            },
+            Err(e) => {
+                tracing::warn!("{e}: every L1 file is screened again");
+                Known::default()
+            }
+        }
+    }
+
+    /// Take `rows` as screenings too (a cluster run's screening tasks'), over
+    /// older rows of the same paths.
+    pub fn add_screened(&mut self, rows: impl IntoIterator<Item = Screened>) {
+        for r in rows {
+            self.l1.insert(r.path.clone(), r);
+        }
+    }
+
     /// The record text of the product at `path` (under the output root `out`),
     /// where fgmcal wrote it and its size and mtime are still those registered.
     pub fn record(&self, out: &Path, path: &Path) -> Option<&str> {
@@ -209,6 +236,26 @@ impl Catalogue {
             },
         )
         .map_err(sql)?;
+        drop(c);
+        k.l1 = self.screened_rows()?;
+        Ok(k)
+    }
+
+    /// Every screening row this build can parse, by path.
+    fn screened_rows(&self) -> Result<HashMap<String, Screened>, CatalogueError> {
+        let c = self.lock();
+        let sql = |e| self.sql(e);
+        let has: i64 = c
+            .query_row(
+                "SELECT COUNT(*) FROM sqlite_master WHERE type='table' AND name='l1_screened'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(sql)?;
+        let mut l1 = HashMap::new();
+        if has == 0 {
+            return Ok(l1);
+        }
         let screened: Vec<(String, String, String, String, i64, String)> = all_rows(
             &c,
             "SELECT path, stamp, software, sha256, size, outcome FROM l1_screened",
@@ -235,10 +282,10 @@ impl Catalogue {
                     size: size.max(0) as u64,
                     outcome,
                 };
-                k.l1.insert(path, s);
+                l1.insert(path, s);
             }
         }
-        Ok(k)
+        Ok(l1)
     }
 
     /// Keep `instrument`'s orbit plan (replacing its last).

@@ -11,6 +11,7 @@ mod known;
 pub mod layout;
 mod scan;
 mod session;
+pub mod shard;
 pub mod stale;
 
 pub use known::{BlockMemo, Known, Screened};

@@ -1,12 +1,32 @@
 //! `fgmcal plan`: the task graph of a reprocessing (docs/cluster.md).
 
-use fgmcal::pipeline::graph::{make_plan, Plan, PlanOptions, STAGES};
+use fgmcal::pipeline::graph::screening::{self, BatchFile};
+use fgmcal::pipeline::graph::{make_plan, Plan, PlanOptions, Stage};
 use std::path::{Path, PathBuf};
+
+/// Where the L1 files no screening covers yet are screened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ScreenMode {
+    /// Here, when they are at most 2 GB; else as Slurm array tasks (`slurm submit`)
+    /// or refused (`plan`).
+    Auto,
+    /// Here, whatever their size.
+    Local,
+    /// As Slurm array tasks (`slurm submit`); `plan` refuses to screen any.
+    Tasks,
+}
+
+/// Unscreened L1 that `auto` still screens in the planning process, bytes (about
+/// 40 CPU-s at the measured screening rate, docs/cluster.md).
+pub(crate) const LOCAL_SCREEN_MAX_BYTES: u64 = 2_000_000_000;
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
     spec: crate::cli::RunSpec,
+    /// Where L1 files that no screening covers are screened.
+    #[arg(long, value_enum, default_value = "auto")]
+    screen: ScreenMode,
     /// Write the plan here (default: <out>/slurm/<run-id>/plan.json).
     #[arg(long, value_name = "FILE")]
     write: Option<PathBuf>,
@@ -15,10 +35,33 @@ pub struct Args {
     json: bool,
 }
 
-/// Make the plan of `spec` (exit status on error).
-pub(crate) fn plan_of(spec: &crate::cli::RunSpec) -> Result<Plan, i32> {
+/// The L1 files of `spec` that neither the catalogue nor a screening task covers.
+pub(crate) fn unscreened(
+    spec: &crate::cli::RunSpec,
+    archive: &fgmcal::l1::Archive,
+) -> Vec<BatchFile> {
+    let select = |sc, inst| spec.select.matches(sc, inst);
+    let known = screening::known(&spec.out);
+    screening::unscreened(archive, &select, &known)
+}
+
+/// Make the plan of `spec` (exit status on error), screening here what no
+/// screening covers (`fgmcal plan` refuses where `mode` says so).
+pub(crate) fn plan_of(spec: &crate::cli::RunSpec, mode: ScreenMode) -> Result<Plan, i32> {
     let cfg = spec.config()?;
     let archive = crate::cli::scan_archive(&spec.l1)?;
+    if mode != ScreenMode::Local {
+        let left = unscreened(spec, &archive);
+        let bytes: u64 = left.iter().map(|f| f.size).sum();
+        if !left.is_empty() && (mode == ScreenMode::Tasks || bytes > LOCAL_SCREEN_MAX_BYTES) {
+            eprintln!(
+                "error: {} L1 file(s) ({:.1} GB) have not been screened: `fgmcal slurm submit` screens them as array tasks first; or plan with --screen local to screen them here",
+                left.len(),
+                bytes as f64 * 1e-9
+            );
+            return Err(2);
+        }
+    }
     let select = |sc, inst| spec.select.matches(sc, inst);
     let opts = PlanOptions {
         select: &select,
@@ -39,7 +82,7 @@ pub(crate) fn write_plan(plan: &Plan, path: &Path) -> Result<(), i32> {
         eprintln!("error: {}: {e}", path.display());
         2
     };
-    let text = serde_json::to_vec_pretty(plan).map_err(|e| fail(&e))?;
+    let text = serde_json::to_vec(plan).map_err(|e| fail(&e))?;
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).map_err(|e| fail(&e))?;
     }
@@ -48,7 +91,7 @@ pub(crate) fn write_plan(plan: &Plan, path: &Path) -> Result<(), i32> {
 
 pub(crate) fn summary(plan: &Plan) -> String {
     let mut s = format!("plan {} ({} task(s)):", plan.run_id, plan.tasks.len());
-    for st in STAGES {
+    for st in Stage::ALL {
         s.push_str(&format!(" {st} {}", plan.stage(st).len()));
     }
     for ip in &plan.instruments {
@@ -68,7 +111,8 @@ pub(crate) fn summary(plan: &Plan) -> String {
 }
 
 pub fn run(a: Args) -> i32 {
-    let plan = match plan_of(&a.spec) {
+    let t0 = std::time::Instant::now();
+    let plan = match plan_of(&a.spec, a.screen) {
         Ok(p) => p,
         Err(rc) => return rc,
     };
@@ -85,7 +129,11 @@ pub fn run(a: Args) -> i32 {
         }
     } else {
         println!("{}", summary(&plan));
-        println!("written to {}", path.display());
+        println!(
+            "written to {} in {:.1} s",
+            path.display(),
+            t0.elapsed().as_secs_f64()
+        );
     }
     0
 }

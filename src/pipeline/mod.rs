@@ -102,9 +102,9 @@ pub struct Config {
     pub plan: PlanConfig,
 }
 
-/// Block sizes of the task graph (docs/cluster.md). The orbits of an offsets block,
-/// the table blocks of a fits task and the days of a products block are independent
-/// of each other, so any sizes give the same files.
+/// Block sizes of the task graph and its cost model (docs/cluster.md). The orbits
+/// of an offsets block, the table blocks of a fits task and the days of a products
+/// block are independent of each other, so any sizes give the same files.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PlanConfig {
@@ -115,6 +115,11 @@ pub struct PlanConfig {
     pub fits_task_blocks: usize,
     /// UTC days per products task.
     pub products_block_days: usize,
+    /// Most fragments one merge task folds into its shard.
+    pub merge_task_fragments: usize,
+    /// L1 files per screening task (`fgmcal slurm submit --screen tasks`).
+    pub screen_task_files: usize,
+    pub cost: CostConfig,
 }
 
 impl Default for PlanConfig {
@@ -123,6 +128,73 @@ impl Default for PlanConfig {
             offsets_block_orbits: 4,
             fits_task_blocks: 1,
             products_block_days: 4,
+            merge_task_fragments: 256,
+            screen_task_files: 64,
+            cost: CostConfig::default(),
+        }
+    }
+}
+
+/// What a task costs, for the `--time` and `--mem` of the Slurm scripts: measured
+/// per unit (docs/cluster.md says by which command), times a margin.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CostConfig {
+    /// CPU-seconds any task takes besides its work (start, plan, fragment).
+    pub task_s: f64,
+    /// CPU-µs per L1 vector of an offsets task.
+    pub offsets_us_per_vector: f64,
+    /// CPU-µs per L1 vector of a products task: reading and calibrating, once.
+    pub products_us_per_vector: f64,
+    /// CPU-µs per vector of writing one product file (per level) in NetCDF-4, CDF, HDF5.
+    pub nc_us_per_vector: f64,
+    pub cdf_us_per_vector: f64,
+    pub h5_us_per_vector: f64,
+    /// CPU-seconds per orbit a fits task fits its block's model on.
+    pub fits_s_per_orbit: f64,
+    /// CPU-seconds of compressing and storing one table block.
+    pub tables_s_per_block: f64,
+    /// CPU-ms a merge task spends per catalogue entry, and per fragment read.
+    pub merge_ms_per_entry: f64,
+    pub merge_ms_per_fragment: f64,
+    /// CPU-ms a reconcile task spends per file of its directory.
+    pub reconcile_ms_per_file: f64,
+    /// CPU-ms the fold spends per catalogue entry attached.
+    pub fold_ms_per_entry: f64,
+    /// CPU-seconds per GB of L1 a screening task reads.
+    pub screen_s_per_gb: f64,
+    /// Resident memory of a task besides its data, MiB.
+    pub mem_base_mib: f64,
+    /// Resident bytes per L1 vector of the unit (a day, an orbit) each thread holds.
+    pub mem_bytes_per_vector: f64,
+    /// `--time` is the estimate times this, at least `min_time_s`.
+    pub margin: f64,
+    pub min_time_s: f64,
+    /// `--mem` is the estimate times this.
+    pub mem_margin: f64,
+}
+
+impl Default for CostConfig {
+    fn default() -> Self {
+        CostConfig {
+            task_s: 0.5,
+            offsets_us_per_vector: 0.29,
+            products_us_per_vector: 0.6,
+            nc_us_per_vector: 0.3,
+            cdf_us_per_vector: 0.6,
+            h5_us_per_vector: 0.3,
+            fits_s_per_orbit: 0.16,
+            tables_s_per_block: 0.1,
+            merge_ms_per_entry: 1.0,
+            merge_ms_per_fragment: 1.0,
+            reconcile_ms_per_file: 0.1,
+            fold_ms_per_entry: 0.1,
+            screen_s_per_gb: 10.0,
+            mem_base_mib: 100.0,
+            mem_bytes_per_vector: 200.0,
+            margin: 3.0,
+            min_time_s: 300.0,
+            mem_margin: 1.5,
         }
     }
 }

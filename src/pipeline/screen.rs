@@ -132,6 +132,23 @@ fn remembered(path: &Path, known: &Known, rules: &str) -> Option<Outcome> {
     Some(outcome)
 }
 
+/// Whether the screening of the L1 file at `path` is in `known` under its present
+/// stamp and this build's rules (the plan then takes it without reading the file).
+pub fn is_remembered(path: &Path, known: &Known) -> bool {
+    remembered(path, known, &rules()).is_some()
+}
+
+/// Screen `paths` (in parallel), as [`screen`] does each file, for the catalogue or
+/// a screening task's results; a file that cannot be remembered (an ambiguous day,
+/// or one that changed while read) has no row and is screened again by the plan.
+pub fn screen_rows(paths: &[PathBuf]) -> Vec<Screened> {
+    let rules = rules();
+    paths
+        .par_iter()
+        .filter_map(|p| screen_file(p, &rules).1)
+        .collect()
+}
+
 /// What [`screen`] found, and the screenings it made anew, for the catalogue.
 pub struct Screening {
     pub archive: Archive,
