@@ -146,6 +146,40 @@ grep -q "nothing to do" "$W/clean2.txt" || { cat "$W/clean2.txt" >&2; fail "a fi
 compare clean
 PASSED=$((PASSED + 1))
 
+# Grouped array elements: every stage within --max-array-size elements, the time
+# and memory limits of the cost model in every script, products byte-identical at
+# every grouping. The first grouping also screens the archive as array tasks.
+for G in 1 2 3; do
+  log "grouping: --max-array-size $G"
+  extra=()
+  [ $G = 1 ] && extra=(--screen tasks)
+  submit group$G --wait --wait-timeout 200 --max-array-size $G "${extra[@]}" > "$W/group$G.txt" 2>&1 \
+    || { cat "$W/group$G.txt" >&2; fail "grouping $G: the run failed"; }
+  if [ $G = 1 ]; then
+    grep -q "^screen    job .*: 1 task(s)" "$W/group$G.txt" || { cat "$W/group$G.txt" >&2; fail "grouping $G: the screening was not submitted as an array task"; }
+  fi
+  python3 - "$G" "$W"/group$G/out/slurm/*/*.sbatch <<'PY' || fail "grouping $G: a script breaks its limits"
+import re, sys
+g, scripts = int(sys.argv[1]), sys.argv[2:]
+names = set()
+for p in scripts:
+    text = open(p).read()
+    arr = re.search(r"^#SBATCH --array=([0-9,-]+)", text, re.M).group(1)
+    n = sum(int(b) - int(a) + 1 if "-" in r else 1 for r in arr.split(",") for a, _, b in [r.partition("-")])
+    if n > g:
+        sys.exit(f"{p}: {n} array elements, more than {g}")
+    if not re.search(r"^#SBATCH --time=\d\d:\d\d:\d\d$", text, re.M) or not re.search(r"^#SBATCH --mem=\d+M$", text, re.M):
+        sys.exit(f"{p}: no --time and --mem of the cost model")
+    names.add(p.rsplit("/", 1)[1])
+need = {"offsets.sbatch", "fits.sbatch", "tables.sbatch", "products.sbatch", "merge-offsets.sbatch",
+        "merge-fits.sbatch", "merge-tables.sbatch", "merge-products.sbatch", "reconcile.sbatch", "fold.sbatch"}
+if need - names:
+    sys.exit(f"scripts missing: {sorted(need - names)}")
+PY
+  compare group$G
+  PASSED=$((PASSED + 1))
+done
+
 # 2. scancel of the run while a task writes.
 log "fault: scancel mid-write"
 submit cancel > "$W/cancel.txt" 2>&1 || { cat "$W/cancel.txt" >&2; fail "submit failed"; }
@@ -222,4 +256,33 @@ finish node
 compare node
 PASSED=$((PASSED + 1))
 
-log "PASS: $PASSED cases (clean run, finished-run resubmission, scancel, SIGKILL, bad input, node lost) in $((SECONDS - T0)) s"
+# 6. A merge task killed mid-write (SIGKILL; its pid is in its shard's temporary
+#    name), then resubmitted. Each merge task sleeps 0.3 s after each entry it puts
+#    into its shard (FGMCAL_FAILPOINT_MERGE_PAUSE_MS, which sbatch passes on), so
+#    that it is caught while it writes.
+log "fault: SIGKILL of a merge task mid-write"
+FGMCAL_FAILPOINT_MERGE_PAUSE_MS=300 submit mergekill > "$W/mergekill.txt" 2>&1 \
+  || { cat "$W/mergekill.txt" >&2; fail "submit failed"; }
+shard=""
+end=$((SECONDS + 150))
+while [ -z "$shard" ] && [ $SECONDS -lt $end ]; do
+  shard=$(find "$W/mergekill/out/slurm" -path '*/shards/.merge-products-*.sqlite.*.tmp' 2>/dev/null | head -n 1)
+  [ -n "$shard" ] || sleep 0.1
+done
+[ -n "$shard" ] || fail "merge kill case: no merge task of the products was seen writing its shard"
+pid=$(basename "$shard" | sed -E 's/.*\.([0-9]+)\.tmp$/\1/')
+kill -9 "$pid" || fail "cannot kill merge task process $pid"
+sleep 0.2
+[ -f "$shard" ] || fail "merge kill case: $(basename "$shard") was renamed before the kill landed"
+log "  killed merge process $pid while it wrote $(basename "$shard") (left partial)"
+wait_jobs 120 "$W/mergekill.txt"
+RUN=$(awk '/^plan /{print $2; exit}' "$W/mergekill.txt")
+"$BIN" slurm status "$RUN" --out "$W/mergekill/out" > "$W/mergekill.status"
+grep -q "merge-products-.* failed, exit code 137" "$W/mergekill.status" \
+  || { cat "$W/mergekill.status" >&2; fail "status does not show the killed merge task (exit code 137)"; }
+[ ! -f "$W/mergekill/out/slurm/$RUN/report.json" ] || fail "merge kill case: the fold ran after a merge task was killed"
+finish mergekill
+compare mergekill
+PASSED=$((PASSED + 1))
+
+log "PASS: $PASSED cases (clean run, finished-run resubmission, 3 groupings, scancel, SIGKILL, bad input, node lost, merge killed) in $((SECONDS - T0)) s"
