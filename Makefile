@@ -15,7 +15,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm
+.PHONY: all deps venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm bench-cluster
 
 all: build
 
@@ -85,6 +85,14 @@ testdata: release
 # scripts/test-slurm.sh, docs/cluster.md.
 test-slurm: release
 	timeout 600 bash scripts/test-slurm.sh $(BIN)
+
+# The mission's shape on the private one-node Slurm (root, Debian 12; not a test, not
+# in CI): 8 instruments x 64 days at 1/2 S/s in both format sets on 8, 4, 2 and 1
+# advertised CPUs, each run compared byte for byte with reprocess, then the merge of
+# 1 000, 10 000 and 115 000 simulated fragment records (scripts/bench-cluster.sh;
+# figures in docs/cluster.md). About 2 h on the 2-core machine.
+bench-cluster: release
+	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench-cluster.sh $(BIN)
 
 clean:
 	$(CARGO) clean

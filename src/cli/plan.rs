@@ -76,16 +76,20 @@ pub(crate) fn plan_of(spec: &crate::cli::RunSpec, mode: ScreenMode) -> Result<Pl
     })
 }
 
-/// Write `plan` to `path` (temp-and-rename).
+/// Write `plan` to `path` without its tasks' reads, writes and waits (what the
+/// tasks read), and those to `tasks.json` beside it (temp-and-rename).
 pub(crate) fn write_plan(plan: &Plan, path: &Path) -> Result<(), i32> {
     let fail = |e: &dyn std::fmt::Display| {
         eprintln!("error: {}: {e}", path.display());
         2
     };
-    let text = serde_json::to_vec(plan).map_err(|e| fail(&e))?;
+    let text = serde_json::to_vec(&plan.compact()).map_err(|e| fail(&e))?;
+    let lists = serde_json::to_vec(&plan.task_lists()).map_err(|e| fail(&e))?;
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).map_err(|e| fail(&e))?;
     }
+    fgmcal::io::atomic::write_bytes(&path.with_file_name("tasks.json"), &lists)
+        .map_err(|e| fail(&e))?;
     fgmcal::io::atomic::write_bytes(path, &text).map_err(|e| fail(&e))
 }
 

@@ -24,6 +24,11 @@ fn l1_reads(ip: &InstrumentPlan, a: NaiveDate, b: NaiveDate) -> Vec<String> {
         .collect()
 }
 
+/// The span of days from `a` to `b` with one day around (what [`l1_reads`] lists).
+fn around(a: NaiveDate, b: NaiveDate) -> (NaiveDate, NaiveDate) {
+    (a.pred_opt().unwrap_or(a), b.succ_opt().unwrap_or(b))
+}
+
 pub(super) fn utc_day(t: i64) -> NaiveDate {
     crate::time::Tt2000(t).utc_date().unwrap_or(NaiveDate::MIN)
 }
@@ -97,6 +102,7 @@ fn new_task(stage: Stage, index: usize, id: String, instrument: Option<usize>) -
         merges: None,
         tasks: Vec::new(),
         dir: None,
+        l1_days: Vec::new(),
         cost: TaskCost::default(),
         reads: Vec::new(),
         writes: Vec::new(),
@@ -124,7 +130,22 @@ pub(super) fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, Pip
             cut_instrument(plan, archive, k, ip, &mut w)?;
         }
     }
-    let merges = merge_tasks(plan, &w);
+    let mut all: Vec<Task> = w
+        .offsets
+        .into_iter()
+        .chain(w.fits)
+        .chain(w.tabs)
+        .chain(w.products)
+        .collect();
+    let ends = end_tasks(plan, &all);
+    all.extend(ends);
+    Ok(all)
+}
+
+/// The merge tasks of the work tasks `work` (every work stage's, in stage order),
+/// a reconcile task per directory of the tree, and the fold.
+pub fn end_tasks(plan: &Plan, work: &[Task]) -> Vec<Task> {
+    let merges = merge_tasks(plan, work);
     let reconciles = reconcile_tasks(plan, &merges);
     let c = &plan.config.plan.cost;
     let mut fold = new_task(Stage::Fold, 0, "fold".into(), None);
@@ -139,15 +160,11 @@ pub(super) fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, Pip
         "out:catalogue.sqlite".into(),
         "out:slurm/<run-id>/report.json".into(),
     ];
-    Ok(w.offsets
+    merges
         .into_iter()
-        .chain(w.fits)
-        .chain(w.tabs)
-        .chain(w.products)
-        .chain(merges)
         .chain(reconciles)
         .chain(std::iter::once(fold))
-        .collect())
+        .collect()
 }
 
 fn frag(id: &str) -> String {
@@ -178,7 +195,8 @@ fn cut_instrument(
     let dyn_of = |o: &Orbit| format!("{dyn_dir}/{}", dynoff::file_name(sc, inst, o.number, "*"));
     let cal_of = |d: NaiveDate| format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_{}_v*.csv", ymd(d));
     let fit_of = |d: NaiveDate| format!("out:slurm/<run-id>/fits/{}_{}.json", pair(ip), ymd(d));
-    let mut off_ids = Vec::new();
+    // The offsets task of each orbit.
+    let mut off_of: std::collections::BTreeMap<i64, String> = Default::default();
     for block in ip.orbits.chunks(cfg.plan.offsets_block_orbits) {
         let id = format!("offsets-{}-{:04}", pair(ip), w.offsets.len());
         let (a, b) = (
@@ -186,6 +204,7 @@ fn cut_instrument(
             utc_day(block[block.len() - 1].end_tt2000_ns),
         );
         let mut t = new_task(Stage::Offsets, w.offsets.len(), id.clone(), Some(k));
+        t.l1_days = vec![around(a, b)];
         t.reads = l1_reads(ip, a, b);
         t.reads.push(prior.clone());
         t.writes = block.iter().map(dyn_of).collect();
@@ -198,7 +217,9 @@ fn cut_instrument(
             unit_vectors: unit,
             entries: block.len() as u64,
         };
-        off_ids.push(id);
+        for o in block {
+            off_of.insert(o.number, id.clone());
+        }
         w.offsets.push(t);
     }
     // The table blocks of the span's days, final and preliminary alike (a
@@ -214,6 +235,11 @@ fn cut_instrument(
         .flatten()
         .map(|d| format!("l1:{}", d.path))
         .collect();
+    let edge_spans: Vec<(NaiveDate, NaiveDate)> = [ip.days.first(), ip.days.last()]
+        .into_iter()
+        .flatten()
+        .map(|d| (d.date, d.date))
+        .collect();
     // The fits task of each final block.
     let mut fits_of: Vec<String> = Vec::with_capacity(finals.len());
     for (g, group) in finals.chunks(cfg.plan.fits_task_blocks).enumerate() {
@@ -221,29 +247,31 @@ fn cut_instrument(
         let id = format!("fits-{}-{}", pair(ip), ymd(group[0].0));
         let fitted = fitted_on(group[0].1, group[group.len() - 1].2);
         let mut t = new_task(Stage::Fits, w.fits.len(), id.clone(), Some(k));
-        t.reads = match (fitted.first(), fitted.last()) {
-            (Some(a), Some(b)) => {
-                l1_reads(ip, utc_day(a.start_tt2000_ns), utc_day(b.end_tt2000_ns))
-            }
-            _ => Vec::new(),
-        };
+        if let (Some(a), Some(b)) = (fitted.first(), fitted.last()) {
+            let (a, b) = (utc_day(a.start_tt2000_ns), utc_day(b.end_tt2000_ns));
+            t.reads = l1_reads(ip, a, b);
+            t.l1_days.push(around(a, b));
+        }
         t.reads.extend(edge_days.iter().cloned());
+        t.l1_days.extend(edge_spans.iter().copied());
         t.reads.push(prior.clone());
         // The reuse decision takes the stored blocks up to two away, and their
         // parents.
         let window = &finals[first.saturating_sub(2)..(first + group.len() + 2).min(finals.len())];
-        t.reads.extend(
-            fitted_on(window[0].1, window[window.len() - 1].2)
-                .iter()
-                .map(dyn_of),
-        );
+        let near = fitted_on(window[0].1, window[window.len() - 1].2);
+        t.reads.extend(near.iter().map(dyn_of));
+        // The offsets tasks of the orbits it reads.
+        t.waits_for = near
+            .iter()
+            .filter_map(|o| off_of.get(&o.number).cloned())
+            .collect();
+        t.waits_for.dedup();
         t.reads.extend(window.iter().map(|b| cal_of(b.0)));
         t.reads.sort();
         t.reads.dedup();
         t.writes = group.iter().map(|b| fit_of(b.0)).collect();
         t.writes.push(frag(&id));
         t.blocks = group.iter().map(|b| b.0).collect();
-        t.waits_for = off_ids.clone();
         t.cost.cpu_s = c.task_s + fitted.len() as f64 * c.fits_s_per_orbit;
         fits_of.extend(group.iter().map(|_| id.clone()));
         w.fits.push(t);
@@ -276,7 +304,7 @@ fn cut_instrument(
             entries: 2,
             ..TaskCost::default()
         };
-        tab_ids.push((b.1, b.2, id));
+        tab_ids.push((b.1, b.2, w.tabs.len()));
         w.tabs.push(t);
     }
     let levels: Vec<&str> = if inst == cfg.products.survey_instrument {
@@ -297,13 +325,15 @@ fn cut_instrument(
         let id = format!("products-{}-{:04}", pair(ip), w.products.len());
         let (a, b) = (block[0], block[block.len() - 1]);
         let mut t = new_task(Stage::Products, w.products.len(), id.clone(), Some(k));
+        t.l1_days = vec![around(a, b)];
         t.reads = l1_reads(ip, a, b);
         t.reads
             .push(format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_*_v*.csv"));
         // The tables tasks of the blocks its days (and a day around) lie in.
         let near = covering_tables(&tab_ids, a, b);
-        t.reads.extend(near.iter().map(|t| frag(t)));
-        t.waits_for = near;
+        t.reads.extend(near.iter().map(|&j| frag(&w.tabs[j].id)));
+        t.waits_for = near.iter().map(|&j| w.tabs[j].id.clone()).collect();
+        t.tasks = near;
         for d in block {
             for l in &levels {
                 let who = if *l == "l2" {
@@ -332,13 +362,9 @@ fn cut_instrument(
     Ok(())
 }
 
-/// The ids of the tables tasks (block start, end, id) whose blocks the days from
-/// `a` to `b`, and one day on each side, lie in.
-pub(super) fn covering_tables(
-    tabs: &[(i64, i64, String)],
-    a: NaiveDate,
-    b: NaiveDate,
-) -> Vec<String> {
+/// The tables tasks (block start, end, index in the stage) whose blocks the days
+/// from `a` to `b`, and one day on each side, lie in: their indices.
+fn covering_tables(tabs: &[(i64, i64, usize)], a: NaiveDate, b: NaiveDate) -> Vec<usize> {
     let day0 = |d: NaiveDate| {
         crate::time::Tt2000::from_date(d)
             .map(|t| t.0)
@@ -351,24 +377,22 @@ pub(super) fn covering_tables(
         .map_or(i64::MAX, day0);
     tabs.iter()
         .filter(|(s, e, _)| *s < t1 && *e > t0)
-        .map(|(_, _, id)| id.clone())
+        .map(|(_, _, j)| *j)
         .collect()
 }
 
 /// The merge tasks: per work stage and instrument, the stage's tasks in chunks of
 /// `plan.merge_task_fragments`; a stage's merges are consecutive.
-fn merge_tasks(plan: &Plan, w: &Work) -> Vec<Task> {
+fn merge_tasks(plan: &Plan, work: &[Task]) -> Vec<Task> {
     let c = &plan.config.plan.cost;
     let per = plan.config.plan.merge_task_fragments;
     let mut v: Vec<Task> = Vec::new();
-    for (stage, tasks) in [
-        (Stage::Offsets, &w.offsets),
-        (Stage::Fits, &w.fits),
-        (Stage::Tables, &w.tabs),
-        (Stage::Products, &w.products),
-    ] {
+    for stage in Stage::WORK {
         for (k, ip) in plan.instruments.iter().enumerate() {
-            let mine: Vec<&Task> = tasks.iter().filter(|t| t.instrument == Some(k)).collect();
+            let mine: Vec<&Task> = work
+                .iter()
+                .filter(|t| t.stage == stage && t.instrument == Some(k))
+                .collect();
             for (n, chunk) in mine.chunks(per).enumerate() {
                 let id = format!("merge-{stage}-{}-{n:04}", pair(ip));
                 let mut t = new_task(Stage::Merge, v.len(), id.clone(), Some(k));

@@ -14,16 +14,15 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The archive of instrument `ip` as the plan saw it: its accepted days and its
-/// prior, from the plan (the archive is not scanned again). Each L1 file in
-/// `reads` (the task's, `l1:` paths) is checked against its planned stamp.
+/// prior, from the plan (the archive is not scanned again). Each L1 file of the
+/// days in `spans` (the task's) is checked against its planned stamp.
 pub(super) fn planned_archive(
     plan: &Plan,
     ip: &InstrumentPlan,
-    reads: &[String],
+    spans: &[(NaiveDate, NaiveDate)],
 ) -> Result<Archive, PipelineError> {
     let root = &plan.l1_root;
     let mut days: BTreeMap<NaiveDate, DayFile> = BTreeMap::new();
-    let read: BTreeSet<&str> = reads.iter().filter_map(|r| r.strip_prefix("l1:")).collect();
     for d in &ip.days {
         let path = root.join(&d.path);
         let name = path
@@ -38,7 +37,7 @@ pub(super) fn planned_archive(
                     path.display()
                 ))
             })?;
-        if read.contains(d.path.as_str()) {
+        if spans.iter().any(|(a, b)| d.date >= *a && d.date <= *b) {
             let s = stamp_of(&path).map_err(|_| {
                 PipelineError::Plan(format!(
                     "{}: planned L1 file is gone from the archive; fix: restore it, or plan again (`fgmcal slurm submit` plans anew)",

@@ -43,7 +43,7 @@ mod run;
 pub mod screening;
 mod stages;
 
-pub use cut::tree_dirs;
+pub use cut::{end_tasks, tree_dirs};
 pub use fragments::{task_done, Fragment, RunFile, TaskReport};
 pub use jobs::{Job, JobLimits};
 pub use run::{run_task, TaskOutcome, TaskRun};
@@ -197,20 +197,30 @@ pub struct Task {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merges: Option<Stage>,
     /// Merge: the indices (in `merges`) of the tasks it folds; reconcile: the
-    /// indices of the merge tasks whose shards it lists against.
+    /// indices of the merge tasks whose shards it lists against; products: the
+    /// indices of the tables tasks whose blocks cover its days.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub tasks: Vec<usize>,
     /// Reconcile: the directory of the output tree it lists (`<sc>/<name>`, and the
     /// same under `superseded/`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dir: Option<String>,
+    /// The L1 days it reads, as spans (first, last day, inclusive): each planned
+    /// file in them is checked against its planned stamp before the task runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub l1_days: Vec<(NaiveDate, NaiveDate)>,
     #[serde(default)]
     pub cost: TaskCost,
     /// Paths relative to the L1 root (`l1:`) or the output root (`out:`); patterns
-    /// (`*` for a version) where the name is decided at run time.
+    /// (`*` for a version) where the name is decided at run time. These three lists
+    /// are written to `tasks.json` beside `plan.json` ([`Plan::compact`]): the tasks
+    /// do not need them, and they are most of a large plan's bytes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub reads: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub writes: Vec<String>,
     /// Task ids this one needs finished.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub waits_for: Vec<String>,
 }
 
@@ -316,10 +326,10 @@ pub fn make_plan(
         instruments,
         tasks: Vec::new(),
     };
-    plan.tasks = cut::cut_tasks(&plan, archive)?;
+    plan.tasks = cut_tasks(&plan, archive)?;
     check_writes(&plan.tasks)?;
-    let text =
-        serde_json::to_string(&plan).map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
+    let text = serde_json::to_string(&plan.compact())
+        .map_err(|e| PipelineError::Plan(format!("plan: {e}")))?;
     plan.run_id = crate::io::hash::sha256_hex(text.as_bytes())[..12].to_string();
     Ok(plan)
 }
@@ -396,6 +406,12 @@ fn plan_instrument(
     Ok(ip)
 }
 
+/// The tasks of `plan`'s instruments (its `tasks` are not read): the work stages'
+/// blocks, then [`end_tasks`]. `archive` gives the priors' paths.
+pub fn cut_tasks(plan: &Plan, archive: &Archive) -> Result<Vec<Task>, PipelineError> {
+    cut::cut_tasks(plan, archive)
+}
+
 /// No two tasks write one file (or one product slot).
 pub fn check_writes(tasks: &[Task]) -> Result<(), PipelineError> {
     let mut seen: BTreeMap<&str, &str> = BTreeMap::new();
@@ -426,6 +442,32 @@ impl Plan {
                 v.len()
             ))
         })
+    }
+
+    /// The plan without its tasks' `reads`, `writes` and `waits_for` (what
+    /// `plan.json` holds; [`Plan::task_lists`] go to `tasks.json`).
+    pub fn compact(&self) -> Plan {
+        let mut p = self.clone();
+        for t in &mut p.tasks {
+            t.reads = Vec::new();
+            t.writes = Vec::new();
+            t.waits_for = Vec::new();
+        }
+        p
+    }
+
+    /// Each task's id with what it reads, writes and waits for.
+    pub fn task_lists(&self) -> serde_json::Value {
+        serde_json::Value::Array(
+            self.tasks
+                .iter()
+                .map(|t| {
+                    serde_json::json!({
+                        "id": t.id, "reads": t.reads, "writes": t.writes, "waits_for": t.waits_for,
+                    })
+                })
+                .collect(),
+        )
     }
 
     /// The run's directory: `<out>/slurm/<run-id>`.
@@ -504,6 +546,7 @@ mod tests {
             merges: None,
             tasks: Vec::new(),
             dir: None,
+            l1_days: Vec::new(),
             cost: TaskCost::default(),
             reads: Vec::new(),
             writes: writes.iter().map(|s| s.to_string()).collect(),

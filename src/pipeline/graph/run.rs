@@ -68,7 +68,7 @@ pub fn run_task(
     })?;
     let ip = &plan.instruments[k];
     let (sc, inst) = (ip.spacecraft, ip.instrument);
-    let archive = planned_archive(plan, ip, &task.reads)?;
+    let archive = planned_archive(plan, ip, &task.l1_days)?;
     let days = archive.days.get(&(sc, inst)).cloned().unwrap_or_default();
     let job = InstrumentJob {
         archive: &archive,
@@ -170,10 +170,16 @@ fn products_task(
     let StageCtx { plan, task, ip, .. } = *cx;
     let job = cx.job;
     let (sc, inst, out, cfg) = (ip.spacecraft, ip.instrument, &plan.out, &plan.config);
+    let tables = plan.stage(Stage::Tables);
     let frags: Vec<Fragment> = task
-        .waits_for
+        .tasks
         .iter()
-        .map(|id| Fragment::read(&plan.fragment_path(id)))
+        .map(|&j| {
+            let t = tables.get(j).ok_or_else(|| {
+                PipelineError::Plan(format!("{}: no tables task {j}; fix: plan again", task.id))
+            })?;
+            Fragment::read(&plan.fragment_path(&t.id))
+        })
         .collect::<Result<_, _>>()?;
     let pre_paths: Vec<PathBuf> = frags
         .iter()

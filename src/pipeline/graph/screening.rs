@@ -55,6 +55,11 @@ struct Results {
     schema: String,
     batch: String,
     rows: Vec<Row>,
+    /// Wall and CPU time of the task, s.
+    #[serde(default)]
+    seconds: f64,
+    #[serde(default)]
+    cpu_s: f64,
 }
 
 impl ScreenBatch {
@@ -202,6 +207,7 @@ pub fn results_path(batch_path: &Path, e: usize) -> PathBuf {
 /// Screening task `e` of the batch at `batch_path`: its files screened, their rows
 /// written. Returns the files screened and those left to the plan (no row).
 pub fn screen_task(batch_path: &Path, e: usize) -> Result<(usize, usize), PipelineError> {
+    let (t0, (cpu0, _)) = (std::time::Instant::now(), super::fragments::usage());
     let b = ScreenBatch::read(batch_path)?;
     if e >= b.tasks() {
         return Err(PipelineError::Plan(format!(
@@ -227,6 +233,8 @@ pub fn screen_task(batch_path: &Path, e: usize) -> Result<(usize, usize), Pipeli
         schema: RESULTS_SCHEMA.into(),
         batch: b.id.clone(),
         rows,
+        seconds: t0.elapsed().as_secs_f64(),
+        cpu_s: super::fragments::usage().0 - cpu0,
     };
     let text = serde_json::to_vec(&r)
         .map_err(|x| PipelineError::Plan(format!("screening results: {x}")))?;

@@ -1,0 +1,118 @@
+#!/usr/bin/env bash
+# make bench-cluster: the mission's shape at a size that shows scaling, on the
+# private one-node Slurm (scripts/slurm-cluster.sh; root, Debian 12). Not a test.
+#
+#   8 instruments x 64 days at 1/2 S/s (`fgmcal simulate --rate-slow 1 --rate-fast 2`),
+#   in the default formats (NetCDF-4 + CDF) and in NetCDF-4 alone, each on 8, 4, 2
+#   and 1 advertised CPUs: `fgmcal slurm submit --screen tasks --wait` on a fresh
+#   output tree (screening as array tasks, then every stage), the products compared
+#   byte for byte with `fgmcal reprocess` of the same archive, `fgmcal plan` timed
+#   once the screening results are there; then the merge of 1 000, 10 000 and
+#   115 000 simulated fragment records (examples/merge_bench.rs).
+#
+# Usage: bench-cluster.sh BIN. Environment: BENCH_CACHE (the simulated archive),
+# BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), BENCH_FORMATS
+# ("nc,cdf nc"), BENCH_REPEAT (runs per setting, default 1), BENCH_RECORDS
+# ("1000 10000 115000"). Results: $BENCH_WORK/results/*.json and summary.txt.
+set -euo pipefail
+
+BIN=$(realpath "${1:?usage: bench-cluster.sh path/to/fgmcal}")
+REPO=$(cd "$(dirname "$0")/.." && pwd)
+CLUSTER="$REPO/scripts/slurm-cluster.sh"
+CACHE=${BENCH_CACHE:-$HOME/.cache/fgmcal/bench}
+W=$(realpath -m "${BENCH_WORK:-$REPO/build/bench-cluster}")
+CPUS=${BENCH_CPUS:-"8 4 2 1"}
+FORMATS=${BENCH_FORMATS:-"nc,cdf nc"}
+REPEAT=${BENCH_REPEAT:-1}
+RECORDS=${BENCH_RECORDS:-"1000 10000 115000"}
+SIM=$CACHE/cluster-8x64-r1-2
+C=$W/cluster
+T0=$SECONDS
+TIME=/usr/bin/time
+
+log() { echo "[bench-cluster $((SECONDS - T0))s] $*"; }
+cleanup() { bash "$CLUSTER" stop "$C" >/dev/null 2>&1 || true; }
+trap cleanup EXIT
+
+mkdir -p "$W/results"
+chmod 755 "$W"
+export SOURCE_DATE_EPOCH=1700000000
+
+if [ ! -f "$SIM/done" ]; then
+  log "simulating 8 instruments x 64 days at 1/2 S/s under $SIM"
+  rm -rf "$SIM"
+  "$BIN" simulate --out "$SIM" --phase 1x --start 2016-07-01 --days 64 --rate-slow 1 --rate-fast 2 --seed 1
+  touch "$SIM/done"
+fi
+echo "archive: $(du -sh "$SIM/l1" | cut -f1), $(find "$SIM/l1" -name '*_l1_*' | wc -l) L1 files"
+bash "$CLUSTER" install
+
+# The reference of each format set: one machine.
+for fmt in $FORMATS; do
+  ref=$W/ref-${fmt/,/+}
+  if [ ! -f "$ref/done" ]; then
+    rm -rf "$ref"; mkdir -p "$ref"
+    log "reference: fgmcal reprocess --format $fmt --jobs 2"
+    (cd "$ref" && $TIME -f "%e %U %S %M" -o time.txt nice -n 5 "$BIN" reprocess --l1 "$SIM/l1" --out out --format "$fmt" --jobs 2 --json > report.json)
+    touch "$ref/done"
+  fi
+  log "reference $fmt: $(cat "$ref/time.txt") (wall s, user s, sys s, peak KB)"
+done
+
+# Every product, offsets product and table equal byte for byte, no temporary file.
+compare() { # ref-dir run-dir
+  local a=$1/out b=$2/out fa fb n=0
+  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  [ "$fa" = "$fb" ] || { diff <(echo "$fa") <(echo "$fb") | head >&2; echo "not the same files as reprocess" >&2; return 1; }
+  while read -r f; do
+    cmp -s "$a/$f" "$b/$f" || { echo "$f differs from reprocess" >&2; return 1; }
+    n=$((n + 1))
+  done <<< "$fa"
+  [ -z "$(find "$b" -name '.*.tmp')" ] || { echo "temporary files left" >&2; return 1; }
+  "$BIN" catalogue dump --out "$a" > "$2/ref.dump"
+  "$BIN" catalogue dump --out "$b" > "$2/run.dump"
+  cmp -s "$2/ref.dump" "$2/run.dump" || { echo "catalogue dumps differ" >&2; return 1; }
+  echo "$n"
+}
+
+for cpus in $CPUS; do
+  timeout 120 bash "$CLUSTER" start "$C" "$cpus"
+  export SLURM_CONF=$C/slurm.conf
+  for fmt in $FORMATS; do
+    for rep in $(seq 1 "$REPEAT"); do
+      tag=${fmt/,/+}-cpus$cpus-run$rep
+      d=$W/run-$tag
+      rm -rf "$d"; mkdir -p "$d"
+      : > "$C/log/jobcomp.txt"
+      log "$tag: fgmcal slurm submit --screen tasks --wait ($cpus CPUs advertised)"
+      (cd "$d" && $TIME -f "%e %U %S %M" -o submit-time.txt nice -n 5 "$BIN" slurm submit --l1 "$SIM/l1" --out out \
+        --format "$fmt" --screen tasks --cpus-per-task 1 --wait --wait-timeout 7200 > submit.txt 2>&1) \
+        || { tail -n 40 "$d/submit.txt" >&2; exit 1; }
+      cp "$C/log/jobcomp.txt" "$d/jobcomp.txt"
+      (cd "$d" && $TIME -f "%e %U %S %M" -o plan-time.txt "$BIN" plan --l1 "$SIM/l1" --out out --format "$fmt" --screen tasks > plan.txt)
+      n=$(compare "$W/ref-${fmt/,/+}" "$d") || { echo "$tag: not identical to reprocess" >&2; exit 1; }
+      log "$tag: $n files identical to reprocess, catalogue dumps equal"
+      python3 "$REPO/scripts/bench_cluster_summary.py" run "$d" "$cpus" "$fmt" "$n" > "$W/results/$tag.json"
+      rm -rf "$d/out/mms"* "$d/out/catalogue.sqlite"
+    done
+  done
+  bash "$CLUSTER" stop "$C"
+done
+
+# The merge at the mission's size, simulated: fragments of synthetic records made
+# from a real run's (the first run kept its fragments), every table a hard link of a
+# real final block; the single-process merge it replaces, for comparison, up to
+# OLD_MAX records.
+OLD_MAX=${BENCH_OLD_MAX:-115000}
+frags=$(ls -d "$W"/run-*/out/slurm/*/fragments | head -n 1)
+table=$(ls "$W"/ref-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
+cd "$REPO"
+cargo build --release --quiet --example merge_bench
+for n in $RECORDS; do
+  log "merge of $n simulated fragment records"
+  old=(); [ "$n" -le "$OLD_MAX" ] && old=(--old)
+  nice -n 5 "$(dirname "$BIN")/examples/merge_bench" "$n" "$W/merge-$n" "$frags" "$table" "${old[@]}" > "$W/results/merge-$n.json"
+done
+python3 "$REPO/scripts/bench_cluster_summary.py" table "$W"/results/*.json | tee "$W/summary.txt"
+log "done"
