@@ -4,14 +4,15 @@
 #
 #   8 instruments x 64 days at 1/2 S/s (`fgmcal simulate --rate-slow 1 --rate-fast 2`),
 #   in the default formats (NetCDF-4 + CDF) and in NetCDF-4 alone, each on 8, 4, 2
-#   and 1 advertised CPUs: `fgmcal slurm submit --screen tasks --wait` on a fresh
+#   and 1 advertised CPUs; and 8 instruments x 8 days at the mission's 8/16 S/s on 8
+#   CPUs, for the cost per instrument-day: `fgmcal slurm submit --screen tasks --wait` on a fresh
 #   output tree (screening as array tasks, then every stage), the products compared
 #   byte for byte with `fgmcal reprocess` of the same archive, `fgmcal plan` timed
 #   once the screening results are there; then the merge of 1 000, 10 000 and
 #   115 000 simulated fragment records (examples/merge_bench.rs).
 #
 # Usage: bench-cluster.sh BIN. Environment: BENCH_CACHE (the simulated archive),
-# BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), BENCH_FORMATS
+# BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), RATE_CPUS ("8"), BENCH_FORMATS
 # ("nc,cdf nc"), BENCH_REPEAT (runs per setting, default 1), BENCH_RECORDS
 # ("1000 10000 115000"). Results: $BENCH_WORK/results/*.json and summary.txt.
 set -euo pipefail
@@ -25,8 +26,8 @@ CPUS=${BENCH_CPUS:-"8 4 2 1"}
 FORMATS=${BENCH_FORMATS:-"nc,cdf nc"}
 REPEAT=${BENCH_REPEAT:-1}
 RECORDS=${BENCH_RECORDS:-"1000 10000 115000"}
-SIM=$CACHE/cluster-8x64-r1-2
 C=$W/cluster
+BIN_SHA=$(sha256sum "$BIN" | cut -c1-16)
 T0=$SECONDS
 TIME=/usr/bin/time
 
@@ -37,29 +38,10 @@ trap cleanup EXIT
 mkdir -p "$W/results"
 chmod 755 "$W"
 export SOURCE_DATE_EPOCH=1700000000
-
-if [ ! -f "$SIM/done" ]; then
-  log "simulating 8 instruments x 64 days at 1/2 S/s under $SIM"
-  rm -rf "$SIM"
-  "$BIN" simulate --out "$SIM" --phase 1x --start 2016-07-01 --days 64 --rate-slow 1 --rate-fast 2 --seed 1
-  touch "$SIM/done"
-fi
-echo "archive: $(du -sh "$SIM/l1" | cut -f1), $(find "$SIM/l1" -name '*_l1_*' | wc -l) L1 files"
 bash "$CLUSTER" install
 
-# The reference of each format set: one machine.
-for fmt in $FORMATS; do
-  ref=$W/ref-${fmt/,/+}
-  if [ ! -f "$ref/done" ]; then
-    rm -rf "$ref"; mkdir -p "$ref"
-    log "reference: fgmcal reprocess --format $fmt --jobs 2"
-    (cd "$ref" && $TIME -f "%e %U %S %M" -o time.txt nice -n 5 "$BIN" reprocess --l1 "$SIM/l1" --out out --format "$fmt" --jobs 2 --json > report.json)
-    touch "$ref/done"
-  fi
-  log "reference $fmt: $(cat "$ref/time.txt") (wall s, user s, sys s, peak KB)"
-done
-
-# Every product, offsets product and table equal byte for byte, no temporary file.
+# Every product, offsets product and table equal byte for byte, no temporary file,
+# the catalogues dump equal; prints the number of files.
 compare() { # ref-dir run-dir
   local a=$1/out b=$2/out fa fb n=0
   fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
@@ -76,37 +58,68 @@ compare() { # ref-dir run-dir
   echo "$n"
 }
 
-for cpus in $CPUS; do
-  timeout 120 bash "$CLUSTER" start "$C" "$cpus"
-  export SLURM_CONF=$C/slurm.conf
+# One archive: simulated once (cached), a reference `reprocess` per format set, then
+# a cluster run per format set and advertised CPU count.
+archive() { # name days rate-slow rate-fast "cpus..."
+  local name=$1 days=$2 slow=$3 fast=$4 cpus_list=$5
+  local sim=$CACHE/cluster-8x$days-r$slow-$fast
+  if [ ! -f "$sim/done" ]; then
+    log "simulating 8 instruments x $days days at $slow/$fast S/s under $sim"
+    rm -rf "$sim"
+    "$BIN" simulate --out "$sim" --phase 1x --start 2016-07-01 --days "$days" --rate-slow "$slow" --rate-fast "$fast" --seed 1
+    touch "$sim/done"
+  fi
+  log "$name archive: $(du -sh "$sim/l1" | cut -f1), $(find "$sim/l1" -name '*_l1_*' | wc -l) L1 files"
   for fmt in $FORMATS; do
-    for rep in $(seq 1 "$REPEAT"); do
-      tag=${fmt/,/+}-cpus$cpus-run$rep
-      d=$W/run-$tag
-      rm -rf "$d"; mkdir -p "$d"
-      : > "$C/log/jobcomp.txt"
-      log "$tag: fgmcal slurm submit --screen tasks --wait ($cpus CPUs advertised)"
-      (cd "$d" && $TIME -f "%e %U %S %M" -o submit-time.txt nice -n 5 "$BIN" slurm submit --l1 "$SIM/l1" --out out \
-        --format "$fmt" --screen tasks --cpus-per-task 1 --wait --wait-timeout 7200 > submit.txt 2>&1) \
-        || { tail -n 40 "$d/submit.txt" >&2; exit 1; }
-      cp "$C/log/jobcomp.txt" "$d/jobcomp.txt"
-      (cd "$d" && $TIME -f "%e %U %S %M" -o plan-time.txt "$BIN" plan --l1 "$SIM/l1" --out out --format "$fmt" --screen tasks > plan.txt)
-      n=$(compare "$W/ref-${fmt/,/+}" "$d") || { echo "$tag: not identical to reprocess" >&2; exit 1; }
-      log "$tag: $n files identical to reprocess, catalogue dumps equal"
-      python3 "$REPO/scripts/bench_cluster_summary.py" run "$d" "$cpus" "$fmt" "$n" > "$W/results/$tag.json"
-      rm -rf "$d/out/mms"* "$d/out/catalogue.sqlite"
-    done
+    local ref=$W/ref-$name-${fmt/,/+}
+    # Products record the software's revision: a reference is this binary's only.
+    if [ ! -f "$ref/done" ] || [ "$(cat "$ref/done")" != "$BIN_SHA" ]; then
+      rm -rf "$ref"; mkdir -p "$ref"
+      log "reference: fgmcal reprocess --format $fmt --jobs 2"
+      (cd "$ref" && $TIME -f "%e %U %S %M" -o time.txt nice -n 5 "$BIN" reprocess --l1 "$sim/l1" --out out --format "$fmt" --jobs 2 --json > report.json)
+      echo "$BIN_SHA" > "$ref/done"
+    fi
+    log "reference $name $fmt: $(cat "$ref/time.txt") (wall s, user s, sys s, peak KB)"
   done
-  bash "$CLUSTER" stop "$C"
-done
+  for cpus in $cpus_list; do
+    timeout 120 bash "$CLUSTER" start "$C" "$cpus"
+    export SLURM_CONF=$C/slurm.conf
+    for fmt in $FORMATS; do
+      for rep in $(seq 1 "$REPEAT"); do
+        local tag=$name-${fmt/,/+}-cpus$cpus-run$rep d
+        d=$W/run-$tag
+        rm -rf "$d"; mkdir -p "$d"
+        : > "$C/log/jobcomp.txt"
+        log "$tag: fgmcal slurm submit --screen tasks --wait ($cpus CPUs advertised)"
+        (cd "$d" && $TIME -f "%e %U %S %M" -o submit-time.txt nice -n 5 "$BIN" slurm submit --l1 "$sim/l1" --out out \
+          --format "$fmt" --screen tasks --cpus-per-task 1 --wait --wait-timeout 7200 > submit.txt 2>&1) \
+          || { tail -n 40 "$d/submit.txt" >&2; exit 1; }
+        cp "$C/log/jobcomp.txt" "$d/jobcomp.txt"
+        (cd "$d" && $TIME -f "%e %U %S %M" -o plan-time.txt "$BIN" plan --l1 "$sim/l1" --out out --format "$fmt" --screen tasks > plan.txt)
+        local n
+        n=$(compare "$W/ref-$name-${fmt/,/+}" "$d") || { echo "$tag: not identical to reprocess" >&2; exit 1; }
+        log "$tag: $n files identical to reprocess, catalogue dumps equal"
+        python3 "$REPO/scripts/bench_cluster_summary.py" run "$d" "$cpus" "$fmt" "$n" "$name" "$W/ref-$name-${fmt/,/+}" > "$W/results/$tag.json"
+        # The products are compared and counted; the run's own directory is kept.
+        rm -rf "$d/out/mms"* "$d/out/catalogue.sqlite" "$d/out/superseded"
+      done
+    done
+    bash "$CLUSTER" stop "$C"
+  done
+}
+
+# Many tasks per stage: 64 days at 1/2 S/s on 8, 4, 2 and 1 CPUs.
+archive scale 64 1 2 "$CPUS"
+# The mission's density (about 1.2 M vectors per instrument-day): 8 days at 8/16 S/s.
+archive rate 8 8 16 "${RATE_CPUS:-8}"
 
 # The merge at the mission's size, simulated: fragments of synthetic records made
 # from a real run's (the first run kept its fragments), every table a hard link of a
 # real final block; the single-process merge it replaces, for comparison, up to
 # OLD_MAX records.
 OLD_MAX=${BENCH_OLD_MAX:-115000}
-frags=$(ls -d "$W"/run-*/out/slurm/*/fragments | head -n 1)
-table=$(ls "$W"/ref-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
+frags=$(ls -d "$W"/run-scale-nc+cdf-*/out/slurm/*/fragments | head -n 1)
+table=$(ls "$W"/ref-scale-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
 cd "$REPO"
 cargo build --release --quiet --example merge_bench
 for n in $RECORDS; do

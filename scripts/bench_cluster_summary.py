@@ -46,7 +46,7 @@ def jobcomp(p):
     return out
 
 
-def run(d, cpus, formats, files):
+def run(d, cpus, formats, files, archive, ref):
     run_dir = [p for p in glob.glob(f"{d}/out/slurm/*/plan.json")][0].rsplit("/", 1)[0]
     plan = json.load(open(f"{run_dir}/plan.json"))
     report = json.load(open(f"{run_dir}/report.json"))
@@ -106,12 +106,24 @@ def run(d, cpus, formats, files):
         x["longest_element_s"] = max(e - s for s, e, _ in v)
         x["states"] = sorted(set(st for _, _, st in v))
     vectors = sum(i["vectors"] for i in report["instruments"])
+    # Products CPU by instrument kind (AFG writes L2pre and L2, DFG L2pre alone).
+    kinds = {}
+    for t in tasks:
+        if t["stage"] != "products":
+            continue
+        ip = plan["instruments"][t["instrument"]]
+        r = json.load(open(f"{run_dir}/fragments/{t['id']}.json"))["report"]
+        k = kinds.setdefault(ip["instrument"], {"cpu_s": 0.0, "vectors": 0, "days": 0})
+        k["cpu_s"] += r.get("cpu_s", 0.0)
+        k["vectors"] += t["cost"]["vectors"]
+        k["days"] += len(r["products"].get("l2pre", []))
     work = [s for s in stages if s not in ("screen",)]
     total_cpu = sum(stages[s].get("cpu_s", 0.0) for s in stages)
     crit_cpu = sum(stages.get(s, {}).get("max_cpu_s", 0.0) for s in CHAIN)
     crit_wall = sum(stages.get(s, {}).get("longest_element_s", 0) for s in CHAIN)
     return {
-        "bench": "run", "cpus": int(cpus), "formats": formats, "files_identical": int(files),
+        "bench": "run", "archive": archive, "cpus": int(cpus), "formats": formats, "files_identical": int(files),
+        "reference": usage_file(f"{ref}/time.txt"), "products_by_instrument": kinds,
         "vectors": vectors, "l1_files": sum(len(i["days"]) for i in plan["instruments"]),
         "submit": usage_file(f"{d}/submit-time.txt"), "plan": usage_file(f"{d}/plan-time.txt"),
         "plan_bytes": os.path.getsize(f"{run_dir}/plan.json"),
@@ -129,23 +141,25 @@ def table(paths):
              "merge-tables", "merge-products", "reconcile", "fold"]
     by = {}
     for r in rows:
-        by.setdefault((r["formats"], r["cpus"]), []).append(r)
+        by.setdefault((r["archive"], r["formats"], r["cpus"]), []).append(r)
     print("## Runs (medians over repeats)\n")
-    print("| formats | CPUs | runs | vectors | tasks | total CPU-s | CPU-µs/vector | critical path CPU-s | critical path wall s | Slurm span s | submit --wait wall s | plan wall s (CPU-s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| archive | formats | CPUs | runs | vectors | tasks | total CPU-s | CPU-µs/vector | reprocess --jobs 2 wall s (CPU-s) | critical path CPU-s | critical path wall s | Slurm span s | submit --wait wall s | plan wall s (CPU-s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     med = lambda v: statistics.median(v)
-    for (f, c), rs in sorted(by.items(), key=lambda k: (k[0][0], -k[0][1])):
+    for (a, f, c), rs in sorted(by.items(), key=lambda k: (k[0][0], k[0][1], -k[0][2])):
         ntasks = sum(rs[0]["stages"][s].get("tasks", 0) for s in order if s in rs[0]["stages"])
         cpu = med([r["total_cpu_s"] for r in rs])
-        print(f"| {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} "
+        ref = rs[0]["reference"]
+        print(f"| {a} | {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} "
+              f"| {ref['wall_s']:.0f} ({ref['cpu_s']:.0f}) "
               f"| {med([r['critical_path_cpu_s'] for r in rs]):.1f} | {med([r['critical_path_wall_s'] for r in rs]):.0f} "
               f"| {med([r['slurm_span_s'] for r in rs]):.0f} | {med([r['submit']['wall_s'] for r in rs]):.0f} "
               f"| {med([r['plan']['wall_s'] for r in rs]):.1f} ({med([r['plan']['cpu_s'] for r in rs]):.1f}) |")
-    for (f, c), rs in sorted(by.items(), key=lambda k: (k[0][0], -k[0][1])):
-        if c != max(k[1] for k in by if k[0] == f):
+    for (a, f, c), rs in sorted(by.items(), key=lambda k: (k[0][0], k[0][1], -k[0][2])):
+        if c != max(k[2] for k in by if k[:2] == (a, f)):
             continue
         r = rs[0]
-        print(f"\n## Stages: {f}, {c} CPUs advertised (run 1 of {len(rs)})\n")
+        print(f"\n## Stages: {a} archive, {f}, {c} CPUs advertised (run 1 of {len(rs)})\n")
         print("| job | tasks | elements | CPU-s | largest task CPU-s (model) | longest task wall s | peak RSS MiB | --time | --mem | span s | start–end s |")
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         for s in order:
@@ -156,6 +170,9 @@ def table(paths):
                   f"| {x.get('max_cpu_s', 0):.2f} ({x.get('est_max_cpu_s', 0):.2f}) | {x.get('max_wall_s', 0):.2f} "
                   f"| {x.get('max_rss_mib', 0):.0f} | {x.get('time', '')} | {x.get('mem', '')} "
                   f"| {x.get('span_s', '')} | {x.get('start_s', '')}–{x.get('end_s', '')} |")
+        for k, v in sorted(r["products_by_instrument"].items()):
+            print(f"\nproducts of {k}: {v['cpu_s']:.1f} CPU-s for {v['vectors']} vectors, {v['days']} instrument-days: "
+                  f"{v['cpu_s'] / max(v['vectors'], 1) * 1e6:.2f} µs/vector, {v['cpu_s'] / max(v['days'], 1):.2f} CPU-s/instrument-day")
     if merges:
         print("\n## Merge of simulated fragment records\n")
         print("| records (+ table entries) | days | merge tasks | largest merge task s | merge CPU-s | reconcile tasks | largest reconcile s | reconcile CPU-s | fold s | catalogue MB | old single merge s |")
@@ -177,6 +194,6 @@ def table(paths):
 
 if __name__ == "__main__":
     if sys.argv[1] == "run":
-        print(json.dumps(run(*sys.argv[2:6])))
+        print(json.dumps(run(*sys.argv[2:8])))
     else:
         table(sys.argv[2:])

@@ -175,21 +175,23 @@ pub struct CostConfig {
 }
 
 impl Default for CostConfig {
+    /// Measured by `make bench-cluster` (docs/cluster.md, "Cost model"): the larger
+    /// of the two archives' figures per unit, so that the limits hold at both rates.
     fn default() -> Self {
         CostConfig {
-            task_s: 0.5,
-            offsets_us_per_vector: 0.29,
-            products_us_per_vector: 0.6,
-            nc_us_per_vector: 0.3,
-            cdf_us_per_vector: 0.6,
-            h5_us_per_vector: 0.3,
-            fits_s_per_orbit: 0.16,
-            tables_s_per_block: 0.1,
-            merge_ms_per_entry: 1.0,
-            merge_ms_per_fragment: 1.0,
+            task_s: 0.03,
+            offsets_us_per_vector: 0.6,
+            products_us_per_vector: 1.0,
+            nc_us_per_vector: 0.6,
+            cdf_us_per_vector: 1.3,
+            h5_us_per_vector: 0.6,
+            fits_s_per_orbit: 0.08,
+            tables_s_per_block: 0.01,
+            merge_ms_per_entry: 0.25,
+            merge_ms_per_fragment: 0.5,
             reconcile_ms_per_file: 0.1,
-            fold_ms_per_entry: 0.1,
-            screen_s_per_gb: 10.0,
+            fold_ms_per_entry: 0.06,
+            screen_s_per_gb: 13.0,
             mem_base_mib: 100.0,
             mem_bytes_per_vector: 200.0,
             margin: 3.0,
