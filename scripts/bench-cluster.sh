@@ -12,9 +12,14 @@
 #   115 000 simulated fragment records (examples/merge_bench.rs).
 #
 # Usage: bench-cluster.sh BIN. Environment: BENCH_CACHE (the simulated archive),
-# BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), RATE_CPUS ("8"), BENCH_FORMATS
+# BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), RATE_CPUS ("2": as many
+# as the machine has cores, so that the CPU-s a vector are not inflated by
+# oversubscription), REF_ARCHIVES ("scale rate": the archives whose runs are compared
+# byte for byte with a `reprocess`), BENCH_SKIP (tags not run, e.g. "scale-nc-cpus1"), BENCH_FORMATS
 # ("nc,cdf nc"), BENCH_REPEAT (runs per setting, default 1), BENCH_RECORDS
-# ("1000 10000 115000"). Results: $BENCH_WORK/results/*.json and summary.txt.
+# ("1000 10000 115000"), BENCH_RESUME=1 (keep the settings whose result is there: a
+# bench taken up again with the same binary), MERGE_BENCH (the merge_bench binary;
+# default: built beside BIN). Results: $BENCH_WORK/results/*.json and summary.txt.
 set -euo pipefail
 
 BIN=$(realpath "${1:?usage: bench-cluster.sh path/to/fgmcal}")
@@ -70,7 +75,10 @@ archive() { # name days rate-slow rate-fast "cpus..."
     touch "$sim/done"
   fi
   log "$name archive: $(du -sh "$sim/l1" | cut -f1), $(find "$sim/l1" -name '*_l1_*' | wc -l) L1 files"
+  local with_ref=0
+  case " ${REF_ARCHIVES:-scale rate} " in *" $name "*) with_ref=1 ;; esac
   for fmt in $FORMATS; do
+    [ $with_ref = 1 ] || break
     local ref=$W/ref-$name-${fmt/,/+}
     # Products record the software's revision: a reference is this binary's only.
     if [ ! -f "$ref/done" ] || [ "$(cat "$ref/done")" != "$BIN_SHA" ]; then
@@ -88,6 +96,10 @@ archive() { # name days rate-slow rate-fast "cpus..."
       for rep in $(seq 1 "$REPEAT"); do
         local tag=$name-${fmt/,/+}-cpus$cpus-run$rep d
         d=$W/run-$tag
+        if [ "${BENCH_RESUME:-0}" = 1 ] && [ -s "$W/results/$tag.json" ]; then
+          log "$tag: kept ($W/results/$tag.json)"; continue
+        fi
+        case " ${BENCH_SKIP:-} " in *" $tag "*|*" ${tag%-run*} "*) log "$tag: skipped (BENCH_SKIP)"; continue ;; esac
         rm -rf "$d"; mkdir -p "$d"
         : > "$C/log/jobcomp.txt"
         log "$tag: fgmcal slurm submit --screen tasks --wait ($cpus CPUs advertised)"
@@ -96,10 +108,15 @@ archive() { # name days rate-slow rate-fast "cpus..."
           || { tail -n 40 "$d/submit.txt" >&2; exit 1; }
         cp "$C/log/jobcomp.txt" "$d/jobcomp.txt"
         (cd "$d" && $TIME -f "%e %U %S %M" -o plan-time.txt "$BIN" plan --l1 "$sim/l1" --out out --format "$fmt" --screen tasks > plan.txt)
-        local n
-        n=$(compare "$W/ref-$name-${fmt/,/+}" "$d") || { echo "$tag: not identical to reprocess" >&2; exit 1; }
-        log "$tag: $n files identical to reprocess, catalogue dumps equal"
-        python3 "$REPO/scripts/bench_cluster_summary.py" run "$d" "$cpus" "$fmt" "$n" "$name" "$W/ref-$name-${fmt/,/+}" > "$W/results/$tag.json"
+        local n=0 ref=$W/ref-$name-${fmt/,/+}
+        if [ $with_ref = 1 ]; then
+          n=$(compare "$ref" "$d") || { echo "$tag: not identical to reprocess" >&2; exit 1; }
+          log "$tag: $n files identical to reprocess, catalogue dumps equal"
+        else
+          ref=-
+          log "$tag: not compared with reprocess (REF_ARCHIVES)"
+        fi
+        python3 "$REPO/scripts/bench_cluster_summary.py" run "$d" "$cpus" "$fmt" "$n" "$name" "$ref" > "$W/results/$tag.json"
         # The products are compared and counted; the run's own directory is kept.
         rm -rf "$d/out/mms"* "$d/out/catalogue.sqlite" "$d/out/superseded"
       done
@@ -111,7 +128,7 @@ archive() { # name days rate-slow rate-fast "cpus..."
 # Many tasks per stage: 64 days at 1/2 S/s on 8, 4, 2 and 1 CPUs.
 archive scale 64 1 2 "$CPUS"
 # The mission's density (about 1.2 M vectors per instrument-day): 8 days at 8/16 S/s.
-archive rate 8 8 16 "${RATE_CPUS:-8}"
+archive rate 8 8 16 "${RATE_CPUS:-2}"
 
 # The merge at the mission's size, simulated: fragments of synthetic records made
 # from a real run's (the first run kept its fragments), every table a hard link of a
@@ -121,11 +138,15 @@ OLD_MAX=${BENCH_OLD_MAX:-115000}
 frags=$(ls -d "$W"/run-scale-nc+cdf-*/out/slurm/*/fragments | head -n 1)
 table=$(ls "$W"/ref-scale-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
 cd "$REPO"
-cargo build --release --quiet --example merge_bench
+MB=${MERGE_BENCH:-}
+if [ -z "$MB" ]; then
+  cargo build --release --quiet --example merge_bench
+  MB=$(dirname "$BIN")/examples/merge_bench
+fi
 for n in $RECORDS; do
   log "merge of $n simulated fragment records"
   old=(); [ "$n" -le "$OLD_MAX" ] && old=(--old)
-  nice -n 5 "$(dirname "$BIN")/examples/merge_bench" "$n" "$W/merge-$n" "$frags" "$table" "${old[@]}" > "$W/results/merge-$n.json"
+  nice -n 5 "$MB" "$n" "$W/merge-$n" "$frags" "$table" "${old[@]}" > "$W/results/merge-$n.json"
 done
 python3 "$REPO/scripts/bench_cluster_summary.py" table "$W"/results/*.json | tee "$W/summary.txt"
 log "done"

@@ -3,6 +3,7 @@
 
   bench_cluster_summary.py run DIR CPUS FORMATS FILES   one run's figures as JSON
   bench_cluster_summary.py table RESULT.json...         the tables of docs/cluster.md
+  bench_cluster_summary.py project RESULT.json...       the mission's projection from them
 
 A run's figures come from what the run left: the tasks' fragments (CPU-s, wall,
 peak RSS of each work task), the shards' parts (merge and reconcile tasks), the run
@@ -123,7 +124,7 @@ def run(d, cpus, formats, files, archive, ref):
     crit_wall = sum(stages.get(s, {}).get("longest_element_s", 0) for s in CHAIN)
     return {
         "bench": "run", "archive": archive, "cpus": int(cpus), "formats": formats, "files_identical": int(files),
-        "reference": usage_file(f"{ref}/time.txt"), "products_by_instrument": kinds,
+        "reference": usage_file(f"{ref}/time.txt") if ref != "-" else None, "products_by_instrument": kinds,
         "vectors": vectors, "l1_files": sum(len(i["days"]) for i in plan["instruments"]),
         "submit": usage_file(f"{d}/submit-time.txt"), "plan": usage_file(f"{d}/plan-time.txt"),
         "plan_bytes": os.path.getsize(f"{run_dir}/plan.json"),
@@ -151,7 +152,7 @@ def table(paths):
         cpu = med([r["total_cpu_s"] for r in rs])
         ref = rs[0]["reference"]
         print(f"| {a} | {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} "
-              f"| {ref['wall_s']:.0f} ({ref['cpu_s']:.0f}) "
+              f"| {ref['wall_s']:.0f} ({ref['cpu_s']:.0f}) " if ref else f"| {a} | {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} | – "
               f"| {med([r['critical_path_cpu_s'] for r in rs]):.1f} | {med([r['critical_path_wall_s'] for r in rs]):.0f} "
               f"| {med([r['slurm_span_s'] for r in rs]):.0f} | {med([r['submit']['wall_s'] for r in rs]):.0f} "
               f"| {med([r['plan']['wall_s'] for r in rs]):.1f} ({med([r['plan']['cpu_s'] for r in rs]):.1f}) |")
@@ -192,8 +193,114 @@ def table(paths):
             print(f"| {j['job']} | {j['tasks']} | {j['elements']} | {j['group']} | {j['largest_element_cpu_s']:.0f} | {j['time']} | {j['mem_mib']}M |")
 
 
+
+
+# The mission (docs/cluster.md): 8 instruments, about 4100 days, 40 G vectors, about
+# 2000 orbits per instrument (2-day orbits); table blocks of 2 days; the default task
+# blocks (4 orbits, 4 days, 64 files a screening task) and --max-array-size 1000.
+MISSION = {"vectors": 40e9, "l1_files": 8 * 4100, "tasks": {
+    "screen": -(-8 * 4100 // 64), "offsets": 16000 // 4, "fits": 8 * 4100 // 2,
+    "tables": 8 * 4100 // 2, "products": 8 * 4100 // 4}}
+# A fits task fits its block's orbits and 3 more on each side: 2 + 6 x 1 days of
+# intervals with the simulated 1-day orbits, 2 + 6 x 2 days with the mission's 2-day ones.
+FITS_SCALE = (2 + 6 * 2) / (2 + 6 * 1)
+MAX_ARRAY = 1000
+WORK = ["screen", "offsets", "fits", "tables", "products"]
+
+
+def project(paths):
+    """The mission's projection, every step printed so that it can be checked."""
+    runs = [json.load(open(p)) for p in paths]
+    merges = sorted((r for r in runs if r["bench"] == "merge"), key=lambda r: r["records"])
+    m = merges[-1] if merges else None
+    med = statistics.median
+    V = MISSION["vectors"]
+    out = []
+    # Slot time per array element besides its tasks' CPU (Slurm's start of the
+    # element, the process's start): from the runs on 1 advertised CPU, where the
+    # stages' spans are the sum of their elements' times.
+    one = [r for r in runs if r["bench"] == "run" and r["cpus"] == 1]
+    o = med([sum(r["stages"][s]["span_s"] - r["stages"][s]["cpu_s"] for s in WORK[1:])
+             / sum(r["stages"][s]["elements"] for s in WORK[1:]) for r in one]) if one else 1.0
+    # The hand-over between dependent jobs: next job's first start - last end.
+    def gaps(r):
+        st = r["stages"]
+        chain = WORK + ["merge-products", "reconcile", "fold"]
+        return [max(0.0, st[b]["start_s"] - st[a]["end_s"]) for a, b in zip(chain, chain[1:])
+                if "start_s" in st.get(a, {}) and "start_s" in st.get(b, {})]
+    h = med([g for r in runs if r["bench"] == "run" for g in gaps(r)])
+    out.append(f"slot overhead per array element o = {o:.2f} s (runs on 1 CPU: Σ(span − CPU-s) / Σ elements of the work stages); "
+               f"hand-over between dependent jobs h = {h:.1f} s (median gap, all runs)")
+    for fmt in sorted({r["formats"] for r in runs if r["bench"] == "run"}):
+        rate = [r for r in runs if r["bench"] == "run" and r["archive"] == "rate" and r["formats"] == fmt]
+        scale = [r for r in runs if r["bench"] == "run" and r["archive"] == "scale" and r["formats"] == fmt]
+        if not rate or not scale:
+            continue
+        st = lambda rs, s, k: med([r["stages"][s][k] for r in rs])
+        per_task = lambda rs, s: med([r["stages"][s]["cpu_s"] / r["stages"][s]["tasks"] for r in rs])
+        per_vec = lambda rs, s: med([r["stages"][s]["cpu_s"] / r["vectors"] for r in rs])
+        kind = lambda k: med([r["products_by_instrument"][k]["cpu_s"] / r["products_by_instrument"][k]["vectors"] for r in rate])
+        afg, dfg = kind("afg"), kind("dfg")
+        out.append(f"\n### {fmt}\n")
+        out.append("| stage | unit cost (measured) | mission CPU-s | tasks N | elements E (tasks each g) | largest element L, CPU-s |")
+        out.append("|---|---|---|---|---|---|")
+        c, big, unit = {}, {}, {}
+        c["screen"] = per_vec(rate, "screen") * V
+        unit["screen"] = f"{per_vec(rate, 'screen') * 1e6:.3f} µs/vector (rate)"
+        big["screen"] = st(rate, "screen", "max_cpu_s")
+        c["offsets"] = per_vec(rate, "offsets") * V
+        unit["offsets"] = f"{per_vec(rate, 'offsets') * 1e6:.3f} µs/vector (rate)"
+        # The rate archive's offsets tasks hold 4 one-day orbits, the mission's 4 two-day ones.
+        big["offsets"] = 2 * st(rate, "offsets", "max_cpu_s")
+        c["products"] = (afg + dfg) / 2 * V
+        unit["products"] = f"AFG {afg * 1e6:.3f}, DFG {dfg * 1e6:.3f} µs/vector (rate), half the vectors each"
+        big["products"] = st(rate, "products", "max_cpu_s")
+        fits = max(per_task(scale, "fits"), per_task(rate, "fits")) * FITS_SCALE
+        c["fits"] = fits * MISSION["tasks"]["fits"]
+        unit["fits"] = (f"max(scale {per_task(scale, 'fits'):.3f}, rate {per_task(rate, 'fits'):.3f}) CPU-s/task "
+                        f"× {FITS_SCALE:.2f} (2-day orbits) = {fits:.3f}")
+        big["fits"] = max(st(scale, "fits", "max_cpu_s"), st(rate, "fits", "max_cpu_s")) * FITS_SCALE
+        tb = max(per_task(scale, "tables"), per_task(rate, "tables"))
+        c["tables"] = tb * MISSION["tasks"]["tables"]
+        unit["tables"] = f"{tb:.3f} CPU-s/task (max of scale, rate)"
+        big["tables"] = max(st(scale, "tables", "max_cpu_s"), st(rate, "tables", "max_cpu_s"))
+        n = MISSION["tasks"]
+        E, L = {}, {}
+        for s in WORK:
+            g = -(-n[s] // MAX_ARRAY)
+            E[s] = -(-n[s] // g)
+            L[s] = max(big[s], g * c[s] / n[s])
+            out.append(f"| {s} | {unit[s]} | {c[s]:.0f} | {n[s]} | {E[s]} ({g}) | max({big[s]:.2f}, {g} × {c[s] / n[s]:.2f}) = {L[s]:.1f} |")
+        total = sum(c.values())
+        out.append(f"\nwork: {total:.0f} CPU-s = {total / 3600:.1f} CPU-hours; with o per element: "
+                   f"{total + o * sum(E.values()):.0f} CPU-s of slot time")
+        # Serial: the plan on the login node (one thread, per L1 file as measured on the
+        # scale archive with its screening done, plus cutting the mission's plan), the
+        # tail after the products (largest merge-products task, largest reconcile task,
+        # the fold) and the hand-overs between the 8 dependent jobs of the chain.
+        per_file = med([r["plan"]["cpu_s"] / r["l1_files"] for r in scale])
+        cut = m["plan"]["cut_s"] + m["plan"]["read_s"] if m else 0.0
+        plan_s = per_file * MISSION["l1_files"] + cut
+        tail = (m["merge_tasks"]["max_s"] + m["reconcile_tasks"]["max_s"] + m["fold"]["wall_s"]) if m else 0.0
+        hand = 8 * h
+        serial = plan_s + tail + hand
+        out.append(f"serial: plan {per_file * 1e3:.2f} ms/file × {MISSION['l1_files']} + cut and read {cut:.1f} s = {plan_s:.0f} s; "
+                   + (f"tail {m['merge_tasks']['max_s']:.1f} + {m['reconcile_tasks']['max_s']:.1f} + {m['fold']['wall_s']:.1f} = {tail:.1f} s "
+                      f"(largest merge-products task, largest reconcile task, fold at {m['records']} records); " if m else "")
+                   + f"hand-overs 8 × {h:.1f} = {hand:.0f} s; total {serial:.0f} s = {serial / 60:.1f} min\n")
+        out.append("| cores P | " + " | ".join(WORK) + " | serial | total |")
+        out.append("|---|" + "---|" * (len(WORK) + 2))
+        for P in (16, 128, 1024):
+            parts = [max((c[s] + o * E[s]) / min(P, E[s]), L[s] + o) for s in WORK]
+            t = sum(parts) + serial
+            out.append(f"| {P} | " + " | ".join(f"{x:.0f} s" for x in parts) + f" | {serial:.0f} s | {t:.0f} s = {t / 60:.1f} min |")
+    print("\n".join(out))
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "run":
         print(json.dumps(run(*sys.argv[2:8])))
+    elif sys.argv[1] == "project":
+        project(sys.argv[2:])
     else:
         table(sys.argv[2:])

@@ -42,6 +42,7 @@ cat > "$W/cluster.toml" <<'EOF'
 [plan]
 offsets_block_orbits = 2
 products_block_days = 2
+screen_task_files = 2
 EOF
 RUN_ARGS=(--l1 ../l1 --out out --config ../cluster.toml)
 
@@ -113,7 +114,7 @@ finish() { # dir: submit again and wait; only what is not done runs
     || { cat "$W/$1/resubmit.txt" >&2; fail "$1: the resubmission did not finish the run"; }
 }
 
-# 1. An uninterrupted cluster run.
+# 1. An uninterrupted cluster run (2: submitted again).
 log "clean run: fgmcal slurm submit --wait"
 submit clean --wait --wait-timeout 200 > "$W/clean.txt" 2>&1 \
   || { cat "$W/clean.txt" >&2; fail "clean run failed"; }
@@ -146,7 +147,7 @@ grep -q "nothing to do" "$W/clean2.txt" || { cat "$W/clean2.txt" >&2; fail "a fi
 compare clean
 PASSED=$((PASSED + 1))
 
-# Grouped array elements: every stage within --max-array-size elements, the time
+# 3. Grouped array elements: every stage within --max-array-size elements, the time
 # and memory limits of the cost model in every script, products byte-identical at
 # every grouping. The first grouping also screens the archive as array tasks.
 for G in 1 2 3; do
@@ -156,7 +157,11 @@ for G in 1 2 3; do
   submit group$G --wait --wait-timeout 200 --max-array-size $G "${extra[@]}" > "$W/group$G.txt" 2>&1 \
     || { cat "$W/group$G.txt" >&2; fail "grouping $G: the run failed"; }
   if [ $G = 1 ]; then
-    grep -q "^screen    job .*: 1 task(s)" "$W/group$G.txt" || { cat "$W/group$G.txt" >&2; fail "grouping $G: the screening was not submitted as an array task"; }
+    # 9 files, 2 a task: 5 screening tasks in the one array element; then every
+    # file is screened (a plan that may screen none succeeds).
+    grep -q "^screen    job .*: 5 task(s) (0)$" "$W/group$G.txt" || { cat "$W/group$G.txt" >&2; fail "grouping $G: the screening was not submitted as 5 tasks in one array element"; }
+    (cd "$W/group$G" && "$BIN" plan "${RUN_ARGS[@]}" --screen tasks > plan.txt 2>&1) \
+      || { cat "$W/group$G/plan.txt" >&2; fail "grouping $G: the screening tasks left files unscreened"; }
   fi
   python3 - "$G" "$W"/group$G/out/slurm/*/*.sbatch <<'PY' || fail "grouping $G: a script breaks its limits"
 import re, sys
@@ -180,7 +185,7 @@ PY
   PASSED=$((PASSED + 1))
 done
 
-# 2. scancel of the run while a task writes.
+# 4. scancel of the run while a task writes.
 log "fault: scancel mid-write"
 submit cancel > "$W/cancel.txt" 2>&1 || { cat "$W/cancel.txt" >&2; fail "submit failed"; }
 f=$(wait_tmp 120 "$W/cancel/out") || fail "scancel case: no task was seen mid-write"
@@ -196,7 +201,7 @@ grep -q "all .* done: not submitted\|of .* task(s)" "$W/cancel/resubmit.txt" || 
 compare cancel
 PASSED=$((PASSED + 1))
 
-# 3. SIGKILL of a task's process mid-write (its pid is in the temporary name).
+# 5. SIGKILL of a task's process mid-write (its pid is in the temporary name).
 log "fault: SIGKILL of a task mid-write"
 submit kill > "$W/kill.txt" 2>&1 || { cat "$W/kill.txt" >&2; fail "submit failed"; }
 # A products task (the longest: it writes several files) caught mid-write; the
@@ -219,7 +224,7 @@ finish kill
 compare kill
 PASSED=$((PASSED + 1))
 
-# 4. A task that fails on bad input: an L1 file truncated after planning; the
+# 6. A task that fails on bad input: an L1 file truncated after planning; the
 #    file restored; the run finished by a resubmission.
 log "fault: a task fails on bad input"
 victim=$(find "$W/l1" -name '*_20160704_*.nc' | head -n 1)
@@ -237,7 +242,7 @@ finish bad
 compare bad
 PASSED=$((PASSED + 1))
 
-# 5. A node lost mid-run: slurmd and its jobs' processes killed at once, slurmd
+# 7. A node lost mid-run: slurmd and its jobs' processes killed at once, slurmd
 #    started again, the run finished by a resubmission.
 log "fault: node lost mid-run (slurmd killed)"
 submit node > "$W/node.txt" 2>&1 || { cat "$W/node.txt" >&2; fail "submit failed"; }
@@ -256,7 +261,7 @@ finish node
 compare node
 PASSED=$((PASSED + 1))
 
-# 6. A merge task killed mid-write (SIGKILL; its pid is in its shard's temporary
+# 8. A merge task killed mid-write (SIGKILL; its pid is in its shard's temporary
 #    name), then resubmitted. Each merge task sleeps 0.3 s after each entry it puts
 #    into its shard (FGMCAL_FAILPOINT_MERGE_PAUSE_MS, which sbatch passes on), so
 #    that it is caught while it writes.
