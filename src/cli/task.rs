@@ -48,26 +48,18 @@ pub fn run(a: Args) -> i32 {
         .num_threads(jobs)
         .build_global();
     if let Some(b) = &a.screen {
-        let t0 = std::time::Instant::now();
-        return match screening::screen_task(b, a.index) {
-            Ok((n, left)) => {
-                eprintln!(
-                    "screening task {}: {n} L1 file(s) screened in {:.1} s on {jobs} thread(s){}",
-                    a.index,
-                    t0.elapsed().as_secs_f64(),
-                    if left > 0 {
-                        format!(", {left} left to the plan (no row kept)")
-                    } else {
-                        String::new()
-                    }
-                );
-                0
-            }
+        let tasks = match screening::ScreenBatch::read(b) {
+            Ok(x) => x.tasks(),
             Err(e) => {
-                eprintln!("error: screening task {}: {e}", a.index);
-                1
+                eprintln!("error: {e}");
+                return 2;
             }
         };
+        let mut rc = 0;
+        for i in a.index..(a.index + a.count.max(1)).min(tasks) {
+            rc = rc.max(screen_one(b, i, jobs));
+        }
+        return rc;
     }
     let Some(path) = &a.plan else {
         eprintln!("error: give --plan or --screen");
@@ -109,6 +101,28 @@ pub fn run(a: Args) -> i32 {
         rc = rc.max(run_one(&plan, stage, index, &how, &a, jobs));
     }
     rc
+}
+
+fn screen_one(batch: &std::path::Path, index: usize, jobs: usize) -> i32 {
+    let t0 = std::time::Instant::now();
+    match screening::screen_task(batch, index) {
+        Ok((n, left)) => {
+            eprintln!(
+                "screening task {index}: {n} L1 file(s) screened in {:.1} s on {jobs} thread(s){}",
+                t0.elapsed().as_secs_f64(),
+                if left > 0 {
+                    format!(", {left} left to the plan (no row kept)")
+                } else {
+                    String::new()
+                }
+            );
+            0
+        }
+        Err(e) => {
+            eprintln!("error: screening task {index}: {e}");
+            1
+        }
+    }
 }
 
 fn run_one(plan: &Plan, stage: Stage, index: usize, how: &TaskRun, a: &Args, jobs: usize) -> i32 {
