@@ -88,9 +88,10 @@ test-slurm: release
 
 # The mission's shape on the private one-node Slurm (root, Debian 12; not a test, not
 # in CI): 8 instruments x 64 days at 1/2 S/s in both format sets on 8, 4, 2 and 1
-# advertised CPUs, each run compared byte for byte with reprocess, then the merge of
-# 1 000, 10 000 and 115 000 simulated fragment records (scripts/bench-cluster.sh;
-# figures in docs/cluster.md). About 2 h on the 2-core machine.
+# advertised CPUs, each run compared byte for byte with reprocess; 8 instruments x 8
+# days at 8/16 S/s on 2 CPUs (the cost a vector); then the merge of 1 000, 10 000 and
+# 115 000 simulated fragment records (scripts/bench-cluster.sh; figures in
+# docs/cluster.md). About 1.5 h on the 2-core machine.
 bench-cluster: release
 	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench-cluster.sh $(BIN)
 

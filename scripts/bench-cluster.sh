@@ -14,7 +14,7 @@
 # Usage: bench-cluster.sh BIN. Environment: BENCH_CACHE (the simulated archive),
 # BENCH_WORK (default build/bench-cluster), BENCH_CPUS ("8 4 2 1"), RATE_CPUS ("2": as many
 # as the machine has cores, so that the CPU-s a vector are not inflated by
-# oversubscription), REF_ARCHIVES ("scale rate": the archives whose runs are compared
+# oversubscription), REF_ARCHIVES ("scale": the archives whose runs are compared
 # byte for byte with a `reprocess`), BENCH_SKIP (tags not run, e.g. "scale-nc-cpus1"), BENCH_FORMATS
 # ("nc,cdf nc"), BENCH_REPEAT (runs per setting, default 1), BENCH_RECORDS
 # ("1000 10000 115000"), BENCH_RESUME=1 (keep the settings whose result is there: a
@@ -76,7 +76,7 @@ archive() { # name days rate-slow rate-fast "cpus..."
   fi
   log "$name archive: $(du -sh "$sim/l1" | cut -f1), $(find "$sim/l1" -name '*_l1_*' | wc -l) L1 files"
   local with_ref=0
-  case " ${REF_ARCHIVES:-scale rate} " in *" $name "*) with_ref=1 ;; esac
+  case " ${REF_ARCHIVES:-scale} " in *" $name "*) with_ref=1 ;; esac
   for fmt in $FORMATS; do
     [ $with_ref = 1 ] || break
     local ref=$W/ref-$name-${fmt/,/+}
@@ -133,10 +133,11 @@ archive rate 8 8 16 "${RATE_CPUS:-2}"
 # The merge at the mission's size, simulated: fragments of synthetic records made
 # from a real run's (the first run kept its fragments), every table a hard link of a
 # real final block; the single-process merge it replaces, for comparison, up to
-# OLD_MAX records.
-OLD_MAX=${BENCH_OLD_MAX:-115000}
-frags=$(ls -d "$W"/run-scale-nc+cdf-*/out/slurm/*/fragments | head -n 1)
-table=$(ls "$W"/ref-scale-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
+# BENCH_OLD_MAX records (default 10 000: it grows with the records).
+OLD_MAX=${BENCH_OLD_MAX:-10000}
+# (`ls | head` under pipefail fails when head closes the pipe first: take the list whole.)
+frags=$(set +o pipefail; ls -d "$W"/run-scale-nc+cdf-*/out/slurm/*/fragments | head -n 1)
+table=$(set +o pipefail; ls "$W"/ref-scale-*/out/mms1/afg/cal/mms1_afg_cal_*_v1.2.0.csv | head -n 1)
 cd "$REPO"
 MB=${MERGE_BENCH:-}
 if [ -z "$MB" ]; then

@@ -151,8 +151,9 @@ def table(paths):
         ntasks = sum(rs[0]["stages"][s].get("tasks", 0) for s in order if s in rs[0]["stages"])
         cpu = med([r["total_cpu_s"] for r in rs])
         ref = rs[0]["reference"]
+        ref_s = f"{ref['wall_s']:.0f} ({ref['cpu_s']:.0f})" if ref else "–"
         print(f"| {a} | {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} "
-              f"| {ref['wall_s']:.0f} ({ref['cpu_s']:.0f}) " if ref else f"| {a} | {f} | {c} | {len(rs)} | {rs[0]['vectors']} | {ntasks} | {cpu:.0f} | {cpu / rs[0]['vectors'] * 1e6:.2f} | – "
+              f"| {ref_s} "
               f"| {med([r['critical_path_cpu_s'] for r in rs]):.1f} | {med([r['critical_path_wall_s'] for r in rs]):.0f} "
               f"| {med([r['slurm_span_s'] for r in rs]):.0f} | {med([r['submit']['wall_s'] for r in rs]):.0f} "
               f"| {med([r['plan']['wall_s'] for r in rs]):.1f} ({med([r['plan']['cpu_s'] for r in rs]):.1f}) |")
@@ -274,11 +275,11 @@ def project(paths):
         total = sum(c.values())
         out.append(f"\nwork: {total:.0f} CPU-s = {total / 3600:.1f} CPU-hours; with o per element: "
                    f"{total + o * sum(E.values()):.0f} CPU-s of slot time")
-        # Serial: the plan on the login node (one thread, per L1 file as measured on the
-        # scale archive with its screening done, plus cutting the mission's plan), the
+        # Serial: the plan on the login node (one thread, per L1 file as measured by
+        # every run with its screening done, plus cutting the mission's plan), the
         # tail after the products (largest merge-products task, largest reconcile task,
         # the fold) and the hand-overs between the 8 dependent jobs of the chain.
-        per_file = med([r["plan"]["cpu_s"] / r["l1_files"] for r in scale])
+        per_file = med([r["plan"]["cpu_s"] / r["l1_files"] for r in runs if r["bench"] == "run"])
         cut = m["plan"]["cut_s"] + m["plan"]["read_s"] if m else 0.0
         plan_s = per_file * MISSION["l1_files"] + cut
         tail = (m["merge_tasks"]["max_s"] + m["reconcile_tasks"]["max_s"] + m["fold"]["wall_s"]) if m else 0.0

@@ -175,8 +175,10 @@ pub struct CostConfig {
 }
 
 impl Default for CostConfig {
-    /// Measured by `make bench-cluster` (docs/cluster.md, "Cost model"): the larger
-    /// of the two archives' figures per unit, so that the limits hold at both rates.
+    /// Measured by `make bench-cluster` (docs/cluster.md, "Measured"): the larger
+    /// of the two archives' figures per unit (the fits' from the 8/16 S/s archive:
+    /// its largest task, 1.89 CPU-s for 7 orbits), so that the limits hold at both
+    /// rates.
     fn default() -> Self {
         CostConfig {
             task_s: 0.03,
@@ -185,7 +187,7 @@ impl Default for CostConfig {
             nc_us_per_vector: 0.6,
             cdf_us_per_vector: 1.3,
             h5_us_per_vector: 0.6,
-            fits_s_per_orbit: 0.08,
+            fits_s_per_orbit: 0.27,
             tables_s_per_block: 0.01,
             merge_ms_per_entry: 0.25,
             merge_ms_per_fragment: 0.5,
