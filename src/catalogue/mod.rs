@@ -6,8 +6,8 @@
 
 pub mod audit;
 pub mod diff;
-pub mod fragment;
 mod dump;
+pub mod fragment;
 mod known;
 pub mod layout;
 mod scan;
