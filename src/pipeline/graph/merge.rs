@@ -10,7 +10,7 @@ use super::inputs::set_at;
 use super::{Plan, Stage, Task};
 use crate::catalogue::shard::{self, ShardCounts, ShardWriter};
 use crate::pipeline::products_day::DayProduct;
-use crate::pipeline::reprocess::{InstrumentReport, Report};
+use crate::pipeline::reprocess::{InstrumentReport, Report, UncertainDay};
 use crate::pipeline::screen::SampleAccounting;
 use crate::pipeline::tables_instrument as tables;
 use crate::pipeline::PipelineError;
@@ -377,6 +377,11 @@ fn instrument_report(
             input.add_span_warnings(v);
         }
         r.accounting.push(SampleAccounting::of(level, &input, v));
+        r.uncertain_days.extend(UncertainDay::of(
+            level,
+            v,
+            plan.config.calibrate.sigma_flag_nt,
+        ));
     }
     r.inputs = input;
     Ok((r, errors))
