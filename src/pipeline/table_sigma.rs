@@ -60,22 +60,11 @@ fn model_sigma(f: &ModelSigma, t: &[i64], a: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The table's offsets at the sorted times `t` (linear between rows, the last held).
+/// The table's offsets at the times `t` (linear between rows, the first held before
+/// the start and the last after the end).
 fn table_at(knots: &[Knot], t: &[i64]) -> Vec<[f64; 2]> {
-    let mut k = 0usize;
     t.iter()
-        .map(|&x| {
-            while k + 1 < knots.len() && knots[k + 1].t <= x {
-                k += 1;
-            }
-            match knots.get(k + 1) {
-                Some(q) if knots[k].t <= x => {
-                    let w = (x - knots[k].t) as f64 / (q.t - knots[k].t) as f64;
-                    [0, 1].map(|a| knots[k].o[a] + w * (q.o[a] - knots[k].o[a]))
-                }
-                _ => knots[k].o,
-            }
-        })
+        .map(|&x| compress::table_at(knots, x).unwrap_or(knots[0].o))
         .collect()
 }
 

@@ -685,6 +685,23 @@ pub fn compress(
     })
 }
 
+/// The table's O1, O2 at `t` with the contract's linear interpolation between the
+/// surrounding rows (the last row holds after the end); None before the first row.
+pub fn table_at(knots: &[Knot], t: i64) -> Option<[f64; 2]> {
+    let n_le = knots.partition_point(|k| k.t <= t);
+    let r = knots.get(n_le.checked_sub(1)?)?;
+    Some(match knots.get(n_le) {
+        Some(q) => {
+            let f = (t - r.t) as f64 / (q.t - r.t) as f64;
+            [
+                r.o[0] + f * (q.o[0] - r.o[0]),
+                r.o[1] + f * (q.o[1] - r.o[1]),
+            ]
+        }
+        None => r.o,
+    })
+}
+
 /// Independent check of per-sample tolerances: the largest |table − o| − tol_i over
 /// every finite sample and both components (≤ 0: every sample within its own).
 pub fn max_excess(knots: &[Knot], t: &[i64], o1: &[f64], o2: &[f64], tol: &[f64]) -> f64 {
@@ -708,21 +725,8 @@ pub fn max_deviation(knots: &[Knot], t: &[i64], o1: &[f64], o2: &[f64]) -> f64 {
         if !(o1[i].is_finite() && o2[i].is_finite()) {
             continue;
         }
-        // Last row with valid_from <= t.
-        let n_le = knots.partition_point(|k| k.t <= t[i]);
-        if n_le == 0 {
+        let Some(v) = table_at(knots, t[i]) else {
             return f64::INFINITY;
-        }
-        let r = &knots[n_le - 1];
-        let v = match knots.get(n_le) {
-            Some(q) => {
-                let f = (t[i] - r.t) as f64 / (q.t - r.t) as f64;
-                [
-                    r.o[0] + f * (q.o[0] - r.o[0]),
-                    r.o[1] + f * (q.o[1] - r.o[1]),
-                ]
-            }
-            None => r.o,
         };
         let d = (v[0] - o1[i]).abs().max((v[1] - o2[i]).abs());
         if !d.is_finite() {

@@ -39,23 +39,10 @@ pub struct SigmaRows {
     pub inserted: usize,
 }
 
-/// The offsets of `knots` at t, linear between rows, the last held after the end.
+/// The offsets of `knots` at t, linear between rows, the first held before the start
+/// and the last after the end.
 fn table_at(knots: &[Knot], t: i64) -> [f64; 2] {
-    let k = knots.partition_point(|k| k.t <= t);
-    if k == 0 {
-        return knots[0].o;
-    }
-    let r = &knots[k - 1];
-    match knots.get(k) {
-        Some(q) => {
-            let f = (t - r.t) as f64 / (q.t - r.t) as f64;
-            [
-                r.o[0] + f * (q.o[0] - r.o[0]),
-                r.o[1] + f * (q.o[1] - r.o[1]),
-            ]
-        }
-        None => r.o,
-    }
+    super::compress::table_at(knots, t).unwrap_or(knots[0].o)
 }
 
 /// σ on the rows of `knots` for the target σ `s` at the sorted points `t` (NaN:
