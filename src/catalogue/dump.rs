@@ -1,7 +1,7 @@
 //! The catalogue by natural keys (`fgmcal catalogue dump`), for comparing two
 //! catalogues: no row ids, no run ids, no mtimes.
 
-use super::{Catalogue, CatalogueError, Dump, InputRow};
+use super::{Catalogue, CatalogueError, Dump};
 
 impl Catalogue {
     /// The whole catalogue by natural keys, for comparing two catalogues.
@@ -29,15 +29,7 @@ impl Catalogue {
             .prepare("SELECT root, path, sha256, size, data_version FROM inputs ORDER BY root, path, sha256")
             .map_err(|e| self.sql(e))?;
         let inputs = st
-            .query_map([], |r| {
-                Ok(InputRow {
-                    root: r.get(0)?,
-                    path: r.get(1)?,
-                    sha256: r.get(2)?,
-                    size: r.get(3)?,
-                    data_version: r.get(4)?,
-                })
-            })
+            .query_map([], super::input_row)
             .map_err(|e| self.sql(e))?
             .collect::<Result<_, _>>()
             .map_err(|e| self.sql(e))?;

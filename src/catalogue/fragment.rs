@@ -7,7 +7,7 @@
 //! `superseded/`).
 
 use super::layout::{classify, rel_string};
-use super::{mtime_ns, read_entry, Catalogue, CatalogueError, Entry, EntryBody, ReconcileReport};
+use super::{mtime_ns, read_entry, CatalogueError, Entry, EntryBody, ReconcileReport};
 use crate::io::IoError;
 use crate::provenance;
 use serde::{Deserialize, Serialize};
@@ -137,14 +137,7 @@ pub fn fold(
     kind: &str,
     entries: &[FragmentEntry],
 ) -> Result<FoldReport, CatalogueError> {
-    let path = out.join(super::FILE_NAME);
-    let cat = match Catalogue::open(&path) {
-        Err(CatalogueError::Version { .. }) => {
-            super::rebuild(out, l1_root)?;
-            Catalogue::open(&path)?
-        }
-        r => r?,
-    };
+    let cat = super::scan::open_or_rebuild(out, l1_root)?;
     let mut report = FoldReport::default();
     let mut ready = Vec::with_capacity(entries.len());
     for f in entries {

@@ -730,17 +730,7 @@ impl Catalogue {
                 "SELECT i.root, i.path, i.sha256, i.size, i.data_version FROM inputs i {w} ORDER BY i.root, i.path, i.sha256"
             ))
             .map_err(|e| self.sql(e))?;
-        let rows = st
-            .query_map([id], |r| {
-                Ok(InputRow {
-                    root: r.get(0)?,
-                    path: r.get(1)?,
-                    sha256: r.get(2)?,
-                    size: r.get(3)?,
-                    data_version: r.get(4)?,
-                })
-            })
-            .map_err(|e| self.sql(e))?;
+        let rows = st.query_map([id], input_row).map_err(|e| self.sql(e))?;
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }
 
@@ -849,4 +839,15 @@ fn edge(tx: &rusqlite::Transaction, kind: &str, src: i64, dst: i64) -> rusqlite:
         params![kind, src, dst],
     )
     .map(|_| ())
+}
+
+/// An [`InputRow`] from `SELECT root, path, sha256, size, data_version`.
+fn input_row(r: &rusqlite::Row) -> rusqlite::Result<InputRow> {
+    Ok(InputRow {
+        root: r.get(0)?,
+        path: r.get(1)?,
+        sha256: r.get(2)?,
+        size: r.get(3)?,
+        data_version: r.get(4)?,
+    })
 }

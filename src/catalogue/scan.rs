@@ -179,14 +179,7 @@ pub fn rebuild(out: &Path, l1_root: Option<&Path>) -> Result<ReconcileReport, Ca
 /// Open the catalogue of `out` (creating or rebuilding it if need be) and
 /// reconcile it with the tree, outside any run. The caller holds the tree's lock.
 pub fn refresh(out: &Path) -> Result<(Catalogue, ReconcileReport), CatalogueError> {
-    let path = out.join(FILE_NAME);
-    let cat = match Catalogue::open(&path) {
-        Err(CatalogueError::Version { .. }) => {
-            rebuild(out, None)?;
-            Catalogue::open(&path)?
-        }
-        r => r?,
-    };
+    let cat = open_or_rebuild(out, None)?;
     let r = reconcile(&cat, out, None)?;
     Ok((cat, r))
 }
@@ -200,4 +193,21 @@ fn copy_runs(cat: &Catalogue, old: &Path) -> Result<(), CatalogueError> {
     );
     let d = c.execute_batch("DETACH DATABASE old");
     r.and(d).map_err(|e| cat.sql(e))
+}
+
+/// `<out>/catalogue.sqlite`, rebuilt from the tree first (the L1 under `l1_root`)
+/// where it has an older schema.
+pub(crate) fn open_or_rebuild(
+    out: &Path,
+    l1_root: Option<&Path>,
+) -> Result<Catalogue, CatalogueError> {
+    let path = out.join(FILE_NAME);
+    match Catalogue::open(&path) {
+        Err(CatalogueError::Version { .. }) => {
+            tracing::warn!("{}: older catalogue schema, rebuilding", path.display());
+            rebuild(out, l1_root)?;
+            Catalogue::open(&path)
+        }
+        r => r,
+    }
 }

@@ -166,14 +166,7 @@ impl Session {
         reconcile_first: bool,
     ) -> Result<Session, CatalogueError> {
         let path = out.join(FILE_NAME);
-        let cat = match Catalogue::open(&path) {
-            Err(CatalogueError::Version { .. }) => {
-                tracing::warn!("{}: older catalogue schema, rebuilding", path.display());
-                super::rebuild(out, l1_root)?;
-                Catalogue::open(&path)?
-            }
-            r => r?,
-        };
+        let cat = super::scan::open_or_rebuild(out, l1_root)?;
         // Rows the reconciliation adds were not written by this run: no run id.
         let reconciled = if reconcile_first {
             reconcile(&cat, out, None)?

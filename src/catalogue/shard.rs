@@ -348,14 +348,7 @@ pub fn attach(
     kind: &str,
     shards: &[PathBuf],
 ) -> Result<AttachReport, CatalogueError> {
-    let path = out.join(super::FILE_NAME);
-    let cat = match Catalogue::open(&path) {
-        Err(CatalogueError::Version { .. }) => {
-            super::rebuild(out, l1_root)?;
-            Catalogue::open(&path)?
-        }
-        r => r?,
-    };
+    let cat = super::scan::open_or_rebuild(out, l1_root)?;
     let run = cat.begin_run(kind, out, l1_root, parameters)?;
     let mut rep = AttachReport {
         shards: shards.len(),
