@@ -7,6 +7,8 @@
 SHELL := /bin/bash
 CARGO ?= cargo
 APT_PKGS := libhdf5-dev libnetcdf-dev netcdf-bin pkg-config python3-venv time
+# The browser the report test and the report screenshots drive (tests/e2e/browser.py).
+E2E_APT_PKGS := chromium chromium-driver
 REQ := tests/python/requirements.txt
 VENV ?= $(HOME)/.cache/fgmcal/venv-$(shell sha256sum $(REQ) 2>/dev/null | cut -c1-12)
 PY := $(VENV)/bin/python
@@ -15,12 +17,20 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm bench-cluster
+.PHONY: all deps deps-browser venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm bench-cluster report-screenshots
 
 all: build
 
 deps:
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+deps-browser:
+	@missing=""; for p in $(E2E_APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
@@ -48,11 +58,13 @@ test-rust: deps venv
 	FGMCAL_PYTHON=$(PY) $(CARGO) test
 
 # The slow end-to-end suites (Cargo.toml: test = false): the bad-input corpus, the
-# kill-and-resume runs, the no-op rerun and the determinism runs, about 5 min. CI runs
-# them after `make test`.
-test-e2e: deps venv
+# kill-and-resume runs, the no-op rerun and the determinism runs, about 5 min; then the
+# run report in headless Chromium after a reprocess of the test archive with one orbit
+# spoiled (tests/e2e, under a minute). CI runs them after `make test`.
+test-e2e: deps venv release deps-browser
 	FGMCAL_PYTHON=$(PY) $(CARGO) test --test reliability_corpus --test reprocess_kill \
 	  --test reprocess_idempotent --test determinism
+	FGMCAL_BIN=$(abspath $(BIN)) $(PY) -m pytest -q tests/e2e
 
 # The binary and examples built as `cargo test` builds them (dev-dependency features
 # unified), so that after test-rust no dependency is compiled a second time.
@@ -94,6 +106,11 @@ test-slurm: release
 # docs/cluster.md). About 1.5 h on the 2-core machine.
 bench-cluster: release
 	BENCH_CACHE=$(BENCH_CACHE) bash scripts/bench-cluster.sh $(BIN)
+
+# The report's screenshots in docs/ (1600 and 800 px wide) from the demo's run
+# (`make demo` first); scripts/report_screenshots.py.
+report-screenshots: venv deps-browser
+	$(PY) scripts/report_screenshots.py $(DEMO_DIR)/out/report/index.html docs/report-1600.png docs/report-800.png
 
 clean:
 	$(CARGO) clean

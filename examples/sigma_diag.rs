@@ -53,6 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         progress: &|_, _| {},
         extra: None,
         reuse: false,
+        keep_models: false,
     };
     let models = fit_blocks(&job, &off.plan, &off.orbits, &off.prior, &opts)?;
     let tdir = sim.join("truth").join(sc.to_string()).join(inst.as_str());

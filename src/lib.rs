@@ -16,6 +16,7 @@ pub mod plot;
 pub mod prelim;
 pub mod products;
 pub mod provenance;
+pub mod report;
 pub mod schema;
 pub mod sensor;
 pub mod shadow;

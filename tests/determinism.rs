@@ -122,9 +122,15 @@ fn same_bytes_on_1_2_and_4_threads() {
         files(&kept, &mut m);
         // The catalogue records its runs; it is compared by what it says. The
         // lock holds the pid of the last run.
+        // The run report's page and record tell the run's times, its figures'
+        // manifest the mtimes of what they show; the figures are compared.
         m.retain(|k, _| {
             let n = k.to_string_lossy();
-            !n.contains("catalogue.sqlite") && n != fgmcal::io::lock::LOCK_NAME
+            !n.contains("catalogue.sqlite")
+                && n != fgmcal::io::lock::LOCK_NAME
+                && n != "report/index.html"
+                && n != "report/run.json"
+                && !n.ends_with("manifest.json")
         });
         let cat = fgmcal::catalogue::Catalogue::open_existing(&kept)
             .unwrap()

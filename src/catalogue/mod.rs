@@ -10,6 +10,7 @@ mod dump;
 pub mod fragment;
 mod known;
 pub mod layout;
+mod runs;
 mod scan;
 mod session;
 pub mod shard;

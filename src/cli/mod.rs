@@ -9,6 +9,7 @@ mod offsets;
 mod plan;
 mod plot;
 mod products;
+mod report;
 mod reprocess;
 mod simulate;
 mod slurm;
@@ -60,6 +61,9 @@ enum Cmd {
     Slurm(slurm::Args),
     /// Diagnostic figures (PNG) from the products on disk (docs/figures.md).
     Plot(plot::Args),
+    /// The run report again: <out>/report/index.html from the tree, the catalogue and
+    /// the run's record (docs/products.md, "Run report").
+    Report(report::Args),
     /// Lineage of products down to the L1 files and the prior, every file hashed again.
     Audit(audit::Args),
     /// Current products whose inputs, tables, parameters or software are superseded.
@@ -91,6 +95,7 @@ pub fn run() -> i32 {
         Cmd::Task(a) => task::run(a),
         Cmd::Slurm(a) => slurm::run(a),
         Cmd::Plot(a) => plot::run(a),
+        Cmd::Report(a) => report::run(a),
         Cmd::Audit(a) => audit::run(a),
         Cmd::Stale(a) => stale::run(a),
         Cmd::Diff(a) => diff::run(a),

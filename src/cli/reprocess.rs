@@ -55,6 +55,10 @@ pub struct Args {
     /// screening, hashes, embedded records and table fits). `audit` always rereads.
     #[arg(long)]
     reread: bool,
+    /// Write no run report (<out>/report/index.html; written by default at the end
+    /// of every run that wrote something, `fgmcal report` writes it again).
+    #[arg(long)]
+    no_report: bool,
     /// Run as a worker of the reprocess with this process id (internal; from the
     /// environment, so that the command line the products record is the same in
     /// every run).
@@ -395,6 +399,9 @@ fn run_pool(
                 if a.reread {
                     c.arg("--reread");
                 }
+                if a.no_report {
+                    c.arg("--no-report");
+                }
                 if let Some(f) = &a.format {
                     let v: Vec<&str> = f.iter().map(|x| x.ext()).collect();
                     c.args(["--format", &v.join(",")]);
@@ -524,6 +531,9 @@ fn die_with_parent(c: &mut Command) {
 }
 
 pub fn run(a: Args) -> i32 {
+    let started_utc = chrono::Utc::now()
+        .format("%Y-%m-%dT%H:%M:%S%.3fZ")
+        .to_string();
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -607,8 +617,28 @@ pub fn run(a: Args) -> i32 {
             worker_of: a.worker_of,
             dry_run: a.dry_run,
             reread: a.reread,
+            on_instrument: None,
         };
         let worker = a.worker_of.is_some();
+        // The report's figures, drawn where the models are, after each instrument.
+        let figures = |d: &fgmcal::pipeline::InstrumentDone| match fgmcal::report::draw_during_run(
+            &a.out, d, &cfg,
+        ) {
+            Ok(f) => {
+                for e in &f.errors {
+                    tracing::warn!("report figures: {e}");
+                }
+            }
+            Err(e) => tracing::warn!(
+                "{} {}: report figures: {e} (`fgmcal report` draws them again)",
+                d.spacecraft,
+                d.instrument
+            ),
+        };
+        let opts = Options {
+            on_instrument: (!a.no_report && !a.dry_run).then_some(&figures as _),
+            ..opts
+        };
         reprocess_with(&archive, &a.out, &opts, &cfg, &|p| {
             if worker {
                 eprintln!(
@@ -638,7 +668,71 @@ pub fn run(a: Args) -> i32 {
     } else {
         print_report(&report);
     }
+    if a.worker_of.is_none() && !a.dry_run && !a.no_report && !report.nothing_to_do {
+        let record = fgmcal::report::RunRecord {
+            software_version: env!("CARGO_PKG_VERSION").into(),
+            software_revision: fgmcal::provenance::Software::this().revision,
+            command: serde_json::to_value(&recorded).unwrap_or_default(),
+            parameters: cfg.recorded_parameters(),
+            l1_root: abs(&a.l1),
+            out_root: abs(&a.out),
+            selection: selection_text(&a),
+            started_utc,
+            finished_utc: chrono::Utc::now()
+                .format("%Y-%m-%dT%H:%M:%S%.3fZ")
+                .to_string(),
+            jobs,
+            report,
+        };
+        let written = record.save(&a.out).and_then(|()| {
+            // Another run may have started since: the page waits for none.
+            let _lock = fgmcal::io::lock::OutLock::take(&a.out)?;
+            crate::cli::report::write(&a.out, Some(&archive), &a.select, &cfg)
+        });
+        match written {
+            Ok(o) if a.json => eprintln!(
+                "report {}: {} orbits, {} to check, {} figures ({} drawn), {:.1} s",
+                o.page.display(),
+                o.orbits,
+                o.marked,
+                o.figures,
+                o.figures_drawn,
+                o.seconds
+            ),
+            Ok(o) => crate::cli::report::print_outcome(&o),
+            Err(e) => eprintln!("warning: the run report was not written: {e} (`fgmcal report --out {}` tries again)", a.out.display()),
+        }
+        return i32::from(!record.report.errors.is_empty());
+    }
     i32::from(!report.errors.is_empty())
+}
+
+fn abs(p: &std::path::Path) -> String {
+    std::path::absolute(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+/// The run's selection in words, for its report.
+fn selection_text(a: &Args) -> String {
+    let sel = a.select.args();
+    let mut s = if sel.is_empty() {
+        "every spacecraft and instrument of the archive".to_string()
+    } else {
+        sel.join(" ")
+    };
+    match (a.from, a.to) {
+        (None, None) => s += ", every day",
+        (f, t) => {
+            s += &format!(
+                ", days {} to {}",
+                f.map_or("the first".into(), |d| d.to_string()),
+                t.map_or("the last".into(), |d| d.to_string())
+            )
+        }
+    }
+    s
 }
 
 /// The files a dry run would write, with the reasons, and a count per kind.

@@ -237,6 +237,7 @@ impl Fit {
             tau_s,
             coupling,
             coupling_sigma,
+            fit: _,
         } = f;
         Fit {
             days: span.days,
@@ -362,6 +363,7 @@ impl Fit {
             tau_s: f2(self.tau_s),
             coupling: f2(self.coupling),
             coupling_sigma: f2(self.coupling_sigma),
+            fit: None,
         };
         (f, self.runs.clone())
     }
@@ -534,6 +536,7 @@ mod tests {
             tau_s: [f64::NAN, 1234.5],
             coupling: [1e-4, -2e-5],
             coupling_sigma: [f64::INFINITY, 3e-6],
+            fit: None,
         }
     }
 

@@ -158,6 +158,21 @@ pub struct Options<'a> {
     /// Read and check every file again, as a first run does: take nothing the
     /// catalogue remembers of unchanged files (screenings, hashes, records, fits).
     pub reread: bool,
+    /// Called once per instrument after its products pass, in the process that ran
+    /// it, with the models of the blocks it fitted (the run report's figures).
+    pub on_instrument: Option<&'a (dyn Fn(&InstrumentDone) + Sync)>,
+}
+
+/// One instrument's run as [`Options::on_instrument`] sees it.
+pub struct InstrumentDone<'a> {
+    /// The archive as screened (the files that broke a rule left out).
+    pub archive: &'a Archive,
+    pub spacecraft: Spacecraft,
+    pub instrument: Instrument,
+    /// The models of the final table's blocks fitted in this run, in time order
+    /// (none of the blocks taken as stored).
+    pub models: &'a super::BlockModels,
+    pub report: &'a InstrumentReport,
 }
 
 impl<'a> Options<'a> {
@@ -171,6 +186,7 @@ impl<'a> Options<'a> {
             worker_of: None,
             dry_run: false,
             reread: false,
+            on_instrument: None,
         }
     }
 }
@@ -392,6 +408,7 @@ pub fn reprocess_with(
                 total,
             })
         };
+        let mut kept_models = super::BlockModels(Vec::new());
         let res = (|| -> Result<(), PipelineError> {
             if days.is_empty() {
                 return Err(PipelineError::Plan(
@@ -461,11 +478,14 @@ pub fn reprocess_with(
                 progress: &|d, n| tell("tables", d, n),
                 extra: Some(&off.partial),
                 reuse: true,
+                keep_models: opts.on_instrument.is_some() && dry.is_none(),
             };
             let fitted = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts);
             r.times.tables_s = t.elapsed().as_secs_f64();
             let final_table = match fitted {
-                Ok(tab) => {
+                Ok(mut tab) => {
+                    kept_models =
+                        std::mem::replace(&mut tab.models, super::BlockModels(Vec::new()));
                     if let Some(c) = &catalogue_session {
                         if let Err(e) = c.catalogue().put_block_fits(out, &tab.memos) {
                             tracing::warn!("{e}: fits not remembered");
@@ -534,10 +554,20 @@ pub fn reprocess_with(
             }
             Ok(())
         })();
+        let ok = res.is_ok();
         if let Err(e) = res {
             report.errors.push(format!("{sc} {inst}: {e}"));
         }
         r.inputs = input;
+        if let (true, Some(f), None) = (ok, opts.on_instrument, &dry) {
+            f(&InstrumentDone {
+                archive,
+                spacecraft: sc,
+                instrument: inst,
+                models: &kept_models,
+                report: &r,
+            });
+        }
         report.instruments.push(r);
     }
     report.nothing_to_do = report.errors.is_empty()

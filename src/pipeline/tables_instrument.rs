@@ -68,6 +68,8 @@ pub struct TablesRun {
     pub blocks: Vec<BlockTable>,
     /// Fits that gave a stored block's rows under other key lines, for the catalogue.
     pub memos: Vec<crate::catalogue::BlockMemo>,
+    /// The models of the blocks fitted, with [`TablesOptions::keep_models`].
+    pub models: BlockModels,
 }
 
 /// What the blocks' fits found, each block's part (in its days), in time order.
@@ -288,7 +290,7 @@ fn parent_of(parents: &[InputRef], orbit: i64) -> Option<&InputRef> {
 }
 
 /// Header key of the per-orbit figures of a block's parts (JSON of [`PartStats`]).
-const ORBIT_STATS_KEY: &str = "orbit_stats";
+pub const ORBIT_STATS_KEY: &str = "orbit_stats";
 /// Header key of what a block's own fit gives at its edges ([`FitEdges`]), which a
 /// neighbour's pin takes when the block is not fitted again.
 const FIT_EDGES_KEY: &str = "fit_edges";
@@ -430,6 +432,8 @@ pub struct TablesOptions<'a> {
     pub extra: Option<&'a [OrbitOffsets]>,
     /// Take a stored block whose key lines match instead of fitting it again.
     pub reuse: bool,
+    /// Keep the models of the blocks fitted ([`TablesRun::models`]), for figures.
+    pub keep_models: bool,
 }
 
 pub fn run_tables(
@@ -444,6 +448,7 @@ pub fn run_tables(
         progress: &|_, _| {},
         extra: None,
         reuse: false,
+        keep_models: false,
     };
     run_tables_with(job, plan, offsets, prior, parents, &opts)
 }
@@ -609,7 +614,15 @@ pub fn run_tables_with(
             .collect::<Vec<_>>()
             .par_iter()
             .map(|&k| {
-                let f = fit_block(job, prior, &inputs, &spans[k], &runs, opts.limit);
+                let f = fit_block(
+                    job,
+                    prior,
+                    &inputs,
+                    &spans[k],
+                    &runs,
+                    opts.limit,
+                    opts.keep_models,
+                );
                 step();
                 f.map(|f| (k, f))
             })
@@ -652,12 +665,13 @@ pub fn run_tables_with(
     let mut written = 0;
     let mut blocks = Vec::new();
     let mut memos = Vec::new();
+    let mut kept = Vec::new();
     let mut model = AssembledModel {
         jumps: Vec::new(),
         eclipses: Vec::new(),
     };
     for k in 0..n {
-        let (Some(f), Some(p)) = (fits[k].take(), parts[k].take()) else {
+        let (Some(mut f), Some(p)) = (fits[k].take(), parts[k].take()) else {
             let (t, _) = found[k].take().ok_or_else(|| {
                 PipelineError::Plan(format!("{}: block {k} neither fitted nor stored", ctx()))
             })?;
@@ -676,6 +690,14 @@ pub fn run_tables_with(
             });
         }
         tables.push(b.stored);
+        if let Some(fit) = f.fit.take() {
+            kept.push(BlockModel {
+                first_day: f.span.first_day,
+                start: f.span.start,
+                end: f.span.end,
+                fit,
+            });
+        }
         model.jumps.extend(b.table.jumps.iter().cloned());
         model.eclipses.extend(b.eclipses);
         blocks.push(b.table);
@@ -718,6 +740,7 @@ pub fn run_tables_with(
         max_deviation_nt: max_dev,
         blocks,
         memos,
+        models: BlockModels(kept),
     })
 }
 
@@ -1106,7 +1129,7 @@ pub(crate) fn fit_alone(
                     .into_iter()
                     .filter(|r| r.last >= s.start && r.first < s.end)
                     .collect();
-            let f = fit_block(job, prior, &inputs, s, &runs, limit)?;
+            let f = fit_block(job, prior, &inputs, s, &runs, limit, false)?;
             Ok((f, runs))
         })
         .collect()
@@ -1262,6 +1285,8 @@ pub(crate) struct BlockFit {
     pub(crate) tau_s: [f64; 2],
     pub(crate) coupling: [f64; 2],
     pub(crate) coupling_sigma: [f64; 2],
+    /// The model itself, where [`TablesOptions::keep_models`] asks for it.
+    pub(crate) fit: Option<ModelFit>,
 }
 
 /// The header key stating what O1_sigma, O2_sigma hold.
@@ -1382,6 +1407,7 @@ fn fit_block(
     span: &BlockSpan,
     runs: &[SampleRun],
     limit: Option<(i64, i64)>,
+    keep: bool,
 ) -> Result<BlockFit, PipelineError> {
     let cfg = job.cfg;
     let fit = fit_on(job, prior, inputs, span.sel.clone(), limit)?;
@@ -1434,6 +1460,7 @@ fn fit_block(
         coupling: model.coupling,
         coupling_sigma: model.coupling_sigma,
         span: span.clone(),
+        fit: keep.then_some(fit),
     })
 }
 
@@ -2191,6 +2218,7 @@ mod tests {
             tau_s: [f64::NAN; 2],
             coupling: [0.0; 2],
             coupling_sigma: [0.0; 2],
+            fit: None,
         }
     }
 

@@ -40,6 +40,22 @@ pub struct InstData<'a> {
     pub notes: Vec<String>,
 }
 
+/// Block models borrowed from the run that fitted them, or fitted for the figure.
+pub enum Models<'m> {
+    Given(&'m BlockModels),
+    Fitted(BlockModels),
+}
+
+impl std::ops::Deref for Models<'_> {
+    type Target = BlockModels;
+    fn deref(&self) -> &BlockModels {
+        match self {
+            Models::Given(m) => m,
+            Models::Fitted(m) => m,
+        }
+    }
+}
+
 /// Sort by time and keep one sample per time (days overlap by their margins).
 fn sort_dedup<T: Copy>(t: Vec<i64>, v: Vec<T>) -> (Vec<i64>, Vec<T>) {
     let mut idx: Vec<usize> = (0..t.len()).collect();
@@ -211,6 +227,7 @@ impl<'a> InstData<'a> {
             progress: &|_, _| {},
             extra: None,
             reuse: false,
+            keep_models: false,
         };
         let models = fit_blocks(&job, &plan, &offs, &prior, &opts)?;
         let dev = match &self.final_table {
@@ -230,10 +247,31 @@ impl<'a> InstData<'a> {
         let mid = orbits.get(orbits.len() / 2).copied();
         let (a, b) = self.span_of(&mid.into_iter().collect::<Vec<_>>());
         let t = if a <= b { a / 2 + b / 2 } else { i64::MIN };
-        models
-            .block_at(t)
-            .map(|m| &m.fit)
-            .ok_or_else(|| PlotError::NoData(format!("{} {}: no fitted block", self.sc, self.inst)))
+        let none = || PlotError::NoData(format!("{} {}: no fitted block", self.sc, self.inst));
+        let b = models.block_at(t).ok_or_else(none)?;
+        // Between two blocks of a partial set (a run's fitted ones): not this one's.
+        let inside = b.start <= t && t < b.end;
+        let outside_all = models.0.first().is_some_and(|f| t < f.start)
+            || models.0.last().is_some_and(|l| t >= l.end);
+        if !inside && !outside_all {
+            return Err(none());
+        }
+        Ok(&b.fit)
+    }
+
+    /// The block models of `req` where given (the run that fitted them), else
+    /// refitted ([`InstData::fit_with_notes`]); with the figure's notes.
+    pub fn models_with_notes<'m>(
+        &self,
+        req: &PlotRequest<'m>,
+    ) -> Result<(Models<'m>, Vec<String>), PlotError> {
+        match req.models {
+            Some(m) => Ok((Models::Given(m), self.notes.clone())),
+            None => {
+                let (m, notes) = self.fit_with_notes(req.archive, req.products)?;
+                Ok((Models::Fitted(m), notes))
+            }
+        }
     }
 
     /// A note when the refitted model is not the one the final table was made from.
@@ -486,14 +524,23 @@ pub fn product_files(
 /// Read the variables of a product day the figures use.
 pub fn read_field(path: &Path, prefix: &str, level: &str) -> Result<DayField, PlotError> {
     use crate::io::dataset::PData;
-    let p = crate::io::dataset::read_nc(path)?;
+    let name = |v: &str| format!("{prefix}_{v}_srvy_{level}");
+    // Only what a figure draws: the other frames are three quarters of the bytes.
+    let wanted = [
+        "Epoch".to_string(),
+        "Epoch_state".to_string(),
+        name("b_dmpa"),
+        name("r_gse"),
+        name("hirange"),
+        name("flag"),
+    ];
+    let p = crate::io::dataset::read_nc_vars(path, &|v| wanted.iter().any(|w| w == v))?;
     let bad = |v: &str| {
         PlotError::NoData(format!(
             "{}: variable {v} missing or mistyped",
             path.display()
         ))
     };
-    let name = |v: &str| format!("{prefix}_{v}_srvy_{level}");
     let quad = |x: &[f32]| -> Vec<[f32; 4]> {
         x.chunks_exact(4)
             .map(|c| [c[0], c[1], c[2], c[3]])

@@ -15,7 +15,7 @@ const SPAN_MIN: f64 = 60.0;
 
 pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Edges;
-    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
+    let (models, notes) = d.models_with_notes(req)?;
     let th = d.cfg.tempmodel.thermal.dtdt_threshold;
     // Each thermal eclipse from the block whose days hold it, with that block's T_S.
     let ecl: Vec<_> = models

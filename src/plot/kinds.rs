@@ -422,7 +422,7 @@ fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 
 
 pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Temperature;
-    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
+    let (models, notes) = d.models_with_notes(req)?;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
     let fit = d.model_for(&models, &sel)?;
     let m = &fit.model;
@@ -813,7 +813,7 @@ fn pspline(pts: &[(f64, f64, f64)], step: f64, lambda: f64) -> Vec<(f64, f64)> {
 
 pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Epoch;
-    let (models, notes) = d.fit_with_notes(req.archive, req.products)?;
+    let (models, notes) = d.models_with_notes(req)?;
     let sel = d.orbit_numbers(req.orbits.as_deref())?;
     let fit = d.model_for(&models, &sel)?;
     let m = &fit.model;

@@ -151,6 +151,9 @@ pub struct PlotRequest<'a> {
     pub orbits: Option<Vec<i64>>,
     /// Write indexed-colour PNG (≤ 256 colours, about half the size) instead of RGB.
     pub palette: bool,
+    /// The final table's block models where the caller has them (the run that
+    /// fitted them); None: refitted as the tables stage does.
+    pub models: Option<&'a crate::pipeline::BlockModels>,
 }
 
 /// One panel's plot area in pixels (x, y ranges; origin top left).
@@ -181,6 +184,20 @@ pub struct PlotReport {
     pub errors: Vec<String>,
 }
 
+/// Draw `kind` of one instrument's data, loaded once for several figures
+/// ([`data::InstData::load`]); `branches` spans every instrument: [`plot`].
+pub fn draw(kind: Kind, req: &PlotRequest, d: &data::InstData) -> Result<Figure, PlotError> {
+    match kind {
+        Kind::Week => kinds::week(req, d),
+        Kind::Temperature => kinds::temperature(req, d),
+        Kind::Epoch => kinds::epoch(req, d),
+        Kind::Tables => kinds::tables(req, d),
+        Kind::Spintone => spintone::spintone(req, d),
+        Kind::Edges => edges::edges(req, d),
+        Kind::Branches => Err(PlotError::Kind("branches".into())),
+    }
+}
+
 /// Draw `kind` for every selected instrument that has products (one figure for
 /// `branches`).
 pub fn plot(kind: Kind, req: &PlotRequest) -> Result<PlotReport, PlotError> {
@@ -201,18 +218,7 @@ pub fn plot(kind: Kind, req: &PlotRequest) -> Result<PlotReport, PlotError> {
         if !crate::products::dynoff::dir(req.products, sc, inst).is_dir() {
             continue;
         }
-        let r = (|| -> Result<Figure, PlotError> {
-            let d = data::InstData::load(req, sc, inst)?;
-            match kind {
-                Kind::Week => kinds::week(req, &d),
-                Kind::Temperature => kinds::temperature(req, &d),
-                Kind::Epoch => kinds::epoch(req, &d),
-                Kind::Tables => kinds::tables(req, &d),
-                Kind::Spintone => spintone::spintone(req, &d),
-                Kind::Edges => edges::edges(req, &d),
-                Kind::Branches => Err(PlotError::Kind("branches".into())),
-            }
-        })();
+        let r = data::InstData::load(req, sc, inst).and_then(|d| draw(kind, req, &d));
         match r {
             Ok(f) => report.figures.push(f),
             Err(e) => report.errors.push(format!("{sc} {inst} {kind}: {e}")),

@@ -201,6 +201,7 @@ pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables_instrument::BlockMode
         progress: &|_, _| {},
         extra: None,
         reuse: false,
+        keep_models: false,
     };
     fgmcal::pipeline::tables_instrument::fit_blocks(
         &job,

@@ -9,7 +9,7 @@ mod chunks;
 mod h5_writer;
 mod nc_io;
 
-pub use nc_io::read_nc;
+pub use nc_io::{read_nc, read_nc_vars};
 
 use super::cdf::CdfValues;
 use super::IoError;

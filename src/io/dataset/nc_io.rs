@@ -158,6 +158,12 @@ pub(super) fn write_nc(path: &Path, p: &Product, opts: &WriteOptions) -> Result<
 
 /// Read a NetCDF-4 product (or any NetCDF-4 file of such variables) into the model.
 pub fn read_nc(path: &Path) -> Result<Product, IoError> {
+    read_nc_vars(path, &|_| true)
+}
+
+/// [`read_nc`] of the variables `keep` names only (every global attribute and
+/// dimension): what a figure or a summary needs, without inflating the rest.
+pub fn read_nc_vars(path: &Path, keep: &dyn Fn(&str) -> bool) -> Result<Product, IoError> {
     use netcdf::types::{FloatType, IntType, NcVariableType as T};
     let e = |x: netcdf::Error| IoError::netcdf(path, x);
     crate::io::quiet_hdf5();
@@ -176,6 +182,9 @@ pub fn read_nc(path: &Path) -> Result<Product, IoError> {
     }
     for var in f.variables() {
         let name = var.name();
+        if !keep(&name) {
+            continue;
+        }
         let dims: Vec<String> = var.dimensions().iter().map(|d| d.name()).collect();
         let mut attrs = Vec::new();
         for a in var.attributes() {
