@@ -110,7 +110,7 @@ bench-cluster: release
 # The report's screenshots in docs/ (1600 and 800 px wide) from the demo's run
 # (`make demo` first); scripts/report_screenshots.py.
 report-screenshots: venv deps-browser
-	$(PY) scripts/report_screenshots.py $(DEMO_DIR)/out/report/index.html docs/report-1600.png docs/report-800.png
+	$(PY) scripts/report_screenshots.py --max-height 2600 $(DEMO_DIR)/out/report/index.html docs/report-1600.png docs/report-800.png
 
 clean:
 	$(CARGO) clean

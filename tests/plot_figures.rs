@@ -66,6 +66,7 @@ fn every_kind_renders_with_data() {
         select: &|_, _| true,
         orbits: None,
         palette: false,
+        fast_png: false,
         models: None,
     };
     for kind in Kind::ALL {

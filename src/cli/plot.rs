@@ -54,6 +54,7 @@ pub fn run(a: Args) -> i32 {
         select: &|sc, inst| a.select.matches(sc, inst),
         orbits,
         palette: a.palette,
+        fast_png: false,
         models: None,
     };
     let mut rc = 0;

@@ -621,19 +621,20 @@ pub fn run(a: Args) -> i32 {
         };
         let worker = a.worker_of.is_some();
         // The report's figures, drawn where the models are, after each instrument.
-        let figures = |d: &fgmcal::pipeline::InstrumentDone| match fgmcal::report::draw_during_run(
-            &a.out, d, &cfg,
-        ) {
-            Ok(f) => {
-                for e in &f.errors {
-                    tracing::warn!("report figures: {e}");
-                }
+        let figures = |d: &fgmcal::pipeline::InstrumentDone| {
+            let t = std::time::Instant::now();
+            let r = fgmcal::report::draw_during_run(&a.out, d, &cfg);
+            if let Ok(f) = &r {
+                tracing::info!(
+                    "{} {}: report figures: {} drawn, {} kept in {:.2} s",
+                    d.spacecraft,
+                    d.instrument,
+                    f.drawn,
+                    f.kept,
+                    t.elapsed().as_secs_f64()
+                );
             }
-            Err(e) => tracing::warn!(
-                "{} {}: report figures: {e} (`fgmcal report` draws them again)",
-                d.spacecraft,
-                d.instrument
-            ),
+            report_figures_done(d, r)
         };
         let opts = Options {
             on_instrument: (!a.no_report && !a.dry_run).then_some(&figures as _),
@@ -733,6 +734,26 @@ fn selection_text(a: &Args) -> String {
         }
     }
     s
+}
+
+/// Warn of the figures an instrument's run could not draw (`fgmcal report` draws
+/// them again).
+fn report_figures_done(
+    d: &fgmcal::pipeline::InstrumentDone,
+    r: Result<fgmcal::report::figures::FigureSet, fgmcal::report::ReportError>,
+) {
+    match r {
+        Ok(f) => {
+            for e in &f.errors {
+                tracing::warn!("report figures: {e}");
+            }
+        }
+        Err(e) => tracing::warn!(
+            "{} {}: report figures: {e} (`fgmcal report` draws them again)",
+            d.spacecraft,
+            d.instrument
+        ),
+    }
 }
 
 /// The files a dry run would write, with the reasons, and a count per kind.

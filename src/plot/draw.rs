@@ -75,11 +75,16 @@ impl<T, E: std::fmt::Display> OrDraw<T> for Result<T, E> {
 /// PNG bytes of an RGB buffer: 8-bit RGB, or with `palette` 8-bit indexed colour
 /// (the 256 most frequent colours, every other pixel mapped to the nearest: plots
 /// are mostly a few flat colours, so this costs little and halves the file).
-fn encode(rgb: &[u8], w: u32, h: u32, palette: bool) -> Result<Vec<u8>, png::EncodingError> {
+fn encode(rgb: &[u8], w: u32, h: u32, style: PngStyle) -> Result<Vec<u8>, png::EncodingError> {
+    let palette = style.palette;
     let mut out = Vec::new();
     let mut enc = png::Encoder::new(&mut out, w, h);
     enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Best);
+    enc.set_compression(if style.fast {
+        png::Compression::Fast
+    } else {
+        png::Compression::Best
+    });
     enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     let data: Vec<u8> = if palette {
         let mut count: std::collections::HashMap<[u8; 3], u64> = std::collections::HashMap::new();
@@ -116,11 +121,21 @@ fn encode(rgb: &[u8], w: u32, h: u32, palette: bool) -> Result<Vec<u8>, png::Enc
     Ok(out)
 }
 
+/// How a figure's PNG is written.
+#[derive(Clone, Copy, Debug)]
+pub struct PngStyle {
+    /// Indexed colour ([`encode`]).
+    pub palette: bool,
+    /// Fast deflate instead of the best (a run report's figures: about 40 % larger
+    /// files, a third of the time).
+    pub fast: bool,
+}
+
 /// Draw a figure of `size` into `path` (PNG, see [`encode`]) with `f`.
 pub fn render(
     path: &Path,
     size: (u32, u32),
-    palette: bool,
+    style: PngStyle,
     f: impl FnOnce(&Area) -> DResult<Vec<Panel>>,
 ) -> Result<Vec<Panel>, PlotError> {
     let name = path.display().to_string();
@@ -138,7 +153,7 @@ pub fn render(
         root.present().d().map_err(de)?;
         p
     };
-    let png_bytes = encode(&buf, w, h, palette).map_err(|e| PlotError::Png {
+    let png_bytes = encode(&buf, w, h, style).map_err(|e| PlotError::Png {
         path: path.to_path_buf(),
         detail: e.to_string(),
     })?;

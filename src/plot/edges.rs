@@ -85,7 +85,7 @@ pub fn edges(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         "dT_S/dt stretch edge − half-light edge: entry {:+.0}…{:+.0} s, exit {:+.0}…{:+.0} s; threshold {:.4} °C/s",
         le.0, le.1, lx.0, lx.1, th
     );
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((1, 2));
         let mut panels = Vec::new();

@@ -103,12 +103,13 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         if b.0 <= t0 || a.0 >= t1 {
             continue;
         }
-        let f = data::read_field(&path, &format!("{}_{}", d.sc, d.inst), "l2pre")?;
+        let f = d.day_bmag(date, &path)?;
         l2pre_version = l2pre_version.or(f.table_version.clone());
-        for (k, &t) in f.epoch.iter().enumerate() {
-            let bt = f.b_dmpa[k][3] as f64;
-            if t >= t0 && t < t1 && bt.is_finite() && bt > 0.0 && f.flag[k] & (1 << 8) == 0 {
-                pts[usize::from(f.hirange[k] != 0)].push((ax.x(t), bt.log10()));
+        for (k, &t) in f.t.iter().enumerate() {
+            if t >= t0 && t < t1 {
+                let p = &mut pts[usize::from(f.hirange[k] != 0)];
+                p.push((ax.x(t), f64::from(f.lo[k]).log10()));
+                p.push((ax.x(t), f64::from(f.hi[k]).log10()));
             }
         }
     }
@@ -151,7 +152,7 @@ pub fn week(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         orbit_text(&orbits)
     );
     let line2 = second_line(d, &notes);
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((4, 1));
         let mut panels = Vec::new();
@@ -458,7 +459,7 @@ pub fn temperature(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError>
     );
     let line2 = second_line(d, &notes);
     let ax_t = jump.map(|j| TimeAxis::starting(j.t, j.t));
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
         let mut panels = Vec::new();
@@ -730,7 +731,7 @@ pub fn branches(req: &PlotRequest) -> Result<Figure, PlotError> {
         "points: offsets minus the window's level, drift and switch transients (recovery, onset); final tables: {}",
         if versions.is_empty() { "none".into() } else { versions.join(", ") }
     );
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let (grid, la) = split_legend(&body, 230);
         let areas = grid.split_evenly((4, 4));
@@ -905,7 +906,7 @@ pub fn epoch(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         .iter()
         .filter(|j| j.t > t_ref && j.t < d.span_of(&block).1)
         .count();
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((3, 1));
         let mut panels = Vec::new();
@@ -1057,7 +1058,7 @@ pub fn tables(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
             .map(|r| data::truth_eclipses(r, d.sc, d.inst))
             .unwrap_or_default(),
     );
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 2));
         let frame = TimePanels {

@@ -151,9 +151,20 @@ pub struct PlotRequest<'a> {
     pub orbits: Option<Vec<i64>>,
     /// Write indexed-colour PNG (≤ 256 colours, about half the size) instead of RGB.
     pub palette: bool,
+    /// Fast PNG compression (larger files; the run report's figures).
+    pub fast_png: bool,
     /// The final table's block models where the caller has them (the run that
     /// fitted them); None: refitted as the tables stage does.
     pub models: Option<&'a crate::pipeline::BlockModels>,
+}
+
+impl PlotRequest<'_> {
+    pub(crate) fn png_style(&self) -> draw::PngStyle {
+        draw::PngStyle {
+            palette: self.palette,
+            fast: self.fast_png,
+        }
+    }
 }
 
 /// One panel's plot area in pixels (x, y ranges; origin top left).

@@ -248,7 +248,7 @@ pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         period
     );
     let colours = [BLUE, RED, PURPLE, ORANGE];
-    let panels = render(&path, kind.size(), req.palette, |root| {
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
         let body = titled(root, &line1, &line2)?;
         let areas = body.split_evenly((2, 1));
         let mut panels = Vec::new();

@@ -265,9 +265,17 @@ fn drawn(
         select: &select,
         orbits: None,
         palette: true,
+        fast_png: true,
         models: None,
     };
+    let t = std::time::Instant::now();
     let data = InstData::load(&probe, o.sc, o.inst)?;
+    tracing::debug!(
+        "{} {} figures: data loaded in {:.3} s",
+        o.sc,
+        o.inst,
+        t.elapsed().as_secs_f64()
+    );
     let holds = |b: &BlockInfo| {
         models.is_some_and(|m| m.0.iter().any(|x| x.start == b.start && x.end == b.end))
     };
@@ -293,12 +301,22 @@ fn drawn(
                 select: &select,
                 orbits: Some(b.own_orbits.clone()),
                 palette: true,
+                fast_png: true,
                 models: use_models,
             };
-            std::fs::create_dir_all(&out_dir)
+            let t = std::time::Instant::now();
+            let f = std::fs::create_dir_all(&out_dir)
                 .map_err(|e| plot::PlotError::Io(crate::io::IoError::io(&out_dir, e)))
                 .and_then(|_| plot::draw(*kind, &r, &data))
-                .map(|f| (b, *kind, k, f))
+                .map(|f| (b, *kind, k, f));
+            tracing::debug!(
+                "{} {} {kind} {}: {:.3} s",
+                o.sc,
+                o.inst,
+                block_name(b),
+                t.elapsed().as_secs_f64()
+            );
+            f
         })
         .collect();
     for r in results {

@@ -154,7 +154,7 @@ pub fn draw_during_run(
     done: &crate::pipeline::InstrumentDone,
     cfg: &Config,
 ) -> Result<figures::FigureSet, ReportError> {
-    let o = orbits::collect(out, done.spacecraft, done.instrument, cfg)?;
+    let o = orbits::collect_with(out, done.spacecraft, done.instrument, cfg, false)?;
     figures::ensure(out, Some(done.archive), &o, Some(done.models))
 }
 

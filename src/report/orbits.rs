@@ -122,6 +122,18 @@ pub fn collect(
     inst: Instrument,
     cfg: &Config,
 ) -> Result<InstrumentOrbits, ReportError> {
+    collect_with(out, sc, inst, cfg, true)
+}
+
+/// [`collect`], with the flags of the day products counted or not (the figures
+/// need the blocks only).
+pub fn collect_with(
+    out: &Path,
+    sc: Spacecraft,
+    inst: Instrument,
+    cfg: &Config,
+    count_flags: bool,
+) -> Result<InstrumentOrbits, ReportError> {
     let (offsets, _) = crate::pipeline::read_offsets(out, sc, inst)?;
     let fin = crate::pipeline::latest_table(out, sc, inst, "final")?;
     let pre = crate::pipeline::latest_table(out, sc, inst, "preliminary")?;
@@ -137,7 +149,9 @@ pub fn collect(
     } else {
         notes.push("no final table: rows, residual and σ are not given".into());
     }
-    flag_columns(out, sc, inst, level, &mut rows, &mut notes)?;
+    if count_flags {
+        flag_columns(out, sc, inst, level, &mut rows, &mut notes)?;
+    }
     let th = Thresholds::of(cfg);
     let typical = median(rows.iter().filter_map(|r| r.residual_pt).collect());
     for r in &mut rows {

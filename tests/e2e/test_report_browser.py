@@ -266,3 +266,15 @@ def test_report_command_rewrites_it(run, instruments):
         for (sc, inst), orbits in instruments.items():
             assert {int(r["data-orbit"]) for r in orbit_rows(p, sc, inst)} == orbits
         assert p.console_errors() == []
+
+
+def test_noop_rerun_leaves_the_report(run):
+    """A reprocess that writes nothing leaves the page and its figures as they are."""
+    rep = run["out"] / "report"
+    files = sorted(p for p in rep.rglob("*") if p.is_file())
+    before = {p: p.stat().st_mtime_ns for p in files}
+    proc = subprocess.run([BIN, "reprocess", "--l1", str(run["tmp"] / "l1"), "--out", str(run["out"])],
+                          capture_output=True, text=True, timeout=1800)
+    assert proc.returncode in (0, 1), proc.stderr[-4000:]
+    assert "nothing to do" in proc.stdout, proc.stdout[-2000:]
+    assert {p: p.stat().st_mtime_ns for p in files} == before
