@@ -211,21 +211,16 @@ impl<'a> InstData<'a> {
         date: NaiveDate,
         path: &Path,
     ) -> Result<std::sync::Arc<DayBmag>, PlotError> {
-        let cached = self
-            .bmag
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .get(&date)
-            .cloned();
-        if let Some(b) = cached {
-            return Ok(b);
+        // Read holding the cache: libnetcdf serialises the reads anyway, and one
+        // file open twice at once in a process can crash HDF5 (seen in a vlen fill
+        // value conversion, with two figures of one day drawn in parallel).
+        let mut cache = self.bmag.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(b) = cache.get(&date) {
+            return Ok(b.clone());
         }
         let f = read_field(path, &format!("{}_{}", self.sc, self.inst), "l2pre")?;
         let b = std::sync::Arc::new(DayBmag::of(&f));
-        self.bmag
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(date, b.clone());
+        cache.insert(date, b.clone());
         Ok(b)
     }
 
