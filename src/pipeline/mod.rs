@@ -62,7 +62,7 @@ impl<'a> InstrumentJob<'a> {
 pub use plan::plan_orbits;
 pub use products_day::calibrate_input;
 pub use products_instrument::{latest_table, read_offsets};
-pub use reprocess::{InstrumentDone, Report as RunReport};
+pub use reprocess::{DayOrbitFlags, Envelope, InstrumentDone, Report as RunReport};
 pub use tables_instrument::{
     fit_blocks, fit_model, summary_of_set, BlockModel, BlockModels, EclipseReport, ModelFit,
     TablesOptions, ORBIT_STATS_KEY,

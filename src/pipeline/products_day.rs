@@ -8,7 +8,7 @@ use crate::io::calstore::StoredTable;
 use crate::io::dataset::{self, Format};
 use crate::io::versions::{self, Slot};
 use crate::l1::{load_span, L1Span};
-use crate::products::{self, DayData, Level, ProductId, ProductMeta};
+use crate::products::{self, quicklook, DayData, Level, ProductId, ProductMeta};
 use crate::provenance::{self, InputRef, Record, TableRef};
 use crate::table::TableEval;
 use crate::tempmodel::thermal;
@@ -28,6 +28,8 @@ pub struct ProductInputs<'a> {
     pub table_parents: Vec<InputRef>,
     /// Orbits overlapping the day.
     pub orbits: Vec<i64>,
+    /// Their (number, start, end), in time order: the flag counts per orbit.
+    pub orbit_spans: Vec<(i64, i64, i64)>,
 }
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -51,6 +53,13 @@ pub struct DayProduct {
     /// What only the whole span shows (files that disagree at a day boundary).
     pub warnings: Vec<crate::l1::L1Warning>,
     pub record: Record,
+    /// The samples written per orbit, flagged and uncertain (the run report).
+    #[serde(default)]
+    pub orbit_flags: Vec<crate::products::quicklook::OrbitFlags>,
+    /// |B| of an L2pre day written, for the run report's figures (in the process
+    /// that wrote it only).
+    #[serde(skip)]
+    pub bmag: Option<std::sync::Arc<crate::products::quicklook::BEnvelope>>,
 }
 
 impl DayProduct {
@@ -69,6 +78,8 @@ impl DayProduct {
             uncertain_roi_pass: false,
             warnings: vec![],
             record,
+            orbit_flags: Vec::new(),
+            bmag: None,
         }
     }
 }
@@ -450,6 +461,24 @@ pub fn day_products(
         let flags = f.counts;
         let uncertain_roi_pass =
             flags.uncertain > 0 && roi_pass_uncertain(&span.epoch, &f.flags, &roi);
+        let (level, inputs) = levels[k];
+        let orbit_flags = quicklook::orbit_flags(
+            &span.epoch,
+            &f.flags,
+            &inputs.orbit_spans,
+            calibrate::flag::UNCERTAIN,
+        );
+        let bmag = (level == Level::L2pre).then(|| {
+            let mut e = quicklook::BEnvelope::of(
+                &span.epoch,
+                f.dmpa.iter().map(|v| v[3]),
+                &span.range,
+                &f.flags,
+                calibrate::flag::FILL,
+            );
+            e.table_version = Some(inputs.table.version.to_string());
+            std::sync::Arc::new(e)
+        });
         // The last level takes the shared arrays, the others a copy.
         let base = if j + 1 == n_todo {
             shared.take().unwrap_or_default()
@@ -464,7 +493,6 @@ pub fn day_products(
             flag: f.flags,
             ..base
         };
-        let (level, inputs) = levels[k];
         let record = write_level(
             &plans[k],
             data,
@@ -498,6 +526,8 @@ pub fn day_products(
                 .cloned()
                 .collect(),
             record,
+            orbit_flags,
+            bmag,
         });
     }
     Ok(result)

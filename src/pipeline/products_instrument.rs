@@ -152,11 +152,12 @@ pub fn run_levels(
                 .succ_opt()
                 .and_then(|x| Tt2000::from_date(x).ok())
                 .map_or(i64::MAX, |t| t.0);
-            let day_orbits: Vec<i64> = orbits
+            let day_spans: Vec<(i64, i64, i64)> = orbits
                 .iter()
                 .filter(|o| o.start_tt2000_ns < t1 && o.end_tt2000_ns > t0)
-                .map(|o| o.number)
+                .map(|o| (o.number, o.start_tt2000_ns, o.end_tt2000_ns))
                 .collect();
+            let day_orbits: Vec<i64> = day_spans.iter().map(|o| o.0).collect();
             let inputs: Vec<ProductInputs> = jobs
                 .iter()
                 .map(|j| {
@@ -172,6 +173,7 @@ pub fn run_levels(
                         table,
                         table_parents: parents_of(table, j.table_parents, job.out),
                         orbits: day_orbits.clone(),
+                        orbit_spans: day_spans.clone(),
                     })
                 })
                 .collect::<Result<_, PipelineError>>()?;

@@ -82,6 +82,20 @@ pub struct InstrumentReport {
     /// Days written with samples flagged uncertain (bit 12), per level.
     #[serde(default)]
     pub uncertain_days: Vec<UncertainDay>,
+    /// Per level and day written, its samples per orbit, flagged and uncertain
+    /// (the run report's orbit table).
+    #[serde(default)]
+    pub orbit_flags: Vec<DayOrbitFlags>,
+}
+
+/// A day product's flag counts per orbit.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct DayOrbitFlags {
+    pub level: String,
+    pub date: NaiveDate,
+    /// The names of the files written (one per format).
+    pub files: Vec<String>,
+    pub orbits: Vec<crate::products::quicklook::OrbitFlags>,
 }
 
 /// A day written with samples whose calibration σ is above `calibrate.sigma_flag_nt`.
@@ -172,8 +186,13 @@ pub struct InstrumentDone<'a> {
     /// The models of the final table's blocks fitted in this run, in time order
     /// (none of the blocks taken as stored).
     pub models: &'a super::BlockModels,
+    /// |B| of the L2pre days written, by day.
+    pub envelopes: &'a std::collections::BTreeMap<NaiveDate, Envelope>,
     pub report: &'a InstrumentReport,
 }
+
+/// A day's |B| envelope ([`crate::products::quicklook::BEnvelope`]).
+pub type Envelope = std::sync::Arc<crate::products::quicklook::BEnvelope>;
 
 impl<'a> Options<'a> {
     /// A writing run over the whole archive of the selected instruments, taking what
@@ -409,6 +428,7 @@ pub fn reprocess_with(
             })
         };
         let mut kept_models = super::BlockModels(Vec::new());
+        let mut envelopes = std::collections::BTreeMap::new();
         let res = (|| -> Result<(), PipelineError> {
             if days.is_empty() {
                 return Err(PipelineError::Plan(
@@ -551,6 +571,22 @@ pub fn reprocess_with(
                     v,
                     cfg.calibrate.sigma_flag_nt,
                 ));
+                for p in v.iter().filter(|p| !p.skipped) {
+                    r.orbit_flags.push(DayOrbitFlags {
+                        level: lj.level.as_str().to_string(),
+                        date: p.date,
+                        files: p
+                            .files
+                            .iter()
+                            .filter_map(|f| f.file_name())
+                            .map(|n| n.to_string_lossy().into_owned())
+                            .collect(),
+                        orbits: p.orbit_flags.clone(),
+                    });
+                    if let (Some(b), Some(_)) = (&p.bmag, opts.on_instrument) {
+                        envelopes.insert(p.date, b.clone());
+                    }
+                }
             }
             Ok(())
         })();
@@ -565,6 +601,7 @@ pub fn reprocess_with(
                 spacecraft: sc,
                 instrument: inst,
                 models: &kept_models,
+                envelopes: &envelopes,
                 report: &r,
             });
         }

@@ -43,51 +43,21 @@ pub struct InstData<'a> {
     bmag: std::sync::Mutex<BTreeMap<NaiveDate, std::sync::Arc<DayBmag>>>,
 }
 
-/// |B| of an L2pre day as its least and largest value per [`BMAG_BIN_NS`] bin and
-/// range: the `week` figure's envelope, exact for columns of a bin or wider.
-pub struct DayBmag {
-    /// Bin centres, in time order (a range change starts a new bin).
-    pub t: Vec<i64>,
-    pub lo: Vec<f32>,
-    pub hi: Vec<f32>,
-    pub hirange: Vec<u8>,
-    pub table_version: Option<String>,
-}
+/// |B| of an L2pre day as min/max per 10-s bin and range: the `week` figure's
+/// envelope ([`crate::products::quicklook::BEnvelope`]).
+pub type DayBmag = crate::products::quicklook::BEnvelope;
 
-/// 10 s: a 1200-column figure of 3.3 h or more draws no finer.
-pub const BMAG_BIN_NS: i64 = 10_000_000_000;
-
-impl DayBmag {
-    fn of(f: &DayField) -> DayBmag {
-        let mut b = DayBmag {
-            t: Vec::new(),
-            lo: Vec::new(),
-            hi: Vec::new(),
-            hirange: Vec::new(),
-            table_version: f.table_version.clone(),
-        };
-        let mut cur: Option<(i64, u8)> = None;
-        for (k, &t) in f.epoch.iter().enumerate() {
-            let bt = f.b_dmpa[k][3];
-            // Bit 8: an invalid L1 sample (docs/products.md).
-            if !(bt.is_finite() && bt > 0.0) || f.flag[k] & (1 << 8) != 0 {
-                continue;
-            }
-            let key = (t.div_euclid(BMAG_BIN_NS), f.hirange[k]);
-            if cur == Some(key) {
-                let n = b.lo.len() - 1;
-                b.lo[n] = b.lo[n].min(bt);
-                b.hi[n] = b.hi[n].max(bt);
-            } else {
-                cur = Some(key);
-                b.t.push(key.0 * BMAG_BIN_NS + BMAG_BIN_NS / 2);
-                b.lo.push(bt);
-                b.hi.push(bt);
-                b.hirange.push(key.1);
-            }
-        }
-        b
-    }
+fn day_bmag_of(f: &DayField) -> DayBmag {
+    let mut b = DayBmag::of(
+        &f.epoch,
+        f.b_dmpa.iter().map(|v| v[3]),
+        &f.hirange,
+        &f.flag,
+        // Bit 8: an invalid L1 sample (docs/products.md).
+        1 << 8,
+    );
+    b.table_version = f.table_version.clone();
+    b
 }
 
 /// Block models borrowed from the run that fitted them, or fitted for the figure.
@@ -205,6 +175,15 @@ impl<'a> InstData<'a> {
         })
     }
 
+    /// Take the |B| of the days a run has in memory (its products pass) instead of
+    /// reading them.
+    pub fn prefill_bmag(&self, days: &BTreeMap<NaiveDate, std::sync::Arc<DayBmag>>) {
+        let mut cache = self.bmag.lock().unwrap_or_else(|p| p.into_inner());
+        for (d, b) in days {
+            cache.insert(*d, b.clone());
+        }
+    }
+
     /// |B| of the L2pre day in `path`, read once per load.
     pub fn day_bmag(
         &self,
@@ -219,7 +198,7 @@ impl<'a> InstData<'a> {
             return Ok(b.clone());
         }
         let f = read_field(path, &format!("{}_{}", self.sc, self.inst), "l2pre")?;
-        let b = std::sync::Arc::new(DayBmag::of(&f));
+        let b = std::sync::Arc::new(day_bmag_of(&f));
         cache.insert(date, b.clone());
         Ok(b)
     }

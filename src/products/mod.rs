@@ -3,6 +3,7 @@
 //! `schemas/l2.json`. The writers in `io::dataset` turn it into files.
 
 pub mod dynoff;
+pub mod quicklook;
 
 use crate::io::cdf::CdfValues;
 use crate::io::dataset::{PData, PVar, Product};

@@ -15,6 +15,14 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// What the run that made the products has in memory for their figures.
+pub struct RunData<'a> {
+    /// The models of the final blocks it fitted.
+    pub models: &'a BlockModels,
+    /// |B| of the L2pre days it wrote.
+    pub envelopes: &'a BTreeMap<chrono::NaiveDate, crate::pipeline::Envelope>,
+}
+
 /// The kinds drawn per block, in page order.
 pub const KINDS: [Kind; 3] = [Kind::Week, Kind::Tables, Kind::Temperature];
 
@@ -168,7 +176,7 @@ pub fn ensure(
     out: &Path,
     archive: Option<&Archive>,
     o: &InstrumentOrbits,
-    models: Option<&BlockModels>,
+    run: Option<&RunData>,
 ) -> Result<FigureSet, ReportError> {
     let d = dir(out, o);
     let old: Manifest = std::fs::read(d.join(MANIFEST))
@@ -208,7 +216,7 @@ pub fn ensure(
         }
     }
     if !todo.is_empty() {
-        drawn(out, archive, o, models, &todo, &mut manifest, &mut set)?;
+        drawn(out, archive, o, run, &todo, &mut manifest, &mut set)?;
     }
     // Figures of blocks or orbits gone from the table are removed with their entry.
     for rel in old.figures.keys() {
@@ -249,7 +257,7 @@ fn drawn(
     out: &Path,
     archive: &Archive,
     o: &InstrumentOrbits,
-    models: Option<&BlockModels>,
+    run: Option<&RunData>,
     todo: &[(&BlockInfo, Kind, String)],
     manifest: &mut Manifest,
     set: &mut FigureSet,
@@ -270,6 +278,10 @@ fn drawn(
     };
     let t = std::time::Instant::now();
     let data = InstData::load(&probe, o.sc, o.inst)?;
+    if let Some(r) = run {
+        data.prefill_bmag(r.envelopes);
+    }
+    let models = run.map(|r| r.models);
     tracing::debug!(
         "{} {} figures: data loaded in {:.3} s",
         o.sc,

@@ -154,8 +154,12 @@ pub fn draw_during_run(
     done: &crate::pipeline::InstrumentDone,
     cfg: &Config,
 ) -> Result<figures::FigureSet, ReportError> {
-    let o = orbits::collect_with(out, done.spacecraft, done.instrument, cfg, false)?;
-    figures::ensure(out, Some(done.archive), &o, Some(done.models))
+    let o = orbits::collect_with(out, done.spacecraft, done.instrument, cfg, None, false)?;
+    let run = figures::RunData {
+        models: done.models,
+        envelopes: done.envelopes,
+    };
+    figures::ensure(out, Some(done.archive), &o, Some(&run))
 }
 
 /// Write `<out>/report/index.html` from the tree and the run's record.
@@ -165,7 +169,7 @@ pub fn write_report(req: &ReportRequest) -> Result<ReportOutcome, ReportError> {
     let mut problems = Vec::new();
     let mut parts = Vec::new();
     for (sc, inst) in instruments(req.out, req.select) {
-        let o = match orbits::collect(req.out, sc, inst, req.cfg) {
+        let o = match orbits::collect(req.out, sc, inst, req.cfg, record.as_ref()) {
             Ok(o) => o,
             Err(e) => {
                 problems.push(format!("{sc} {inst}: {e}"));

@@ -6,8 +6,8 @@
 use super::ReportError;
 use crate::io::calstore::TableSet;
 use crate::io::dataset::PData;
-use crate::pipeline::Config;
 use crate::pipeline::{summary_of_set, EclipseReport};
+use crate::pipeline::{Config, DayOrbitFlags};
 use crate::products::dynoff::OrbitOffsets;
 use crate::products::Level;
 use crate::table::TableEval;
@@ -121,8 +121,9 @@ pub fn collect(
     sc: Spacecraft,
     inst: Instrument,
     cfg: &Config,
+    record: Option<&super::RunRecord>,
 ) -> Result<InstrumentOrbits, ReportError> {
-    collect_with(out, sc, inst, cfg, true)
+    collect_with(out, sc, inst, cfg, record, true)
 }
 
 /// [`collect`], with the flags of the day products counted or not (the figures
@@ -132,6 +133,7 @@ pub fn collect_with(
     sc: Spacecraft,
     inst: Instrument,
     cfg: &Config,
+    record: Option<&super::RunRecord>,
     count_flags: bool,
 ) -> Result<InstrumentOrbits, ReportError> {
     let (offsets, _) = crate::pipeline::read_offsets(out, sc, inst)?;
@@ -150,7 +152,16 @@ pub fn collect_with(
         notes.push("no final table: rows, residual and σ are not given".into());
     }
     if count_flags {
-        flag_columns(out, sc, inst, level, &mut rows, &mut notes)?;
+        // The counts the run took of the days it wrote; the others are read.
+        let counted: &[DayOrbitFlags] = record
+            .and_then(|r| {
+                r.report
+                    .instruments
+                    .iter()
+                    .find(|i| i.spacecraft == sc.to_string() && i.instrument == inst.as_str())
+            })
+            .map_or(&[], |i| i.orbit_flags.as_slice());
+        flag_columns(out, (sc, inst), level, counted, &mut rows, &mut notes)?;
     }
     let th = Thresholds::of(cfg);
     let typical = median(rows.iter().filter_map(|r| r.residual_pt).collect());
@@ -285,9 +296,9 @@ pub fn parse_jumps(v: &str) -> Vec<(i64, f64)> {
 /// Samples, flagged and uncertain per orbit from the NetCDF day products of `level`.
 fn flag_columns(
     out: &Path,
-    sc: Spacecraft,
-    inst: Instrument,
+    (sc, inst): (Spacecraft, Instrument),
     level: Level,
+    counted: &[DayOrbitFlags],
     rows: &mut [OrbitRow],
     notes: &mut Vec<String>,
 ) -> Result<(), ReportError> {
@@ -305,7 +316,23 @@ fn flag_columns(
         return Ok(());
     }
     let flag_name = format!("{sc}_{dir_inst}_flag_srvy_{}", level.as_str());
-    for (_, path) in &files {
+    for (date, path) in &files {
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let known = counted.iter().find(|c| {
+            c.level == level.as_str()
+                && c.date == *date
+                && name.as_ref().is_some_and(|n| c.files.contains(n))
+        });
+        if let Some(c) = known {
+            for f in &c.orbits {
+                if let Some(r) = rows.iter_mut().find(|r| r.orbit == f.orbit) {
+                    r.samples += f.samples;
+                    r.flagged += f.flagged;
+                    r.uncertain += f.uncertain;
+                }
+            }
+            continue;
+        }
         let (epoch, flag) = read_flags(path, &flag_name)?;
         for (t, f) in epoch.iter().zip(&flag) {
             let k = rows.partition_point(|r| r.end <= *t);
