@@ -49,8 +49,8 @@ bash "$CLUSTER" install
 # the catalogues dump equal; prints the number of files.
 compare() { # ref-dir run-dir
   local a=$1/out b=$2/out fa fb n=0
-  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
-  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -path './report/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -path './report/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
   [ "$fa" = "$fb" ] || { diff <(echo "$fa") <(echo "$fb") | head >&2; echo "not the same files as reprocess" >&2; return 1; }
   while read -r f; do
     cmp -s "$a/$f" "$b/$f" || { echo "$f differs from reprocess" >&2; return 1; }

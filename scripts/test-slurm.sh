@@ -58,8 +58,9 @@ compare() {
   local run=$1 a b
   a=$W/ref/out; b=$W/$run/out
   local fa fb
-  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
-  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  # The run report (report/) is reprocess's own: a cluster run writes none yet.
+  fa=$(cd "$a" && find . -type f ! -path './slurm/*' ! -path './report/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
+  fb=$(cd "$b" && find . -type f ! -path './slurm/*' ! -path './report/*' ! -name catalogue.sqlite ! -name '.lock' | sort)
   [ -n "$fa" ] || fail "$run: the reference wrote no file"
   [ "$fa" = "$fb" ] || { diff <(echo "$fa") <(echo "$fb") >&2; fail "$run: not the same files as reprocess"; }
   local n=0

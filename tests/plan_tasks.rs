@@ -33,7 +33,9 @@ fn fgmcal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
 fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
     out.extend(common::contents_under(root, |rel| {
         let n = rel.to_string_lossy();
+        // The run report is `reprocess`'s (a cluster run writes none yet).
         !n.starts_with("slurm/")
+            && !n.starts_with("report/")
             && !n.starts_with("catalogue.sqlite")
             && n != fgmcal::io::lock::LOCK_NAME
     }));

@@ -15,11 +15,12 @@ use fgmcal::io::lock::{OutLock, LOCK_NAME};
 
 const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");
 
-/// Every file but the catalogue (compared by what it says, below) and the lock.
+/// Every file but the catalogue (compared by what it says, below), the lock and the
+/// run report (a resumed run is another run: its page and figures tell it).
 fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
     out.extend(common::contents_under(root, |rel| {
         let n = rel.to_string_lossy();
-        !n.starts_with("catalogue.sqlite") && n != LOCK_NAME
+        !n.starts_with("catalogue.sqlite") && n != LOCK_NAME && !n.starts_with("report/")
     }));
 }
 

@@ -131,6 +131,26 @@ impl UncertainDay {
     }
 }
 
+impl DayOrbitFlags {
+    /// The counts of the days of `v` written (not those up to date).
+    pub(crate) fn of(level: &str, v: &[super::products_day::DayProduct]) -> Vec<DayOrbitFlags> {
+        v.iter()
+            .filter(|p| !p.skipped)
+            .map(|p| DayOrbitFlags {
+                level: level.to_string(),
+                date: p.date,
+                files: p
+                    .files
+                    .iter()
+                    .filter_map(|f| f.file_name())
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .collect(),
+                orbits: p.orbit_flags.clone(),
+            })
+            .collect()
+    }
+}
+
 impl InstrumentReport {
     /// Files this instrument's run wrote.
     pub fn written(&self) -> usize {
@@ -571,18 +591,9 @@ pub fn reprocess_with(
                     v,
                     cfg.calibrate.sigma_flag_nt,
                 ));
+                r.orbit_flags
+                    .extend(DayOrbitFlags::of(lj.level.as_str(), v));
                 for p in v.iter().filter(|p| !p.skipped) {
-                    r.orbit_flags.push(DayOrbitFlags {
-                        level: lj.level.as_str().to_string(),
-                        date: p.date,
-                        files: p
-                            .files
-                            .iter()
-                            .filter_map(|f| f.file_name())
-                            .map(|n| n.to_string_lossy().into_owned())
-                            .collect(),
-                        orbits: p.orbit_flags.clone(),
-                    });
                     if let (Some(b), Some(_)) = (&p.bmag, opts.on_instrument) {
                         envelopes.insert(p.date, b.clone());
                     }

@@ -10,7 +10,7 @@ use super::inputs::set_at;
 use super::{Plan, Stage, Task};
 use crate::catalogue::shard::{self, ShardCounts, ShardWriter};
 use crate::pipeline::products_day::DayProduct;
-use crate::pipeline::reprocess::{InstrumentReport, Report, UncertainDay};
+use crate::pipeline::reprocess::{DayOrbitFlags, InstrumentReport, Report, UncertainDay};
 use crate::pipeline::screen::SampleAccounting;
 use crate::pipeline::tables_instrument as tables;
 use crate::pipeline::PipelineError;
@@ -382,6 +382,7 @@ fn instrument_report(
             v,
             plan.config.calibrate.sigma_flag_nt,
         ));
+        r.orbit_flags.extend(DayOrbitFlags::of(level, v));
     }
     r.inputs = input;
     Ok((r, errors))
