@@ -63,6 +63,23 @@ pub use plan::plan_orbits;
 pub use products_day::calibrate_input;
 pub use products_instrument::{latest_table, read_offsets};
 pub use reprocess::{DayOrbitFlags, Envelope, InstrumentDone, Report as RunReport};
+
+/// `archive` with the L1 files of (sc, inst) that break a rule left out, as a run
+/// screens it (taking what the catalogue under `out` remembers of unchanged files).
+pub fn screened(
+    archive: &crate::l1::Archive,
+    out: &std::path::Path,
+    sc: crate::types::Spacecraft,
+    inst: crate::types::Instrument,
+) -> crate::l1::Archive {
+    screen::screen(
+        archive,
+        sc,
+        inst,
+        Some(&crate::catalogue::Known::read_only(out)),
+    )
+    .archive
+}
 pub use tables_instrument::{
     fit_blocks, fit_model, summary_of_set, BlockModel, BlockModels, EclipseReport, ModelFit,
     TablesOptions, ORBIT_STATS_KEY,

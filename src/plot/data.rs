@@ -398,7 +398,7 @@ pub fn spans(t: &[i64], mask: &[bool], max_gap: i64) -> Vec<(i64, i64)> {
     let mut out = Vec::new();
     let mut cur: Option<(i64, i64)> = None;
     for (k, (&x, &m)) in t.iter().zip(mask).enumerate() {
-        let gap = k > 0 && x - t[k - 1] > max_gap;
+        let gap = k > 0 && x.saturating_sub(t[k - 1]) > max_gap;
         match (&mut cur, m && !gap) {
             (Some(c), true) => c.1 = x,
             (Some(_), false) => {

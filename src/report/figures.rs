@@ -264,6 +264,15 @@ fn drawn(
 ) -> Result<(), ReportError> {
     let report_dir = out.join(super::DIR);
     let base = dir(out, o);
+    // The run's archive is screened; one given from outside is screened here, so
+    // that a file the run left out is not read either.
+    let own;
+    let archive = if run.is_some() {
+        archive
+    } else {
+        own = crate::pipeline::screened(archive, out, o.sc, o.inst);
+        &own
+    };
     let select = |sc, inst| sc == o.sc && inst == o.inst;
     let probe = PlotRequest {
         products: out,

@@ -139,10 +139,10 @@ fn local_fit(
             for (off, (lev, slo)) in lev.iter_mut().zip(slo.iter_mut()).enumerate() {
                 let i = i0 + off;
                 let ti = t[i];
-                while t[lo] < ti - half_ns {
+                while t[lo] < ti.saturating_sub(half_ns) {
                     lo += 1;
                 }
-                while hi < n && t[hi] <= ti + half_ns {
+                while hi < n && t[hi] <= ti.saturating_add(half_ns) {
                     hi += 1;
                 }
                 let (a, b) = match zone {
