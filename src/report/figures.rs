@@ -226,7 +226,10 @@ pub fn ensure(
     }
     std::fs::create_dir_all(&d).map_err(|e| crate::io::IoError::io(&d, e))?;
     let text = serde_json::to_vec_pretty(&manifest).unwrap_or_default();
-    crate::io::atomic::write_bytes(&d.join(MANIFEST), &text)?;
+    // A run that changed nothing leaves the manifest as it is, mtime and all.
+    if std::fs::read(d.join(MANIFEST)).ok().as_deref() != Some(text.as_slice()) {
+        crate::io::atomic::write_bytes(&d.join(MANIFEST), &text)?;
+    }
     let order = |e: &Entry| {
         (
             e.block_path.clone(),
