@@ -166,6 +166,22 @@ pub struct TableRow {
     pub present: bool,
 }
 
+impl TableRow {
+    /// The row from the columns `id, table_id, version, kind, path, sha256, present`
+    /// of a query, starting at column `at`.
+    pub(crate) fn from_row(r: &rusqlite::Row, at: usize) -> rusqlite::Result<TableRow> {
+        Ok(TableRow {
+            id: r.get(at)?,
+            table_id: r.get(at + 1)?,
+            version: r.get(at + 2)?,
+            kind: r.get(at + 3)?,
+            path: r.get(at + 4)?,
+            sha256: r.get(at + 5)?,
+            present: r.get(at + 6)?,
+        })
+    }
+}
+
 /// Everything a catalogue says, by natural keys (no row ids, no runs): two
 /// catalogues of one tree compare equal.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -197,6 +213,14 @@ pub(crate) enum EntryBody {
         header: String,
         parents: Vec<(String, String)>,
     },
+}
+
+/// Now, UTC, as the runs table writes its times (millisecond ISO 8601, so that
+/// two times compare as strings: [`Catalogue::runs_since`]).
+pub fn utc_now() -> String {
+    chrono::Utc::now()
+        .format("%Y-%m-%dT%H:%M:%S%.3fZ")
+        .to_string()
 }
 
 /// The file name of a relative path.
@@ -567,7 +591,7 @@ impl Catalogue {
              VALUES(?1,?2,?3,?4,?5,?6,?7,?8)",
             params![
                 kind,
-                chrono::Utc::now().format("%Y-%m-%dT%H:%M:%S%.3fZ").to_string(),
+                utc_now(),
                 l1_root.map(abs),
                 abs(out),
                 sw.version,
@@ -592,9 +616,7 @@ impl Catalogue {
             "UPDATE runs SET finished=?2, registered=?3, reconciled=?4 WHERE id=?1",
             params![
                 run,
-                chrono::Utc::now()
-                    .format("%Y-%m-%dT%H:%M:%S%.3fZ")
-                    .to_string(),
+                utc_now(),
                 registered as i64,
                 reconciled.map(|r| serde_json::to_string(r).unwrap_or_default()),
             ],
@@ -756,17 +778,7 @@ impl Catalogue {
                  ORDER BY t.table_id, t.path, t.sha256"
             ))
             .map_err(|e| self.sql(e))?;
-        let map = |r: &rusqlite::Row| {
-            Ok(TableRow {
-                id: r.get(0)?,
-                table_id: r.get(1)?,
-                version: r.get(2)?,
-                kind: r.get(3)?,
-                path: r.get(4)?,
-                sha256: r.get(5)?,
-                present: r.get(6)?,
-            })
-        };
+        let map = |r: &rusqlite::Row| TableRow::from_row(r, 0);
         let rows: Result<Vec<_>, _> = match id {
             Some(i) => st.query_map([i], map).map_err(|e| self.sql(e))?.collect(),
             None => st.query_map([], map).map_err(|e| self.sql(e))?.collect(),

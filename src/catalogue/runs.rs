@@ -54,20 +54,7 @@ impl Catalogue {
             )
             .map_err(|e| self.sql(e))?;
         let rows = st
-            .query_map([], |r| {
-                Ok((
-                    r.get(0)?,
-                    TableRow {
-                        id: r.get(1)?,
-                        table_id: r.get(2)?,
-                        version: r.get(3)?,
-                        kind: r.get(4)?,
-                        path: r.get(5)?,
-                        sha256: r.get(6)?,
-                        present: r.get(7)?,
-                    },
-                ))
-            })
+            .query_map([], |r| Ok((r.get(0)?, TableRow::from_row(r, 1)?)))
             .map_err(|e| self.sql(e))?;
         rows.collect::<Result<_, _>>().map_err(|e| self.sql(e))
     }

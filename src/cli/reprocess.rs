@@ -531,9 +531,7 @@ fn die_with_parent(c: &mut Command) {
 }
 
 pub fn run(a: Args) -> i32 {
-    let started_utc = chrono::Utc::now()
-        .format("%Y-%m-%dT%H:%M:%S%.3fZ")
-        .to_string();
+    let started_utc = fgmcal::catalogue::utc_now();
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -670,18 +668,17 @@ pub fn run(a: Args) -> i32 {
         print_report(&report);
     }
     if a.worker_of.is_none() && !a.dry_run && !a.no_report && !report.nothing_to_do {
+        let sw = fgmcal::provenance::Software::this();
         let record = fgmcal::report::RunRecord {
-            software_version: env!("CARGO_PKG_VERSION").into(),
-            software_revision: fgmcal::provenance::Software::this().revision,
+            software_version: sw.version,
+            software_revision: sw.revision,
             command: serde_json::to_value(&recorded).unwrap_or_default(),
             parameters: cfg.recorded_parameters(),
             l1_root: abs(&a.l1),
             out_root: abs(&a.out),
             selection: selection_text(&a),
             started_utc,
-            finished_utc: chrono::Utc::now()
-                .format("%Y-%m-%dT%H:%M:%S%.3fZ")
-                .to_string(),
+            finished_utc: fgmcal::catalogue::utc_now(),
             jobs,
             report,
         };

@@ -31,6 +31,9 @@ pub struct InstrumentJob<'a> {
     pub dry_run: Option<&'a dryrun::DryRun>,
     /// The catalogue's rows for files unchanged since they were read.
     pub known: Option<&'a crate::catalogue::Known>,
+    /// Keep each L2pre day's |B| envelope ([`products_day::DayProduct::bmag`]) for
+    /// the run report's figures.
+    pub envelopes: bool,
 }
 
 impl<'a> InstrumentJob<'a> {
@@ -51,6 +54,7 @@ impl<'a> InstrumentJob<'a> {
             cfg,
             dry_run: None,
             known: None,
+            envelopes: false,
         }
     }
 }

@@ -57,7 +57,7 @@ pub struct DayProduct {
     #[serde(default)]
     pub orbit_flags: Vec<crate::products::quicklook::OrbitFlags>,
     /// |B| of an L2pre day written, for the run report's figures (in the process
-    /// that wrote it only).
+    /// that wrote it, where [`super::InstrumentJob::envelopes`] asks for it).
     #[serde(skip)]
     pub bmag: Option<std::sync::Arc<crate::products::quicklook::BEnvelope>>,
 }
@@ -468,7 +468,7 @@ pub fn day_products(
             &inputs.orbit_spans,
             calibrate::flag::UNCERTAIN,
         );
-        let bmag = (level == Level::L2pre).then(|| {
+        let bmag = (level == Level::L2pre && job.envelopes).then(|| {
             let mut e = quicklook::BEnvelope::of(
                 &span.epoch,
                 f.dmpa.iter().map(|v| v[3]),

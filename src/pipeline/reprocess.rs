@@ -423,6 +423,8 @@ pub fn reprocess_with(
         }
         let (screened, mut input) = (s.archive, s.check);
         let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        // What the run report's figures take from the run (models, |B| envelopes).
+        let for_figures = opts.on_instrument.is_some() && dry.is_none();
         let job = super::InstrumentJob {
             archive,
             days,
@@ -432,6 +434,7 @@ pub fn reprocess_with(
             cfg,
             dry_run: dry.as_ref(),
             known: Some(&known),
+            envelopes: for_figures,
         };
         for f in &input.rejected {
             report
@@ -518,7 +521,7 @@ pub fn reprocess_with(
                 progress: &|d, n| tell("tables", d, n),
                 extra: Some(&off.partial),
                 reuse: true,
-                keep_models: opts.on_instrument.is_some() && dry.is_none(),
+                keep_models: for_figures,
             };
             let fitted = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts);
             r.times.tables_s = t.elapsed().as_secs_f64();
@@ -593,8 +596,8 @@ pub fn reprocess_with(
                 ));
                 r.orbit_flags
                     .extend(DayOrbitFlags::of(lj.level.as_str(), v));
-                for p in v.iter().filter(|p| !p.skipped) {
-                    if let (Some(b), Some(_)) = (&p.bmag, opts.on_instrument) {
+                for p in v {
+                    if let Some(b) = &p.bmag {
                         envelopes.insert(p.date, b.clone());
                     }
                 }

@@ -270,6 +270,7 @@ impl<'a> InstData<'a> {
             cfg: &self.cfg,
             dry_run: None,
             known: None,
+            envelopes: false,
         };
         let opts = TablesOptions {
             limit: None,

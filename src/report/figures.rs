@@ -74,8 +74,27 @@ struct Entry {
     notes: Vec<String>,
 }
 
+/// The files an instrument's figures show, listed once for all their keys: the
+/// dynamic-offset products and the L2pre days (NetCDF-4).
+struct Shown {
+    offsets: Vec<PathBuf>,
+    l2pre: Vec<(chrono::NaiveDate, PathBuf)>,
+}
+
+impl Shown {
+    fn of(out: &Path, o: &InstrumentOrbits) -> Shown {
+        let dir = crate::products::dynoff::dir(out, o.sc, o.inst);
+        Shown {
+            offsets: std::fs::read_dir(&dir)
+                .map(|rd| rd.flatten().map(|e| e.path()).collect())
+                .unwrap_or_default(),
+            l2pre: plot::data::product_files(out, o.sc, o.inst.as_str(), Level::L2pre),
+        }
+    }
+}
+
 /// What a figure of `kind` of `block` shows, hashed.
-fn key(out: &Path, o: &InstrumentOrbits, b: &BlockInfo, kind: Kind) -> String {
+fn key(shown: &Shown, o: &InstrumentOrbits, b: &BlockInfo, kind: Kind) -> String {
     let sw = crate::provenance::Software::this();
     let mut s = format!(
         "fgmcal report figure 1\n{} {}\n{kind}\n{} {}\n",
@@ -89,26 +108,27 @@ fn key(out: &Path, o: &InstrumentOrbits, b: &BlockInfo, kind: Kind) -> String {
         s += &format!("{} {}\n", p.path, p.sha256);
     }
     let (lo, hi) = fitted_range(b);
-    let offsets = crate::products::dynoff::dir(out, o.sc, o.inst);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&offsets)
-        .map(|rd| rd.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
-    files.retain(|p| {
-        orbit_of(p).is_some_and(|n| n >= lo.min(b.own_orbits[0]) && n <= hi.max(own_last(b)))
-    });
+    let mut files: Vec<&PathBuf> = shown
+        .offsets
+        .iter()
+        .filter(|p| {
+            orbit_of(p).is_some_and(|n| n >= lo.min(b.own_orbits[0]) && n <= hi.max(own_last(b)))
+        })
+        .collect();
     if kind == Kind::Week {
         let day = |t: i64| crate::time::Tt2000(t).utc_date().ok();
         let (a, z) = (day(b.start), day(b.end - 1));
         files.extend(
-            plot::data::product_files(out, o.sc, o.inst.as_str(), Level::L2pre)
-                .into_iter()
+            shown
+                .l2pre
+                .iter()
                 .filter(|(d, _)| a.is_some_and(|a| *d >= a) && z.is_some_and(|z| *d <= z))
-                .map(|x| x.1),
+                .map(|x| &x.1),
         );
     }
     files.sort();
     for f in files {
-        let m = std::fs::metadata(&f).ok();
+        let m = std::fs::metadata(f).ok();
         s += &format!(
             "{} {} {}\n",
             f.file_name().unwrap_or_default().to_string_lossy(),
@@ -200,9 +220,10 @@ pub fn ensure(
     // (block, kind, key, rel path) of every figure, and which must be drawn.
     let mut todo = Vec::new();
     let mut manifest = Manifest::default();
+    let shown = Shown::of(out, o);
     for b in o.blocks.iter().filter(|b| !b.own_orbits.is_empty()) {
         for kind in KINDS {
-            let k = key(out, o, b, kind);
+            let k = key(&shown, o, b, kind);
             let kept = old.figures.iter().find(|(rel, e)| {
                 e.key == k && e.kind == kind.as_str() && out.join(super::DIR).join(rel).is_file()
             });
@@ -316,7 +337,6 @@ fn drawn(
         .map(|(b, kind, k)| {
             let out_dir = base.join(block_name(b));
             let use_models = if holds(b) { models } else { fitted.as_ref() };
-            let select = |sc, inst| sc == o.sc && inst == o.inst;
             let r = PlotRequest {
                 products: out,
                 archive,

@@ -188,7 +188,7 @@ pub(crate) fn render(p: &Page) -> String {
     summary(&mut s, p);
     run_section(&mut s, p);
     for part in p.parts {
-        instrument_section(&mut s, part, p.thresholds);
+        instrument_section(&mut s, part);
     }
     products_section(&mut s, p.products);
     changes_section(&mut s, p);
@@ -448,7 +448,7 @@ fn warnings(s: &mut String, r: &RunRecord) {
     s.push_str("</ul>\n</details>\n");
 }
 
-fn instrument_section(s: &mut String, part: &InstrumentPart, th: &Thresholds) {
+fn instrument_section(s: &mut String, part: &InstrumentPart) {
     let o = &part.orbits;
     let (sc, inst) = (o.sc.to_string(), o.inst.as_str().to_string());
     let a = anchor(&sc, &inst);
@@ -491,7 +491,6 @@ fn instrument_section(s: &mut String, part: &InstrumentPart, th: &Thresholds) {
         orbit_row(s, &a, r);
     }
     s.push_str("</tbody></table></div>\n");
-    let _ = th;
     figures_of(s, part);
     s.push_str("</section>\n");
 }

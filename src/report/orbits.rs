@@ -416,7 +416,6 @@ fn marks(r: &OrbitRow, th: &Thresholds, typical_residual: Option<f64>) -> Vec<St
 
 /// The blocks of a table set, in time order.
 fn blocks_of(out: &Path, set: &TableSet) -> Vec<BlockInfo> {
-    let (_, per_orbit) = summary_of_set(set);
     set.tables
         .iter()
         .map(|t| {
@@ -426,7 +425,8 @@ fn blocks_of(out: &Path, set: &TableSet) -> Vec<BlockInfo> {
                 .header_value(crate::pipeline::ORBIT_STATS_KEY)
                 .and_then(|v| serde_json::from_str::<Vec<serde_json::Value>>(v).ok())
                 .map(|v| v.iter().filter_map(|o| o["orbit"].as_i64()).collect())
-                .unwrap_or_else(|| per_orbit.iter().map(|o| o.orbit).collect::<Vec<i64>>());
+                // A table without the line: every orbit of the set.
+                .unwrap_or_else(|| summary_of_set(set).1.iter().map(|o| o.orbit).collect());
             BlockInfo {
                 first_day: t.block,
                 path: t

@@ -79,6 +79,7 @@ pub fn run_task(
         cfg: &plan.config,
         dry_run: None,
         known: None,
+        envelopes: false,
     };
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();
