@@ -105,7 +105,15 @@ fn every_feature_and_type_reads_as_the_reference_reads_it() {
     for file in m.as_array().unwrap() {
         let fname = file["file"].as_str().unwrap();
         let feature = file["feature"].as_str().unwrap();
-        let f = match CdfFile::open(dir.join(fname)) {
+        // `fgmcal inspect` and the format sniffing of `fgmcal diff` take every file the
+        // reader opens (CDF 2.5's 0000FFFF magic among them).
+        let path = dir.join(fname);
+        if fgmcal::io::inspect::kind(&path).ok() != Some(fgmcal::io::inspect::Kind::Cdf) {
+            failures.push(format!("{fname} ({feature}): inspect does not see a CDF"));
+        } else if let Err(e) = fgmcal::io::inspect::inspect(&path, 2) {
+            failures.push(format!("{fname} ({feature}): inspect: {e}"));
+        }
+        let f = match CdfFile::open(&path) {
             Ok(f) => f,
             Err(e) => {
                 failures.push(format!("{fname} ({feature}): cannot open: {e}"));

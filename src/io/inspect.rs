@@ -19,8 +19,11 @@ pub fn kind(path: &Path) -> Result<Kind, IoError> {
     let mut b = [0u8; 8];
     let n = f.read(&mut b).map_err(|e| IoError::io(path, e))?;
     let b = &b[..n];
+    // The codec's own magic test (CDF 3, 2.6 and 2.5 and earlier), so that no file the
+    // reader opens is refused here.
+    let cdf = b.len() >= 4 && super::cdf::is_cdf_magic([b[0], b[1], b[2], b[3]]);
     Ok(
-        if b.starts_with(&[0xCD, 0xF3, 0x00, 0x01]) || b.starts_with(&[0xCD, 0xF2, 0x60, 0x02]) {
+        if cdf {
             Kind::Cdf
         } else if b.starts_with(&[0x89, b'H', b'D', b'F']) {
             Kind::Hdf5
