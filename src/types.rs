@@ -126,6 +126,29 @@ impl FromStr for FieldRange {
     }
 }
 
+/// A calibration table's kind, as its `kind` header line names it: the original
+/// method's orbit-constant table, or the temperature model's final one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TableKind {
+    Preliminary,
+    Final,
+}
+
+impl TableKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TableKind::Preliminary => "preliminary",
+            TableKind::Final => "final",
+        }
+    }
+}
+
+impl fmt::Display for TableKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// Data version X.Y.Z, compared numerically.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct Version(pub u32, pub u32, pub u32);

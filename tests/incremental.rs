@@ -146,7 +146,8 @@ fn live_content(out: &Path) -> BTreeMap<String, String> {
         fgmcal::types::Instrument::Afg,
     );
     let dir = fgmcal::io::calstore::cal_dir(out, sc, inst);
-    for kind in ["preliminary", "final"] {
+    use fgmcal::types::TableKind;
+    for kind in [TableKind::Preliminary, TableKind::Final] {
         for t in fgmcal::io::calstore::TableSet::newest(&dir, sc, inst, kind)
             .unwrap()
             .tables
@@ -226,7 +227,9 @@ fn new_l1_day_rewrites_its_influence_span_only() {
         fgmcal::types::Instrument::Afg,
     );
     let dir = fgmcal::io::calstore::cal_dir(&t.out, sc, inst);
-    let fin = fgmcal::io::calstore::TableSet::newest(&dir, sc, inst, "final").unwrap();
+    let fin =
+        fgmcal::io::calstore::TableSet::newest(&dir, sc, inst, fgmcal::types::TableKind::Final)
+            .unwrap();
     for p in files(&t.out)
         .keys()
         .filter(|p| p.contains("_srvy_l2_") && !p.starts_with("superseded/"))

@@ -6,6 +6,7 @@ use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::products_instrument::{latest_table, run_products, LevelJob};
 use fgmcal::pipeline::InstrumentJob;
 use fgmcal::products::Level;
+use fgmcal::types::TableKind;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum LevelArg {
@@ -35,8 +36,8 @@ pub fn run(a: Args) -> i32 {
     };
     let (archive, cfg) = (&st.archive, &st.cfg);
     let (level, kind) = match a.level {
-        LevelArg::L2pre => (Level::L2pre, "preliminary"),
-        LevelArg::L2 => (Level::L2, "final"),
+        LevelArg::L2pre => (Level::L2pre, TableKind::Preliminary),
+        LevelArg::L2 => (Level::L2, TableKind::Final),
     };
     let mut rc = 0;
     for (&(sc, inst), days) in &archive.days {
@@ -51,7 +52,11 @@ pub fn run(a: Args) -> i32 {
                 format!(
                     "no {kind} table for {sc} {inst} under {}: run `fgmcal {}` first",
                     a.stage.out.display(),
-                    if kind == "final" { "tables" } else { "offsets" }
+                    if kind == TableKind::Final {
+                        "tables"
+                    } else {
+                        "offsets"
+                    }
                 )
             })?;
             let plan = plan_orbits(days, cfg)?;

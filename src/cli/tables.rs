@@ -1,12 +1,11 @@
 //! `fgmcal tables`: the temperature model and the final (linear) tables, from
 //! the dynamic-offset products on disk.
 
-use fgmcal::l1::read_prior;
+use fgmcal::pipeline::offsets_instrument::load_prior;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::products_instrument::read_offsets;
 use fgmcal::pipeline::tables_instrument::run_tables;
 use fgmcal::pipeline::InstrumentJob;
-use fgmcal::provenance;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -36,16 +35,8 @@ pub fn run(a: Args) -> i32 {
         .par_iter()
         .map(|(&(sc, inst), days)| {
             let r = (|| -> Result<_, Box<dyn std::error::Error>> {
-                let prior_file = archive
-                    .priors
-                    .get(&(sc, inst))
-                    .ok_or_else(|| format!("no prior calibration for {sc} {inst}"))?;
-                let prior = read_prior(&prior_file.path)?;
-                let mut parents = vec![provenance::input_ref(
-                    &archive.root,
-                    &prior_file.path,
-                    &prior_file.version.to_string(),
-                )?];
+                let (prior, prior_ref) = load_prior(archive, sc, inst)?;
+                let mut parents = vec![prior_ref];
                 let plan = plan_orbits(days, cfg)?;
                 let (offs, refs) = read_offsets(&a.offsets, sc, inst)?;
                 parents.extend(refs);

@@ -11,7 +11,7 @@ use super::hash::sha256_hex;
 use super::IoError;
 use crate::table::CalTable;
 use crate::time::Tt2000;
-use crate::types::{Instrument, Spacecraft, Version};
+use crate::types::{Instrument, Spacecraft, TableKind, Version};
 use chrono::NaiveDate;
 use std::path::{Path, PathBuf};
 
@@ -176,17 +176,17 @@ pub struct TableSet {
 }
 
 impl TableSet {
-    /// The newest table of `kind` (`preliminary` or `final`) of each block in `dir`;
-    /// a tree of whole-span tables gives its newest one.
+    /// The newest table of `kind` of each block in `dir`; a tree of whole-span
+    /// tables gives its newest one.
     pub fn newest(
         dir: &Path,
         sc: Spacecraft,
         inst: Instrument,
-        kind: &str,
+        kind: TableKind,
     ) -> Result<TableSet, IoError> {
         let all: Vec<StoredTable> = list(dir, sc, inst)?
             .into_iter()
-            .filter(|t| t.table.header_value("kind") == Some(kind))
+            .filter(|t| t.table.header_value("kind") == Some(kind.as_str()))
             .collect();
         let mut by_day: std::collections::BTreeMap<NaiveDate, StoredTable> = Default::default();
         let mut whole: Option<StoredTable> = None;
@@ -436,7 +436,7 @@ valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n\
         // A changed row in the second block moves its version only.
         let (b2, new) = store(dir.path(), sc, inst, d2, block(d2, 0.2, "x")).unwrap();
         assert_eq!((b2.version, new), (Version(1, 2, 0), true));
-        let set = TableSet::newest(dir.path(), sc, inst, "final").unwrap();
+        let set = TableSet::newest(dir.path(), sc, inst, TableKind::Final).unwrap();
         let day = |d: NaiveDate, k: u64| {
             let d = d.checked_add_days(chrono::Days::new(k)).unwrap();
             let t0 = Tt2000::from_date(d).unwrap();

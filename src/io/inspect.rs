@@ -22,17 +22,15 @@ pub fn kind(path: &Path) -> Result<Kind, IoError> {
     // The codec's own magic test (CDF 3, 2.6 and 2.5 and earlier), so that no file the
     // reader opens is refused here.
     let cdf = b.len() >= 4 && super::cdf::is_cdf_magic([b[0], b[1], b[2], b[3]]);
-    Ok(
-        if cdf {
-            Kind::Cdf
-        } else if b.starts_with(&[0x89, b'H', b'D', b'F']) {
-            Kind::Hdf5
-        } else if b.starts_with(b"CDF") {
-            Kind::NetCdf3
-        } else {
-            Kind::Unknown
-        },
-    )
+    Ok(if cdf {
+        Kind::Cdf
+    } else if b.starts_with(&[0x89, b'H', b'D', b'F']) {
+        Kind::Hdf5
+    } else if b.starts_with(b"CDF") {
+        Kind::NetCdf3
+    } else {
+        Kind::Unknown
+    })
 }
 
 /// A text dump: variables, types, dims, attributes and the first `n` records.

@@ -11,7 +11,7 @@ use crate::products::dynoff::{self, OrbitOffsets};
 use crate::provenance::{self, InputRef};
 use crate::table::CalTable;
 use crate::time::Tt2000;
-use crate::types::{FieldRange, Instrument, Spacecraft, Version};
+use crate::types::{FieldRange, Instrument, Spacecraft, TableKind, Version};
 use chrono::NaiveDate;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -497,7 +497,7 @@ fn prelim_header(
     vec![
         ("sc".into(), sc.to_string()),
         ("inst".into(), inst.to_string()),
-        ("kind".into(), "preliminary".into()),
+        ("kind".into(), TableKind::Preliminary.as_str().into()),
         ("offset_interpolation".into(), "step".into()),
         ("parents".into(), format!("{} sha256:{}", prior_ref.path, prior_ref.sha256)),
         (

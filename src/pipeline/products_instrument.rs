@@ -9,7 +9,7 @@ use crate::products::dynoff::{self, OrbitOffsets};
 use crate::products::Level;
 use crate::provenance::{self, InputRef};
 use crate::time::Tt2000;
-use crate::types::{Instrument, Spacecraft};
+use crate::types::{Instrument, Spacecraft, TableKind};
 use chrono::NaiveDate;
 use rayon::prelude::*;
 use std::path::Path;
@@ -20,7 +20,7 @@ pub fn latest_table(
     out: &Path,
     sc: Spacecraft,
     inst: Instrument,
-    kind: &str,
+    kind: TableKind,
 ) -> Result<Option<TableSet>, PipelineError> {
     let set = TableSet::newest(&calstore::cal_dir(out, sc, inst), sc, inst, kind)?;
     Ok((!set.is_empty()).then_some(set))

@@ -4,7 +4,7 @@
 
 use super::{PlotError, PlotRequest};
 use crate::io::calstore::TableSet;
-use crate::l1::{read_epoch_range, read_hk, read_prior, read_state, DayFile};
+use crate::l1::{read_epoch_range, read_hk, read_state, DayFile};
 use crate::pipeline::{
     fit_blocks, latest_table, plan_orbits, read_offsets, BlockModels, Config, InstrumentJob,
     ModelFit, TablesOptions,
@@ -14,7 +14,7 @@ use crate::table::CalTable;
 use crate::table::TableEval;
 use crate::tempmodel::{thermal, Smoothed};
 use crate::time::Tt2000;
-use crate::types::{FieldRange, Instrument, Spacecraft};
+use crate::types::{FieldRange, Instrument, Spacecraft, TableKind};
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -116,8 +116,10 @@ impl<'a> InstData<'a> {
                 notes.push("no parameters in the offsets' provenance: defaults used".into());
                 Config::default()
             });
-        let prelim = latest_table(req.products, sc, inst, "preliminary")?.map(TableView::of);
-        let final_table = latest_table(req.products, sc, inst, "final")?.map(TableView::of);
+        let prelim =
+            latest_table(req.products, sc, inst, TableKind::Preliminary)?.map(TableView::of);
+        let final_table =
+            latest_table(req.products, sc, inst, TableKind::Final)?.map(TableView::of);
         // The temperature model's parameters and the blocks as the final table records
         // them.
         let recorded = final_table
@@ -246,13 +248,8 @@ impl<'a> InstData<'a> {
         archive: &crate::l1::Archive,
         products: &std::path::Path,
     ) -> Result<(BlockModels, f64), PlotError> {
-        let prior_file = archive.priors.get(&(self.sc, self.inst)).ok_or_else(|| {
-            PlotError::NoData(format!(
-                "no prior calibration for {} {}",
-                self.sc, self.inst
-            ))
-        })?;
-        let prior = read_prior(&prior_file.path).map_err(crate::pipeline::PipelineError::from)?;
+        let (prior, _) =
+            crate::pipeline::offsets_instrument::load_prior(archive, self.sc, self.inst)?;
         let plan = plan_orbits(self.days, &self.cfg)?;
         let planned: Vec<i64> = plan.orbits.iter().map(|o| o.number).collect();
         let offs: Vec<OrbitOffsets> = self

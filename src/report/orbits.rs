@@ -12,7 +12,7 @@ use crate::products::dynoff::OrbitOffsets;
 use crate::products::Level;
 use crate::table::TableEval;
 use crate::time::Tt2000;
-use crate::types::{FieldRange, Instrument, Spacecraft};
+use crate::types::{FieldRange, Instrument, Spacecraft, TableKind};
 use chrono::NaiveDate;
 use serde::Serialize;
 use std::path::Path;
@@ -137,8 +137,8 @@ pub fn collect_with(
     count_flags: bool,
 ) -> Result<InstrumentOrbits, ReportError> {
     let (offsets, _) = crate::pipeline::read_offsets(out, sc, inst)?;
-    let fin = crate::pipeline::latest_table(out, sc, inst, "final")?;
-    let pre = crate::pipeline::latest_table(out, sc, inst, "preliminary")?;
+    let fin = crate::pipeline::latest_table(out, sc, inst, TableKind::Final)?;
+    let pre = crate::pipeline::latest_table(out, sc, inst, TableKind::Preliminary)?;
     let level = if inst == cfg.products.survey_instrument && fin.is_some() {
         Level::L2
     } else {
