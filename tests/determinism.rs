@@ -8,10 +8,11 @@ mod spawn;
 
 use fgmcal::io::dataset::{read_nc, Format};
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::offsets_instrument::run_offsets;
+use fgmcal::pipeline::offsets_instrument::{run_offsets_with, OffsetsOptions};
 use fgmcal::pipeline::products_instrument::run_products;
 use fgmcal::pipeline::Config;
 use fgmcal::products::Level;
+use fgmcal::provenance::{parse_epoch, RunContext};
 use fgmcal::types::{Instrument, Spacecraft};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,15 +21,24 @@ fn files(root: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
     out.extend(common::contents_under(root, |_| true));
 }
 
-fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+fn run(out: &Path, epoch: &str) -> BTreeMap<PathBuf, Vec<u8>> {
+    let ctx = RunContext::new(std::env::args().collect(), parse_epoch(epoch));
     let _ = std::fs::remove_dir_all(out);
     let root = common::truth::testdata();
     let archive = Archive::scan(&root.join("l1")).unwrap();
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
     let mut cfg = Config::default();
     cfg.products.formats = vec![Format::Nc, Format::Cdf, Format::H5];
-    let off = run_offsets(&archive, sc, inst, out, &cfg, None, &|_, _| {}).unwrap();
-    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, out, &cfg);
+    let oopts = OffsetsOptions {
+        orbit_filter: None,
+        partial: None,
+        progress: &|_, _| {},
+        dry_run: None,
+        plan: None,
+        run: Some(&ctx),
+    };
+    let off = run_offsets_with(&archive, sc, inst, out, &cfg, &oopts).unwrap();
+    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, out, &cfg).with_run(&ctx);
     let lj = fgmcal::pipeline::products_instrument::LevelJob {
         level: Level::L2pre,
         table: &off.preliminary,
@@ -43,19 +53,16 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn same_inputs_same_bytes_and_records() {
     let out = common::tmpdir("determinism");
-    // The only test of this binary that reads the variable in-process (the other
-    // passes it to its child processes explicitly).
-    std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
-    let a = run(&out);
-    let b = run(&out);
+    // The generation time is passed as a value (no SOURCE_DATE_EPOCH in-process).
+    let a = run(&out, "1780000000");
+    let b = run(&out, "1780000000");
     assert!(a.len() > 30, "{} files", a.len());
     assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
     for (k, v) in &a {
         assert!(v == &b[k], "{} differs between two runs", k.display());
     }
     // Another generation time: the data and the record agree but for that time.
-    std::env::set_var("SOURCE_DATE_EPOCH", "1790000000");
-    let _ = run(&out);
+    let _ = run(&out, "1790000000");
     let rec = |p: &Path| -> serde_json::Value {
         let prod = read_nc(p).unwrap();
         let mut r: serde_json::Value =
@@ -75,7 +82,6 @@ fn same_inputs_same_bytes_and_records() {
         a[name],
         "the generation time must show"
     );
-    std::env::remove_var("SOURCE_DATE_EPOCH");
 }
 
 const BIN: &str = env!("CARGO_BIN_EXE_fgmcal");

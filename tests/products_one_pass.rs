@@ -7,13 +7,13 @@ mod common;
 
 use fgmcal::io::dataset::Format;
 use fgmcal::l1::Archive;
-use fgmcal::pipeline::offsets_instrument::{run_offsets, OFFSETS_VERSION};
+use fgmcal::pipeline::offsets_instrument::{run_offsets_with, OffsetsOptions, OFFSETS_VERSION};
 use fgmcal::pipeline::products_instrument::{run_products_in, LevelJob};
 use fgmcal::pipeline::reprocess::{reprocess_with, Options};
 use fgmcal::pipeline::tables_instrument::run_tables;
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::{dynoff, Level};
-use fgmcal::provenance::input_ref;
+use fgmcal::provenance::{input_ref, parse_epoch, RunContext};
 use fgmcal::types::{Instrument, Spacecraft};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,8 +28,8 @@ fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 
 #[test]
 fn one_pass_products_equal_two_pass_products() {
-    // The only test in this binary, so setting the variable races with nothing.
-    std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
+    // Both runs record one generation time, passed as a value (no SOURCE_DATE_EPOCH).
+    let run = RunContext::new(std::env::args().collect(), parse_epoch("1780000000"));
     let root = common::truth::testdata();
     let archive = Archive::scan(&root.join("l1")).unwrap();
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
@@ -37,14 +37,26 @@ fn one_pass_products_equal_two_pass_products() {
     cfg.products.formats = vec![Format::Nc, Format::Cdf];
 
     let a = common::tmpdir("one-pass");
-    let report = reprocess_with(&archive, &a, &Options::new(&|_, _| true), &cfg, &|_| {}).unwrap();
+    let opts = Options {
+        run: run.clone(),
+        ..Options::new(&|_, _| true)
+    };
+    let report = reprocess_with(&archive, &a, &opts, &cfg, &|_| {}).unwrap();
     assert!(report.errors.is_empty(), "{:?}", report.errors);
 
     let b = common::tmpdir("two-pass");
-    let off = run_offsets(&archive, sc, inst, &b, &cfg, None, &|_, _| {}).unwrap();
+    let oopts = OffsetsOptions {
+        orbit_filter: None,
+        partial: None,
+        progress: &|_, _| {},
+        dry_run: None,
+        plan: None,
+        run: Some(&run),
+    };
+    let off = run_offsets_with(&archive, sc, inst, &b, &cfg, &oopts).unwrap();
     let pre_parents = vec![off.prior_ref.clone()];
     let orbits = off.plan.orbits.clone();
-    let job = InstrumentJob::new(&archive, sc, inst, &b, &cfg);
+    let job = InstrumentJob::new(&archive, sc, inst, &b, &cfg).with_run(&run);
     let lj = LevelJob {
         level: Level::L2pre,
         table: &off.preliminary,
@@ -65,7 +77,6 @@ fn one_pass_products_equal_two_pass_products() {
         table_parents: &parents,
     };
     let l2 = run_products_in(&job, &lj, &orbits, None, &|_, _| {}).unwrap();
-    std::env::remove_var("SOURCE_DATE_EPOCH");
 
     let (fa, fb) = (outputs(&a), outputs(&b));
     let n_days = job.days.len();

@@ -67,7 +67,7 @@ pub(crate) fn plan_of(spec: &crate::cli::RunSpec, mode: ScreenMode) -> Result<Pl
         select: &select,
         from: spec.from,
         to: spec.to,
-        recorded_command: spec.recorded_command(),
+        run: fgmcal::provenance::RunContext::of_process().with_command(spec.recorded_command()),
     };
     // Tasks run with the generation time of the plan where one was given.
     make_plan(&archive, &spec.out, &cfg, &opts).map_err(|e| {

@@ -348,6 +348,27 @@ fn pair_name(sc: Spacecraft, inst: Instrument) -> String {
     format!("{sc}:{inst}")
 }
 
+/// The command line the products record: the command that makes them, the same in
+/// a worker (handed it by its parent), in a run of any --jobs and in a cluster run of
+/// the same options (docs/cluster.md).
+fn recorded_of(a: &Args) -> Vec<String> {
+    match std::env::var("FGMCAL_RECORDED_COMMAND") {
+        Ok(j) if a.worker_of.is_some() => serde_json::from_str(&j).ok(),
+        _ => None,
+    }
+    .unwrap_or_else(|| {
+        crate::cli::recorded_command(
+            &a.l1,
+            &a.out,
+            a.config.as_deref(),
+            &a.select,
+            a.from,
+            a.to,
+            a.format.as_deref(),
+        )
+    })
+}
+
 /// The worker processes of a run over several instruments: at most `procs` at a
 /// time, each given one instrument and `threads` threads; their reports merged.
 fn run_pool(
@@ -366,6 +387,7 @@ fn run_pool(
         .map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
     let me = std::process::id();
+    let recorded = serde_json::to_string(&recorded_of(a)).map_err(|e| e.to_string())?;
     let mut queue: std::collections::VecDeque<_> = pairs.into_iter().collect();
     let mut reports: Vec<((Spacecraft, Instrument), Result<Report, String>)> = Vec::new();
     std::thread::scope(|scope| {
@@ -383,6 +405,7 @@ fn run_pool(
                     .arg(&a.out)
                     .args(["--json", "--jobs", &threads.to_string()])
                     .env("FGMCAL_WORKER_OF", me.to_string())
+                    .env("FGMCAL_RECORDED_COMMAND", &recorded)
                     .args(["--only", &pair_name(sc, inst)])
                     .stdin(Stdio::null())
                     .stdout(Stdio::piped())
@@ -543,28 +566,7 @@ pub fn run(a: Args) -> i32 {
     if let Some(f) = &a.format {
         cfg.products.formats = f.clone();
     }
-    // The products record the command that makes them, the same in a worker, in a
-    // run of any --jobs and in a cluster run of the same options (docs/cluster.md).
-    let recorded = match std::env::var("FGMCAL_RECORDED_COMMAND") {
-        Ok(j) if a.worker_of.is_some() => serde_json::from_str(&j).ok(),
-        _ => None,
-    }
-    .unwrap_or_else(|| {
-        crate::cli::recorded_command(
-            &a.l1,
-            &a.out,
-            a.config.as_deref(),
-            &a.select,
-            a.from,
-            a.to,
-            a.format.as_deref(),
-        )
-    });
-    fgmcal::provenance::set_recorded_command(Some(recorded.clone()));
-    if let Ok(j) = serde_json::to_string(&recorded) {
-        // Inherited by the worker processes.
-        std::env::set_var("FGMCAL_RECORDED_COMMAND", j);
-    }
+    let recorded = recorded_of(&a);
     let archive = match crate::cli::scan_archive(&a.l1) {
         Ok(x) => x,
         Err(rc) => return rc,
@@ -616,6 +618,7 @@ pub fn run(a: Args) -> i32 {
             dry_run: a.dry_run,
             reread: a.reread,
             on_instrument: None,
+            run: fgmcal::provenance::RunContext::of_process().with_command(recorded.clone()),
         };
         let worker = a.worker_of.is_some();
         // The report's figures, drawn where the models are, after each instrument.

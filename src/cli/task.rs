@@ -79,10 +79,6 @@ pub fn run(a: Args) -> i32 {
             return 2;
         }
     };
-    if let Some(e) = &plan.source_date_epoch {
-        // Before any thread starts: the products' generation time is the plan's.
-        std::env::set_var("SOURCE_DATE_EPOCH", e);
-    }
     let pause = std::env::var("FGMCAL_FAILPOINT_MERGE_PAUSE_MS")
         .ok()
         .and_then(|s| s.parse().ok())

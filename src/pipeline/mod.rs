@@ -34,6 +34,8 @@ pub struct InstrumentJob<'a> {
     /// Keep each L2pre day's |B| envelope ([`products_day::DayProduct::bmag`]) for
     /// the run report's figures.
     pub envelopes: bool,
+    /// What the products record of the run: its command line and generation time.
+    pub run: &'a crate::provenance::RunContext,
 }
 
 impl<'a> InstrumentJob<'a> {
@@ -55,7 +57,13 @@ impl<'a> InstrumentJob<'a> {
             dry_run: None,
             known: None,
             envelopes: false,
+            run: crate::provenance::RunContext::process(),
         }
+    }
+
+    /// The job recording `run` (its command line and generation time).
+    pub fn with_run(self, run: &'a crate::provenance::RunContext) -> Self {
+        InstrumentJob { run, ..self }
     }
 }
 

@@ -114,6 +114,9 @@ pub struct OffsetsOptions<'a> {
     pub dry_run: Option<&'a super::dryrun::DryRun>,
     /// The orbit plan of the archive's days, where the caller has it already.
     pub plan: Option<&'a OrbitPlan>,
+    /// What the offsets products record of the run (None: this process,
+    /// [`crate::provenance::RunContext::of_process`]).
+    pub run: Option<&'a crate::provenance::RunContext>,
 }
 
 /// Run stages 1–2 for (sc, inst). `orbit_filter` keeps only the listed orbits.
@@ -132,6 +135,7 @@ pub fn run_offsets(
         progress,
         dry_run: None,
         plan: None,
+        run: None,
     };
     run_offsets_with(archive, sc, inst, out, cfg, &opts)
 }
@@ -167,6 +171,10 @@ pub fn run_offsets_with(
     let job = InstrumentJob {
         dry_run: opts.dry_run,
         ..InstrumentJob::new(archive, sc, inst, out, cfg)
+    };
+    let job = match opts.run {
+        Some(run) => job.with_run(run),
+        None => job,
     };
     let (orbits, partial, skipped) =
         orbit_offsets_of(&job, &plan.orbits, &parts, &prior, &prior_ref, progress)?;
@@ -236,7 +244,7 @@ pub fn orbit_offsets_of(
     jobs.sort_by_key(|(o, _)| o.start_tt2000_ns);
     let n = jobs.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let software = provenance::Software::this();
+    let software = provenance::Software::of_run(job.run);
     let parameters = cfg.recorded_parameters();
     // Consecutive orbits share a boundary day: one day per thread, and one more.
     let cache = DayCache::new(rayon::current_num_threads() + 1);

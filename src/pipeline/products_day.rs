@@ -328,7 +328,7 @@ pub fn day_products(
         })
         .collect::<Result<_, _>>()?;
     let parameters = cfg.recorded_parameters();
-    let software = provenance::Software::this();
+    let software = provenance::Software::of_run(job.run);
     let plans: Vec<LevelPlan> = levels
         .iter()
         .map(|&(level, inputs)| {
@@ -499,7 +499,7 @@ pub fn day_products(
             inputs,
             &l1_inputs,
             &parameters,
-            &software,
+            (&software, job.run),
             out,
             cfg,
         )
@@ -580,10 +580,11 @@ fn write_level(
     inputs: &ProductInputs,
     l1_inputs: &[InputRef],
     parameters: &serde_json::Value,
-    software: &provenance::Software,
+    run: (&provenance::Software, &provenance::RunContext),
     out: &Path,
     cfg: &Config,
 ) -> Result<Record, PipelineError> {
+    let (software, run) = run;
     let (id, table) = (&plan.id, inputs.table);
     // Provenance: every input with its hash, the table with its parents.
     let table_ref = TableRef {
@@ -600,7 +601,7 @@ fn write_level(
         parents: inputs.table_parents.clone(),
         rows_sha256: Some(plan.rows_sha256.clone()),
     };
-    let gen = provenance::generation_time();
+    let gen = run.generation_time();
     let mut record = Record {
         schema: provenance::RECORD_SCHEMA.into(),
         software: software.clone(),

@@ -195,6 +195,8 @@ pub struct Options<'a> {
     /// Called once per instrument after its products pass, in the process that ran
     /// it, with the models of the blocks it fitted (the run report's figures).
     pub on_instrument: Option<&'a (dyn Fn(&InstrumentDone) + Sync)>,
+    /// What every product records of the run (command line, generation time).
+    pub run: crate::provenance::RunContext,
 }
 
 /// One instrument's run as [`Options::on_instrument`] sees it.
@@ -226,6 +228,7 @@ impl<'a> Options<'a> {
             dry_run: false,
             reread: false,
             on_instrument: None,
+            run: crate::provenance::RunContext::of_process(),
         }
     }
 }
@@ -435,6 +438,7 @@ pub fn reprocess_with(
             dry_run: dry.as_ref(),
             known: Some(&known),
             envelopes: for_figures,
+            run: &opts.run,
         };
         for f in &input.rejected {
             report
@@ -484,6 +488,7 @@ pub fn reprocess_with(
                 progress: &|d, n| tell("offsets", d, n),
                 dry_run: dry.as_ref(),
                 plan: Some(&orbit_plan),
+                run: Some(&opts.run),
             };
             let off =
                 super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;

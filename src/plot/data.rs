@@ -268,6 +268,7 @@ impl<'a> InstData<'a> {
             dry_run: None,
             known: None,
             envelopes: false,
+            run: crate::provenance::RunContext::process(),
         };
         let opts = TablesOptions {
             limit: None,

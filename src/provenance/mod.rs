@@ -36,24 +36,79 @@ impl Software {
                 "release"
             }
             .into(),
-            command_line: recorded_command().unwrap_or_else(|| std::env::args().collect()),
+            command_line: std::env::args().collect(),
+        }
+    }
+
+    /// This software as a run records it: with the run's command line.
+    pub fn of_run(run: &RunContext) -> Software {
+        Software {
+            command_line: run.command_line.clone(),
+            ..Software::this()
         }
     }
 }
 
-static RECORDED_COMMAND: std::sync::RwLock<Option<Vec<String>>> = std::sync::RwLock::new(None);
+/// What every product of a run records of the run itself, decided once by the command
+/// that starts it and passed down as a value: the command line that makes the
+/// products, however the work is cut into processes (a `reprocess` worker, a task of
+/// `fgmcal plan` on a cluster node; docs/cluster.md), and the generation time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunContext {
+    pub command_line: Vec<String>,
+    /// A fixed generation time (SOURCE_DATE_EPOCH, or a cluster plan's); None: the
+    /// time each product is made.
+    pub fixed_time: Option<chrono::DateTime<chrono::Utc>>,
+}
 
-/// The command line the products of this process record instead of its own: the
-/// command that makes them, however the work was cut into processes (a `reprocess`
-/// worker, a task of `fgmcal plan` on a cluster node). See docs/cluster.md.
-pub fn set_recorded_command(cmd: Option<Vec<String>>) {
-    if let Ok(mut c) = RECORDED_COMMAND.write() {
-        *c = cmd;
+impl RunContext {
+    /// This process: its own command line, and SOURCE_DATE_EPOCH where set.
+    pub fn of_process() -> RunContext {
+        RunContext {
+            command_line: std::env::args().collect(),
+            fixed_time: std::env::var("SOURCE_DATE_EPOCH")
+                .ok()
+                .and_then(|s| parse_epoch(&s)),
+        }
+    }
+
+    /// This process's context, read once ([`RunContext::of_process`]): for callers
+    /// that are handed none, such as a library call outside a run.
+    pub fn process() -> &'static RunContext {
+        static P: std::sync::OnceLock<RunContext> = std::sync::OnceLock::new();
+        P.get_or_init(RunContext::of_process)
+    }
+
+    pub fn new(
+        command_line: Vec<String>,
+        fixed_time: Option<chrono::DateTime<chrono::Utc>>,
+    ) -> RunContext {
+        RunContext {
+            command_line,
+            fixed_time,
+        }
+    }
+
+    /// The same run recording another command line.
+    pub fn with_command(self, command_line: Vec<String>) -> RunContext {
+        RunContext {
+            command_line,
+            ..self
+        }
+    }
+
+    /// A product's generation time: the fixed one, else now.
+    pub fn generation_time(&self) -> chrono::DateTime<chrono::Utc> {
+        self.fixed_time.unwrap_or_else(chrono::Utc::now)
     }
 }
 
-fn recorded_command() -> Option<Vec<String>> {
-    RECORDED_COMMAND.read().ok().and_then(|c| c.clone())
+/// SOURCE_DATE_EPOCH's form: seconds since 1970, UTC.
+pub fn parse_epoch(s: &str) -> Option<chrono::DateTime<chrono::Utc>> {
+    s.trim()
+        .parse::<i64>()
+        .ok()
+        .and_then(|s| chrono::DateTime::from_timestamp(s, 0))
 }
 
 /// An input file, its path relative to its archive root.
@@ -95,7 +150,7 @@ pub struct Record {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prior: Option<InputRef>,
     pub orbits: Vec<i64>,
-    /// UTC, from SOURCE_DATE_EPOCH where set.
+    /// UTC: the run's fixed time where it has one ([`RunContext`]).
     #[serde(default)]
     pub generation_time: String,
     /// SHA-256 over the data variables (names, types and values), format-independent.
@@ -181,15 +236,6 @@ pub fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
         h.update(&buf[..n]);
     }
     Ok((hex::encode(h.finalize()), size))
-}
-
-/// Generation time: SOURCE_DATE_EPOCH (seconds) where set, else now.
-pub fn generation_time() -> chrono::DateTime<chrono::Utc> {
-    std::env::var("SOURCE_DATE_EPOCH")
-        .ok()
-        .and_then(|s| s.trim().parse::<i64>().ok())
-        .and_then(|s| chrono::DateTime::from_timestamp(s, 0))
-        .unwrap_or_else(chrono::Utc::now)
 }
 
 type HashCache = std::sync::Mutex<

@@ -251,7 +251,8 @@ pub struct PlanOptions<'a> {
     pub select: &'a dyn Fn(Spacecraft, Instrument) -> bool,
     pub from: Option<NaiveDate>,
     pub to: Option<NaiveDate>,
-    pub recorded_command: Vec<String>,
+    /// The command line every product records, and the generation time where fixed.
+    pub run: crate::provenance::RunContext,
 }
 
 fn stamp_of(p: &Path) -> Result<(u64, i64), PipelineError> {
@@ -319,10 +320,10 @@ pub fn make_plan(
         l1_root,
         out,
         config: cfg.clone(),
-        recorded_command: opts.recorded_command.clone(),
+        recorded_command: opts.run.command_line.clone(),
         from: opts.from,
         to: opts.to,
-        source_date_epoch: std::env::var("SOURCE_DATE_EPOCH").ok(),
+        source_date_epoch: opts.run.fixed_time.map(|t| t.timestamp().to_string()),
         instruments,
         tasks: Vec::new(),
     };

@@ -60,7 +60,6 @@ pub fn run_task(
     if Fragment::up_to_date(&frag_path, plan).is_some() {
         return Ok(TaskOutcome::UpToDate);
     }
-    provenance::set_recorded_command(Some(plan.recorded_command.clone()));
     let (t0, (cpu0, _)) = (Instant::now(), usage());
     let out = &plan.out;
     let k = task.instrument.ok_or_else(|| {
@@ -70,6 +69,12 @@ pub fn run_task(
     let (sc, inst) = (ip.spacecraft, ip.instrument);
     let archive = planned_archive(plan, ip, &task.l1_days)?;
     let days = archive.days.get(&(sc, inst)).cloned().unwrap_or_default();
+    let run = provenance::RunContext::new(
+        plan.recorded_command.clone(),
+        plan.source_date_epoch
+            .as_deref()
+            .and_then(provenance::parse_epoch),
+    );
     let job = InstrumentJob {
         archive: &archive,
         days: &days,
@@ -80,6 +85,7 @@ pub fn run_task(
         dry_run: None,
         known: None,
         envelopes: false,
+        run: &run,
     };
     let (prior, prior_ref) = load_prior(&archive, sc, inst)?;
     let mut rep = TaskReport::default();
