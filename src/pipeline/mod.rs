@@ -71,6 +71,7 @@ impl<'a> InstrumentJob<'a> {
 // orbits, the stored offsets and tables, and the model refit (the final table's block
 // models). The rest is internal
 // (docs/architecture.md, allowed imports).
+pub use offsets_instrument::load_prior;
 pub use plan::plan_orbits;
 pub use products_day::calibrate_input;
 pub use products_instrument::{latest_table, read_offsets};

@@ -248,8 +248,7 @@ impl<'a> InstData<'a> {
         archive: &crate::l1::Archive,
         products: &std::path::Path,
     ) -> Result<(BlockModels, f64), PlotError> {
-        let (prior, _) =
-            crate::pipeline::offsets_instrument::load_prior(archive, self.sc, self.inst)?;
+        let (prior, _) = crate::pipeline::load_prior(archive, self.sc, self.inst)?;
         let plan = plan_orbits(self.days, &self.cfg)?;
         let planned: Vec<i64> = plan.orbits.iter().map(|o| o.number).collect();
         let offs: Vec<OrbitOffsets> = self
@@ -259,16 +258,8 @@ impl<'a> InstData<'a> {
             .cloned()
             .collect();
         let job = InstrumentJob {
-            archive,
             days: self.days,
-            sc: self.sc,
-            inst: self.inst,
-            out: products,
-            cfg: &self.cfg,
-            dry_run: None,
-            known: None,
-            envelopes: false,
-            run: crate::provenance::RunContext::process(),
+            ..InstrumentJob::new(archive, self.sc, self.inst, products, &self.cfg)
         };
         let opts = TablesOptions {
             limit: None,
