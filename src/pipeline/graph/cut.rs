@@ -8,7 +8,7 @@ use crate::l1::Archive;
 use crate::orbit::Orbit;
 use crate::pipeline::tables_instrument as tables;
 use crate::pipeline::{CostConfig, PipelineError};
-use crate::products::dynoff;
+use crate::products::{dynoff, Level};
 use crate::types::Spacecraft;
 use chrono::NaiveDate;
 use std::collections::BTreeSet;
@@ -307,10 +307,10 @@ fn cut_instrument(
         tab_ids.push((b.1, b.2, w.tabs.len()));
         w.tabs.push(t);
     }
-    let levels: Vec<&str> = if inst == cfg.products.survey_instrument {
-        vec!["l2pre", "l2"]
+    let levels: Vec<Level> = if inst == cfg.products.survey_instrument {
+        vec![Level::L2pre, Level::L2]
     } else {
-        vec!["l2pre"]
+        vec![Level::L2pre]
     };
     let formats: Vec<&str> = cfg.products.formats.iter().map(|f| f.ext()).collect();
     let per_vector = c.products_us_per_vector
@@ -336,13 +336,14 @@ fn cut_instrument(
         t.tasks = near;
         for d in block {
             for l in &levels {
-                let who = if *l == "l2" {
+                let who = if *l == Level::L2 {
                     format!("{sc}_fgm")
                 } else {
                     format!("{sc}_{inst}")
                 };
                 t.writes.push(format!(
-                    "out:{who}_{l}_{}_v*.{{{}}}",
+                    "out:{who}_{}_{}_v*.{{{}}}",
+                    l.as_str(),
                     d.format("%Y%m%d"),
                     formats.join(",")
                 ));

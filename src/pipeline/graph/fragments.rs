@@ -5,6 +5,7 @@ use super::{stamp_of, Plan, Stage, Task, FRAGMENT_SCHEMA};
 use crate::catalogue::fragment::FragmentEntry;
 use crate::pipeline::products_day::DayProduct;
 use crate::pipeline::PipelineError;
+use crate::products::Level;
 use crate::provenance::InputRef;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -31,7 +32,7 @@ pub struct TaskReport {
     pub pre_parents: Vec<InputRef>,
     pub final_parents: Vec<InputRef>,
     /// Products by level (`l2pre`, `l2`), by day.
-    pub products: BTreeMap<String, Vec<DayProduct>>,
+    pub products: BTreeMap<Level, Vec<DayProduct>>,
     /// Wall time of the task, s.
     pub seconds: f64,
     /// CPU time of the task (user + system, all threads), s.

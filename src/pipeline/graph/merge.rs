@@ -14,6 +14,7 @@ use crate::pipeline::reprocess::{DayOrbitFlags, InstrumentReport, Report, Uncert
 use crate::pipeline::screen::SampleAccounting;
 use crate::pipeline::tables_instrument as tables;
 use crate::pipeline::PipelineError;
+use crate::products::Level;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -290,7 +291,7 @@ fn instrument_report(
         r.inputs = input;
         return Ok((r, errors));
     }
-    let mut levels: BTreeMap<String, Vec<DayProduct>> = BTreeMap::new();
+    let mut levels: BTreeMap<Level, Vec<DayProduct>> = BTreeMap::new();
     // The blocks of the tables in time order (the tables tasks are), and whether
     // the final table failed.
     let (mut pre_tables, mut final_tables) = (Vec::new(), Vec::new());
@@ -323,10 +324,7 @@ fn instrument_report(
                 }
                 _ => {
                     for (l, v) in &x.products {
-                        levels
-                            .entry(l.clone())
-                            .or_default()
-                            .extend(v.iter().cloned());
+                        levels.entry(*l).or_default().extend(v.iter().cloned());
                     }
                     r.times.products_s += x.seconds;
                 }
@@ -359,8 +357,8 @@ fn instrument_report(
             Err(e) => errors.push(format!("{sc} {inst}: {e}")),
         }
     }
-    for level in ["l2pre", "l2"] {
-        let Some(v) = levels.get_mut(level) else {
+    for level in [Level::L2pre, Level::L2] {
+        let Some(v) = levels.get_mut(&level) else {
             continue;
         };
         v.sort_by_key(|p| p.date);
@@ -371,18 +369,19 @@ fn instrument_report(
                 r.products_written += p.files.len();
             }
         }
-        if level == "l2pre" {
+        if level == Level::L2pre {
             r.days = v.len();
             r.vectors = v.iter().map(|p| p.samples).sum();
             input.add_span_warnings(v);
         }
-        r.accounting.push(SampleAccounting::of(level, &input, v));
+        r.accounting
+            .push(SampleAccounting::of(level.as_str(), &input, v));
         r.uncertain_days.extend(UncertainDay::of(
-            level,
+            level.as_str(),
             v,
             plan.config.calibrate.sigma_flag_nt,
         ));
-        r.orbit_flags.extend(DayOrbitFlags::of(level, v));
+        r.orbit_flags.extend(DayOrbitFlags::of(level.as_str(), v));
     }
     r.inputs = input;
     Ok((r, errors))

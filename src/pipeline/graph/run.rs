@@ -243,7 +243,7 @@ fn products_task(
     for (lj, v) in jobs.iter().zip(per_level) {
         made.files
             .extend(v.iter().flat_map(|p| p.files.iter().cloned()));
-        rep.products.insert(lj.level.as_str().to_string(), v);
+        rep.products.insert(lj.level, v);
     }
     Ok(made)
 }
