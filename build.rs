@@ -2,6 +2,13 @@
 use std::process::Command;
 
 fn main() {
+    // A build from a source tarball, or one that must name another revision (the
+    // byte-identity check of a refactor against a baseline), sets it explicitly.
+    println!("cargo:rerun-if-env-changed=FGMCAL_SOURCE_REVISION");
+    if let Ok(rev) = std::env::var("FGMCAL_SOURCE_REVISION") {
+        println!("cargo:rustc-env=FGMCAL_SOURCE_REVISION={rev}");
+        return;
+    }
     let rev = Command::new("git")
         .args(["describe", "--always", "--dirty", "--abbrev=12"])
         .output()
