@@ -21,7 +21,7 @@ use fgmcal::io::dataset::{read_nc, Format, PData};
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::offsets_instrument::run_offsets;
 use fgmcal::pipeline::products_instrument::{run_products, LevelJob};
-use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::tables::run_tables;
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::Level;
 use fgmcal::sim::score::{rms, Coverage, EdgeScore, COVERAGE_CLASSES};
@@ -647,7 +647,7 @@ fn dump_orbit(table: &[Knot], truth: &[Knot], (a, b): (i64, i64), rel: &dyn Fn(i
 /// with a neighbour to the true value there (linear between the samples around it),
 /// the shared row counted once.
 fn truth_in_blocks(
-    blocks: &[fgmcal::pipeline::tables_instrument::BlockTable],
+    blocks: &[fgmcal::pipeline::tables::BlockTable],
     t: &[i64],
     o1: &[f64],
     o2: &[f64],

@@ -14,7 +14,7 @@
 
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::offsets_instrument::run_offsets;
-use fgmcal::pipeline::tables_instrument::fit_model;
+use fgmcal::pipeline::tables::fit_model;
 use fgmcal::pipeline::Config;
 use fgmcal::pipeline::InstrumentJob;
 use fgmcal::sim::{read_events, read_truth_day};

@@ -9,7 +9,7 @@
 
 use fgmcal::l1::Archive;
 use fgmcal::pipeline::offsets_instrument::run_offsets;
-use fgmcal::pipeline::tables_instrument::{fit_blocks, TablesOptions};
+use fgmcal::pipeline::tables::{fit_blocks, TablesOptions};
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::sim::score::Coverage;
 use fgmcal::sim::{read_events, read_truth_day};

@@ -10,7 +10,7 @@ use fgmcal::l1::Archive;
 use fgmcal::pipeline::offsets_instrument::{run_offsets, OFFSETS_VERSION};
 use fgmcal::pipeline::products_instrument::{run_products_in, LevelJob};
 use fgmcal::pipeline::reprocess::{reprocess_with, Options};
-use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::tables::run_tables;
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::products::{dynoff, Level};
 use fgmcal::provenance::input_ref;

@@ -7,7 +7,7 @@ mod common;
 
 use fgmcal::io::calcsv;
 use fgmcal::pipeline::offsets_instrument::{run_offsets, OffsetsRun};
-use fgmcal::pipeline::tables_instrument::{run_tables, BlockEdge, BlockTable, TablesRun};
+use fgmcal::pipeline::tables::{run_tables, BlockEdge, BlockTable, TablesRun};
 use fgmcal::pipeline::{Config, InstrumentJob};
 use fgmcal::table::{CalRow, CalTable, TableEval};
 use fgmcal::time::Tt2000;

@@ -4,7 +4,7 @@
 use fgmcal::l1::read_prior;
 use fgmcal::pipeline::plan::plan_orbits;
 use fgmcal::pipeline::products_instrument::read_offsets;
-use fgmcal::pipeline::tables_instrument::run_tables;
+use fgmcal::pipeline::tables::run_tables;
 use fgmcal::pipeline::InstrumentJob;
 use fgmcal::provenance;
 use std::path::PathBuf;

@@ -108,7 +108,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("compress.sigma.dev_scale", "factor", "each row adds this times the rms of the table's deviation from o(t) over its two segments to sigma, in quadrature"),
     k("compress.sigma.widen", "factor", "a point's tolerance is sqrt(tolerance_nt^2 + (widen*sigma_model)^2) ..."),
     k("compress.sigma.widen_max", "fraction", "... at most (1 + widen_max)*tolerance_nt"),
-    // Blocks of the final table (src/pipeline/tables_instrument.rs).
+    // Blocks of the final table (src/pipeline/tables/).
     k("tables.block_days", "days", "UTC days per block of the final table, counted from 2015-01-01; each block is fitted on its orbits and half a fit window more on each side, compressed alone and pinned to its neighbours at the shared edges"),
     // Preliminary table (src/prelim.rs).
     k("prelim.min_intervals", "intervals", "fewest good ROI intervals for an orbit's own mean (else the previous orbit's)"),

@@ -5,7 +5,7 @@
 //! tables task stores what `reprocess` stores for the block. Every f64 reads back
 //! bit for bit ([`Exact`]).
 
-use super::tables_instrument::{BlockFit, BlockSpan, FitEdges};
+use super::tables::{BlockFit, BlockSpan, FitEdges};
 use super::PipelineError;
 use crate::orbit::Orbit;
 use crate::provenance::InputRef;
@@ -105,7 +105,7 @@ pub struct FitFile {
     pub spacecraft: Spacecraft,
     pub instrument: Instrument,
     pub first_day: NaiveDate,
-    /// The block's key lines, header order (`tables_instrument::block_key`).
+    /// The block's key lines, header order (`tables::block_key`).
     pub key: Vec<(String, String)>,
     /// The block's parents as references: the prior, then the dynamic-offsets
     /// products of the orbits it is fitted on.
@@ -421,7 +421,7 @@ impl FitFile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::tables_instrument::{compress_block, BlockEdge};
+    use crate::pipeline::tables::{compress_block, BlockEdge};
     use crate::pipeline::Config;
     use crate::table::CalTable;
 

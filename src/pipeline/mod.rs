@@ -14,7 +14,7 @@ pub mod products_instrument;
 pub mod reprocess;
 pub mod screen;
 pub mod table_sigma;
-pub mod tables_instrument;
+pub mod tables;
 
 /// One instrument of an archive as the stages take it: its chosen L1 files, where
 /// its outputs go and the parameters (one argument instead of six).
@@ -84,7 +84,7 @@ pub fn screened(
     )
     .archive
 }
-pub use tables_instrument::{
+pub use tables::{
     fit_blocks, fit_model, summary_of_set, BlockModel, BlockModels, EclipseReport, ModelFit,
     TablesOptions, ORBIT_STATS_KEY,
 };
@@ -103,7 +103,7 @@ use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
-use tables_instrument::TablesConfig;
+use tables::TablesConfig;
 
 /// Every parameter that can change a number. Recorded in each product's provenance.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

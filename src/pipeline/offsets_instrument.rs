@@ -106,7 +106,7 @@ pub struct OffsetsOptions<'a> {
     /// Keep only the listed orbits.
     pub orbit_filter: Option<&'a [i64]>,
     /// Also the partial orbits at the ends of the span with this sample limit (as
-    /// `tables_instrument::TablesOptions::limit`), from the same read of L1.
+    /// `tables::TablesOptions::limit`), from the same read of L1.
     pub partial: Option<Option<(i64, i64)>>,
     /// (orbits done, orbits total).
     pub progress: &'a (dyn Fn(u64, u64) + Sync),
@@ -161,7 +161,7 @@ pub fn run_offsets_with(
         plan.orbits.retain(|o| f.contains(&o.number));
     }
     let parts = match opts.partial {
-        Some(limit) => super::tables_instrument::partial_orbits(days, &plan, limit)?,
+        Some(limit) => super::tables::partial_orbits(days, &plan, limit)?,
         None => Vec::new(),
     };
     let job = InstrumentJob {
@@ -377,11 +377,11 @@ pub fn load_prior(
 
 /// Store the preliminary (orbit-constant) table of the orbits of `plan` from their
 /// dynamic offsets `orbits` (in orbit order), in the final table's blocks of days
-/// (`tables_instrument::block_of`), each block its own file and versions. The same
+/// (`tables::block_of`), each block its own file and versions. The same
 /// table whether the offsets are in memory (`reprocess`) or read back from their
 /// products (the tables tasks of `fgmcal plan`, a block each: [`preliminary_block`]).
 /// With `limit` (a `--from/--to` run), only the blocks of the days it reaches, as
-/// the final table's (`tables_instrument::table_blocks`).
+/// the final table's (`tables::table_blocks`).
 pub fn preliminary_table(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -399,7 +399,7 @@ pub fn preliminary_table(
         &cfg.prelim,
     );
     let whole = prelim::table(prior, &values, prelim_header(job, prior_ref, &values));
-    let blocks = super::tables_instrument::table_blocks(days.keys(), limit, cfg)?;
+    let blocks = super::tables::table_blocks(days.keys(), limit, cfg)?;
     let mut tables = Vec::with_capacity(blocks.len());
     let mut written = 0;
     for block in blocks {
@@ -411,7 +411,7 @@ pub fn preliminary_table(
 }
 
 /// One block of the preliminary table (its first day and [start, end), as
-/// `tables_instrument::table_blocks` gives it), stored alone: the file
+/// `tables::table_blocks` gives it), stored alone: the file
 /// [`preliminary_table`] stores for it. An orbit's
 /// value takes the orbits before it only back to the last with a mean of its own
 /// (`prelim::orbit_constant`), so the offsets read (`offsets_of`, by orbit) are those
@@ -680,8 +680,7 @@ mod tests {
             Ok(offs[(n - 100) as usize].clone())
         };
         let blocks =
-            crate::pipeline::tables_instrument::table_blocks(job(b.path()).days.keys(), None, &cfg)
-                .unwrap();
+            crate::pipeline::tables::table_blocks(job(b.path()).days.keys(), None, &cfg).unwrap();
         for (k, block) in blocks.iter().enumerate() {
             read.lock().unwrap().clear();
             let (t, new) =

@@ -3,7 +3,7 @@
 
 use super::plan::OrbitPlan;
 use super::products_instrument::{run_levels, LevelJob};
-use super::tables_instrument::{run_tables_with, TablesOptions};
+use super::tables::{run_tables_with, TablesOptions};
 use super::{Config, PipelineError};
 use crate::l1::Archive;
 use crate::products::Level;
@@ -72,7 +72,7 @@ pub struct InstrumentReport {
     pub final_tables: Vec<String>,
     /// Every eclipse of the span (from the final table's fit or its header).
     #[serde(default)]
-    pub eclipses: Vec<super::tables_instrument::EclipseReport>,
+    pub eclipses: Vec<super::tables::EclipseReport>,
     pub times: StageTimes,
     pub notes: Vec<String>,
     /// The L1 files checked before the run: refused ones, warnings.
@@ -540,7 +540,7 @@ pub fn reprocess_with(
                     r.tables_reused = r.blocks_fitted == 0;
                     r.eclipses = tab.eclipses;
                     r.final_tables = paths_of(&tab.tables);
-                    let (jumps, per_orbit) = super::tables_instrument::summary_of_set(&tab.tables);
+                    let (jumps, per_orbit) = super::tables::summary_of_set(&tab.tables);
                     r.jumps = jumps;
                     let table = tab.tables;
                     let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();

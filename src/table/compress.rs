@@ -21,7 +21,7 @@
 //!
 //! Pins ([`Compressor::with_pins`]): a knot the table must have at time t with exactly
 //! the value v. The final table is made of blocks of days compressed one by one
-//! (pipeline::tables_instrument); two neighbouring blocks both pin the same value at
+//! (pipeline::tables); two neighbouring blocks both pin the same value at
 //! their shared edge, so each ends (starts) with that knot and the assembled table is
 //! continuous there although neither compression saw the other's samples. A pin is
 //! taken as a sample of tolerance ε·[`PIN_TOLERANCE_REL`], and every other sample's

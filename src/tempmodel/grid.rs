@@ -12,7 +12,7 @@
 //! about 1e-8 nT at h = 10 s, and the lag of the eclipse response (exponential
 //! between nodes) leaves |H − c·u|·h²/(8τ²), kept small by nodes at most 10 s
 //! apart from each eclipse's start to 12 τ after its end. The tables stage
-//! compresses this function, so its L∞ bound at the nodes holds at every time between them (`pipeline::tables_instrument`).
+//! compresses this function, so its L∞ bound at the nodes holds at every time between them (`pipeline::tables`).
 
 use super::TempModel;
 

@@ -118,7 +118,7 @@ pub struct Chain {
     pub out: PathBuf,
     pub cfg: fgmcal::pipeline::Config,
     pub off: fgmcal::pipeline::offsets_instrument::OffsetsRun,
-    pub tab: fgmcal::pipeline::tables_instrument::TablesRun,
+    pub tab: fgmcal::pipeline::tables::TablesRun,
     pub truth: Truth,
 }
 
@@ -170,7 +170,7 @@ pub fn run_chain_at(root: PathBuf, tag: &str) -> Chain {
     )
     .unwrap();
     let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);
-    let tab = fgmcal::pipeline::tables_instrument::run_tables(
+    let tab = fgmcal::pipeline::tables::run_tables(
         &job,
         &off.plan,
         &off.orbits,
@@ -192,23 +192,17 @@ pub fn run_chain_at(root: PathBuf, tag: &str) -> Chain {
 
 /// The block models of the chain's final table (refitted: the tables stage keeps
 /// none; the fit is deterministic).
-pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables_instrument::BlockModels {
+pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables::BlockModels {
     use fgmcal::types::{Instrument, Spacecraft};
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
     let job = fgmcal::pipeline::InstrumentJob::new(&c.archive, sc, inst, &c.out, &c.cfg);
-    let opts = fgmcal::pipeline::tables_instrument::TablesOptions {
+    let opts = fgmcal::pipeline::tables::TablesOptions {
         limit: None,
         progress: &|_, _| {},
         extra: None,
         reuse: false,
         keep_models: false,
     };
-    fgmcal::pipeline::tables_instrument::fit_blocks(
-        &job,
-        &c.off.plan,
-        &c.off.orbits,
-        &c.off.prior,
-        &opts,
-    )
-    .unwrap()
+    fgmcal::pipeline::tables::fit_blocks(&job, &c.off.plan, &c.off.orbits, &c.off.prior, &opts)
+        .unwrap()
 }

@@ -6,7 +6,7 @@ use super::{pair, rel_l1, InstrumentPlan, Plan, Stage, Task, TaskCost};
 use crate::io::dataset::Format;
 use crate::l1::Archive;
 use crate::orbit::Orbit;
-use crate::pipeline::tables_instrument as tables;
+use crate::pipeline::tables;
 use crate::pipeline::{CostConfig, PipelineError};
 use crate::products::dynoff;
 use crate::types::Spacecraft;

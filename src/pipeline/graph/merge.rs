@@ -12,7 +12,7 @@ use crate::catalogue::shard::{self, ShardCounts, ShardWriter};
 use crate::pipeline::products_day::DayProduct;
 use crate::pipeline::reprocess::{DayOrbitFlags, InstrumentReport, Report, UncertainDay};
 use crate::pipeline::screen::SampleAccounting;
-use crate::pipeline::tables_instrument as tables;
+use crate::pipeline::tables;
 use crate::pipeline::PipelineError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -10,14 +10,14 @@
 //!   (`offsets_instrument::orbit_offsets_of`); each orbit is independent of the others;
 //! - `fits`: the temperature model of one block of the final table of one instrument
 //!   (or of `plan.fits_task_blocks` consecutive ones), fitted alone on its orbits and
-//!   their context (`tables_instrument::fit_alone`), unless the block is taken as
-//!   stored (`tables_instrument::plan_blocks`, the decision `reprocess` makes); what
+//!   their context (`tables::fit_alone`), unless the block is taken as
+//!   stored (`tables::plan_blocks`, the decision `reprocess` makes); what
 //!   the block's compression takes goes to its fit file (`fit_file`);
 //! - `tables`: one block of the tables of one instrument, the same blocks as the
 //!   stored ones: its block of the preliminary table
 //!   (`offsets_instrument::preliminary_block`) and of the final table, compressed
 //!   with the pins its fit and its neighbours' give at its edges
-//!   (`tables_instrument::compress_and_store`); it waits for the fits of the block
+//!   (`tables::compress_and_store`); it waits for the fits of the block
 //!   and of its two neighbours;
 //! - `products`: L2pre and L2 of a block of days of one instrument
 //!   (`products_instrument::run_levels`); each day is independent of the others;

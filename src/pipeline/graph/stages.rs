@@ -6,7 +6,7 @@ use super::inputs::{orbit_plan, read_offsets};
 use super::{InstrumentPlan, Plan, Task};
 use crate::pipeline::fit_file::{self, FitFile, FitOutcome, FIT_SCHEMA};
 use crate::pipeline::offsets_instrument::{preliminary_block, table_parents};
-use crate::pipeline::tables_instrument::{self as tables, BlockEdge};
+use crate::pipeline::tables::{self, BlockEdge};
 use crate::pipeline::{InstrumentJob, PipelineError};
 use crate::products::dynoff::OrbitOffsets;
 use crate::provenance::InputRef;
@@ -53,7 +53,7 @@ enum FitsError {
 }
 
 /// A fits task: for each of its blocks, whether it is taken as stored or fitted
-/// (`tables_instrument::plan_blocks`, as `reprocess` decides it), and the block's fit
+/// (`tables::plan_blocks`, as `reprocess` decides it), and the block's fit
 /// file. Returns the fit files written.
 pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut, PipelineError> {
     let StageCtx {

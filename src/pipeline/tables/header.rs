@@ -1,0 +1,411 @@
+//! The lines of a final block's header: the key lines that decide whether a stored
+//! block is what fitting again would give, and the figures, jumps, eclipses, edges and
+//! σ the block states; read back for the run's summaries.
+
+use super::blocks::{context_orbits, own_parents, parent_of, BlockSpan, BLOCK_EPOCH};
+use super::{BlockEdge, OrbitTableStats};
+use crate::io::calstore;
+use crate::orbit::Orbit;
+use crate::pipeline::Config;
+use crate::provenance::InputRef;
+use crate::table::{CalRow, CalTable};
+use crate::tempmodel::{self, Jump};
+use crate::time::Tt2000;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One eclipse as the tables stage reports it (the table's `eclipses` header line,
+/// `reprocess --json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EclipseReport {
+    /// First loss of sunlight and full sunlight again (penumbra entry and exit), UTC.
+    pub start: String,
+    pub end: String,
+    pub start_tt2000: i64,
+    pub end_tt2000: i64,
+    /// From first to last loss of light, in the umbra, in the penumbra (both sides), s.
+    pub duration_s: f64,
+    pub umbra_s: f64,
+    pub penumbra_s: f64,
+    /// Least illuminated fraction (0 with an umbra).
+    pub min_illumination: f64,
+    /// An ephemeris gap or end cuts it.
+    pub truncated: bool,
+    /// A dT_S/dt stretch overlaps it, so it drives the model's eclipse response.
+    pub thermal: bool,
+    /// The dT_S/dt stretch's start − the half-light entry and its end − the
+    /// half-light exit, s (None without a stretch).
+    pub stretch_entry_s: Option<f64>,
+    pub stretch_exit_s: Option<f64>,
+}
+
+impl EclipseReport {
+    pub fn of(e: &tempmodel::ModelEclipse) -> Self {
+        let s = &e.shadow;
+        let sec = |d: i64| d as f64 * 1e-9;
+        EclipseReport {
+            start: Tt2000(s.start).to_string(),
+            end: Tt2000(s.end).to_string(),
+            start_tt2000: s.start,
+            end_tt2000: s.end,
+            duration_s: s.duration_s(),
+            umbra_s: s.umbra_s(),
+            penumbra_s: s.penumbra_s(),
+            min_illumination: s.min_illumination,
+            truncated: s.truncated,
+            thermal: e.thermal,
+            stretch_entry_s: e.stretch.map(|st| sec(st.0 - s.half_light_entry())),
+            stretch_exit_s: e.stretch.map(|st| sec(st.1 - s.half_light_exit())),
+        }
+    }
+}
+
+/// Header key of the eclipse list (JSON of [`EclipseReport`]s).
+pub(super) const ECLIPSES_KEY: &str = "eclipses";
+
+pub(super) fn jumps_text(j: &[Jump]) -> String {
+    let v: Vec<String> = j
+        .iter()
+        .map(|x| {
+            format!(
+                "{} orbit {}->{} dO1 {:+.4}±{:.4} dO2 {:+.4}±{:.4} nT",
+                Tt2000(x.t),
+                x.orbit_before,
+                x.orbit_after,
+                x.d[0],
+                x.sigma[0],
+                x.d[1],
+                x.sigma[1]
+            )
+        })
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join("; ")
+    }
+}
+
+/// Header keys whose values decide a final block: its inputs (the prior and the
+/// dynamic offsets products of the orbits it is fitted on, whose own records carry
+/// the L1 hashes), the parameters, the software, and the span modelled. A stored
+/// block with equal values is what fitting again would give ([`run_tables_with`]
+/// takes it with `reuse`).
+pub(super) fn block_key(
+    parents: &[InputRef],
+    span: &BlockSpan,
+    orbits: &[Orbit],
+    limit: Option<(i64, i64)>,
+    cfg: &Config,
+) -> Vec<(String, String)> {
+    let sel = &orbits[span.sel.clone()];
+    let parents_text: Vec<String> = own_parents(parents, span, orbits)
+        .map(|p| format!("{} sha256:{}", p.path, p.sha256))
+        .collect();
+    // The fitted orbits with their extents: a partial orbit at an archive end has no
+    // product, so its extent stands for it.
+    let fitted: Vec<String> = sel
+        .iter()
+        .map(|o| {
+            if parent_of(parents, o.number).is_some() {
+                o.number.to_string()
+            } else {
+                format!("{} [{}, {})", o.number, o.start_tt2000_ns, o.end_tt2000_ns)
+            }
+        })
+        .collect();
+    let mut span_text = format!(
+        "block {} ({} days), orbits {}",
+        span.first_day,
+        span.days,
+        fitted.join(" ")
+    );
+    if let Some((a, b)) = limit {
+        span_text.push_str(&format!(", samples in [{}, {})", Tt2000(a), Tt2000(b)));
+    }
+    vec![
+        ("parents".into(), parents_text.join(" ")),
+        (
+            "parameters".into(),
+            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress, "tables": cfg.tables}).to_string(),
+        ),
+        ("span".into(), span_text),
+        (
+            "software".into(),
+            format!(
+                "fgmcal {} {}",
+                env!("CARGO_PKG_VERSION"),
+                env!("FGMCAL_SOURCE_REVISION")
+            ),
+        ),
+    ]
+}
+
+/// Whether a stored block's header holds exactly these key lines.
+pub(super) fn has_key_lines(t: &CalTable, key: &[(String, String)]) -> bool {
+    key.iter()
+        .all(|(k, v)| t.header_value(k) == Some(v.as_str()))
+}
+
+/// SHA-256 of a block's key lines, as the catalogue's memo of a fit names them.
+pub(crate) fn key_sha256(key: &[(String, String)]) -> String {
+    let text: String = key.iter().map(|(k, v)| format!("{k}: {v}\n")).collect();
+    crate::io::hash::sha256_hex(text.as_bytes())
+}
+
+/// Header key of the per-orbit figures of a block's parts (JSON of [`PartStats`]).
+pub const ORBIT_STATS_KEY: &str = "orbit_stats";
+
+/// Header key of what a block's own fit gives at its edges ([`FitEdges`]), which a
+/// neighbour's pin takes when the block is not fitted again.
+pub(super) const FIT_EDGES_KEY: &str = "fit_edges";
+
+/// Header key of how the block meets its neighbours.
+pub(super) const EDGES_KEY: &str = "edges";
+
+/// Header key of the block fit's response time constants and coupling.
+pub(super) const RESPONSE_KEY: &str = "response";
+
+/// Figures of the part of one orbit inside one block, as its header keeps them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartStats {
+    pub orbit: i64,
+    /// [from, to): the orbit's part in the block.
+    pub from: i64,
+    pub to: i64,
+    pub rows: usize,
+    pub max_deviation_nt: f64,
+    pub jumps: usize,
+    pub samples: u64,
+    pub eclipse_samples: u64,
+}
+
+/// The per-orbit figures of the blocks' parts, orbit by orbit.
+pub(super) fn merge_parts<'a>(
+    parts: impl IntoIterator<Item = &'a PartStats>,
+) -> Vec<OrbitTableStats> {
+    let mut by: BTreeMap<i64, (usize, f64, usize, u64, u64)> = BTreeMap::new();
+    for p in parts {
+        let e = by.entry(p.orbit).or_default();
+        e.0 += p.rows;
+        e.1 = e.1.max(p.max_deviation_nt);
+        e.2 += p.jumps;
+        e.3 += p.samples;
+        e.4 += p.eclipse_samples;
+    }
+    by.into_iter()
+        .map(|(orbit, (rows, dev, jumps, ns, ne))| OrbitTableStats {
+            orbit,
+            rows,
+            max_deviation_nt: dev,
+            jumps,
+            eclipse_fraction: if ns > 0 { ne as f64 / ns as f64 } else { 0.0 },
+        })
+        .collect()
+}
+
+/// A block's own fit at its edges: o(t) at the start, 1 ns before the end and at
+/// the end, and whether a forced break falls at the start, at the end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct FitEdges {
+    pub(crate) at_start: [f64; 2],
+    pub(crate) before_end: [f64; 2],
+    pub(crate) at_end: [f64; 2],
+    pub(crate) break_at: [bool; 2],
+}
+
+impl FitEdges {
+    /// `a b; a b; a b; s e`: f64 in their shortest exact form (NaN as `NaN`).
+    pub(super) fn text(&self) -> String {
+        let p = |v: [f64; 2]| format!("{} {}", v[0], v[1]);
+        format!(
+            "{}; {}; {}; {} {}",
+            p(self.at_start),
+            p(self.before_end),
+            p(self.at_end),
+            u8::from(self.break_at[0]),
+            u8::from(self.break_at[1])
+        )
+    }
+
+    pub(super) fn parse(v: &str) -> Option<FitEdges> {
+        let parts: Vec<&str> = v.split(';').map(str::trim).collect();
+        let pair = |s: &str| -> Option<[f64; 2]> {
+            let mut it = s.split_whitespace().map(|x| x.parse::<f64>());
+            let v = [it.next()?.ok()?, it.next()?.ok()?];
+            it.next().is_none().then_some(v)
+        };
+        let [a, b, c, d] = parts.as_slice() else {
+            return None;
+        };
+        let flags = pair(d)?;
+        Some(FitEdges {
+            at_start: pair(a)?,
+            before_end: pair(b)?,
+            at_end: pair(c)?,
+            break_at: [flags[0] != 0.0, flags[1] != 0.0],
+        })
+    }
+}
+
+/// The eclipses a final table's header lists (empty for tables written before the list).
+pub fn eclipses_of(table: &CalTable) -> Vec<EclipseReport> {
+    table
+        .header_value(ECLIPSES_KEY)
+        .and_then(|v| serde_json::from_str::<Vec<EclipseReport>>(v).ok())
+        .unwrap_or_default()
+}
+
+/// The eclipses of every block of a final table set, in time order.
+pub fn eclipses_of_set(set: &calstore::TableSet) -> Vec<EclipseReport> {
+    let mut v: Vec<EclipseReport> = set
+        .tables
+        .iter()
+        .flat_map(|t| eclipses_of(&t.table))
+        .collect();
+    v.sort_by_key(|e| e.start_tt2000);
+    v.dedup();
+    v
+}
+
+/// The jumps and per-orbit figures of a final table set, from its blocks' headers.
+pub fn summary_of_set(set: &calstore::TableSet) -> (usize, Vec<OrbitTableStats>) {
+    let mut parts: Vec<PartStats> = Vec::new();
+    let mut jumps = 0;
+    for t in &set.tables {
+        jumps += match t.table.header_value("jumps") {
+            None | Some("none") => 0,
+            Some(v) => v.split("; ").count(),
+        };
+        if let Some(p) = t
+            .table
+            .header_value(ORBIT_STATS_KEY)
+            .and_then(|v| serde_json::from_str::<Vec<PartStats>>(v).ok())
+        {
+            parts.extend(p);
+        }
+    }
+    (jumps, merge_parts(&parts))
+}
+
+/// How a block meets its neighbours, as its header states it.
+pub(super) fn edges_text(e: &[BlockEdge; 2]) -> String {
+    let one = |e: &BlockEdge| match e {
+        BlockEdge::Open => "open".to_string(),
+        BlockEdge::Pinned { o, seam_nt } => format!("pinned {} {} seam {}", o[0], o[1], seam_nt),
+        BlockEdge::Step { seam_nt } => format!("step seam {seam_nt}"),
+    };
+    format!("{}; {}", one(&e[0]), one(&e[1]))
+}
+
+/// The header key stating what O1_sigma, O2_sigma hold.
+pub(crate) const SIGMA_KEY: &str = "sigma";
+
+/// The `sigma` line of a final block's header: what the columns hold, the model's
+/// terms, the bound of the stored σ and the block's largest σ per axis.
+pub(super) fn sigma_text(cfg: &Config, rows: &[CalRow]) -> String {
+    let (m, b) = (&cfg.tempmodel.sigma, &cfg.compress.sigma);
+    let max = |a: usize| {
+        rows.iter()
+            .filter_map(|r| r.sigma.map(|s| s[a]))
+            .fold(0.0f64, f64::max)
+    };
+    format!(
+        "1-sigma of O1 O2 in nT, linear between rows like O; model: the fit's covariance x {} \
+         (scaled by the residual scatter), windows' spread x {}, local misfit of the good \
+         intervals (+-{} s), whole jumps inside their open time spans (>= {} s), coupling \
+         sigma_kappa*|B_z| x {}; stored: an envelope >= the model's sigma and <= \
+         (1 + {})*sigma + {} nT or {} nT, plus {} x the rms of the table's deviation from \
+         the model over each row's two segments, in quadrature; max {:.4} {:.4} nT",
+        m.stat_scale,
+        m.window_spread,
+        m.misfit_half_s,
+        m.jump_span_min_s,
+        m.coupling_scale,
+        b.rel,
+        b.abs_nt,
+        b.free_nt,
+        b.dev_scale,
+        max(0),
+        max(1)
+    )
+}
+
+/// The `method` line of a final block's header, from the parameters it was made with.
+pub(super) fn method_text(cfg: &Config) -> String {
+    let tm = &cfg.tempmodel;
+    let hinges = if tm.cooling_hinges_degc_s.is_empty() {
+        ""
+    } else {
+        ", the sunlit cooling hinges"
+    };
+    let coupling = if tm.coupling {
+        " and the spin-axis coupling"
+    } else {
+        ""
+    };
+    format!(
+        "temperature model: o^A(T_S) ({} degC bins) plus the lagged eclipse response \
+         ({} temperature and {} cooling-rate drive terms; eclipses from the ephemeris, cut \
+         at the dT_S/dt stretches){hinges}{coupling}, on {}-orbit \
+         windows, jumps normalised (in-orbit ones placed to a spin), mapped through \
+         T_S(t), compressed to connected linear segments within {} nT, widened where the \
+         model's own sigma is large (by {}*sigma in quadrature, at most {}x); one block of {} UTC days (from \
+         {BLOCK_EPOCH}), fitted on its orbits and {} more on each side, compressed alone, \
+         pinned to the mean of both fits at the edges it shares",
+        tm.a_bin_width,
+        tm.response_terms,
+        tm.response_rate_terms,
+        tm.block_orbits,
+        cfg.compress.tolerance_nt,
+        cfg.compress.sigma.widen,
+        1.0 + cfg.compress.sigma.widen_max,
+        cfg.tables.block_days,
+        context_orbits(cfg)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::Config;
+
+    #[test]
+    fn method_line_follows_the_parameters() {
+        let mut cfg = Config::default();
+        let d = method_text(&cfg);
+        assert!(d.contains("(1 degC bins)"), "{d}");
+        assert!(
+            d.contains("3 temperature and 2 cooling-rate drive terms"),
+            "{d}"
+        );
+        assert!(d.contains("sunlit cooling hinges and the spin-axis coupling, on 7-orbit"));
+        cfg.tempmodel.a_bin_width = 2.0;
+        cfg.tempmodel.response_rate_terms = 0;
+        cfg.tempmodel.block_orbits = 5;
+        cfg.tempmodel.cooling_hinges_degc_s.clear();
+        cfg.tempmodel.coupling = false;
+        let m = method_text(&cfg);
+        assert!(m.contains("(2 degC bins)"), "{m}");
+        assert!(
+            m.contains("3 temperature and 0 cooling-rate drive terms"),
+            "{m}"
+        );
+        assert!(m.contains("stretches), on 5-orbit windows"), "{m}");
+    }
+
+    #[test]
+    fn fit_edges_read_back_exactly() {
+        let e = FitEdges {
+            at_start: [0.1 + 0.2, -1.0 / 3.0],
+            before_end: [f64::NAN, 2.5e-17],
+            at_end: [-0.0, 1e300],
+            break_at: [true, false],
+        };
+        let back = FitEdges::parse(&e.text()).unwrap();
+        assert_eq!(back.text(), e.text());
+        assert_eq!(back.at_start, e.at_start);
+        assert!(back.before_end[0].is_nan() && back.break_at == e.break_at);
+        assert!(FitEdges::parse("1 2; 3 4; 5").is_none());
+    }
+}
