@@ -293,6 +293,7 @@ pub(super) fn fit_on(
         tau_s: None,
         smooth_cache: Some(&smooth_cache),
         placed_spans: &[],
+        single_pass: false,
     };
     let fit = |fi: &tempmodel::FitInputs| {
         tempmodel::fit_auto(&samples, &hk_t, &hk_v, &orbits, fi, &cfg.tempmodel).map_err(|e| {
