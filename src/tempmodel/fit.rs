@@ -183,6 +183,117 @@ impl ARows {
     }
 }
 
+/// The columns of one iteration's normal equations: A's knots, the drive terms the
+/// window's samples feel, the step, the coupling, the levels of the pieces with data
+/// (the first of them fixed at 0), the drift.
+struct Columns {
+    ma: usize,
+    /// The drive terms with a column, the first at `r0`.
+    active_r: Vec<usize>,
+    mr: usize,
+    /// 1 with a step column (at `s0`), with a coupling column (at `k0`).
+    ms: usize,
+    mk: usize,
+    r0: usize,
+    s0: usize,
+    k0: usize,
+    /// Pieces with data, and the column of each one's level.
+    has: Vec<bool>,
+    col: Vec<Option<usize>>,
+    dcol: Option<usize>,
+    np: usize,
+}
+
+impl Columns {
+    fn new(
+        obs: &[Obs],
+        used: &[usize],
+        ma: usize,
+        n_pieces: usize,
+        drift: bool,
+        terms: Terms,
+    ) -> Self {
+        // Response columns only for the terms the window's samples feel.
+        let active_r: Vec<usize> = (0..terms.response)
+            .filter(|&p| used.iter().any(|&i| obs[i].x[p].abs() > 1e-9))
+            .collect();
+        let mr = active_r.len();
+        let ms = usize::from(terms.step && used.iter().any(|&i| obs[i].s > 1e-6));
+        let mk = usize::from(terms.coupling && used.iter().any(|&i| obs[i].bz != 0.0));
+        let r0 = ma;
+        let s0 = r0 + mr;
+        let k0 = s0 + ms;
+        // Level columns: pieces with data, the first of them fixed at 0.
+        let mut has = vec![false; n_pieces];
+        for &i in used {
+            has[obs[i].piece] = true;
+        }
+        let mut col: Vec<Option<usize>> = vec![None; n_pieces];
+        let mut np = ma + mr + ms + mk;
+        let mut first = true;
+        for p in 0..n_pieces {
+            if has[p] {
+                if first {
+                    first = false;
+                } else {
+                    col[p] = Some(np);
+                    np += 1;
+                }
+            }
+        }
+        let dcol = drift.then(|| {
+            np += 1;
+            np - 1
+        });
+        Columns {
+            ma,
+            active_r,
+            mr,
+            ms,
+            mk,
+            r0,
+            s0,
+            k0,
+            has,
+            col,
+            dcol,
+            np,
+        }
+    }
+
+    /// The design row of `o`, whose A entries are `a_row`.
+    fn design(&self, o: &Obs, a_row: &[(usize, f64)], row: &mut Vec<(usize, f64)>) {
+        row.clear();
+        row.extend_from_slice(a_row);
+        for (j, &p) in self.active_r.iter().enumerate() {
+            row.push((self.r0 + j, o.x[p]));
+        }
+        if self.ms == 1 {
+            row.push((self.s0, o.s));
+        }
+        if self.mk == 1 {
+            row.push((self.k0, o.bz));
+        }
+        if let Some(c) = self.col[o.piece] {
+            row.push((c, 1.0));
+        }
+        if let Some(c) = self.dcol {
+            row.push((c, o.days));
+        }
+    }
+}
+
+/// One iteration's solution: the factored normal matrix, the parameters, every
+/// point's normalised residual, χ² and √(χ²/dof) of the used points.
+struct Solved {
+    nm: Spd,
+    x: Vec<f64>,
+    z: Vec<f64>,
+    chi2: f64,
+    chi_red: f64,
+    n_used: usize,
+}
+
 pub(crate) fn fit_axis(
     obs: &[Obs],
     n_pieces: usize,
@@ -205,202 +316,195 @@ pub(crate) fn fit_axis(
                 .flat_map(|&i| obs[i].temps[..obs[i].nsub].iter().copied()),
             cfg.a_bin_width,
         );
-        let ma = ak.len();
         if a_rows.knots != ak {
             a_rows = ARows::new(obs, ak.clone());
         }
-        // Response columns only for the terms the window's samples feel.
-        let active_r: Vec<usize> = (0..terms.response)
-            .filter(|&p| used.iter().any(|&i| obs[i].x[p].abs() > 1e-9))
-            .collect();
-        let mr = active_r.len();
-        let ms = usize::from(terms.step && used.iter().any(|&i| obs[i].s > 1e-6));
-        let mk = usize::from(terms.coupling && used.iter().any(|&i| obs[i].bz != 0.0));
-        let r0 = ma;
-        let s0 = r0 + mr;
-        let k0 = s0 + ms;
-        // Level columns: pieces with data, the first of them fixed at 0.
-        let mut has = vec![false; n_pieces];
-        for &i in &used {
-            has[obs[i].piece] = true;
-        }
-        let mut col: Vec<Option<usize>> = vec![None; n_pieces];
-        let mut np = ma + mr + ms + mk;
-        let mut first = true;
-        for p in 0..n_pieces {
-            if has[p] {
-                if first {
-                    first = false;
-                } else {
-                    col[p] = Some(np);
-                    np += 1;
-                }
-            }
-        }
-        let dcol = drift.then(|| {
-            np += 1;
-            np - 1
-        });
-        let mut nm = Spd::zeros(np);
-        let mut rhs = vec![0.0; np];
-        let mut wsum = 0.0;
-        let mut row: Vec<(usize, f64)> = Vec::with_capacity(2 * NSUB + 8);
-        let design = |i: usize, row: &mut Vec<(usize, f64)>| {
-            let o = &obs[i];
-            row.clear();
-            row.extend_from_slice(a_rows.row(i));
-            for (j, &p) in active_r.iter().enumerate() {
-                row.push((r0 + j, o.x[p]));
-            }
-            if ms == 1 {
-                row.push((s0, o.s));
-            }
-            if mk == 1 {
-                row.push((k0, o.bz));
-            }
-            if let Some(c) = col[o.piece] {
-                row.push((c, 1.0));
-            }
-            if let Some(c) = dcol {
-                row.push((c, o.days));
-            }
-        };
-        for &i in &used {
-            let o = &obs[i];
-            design(i, &mut row);
-            for &(r, xr) in &row {
-                rhs[r] += o.w * xr * o.y;
-                for &(c, xc) in &row {
-                    nm.add(r, c, o.w * xr * xc);
-                }
-            }
-            wsum += o.w;
-        }
-        let wbar = wsum / used.len() as f64;
-        // Second-difference penalty on A (uniform knots).
-        nm.add_second_difference(0, ma, cfg.a_penalty * wbar);
-        for j in 0..ma {
-            nm.add(j, j, 1e-9 * wbar);
-        }
-        for j in r0..r0 + mr + ms + mk {
-            nm.add(j, j, cfg.response_ridge * wbar);
-        }
-        if let Some(c) = dcol {
-            nm.add(c, c, 1e-9 * wbar);
-        }
-        if !nm.factor() {
-            return Err(FitFail::Singular);
-        }
-        let x = nm.solve(&rhs);
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(FitFail::Singular);
-        }
-        // Residuals of every point (clipped ones may come back).
-        let mut z = vec![0.0; obs.len()];
-        let mut chi2 = 0.0;
-        for (i, o) in obs.iter().enumerate() {
-            design(i, &mut row);
-            let pred: f64 = row.iter().map(|&(c, v)| v * x[c]).sum();
-            z[i] = (o.y - pred) * o.w.sqrt();
-            if active[i] {
-                chi2 += z[i] * z[i];
-            }
-        }
-        let dof = used.len() as f64 - np as f64;
-        let chi_red = if dof > 0.0 { (chi2 / dof).sqrt() } else { 1.0 };
-        let mut az: Vec<f64> = used.iter().map(|&i| z[i].abs()).collect();
+        let cols = Columns::new(obs, &used, ak.len(), n_pieces, drift, terms);
+        let sol = solve(obs, &used, &active, &a_rows, &cols, cfg)?;
+        let mut az: Vec<f64> = used.iter().map(|&i| sol.z[i].abs()).collect();
         az.sort_by(f64::total_cmp);
         let mad = 1.4826 * az[az.len() / 2];
         let lim = cfg.clip_nsigma * mad.max(1.0);
-        let new_active: Vec<bool> = z.iter().map(|v| v.abs() <= lim).collect();
+        let new_active: Vec<bool> = sol.z.iter().map(|v| v.abs() <= lim).collect();
         let changed = new_active != active;
         if changed && iter < cfg.clip_iterations {
             active = new_active;
             iter += 1;
             continue;
         }
-        // Covariances: N⁻¹ columns of the level parameters (and of the step).
-        let s2 = chi_red.max(1.0).powi(2);
-        let inv_col = |c: usize| {
-            let mut e = vec![0.0; np];
-            e[c] = 1.0;
-            nm.solve(&e)
-        };
-        let mut cov = vec![f64::NAN; n_pieces * n_pieces];
-        let cols: Vec<(usize, usize)> = (0..n_pieces)
-            .filter_map(|p| col[p].map(|c| (p, c)))
-            .collect();
-        let fixed = (0..n_pieces).find(|&p| has[p] && col[p].is_none());
-        for &(p, c) in &cols {
-            let v = inv_col(c);
-            for &(q, d) in &cols {
-                cov[p * n_pieces + q] = v[d] * s2;
+        return Ok(finish(obs.len(), ak, &cols, sol, n_pieces, terms, cfg));
+    }
+}
+
+/// The penalised normal equations of the points `used`, solved, and the residuals of
+/// every point (clipped ones may come back).
+fn solve(
+    obs: &[Obs],
+    used: &[usize],
+    active: &[bool],
+    a_rows: &ARows,
+    cols: &Columns,
+    cfg: &TempModelConfig,
+) -> Result<Solved, FitFail> {
+    let (ma, np) = (cols.ma, cols.np);
+    let (r0, mr, ms, mk) = (cols.r0, cols.mr, cols.ms, cols.mk);
+    let mut nm = Spd::zeros(np);
+    let mut rhs = vec![0.0; np];
+    let mut wsum = 0.0;
+    let mut row: Vec<(usize, f64)> = Vec::with_capacity(2 * NSUB + 8);
+    for &i in used {
+        let o = &obs[i];
+        cols.design(o, a_rows.row(i), &mut row);
+        for &(r, xr) in &row {
+            rhs[r] += o.w * xr * o.y;
+            for &(c, xc) in &row {
+                nm.add(r, c, o.w * xr * xc);
             }
-            if let Some(f) = fixed {
-                cov[p * n_pieces + f] = 0.0;
-                cov[f * n_pieces + p] = 0.0;
-            }
+        }
+        wsum += o.w;
+    }
+    let wbar = wsum / used.len() as f64;
+    // Second-difference penalty on A (uniform knots).
+    nm.add_second_difference(0, ma, cfg.a_penalty * wbar);
+    for j in 0..ma {
+        nm.add(j, j, 1e-9 * wbar);
+    }
+    for j in r0..r0 + mr + ms + mk {
+        nm.add(j, j, cfg.response_ridge * wbar);
+    }
+    if let Some(c) = cols.dcol {
+        nm.add(c, c, 1e-9 * wbar);
+    }
+    if !nm.factor() {
+        return Err(FitFail::Singular);
+    }
+    let x = nm.solve(&rhs);
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(FitFail::Singular);
+    }
+    let mut z = vec![0.0; obs.len()];
+    let mut chi2 = 0.0;
+    for (i, o) in obs.iter().enumerate() {
+        cols.design(o, a_rows.row(i), &mut row);
+        let pred: f64 = row.iter().map(|&(c, v)| v * x[c]).sum();
+        z[i] = (o.y - pred) * o.w.sqrt();
+        if active[i] {
+            chi2 += z[i] * z[i];
+        }
+    }
+    let dof = used.len() as f64 - np as f64;
+    let chi_red = if dof > 0.0 { (chi2 / dof).sqrt() } else { 1.0 };
+    Ok(Solved {
+        nm,
+        x,
+        z,
+        chi2,
+        chi_red,
+        n_used: used.len(),
+    })
+}
+
+/// The converged fit: the parameters, the covariances (N⁻¹ columns of the level
+/// parameters, the step and the coupling; all of them with [`Terms::cov`]), the loss.
+fn finish(
+    n_obs: usize,
+    ak: Vec<f64>,
+    cols: &Columns,
+    sol: Solved,
+    n_pieces: usize,
+    terms: Terms,
+    cfg: &TempModelConfig,
+) -> AxisFit {
+    let (ma, np, r0, s0, k0) = (cols.ma, cols.np, cols.r0, cols.s0, cols.k0);
+    let (ms, mk, mr, dcol) = (cols.ms, cols.mk, cols.mr, cols.dcol);
+    let (has, col, active_r) = (&cols.has, &cols.col, &cols.active_r);
+    let Solved {
+        nm,
+        x,
+        z,
+        chi2,
+        chi_red,
+        n_used,
+    } = sol;
+    let s2 = chi_red.max(1.0).powi(2);
+    let inv_col = |c: usize| {
+        let mut e = vec![0.0; np];
+        e[c] = 1.0;
+        nm.solve(&e)
+    };
+    let mut cov = vec![f64::NAN; n_pieces * n_pieces];
+    let cols_p: Vec<(usize, usize)> = (0..n_pieces)
+        .filter_map(|p| col[p].map(|c| (p, c)))
+        .collect();
+    let fixed = (0..n_pieces).find(|&p| has[p] && col[p].is_none());
+    for &(p, c) in &cols_p {
+        let v = inv_col(c);
+        for &(q, d) in &cols_p {
+            cov[p * n_pieces + q] = v[d] * s2;
         }
         if let Some(f) = fixed {
-            cov[f * n_pieces + f] = 0.0;
+            cov[p * n_pieces + f] = 0.0;
+            cov[f * n_pieces + p] = 0.0;
         }
-        let step = (ms == 1).then(|| (x[s0], (inv_col(s0)[s0] * s2).max(0.0).sqrt()));
-        let coupling = (mk == 1).then(|| (x[k0], (inv_col(k0)[k0] * s2).max(0.0).sqrt()));
-        let levels = (0..n_pieces)
-            .map(|p| {
-                if !has[p] {
-                    None
-                } else {
-                    Some(col[p].map_or(0.0, |c| x[c]))
-                }
-            })
-            .collect();
-        let n_used = used.len();
-        let cap = cfg.clip_nsigma * cfg.clip_nsigma;
-        let loss = z.iter().map(|v| (v * v).min(cap)).sum();
-        let mut c = vec![0.0; if mr == 0 { 0 } else { terms.response }];
+    }
+    if let Some(f) = fixed {
+        cov[f * n_pieces + f] = 0.0;
+    }
+    let step = (ms == 1).then(|| (x[s0], (inv_col(s0)[s0] * s2).max(0.0).sqrt()));
+    let coupling = (mk == 1).then(|| (x[k0], (inv_col(k0)[k0] * s2).max(0.0).sqrt()));
+    let levels = (0..n_pieces)
+        .map(|p| {
+            if !has[p] {
+                None
+            } else {
+                Some(col[p].map_or(0.0, |c| x[c]))
+            }
+        })
+        .collect();
+    let cap = cfg.clip_nsigma * cfg.clip_nsigma;
+    let loss = z.iter().map(|v| (v * v).min(cap)).sum();
+    let mut c = vec![0.0; if mr == 0 { 0 } else { terms.response }];
+    for (j, &p) in active_r.iter().enumerate() {
+        c[p] = x[r0 + j];
+    }
+    let param_cov = terms.cov.then(|| {
+        let mut m = vec![0.0; np * np];
+        for k in 0..np {
+            for (i, v) in inv_col(k).into_iter().enumerate() {
+                m[i * np + k] = v * s2;
+            }
+        }
+        let mut resp = vec![None; terms.response];
         for (j, &p) in active_r.iter().enumerate() {
-            c[p] = x[r0 + j];
+            resp[p] = Some(r0 + j);
         }
-        let param_cov = terms.cov.then(|| {
-            let mut m = vec![0.0; np * np];
-            for k in 0..np {
-                for (i, v) in inv_col(k).into_iter().enumerate() {
-                    m[i * np + k] = v * s2;
-                }
-            }
-            let mut resp = vec![None; terms.response];
-            for (j, &p) in active_r.iter().enumerate() {
-                resp[p] = Some(r0 + j);
-            }
-            ParamCov {
-                n: np,
-                ma,
-                resp,
-                step: (ms == 1).then_some(s0),
-                level: col.clone(),
-                drift: dcol,
-                m,
-            }
-        });
-        return Ok(AxisFit {
-            a: PwLinear {
-                knots: ak,
-                coef: x[..ma].to_vec(),
-            },
-            c,
-            step,
-            coupling,
-            levels,
-            drift: dcol.map_or(0.0, |c| x[c]),
-            level_cov: cov,
-            n_used,
-            n_clipped: obs.len() - n_used,
-            chi_red,
-            chi2,
-            loss,
-            cov: param_cov,
-        });
+        ParamCov {
+            n: np,
+            ma,
+            resp,
+            step: (ms == 1).then_some(s0),
+            level: col.clone(),
+            drift: dcol,
+            m,
+        }
+    });
+    AxisFit {
+        a: PwLinear {
+            knots: ak,
+            coef: x[..ma].to_vec(),
+        },
+        c,
+        step,
+        coupling,
+        levels,
+        drift: dcol.map_or(0.0, |c| x[c]),
+        level_cov: cov,
+        n_used,
+        n_clipped: n_obs - n_used,
+        chi_red,
+        chi2,
+        loss,
+        cov: param_cov,
     }
 }
 
