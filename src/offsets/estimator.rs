@@ -1,7 +1,7 @@
 //! Spin-tone estimator of the residual spin-plane offset `d` (docs/offsets.md).
 
 use super::basis::{Cholesky, LocalBasis};
-use super::spectrum::background_psd;
+use super::spectrum::{background_psd, Background};
 use super::{check_increasing, median, OffsetError, RejectReason};
 use rustfft::FftPlanner;
 use serde::{Deserialize, Serialize};
@@ -301,245 +301,382 @@ pub fn estimate_interval(
     }
     check_increasing("times", times)?;
     check_increasing("spin_boundaries", spin_boundaries)?;
-    let n_spins = spin_boundaries.len().saturating_sub(1);
-    if n_spins < cfg.min_spins.max(1) {
-        return Ok(OffsetEstimate::reject(
-            RejectReason::TooFewSpins { spins: n_spins },
-            0,
-            0,
-            n_spins,
-        ));
-    }
-    let t_start = spin_boundaries[0];
-    let t_end = spin_boundaries[n_spins];
-    let i0 = times.partition_point(|&t| t < t_start);
-    let i1 = times.partition_point(|&t| t < t_end);
-    let ts = &times[i0..i1];
-    let bs = &b_omb[i0..i1];
-    let n_samples = ts.len();
-    if n_samples < 2 {
-        return Ok(OffsetEstimate::reject(
-            RejectReason::DataGap {
-                max_gap_s: t_end - t_start,
-            },
-            n_samples,
-            0,
-            n_spins,
-        ));
-    }
-    // cadence and gaps
-    let mut dts: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
-    let max_gap = dts
-        .iter()
-        .copied()
-        .fold(0.0_f64, f64::max)
-        .max(ts[0] - t_start)
-        .max(t_end - ts[n_samples - 1]);
-    let cadence = median(&mut dts);
-    if max_gap > cfg.max_gap_factor * cadence {
-        return Ok(OffsetEstimate::reject(
-            RejectReason::DataGap { max_gap_s: max_gap },
-            n_samples,
-            0,
-            n_spins,
-        ));
-    }
-    // valid samples, spin index and fractional phase
-    let valid: Vec<bool> = bs
-        .iter()
-        .map(|b| b[0].is_finite() && b[1].is_finite())
-        .collect();
-    let vidx: Vec<usize> = (0..n_samples).filter(|&i| valid[i]).collect();
-    let n_valid = vidx.len();
-    let invalid_fraction = 1.0 - n_valid as f64 / n_samples as f64;
-    if invalid_fraction > cfg.max_invalid_fraction || n_valid < 4 {
-        return Ok(OffsetEstimate::reject(
-            RejectReason::TooManyInvalid {
-                fraction: invalid_fraction,
-            },
+    let iv = match Interval::of(times, b_omb, spin_boundaries, cfg) {
+        Ok(iv) => iv,
+        Err(Rejected(r, n_samples, n_valid, n_spins)) => {
+            return Ok(OffsetEstimate::reject(r, n_samples, n_valid, n_spins))
+        }
+    };
+    Ok(iv.estimate(cfg).unwrap_or_else(|r| iv.reject(r)))
+}
+
+/// A data problem found before the fit, with the samples, valid samples and spins.
+struct Rejected(RejectReason, usize, usize, usize);
+
+/// One interval's valid samples in their spins, with the nuisance basis: what every
+/// step of the estimate takes.
+struct Interval {
+    n_samples: usize,
+    n_valid: usize,
+    n_spins: usize,
+    t_start: f64,
+    t_end: f64,
+    /// Median sample spacing, s.
+    cadence: f64,
+    /// Per sample of the interval: valid (x and y finite); the valid ones' indices.
+    valid: Vec<bool>,
+    vidx: Vec<usize>,
+    /// Per valid sample: its spin, its fractional phase in it, B_x and B_y.
+    spin_index: Vec<usize>,
+    frac: Vec<f64>,
+    bx: Vec<f64>,
+    by: Vec<f64>,
+    basis: LocalBasis,
+    chol: Cholesky,
+}
+
+impl Interval {
+    /// The samples inside the whole spins, checked for spins, gaps, invalid samples
+    /// and the nuisance's geometry (a rejected estimate where they fail).
+    fn of(
+        times: &[f64],
+        b_omb: &[[f64; 3]],
+        spin_boundaries: &[f64],
+        cfg: &EstimatorConfig,
+    ) -> Result<Interval, Rejected> {
+        let n_spins = spin_boundaries.len().saturating_sub(1);
+        if n_spins < cfg.min_spins.max(1) {
+            return Err(Rejected(
+                RejectReason::TooFewSpins { spins: n_spins },
+                0,
+                0,
+                n_spins,
+            ));
+        }
+        let t_start = spin_boundaries[0];
+        let t_end = spin_boundaries[n_spins];
+        let i0 = times.partition_point(|&t| t < t_start);
+        let i1 = times.partition_point(|&t| t < t_end);
+        let ts = &times[i0..i1];
+        let bs = &b_omb[i0..i1];
+        let n_samples = ts.len();
+        if n_samples < 2 {
+            return Err(Rejected(
+                RejectReason::DataGap {
+                    max_gap_s: t_end - t_start,
+                },
+                n_samples,
+                0,
+                n_spins,
+            ));
+        }
+        // cadence and gaps
+        let mut dts: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
+        let max_gap = dts
+            .iter()
+            .copied()
+            .fold(0.0_f64, f64::max)
+            .max(ts[0] - t_start)
+            .max(t_end - ts[n_samples - 1]);
+        let cadence = median(&mut dts);
+        if max_gap > cfg.max_gap_factor * cadence {
+            return Err(Rejected(
+                RejectReason::DataGap { max_gap_s: max_gap },
+                n_samples,
+                0,
+                n_spins,
+            ));
+        }
+        // valid samples, spin index and fractional phase
+        let valid: Vec<bool> = bs
+            .iter()
+            .map(|b| b[0].is_finite() && b[1].is_finite())
+            .collect();
+        let vidx: Vec<usize> = (0..n_samples).filter(|&i| valid[i]).collect();
+        let n_valid = vidx.len();
+        let invalid_fraction = 1.0 - n_valid as f64 / n_samples as f64;
+        if invalid_fraction > cfg.max_invalid_fraction || n_valid < 4 {
+            return Err(Rejected(
+                RejectReason::TooManyInvalid {
+                    fraction: invalid_fraction,
+                },
+                n_samples,
+                n_valid,
+                n_spins,
+            ));
+        }
+        let mut spin_index = Vec::with_capacity(n_valid);
+        let mut frac = Vec::with_capacity(n_valid);
+        let mut j = 0usize;
+        for &i in &vidx {
+            let t = ts[i];
+            while j + 1 < n_spins && t >= spin_boundaries[j + 1] {
+                j += 1;
+            }
+            let x = (t - spin_boundaries[j]) / (spin_boundaries[j + 1] - spin_boundaries[j]);
+            spin_index.push(j);
+            frac.push(x.clamp(0.0, 1.0));
+        }
+        let bx: Vec<f64> = vidx.iter().map(|&i| bs[i][0]).collect();
+        let by: Vec<f64> = vidx.iter().map(|&i| bs[i][1]).collect();
+        let basis = match cfg.nuisance {
+            Nuisance::CubicSpline => LocalBasis::cubic_spline(&spin_index, &frac, n_spins),
+            Nuisance::PerSpinPolynomial { degree } => {
+                LocalBasis::per_spin_polynomial(&spin_index, &frac, n_spins, degree)
+            }
+        };
+        let Some(chol) = basis.gram().cholesky(1e-10) else {
+            return Err(Rejected(
+                RejectReason::DegenerateGeometry,
+                n_samples,
+                n_valid,
+                n_spins,
+            ));
+        };
+        Ok(Interval {
             n_samples,
             n_valid,
             n_spins,
-        ));
+            t_start,
+            t_end,
+            cadence,
+            valid,
+            vidx,
+            spin_index,
+            frac,
+            bx,
+            by,
+            basis,
+            chol,
+        })
     }
-    let mut spin_index = Vec::with_capacity(n_valid);
-    let mut frac = Vec::with_capacity(n_valid);
-    let mut j = 0usize;
-    for &i in &vidx {
-        let t = ts[i];
-        while j + 1 < n_spins && t >= spin_boundaries[j + 1] {
-            j += 1;
-        }
-        let x = (t - spin_boundaries[j]) / (spin_boundaries[j + 1] - spin_boundaries[j]);
-        spin_index.push(j);
-        frac.push(x.clamp(0.0, 1.0));
-    }
-    let bx: Vec<f64> = vidx.iter().map(|&i| bs[i][0]).collect();
-    let by: Vec<f64> = vidx.iter().map(|&i| bs[i][1]).collect();
-    let basis = match cfg.nuisance {
-        Nuisance::CubicSpline => LocalBasis::cubic_spline(&spin_index, &frac, n_spins),
-        Nuisance::PerSpinPolynomial { degree } => {
-            LocalBasis::per_spin_polynomial(&spin_index, &frac, n_spins, degree)
-        }
-    };
-    let reject = |r: RejectReason| Ok(OffsetEstimate::reject(r, n_samples, n_valid, n_spins));
-    let Some(chol) = basis.gram().cholesky(1e-10) else {
-        return reject(RejectReason::DegenerateGeometry);
-    };
 
-    // starting point
-    let d0 = match cfg.initial_guess {
-        InitialGuess::Zero => [0.0, 0.0],
-        InitialGuess::Algebraic => {
-            let ne = normal_equations(&basis, &chol, n_valid, |i| {
-                (bx[i], by[i], bx[i] * bx[i] + by[i] * by[i])
-            });
-            match ne.solve() {
-                Some(x) => [0.5 * x[0], 0.5 * x[1]],
-                None => return reject(RejectReason::DegenerateGeometry),
-            }
-        }
-    };
-    let bperp_median = |d: [f64; 2]| {
-        let mut m: Vec<f64> = (0..n_valid)
+    fn reject(&self, r: RejectReason) -> OffsetEstimate {
+        OffsetEstimate::reject(r, self.n_samples, self.n_valid, self.n_spins)
+    }
+
+    /// The projected normal equations over the valid samples ([`normal_equations`]).
+    fn normal<F: Fn(usize) -> (f64, f64, f64)>(&self, f: F) -> Normal {
+        normal_equations(&self.basis, &self.chol, self.n_valid, f)
+    }
+
+    /// Median of |B⊥ − d| over the valid samples, nT.
+    fn bperp_median(&self, d: [f64; 2]) -> f64 {
+        let (bx, by) = (&self.bx, &self.by);
+        let mut m: Vec<f64> = (0..self.n_valid)
             .map(|i| ((bx[i] - d[0]).powi(2) + (by[i] - d[1]).powi(2)).sqrt())
             .collect();
         median(&mut m)
-    };
-    let med0 = bperp_median(d0);
-    if !(med0 >= cfg.min_bperp_nt) || !d0[0].is_finite() || !d0[1].is_finite() {
-        return reject(RejectReason::WeakSpinPlaneField {
-            median_bperp_nt: med0,
-        });
     }
 
-    // Gauss–Newton on r(d) = P |B⊥ − d|, Jacobian −P U, U = unit vector of B⊥ − d
-    let eval = |d: [f64; 2]| -> Option<Normal> {
-        let ne = normal_equations(&basis, &chol, n_valid, |i| {
-            let ex = bx[i] - d[0];
-            let ey = by[i] - d[1];
-            let m = (ex * ex + ey * ey).sqrt();
-            if m > 0.0 {
-                (ex / m, ey / m, m)
-            } else {
-                (0.0, 0.0, 0.0)
-            }
-        });
-        (ne.cost.is_finite() && ne.b[0].is_finite() && ne.b[1].is_finite()).then_some(ne)
-    };
-    let mut d = d0;
-    let Some(mut cur) = eval(d) else {
-        return reject(RejectReason::DegenerateGeometry);
-    };
-    let mut converged = false;
-    let mut iterations = 0;
-    while iterations < cfg.max_iterations {
-        let Some(delta) = cur.solve() else {
-            return reject(RejectReason::DegenerateGeometry);
+    /// The fit and its verdict: start, Gauss–Newton, σ from the background, the
+    /// counter-rotating line; Err where the geometry or the field cannot carry it.
+    fn estimate(&self, cfg: &EstimatorConfig) -> Result<OffsetEstimate, RejectReason> {
+        let d0 = self.starting_point(cfg)?;
+        let med0 = self.bperp_median(d0);
+        if !(med0 >= cfg.min_bperp_nt) || !d0[0].is_finite() || !d0[1].is_finite() {
+            return Err(RejectReason::WeakSpinPlaneField {
+                median_bperp_nt: med0,
+            });
+        }
+        let gn = self.gauss_newton(d0, cfg)?;
+        let d = gn.d;
+        let median_bperp = self.bperp_median(d);
+        let sample_rate = 1.0 / self.cadence;
+        let duration = self.t_end - self.t_start;
+        let f_spin = self.n_spins as f64 / duration;
+        let bg = self.background(d, sample_rate, f_spin, cfg);
+        let ainv = gn.cur.inverse().ok_or(RejectReason::DegenerateGeometry)?;
+        // Cov(d) = (F S / 2) A⁻¹  (docs/offsets.md, eq. σ)
+        let (psd, index) = bg
+            .as_ref()
+            .map_or((f64::NAN, f64::NAN), |b| (b.psd, b.index));
+        let white = 0.5 * sample_rate * psd;
+        let cov = [
+            [white * ainv[0][0], white * ainv[0][1]],
+            [white * ainv[1][0], white * ainv[1][1]],
+        ];
+        let sigma = [cov[0][0].sqrt(), cov[1][1].sqrt()];
+        let counter = self.counter_rotating(d);
+        let fit = SpinFit {
+            d_nt: d,
+            sigma_nt: sigma,
+            cov_nt2: cov,
+            initial_nt: d0,
+            iterations: gn.iterations,
+            converged: gn.converged,
+            background_psd: psd,
+            spectral_index: index,
+            spin_frequency_hz: f_spin,
+            sample_rate_hz: sample_rate,
+            duration_s: duration,
+            median_bperp_nt: median_bperp,
+            counter_rotating_nt: counter,
         };
-        iterations += 1;
-        let norm = delta[0].hypot(delta[1]);
-        // step halving guards against overshoot far from the solution
-        let mut step = 1.0;
-        let (trial, next) = loop {
-            let trial = [d[0] + step * delta[0], d[1] + step * delta[1]];
-            match eval(trial) {
-                Some(e) if e.cost <= cur.cost + 1e-10 * cur.scale || step < 1e-3 => {
-                    break (trial, e)
+        Ok(OffsetEstimate {
+            reason: verdict(&fit, bg.is_some(), cfg),
+            fit: Some(fit),
+            n_samples: self.n_samples,
+            n_valid: self.n_valid,
+            n_spins: self.n_spins,
+        })
+    }
+
+    /// The iteration's start ([`InitialGuess`]).
+    fn starting_point(&self, cfg: &EstimatorConfig) -> Result<[f64; 2], RejectReason> {
+        let (bx, by) = (&self.bx, &self.by);
+        match cfg.initial_guess {
+            InitialGuess::Zero => Ok([0.0, 0.0]),
+            InitialGuess::Algebraic => {
+                let ne = self.normal(|i| (bx[i], by[i], bx[i] * bx[i] + by[i] * by[i]));
+                match ne.solve() {
+                    Some(x) => Ok([0.5 * x[0], 0.5 * x[1]]),
+                    None => Err(RejectReason::DegenerateGeometry),
                 }
-                Some(_) => step *= 0.5,
-                None if step >= 1e-3 => step *= 0.5,
-                None => return reject(RejectReason::DegenerateGeometry),
             }
-        };
-        d = trial;
-        cur = next;
-        if norm * step < cfg.tolerance_nt {
-            converged = true;
-            break;
         }
     }
 
-    // corrected magnitude on the full sample grid (invalid samples interpolated)
-    let mut mc = vec![f64::NAN; n_samples];
-    for (k, &i) in vidx.iter().enumerate() {
-        mc[i] = ((bx[k] - d[0]).powi(2) + (by[k] - d[1]).powi(2)).sqrt();
+    /// Gauss–Newton on r(d) = P |B⊥ − d|, Jacobian −P U, U = unit vector of B⊥ − d.
+    fn gauss_newton(
+        &self,
+        d0: [f64; 2],
+        cfg: &EstimatorConfig,
+    ) -> Result<GaussNewton, RejectReason> {
+        let (bx, by) = (&self.bx, &self.by);
+        let eval = |d: [f64; 2]| -> Option<Normal> {
+            let ne = self.normal(|i| {
+                let ex = bx[i] - d[0];
+                let ey = by[i] - d[1];
+                let m = (ex * ex + ey * ey).sqrt();
+                if m > 0.0 {
+                    (ex / m, ey / m, m)
+                } else {
+                    (0.0, 0.0, 0.0)
+                }
+            });
+            (ne.cost.is_finite() && ne.b[0].is_finite() && ne.b[1].is_finite()).then_some(ne)
+        };
+        let mut d = d0;
+        let mut cur = eval(d).ok_or(RejectReason::DegenerateGeometry)?;
+        let mut converged = false;
+        let mut iterations = 0;
+        while iterations < cfg.max_iterations {
+            let delta = cur.solve().ok_or(RejectReason::DegenerateGeometry)?;
+            iterations += 1;
+            let norm = delta[0].hypot(delta[1]);
+            // step halving guards against overshoot far from the solution
+            let mut step = 1.0;
+            let (trial, next) = loop {
+                let trial = [d[0] + step * delta[0], d[1] + step * delta[1]];
+                match eval(trial) {
+                    Some(e) if e.cost <= cur.cost + 1e-10 * cur.scale || step < 1e-3 => {
+                        break (trial, e)
+                    }
+                    Some(_) => step *= 0.5,
+                    None if step >= 1e-3 => step *= 0.5,
+                    None => return Err(RejectReason::DegenerateGeometry),
+                }
+            };
+            d = trial;
+            cur = next;
+            if norm * step < cfg.tolerance_nt {
+                converged = true;
+                break;
+            }
+        }
+        Ok(GaussNewton {
+            d,
+            cur,
+            iterations,
+            converged,
+        })
     }
-    fill_invalid(&mut mc, &valid);
-    let median_bperp = bperp_median(d);
-    let sample_rate = 1.0 / cadence;
-    let duration = t_end - t_start;
-    let f_spin = n_spins as f64 / duration;
-    // One planner per thread: a plan (and its twiddles) serves every interval of
-    // that length.
-    thread_local!(static PLANNER: std::cell::RefCell<FftPlanner<f64>> =
-        std::cell::RefCell::new(FftPlanner::new()));
-    let bg = PLANNER.with(|p| {
-        background_psd(
-            &mc,
-            sample_rate,
-            f_spin,
-            cfg.psd_band_inner,
-            cfg.psd_band_outer,
-            cfg.min_psd_bins,
-            &mut p.borrow_mut(),
-        )
-    });
-    let Some(ainv) = cur.inverse() else {
-        return reject(RejectReason::DegenerateGeometry);
-    };
-    // Cov(d) = (F S / 2) A⁻¹  (docs/offsets.md, eq. σ)
-    let (psd, index) = bg.map_or((f64::NAN, f64::NAN), |b| (b.psd, b.index));
-    let white = 0.5 * sample_rate * psd;
-    let cov = [
-        [white * ainv[0][0], white * ainv[0][1]],
-        [white * ainv[1][0], white * ainv[1][1]],
-    ];
-    let sigma = [cov[0][0].sqrt(), cov[1][1].sqrt()];
-    // The counter-rotating line: fit Re and Im of the despun corrected field with
-    // (cos φ, sin φ) after the nuisance, w = C₊ e^{iφ} + C₋ e^{−iφ}.
-    let phase = |i: usize| std::f64::consts::TAU * (spin_index[i] as f64 + frac[i]);
-    let despun = |i: usize| {
-        let (ex, ey) = (bx[i] - d[0], by[i] - d[1]);
-        let (s, c) = phase(i).sin_cos();
-        (c * ex - s * ey, s * ex + c * ey)
-    };
-    let fit_re = normal_equations(&basis, &chol, n_valid, |i| {
-        let (s, c) = phase(i).sin_cos();
-        (c, s, despun(i).0)
-    })
-    .solve();
-    let fit_im = normal_equations(&basis, &chol, n_valid, |i| {
-        let (s, c) = phase(i).sin_cos();
-        (c, s, despun(i).1)
-    })
-    .solve();
-    let counter = match (fit_re, fit_im) {
-        (Some([ar, br]), Some([ai, bi])) => 0.5 * (ar - bi).hypot(ai + br),
-        _ => f64::NAN,
-    };
-    let fit = SpinFit {
-        d_nt: d,
-        sigma_nt: sigma,
-        cov_nt2: cov,
-        initial_nt: d0,
-        iterations,
-        converged,
-        background_psd: psd,
-        spectral_index: index,
-        spin_frequency_hz: f_spin,
-        sample_rate_hz: sample_rate,
-        duration_s: duration,
-        median_bperp_nt: median_bperp,
-        counter_rotating_nt: counter,
-    };
-    let reason = if !converged {
-        Some(RejectReason::NotConverged { iterations })
+
+    /// The background PSD at the spin frequency of |B⊥ − d| on the full sample grid
+    /// (invalid samples interpolated).
+    fn background(
+        &self,
+        d: [f64; 2],
+        sample_rate: f64,
+        f_spin: f64,
+        cfg: &EstimatorConfig,
+    ) -> Option<Background> {
+        let mut mc = vec![f64::NAN; self.n_samples];
+        for (k, &i) in self.vidx.iter().enumerate() {
+            mc[i] = ((self.bx[k] - d[0]).powi(2) + (self.by[k] - d[1]).powi(2)).sqrt();
+        }
+        fill_invalid(&mut mc, &self.valid);
+        // One planner per thread: a plan (and its twiddles) serves every interval of
+        // that length.
+        thread_local!(static PLANNER: std::cell::RefCell<FftPlanner<f64>> =
+            std::cell::RefCell::new(FftPlanner::new()));
+        PLANNER.with(|p| {
+            background_psd(
+                &mc,
+                sample_rate,
+                f_spin,
+                cfg.psd_band_inner,
+                cfg.psd_band_outer,
+                cfg.min_psd_bins,
+                &mut p.borrow_mut(),
+            )
+        })
+    }
+
+    /// The counter-rotating line: fit Re and Im of the despun corrected field with
+    /// (cos φ, sin φ) after the nuisance, w = C₊ e^{iφ} + C₋ e^{−iφ}; |C₋|, nT.
+    fn counter_rotating(&self, d: [f64; 2]) -> f64 {
+        let (bx, by, spin_index, frac) = (&self.bx, &self.by, &self.spin_index, &self.frac);
+        let phase = |i: usize| std::f64::consts::TAU * (spin_index[i] as f64 + frac[i]);
+        let despun = |i: usize| {
+            let (ex, ey) = (bx[i] - d[0], by[i] - d[1]);
+            let (s, c) = phase(i).sin_cos();
+            (c * ex - s * ey, s * ex + c * ey)
+        };
+        let fit_re = self
+            .normal(|i| {
+                let (s, c) = phase(i).sin_cos();
+                (c, s, despun(i).0)
+            })
+            .solve();
+        let fit_im = self
+            .normal(|i| {
+                let (s, c) = phase(i).sin_cos();
+                (c, s, despun(i).1)
+            })
+            .solve();
+        match (fit_re, fit_im) {
+            (Some([ar, br]), Some([ai, bi])) => 0.5 * (ar - bi).hypot(ai + br),
+            _ => f64::NAN,
+        }
+    }
+}
+
+/// Where the Gauss–Newton iteration ended.
+struct GaussNewton {
+    d: [f64; 2],
+    /// The normal equations at `d`.
+    cur: Normal,
+    iterations: usize,
+    converged: bool,
+}
+
+/// Why a fit is not taken (None: it is): not converged, weak field, no spectrum
+/// (`has_background` false), σ too large, or a counter-rotating line that an offset
+/// cannot make.
+fn verdict(fit: &SpinFit, has_background: bool, cfg: &EstimatorConfig) -> Option<RejectReason> {
+    let (sigma, counter, median_bperp) =
+        (fit.sigma_nt, fit.counter_rotating_nt, fit.median_bperp_nt);
+    if !fit.converged {
+        Some(RejectReason::NotConverged {
+            iterations: fit.iterations,
+        })
     } else if !(median_bperp >= cfg.min_bperp_nt) {
         Some(RejectReason::WeakSpinPlaneField {
             median_bperp_nt: median_bperp,
         })
-    } else if bg.is_none() {
+    } else if !has_background {
         Some(RejectReason::InsufficientSpectrum)
     } else {
         let smax = sigma[0].max(sigma[1]);
@@ -561,14 +698,7 @@ pub fn estimate_interval(
         } else {
             None
         }
-    };
-    Ok(OffsetEstimate {
-        fit: Some(fit),
-        reason,
-        n_samples,
-        n_valid,
-        n_spins,
-    })
+    }
 }
 
 /// Replace invalid entries by linear interpolation between valid neighbours (nearest
