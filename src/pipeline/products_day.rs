@@ -297,7 +297,7 @@ pub fn day_products(
     date: NaiveDate,
     levels: &[(Level, &ProductInputs)],
 ) -> Result<Vec<Option<DayProduct>>, PipelineError> {
-    let (days, sc, inst, out, cfg) = (job.days, job.sc, job.inst, job.out, job.cfg);
+    let (days, sc, inst, cfg) = (job.days, job.sc, job.inst, job.cfg);
     let ctx = || format!("{sc} {inst} {date}");
     let (Ok(t0), Some(Ok(t1))) = (
         Tt2000::from_date(date),
@@ -343,34 +343,16 @@ pub fn day_products(
             )
         })
         .collect::<Result<_, _>>()?;
+    let day = DayInputs {
+        job,
+        date,
+        l1_inputs,
+        parameters,
+        software,
+    };
     // A dry run stops at the plan: the files each level would write, and why.
     if let Some(dry) = job.dry_run {
-        return Ok(plans
-            .iter()
-            .map(|p| {
-                if p.up_to_date.is_none() {
-                    for f in &p.todo {
-                        let path = p.id.path(out, f.ext());
-                        dry.add(out, &path, p.id.level.as_str(), p.reasons.clone());
-                    }
-                }
-                Some(DayProduct::unwritten(
-                    date,
-                    p,
-                    p.up_to_date.clone().unwrap_or_else(|| Record {
-                        schema: provenance::RECORD_SCHEMA.into(),
-                        software: software.clone(),
-                        parameters: parameters.clone(),
-                        inputs: l1_inputs.clone(),
-                        tables: vec![],
-                        prior: None,
-                        orbits: vec![],
-                        generation_time: String::new(),
-                        data_sha256: String::new(),
-                    }),
-                ))
-            })
-            .collect());
+        return Ok(day.dry_run(dry, &plans));
     }
     let mut result: Vec<Option<DayProduct>> = plans
         .iter()
@@ -400,8 +382,158 @@ pub fn day_products(
     let frames = calibrate::calibrate_many(&calibrate_input(&span), &eval_refs, &cfg.calibrate)
         .map_err(|e| PipelineError::Plan(format!("{}: calibration: {e}", ctx())))?;
     drop(evals);
-    // What every level shares: the ephemeris records of the day itself, the
-    // temperatures, the sample rate.
+    let (shared, roi) = shared_data(&span, (t0, t1), cfg, &ctx)?;
+    let mut shared = Some(shared);
+    let n_todo = todo.len();
+    for (j, (k, f)) in todo.into_iter().zip(frames).enumerate() {
+        // The last level takes the shared arrays, the others a copy.
+        let base = if j + 1 == n_todo {
+            shared.take().unwrap_or_default()
+        } else {
+            shared.clone().unwrap_or_default()
+        };
+        let level = day
+            .level_product(&plans[k], levels[k], f, base, &span, &roi)
+            .map_err(|e| match e {
+                PipelineError::Plan(m) => {
+                    PipelineError::Plan(format!("{} {}: {m}", ctx(), levels[k].0.as_str()))
+                }
+                e => e,
+            })?;
+        result[k] = Some(level);
+    }
+    Ok(result)
+}
+
+/// What every level of one day's products records: the day, its L1 inputs, the
+/// parameters and the software.
+struct DayInputs<'a> {
+    job: &'a InstrumentJob<'a>,
+    date: NaiveDate,
+    l1_inputs: Vec<InputRef>,
+    parameters: serde_json::Value,
+    software: provenance::Software,
+}
+
+impl DayInputs<'_> {
+    /// A dry run's products: each level's files handed to the plan with its reasons,
+    /// none written.
+    fn dry_run(&self, dry: &super::dryrun::DryRun, plans: &[LevelPlan]) -> Vec<Option<DayProduct>> {
+        let out = self.job.out;
+        plans
+            .iter()
+            .map(|p| {
+                if p.up_to_date.is_none() {
+                    for f in &p.todo {
+                        let path = p.id.path(out, f.ext());
+                        dry.add(out, &path, p.id.level.as_str(), p.reasons.clone());
+                    }
+                }
+                Some(DayProduct::unwritten(
+                    self.date,
+                    p,
+                    p.up_to_date.clone().unwrap_or_else(|| Record {
+                        schema: provenance::RECORD_SCHEMA.into(),
+                        software: self.software.clone(),
+                        parameters: self.parameters.clone(),
+                        inputs: self.l1_inputs.clone(),
+                        tables: vec![],
+                        prior: None,
+                        orbits: vec![],
+                        generation_time: String::new(),
+                        data_sha256: String::new(),
+                    }),
+                ))
+            })
+            .collect()
+    }
+
+    /// One level's product written from its frames `f` over the shared arrays
+    /// `base`, with its flag counts and (L2pre, where asked) its |B| envelope.
+    fn level_product(
+        &self,
+        plan: &LevelPlan,
+        (level, inputs): (Level, &ProductInputs),
+        mut f: calibrate::Frames,
+        base: DayData,
+        span: &L1Span,
+        roi: &[bool],
+    ) -> Result<DayProduct, PipelineError> {
+        let job = self.job;
+        for v in [&mut f.bcs, &mut f.dmpa, &mut f.gse, &mut f.gsm] {
+            fill_nan(v);
+        }
+        let samples = span.epoch.len();
+        let flagged = f.flags.iter().filter(|&&x| x != 0).count();
+        let flags = f.counts;
+        let uncertain_roi_pass =
+            flags.uncertain > 0 && roi_pass_uncertain(&span.epoch, &f.flags, roi);
+        let orbit_flags = quicklook::orbit_flags(
+            &span.epoch,
+            &f.flags,
+            &inputs.orbit_spans,
+            calibrate::flag::UNCERTAIN,
+        );
+        let bmag = (level == Level::L2pre && job.envelopes).then(|| {
+            let mut e = quicklook::BEnvelope::of(
+                &span.epoch,
+                f.dmpa.iter().map(|v| v[3]),
+                &span.range,
+                &f.flags,
+                calibrate::flag::FILL,
+            );
+            e.table_version = Some(inputs.table.version.to_string());
+            std::sync::Arc::new(e)
+        });
+        let data = DayData {
+            b_gse: f.gse,
+            b_gsm: f.gsm,
+            b_dmpa: f.dmpa,
+            b_bcs: f.bcs,
+            flag: f.flags,
+            ..base
+        };
+        let record = write_level(
+            plan,
+            data,
+            inputs,
+            &self.l1_inputs,
+            &self.parameters,
+            &self.software,
+            job.out,
+            job.cfg,
+        )?;
+        Ok(DayProduct {
+            date: self.date,
+            files: plan.targets.clone(),
+            skipped: false,
+            samples,
+            flagged,
+            read: span.own_samples,
+            dropped_outside: span.dropped_outside,
+            flags,
+            uncertain_roi_pass,
+            warnings: span
+                .warnings
+                .iter()
+                .filter(|w| w.rule == crate::l1::WarnRule::NeighbourMismatch)
+                .cloned()
+                .collect(),
+            record,
+            orbit_flags,
+            bmag,
+        })
+    }
+}
+
+/// What every level of a day shares: the ephemeris records of the day itself, the
+/// temperatures, the sample rate; and per sample whether it lies in the ROI.
+fn shared_data(
+    span: &L1Span,
+    (t0, t1): (Tt2000, Tt2000),
+    cfg: &Config,
+    ctx: &dyn Fn() -> String,
+) -> Result<(DayData, Vec<bool>), PipelineError> {
     let s0 = span.state_epoch.partition_point(|&t| t < t0.0);
     let s1 = span.state_epoch.partition_point(|&t| t < t1.0);
     let pos = calibrate::positions(&span.state_epoch[s0..s1], &span.pos_gse[s0..s1])
@@ -435,7 +567,7 @@ pub fn day_products(
         d.sort_unstable();
         d.get(d.len() / 2).map_or(15.0, |&x| x as f32 * 0.5e-9)
     };
-    let mut shared = Some(DayData {
+    let shared = DayData {
         hirange: span.range.clone(),
         bdeltahalf: mode
             .iter()
@@ -450,87 +582,8 @@ pub fn day_products(
         epoch_state: state_epoch,
         epoch: span.epoch.clone(),
         ..Default::default()
-    });
-    let n_todo = todo.len();
-    for (j, (k, mut f)) in todo.into_iter().zip(frames).enumerate() {
-        for v in [&mut f.bcs, &mut f.dmpa, &mut f.gse, &mut f.gsm] {
-            fill_nan(v);
-        }
-        let samples = span.epoch.len();
-        let flagged = f.flags.iter().filter(|&&x| x != 0).count();
-        let flags = f.counts;
-        let uncertain_roi_pass =
-            flags.uncertain > 0 && roi_pass_uncertain(&span.epoch, &f.flags, &roi);
-        let (level, inputs) = levels[k];
-        let orbit_flags = quicklook::orbit_flags(
-            &span.epoch,
-            &f.flags,
-            &inputs.orbit_spans,
-            calibrate::flag::UNCERTAIN,
-        );
-        let bmag = (level == Level::L2pre && job.envelopes).then(|| {
-            let mut e = quicklook::BEnvelope::of(
-                &span.epoch,
-                f.dmpa.iter().map(|v| v[3]),
-                &span.range,
-                &f.flags,
-                calibrate::flag::FILL,
-            );
-            e.table_version = Some(inputs.table.version.to_string());
-            std::sync::Arc::new(e)
-        });
-        // The last level takes the shared arrays, the others a copy.
-        let base = if j + 1 == n_todo {
-            shared.take().unwrap_or_default()
-        } else {
-            shared.clone().unwrap_or_default()
-        };
-        let data = DayData {
-            b_gse: f.gse,
-            b_gsm: f.gsm,
-            b_dmpa: f.dmpa,
-            b_bcs: f.bcs,
-            flag: f.flags,
-            ..base
-        };
-        let record = write_level(
-            &plans[k],
-            data,
-            inputs,
-            &l1_inputs,
-            &parameters,
-            &software,
-            out,
-            cfg,
-        )
-        .map_err(|e| match e {
-            PipelineError::Plan(m) => {
-                PipelineError::Plan(format!("{} {}: {m}", ctx(), level.as_str()))
-            }
-            e => e,
-        })?;
-        result[k] = Some(DayProduct {
-            date,
-            files: plans[k].targets.clone(),
-            skipped: false,
-            samples,
-            flagged,
-            read: span.own_samples,
-            dropped_outside: span.dropped_outside,
-            flags,
-            uncertain_roi_pass,
-            warnings: span
-                .warnings
-                .iter()
-                .filter(|w| w.rule == crate::l1::WarnRule::NeighbourMismatch)
-                .cloned()
-                .collect(),
-            record,
-            orbit_flags,
-            bmag,
-        });
-    }
-    Ok(result)
+    };
+    Ok((shared, roi))
 }
 
 /// Per sample, whether it lies in the ROI (r ≥ `roi_min_re`, from the last ephemeris
