@@ -14,7 +14,9 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 
+use crate::io::calstore::TableSet;
 use crate::io::lock::OutLock;
+use crate::provenance::InputRef;
 
 /// Wall time of each stage of one instrument, s.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -367,26 +369,7 @@ pub fn reprocess_with(
             Some(l)
         }
     };
-    // The parent reconciles the catalogue with the tree; every process then records
-    // each file it writes in the transaction of its rename.
-    let params = Some(cfg.recorded_parameters());
-    let catalogue_session = if dry.is_some() {
-        None
-    } else if opts.worker_of.is_some() {
-        Some(crate::catalogue::Session::join(
-            out,
-            Some(&archive.root),
-            params.as_ref(),
-            "reprocess",
-        )?)
-    } else {
-        Some(crate::catalogue::Session::start(
-            out,
-            Some(&archive.root),
-            params.as_ref(),
-            "reprocess",
-        )?)
-    };
+    let catalogue_session = catalogue_session(archive, out, opts, cfg, dry.is_some())?;
     let ranged = opts.from.is_some() || opts.to.is_some();
     let dates = ranged.then(|| {
         (
@@ -404,221 +387,22 @@ pub fn reprocess_with(
         }),
         None => crate::catalogue::Known::read_only(out),
     };
+    let run = Run {
+        out,
+        opts,
+        cfg,
+        dry: dry.as_ref(),
+        session: catalogue_session.as_ref(),
+        known: &known,
+        ranged,
+        dates,
+        progress,
+    };
     for (&(sc, inst), days) in &archive.days {
         if !(opts.select)(sc, inst) {
             continue;
         }
-        let mut r = InstrumentReport {
-            spacecraft: sc.to_string(),
-            instrument: inst.to_string(),
-            ..Default::default()
-        };
-        // A file that breaks a rule is left out and reported; its day is a gap.
-        let s = super::screen::screen(archive, sc, inst, Some(&known));
-        if let Some(c) = &catalogue_session {
-            // A cache: a run that cannot store it only screens again next time.
-            if let Err(e) = c.catalogue().put_screened(&s.new_rows) {
-                tracing::warn!("{e}: screenings not kept");
-            }
-        }
-        let (screened, mut input) = (s.archive, s.check);
-        let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
-        // What the run report's figures take from the run (models, |B| envelopes).
-        let for_figures = opts.on_instrument.is_some() && dry.is_none();
-        let job = super::InstrumentJob {
-            archive,
-            days,
-            sc,
-            inst,
-            out,
-            cfg,
-            dry_run: dry.as_ref(),
-            known: Some(&known),
-            envelopes: for_figures,
-        };
-        for f in &input.rejected {
-            report
-                .errors
-                .extend(f.errors.iter().map(|e| format!("{sc} {inst}: {e}")));
-        }
-        let tell = |stage: &str, done: u64, total: u64| {
-            progress(&Progress {
-                spacecraft: sc,
-                instrument: inst,
-                stage,
-                done,
-                total,
-            })
-        };
-        let mut kept_models = super::BlockModels(Vec::new());
-        let mut envelopes = std::collections::BTreeMap::new();
-        let res = (|| -> Result<(), PipelineError> {
-            if days.is_empty() {
-                return Err(PipelineError::Plan(
-                    "no L1 file passed validation: nothing to process".into(),
-                ));
-            }
-            tell("offsets", 0, 1);
-            let t = Instant::now();
-            // The orbits, planned once per run (from the catalogue where an earlier
-            // run planned the same files with the same settings).
-            let who = format!("{sc}_{inst}");
-            let (orbit_plan, new_plan) =
-                super::plan::plan_orbits_known(days, cfg, Some(&known), &who)?;
-            r.orbit_plan_remembered = new_plan.is_none();
-            if let (Some(c), Some((key, text))) = (&catalogue_session, &new_plan) {
-                if let Err(e) = c.catalogue().put_orbit_plan(&who, key, text) {
-                    tracing::warn!("{e}: orbit plan not kept");
-                }
-            }
-            let (filter, limit) = if ranged {
-                let data = data_span(days);
-                let (f, l) = select_orbits(&orbit_plan, data, opts.from, opts.to)?;
-                (Some(f), Some(l))
-            } else {
-                (None, None)
-            };
-            let oopts = super::offsets_instrument::OffsetsOptions {
-                orbit_filter: filter.as_deref(),
-                partial: Some(limit),
-                progress: &|d, n| tell("offsets", d, n),
-                dry_run: dry.as_ref(),
-                plan: Some(&orbit_plan),
-            };
-            let off =
-                super::offsets_instrument::run_offsets_with(archive, sc, inst, out, cfg, &oopts)?;
-            r.times.offsets_s = t.elapsed().as_secs_f64();
-            r.orbits = off.summary.orbits;
-            r.intervals = off.summary.intervals;
-            r.good_fraction = off.summary.good as f64 / off.summary.intervals.max(1) as f64;
-            r.offsets_skipped = off.summary.skipped;
-            r.offsets_written = off.summary.orbits - off.summary.skipped;
-            r.notes = off.summary.notes.clone();
-            r.preliminary_tables = paths_of(&off.preliminary);
-            r.tables_written += off.preliminary_written;
-            let orbits = &off.plan.orbits;
-            tell("tables", 0, 1);
-            let t = Instant::now();
-            let parents = super::offsets_instrument::table_parents_planned(
-                out,
-                sc,
-                inst,
-                &off.prior_ref,
-                off.orbits.iter().map(|o| o.orbit),
-                dry.as_ref(),
-            )?;
-            let plan = if off.plan.orbits.is_empty() {
-                orbit_plan.clone()
-            } else {
-                off.plan.clone()
-            };
-            // A stored block with this run's inputs, parameters, software and span
-            // (and neighbours that are) is what the fit would give again: it is taken.
-            // A table that cannot be made leaves L2pre alone to the products pass,
-            // and the error reported.
-            let topts = TablesOptions {
-                limit,
-                progress: &|d, n| tell("tables", d, n),
-                extra: Some(&off.partial),
-                reuse: true,
-                keep_models: for_figures,
-            };
-            let fitted = run_tables_with(&job, &plan, &off.orbits, &off.prior, &parents, &topts);
-            r.times.tables_s = t.elapsed().as_secs_f64();
-            let final_table = match fitted {
-                Ok(mut tab) => {
-                    kept_models =
-                        std::mem::replace(&mut tab.models, super::BlockModels(Vec::new()));
-                    if let Some(c) = &catalogue_session {
-                        if let Err(e) = c.catalogue().put_block_fits(out, &tab.memos) {
-                            tracing::warn!("{e}: fits not remembered");
-                        }
-                    }
-                    r.tables_written += tab.written;
-                    r.blocks_fitted = tab.tables.tables.len() - tab.reused;
-                    r.blocks_reused = tab.reused;
-                    r.tables_reused = r.blocks_fitted == 0;
-                    r.eclipses = tab.eclipses;
-                    r.final_tables = paths_of(&tab.tables);
-                    let (jumps, per_orbit) = super::tables::summary_of_set(&tab.tables);
-                    r.jumps = jumps;
-                    let table = tab.tables;
-                    let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
-                    r.rows_per_orbit_mean =
-                        rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
-                    r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
-                    Some(table)
-                }
-                Err(e) => {
-                    report.errors.push(format!(
-                        "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
-                    ));
-                    None
-                }
-            };
-            // One products pass: L2pre with the preliminary table and, for the survey
-            // instrument, L2 with the final one.
-            tell("products", 0, 1);
-            let t = Instant::now();
-            let pre_parents = vec![off.prior_ref.clone()];
-            let mut jobs = vec![LevelJob {
-                level: Level::L2pre,
-                table: &off.preliminary,
-                table_parents: &pre_parents,
-            }];
-            if inst == cfg.products.survey_instrument {
-                if let Some(table) = &final_table {
-                    jobs.push(LevelJob {
-                        level: Level::L2,
-                        table,
-                        table_parents: &parents,
-                    });
-                }
-            }
-            let per_level = run_levels(&job, &jobs, orbits, dates, &|d, n| tell("products", d, n))?;
-            r.times.products_s = t.elapsed().as_secs_f64();
-            for (lj, v) in jobs.iter().zip(&per_level) {
-                count(&mut r, v);
-                if lj.level == Level::L2pre {
-                    r.days = v.len();
-                    r.vectors = v.iter().map(|p| p.samples).sum();
-                    input.add_span_warnings(v);
-                }
-                r.accounting.push(super::screen::SampleAccounting::of(
-                    lj.level.as_str(),
-                    &input,
-                    v,
-                ));
-                r.uncertain_days.extend(UncertainDay::of(
-                    lj.level.as_str(),
-                    v,
-                    cfg.calibrate.sigma_flag_nt,
-                ));
-                r.orbit_flags
-                    .extend(DayOrbitFlags::of(lj.level.as_str(), v));
-                for p in v {
-                    if let Some(b) = &p.bmag {
-                        envelopes.insert(p.date, b.clone());
-                    }
-                }
-            }
-            Ok(())
-        })();
-        let ok = res.is_ok();
-        if let Err(e) = res {
-            report.errors.push(format!("{sc} {inst}: {e}"));
-        }
-        r.inputs = input;
-        if let (true, Some(f), None) = (ok, opts.on_instrument, &dry) {
-            f(&InstrumentDone {
-                archive,
-                spacecraft: sc,
-                instrument: inst,
-                models: &kept_models,
-                envelopes: &envelopes,
-                report: &r,
-            });
-        }
+        let r = run.instrument(archive, (sc, inst), days, &mut report.errors);
         report.instruments.push(r);
     }
     report.nothing_to_do = report.errors.is_empty()
@@ -631,7 +415,357 @@ pub fn reprocess_with(
     Ok(report)
 }
 
-fn paths_of(set: &crate::io::calstore::TableSet) -> Vec<String> {
+/// The run's catalogue session (None in a dry run): the parent reconciles the
+/// catalogue with the tree; every process then records each file it writes in the
+/// transaction of its rename.
+fn catalogue_session(
+    archive: &Archive,
+    out: &Path,
+    opts: &Options,
+    cfg: &Config,
+    dry: bool,
+) -> Result<Option<crate::catalogue::Session>, PipelineError> {
+    let params = Some(cfg.recorded_parameters());
+    Ok(if dry {
+        None
+    } else if opts.worker_of.is_some() {
+        Some(crate::catalogue::Session::join(
+            out,
+            Some(&archive.root),
+            params.as_ref(),
+            "reprocess",
+        )?)
+    } else {
+        Some(crate::catalogue::Session::start(
+            out,
+            Some(&archive.root),
+            params.as_ref(),
+            "reprocess",
+        )?)
+    })
+}
+
+/// What every instrument of a run shares.
+struct Run<'a> {
+    out: &'a Path,
+    opts: &'a Options<'a>,
+    cfg: &'a Config,
+    dry: Option<&'a super::dryrun::DryRun>,
+    session: Option<&'a crate::catalogue::Session>,
+    known: &'a crate::catalogue::Known,
+    /// `--from`/`--to` given, and the days they select.
+    ranged: bool,
+    dates: Option<(NaiveDate, NaiveDate)>,
+    progress: &'a (dyn Fn(&Progress) + Sync),
+}
+
+/// One instrument's run as it goes: its job, its report, the accounting of its
+/// inputs and what the run report's figures take from it.
+struct InstrumentRun<'a> {
+    job: super::InstrumentJob<'a>,
+    r: InstrumentReport,
+    input: super::screen::InputCheck,
+    models: super::BlockModels,
+    envelopes: std::collections::BTreeMap<NaiveDate, Envelope>,
+}
+
+/// The offsets stage's results the later stages take.
+struct OffsetsDone {
+    off: super::offsets_instrument::OffsetsRun,
+    orbit_plan: OrbitPlan,
+    /// The samples modelled (a `--from/--to` run).
+    limit: Option<(i64, i64)>,
+}
+
+/// The progress of `stage` of one instrument, (done, total).
+fn teller<'a>(
+    progress: &'a (dyn Fn(&Progress) + Sync),
+    sc: Spacecraft,
+    inst: Instrument,
+) -> impl Fn(&str, u64, u64) + Sync + 'a {
+    move |stage: &str, done: u64, total: u64| {
+        progress(&Progress {
+            spacecraft: sc,
+            instrument: inst,
+            stage,
+            done,
+            total,
+        })
+    }
+}
+
+impl Run<'_> {
+    /// One instrument screened, then its stages; their errors end in `errors`.
+    fn instrument(
+        &self,
+        archive: &Archive,
+        (sc, inst): (Spacecraft, Instrument),
+        days: &std::collections::BTreeMap<NaiveDate, crate::l1::DayFile>,
+        errors: &mut Vec<String>,
+    ) -> InstrumentReport {
+        let r = InstrumentReport {
+            spacecraft: sc.to_string(),
+            instrument: inst.to_string(),
+            ..Default::default()
+        };
+        // A file that breaks a rule is left out and reported; its day is a gap.
+        let s = super::screen::screen(archive, sc, inst, Some(self.known));
+        if let Some(c) = self.session {
+            // A cache: a run that cannot store it only screens again next time.
+            if let Err(e) = c.catalogue().put_screened(&s.new_rows) {
+                tracing::warn!("{e}: screenings not kept");
+            }
+        }
+        let (screened, input) = (s.archive, s.check);
+        let (archive, days) = (&screened, screened.days.get(&(sc, inst)).unwrap_or(days));
+        // What the run report's figures take from the run (models, |B| envelopes).
+        let for_figures = self.opts.on_instrument.is_some() && self.dry.is_none();
+        let job = super::InstrumentJob {
+            archive,
+            days,
+            sc,
+            inst,
+            out: self.out,
+            cfg: self.cfg,
+            dry_run: self.dry,
+            known: Some(self.known),
+            envelopes: for_figures,
+        };
+        for f in &input.rejected {
+            errors.extend(f.errors.iter().map(|e| format!("{sc} {inst}: {e}")));
+        }
+        let mut ir = InstrumentRun {
+            job,
+            r,
+            input,
+            models: super::BlockModels(Vec::new()),
+            envelopes: std::collections::BTreeMap::new(),
+        };
+        let res = self.stages(&mut ir, errors);
+        let ok = res.is_ok();
+        if let Err(e) = res {
+            errors.push(format!("{sc} {inst}: {e}"));
+        }
+        ir.r.inputs = ir.input;
+        if let (true, Some(f), None) = (ok, self.opts.on_instrument, self.dry) {
+            f(&InstrumentDone {
+                archive,
+                spacecraft: sc,
+                instrument: inst,
+                models: &ir.models,
+                envelopes: &ir.envelopes,
+                report: &ir.r,
+            });
+        }
+        ir.r
+    }
+
+    /// The stages in turn: offsets and the preliminary table, the final table, the
+    /// products.
+    fn stages(
+        &self,
+        ir: &mut InstrumentRun,
+        errors: &mut Vec<String>,
+    ) -> Result<(), PipelineError> {
+        if ir.job.days.is_empty() {
+            return Err(PipelineError::Plan(
+                "no L1 file passed validation: nothing to process".into(),
+            ));
+        }
+        let done = self.offsets_stage(ir)?;
+        let (final_table, parents) = self.tables_stage(ir, &done, errors)?;
+        self.products_stage(ir, &done, final_table.as_ref(), &parents)
+    }
+
+    /// The orbits (planned once per run, from the catalogue where an earlier run
+    /// planned the same files with the same settings), their dynamic offsets and the
+    /// preliminary table.
+    fn offsets_stage(&self, ir: &mut InstrumentRun) -> Result<OffsetsDone, PipelineError> {
+        let (job, r, cfg) = (&ir.job, &mut ir.r, self.cfg);
+        let (sc, inst, days) = (job.sc, job.inst, job.days);
+        let tell = teller(self.progress, sc, inst);
+        tell("offsets", 0, 1);
+        let t = Instant::now();
+        let who = format!("{sc}_{inst}");
+        let (orbit_plan, new_plan) =
+            super::plan::plan_orbits_known(days, cfg, Some(self.known), &who)?;
+        r.orbit_plan_remembered = new_plan.is_none();
+        if let (Some(c), Some((key, text))) = (self.session, &new_plan) {
+            if let Err(e) = c.catalogue().put_orbit_plan(&who, key, text) {
+                tracing::warn!("{e}: orbit plan not kept");
+            }
+        }
+        let (filter, limit) = if self.ranged {
+            let data = data_span(days);
+            let (f, l) = select_orbits(&orbit_plan, data, self.opts.from, self.opts.to)?;
+            (Some(f), Some(l))
+        } else {
+            (None, None)
+        };
+        let oopts = super::offsets_instrument::OffsetsOptions {
+            orbit_filter: filter.as_deref(),
+            partial: Some(limit),
+            progress: &|d, n| tell("offsets", d, n),
+            dry_run: self.dry,
+            plan: Some(&orbit_plan),
+        };
+        let off = super::offsets_instrument::run_offsets_with(
+            job.archive,
+            sc,
+            inst,
+            self.out,
+            cfg,
+            &oopts,
+        )?;
+        r.times.offsets_s = t.elapsed().as_secs_f64();
+        r.orbits = off.summary.orbits;
+        r.intervals = off.summary.intervals;
+        r.good_fraction = off.summary.good as f64 / off.summary.intervals.max(1) as f64;
+        r.offsets_skipped = off.summary.skipped;
+        r.offsets_written = off.summary.orbits - off.summary.skipped;
+        r.notes = off.summary.notes.clone();
+        r.preliminary_tables = paths_of(&off.preliminary);
+        r.tables_written += off.preliminary_written;
+        Ok(OffsetsDone {
+            off,
+            orbit_plan,
+            limit,
+        })
+    }
+
+    /// The final table: a stored block with this run's inputs, parameters, software
+    /// and span (and neighbours that are) is what the fit would give again, so it is
+    /// taken. A table that cannot be made leaves L2pre alone to the products pass,
+    /// and the error reported (None). With the table's parents.
+    fn tables_stage(
+        &self,
+        ir: &mut InstrumentRun,
+        done: &OffsetsDone,
+        errors: &mut Vec<String>,
+    ) -> Result<(Option<TableSet>, Vec<InputRef>), PipelineError> {
+        let (job, r, off) = (&ir.job, &mut ir.r, &done.off);
+        let (sc, inst) = (job.sc, job.inst);
+        let tell = teller(self.progress, sc, inst);
+        tell("tables", 0, 1);
+        let t = Instant::now();
+        let parents = super::offsets_instrument::table_parents_planned(
+            self.out,
+            sc,
+            inst,
+            &off.prior_ref,
+            off.orbits.iter().map(|o| o.orbit),
+            self.dry,
+        )?;
+        let plan = if off.plan.orbits.is_empty() {
+            done.orbit_plan.clone()
+        } else {
+            off.plan.clone()
+        };
+        let topts = TablesOptions {
+            limit: done.limit,
+            progress: &|d, n| tell("tables", d, n),
+            extra: Some(&off.partial),
+            reuse: true,
+            keep_models: job.envelopes,
+        };
+        let fitted = run_tables_with(job, &plan, &off.orbits, &off.prior, &parents, &topts);
+        r.times.tables_s = t.elapsed().as_secs_f64();
+        let table = match fitted {
+            Ok(mut tab) => {
+                ir.models = std::mem::replace(&mut tab.models, super::BlockModels(Vec::new()));
+                if let Some(c) = self.session {
+                    if let Err(e) = c.catalogue().put_block_fits(self.out, &tab.memos) {
+                        tracing::warn!("{e}: fits not remembered");
+                    }
+                }
+                r.tables_written += tab.written;
+                r.blocks_fitted = tab.tables.tables.len() - tab.reused;
+                r.blocks_reused = tab.reused;
+                r.tables_reused = r.blocks_fitted == 0;
+                r.eclipses = tab.eclipses;
+                r.final_tables = paths_of(&tab.tables);
+                let (jumps, per_orbit) = super::tables::summary_of_set(&tab.tables);
+                r.jumps = jumps;
+                let table = tab.tables;
+                let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();
+                r.rows_per_orbit_mean =
+                    rows.iter().sum::<usize>() as f64 / rows.len().max(1) as f64;
+                r.rows_per_orbit_max = rows.iter().copied().max().unwrap_or(0);
+                Some(table)
+            }
+            Err(e) => {
+                errors.push(format!(
+                    "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
+                ));
+                None
+            }
+        };
+        Ok((table, parents))
+    }
+
+    /// One products pass: L2pre with the preliminary table and, for the survey
+    /// instrument, L2 with the final one; their counts, accounting and flags.
+    fn products_stage(
+        &self,
+        ir: &mut InstrumentRun,
+        done: &OffsetsDone,
+        final_table: Option<&TableSet>,
+        parents: &[InputRef],
+    ) -> Result<(), PipelineError> {
+        let (job, r, input, cfg, off) = (&ir.job, &mut ir.r, &mut ir.input, self.cfg, &done.off);
+        let tell = teller(self.progress, job.sc, job.inst);
+        tell("products", 0, 1);
+        let t = Instant::now();
+        let pre_parents = vec![off.prior_ref.clone()];
+        let mut jobs = vec![LevelJob {
+            level: Level::L2pre,
+            table: &off.preliminary,
+            table_parents: &pre_parents,
+        }];
+        if job.inst == cfg.products.survey_instrument {
+            if let Some(table) = final_table {
+                jobs.push(LevelJob {
+                    level: Level::L2,
+                    table,
+                    table_parents: parents,
+                });
+            }
+        }
+        let orbits = &off.plan.orbits;
+        let per_level = run_levels(job, &jobs, orbits, self.dates, &|d, n| {
+            tell("products", d, n)
+        })?;
+        r.times.products_s = t.elapsed().as_secs_f64();
+        for (lj, v) in jobs.iter().zip(&per_level) {
+            count(r, v);
+            if lj.level == Level::L2pre {
+                r.days = v.len();
+                r.vectors = v.iter().map(|p| p.samples).sum();
+                input.add_span_warnings(v);
+            }
+            r.accounting.push(super::screen::SampleAccounting::of(
+                lj.level.as_str(),
+                input,
+                v,
+            ));
+            r.uncertain_days.extend(UncertainDay::of(
+                lj.level.as_str(),
+                v,
+                cfg.calibrate.sigma_flag_nt,
+            ));
+            r.orbit_flags
+                .extend(DayOrbitFlags::of(lj.level.as_str(), v));
+            for p in v {
+                if let Some(b) = &p.bmag {
+                    ir.envelopes.insert(p.date, b.clone());
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn paths_of(set: &TableSet) -> Vec<String> {
     set.tables
         .iter()
         .map(|t| t.path.display().to_string())
