@@ -1,8 +1,9 @@
-//! The output tree's lock against a forked child's copy of its descriptor
-//! (`io::lock`). Alone in its binary: the child holds a copy of every descriptor of
-//! the process for 300 ms, which would also hold the HDF5 files of other tests.
+//! Its own binary: its child holds every descriptor of the process (HDF5's too) for 300 ms.
+//!
+//! The output tree's lock against a forked child's copy of its descriptor (`io::lock`).
 
-mod common;
+#[path = "it/support/mod.rs"]
+mod support;
 
 use fgmcal::io::lock::OutLock;
 
@@ -11,7 +12,7 @@ use fgmcal::io::lock::OutLock;
 #[test]
 fn lock_outlives_a_forked_copy_only_until_exec() {
     use std::os::unix::process::CommandExt;
-    let out = common::tmpdir("reprocess-lock-fork");
+    let out = support::tmpdir("reprocess-lock-fork");
     let held = OutLock::take(&out).unwrap();
     // The child says on this pipe that it has forked, then sleeps before its exec.
     let mut fds = [0i32; 2];

@@ -1,9 +1,12 @@
+//! Its own binary: it sets SOURCE_DATE_EPOCH, which every in-process run reads.
+//!
 //! `reprocess` writes L2pre and L2 of a day in one pass over its L1 (one read, one
 //! despin, the frames shared, two tables). Its products must equal, byte for byte,
 //! those of the stages run one after the other, each product level in a pass of
 //! its own, with the same tables.
 
-mod common;
+#[path = "it/support/mod.rs"]
+mod support;
 
 use fgmcal::io::dataset::Format;
 use fgmcal::l1::Archive;
@@ -20,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 /// Every product and table under `root`, by relative path.
 fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    common::contents_under(root, |rel| {
+    support::contents_under(root, |rel| {
         let n = rel.to_string_lossy();
         n.contains("_l2") || n.contains("/cal/")
     })
@@ -30,17 +33,17 @@ fn outputs(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 fn one_pass_products_equal_two_pass_products() {
     // The only test in this binary, so setting the variable races with nothing.
     std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
-    let root = common::truth::testdata();
+    let root = support::truth::testdata();
     let archive = Archive::scan(&root.join("l1")).unwrap();
     let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
     let mut cfg = Config::default();
     cfg.products.formats = vec![Format::Nc, Format::Cdf];
 
-    let a = common::tmpdir("one-pass");
+    let a = support::tmpdir("one-pass");
     let report = reprocess_with(&archive, &a, &Options::new(&|_, _| true), &cfg, &|_| {}).unwrap();
     assert!(report.errors.is_empty(), "{:?}", report.errors);
 
-    let b = common::tmpdir("two-pass");
+    let b = support::tmpdir("two-pass");
     let off = run_offsets(&archive, sc, inst, &b, &cfg, None, &|_, _| {}).unwrap();
     let pre_parents = vec![off.prior_ref.clone()];
     let orbits = off.plan.orbits.clone();

@@ -1,0 +1,5 @@
+//! Dynamic spin-plane offsets: the estimator, the intervals, against truth.
+
+mod estimator;
+mod intervals;
+mod truth;

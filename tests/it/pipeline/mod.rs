@@ -1,0 +1,4 @@
+//! Reprocess runs: incremental reprocessing and the cluster task graph.
+
+mod incremental;
+mod plan_tasks;

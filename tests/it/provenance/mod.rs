@@ -1,0 +1,4 @@
+//! The provenance record and `fgmcal audit`.
+
+mod audit;
+mod record;

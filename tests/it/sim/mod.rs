@@ -1,0 +1,6 @@
+//! The simulator: its archive, determinism, a week, the committed test archive.
+
+mod archive;
+mod determinism;
+mod testdata_determinism;
+mod week;

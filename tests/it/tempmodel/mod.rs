@@ -1,0 +1,7 @@
+//! The temperature model: awkward inputs, synthetic truth, the committed and hard archives.
+
+mod chain_truth;
+mod edges_hard;
+mod inputs;
+mod sigma_thin;
+mod synthetic;
