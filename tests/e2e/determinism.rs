@@ -42,8 +42,9 @@ fn run(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn same_inputs_same_bytes_and_records() {
     let out = support::tmpdir("determinism");
-    // The only test of this binary that reads the variable in-process (the other
-    // passes it to its child processes explicitly).
+    // The only setter of the variable in this binary; the in-process runs of the other
+    // tests wait (the child processes of the others are given it explicitly).
+    let _env = crate::env_write();
     std::env::set_var("SOURCE_DATE_EPOCH", "1780000000");
     let a = run(&out);
     let b = run(&out);

@@ -24,6 +24,7 @@ fn mtimes(d: &Path, m: &mut BTreeMap<PathBuf, std::time::SystemTime>) {
 
 #[test]
 fn second_run_writes_nothing() {
+    let _env = crate::env_read();
     let archive = Archive::scan(&support::truth::testdata().join("l1")).unwrap();
     let out = support::tmpdir("reprocess-twice");
     let cfg = Config::default();
@@ -163,6 +164,7 @@ fn second_run_writes_nothing() {
 
 #[test]
 fn from_to_limits_days_and_orbits() {
+    let _env = crate::env_read();
     let archive = Archive::scan(&support::truth::testdata().join("l1")).unwrap();
     let out = support::tmpdir("reprocess-range");
     let d = |s: &str| chrono::NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap();
@@ -265,6 +267,7 @@ fn l2_cdfs(out: &Path) -> Vec<PathBuf> {
 /// checksum is verified and the day rewritten.
 #[test]
 fn changed_products_are_read_again() {
+    let _env = crate::env_read();
     let l1 = support::truth::testdata().join("l1");
     let archive = Archive::scan(&l1).unwrap();
     let out = support::tmpdir("reprocess-changed-products");

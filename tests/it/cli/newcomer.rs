@@ -5,10 +5,10 @@
 use crate::support;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn fgmcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fgmcal"))
+    support::spawn::command(env!("CARGO_BIN_EXE_fgmcal"))
         .args(args)
         .output()
         .unwrap()

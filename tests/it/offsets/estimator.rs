@@ -1,6 +1,6 @@
 //! Estimator accuracy, bias, σ calibration and rejection on synthetic data.
 //!
-//! Run with `cargo test --test offsets_estimator -- --nocapture` to see the figures
+//! Run with `cargo test --test it offsets::estimator -- --nocapture` to see the figures
 //! quoted in docs/offsets.md. All seeds are fixed.
 use fgmcal::offsets::synth::{generate, SynthConfig, SynthData};
 use fgmcal::offsets::{
@@ -558,7 +558,8 @@ fn invert(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
 }
 
 /// Longer σ-calibration study by background spectral shape (release mode,
-/// `cargo test --release --test offsets_estimator -- --ignored --nocapture`).
+/// `cargo test --release --test it -- --ignored calibration_by_spectral_shape --nocapture`;
+/// `CAL_N` intervals per shape, 1000 by default).
 #[test]
 #[ignore]
 fn calibration_by_spectral_shape() {
@@ -601,6 +602,29 @@ fn calibration_by_spectral_shape() {
             100.0 * st.frac_within_all(2.0),
             st.z[0].len()
         );
+        // A calibrated σ makes z standard normal: rms(z) = 1 and 68.3 % / 95.4 % within
+        // 1σ / 2σ, to within 4 standard errors of m intervals (x and y counted apart,
+        // as if independent). Measured at m = 1000 (docs/offsets.md §6): rms 0.971–1.019,
+        // 67.7–71.0 % and 95.0–95.9 %; 4 standard errors are 0.09, 4.2 % and 1.9 %.
+        let m = st.z[0].len() as f64;
+        assert!(m >= 0.9 * n as f64, "{label}: {m} of {n} accepted");
+        let se = |p: f64| (p * (1.0 - p) / (2.0 * m)).sqrt();
+        for k in 0..2 {
+            let r = rms(&st.z[k]);
+            assert!(
+                (r - 1.0).abs() < 4.0 / (2.0 * m).sqrt(),
+                "{label}: rms(z) {r}"
+            );
+        }
+        for (within, p) in [
+            (st.frac_within_all(1.0), 0.683),
+            (st.frac_within_all(2.0), 0.954),
+        ] {
+            assert!(
+                (within - p).abs() < 4.0 * se(p),
+                "{label}: {within} within, {p} expected"
+            );
+        }
     }
 }
 

@@ -192,7 +192,7 @@ fn tasks_one_at_a_time_equal_reprocess() {
     // A task whose planned L1 file changed fails and names it. The plan is moved
     // beside a copy of the archive so that the committed one stays untouched.
     let l1c = root.join("l1");
-    assert!(std::process::Command::new("cp")
+    assert!(support::spawn::command("cp")
         .args(["-a", l1, l1c.to_str().unwrap()])
         .status()
         .unwrap()
@@ -233,7 +233,7 @@ fn tasks_one_at_a_time_equal_reprocess() {
     // A new version of one L1 day, in both trees: the cluster fits again the blocks
     // `reprocess` fits again, takes the others as stored, and both write the same.
     let l1b = root.join("l1b");
-    assert!(std::process::Command::new("cp")
+    assert!(support::spawn::command("cp")
         .args(["-a", l1, l1b.to_str().unwrap()])
         .status()
         .unwrap()

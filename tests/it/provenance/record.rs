@@ -171,7 +171,10 @@ fn mangled_text_never_panics() {
         let text = String::from_utf8_lossy(&b);
         ok += usize::from(parse_record(&text).is_ok());
     }
-    assert!(ok < 20_000);
+    // Measured 1 427 of 20 000 (7.1 %): a mangle that hits a digit, a space or a
+    // letter inside a string can leave a valid record. At most 10 %: a parser that
+    // let a missing field, a wrong type or a broken rule through would accept more.
+    assert!(ok <= 2_000, "{ok} of 20 000 mangled records parse");
     // Deep nesting is refused, not a stack overflow.
     let deep = "[".repeat(100_000);
     assert!(parse_record(&deep).is_err());

@@ -248,7 +248,10 @@ fn offsets_jumps_boundaries_and_table() {
         "table − model between samples {dev_mid} nT"
     );
     assert!(rms_truth <= RMS_TRUTH, "table − truth RMS {rms_truth} nT");
-    assert!(mean < 10.0);
+    // Rows are about √(16ε/|o''|) apart, plus two per break: measured 95 rows, 6.79
+    // per orbit (max 12, in the eclipse orbits). Below 10, about 1.5 times that: a
+    // compressor that placed rows by a fixed step or kept redundant ones would fail.
+    assert!(mean < 10.0, "{mean} rows per orbit");
     assert_eq!(c.skipped, 0);
 }
 
