@@ -62,8 +62,7 @@ test-rust: deps venv
 # run report in headless Chromium after a reprocess of the test archive with one orbit
 # spoiled (tests/e2e, under a minute). CI runs them after `make test`.
 test-e2e: deps venv release deps-browser
-	FGMCAL_PYTHON=$(PY) $(CARGO) test --test reliability_corpus --test reprocess_kill \
-	  --test reprocess_idempotent --test determinism
+	FGMCAL_PYTHON=$(PY) $(CARGO) test --test e2e
 	FGMCAL_BIN=$(abspath $(BIN)) $(PY) -m pytest -q tests/e2e
 
 # The binary and examples built as `cargo test` builds them (dev-dependency features

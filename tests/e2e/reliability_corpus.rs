@@ -1137,7 +1137,7 @@ fn sample_accounting() {
 }
 
 /// Regenerates the committed fuzz seeds in `fuzz/seeds/` (not part of the suite):
-/// `cargo test --test reliability_corpus -- --ignored write_fuzz_seeds`.
+/// `cargo test --test e2e -- --ignored write_fuzz_seeds`.
 #[test]
 #[ignore]
 fn write_fuzz_seeds() {

@@ -8,7 +8,7 @@ adaptive-Huffman compression (which no installed tool writes) come from the
 small writer below (cdf_hand.py), made to the CDF internal format. Each
 variable's reference values are those of cdflib where cdflib reads the
 file, else pycdfpp, else (Huffman only) the values the writer was given;
-the manifest says which. tests/cdf_features.rs reads every file with
+the manifest says which. tests/it/cdf/features.rs reads every file with
 fgmcal and compares variable by variable, record by record, byte for byte.
 """
 

@@ -1,6 +1,6 @@
 """The 12-parameter sensor model and the despin, written from the L1 contract (§3, §4)
 with NumPy alone, as an independent reference for fgmcal's calibration
-(tests/calibrate_truth.rs).
+(tests/it/calibrate/truth.rs).
 
 Usage: sensor_model.py IN.json OUT.json
 

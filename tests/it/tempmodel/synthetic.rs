@@ -202,7 +202,7 @@ fn offsets_jumps_boundaries_and_table() {
     };
     let (dev_samples, dev_mid) = (worst(&st), worst(&mid));
     // compress saw the node form, which differs from the model where the eclipse
-    // response's lag is curved between nodes (tests/tables_grid.rs bounds it).
+    // response's lag is curved between nodes (tests/it/table/grid.rs bounds it).
     let exact = m.eval_exact(&st);
     let node_form = (0..st.len())
         .map(|i| (o1[i] - exact[0][i]).abs().max((o2[i] - exact[1][i]).abs()))
