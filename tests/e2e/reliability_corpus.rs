@@ -1137,7 +1137,8 @@ fn sample_accounting() {
 }
 
 /// Regenerates the committed fuzz seeds in `fuzz/seeds/` (not part of the suite):
-/// `cargo test --test e2e -- --ignored write_fuzz_seeds`.
+/// `cargo test --test e2e -- --ignored write_fuzz_seeds`. Each seed must get past
+/// its target's parser (a seed refused at once explores nothing).
 #[test]
 #[ignore]
 fn write_fuzz_seeds() {
@@ -1199,11 +1200,16 @@ fn write_fuzz_seeds() {
             .unwrap();
         w.append_strings(l, &["Bx GSE", "By GSE", "Bz GSE", "Bt"])
             .unwrap();
-        put("cdf_read", name, &w.finish().unwrap().into_inner());
+        let bytes = w.finish().unwrap().into_inner();
+        let read = fgmcal::io::cdf::CdfFile::from_bytes(bytes.clone()).unwrap();
+        assert_eq!(read.variables().len(), 4, "{name}");
+        put("cdf_read", name, &bytes);
     }
     // Tables, the prior and a provenance record from the clean run.
     let fx = fixture();
     let prior = std::fs::read(testdata().join(PRIOR_REL)).unwrap();
+    let text = String::from_utf8(prior.clone()).unwrap();
+    fgmcal::l1::parse_prior(Path::new(PRIOR_REL), &text).unwrap();
     put("prior_csv", "prior.csv", &prior);
     put("table_csv", "prior.csv", &prior);
     let mut v = Vec::new();
@@ -1221,11 +1227,9 @@ fn write_fuzz_seeds() {
         put("table_csv", &format!("nohash-{name}"), bare.as_bytes());
     }
     let rec = &fx.baseline[&("l2".to_string(), BAD.to_string())].record;
-    put(
-        "provenance_json",
-        "record.json",
-        serde_json::to_string(rec).unwrap().as_bytes(),
-    );
+    let json = serde_json::to_string(rec).unwrap();
+    fgmcal::provenance::parse_record(&json).unwrap();
+    put("provenance_json", "record.json", json.as_bytes());
     // L1 days from bytes: a few sorted series of small counts.
     let mut x = 0x9e37_79b9_7f4a_7c15u64;
     let bytes: Vec<u8> = (0..4096)
