@@ -1,7 +1,7 @@
 //! The accuracy figures of issue 18 against a simulated truth: the final table's
 //! offset error at each low-range sample, binned by the truth's events: the sunlit
 //! ROI, inside the eclipses, the 30 min after each exit and the 30 min around each
-//! entry (docs/temperature-model.md §10). `tests/edges_hard.rs` and
+//! entry (docs/temperature-model.md §10). `tests/it/tempmodel/edges_hard.rs` and
 //! `examples/accuracy_week.rs` score with this one definition.
 
 use super::TruthEvents;
