@@ -4,7 +4,7 @@
 #![no_main]
 
 use chrono::NaiveDate;
-use fgmcal::l1::{validate_day, L1Day};
+use fgmcal::l1::{validate_day, L1Columns, L1Day};
 use fgmcal::types::{Instrument, Spacecraft, Version};
 use libfuzzer_sys::fuzz_target;
 use std::path::Path;
@@ -73,16 +73,18 @@ fuzz_target!(|data: &[u8]| {
         version: Version(1, 0, 0),
         sensor1_azimuth_deg: b.f64(),
         source: String::new(),
-        b_123: (0..m).map(|_| [b.f32(), b.f32(), b.f32()]).collect(),
-        range: (0..m).map(|_| b.u8() % 3).collect(),
-        temp_sensor: (0..mh).map(|_| b.f32()).collect(),
-        temp_electronics: (0..mh).map(|_| b.f32()).collect(),
-        pos_gse: (0..mst).map(|_| [b.f64(), b.f64(), b.f64()]).collect(),
-        spin_axis_gse: (0..mst).map(|_| [b.f64(), b.f64(), b.f64()]).collect(),
-        epoch,
-        hk_epoch,
-        sun_epoch,
-        state_epoch,
+        columns: L1Columns {
+            b_123: (0..m).map(|_| [b.f32(), b.f32(), b.f32()]).collect(),
+            range: (0..m).map(|_| b.u8() % 3).collect(),
+            temp_sensor: (0..mh).map(|_| b.f32()).collect(),
+            temp_electronics: (0..mh).map(|_| b.f32()).collect(),
+            pos_gse: (0..mst).map(|_| [b.f64(), b.f64(), b.f64()]).collect(),
+            spin_axis_gse: (0..mst).map(|_| [b.f64(), b.f64(), b.f64()]).collect(),
+            epoch,
+            hk_epoch,
+            sun_epoch,
+            state_epoch,
+        },
     };
     let _ = validate_day(Path::new("fuzz.nc"), &day);
 });

@@ -3,6 +3,7 @@
 //! units and limits come from `schemas/l1.json`.
 
 mod archive;
+mod columns;
 mod decoded;
 mod error;
 mod read;
@@ -14,6 +15,7 @@ pub use archive::{
     parse_l1_name, parse_prior_name, same_version_other_format, Archive, DayFile, Ignored,
     L1Format, L1Name, NoL1Files, LAYOUT,
 };
+pub use columns::L1Columns;
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
 pub use read::{
     check_hdf5_container, check_unambiguous, parse_prior, read_day, read_day_aux, read_epoch_range,
@@ -22,7 +24,7 @@ pub use read::{
 pub use span::{load_span, load_span_cached, AuxFilter, DayCache, L1Span};
 pub use write_cdf::write_day_cdf;
 
-use crate::io::nc::{self, Attr, Column};
+use crate::io::nc::{self, Attr};
 use crate::io::IoError;
 use crate::schema;
 use crate::types::{Instrument, Spacecraft, Version};
@@ -39,42 +41,27 @@ pub struct L1Day {
     /// α: azimuth of the orthogonalised sensor axis 1 at spin phase 0, degrees.
     pub sensor1_azimuth_deg: f64,
     pub source: String,
-    /// TT2000 ns of each sample.
-    pub epoch: Vec<i64>,
-    /// Raw field in the 1-2-3 sensor frame, nT; `B123_FILL` marks an invalid sample.
-    pub b_123: Vec<[f32; 3]>,
-    /// 0 low, 1 high field range.
-    pub range: Vec<u8>,
-    pub hk_epoch: Vec<i64>,
-    pub temp_sensor: Vec<f32>,
-    pub temp_electronics: Vec<f32>,
-    pub sun_epoch: Vec<i64>,
-    pub state_epoch: Vec<i64>,
-    pub pos_gse: Vec<[f64; 3]>,
-    pub spin_axis_gse: Vec<[f64; 3]>,
+    /// The series, as `schemas/l1.json` names them (`day.epoch` through `Deref`).
+    pub columns: L1Columns,
 }
 
 /// The fill value of `b_123`.
 pub const B123_FILL: f32 = -1e31;
 
-impl L1Day {
-    /// The column of a schema variable, flattened row-major.
-    pub fn column(&self, name: &str) -> Option<Column<'_>> {
-        Some(match name {
-            "epoch" => Column::I64(&self.epoch),
-            "b_123" => Column::F32(self.b_123.as_flattened()),
-            "range" => Column::U8(&self.range),
-            "hk_epoch" => Column::I64(&self.hk_epoch),
-            "temp_sensor" => Column::F32(&self.temp_sensor),
-            "temp_electronics" => Column::F32(&self.temp_electronics),
-            "sun_epoch" => Column::I64(&self.sun_epoch),
-            "state_epoch" => Column::I64(&self.state_epoch),
-            "pos_gse" => Column::F64(self.pos_gse.as_flattened()),
-            "spin_axis_gse" => Column::F64(self.spin_axis_gse.as_flattened()),
-            _ => return None,
-        })
+impl std::ops::Deref for L1Day {
+    type Target = L1Columns;
+    fn deref(&self) -> &L1Columns {
+        &self.columns
     }
+}
 
+impl std::ops::DerefMut for L1Day {
+    fn deref_mut(&mut self) -> &mut L1Columns {
+        &mut self.columns
+    }
+}
+
+impl L1Day {
     /// The contract file name of this day.
     pub fn file_name(&self) -> String {
         L1Name {

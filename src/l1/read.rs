@@ -3,7 +3,7 @@
 use super::archive::{parse_l1_name, parse_prior_name};
 use super::decoded::{is_field, Cols, Ctx, Header, Part, Values};
 use super::error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
-use super::{L1Day, B123_FILL};
+use super::{L1Columns, L1Day, B123_FILL};
 use crate::io::calcsv;
 use crate::io::nc::{dtype_of, type_name};
 use crate::schema::{self, DType, FileSchema, VarSpec};
@@ -178,24 +178,6 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
     if !cx.errors.is_empty() {
         return Err(L1Errors(cx.errors));
     }
-    let take_i64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::I64(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_f32 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::F32(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_f64 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::F64(v)) => v,
-        _ => Vec::new(),
-    };
-    let take_u8 = |c: &mut std::collections::BTreeMap<String, Values>, k: &str| match c.remove(k) {
-        Some(Values::U8(v)) => v,
-        _ => Vec::new(),
-    };
-    let triples32 = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let triples64 = |v: Vec<f64>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let day = L1Day {
         spacecraft: name.spacecraft,
         instrument: name.instrument,
@@ -203,16 +185,7 @@ fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
         version: name.version,
         sensor1_azimuth_deg: alpha,
         source,
-        epoch: take_i64(&mut cols, "epoch"),
-        b_123: triples32(take_f32(&mut cols, "b_123")),
-        range: take_u8(&mut cols, "range"),
-        hk_epoch: take_i64(&mut cols, "hk_epoch"),
-        temp_sensor: take_f32(&mut cols, "temp_sensor"),
-        temp_electronics: take_f32(&mut cols, "temp_electronics"),
-        sun_epoch: take_i64(&mut cols, "sun_epoch"),
-        state_epoch: take_i64(&mut cols, "state_epoch"),
-        pos_gse: triples64(take_f64(&mut cols, "pos_gse")),
-        spin_axis_gse: triples64(take_f64(&mut cols, "spin_axis_gse")),
+        columns: L1Columns::from_decoded(&mut cols),
     };
     let (warnings, n_fill) = validate(path, &day, part).map_err(L1Errors)?;
     cx.warnings.extend(warnings);

@@ -1,7 +1,7 @@
 //! A stretch of L1 data across day boundaries: an orbit needs samples from two or
 //! three daily files, and its aux series from every day that reaches into it.
 
-use super::{read_day, read_day_aux, DayFile, L1Errors, L1Read, L1Warning};
+use super::{read_day, read_day_aux, DayFile, L1Columns, L1Errors, L1Read, L1Warning};
 use crate::io::stamp::{read_stable, stamp, FileStamp};
 use crate::time::Tt2000;
 use crate::types::{Instrument, Spacecraft};
@@ -19,16 +19,8 @@ pub struct L1Span {
     pub t0: i64,
     pub t1: i64,
     pub sensor1_azimuth_deg: f64,
-    pub epoch: Vec<i64>,
-    pub b_123: Vec<[f32; 3]>,
-    pub range: Vec<u8>,
-    pub hk_epoch: Vec<i64>,
-    pub temp_sensor: Vec<f32>,
-    pub temp_electronics: Vec<f32>,
-    pub sun_epoch: Vec<i64>,
-    pub state_epoch: Vec<i64>,
-    pub pos_gse: Vec<[f64; 3]>,
-    pub spin_axis_gse: Vec<[f64; 3]>,
+    /// The series of the span (`span.epoch` through `Deref`).
+    pub columns: L1Columns,
     /// The daily files read, in time order.
     pub sources: Vec<PathBuf>,
     pub warnings: Vec<L1Warning>,
@@ -37,6 +29,19 @@ pub struct L1Span {
     pub own_samples: usize,
     /// Of those, samples outside [t0, t1) (none in a file that passed validation).
     pub dropped_outside: usize,
+}
+
+impl std::ops::Deref for L1Span {
+    type Target = L1Columns;
+    fn deref(&self) -> &L1Columns {
+        &self.columns
+    }
+}
+
+impl std::ops::DerefMut for L1Span {
+    fn deref_mut(&mut self) -> &mut L1Columns {
+        &mut self.columns
+    }
 }
 
 /// Aux samples: (time, owned by the file's own day, value).

@@ -33,7 +33,7 @@ pub use scenario::Scenario;
 pub use truth::{read_truth_day, TruthDay};
 
 use crate::io::{atomic, calcsv, IoError};
-use crate::l1::{self, L1Day, B123_FILL};
+use crate::l1::{self, L1Columns, L1Day, B123_FILL};
 use crate::sensor::{mat_vec, Mat3};
 use crate::table::{CalRow, CalTable};
 use crate::time::{TimeError, Tt2000};
@@ -1063,25 +1063,27 @@ fn inst_day(
             run.cfg.phase,
             run.cfg.seed
         ),
-        epoch: keep.iter().map(|&k| ts[k]).collect(),
-        b_123: keep
-            .iter()
-            .map(|&k| {
-                if invalid[k] {
-                    [B123_FILL; 3]
-                } else {
-                    samples[k].b
-                }
-            })
-            .collect(),
-        range: keep.iter().map(|&k| range[k]).collect(),
-        hk_epoch: ip.hk_t[hk.clone()].to_vec(),
-        temp_sensor: ip.hk_temp[hk.clone()].to_vec(),
-        temp_electronics: ip.hk_temp_e[hk.clone()].to_vec(),
-        sun_epoch: p.pulses_l1[sun].to_vec(),
-        state_epoch: p.state_t[st.clone()].to_vec(),
-        pos_gse: p.state_pos[st.clone()].to_vec(),
-        spin_axis_gse: p.state_axis[st].to_vec(),
+        columns: L1Columns {
+            epoch: keep.iter().map(|&k| ts[k]).collect(),
+            b_123: keep
+                .iter()
+                .map(|&k| {
+                    if invalid[k] {
+                        [B123_FILL; 3]
+                    } else {
+                        samples[k].b
+                    }
+                })
+                .collect(),
+            range: keep.iter().map(|&k| range[k]).collect(),
+            hk_epoch: ip.hk_t[hk.clone()].to_vec(),
+            temp_sensor: ip.hk_temp[hk.clone()].to_vec(),
+            temp_electronics: ip.hk_temp_e[hk.clone()].to_vec(),
+            sun_epoch: p.pulses_l1[sun].to_vec(),
+            state_epoch: p.state_t[st.clone()].to_vec(),
+            pos_gse: p.state_pos[st.clone()].to_vec(),
+            spin_axis_gse: p.state_axis[st].to_vec(),
+        },
     };
     let l1_path = l1day.archive_path_as(&run.l1_root, run.cfg.l1_format);
     if let Err(errs) = l1::validate_day(&l1_path, &l1day) {

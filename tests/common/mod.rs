@@ -6,7 +6,7 @@ pub mod sim;
 pub mod truth;
 
 use chrono::NaiveDate;
-use fgmcal::l1::L1Day;
+use fgmcal::l1::{L1Columns, L1Day};
 use fgmcal::time::Tt2000;
 use fgmcal::types::{Instrument, Spacecraft, Version};
 use std::path::{Path, PathBuf};
@@ -66,24 +66,26 @@ pub fn good_day() -> L1Day {
         version: Version(1, 0, 0),
         sensor1_azimuth_deg: 12.5,
         source: "fgmcal test fixture".into(),
-        range: vec![0; n],
-        epoch,
-        b_123,
-        // Quantised readings that move (a value held for hours is a stuck sensor).
-        temp_sensor: (0..hk_epoch.len())
-            .map(|i| 10.0 + 0.1 * ((i / 6) % 5) as f32)
-            .collect(),
-        temp_electronics: (0..hk_epoch.len())
-            .map(|i| 20.0 + 0.1 * ((i / 9) % 4) as f32)
-            .collect(),
-        hk_epoch,
-        sun_epoch,
-        pos_gse: state_epoch
-            .iter()
-            .map(|_| [-60000.0, 1000.0, 2000.0])
-            .collect(),
-        spin_axis_gse: state_epoch.iter().map(|_| [0.0, 0.0, 1.0]).collect(),
-        state_epoch,
+        columns: L1Columns {
+            range: vec![0; n],
+            epoch,
+            b_123,
+            // Quantised readings that move (a value held for hours is a stuck sensor).
+            temp_sensor: (0..hk_epoch.len())
+                .map(|i| 10.0 + 0.1 * ((i / 6) % 5) as f32)
+                .collect(),
+            temp_electronics: (0..hk_epoch.len())
+                .map(|i| 20.0 + 0.1 * ((i / 9) % 4) as f32)
+                .collect(),
+            hk_epoch,
+            sun_epoch,
+            pos_gse: state_epoch
+                .iter()
+                .map(|_| [-60000.0, 1000.0, 2000.0])
+                .collect(),
+            spin_axis_gse: state_epoch.iter().map(|_| [0.0, 0.0, 1.0]).collect(),
+            state_epoch,
+        },
     }
 }
 
