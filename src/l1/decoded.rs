@@ -1,4 +1,4 @@
-//! What the container readers (NetCDF-4 in `read`, CDF in `read_cdf`) hand to
+//! What the container readers (NetCDF-4 in `read_nc`, CDF in `read_cdf`) hand to
 //! the validation: the columns and header of a day, and the collector of its
 //! errors and warnings.
 

@@ -6,9 +6,12 @@ mod archive;
 mod columns;
 mod decoded;
 mod error;
+mod prior;
 mod read;
 mod read_cdf;
+mod read_nc;
 mod span;
+mod validate;
 mod write_cdf;
 
 pub use archive::{
@@ -17,11 +20,14 @@ pub use archive::{
 };
 pub use columns::L1Columns;
 pub use error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
+pub use prior::{parse_prior, read_prior};
 pub use read::{
-    check_hdf5_container, check_unambiguous, parse_prior, read_day, read_day_aux, read_epoch_range,
-    read_field, read_hk, read_prior, read_state, read_sun, validate_day, L1Read,
+    check_unambiguous, read_day, read_day_aux, read_epoch_range, read_field, read_hk, read_state,
+    read_sun, L1Read,
 };
+pub use read_nc::check_hdf5_container;
 pub use span::{load_span, load_span_cached, AuxFilter, DayCache, L1Span};
+pub use validate::validate_day;
 pub use write_cdf::write_day_cdf;
 
 use crate::io::nc::{self, Attr};
