@@ -5,7 +5,7 @@ use super::attitude;
 use super::config::SimError;
 use super::fluct::FluctState;
 use super::geo::{self, Frames, RE_KM, V3};
-use super::inst_day::{inst_day, DayOut};
+use super::inst_day::{inst_day, Carry, DayOut, InstDay};
 use super::inst_files::write_inst_files;
 use super::run::{Run, Writer};
 use super::sc_plan::ScPlan;
@@ -125,7 +125,21 @@ pub(super) fn run_sc(run: &Run, p: &ScPlan, tx: &Writer) -> Result<ScOut, SimErr
             .par_iter()
             .zip(range_state.par_iter_mut())
             .zip(jump_range.par_iter_mut())
-            .map(|((ip, rs), jr)| inst_day(run, p, ip, (d, i0, i1), &day, rs, jr, tx))
+            .map(|((ip, rs), jr)| {
+                let job = InstDay {
+                    run,
+                    p,
+                    ip,
+                    d,
+                    grid: (i0, i1),
+                    day: &day,
+                };
+                let carry = Carry {
+                    range_state: rs,
+                    jump_range: jr,
+                };
+                inst_day(&job, carry, tx)
+            })
             .collect::<Result<_, _>>()?;
         for r in res {
             out.l1_files.push(r.l1);
