@@ -1,9 +1,11 @@
 //! Spin-tone figure: amplitude spectrum of the despun (DMPA) spin-plane field about
 //! the spin frequency, L2pre against L2, and against the simulator truth where given.
 
+use super::data::DayField;
 use super::data::{self, InstData};
 use super::draw::*;
-use super::{Figure, Kind, PlotError, PlotRequest};
+use super::{Figure, Kind, Panel, PlotError, PlotRequest};
+use crate::io::truth::TruthDay;
 use crate::products::Level;
 use crate::time::Tt2000;
 use plotters::prelude::{Color, PathElement};
@@ -105,6 +107,15 @@ fn spin_period(d: &InstData, t0: i64, t1: i64) -> Option<f64> {
     Some(p[p.len() / 2])
 }
 
+/// The spectra of the span, and what the products held.
+struct Spectra {
+    acc: Option<Acc>,
+    /// Table versions of the L2pre and the L2.
+    versions: [Option<String>; 2],
+    have_l2: bool,
+    have_truth: bool,
+}
+
 pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let kind = Kind::Spintone;
     let orbits = d.orbit_numbers(req.orbits.as_deref())?;
@@ -112,9 +123,78 @@ pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let period = spin_period(d, t0, t1)
         .ok_or_else(|| PlotError::NoData("no sun pulses in the span".into()))?;
     let fs = 1.0 / period;
+    let mut notes = d.notes.clone();
+    let Spectra {
+        acc,
+        versions,
+        have_l2,
+        have_truth,
+    } = spectra(req, d, (t0, t1))?;
+    let acc = acc.ok_or_else(|| {
+        PlotError::NoData(format!(
+            "{} {}: no {BLOCK_S:.0}-s block of good low-range ROI samples in the L2pre products",
+            d.sc, d.inst
+        ))
+    })?;
+    if !have_l2 {
+        notes.push(format!(
+            "{} {}: no L2 made from this instrument",
+            d.sc, d.inst
+        ));
+    }
+    let (f_lo, f_hi) = (0.3 * fs, 2.3 * fs);
+    let path = req.out_dir.join(format!(
+        "{}_{}_spintone_orbits{}-{}.png",
+        d.sc,
+        d.inst,
+        orbits.first().copied().unwrap_or(0),
+        orbits.last().copied().unwrap_or(0)
+    ));
+    let v = |x: &Option<String>| x.as_ref().map_or("–".to_string(), |v| format!("v{v}"));
+    let line1 = format!(
+        "{} {} — spin tone of the despun field (DMPA), orbits {}–{}",
+        d.sc,
+        d.inst,
+        orbits.first().copied().unwrap_or(0),
+        orbits.last().copied().unwrap_or(0)
+    );
+    let line2 = format!(
+        "L2pre table {}, L2 table {}; {} blocks of {:.0} min in the ROI, low range, unflagged; f_s = {:.2} mHz (spin {:.2} s); Hann window",
+        v(&versions[0]),
+        v(&versions[1]),
+        acc.blocks[0],
+        BLOCK_S / 60.0,
+        fs * 1e3,
+        period
+    );
+    let panels = render(&path, kind.size(), req.png_style(), |root| {
+        let body = titled(root, &line1, &line2)?;
+        let areas = body.split_evenly((2, 1));
+        let mut panels = Vec::new();
+        for (axis, area) in areas.iter().enumerate() {
+            panels.push(axis_panel(area, axis, &acc, fs, (f_lo, f_hi))?);
+        }
+        Ok(panels)
+    })?;
+    if req.truth.is_some() && !have_truth {
+        notes.push("no truth file matches the products' samples".into());
+    }
+    let (width, height) = kind.size();
+    Ok(Figure {
+        kind: kind.as_str().into(),
+        path,
+        width,
+        height,
+        panels,
+        notes,
+    })
+}
+
+/// The averaged spectra of every day's L2pre (and L2 and truth where they match it
+/// sample for sample) in [t0, t1).
+fn spectra(req: &PlotRequest, d: &InstData, (t0, t1): (i64, i64)) -> Result<Spectra, PlotError> {
     let pre_files = data::product_files(req.products, d.sc, d.inst.as_str(), Level::L2pre);
     let l2_files = data::product_files(req.products, d.sc, "fgm", Level::L2);
-    let mut notes = d.notes.clone();
     let mut versions: [Option<String>; 2] = [None, None];
     let mut acc: Option<Acc> = None;
     let mut have_l2 = false;
@@ -162,174 +242,147 @@ pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
             });
             ok_pre && ok_l2 && t >= t0 && t < t1 && d.roi.iter().any(|s| t >= s.0 && t < s.1)
         };
-        // Blocks of BLOCK_S of consecutive good samples at one cadence.
-        let need = (BLOCK_S * 1e9) as i64;
-        let mut s = 0usize;
-        let mut k = 0usize;
-        while k < ep.len() {
-            let cad_ok = k == s
-                || k == s + 1
-                || (ep[k] - ep[k - 1] - (ep[s + 1] - ep[s])).abs() * 100 <= ep[s + 1] - ep[s];
-            if !good(k) {
-                s = k + 1;
-                k += 1;
-                continue;
-            }
-            if !cad_ok {
-                s = k - 1;
-                continue;
-            }
-            if ep[k] - ep[s] + (ep[s + 1] - ep[s]) >= need && k > s {
-                let n = k + 1 - s;
-                let dt = (ep[s + 1] - ep[s]) as f64 * 1e-9;
-                let a = acc.get_or_insert_with(|| Acc::new(n, dt));
-                if a.n == n && (a.dt - dt).abs() < 1e-6 * dt {
-                    for axis in 0..2 {
-                        let y: Vec<f64> = (s..=k).map(|i| pre.b_dmpa[i][axis] as f64).collect();
-                        a.add(0, axis, &y);
-                        if let Some(f) = &l2 {
-                            let y: Vec<f64> = (s..=k).map(|i| f.b_dmpa[i][axis] as f64).collect();
-                            a.add(1, axis, &y);
-                        }
-                        if let Some(t) = &truth {
+        add_blocks(&mut acc, &pre, l2.as_ref(), truth.as_ref(), &good);
+    }
+    Ok(Spectra {
+        acc,
+        versions,
+        have_l2,
+        have_truth,
+    })
+}
+
+/// Adds the blocks of `BLOCK_S` of consecutive good samples at one cadence of one
+/// day: L2pre, L2, and each against the truth.
+fn add_blocks(
+    acc: &mut Option<Acc>,
+    pre: &DayField,
+    l2: Option<&DayField>,
+    truth: Option<&TruthDay>,
+    good: &dyn Fn(usize) -> bool,
+) {
+    let ep = &pre.epoch;
+    // Blocks of BLOCK_S of consecutive good samples at one cadence.
+    let need = (BLOCK_S * 1e9) as i64;
+    let mut s = 0usize;
+    let mut k = 0usize;
+    while k < ep.len() {
+        let cad_ok = k == s
+            || k == s + 1
+            || (ep[k] - ep[k - 1] - (ep[s + 1] - ep[s])).abs() * 100 <= ep[s + 1] - ep[s];
+        if !good(k) {
+            s = k + 1;
+            k += 1;
+            continue;
+        }
+        if !cad_ok {
+            s = k - 1;
+            continue;
+        }
+        if ep[k] - ep[s] + (ep[s + 1] - ep[s]) >= need && k > s {
+            let n = k + 1 - s;
+            let dt = (ep[s + 1] - ep[s]) as f64 * 1e-9;
+            let a = acc.get_or_insert_with(|| Acc::new(n, dt));
+            if a.n == n && (a.dt - dt).abs() < 1e-6 * dt {
+                for axis in 0..2 {
+                    let y: Vec<f64> = (s..=k).map(|i| pre.b_dmpa[i][axis] as f64).collect();
+                    a.add(0, axis, &y);
+                    if let Some(f) = l2 {
+                        let y: Vec<f64> = (s..=k).map(|i| f.b_dmpa[i][axis] as f64).collect();
+                        a.add(1, axis, &y);
+                    }
+                    if let Some(t) = truth {
+                        let y: Vec<f64> = (s..=k)
+                            .map(|i| pre.b_dmpa[i][axis] as f64 - t.b_dmpa[i][axis] as f64)
+                            .collect();
+                        a.add(2, axis, &y);
+                        if let Some(f) = l2 {
                             let y: Vec<f64> = (s..=k)
-                                .map(|i| pre.b_dmpa[i][axis] as f64 - t.b_dmpa[i][axis] as f64)
+                                .map(|i| f.b_dmpa[i][axis] as f64 - t.b_dmpa[i][axis] as f64)
                                 .collect();
-                            a.add(2, axis, &y);
-                            if let Some(f) = &l2 {
-                                let y: Vec<f64> = (s..=k)
-                                    .map(|i| f.b_dmpa[i][axis] as f64 - t.b_dmpa[i][axis] as f64)
-                                    .collect();
-                                a.add(3, axis, &y);
-                            }
+                            a.add(3, axis, &y);
                         }
                     }
                 }
-                s = k + 1;
             }
-            k += 1;
+            s = k + 1;
         }
+        k += 1;
     }
-    let acc = acc.ok_or_else(|| {
-        PlotError::NoData(format!(
-            "{} {}: no {BLOCK_S:.0}-s block of good low-range ROI samples in the L2pre products",
-            d.sc, d.inst
-        ))
-    })?;
-    if !have_l2 {
-        notes.push(format!(
-            "{} {}: no L2 made from this instrument",
-            d.sc, d.inst
-        ));
-    }
-    let (f_lo, f_hi) = (0.3 * fs, 2.3 * fs);
-    let path = req.out_dir.join(format!(
-        "{}_{}_spintone_orbits{}-{}.png",
-        d.sc,
-        d.inst,
-        orbits.first().copied().unwrap_or(0),
-        orbits.last().copied().unwrap_or(0)
-    ));
-    let v = |x: &Option<String>| x.as_ref().map_or("–".to_string(), |v| format!("v{v}"));
-    let line1 = format!(
-        "{} {} — spin tone of the despun field (DMPA), orbits {}–{}",
-        d.sc,
-        d.inst,
-        orbits.first().copied().unwrap_or(0),
-        orbits.last().copied().unwrap_or(0)
-    );
-    let line2 = format!(
-        "L2pre table {}, L2 table {}; {} blocks of {:.0} min in the ROI, low range, unflagged; f_s = {:.2} mHz (spin {:.2} s); Hann window",
-        v(&versions[0]),
-        v(&versions[1]),
-        acc.blocks[0],
-        BLOCK_S / 60.0,
-        fs * 1e3,
-        period
-    );
+}
+
+/// The spectra of one DMPA axis about f_s, with f_s and 2 f_s marked.
+fn axis_panel(
+    area: &Area,
+    axis: usize,
+    acc: &Acc,
+    fs: f64,
+    (f_lo, f_hi): (f64, f64),
+) -> DResult<Panel> {
     let colours = [BLUE, RED, PURPLE, ORANGE];
-    let panels = render(&path, kind.size(), req.png_style(), |root| {
-        let body = titled(root, &line1, &line2)?;
-        let areas = body.split_evenly((2, 1));
-        let mut panels = Vec::new();
-        for axis in 0..2 {
-            let (ca, la) = split_legend(&areas[axis], LEGEND_W + 40);
-            let specs: Vec<(usize, Vec<(f64, f64)>)> = (0..4)
-                .filter(|&s| acc.blocks[s] > 0)
-                .map(|s| (s, acc.spectrum(s, axis, f_lo, f_hi)))
-                .collect();
-            let ylog = |v: f64| v.max(1e-3).log10();
-            let (lo, hi) = robust_range(
-                specs.iter().flat_map(|s| s.1.iter().map(|p| ylog(p.1))),
-                0.0,
-                0.05,
-                1.0,
-            );
-            // The amplitude at the bin nearest f_s, per series.
-            let at_fs: Vec<String> = specs
+    let (ca, la) = split_legend(area, LEGEND_W + 40);
+    let specs: Vec<(usize, Vec<(f64, f64)>)> = (0..4)
+        .filter(|&s| acc.blocks[s] > 0)
+        .map(|s| (s, acc.spectrum(s, axis, f_lo, f_hi)))
+        .collect();
+    let ylog = |v: f64| v.max(1e-3).log10();
+    let (lo, hi) = robust_range(
+        specs.iter().flat_map(|s| s.1.iter().map(|p| ylog(p.1))),
+        0.0,
+        0.05,
+        1.0,
+    );
+    // The amplitude at the bin nearest f_s, per series.
+    let at_fs: Vec<String> = specs
+        .iter()
+        .filter_map(|(s, sp)| {
+            let p = sp
                 .iter()
-                .filter_map(|(s, sp)| {
-                    let p = sp
-                        .iter()
-                        .min_by(|a, b| (a.0 - fs).abs().total_cmp(&(b.0 - fs).abs()))?;
-                    Some(format!("{} {:.1}", SERIES[*s], p.1))
-                })
-                .collect();
-            let cap = format!(
-                "DMPA B{}: amplitude at f_s (pT): {}",
-                ["x", "y"][axis],
-                at_fs.join(", ")
-            );
-            let mut c = chart(&ca, &cap, f_lo * 1e3..f_hi * 1e3, lo..hi)?;
-            mesh(
-                &mut c,
-                "frequency (mHz)",
-                "amplitude (pT, log scale)",
-                &num(0),
-                &|v| {
-                    let a = 10f64.powf(*v);
-                    if a >= 10.0 {
-                        format!("{a:.0}")
-                    } else if a >= 1.0 {
-                        format!("{a:.1}")
-                    } else {
-                        format!("{a:.2}")
-                    }
-                },
-            )?;
-            for m in [1.0, 2.0] {
-                c.draw_series(std::iter::once(PathElement::new(
-                    vec![(m * fs * 1e3, lo), (m * fs * 1e3, hi)],
-                    GREY.stroke_width(1),
-                )))
-                .d()?;
+                .min_by(|a, b| (a.0 - fs).abs().total_cmp(&(b.0 - fs).abs()))?;
+            Some(format!("{} {:.1}", SERIES[*s], p.1))
+        })
+        .collect();
+    let cap = format!(
+        "DMPA B{}: amplitude at f_s (pT): {}",
+        ["x", "y"][axis],
+        at_fs.join(", ")
+    );
+    let mut c = chart(&ca, &cap, f_lo * 1e3..f_hi * 1e3, lo..hi)?;
+    mesh(
+        &mut c,
+        "frequency (mHz)",
+        "amplitude (pT, log scale)",
+        &num(0),
+        &|v| {
+            let a = 10f64.powf(*v);
+            if a >= 10.0 {
+                format!("{a:.0}")
+            } else if a >= 1.0 {
+                format!("{a:.1}")
+            } else {
+                format!("{a:.2}")
             }
-            for (s, sp) in &specs {
-                let p: Vec<(f64, f64)> = sp.iter().map(|p| (p.0 * 1e3, ylog(p.1))).collect();
-                // L2pre wider beneath L2, so both show where they coincide.
-                let w = if s % 2 == 0 { 5 } else { 2 };
-                line(&mut c, &p, f64::INFINITY, colours[*s].stroke_width(w))?;
-            }
-            panels.push(panel(&c, &cap, false));
-            let mut lg: Vec<(Swatch, String)> = specs
-                .iter()
-                .map(|(s, _)| (Swatch::Line(colours[*s]), SERIES[*s].to_string()))
-                .collect();
-            lg.push((Swatch::Line(GREY), "f_s and 2 f_s".into()));
-            legend(&la, &lg)?;
-        }
-        Ok(panels)
-    })?;
-    if req.truth.is_some() && !have_truth {
-        notes.push("no truth file matches the products' samples".into());
+        },
+    )?;
+    for m in [1.0, 2.0] {
+        c.draw_series(std::iter::once(PathElement::new(
+            vec![(m * fs * 1e3, lo), (m * fs * 1e3, hi)],
+            GREY.stroke_width(1),
+        )))
+        .d()?;
     }
-    let (width, height) = kind.size();
-    Ok(Figure {
-        kind: kind.as_str().into(),
-        path,
-        width,
-        height,
-        panels,
-        notes,
-    })
+    for (s, sp) in &specs {
+        let p: Vec<(f64, f64)> = sp.iter().map(|p| (p.0 * 1e3, ylog(p.1))).collect();
+        // L2pre wider beneath L2, so both show where they coincide.
+        let w = if s % 2 == 0 { 5 } else { 2 };
+        line(&mut c, &p, f64::INFINITY, colours[*s].stroke_width(w))?;
+    }
+    let p = panel(&c, &cap, false);
+    let mut lg: Vec<(Swatch, String)> = specs
+        .iter()
+        .map(|(s, _)| (Swatch::Line(colours[*s]), SERIES[*s].to_string()))
+        .collect();
+    lg.push((Swatch::Line(GREY), "f_s and 2 f_s".into()));
+    legend(&la, &lg)?;
+    Ok(p)
 }
