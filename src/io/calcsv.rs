@@ -131,17 +131,81 @@ pub fn parse(file: &Path, text: &str) -> Result<CalTable, CsvError> {
     Ok(table)
 }
 
+/// Builds the errors of one file.
+struct At<'a>(&'a Path);
+
+impl At<'_> {
+    fn err(&self, line: usize, column: &str, rule: CsvRule, detail: String) -> CsvError {
+        CsvError {
+            file: self.0.to_path_buf(),
+            line,
+            column: column.to_string(),
+            rule,
+            detail,
+        }
+    }
+}
+
+/// Where each column of the schema is in a file: the required ones, and the σ pair.
+struct ColumnIndex {
+    /// Fields of the header row.
+    width: usize,
+    idx: Vec<usize>,
+    sigma: Option<[usize; 2]>,
+}
+
 fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
-    let spec = schema::cal_table();
-    let err = |line: usize, column: &str, rule: CsvRule, detail: String| CsvError {
-        file: file.to_path_buf(),
-        line,
-        column: column.to_string(),
-        rule,
-        detail,
-    };
+    let at = At(file);
     let mut table = CalTable::default();
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    let (hn, cols) = parse_header(&at, &mut table, &mut lines)?;
+    let ix = column_index(&at, hn, &cols)?;
+    for (n, line) in lines {
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let row = parse_row(&at, &ix, n, t)?;
+        let (range, valid_from) = (row.range, row.valid_from);
+        if let Some(prev) = table.rows_of(range).last() {
+            if prev.valid_from >= valid_from {
+                return Err(at.err(
+                    n,
+                    "valid_from_utc",
+                    CsvRule::Unsorted,
+                    format!(
+                        "{} row at {valid_from} does not follow {}",
+                        range.as_str(),
+                        prev.valid_from
+                    ),
+                ));
+            }
+        }
+        table.rows.push(row);
+    }
+    for r in [FieldRange::Low, FieldRange::High] {
+        if table.rows_of(r).next().is_none() {
+            return Err(at.err(
+                hn,
+                "range",
+                CsvRule::MissingRows,
+                format!("no '{}' rows", r.as_str()),
+            ));
+        }
+    }
+    Ok(table)
+}
+
+/// The `# key: value` lines into `table`, then the header row: its line and columns.
+fn parse_header<'t>(
+    at: &At,
+    table: &mut CalTable,
+    lines: &mut impl Iterator<Item = (usize, &'t str)>,
+) -> Result<(usize, Vec<String>), CsvError> {
+    let spec = schema::cal_table();
+    let err = |line: usize, column: &str, rule: CsvRule, detail: String| {
+        at.err(line, column, rule, detail)
+    };
     let mut header_row: Option<(usize, Vec<String>)> = None;
     for (n, line) in lines.by_ref() {
         let t = line.trim();
@@ -166,14 +230,22 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             ));
         }
     }
-    let (hn, cols) = header_row.ok_or_else(|| {
+    header_row.ok_or_else(|| {
         err(
             1,
             "valid_from_utc",
             CsvRule::MissingColumn,
             "no header row".into(),
         )
-    })?;
+    })
+}
+
+/// The header row's columns checked (known, once each) and indexed by the schema.
+fn column_index(at: &At, hn: usize, cols: &[String]) -> Result<ColumnIndex, CsvError> {
+    let spec = schema::cal_table();
+    let err = |line: usize, column: &str, rule: CsvRule, detail: String| {
+        at.err(line, column, rule, detail)
+    };
     let known = |c: &str| {
         spec.columns
             .iter()
@@ -225,123 +297,116 @@ fn parse_rows(file: &Path, text: &str) -> Result<CalTable, CsvError> {
             ))
         }
     };
-    for (n, line) in lines {
-        let t = line.trim();
-        if t.is_empty() || t.starts_with('#') {
-            continue;
-        }
-        let fields: Vec<&str> = t.split(',').map(str::trim).collect();
-        if fields.len() != cols.len() {
+    Ok(ColumnIndex {
+        width: cols.len(),
+        idx,
+        sigma: sigma_idx,
+    })
+}
+
+/// One data row (line `n`, trimmed text `t`).
+fn parse_row(at: &At, ix: &ColumnIndex, n: usize, t: &str) -> Result<CalRow, CsvError> {
+    let spec = schema::cal_table();
+    let err = |line: usize, column: &str, rule: CsvRule, detail: String| {
+        at.err(line, column, rule, detail)
+    };
+    let fields: Vec<&str> = t.split(',').map(str::trim).collect();
+    if fields.len() != ix.width {
+        return Err(err(
+            n,
+            "*",
+            CsvRule::WrongFieldCount,
+            format!("{} fields, header has {}", fields.len(), ix.width),
+        ));
+    }
+    let idx = &ix.idx;
+    let field = |k: usize| fields[idx[k]];
+    let valid_from = Tt2000::parse_utc(field(0))
+        .map_err(|e| err(n, "valid_from_utc", CsvRule::BadValue, e.to_string()))?;
+    let range: FieldRange = field(1)
+        .parse()
+        .map_err(|e: String| err(n, "range", CsvRule::BadValue, e))?;
+    let mut v = [0.0f64; 12];
+    for (k, slot) in v.iter_mut().enumerate() {
+        let s = &spec.columns[k + 2];
+        let x: f64 = field(k + 2)
+            .parse()
+            .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{}'", field(k + 2))))?;
+        let lo = s.min.unwrap_or(f64::NEG_INFINITY);
+        let hi = s.max.unwrap_or(f64::INFINITY);
+        if !x.is_finite() || x < lo || x > hi {
             return Err(err(
                 n,
-                "*",
-                CsvRule::WrongFieldCount,
-                format!("{} fields, header has {}", fields.len(), cols.len()),
+                &s.name,
+                CsvRule::OutOfBounds,
+                format!("{x} outside [{lo}, {hi}] {}", s.units),
             ));
         }
-        let field = |k: usize| fields[idx[k]];
-        let valid_from = Tt2000::parse_utc(field(0))
-            .map_err(|e| err(n, "valid_from_utc", CsvRule::BadValue, e.to_string()))?;
-        let range: FieldRange = field(1)
+        *slot = x;
+    }
+    let params = CalParams {
+        g: [v[0], v[1], v[2]],
+        dtheta: [v[3], v[4]],
+        dphi: [v[5], v[6]],
+        u3: [v[7], v[8]],
+        o: [v[9], v[10], v[11]],
+    };
+    let sigma = match ix.sigma {
+        None => None,
+        Some(si) => parse_sigma(at, n, &fields, si)?,
+    };
+    Ok(CalRow {
+        valid_from,
+        range,
+        params,
+        sigma,
+    })
+}
+
+/// The σ pair of a row: both values or both empty.
+fn parse_sigma(
+    at: &At,
+    n: usize,
+    fields: &[&str],
+    ix: [usize; 2],
+) -> Result<Option<[f64; 2]>, CsvError> {
+    let spec = schema::cal_table();
+    let err = |line: usize, column: &str, rule: CsvRule, detail: String| {
+        at.err(line, column, rule, detail)
+    };
+    let mut out = [0.0f64; 2];
+    let mut empty = 0;
+    for (k, (&i, slot)) in ix.iter().zip(out.iter_mut()).enumerate() {
+        let s = &spec.optional_columns[k];
+        let f = fields[i];
+        if f.is_empty() {
+            empty += 1;
+            continue;
+        }
+        let x: f64 = f
             .parse()
-            .map_err(|e: String| err(n, "range", CsvRule::BadValue, e))?;
-        let mut v = [0.0f64; 12];
-        for (k, slot) in v.iter_mut().enumerate() {
-            let s = &spec.columns[k + 2];
-            let x: f64 = field(k + 2)
-                .parse()
-                .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{}'", field(k + 2))))?;
-            let lo = s.min.unwrap_or(f64::NEG_INFINITY);
-            let hi = s.max.unwrap_or(f64::INFINITY);
-            if !x.is_finite() || x < lo || x > hi {
-                return Err(err(
-                    n,
-                    &s.name,
-                    CsvRule::OutOfBounds,
-                    format!("{x} outside [{lo}, {hi}] {}", s.units),
-                ));
-            }
-            *slot = x;
-        }
-        let params = CalParams {
-            g: [v[0], v[1], v[2]],
-            dtheta: [v[3], v[4]],
-            dphi: [v[5], v[6]],
-            u3: [v[7], v[8]],
-            o: [v[9], v[10], v[11]],
-        };
-        let sigma = match sigma_idx {
-            None => None,
-            Some(ix) => {
-                let mut out = [0.0f64; 2];
-                let mut empty = 0;
-                for (k, (&i, slot)) in ix.iter().zip(out.iter_mut()).enumerate() {
-                    let s = &spec.optional_columns[k];
-                    let f = fields[i];
-                    if f.is_empty() {
-                        empty += 1;
-                        continue;
-                    }
-                    let x: f64 = f
-                        .parse()
-                        .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{f}'")))?;
-                    let (lo, hi) = (s.min.unwrap_or(0.0), s.max.unwrap_or(f64::INFINITY));
-                    if !x.is_finite() || x < lo || x > hi {
-                        return Err(err(
-                            n,
-                            &s.name,
-                            CsvRule::OutOfBounds,
-                            format!("{x} outside [{lo}, {hi}] {}", s.units),
-                        ));
-                    }
-                    *slot = x;
-                }
-                match empty {
-                    0 => Some(out),
-                    2 => None,
-                    _ => {
-                        return Err(err(
-                            n,
-                            "O1_sigma",
-                            CsvRule::SigmaPair,
-                            "one of O1_sigma, O2_sigma is empty".into(),
-                        ))
-                    }
-                }
-            }
-        };
-        if let Some(prev) = table.rows_of(range).last() {
-            if prev.valid_from >= valid_from {
-                return Err(err(
-                    n,
-                    "valid_from_utc",
-                    CsvRule::Unsorted,
-                    format!(
-                        "{} row at {valid_from} does not follow {}",
-                        range.as_str(),
-                        prev.valid_from
-                    ),
-                ));
-            }
-        }
-        table.rows.push(CalRow {
-            valid_from,
-            range,
-            params,
-            sigma,
-        });
-    }
-    for r in [FieldRange::Low, FieldRange::High] {
-        if table.rows_of(r).next().is_none() {
+            .map_err(|_| err(n, &s.name, CsvRule::BadValue, format!("'{f}'")))?;
+        let (lo, hi) = (s.min.unwrap_or(0.0), s.max.unwrap_or(f64::INFINITY));
+        if !x.is_finite() || x < lo || x > hi {
             return Err(err(
-                hn,
-                "range",
-                CsvRule::MissingRows,
-                format!("no '{}' rows", r.as_str()),
+                n,
+                &s.name,
+                CsvRule::OutOfBounds,
+                format!("{x} outside [{lo}, {hi}] {}", s.units),
             ));
         }
+        *slot = x;
     }
-    Ok(table)
+    match empty {
+        0 => Ok(Some(out)),
+        2 => Ok(None),
+        _ => Err(err(
+            n,
+            "O1_sigma",
+            CsvRule::SigmaPair,
+            "one of O1_sigma, O2_sigma is empty".into(),
+        )),
+    }
 }
 
 /// Read and parse a calibration CSV file.
