@@ -3,14 +3,15 @@
 
 use super::attitude;
 use super::config::SimError;
+use super::context::Run;
 use super::inst_plan::InstPlan;
 use super::instrument;
 use super::rng;
-use super::run::{writer_gone, Run, WriteJob, Writer};
 use super::sc_day::ScDay;
 use super::sc_plan::ScPlan;
 use super::thermal::in_intervals;
 use super::truth::{self, TruthDay};
+use super::writer::{writer_gone, WriteJob, Writer};
 use super::{inst_id, slice, AUX_MARGIN_S, CHUNK, DAY_NS, VERSION};
 use crate::l1::{self, L1Columns, L1Day, B123_FILL};
 use crate::sensor::{mat_vec, Mat3};

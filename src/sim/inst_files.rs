@@ -2,6 +2,7 @@
 //! truth events.
 
 use super::config::SimError;
+use super::context::Run;
 use super::events::{
     self, ActiveEvent, Interval, JumpEvent, ManoeuvreEvent, PerigeeEvent, SimParameters,
     TruthEvents,
@@ -9,7 +10,6 @@ use super::events::{
 use super::geo;
 use super::inst_plan::InstPlan;
 use super::orbit;
-use super::run::Run;
 use super::sc_plan::ScPlan;
 use super::thermal::Shade;
 use super::truth;

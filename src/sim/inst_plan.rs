@@ -2,10 +2,10 @@
 //! temperatures, offset jumps, data gaps and housekeeping.
 
 use super::attitude::Manoeuvre;
+use super::context::Run;
 use super::instrument::{self, InstModel, Jump, JumpCause, JumpTable};
 use super::orbit::Orbit;
 use super::rng;
-use super::run::Run;
 use super::thermal::{self, Shade, ThermalGrid};
 use super::{
     inst_id, ALBEDO_PEAK_OF_THRESHOLD, AUX_MARGIN_S, DAY_NS, ECLIPSE_THRESHOLD_DEGC_S,

@@ -13,6 +13,7 @@
 //! whatever the number of threads.
 pub mod attitude;
 mod config;
+mod context;
 pub mod events;
 pub mod field;
 pub mod fluct;
@@ -30,6 +31,7 @@ mod sc_plan;
 pub mod scenario;
 pub mod score;
 pub mod thermal;
+mod writer;
 
 pub use crate::io::truth;
 

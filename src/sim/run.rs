@@ -1,40 +1,17 @@
-//! One run: its shared context (`Run`: the days, the orbit design, the field and
-//! its activity), the spacecraft planned and simulated in parallel, and the one
-//! writer thread that all files go through.
+//! One run: the spacecraft planned and simulated in parallel, a spacecraft day by
+//! day, and what the run wrote.
 
-use super::config::{validate, Phase, SimConfig, SimError, SimSummary};
-use super::field::FieldModel;
-use super::fluct::{self, ActivePeriod, WavePacket};
-use super::orbit::{self, Orbit, OrbitDesign, Orientation};
-use super::sc_day::{run_sc, ScOut};
+use super::config::{validate, SimConfig, SimError, SimSummary};
+use super::context::Run;
+use super::fluct::FluctState;
+use super::inst_day::{inst_day, Carry, DayOut, InstDay};
+use super::inst_files::write_inst_files;
+use super::sc_day::sc_day;
 use super::sc_plan::{manoeuvre_schedule, plan_sc, ScPlan};
-use super::truth::{self, TruthDay};
-use super::{sorted_unique, DAY_NS, NS};
-use crate::l1::{self, L1Day};
-use crate::time::Tt2000;
-use chrono::NaiveDate;
+use super::sorted_unique;
+use super::writer::{write_days, WriteJob, Writer};
 use rayon::prelude::*;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicU64;
-
-/// Shared context of a run.
-pub(super) struct Run<'a> {
-    pub(super) cfg: &'a SimConfig,
-    pub(super) l1_root: PathBuf,
-    pub(super) truth_root: PathBuf,
-    pub(super) t_start: i64,
-    pub(super) t_end: i64,
-    pub(super) day_t: Vec<i64>,
-    pub(super) dates: Vec<NaiveDate>,
-    pub(super) ut_offset: i64,
-    pub(super) design: OrbitDesign,
-    pub(super) field: FieldModel,
-    pub(super) actives: Vec<ActivePeriod>,
-    pub(super) waves: Vec<WavePacket>,
-    pub(super) total: u64,
-    pub(super) done: AtomicU64,
-    pub(super) progress: &'a (dyn Fn(u64, u64) + Sync),
-}
 
 /// Run the simulator. `progress(done, total)` counts field samples.
 pub fn simulate(
@@ -44,88 +21,7 @@ pub fn simulate(
     validate(cfg)?;
     let scs = sorted_unique(&cfg.spacecraft);
     let insts = sorted_unique(&cfg.instruments);
-    let dates: Vec<NaiveDate> = (0..=cfg.days as u64)
-        .map(|d| {
-            cfg.start
-                .checked_add_days(chrono::Days::new(d))
-                .ok_or_else(|| SimError::Config(format!("start + {d} days overflows")))
-        })
-        .collect::<Result<_, _>>()?;
-    let day_t: Vec<i64> = dates
-        .iter()
-        .map(|&d| Tt2000::from_date(d).map(|t| t.0))
-        .collect::<Result<_, _>>()?;
-    let t_start = day_t[0];
-    let t_end = day_t[cfg.days as usize];
-    let unix = cfg
-        .start
-        .and_time(chrono::NaiveTime::MIN)
-        .and_utc()
-        .timestamp();
-    let ut_offset = t_start - (unix - 946_728_000) * NS;
-    let t_ref = t_start + 7 * DAY_NS / 2;
-    let horizon = (t_start - DAY_NS, t_end.max(t_start + 8 * DAY_NS) + DAY_NS);
-    let orientation = match cfg.phase {
-        Phase::P1a => Orientation::Dayside,
-        Phase::P1x => Orientation::Nightside,
-    };
-    let long = cfg.realism.long_eclipses.then(|| orbit::LongEclipses {
-        apogee_after_ref_days: cfg
-            .scenario
-            .eclipse_peak_day
-            .map_or(orbit::LONG_ECLIPSES.apogee_after_ref_days, |d| {
-                d - (t_ref - t_start) as f64 / DAY_NS as f64
-            }),
-        ..orbit::LONG_ECLIPSES
-    });
-    let design =
-        orbit::design_with(orientation, t_ref, horizon, long).ok_or_else(|| SimError::Design {
-            phase: cfg.phase,
-            start: cfg.start,
-            detail:
-                "no apogee direction within the 28° inclination keeps the track out of the umbra"
-                    .into(),
-        })?;
-    let field = FieldModel::generate(cfg.seed, t_start);
-    let mut actives = fluct::active_periods(cfg.seed, t_start, -1, cfg.days as i64 + 1);
-    if !cfg.scenario.storms.is_empty() {
-        let first = Orbit::new(
-            &design,
-            &orbit::tetra(sorted_unique(&cfg.spacecraft)[0].number()),
-        );
-        let ecl: Vec<(i64, i64)> = if cfg.realism.penumbra {
-            orbit::shadow_passes(&first, t_start - DAY_NS, t_end + DAY_NS)
-                .iter()
-                .map(|p| (p.start, p.end))
-                .collect()
-        } else {
-            orbit::eclipses(&first, t_start - DAY_NS, t_end + DAY_NS)
-        };
-        actives.extend(cfg.scenario.active_periods(&ecl, t_start, t_end));
-        actives.sort_by_key(|p| p.start_tt2000);
-    }
-    let waves = if cfg.realism.waves {
-        fluct::wave_packets(cfg.seed, &actives)
-    } else {
-        Vec::new()
-    };
-    let mut run = Run {
-        cfg,
-        l1_root: cfg.out.join("l1"),
-        truth_root: cfg.out.join("truth"),
-        t_start,
-        t_end,
-        day_t,
-        dates,
-        ut_offset,
-        design,
-        field,
-        actives,
-        waves,
-        total: 0,
-        done: AtomicU64::new(0),
-        progress,
-    };
+    let mut run = Run::new(cfg, progress)?;
     let manoeuvres = manoeuvre_schedule(&run);
     let plans: Vec<ScPlan> = scs
         .par_iter()
@@ -139,22 +35,7 @@ pub fn simulate(
     let (tx, rx) = std::sync::mpsc::sync_channel::<WriteJob>(2);
     let (deflate, l1_format) = (cfg.deflate, cfg.l1_format);
     let (outs, written) = std::thread::scope(|scope| {
-        let writer = scope.spawn(move || -> Result<(), SimError> {
-            let (mut busy_l1, mut busy_truth) = (0.0, 0.0);
-            for job in rx {
-                let t0 = std::time::Instant::now();
-                l1::write_day_as(&job.l1_path, &job.l1, deflate, l1_format)?;
-                let t1 = std::time::Instant::now();
-                truth::write_truth_day(&job.truth_path, &job.truth, deflate)?;
-                busy_l1 += (t1 - t0).as_secs_f64();
-                busy_truth += t1.elapsed().as_secs_f64();
-            }
-            tracing::debug!(busy_l1, busy_truth, "simulator writer");
-            if std::env::var_os("FGMCAL_SIM_TIMING").is_some() {
-                eprintln!("writer busy: l1 {busy_l1:.1} s, truth {busy_truth:.1} s");
-            }
-            Ok(())
-        });
+        let writer = scope.spawn(move || write_days(rx, deflate, l1_format));
         // Leave one core to the writer (it is the bottleneck with compression on).
         let n = rayon::current_num_threads();
         let compute = || -> Result<Vec<ScOut>, SimError> {
@@ -185,7 +66,7 @@ pub fn simulate(
         active_periods: run
             .actives
             .iter()
-            .filter(|a| a.end_tt2000 > t_start && a.start_tt2000 < t_end)
+            .filter(|a| a.end_tt2000 > run.t_start && a.start_tt2000 < run.t_end)
             .count(),
         gaps: 0,
     };
@@ -202,19 +83,66 @@ pub fn simulate(
     Ok(s)
 }
 
-/// A finished day for the writer thread. All NetCDF writing happens on that one
-/// thread: libnetcdf serialises every call behind a global lock, so writing from the
-/// rayon workers would stall them; this way computing the next days overlaps with
-/// compressing and writing the finished ones.
-pub(super) struct WriteJob {
-    pub(super) l1_path: PathBuf,
-    pub(super) l1: L1Day,
-    pub(super) truth_path: PathBuf,
-    pub(super) truth: TruthDay,
+/// What a spacecraft wrote.
+pub(super) struct ScOut {
+    pub(super) l1_files: Vec<PathBuf>,
+    pub(super) truth_files: Vec<PathBuf>,
+    pub(super) samples: u64,
+    pub(super) eclipses: usize,
+    pub(super) jumps: usize,
+    pub(super) gaps: usize,
 }
 
-pub(super) type Writer = std::sync::mpsc::SyncSender<WriteJob>;
-
-pub(super) fn writer_gone() -> SimError {
-    SimError::Invalid("the file writer stopped".into())
+pub(super) fn run_sc(run: &Run, p: &ScPlan, tx: &Writer) -> Result<ScOut, SimError> {
+    let mut fl = FluctState::new(run.cfg.seed, p.sc.number());
+    let mut range_state: Vec<Option<bool>> = vec![None; p.insts.len()];
+    let mut jump_range: Vec<Vec<u8>> = p.insts.iter().map(|i| vec![0; i.jumps.len()]).collect();
+    let mut out = ScOut {
+        l1_files: Vec::new(),
+        truth_files: Vec::new(),
+        samples: 0,
+        eclipses: p
+            .eclipses
+            .iter()
+            .filter(|e| e.1 > run.t_start && e.0 < run.t_end)
+            .count(),
+        jumps: p.insts.iter().map(|i| i.jumps.len()).sum(),
+        gaps: p.insts.iter().map(|i| i.gaps.len()).sum(),
+    };
+    for (d, &(i0, i1)) in p.day_idx.iter().enumerate() {
+        let ts = &p.grid[i0..i1];
+        let day = sc_day(run, p, ts, &mut fl);
+        let res: Vec<DayOut> = p
+            .insts
+            .par_iter()
+            .zip(range_state.par_iter_mut())
+            .zip(jump_range.par_iter_mut())
+            .map(|((ip, rs), jr)| {
+                let job = InstDay {
+                    run,
+                    p,
+                    ip,
+                    d,
+                    grid: (i0, i1),
+                    day: &day,
+                };
+                let carry = Carry {
+                    range_state: rs,
+                    jump_range: jr,
+                };
+                inst_day(&job, carry, tx)
+            })
+            .collect::<Result<_, _>>()?;
+        for r in res {
+            out.l1_files.push(r.l1);
+            out.truth_files.push(r.truth);
+            out.samples += r.samples;
+        }
+    }
+    for (ip, jr) in p.insts.iter().zip(&jump_range) {
+        let (l1p, evp) = write_inst_files(run, p, ip, jr)?;
+        out.l1_files.push(l1p);
+        out.truth_files.push(evp);
+    }
+    Ok(out)
 }

@@ -1,26 +1,13 @@
-//! A spacecraft day by day: the field along the orbit (background, fluctuations,
-//! waves) in DMPA, then each instrument's day.
+//! The field along the orbit for one day: background, fluctuations and waves, in
+//! DMPA, with |B| and the activity and sheath marks.
 
 use super::attitude;
-use super::config::SimError;
+use super::context::Run;
 use super::fluct::FluctState;
 use super::geo::{self, Frames, RE_KM, V3};
-use super::inst_day::{inst_day, Carry, DayOut, InstDay};
-use super::inst_files::write_inst_files;
-use super::run::{Run, Writer};
 use super::sc_plan::ScPlan;
 use super::{DAY_NS, NS};
 use rayon::prelude::*;
-use std::path::PathBuf;
-
-pub(super) struct ScOut {
-    pub(super) l1_files: Vec<PathBuf>,
-    pub(super) truth_files: Vec<PathBuf>,
-    pub(super) samples: u64,
-    pub(super) eclipses: usize,
-    pub(super) jumps: usize,
-    pub(super) gaps: usize,
-}
 
 /// Per-sample spacecraft-level quantities of one day.
 pub(super) struct ScDay {
@@ -99,58 +86,4 @@ pub(super) fn sc_day(run: &Run, p: &ScPlan, ts: &[i64], fl: &mut FluctState) -> 
         out.sheath.push(g.s > 0.5);
     }
     out
-}
-
-pub(super) fn run_sc(run: &Run, p: &ScPlan, tx: &Writer) -> Result<ScOut, SimError> {
-    let mut fl = FluctState::new(run.cfg.seed, p.sc.number());
-    let mut range_state: Vec<Option<bool>> = vec![None; p.insts.len()];
-    let mut jump_range: Vec<Vec<u8>> = p.insts.iter().map(|i| vec![0; i.jumps.len()]).collect();
-    let mut out = ScOut {
-        l1_files: Vec::new(),
-        truth_files: Vec::new(),
-        samples: 0,
-        eclipses: p
-            .eclipses
-            .iter()
-            .filter(|e| e.1 > run.t_start && e.0 < run.t_end)
-            .count(),
-        jumps: p.insts.iter().map(|i| i.jumps.len()).sum(),
-        gaps: p.insts.iter().map(|i| i.gaps.len()).sum(),
-    };
-    for (d, &(i0, i1)) in p.day_idx.iter().enumerate() {
-        let ts = &p.grid[i0..i1];
-        let day = sc_day(run, p, ts, &mut fl);
-        let res: Vec<DayOut> = p
-            .insts
-            .par_iter()
-            .zip(range_state.par_iter_mut())
-            .zip(jump_range.par_iter_mut())
-            .map(|((ip, rs), jr)| {
-                let job = InstDay {
-                    run,
-                    p,
-                    ip,
-                    d,
-                    grid: (i0, i1),
-                    day: &day,
-                };
-                let carry = Carry {
-                    range_state: rs,
-                    jump_range: jr,
-                };
-                inst_day(&job, carry, tx)
-            })
-            .collect::<Result<_, _>>()?;
-        for r in res {
-            out.l1_files.push(r.l1);
-            out.truth_files.push(r.truth);
-            out.samples += r.samples;
-        }
-    }
-    for (ip, jr) in p.insts.iter().zip(&jump_range) {
-        let (l1p, evp) = write_inst_files(run, p, ip, jr)?;
-        out.l1_files.push(l1p);
-        out.truth_files.push(evp);
-    }
-    Ok(out)
 }

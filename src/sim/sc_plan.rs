@@ -2,11 +2,11 @@
 //! attitude and manoeuvres, shadow, ROI, the sample grid, sun pulses and state.
 
 use super::attitude::{Attitude, Manoeuvre};
+use super::context::Run;
 use super::geo::{self, V3};
 use super::inst_plan::{plan_inst, InstPlan};
 use super::orbit::{self, Orbit};
 use super::rng;
-use super::run::Run;
 use super::thermal::Shade;
 use super::{
     slice, AUX_MARGIN_S, DAY_NS, NS, PULSE_JITTER_S, PULSE_MISSING_PROB, STATE_CADENCE_S,
