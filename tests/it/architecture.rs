@@ -544,3 +544,97 @@ fn the_parser_reads_use_trees_and_skips_comments() {
         .collect();
     assert_eq!(sup, ["super::table::CalRow"]);
 }
+
+/// The longest `fn` items of `code` (comments and literals blanked by [`code_only`]):
+/// (lines from its `fn` to its closing brace, the line it starts on, its name).
+fn fn_lengths(code: &str) -> Vec<(usize, usize, String)> {
+    let b = code.as_bytes();
+    let line_at = |i: usize| b[..i].iter().filter(|&&c| c == b'\n').count() + 1;
+    let ident = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
+    let mut out = Vec::new();
+    let mut i = 0;
+    while let Some(k) = code[i..].find("fn") {
+        let at = i + k;
+        i = at + 2;
+        if (at > 0 && ident(b[at - 1])) || !b.get(at + 2).is_some_and(|c| c.is_ascii_whitespace()) {
+            continue;
+        }
+        let (name, mut j) = ident_at(b, skip_ws(b, at + 2));
+        if name.is_empty() {
+            continue;
+        }
+        // The body's brace, or `;` for a declaration without one (a trait's).
+        let mut nest = 0i32;
+        while j < b.len() {
+            match b[j] {
+                b'(' | b'[' | b'<' => nest += 1,
+                b')' | b']' => nest -= 1,
+                b'>' if b[j - 1] != b'-' => nest -= 1,
+                b'{' | b';' if nest <= 0 => break,
+                _ => {}
+            }
+            j += 1;
+        }
+        if j >= b.len() || b[j] == b';' {
+            continue;
+        }
+        let mut depth = 0;
+        let mut end = j;
+        for (e, &c) in b.iter().enumerate().skip(j) {
+            match c {
+                b'{' => depth += 1,
+                b'}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = e;
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        out.push((line_at(end) - line_at(at) + 1, line_at(at), name));
+    }
+    out
+}
+
+/// Rooms with one job each: no file in src/ over 900 lines, no function over 200.
+#[test]
+fn no_file_over_900_lines_and_no_function_over_200() {
+    let mut found = Vec::new();
+    let mut fns = 0;
+    for f in sources() {
+        let src = std::fs::read_to_string(&f.path).unwrap();
+        let rel = f.path.strip_prefix(ROOT).unwrap().display().to_string();
+        let lines = src.lines().count();
+        if lines > 900 {
+            found.push(format!("{rel}: {lines} lines (at most 900)"));
+        }
+        for (n, line, name) in fn_lengths(&code_only(&src)) {
+            fns += 1;
+            if n > 200 {
+                found.push(format!(
+                    "{rel}:{line}: fn {name} is {n} lines (at most 200)"
+                ));
+            }
+        }
+    }
+    assert!(fns > 1000, "only {fns} functions found under src/");
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
+
+#[test]
+fn the_function_measure_counts_bodies_not_signatures() {
+    let long: String = (0..199).map(|k| format!("    let x{k} = {k};\n")).collect();
+    let code = format!(
+        "pub fn short<T: Fn(u8) -> u8>(f: T) -> Vec<u8> {{\n    vec![f(1)]\n}}\n\
+         fn long() {{\n{long}}}\n\
+         trait A {{ fn decl(&self); }}\n\
+         type P = fn(u64) -> u64;\n"
+    );
+    let got = fn_lengths(&code_only(&code));
+    assert_eq!(
+        got,
+        [(3, 1, "short".to_string()), (201, 4, "long".to_string())]
+    );
+}
