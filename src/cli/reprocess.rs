@@ -526,10 +526,7 @@ fn run_pool(
             Err(e) => report.errors.push(format!("{sc} {inst}: {e}")),
         }
     }
-    report.nothing_to_do = report.errors.is_empty()
-        && report.removed_temp_files.is_empty()
-        && report.instruments.iter().all(|i| i.written() == 0);
-    report.total_s = t0.elapsed().as_secs_f64();
+    report.finish(t0);
     Ok(report)
 }
 

@@ -178,6 +178,18 @@ pub struct Report {
     pub errors: Vec<String>,
 }
 
+impl Report {
+    /// Close the report once its instruments, errors and removed files are in:
+    /// whether the run had nothing to do, and its time since `start`. `reprocess`,
+    /// its worker pool and the cluster's fold all end here.
+    pub fn finish(&mut self, start: Instant) {
+        self.nothing_to_do = self.errors.is_empty()
+            && self.removed_temp_files.is_empty()
+            && self.instruments.iter().all(|i| i.written() == 0);
+        self.total_s = start.elapsed().as_secs_f64();
+    }
+}
+
 /// Which part of the archive a run covers.
 pub struct Options<'a> {
     pub select: &'a dyn Fn(Spacecraft, Instrument) -> bool,
@@ -408,13 +420,10 @@ pub fn reprocess_with(
         let r = run.instrument(archive, (sc, inst), days, &mut report.errors);
         report.instruments.push(r);
     }
-    report.nothing_to_do = report.errors.is_empty()
-        && report.removed_temp_files.is_empty()
-        && report.instruments.iter().all(|i| i.written() == 0);
     if let Some(d) = dry {
         report.planned = Some(d.take());
     }
-    report.total_s = t_run.elapsed().as_secs_f64();
+    report.finish(t_run);
     Ok(report)
 }
 

@@ -482,10 +482,7 @@ pub fn fold(plan: &Plan) -> Result<Report, PipelineError> {
     }
     removed.sort();
     report.removed_temp_files = removed;
-    report.nothing_to_do = report.errors.is_empty()
-        && report.removed_temp_files.is_empty()
-        && report.instruments.iter().all(|i| i.written() == 0);
-    report.total_s = t0.elapsed().as_secs_f64();
+    report.finish(t0);
     let text = serde_json::to_vec_pretty(&report)
         .map_err(|e| PipelineError::Plan(format!("report: {e}")))?;
     std::fs::create_dir_all(&run).map_err(|e| crate::io::IoError::io(&run, e))?;
