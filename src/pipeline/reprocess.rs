@@ -115,14 +115,14 @@ pub struct UncertainDay {
 
 impl UncertainDay {
     pub(crate) fn of(
-        level: &str,
+        level: Level,
         v: &[super::products_day::DayProduct],
         threshold_nt: f64,
     ) -> Vec<UncertainDay> {
         v.iter()
             .filter(|p| !p.skipped && p.flags.uncertain > 0)
             .map(|p| UncertainDay {
-                level: level.to_string(),
+                level: level.as_str().to_string(),
                 date: p.date,
                 samples: p.samples,
                 uncertain: p.flags.uncertain,
@@ -135,11 +135,11 @@ impl UncertainDay {
 
 impl DayOrbitFlags {
     /// The counts of the days of `v` written (not those up to date).
-    pub(crate) fn of(level: &str, v: &[super::products_day::DayProduct]) -> Vec<DayOrbitFlags> {
+    pub(crate) fn of(level: Level, v: &[super::products_day::DayProduct]) -> Vec<DayOrbitFlags> {
         v.iter()
             .filter(|p| !p.skipped)
             .map(|p| DayOrbitFlags {
-                level: level.to_string(),
+                level: level.as_str().to_string(),
                 date: p.date,
                 files: p
                     .files
@@ -757,18 +757,11 @@ impl Run<'_> {
                 r.vectors = v.iter().map(|p| p.samples).sum();
                 input.add_span_warnings(v);
             }
-            r.accounting.push(super::screen::SampleAccounting::of(
-                lj.level.as_str(),
-                input,
-                v,
-            ));
-            r.uncertain_days.extend(UncertainDay::of(
-                lj.level.as_str(),
-                v,
-                cfg.calibrate.sigma_flag_nt,
-            ));
-            r.orbit_flags
-                .extend(DayOrbitFlags::of(lj.level.as_str(), v));
+            r.accounting
+                .push(super::screen::SampleAccounting::of(lj.level, input, v));
+            r.uncertain_days
+                .extend(UncertainDay::of(lj.level, v, cfg.calibrate.sigma_flag_nt));
+            r.orbit_flags.extend(DayOrbitFlags::of(lj.level, v));
             for p in v {
                 if let Some(b) = &p.bmag {
                     ir.envelopes.insert(p.date, b.clone());

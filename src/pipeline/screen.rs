@@ -12,6 +12,7 @@ use crate::io::stamp::{read_stable, stamp};
 use crate::l1::{
     check_unambiguous, read_day, read_epoch_range, Archive, L1Error, L1Rule, L1Warning,
 };
+use crate::products::Level;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
 use rayon::prelude::*;
@@ -242,9 +243,9 @@ pub struct SampleAccounting {
 }
 
 impl SampleAccounting {
-    pub fn of(level: &str, input: &InputCheck, products: &[DayProduct]) -> SampleAccounting {
+    pub fn of(level: Level, input: &InputCheck, products: &[DayProduct]) -> SampleAccounting {
         let mut a = SampleAccounting {
-            level: level.to_string(),
+            level: level.as_str().to_string(),
             ..Default::default()
         };
         let mut flags = FlagCounts::default();

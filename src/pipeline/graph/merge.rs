@@ -374,14 +374,13 @@ fn instrument_report(
             r.vectors = v.iter().map(|p| p.samples).sum();
             input.add_span_warnings(v);
         }
-        r.accounting
-            .push(SampleAccounting::of(level.as_str(), &input, v));
+        r.accounting.push(SampleAccounting::of(level, &input, v));
         r.uncertain_days.extend(UncertainDay::of(
-            level.as_str(),
+            level,
             v,
             plan.config.calibrate.sigma_flag_nt,
         ));
-        r.orbit_flags.extend(DayOrbitFlags::of(level.as_str(), v));
+        r.orbit_flags.extend(DayOrbitFlags::of(level, v));
     }
     r.inputs = input;
     Ok((r, errors))
