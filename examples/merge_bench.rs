@@ -22,7 +22,7 @@ use fgmcal::l1::{Archive, DayFile};
 use fgmcal::pipeline::graph::jobs::{jobs, slurm_time};
 use fgmcal::pipeline::graph::{
     cut_tasks, run_task, Fragment, InstrumentPlan, JobLimits, Plan, PlannedDay, Stage, Task,
-    TaskOutcome, TaskRun, FRAGMENT_SCHEMA, PLAN_SCHEMA,
+    TaskKind, TaskOutcome, TaskRun, FRAGMENT_SCHEMA, PLAN_SCHEMA,
 };
 use fgmcal::pipeline::screen::InputCheck;
 use fgmcal::pipeline::Config;
@@ -249,14 +249,14 @@ fn fragments(plan: &Plan, t: &Templates, table_csv: &Path) -> (usize, usize) {
     let base = json!({"orbits":0,"intervals":0,"good":0,"offsets_written":0,"offsets_skipped":0,
         "tables_written":0,"blocks_fitted":0,"blocks_reused":0,"preliminary_tables":[],"final_tables":[],
         "pre_parents":[],"final_parents":[],"products":{},"seconds":0.5,"errors":[]});
-    for task in plan.tasks.iter().filter(|x| x.stage.is_work()) {
+    for task in plan.tasks.iter().filter(|x| x.stage().is_work()) {
         let ip = &plan.instruments[task.instrument.unwrap()];
         let (sc, inst) = (ip.spacecraft, ip.instrument);
         let mut rep = base.clone();
         let mut entries = Vec::new();
-        match task.stage {
-            Stage::Offsets => {
-                for &n in &task.orbits {
+        match &task.kind {
+            TaskKind::Offsets { orbits } => {
+                for &n in orbits {
                     let rel =
                         format!("{sc}/{inst}/offsets/{sc}_{inst}_offsets_orbit{n:05}_v1.0.0.nc");
                     let mut r = t.offsets.clone();
@@ -273,12 +273,12 @@ fn fragments(plan: &Plan, t: &Templates, table_csv: &Path) -> (usize, usize) {
                     r["inputs"] = json!(inputs);
                     entries.push(file(out, &rel, None, FragmentBody::Record(r.to_string())));
                 }
-                rep["orbits"] = json!(task.orbits.len());
-                rep["offsets_written"] = json!(task.orbits.len());
+                rep["orbits"] = json!(orbits.len());
+                rep["offsets_written"] = json!(orbits.len());
             }
-            Stage::Fits => rep["blocks_fitted"] = json!(task.blocks.len()),
-            Stage::Tables => {
-                let b = task.blocks[0].format("%Y%m%d");
+            TaskKind::Fits { blocks } => rep["blocks_fitted"] = json!(blocks.len()),
+            TaskKind::Tables { block } => {
+                let b = block.format("%Y%m%d");
                 for (v, kind) in [("1.1.0", "preliminary"), ("1.2.0", "final")] {
                     let rel = format!("{sc}/{inst}/cal/{sc}_{inst}_cal_{b}_v{v}.csv");
                     let mut body = t.table.body.clone();
@@ -299,8 +299,8 @@ fn fragments(plan: &Plan, t: &Templates, table_csv: &Path) -> (usize, usize) {
                 rep["tables_written"] = json!(2);
                 tables += 2;
             }
-            _ => {
-                let (a, z) = task.days.unwrap();
+            TaskKind::Products { days: (a, z), .. } => {
+                let (a, z) = (*a, *z);
                 let mut days = Vec::new();
                 let mut l2days = Vec::new();
                 for d in ip.product_days.iter().filter(|d| **d >= a && **d <= z) {
@@ -351,6 +351,7 @@ fn fragments(plan: &Plan, t: &Templates, table_csv: &Path) -> (usize, usize) {
                 }
                 rep["products"] = json!({"l2pre": days, "l2": l2days});
             }
+            TaskKind::Merge { .. } | TaskKind::Reconcile { .. } | TaskKind::Fold => {}
         }
         records += entries
             .iter()
@@ -459,7 +460,7 @@ fn main() {
         std::fs::remove_file(&cat).unwrap();
         let (t0, c0) = (Instant::now(), cpu());
         let mut entries = Vec::new();
-        for task in plan.tasks.iter().filter(|x| x.stage.is_work()) {
+        for task in plan.tasks.iter().filter(|x| x.stage().is_work()) {
             entries.extend(
                 Fragment::read(&plan.fragment_path(&task.id))
                     .unwrap()

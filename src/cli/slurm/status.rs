@@ -23,7 +23,7 @@ pub(super) struct JobRecord {
 impl JobRecord {
     /// The element that runs task `t`, if this job does.
     pub fn element_of(&self, t: &Task) -> Option<usize> {
-        (t.stage.as_str() == self.stage
+        (t.stage().as_str() == self.stage
             && t.index >= self.first
             && t.index < self.first + self.count)
             .then(|| (t.index - self.first) / self.group.max(1))
@@ -159,7 +159,7 @@ pub(super) fn states(plan: &Plan, lines: usize) -> Result<Vec<TaskState>, String
     let mut v = Vec::new();
     for t in &plan.tasks {
         let mut s = TaskState {
-            stage: t.stage.to_string(),
+            stage: t.stage().to_string(),
             index: t.index,
             id: t.id.clone(),
             state: String::new(),
@@ -206,7 +206,7 @@ pub(super) fn states(plan: &Plan, lines: usize) -> Result<Vec<TaskState>, String
             s.log_tail = s.log.as_deref().map_or(Vec::new(), |p| tail(p, lines));
         } else {
             s.state = "not run".into();
-            if t.stage != Stage::Offsets && !subs.is_empty() {
+            if t.stage() != Stage::Offsets && !subs.is_empty() {
                 s.why = "waits for the stage before".into();
             }
         }

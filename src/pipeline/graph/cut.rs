@@ -2,7 +2,7 @@
 //! stage and instrument, a reconcile task per directory of the output tree, the
 //! fold; each task with its cost-model estimate (`plan.cost`, docs/cluster.md).
 
-use super::{pair, rel_l1, InstrumentPlan, Plan, Stage, Task, TaskCost};
+use super::{pair, rel_l1, InstrumentPlan, Plan, Stage, Task, TaskCost, TaskKind};
 use crate::io::dataset::Format;
 use crate::l1::Archive;
 use crate::orbit::Orbit;
@@ -90,18 +90,12 @@ pub fn tree_dirs(out: &Path) -> BTreeSet<String> {
     v
 }
 
-fn new_task(stage: Stage, index: usize, id: String, instrument: Option<usize>) -> Task {
+fn new_task(kind: TaskKind, index: usize, id: String, instrument: Option<usize>) -> Task {
     Task {
-        stage,
         index,
         id,
         instrument,
-        orbits: Vec::new(),
-        days: None,
-        blocks: Vec::new(),
-        merges: None,
-        tasks: Vec::new(),
-        dir: None,
+        kind,
         l1_days: Vec::new(),
         cost: TaskCost::default(),
         reads: Vec::new(),
@@ -148,7 +142,7 @@ pub fn end_tasks(plan: &Plan, work: &[Task]) -> Vec<Task> {
     let merges = merge_tasks(plan, work);
     let reconciles = reconcile_tasks(plan, &merges);
     let c = &plan.config.plan.cost;
-    let mut fold = new_task(Stage::Fold, 0, "fold".into(), None);
+    let mut fold = new_task(TaskKind::Fold, 0, "fold".into(), None);
     fold.cost.entries = merges.iter().map(|t| t.cost.entries).sum();
     fold.cost.cpu_s = c.task_s + fold.cost.entries as f64 * c.fold_ms_per_entry * 1e-3;
     for t in merges.iter().chain(&reconciles) {
@@ -203,13 +197,14 @@ fn cut_instrument(
             utc_day(block[0].start_tt2000_ns),
             utc_day(block[block.len() - 1].end_tt2000_ns),
         );
-        let mut t = new_task(Stage::Offsets, w.offsets.len(), id.clone(), Some(k));
+        let orbits = block.iter().map(|o| o.number).collect();
+        let kind = TaskKind::Offsets { orbits };
+        let mut t = new_task(kind, w.offsets.len(), id.clone(), Some(k));
         t.l1_days = vec![around(a, b)];
         t.reads = l1_reads(ip, a, b);
         t.reads.push(prior.clone());
         t.writes = block.iter().map(dyn_of).collect();
         t.writes.push(frag(&id));
-        t.orbits = block.iter().map(|o| o.number).collect();
         let (v, unit) = vectors(ip, a, b);
         t.cost = TaskCost {
             cpu_s: c.task_s + v as f64 * c.offsets_us_per_vector * 1e-6,
@@ -246,7 +241,9 @@ fn cut_instrument(
         let first = g * cfg.plan.fits_task_blocks;
         let id = format!("fits-{}-{}", pair(ip), ymd(group[0].0));
         let fitted = fitted_on(group[0].1, group[group.len() - 1].2);
-        let mut t = new_task(Stage::Fits, w.fits.len(), id.clone(), Some(k));
+        let blocks = group.iter().map(|b| b.0).collect();
+        let kind = TaskKind::Fits { blocks };
+        let mut t = new_task(kind, w.fits.len(), id.clone(), Some(k));
         if let (Some(a), Some(b)) = (fitted.first(), fitted.last()) {
             let (a, b) = (utc_day(a.start_tt2000_ns), utc_day(b.end_tt2000_ns));
             t.reads = l1_reads(ip, a, b);
@@ -271,7 +268,6 @@ fn cut_instrument(
         t.reads.dedup();
         t.writes = group.iter().map(|b| fit_of(b.0)).collect();
         t.writes.push(frag(&id));
-        t.blocks = group.iter().map(|b| b.0).collect();
         t.cost.cpu_s = c.task_s + fitted.len() as f64 * c.fits_s_per_orbit;
         fits_of.extend(group.iter().map(|_| id.clone()));
         w.fits.push(t);
@@ -280,7 +276,8 @@ fn cut_instrument(
     let mut tab_ids = Vec::with_capacity(finals.len());
     for (j, b) in finals.iter().enumerate() {
         let id = format!("tables-{}-{}", pair(ip), ymd(b.0));
-        let mut t = new_task(Stage::Tables, w.tabs.len(), id.clone(), Some(k));
+        let kind = TaskKind::Tables { block: b.0 };
+        let mut t = new_task(kind, w.tabs.len(), id.clone(), Some(k));
         t.reads = vec![prior.clone()];
         // The orbits in force in the block (and those before them back to the
         // last with a preliminary value of its own).
@@ -298,7 +295,6 @@ fn cut_instrument(
         t.waits_for = fits_of[near].to_vec();
         t.waits_for.dedup();
         t.writes = vec![format!("{} (preliminary, final)", cal_of(b.0)), frag(&id)];
-        t.blocks = vec![b.0];
         t.cost = TaskCost {
             cpu_s: c.task_s + c.tables_s_per_block,
             entries: 2,
@@ -324,16 +320,19 @@ fn cut_instrument(
     for block in ip.product_days.chunks(cfg.plan.products_block_days) {
         let id = format!("products-{}-{:04}", pair(ip), w.products.len());
         let (a, b) = (block[0], block[block.len() - 1]);
-        let mut t = new_task(Stage::Products, w.products.len(), id.clone(), Some(k));
+        // The tables tasks of the blocks its days (and a day around) lie in.
+        let near = covering_tables(&tab_ids, a, b);
+        let kind = TaskKind::Products {
+            days: (a, b),
+            tasks: near.clone(),
+        };
+        let mut t = new_task(kind, w.products.len(), id.clone(), Some(k));
         t.l1_days = vec![around(a, b)];
         t.reads = l1_reads(ip, a, b);
         t.reads
             .push(format!("out:{sc}/{inst}/cal/{sc}_{inst}_cal_*_v*.csv"));
-        // The tables tasks of the blocks its days (and a day around) lie in.
-        let near = covering_tables(&tab_ids, a, b);
         t.reads.extend(near.iter().map(|&j| frag(&w.tabs[j].id)));
         t.waits_for = near.iter().map(|&j| w.tabs[j].id.clone()).collect();
-        t.tasks = near;
         for d in block {
             for l in &levels {
                 let who = if *l == Level::L2 {
@@ -350,7 +349,6 @@ fn cut_instrument(
             }
         }
         t.writes.push(frag(&id));
-        t.days = Some((a, b));
         let (v, unit) = vectors(ip, a, b);
         t.cost = TaskCost {
             cpu_s: c.task_s + v as f64 * per_vector * 1e-6,
@@ -392,13 +390,15 @@ fn merge_tasks(plan: &Plan, work: &[Task]) -> Vec<Task> {
         for (k, ip) in plan.instruments.iter().enumerate() {
             let mine: Vec<&Task> = work
                 .iter()
-                .filter(|t| t.stage == stage && t.instrument == Some(k))
+                .filter(|t| t.stage() == stage && t.instrument == Some(k))
                 .collect();
             for (n, chunk) in mine.chunks(per).enumerate() {
                 let id = format!("merge-{stage}-{}-{n:04}", pair(ip));
-                let mut t = new_task(Stage::Merge, v.len(), id.clone(), Some(k));
-                t.merges = Some(stage);
-                t.tasks = chunk.iter().map(|t| t.index).collect();
+                let kind = TaskKind::Merge {
+                    merges: stage,
+                    tasks: chunk.iter().map(|t| t.index).collect(),
+                };
+                let mut t = new_task(kind, v.len(), id.clone(), Some(k));
                 t.reads = chunk.iter().map(|t| frag(&t.id)).collect();
                 t.waits_for = chunk.iter().map(|t| t.id.clone()).collect();
                 t.writes = vec![format!("out:slurm/<run-id>/shards/{id}.sqlite")];
@@ -443,12 +443,15 @@ fn reconcile_tasks(plan: &Plan, merges: &[Task]) -> Vec<Task> {
             })
             .collect();
         let id = format!("reconcile-{}", dir.replace('/', "-"));
-        let mut t = new_task(Stage::Reconcile, v.len(), id.clone(), owner);
         let mine: Vec<&Task> = merges
             .iter()
             .filter(|m| m.instrument.is_some_and(|k| writers.contains(&k)))
             .collect();
-        t.tasks = mine.iter().map(|m| m.index).collect();
+        let kind = TaskKind::Reconcile {
+            tasks: mine.iter().map(|m| m.index).collect(),
+            dir: dir.clone(),
+        };
+        let mut t = new_task(kind, v.len(), id.clone(), owner);
         t.reads = vec![format!("out:{dir}/"), format!("out:superseded/{dir}/")];
         t.reads.extend(
             mine.iter()
@@ -456,7 +459,6 @@ fn reconcile_tasks(plan: &Plan, merges: &[Task]) -> Vec<Task> {
         );
         t.waits_for = mine.iter().map(|m| m.id.clone()).collect();
         t.writes = vec![format!("out:slurm/<run-id>/shards/{id}.sqlite")];
-        t.dir = Some(dir.clone());
         t.cost.entries = mine.iter().map(|m| m.cost.entries).sum();
         t.cost.cpu_s = c.task_s + t.cost.entries as f64 * c.reconcile_ms_per_file * 1e-3;
         v.push(t);

@@ -1,7 +1,7 @@
 //! What a finished task leaves: its fragment (the catalogue entries of its outputs
 //! and its part of the report), and whether a task is done.
 
-use super::{stamp_of, Plan, Stage, Task, FRAGMENT_SCHEMA};
+use super::{stamp_of, Plan, Stage, Task, TaskKind, FRAGMENT_SCHEMA};
 use crate::catalogue::fragment::FragmentEntry;
 use crate::pipeline::products_day::DayProduct;
 use crate::pipeline::PipelineError;
@@ -130,34 +130,36 @@ pub fn task_done(plan: &Plan, t: &Task) -> bool {
         }
         true
     }
-    match t.stage {
-        s if s.is_work() => Fragment::up_to_date(&plan.fragment_path(&t.id), plan).is_some(),
-        Stage::Merge => {
-            let Some(of) = t.merges else { return false };
-            let tasks = plan.stage(of);
-            let frags = t
-                .tasks
+    match &t.kind {
+        TaskKind::Merge { merges, tasks: ix } => {
+            let tasks = plan.stage(*merges);
+            let frags = ix
                 .iter()
                 .filter_map(|&i| tasks.get(i))
                 .map(|x| plan.fragment_path(&x.id));
             newer(&plan.shard_path(&t.id), frags)
         }
-        Stage::Reconcile => {
+        TaskKind::Reconcile { tasks: ix, .. } => {
             let merges = plan.stage(Stage::Merge);
-            let shards = t
-                .tasks
+            let shards = ix
                 .iter()
                 .filter_map(|&i| merges.get(i))
                 .map(|x| plan.shard_path(&x.id));
             newer(&plan.shard_path(&t.id), shards)
         }
-        _ => {
+        TaskKind::Fold => {
             let shards = plan
                 .tasks
                 .iter()
-                .filter(|x| matches!(x.stage, Stage::Merge | Stage::Reconcile))
+                .filter(|x| matches!(x.stage(), Stage::Merge | Stage::Reconcile))
                 .map(|x| plan.shard_path(&x.id));
             newer(&plan.report_path(), shards)
+        }
+        TaskKind::Offsets { .. }
+        | TaskKind::Fits { .. }
+        | TaskKind::Tables { .. }
+        | TaskKind::Products { .. } => {
+            Fragment::up_to_date(&plan.fragment_path(&t.id), plan).is_some()
         }
     }
 }

@@ -5,7 +5,7 @@
 //! model (docs/cluster.md). Grouping changes which process runs a task, nothing
 //! else: the tasks, their blocks and their files are the plan's.
 
-use super::{Plan, Stage, Task};
+use super::{Plan, Stage, Task, TaskKind};
 use crate::pipeline::CostConfig;
 use std::ops::Range;
 
@@ -133,7 +133,7 @@ pub fn jobs(plan: &Plan, limits: &JobLimits) -> Vec<Job> {
         let mine: Vec<&Task> = all
             .iter()
             .copied()
-            .filter(|t| t.merges == Some(st))
+            .filter(|t| matches!(t.kind, TaskKind::Merge { merges, .. } if merges == st))
             .collect();
         if mine.is_empty() {
             continue;

@@ -81,18 +81,16 @@ fn thin(mut r: TaskReport) -> TaskReport {
 pub(super) fn merge_task(
     plan: &Plan,
     task: &Task,
+    (of, folds): (Stage, &[usize]),
     pause: Option<Duration>,
 ) -> Result<ShardSummary, PipelineError> {
     let (t0, (cpu0, _)) = (Instant::now(), usage());
-    let of = task
-        .merges
-        .ok_or_else(|| PipelineError::Plan(format!("{}: a merge task of no stage", task.id)))?;
     let tasks = plan.stage(of);
     let last = mtime(&plan.report_path());
     let mut entries = Vec::new();
-    let mut reports = Vec::with_capacity(task.tasks.len());
+    let mut reports = Vec::with_capacity(folds.len());
     let mut missing = Vec::new();
-    for &i in &task.tasks {
+    for &i in folds {
         let t = tasks.get(i).ok_or_else(|| {
             PipelineError::Plan(format!(
                 "{}: stage {of} has no task {i}; fix: plan again",
@@ -149,11 +147,12 @@ pub(super) fn merge_task(
 fn merge_shards<'a>(
     plan: &'a Plan,
     task: &Task,
+    ix: &[usize],
 ) -> Result<Vec<(&'a Task, PathBuf)>, PipelineError> {
     let merges = plan.stage(Stage::Merge);
     let mut v = Vec::new();
     let mut missing = Vec::new();
-    for &i in &task.tasks {
+    for &i in ix {
         let m = merges.get(i).copied().ok_or_else(|| {
             PipelineError::Plan(format!("{}: no merge task {i}; fix: plan again", task.id))
         })?;
@@ -180,15 +179,16 @@ fn merge_shards<'a>(
 /// nor the catalogue know with their present size and mtime are read into its
 /// shard; temporary files of killed tasks removed (every task has ended). Where the
 /// directory is an instrument's own, the instrument's part of the run report.
-pub(super) fn reconcile_task(plan: &Plan, task: &Task) -> Result<ShardSummary, PipelineError> {
+pub(super) fn reconcile_task(
+    plan: &Plan,
+    task: &Task,
+    dir: &str,
+    merges: &[usize],
+) -> Result<ShardSummary, PipelineError> {
     let (t0, (cpu0, _)) = (Instant::now(), usage());
     let out = &plan.out;
-    let dir = task
-        .dir
-        .as_deref()
-        .ok_or_else(|| PipelineError::Plan(format!("{}: no directory", task.id)))?;
     let prefixes = [format!("{dir}/"), format!("superseded/{dir}/")];
-    let shards = merge_shards(plan, task)?;
+    let shards = merge_shards(plan, task, merges)?;
     // The catalogue's view, then the shards' (newer) over it.
     let cat = out.join(crate::catalogue::FILE_NAME);
     let mut in_catalogue: BTreeMap<String, (i64, i64)> = BTreeMap::new();
@@ -428,7 +428,7 @@ pub fn fold(plan: &Plan) -> Result<Report, PipelineError> {
     let ends: Vec<&Task> = plan
         .tasks
         .iter()
-        .filter(|t| matches!(t.stage, Stage::Merge | Stage::Reconcile))
+        .filter(|t| matches!(t.stage(), Stage::Merge | Stage::Reconcile))
         .collect();
     let paths: Vec<PathBuf> = ends.iter().map(|t| plan.shard_path(&t.id)).collect();
     let missing: Vec<&str> = ends
@@ -454,7 +454,7 @@ pub fn fold(plan: &Plan) -> Result<Report, PipelineError> {
     };
     let mut owned: BTreeMap<usize, ReconcilePart> = BTreeMap::new();
     for (t, p) in ends.iter().zip(&paths) {
-        if t.stage != Stage::Reconcile {
+        if t.stage() != Stage::Reconcile {
             continue;
         }
         let text = shard::meta(p, PART)?.unwrap_or_default();

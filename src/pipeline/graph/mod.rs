@@ -178,33 +178,14 @@ pub struct TaskCost {
 /// One task: what it reads, what it writes, what it waits for.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Task {
-    pub stage: Stage,
     pub index: usize,
     pub id: String,
     /// Index into [`Plan::instruments`] (None: the fold, and reconcile tasks of
     /// directories no planned instrument owns).
     pub instrument: Option<usize>,
-    /// Offsets: the orbits of the block.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub orbits: Vec<i64>,
-    /// Products: the first and last day of the block, inclusive.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub days: Option<(NaiveDate, NaiveDate)>,
-    /// Fits and tables: the first days of the table blocks, in time order.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub blocks: Vec<NaiveDate>,
-    /// Merge: the stage whose fragments it folds.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub merges: Option<Stage>,
-    /// Merge: the indices (in `merges`) of the tasks it folds; reconcile: the
-    /// indices of the merge tasks whose shards it lists against; products: the
-    /// indices of the tables tasks whose blocks cover its days.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub tasks: Vec<usize>,
-    /// Reconcile: the directory of the output tree it lists (`<sc>/<name>`, and the
-    /// same under `superseded/`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dir: Option<String>,
+    /// Its stage (`stage` in the JSON) and what only that stage's tasks have.
+    #[serde(flatten)]
+    pub kind: TaskKind,
     /// The L1 days it reads, as spans (first, last day, inclusive): each planned
     /// file in them is checked against its planned stamp before the task runs.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -222,6 +203,92 @@ pub struct Task {
     /// Task ids this one needs finished.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub waits_for: Vec<String>,
+}
+
+/// A task's stage with what only that stage's tasks have: the variant is the
+/// `stage` field of the plan's JSON, its fields keep their names there.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "stage", rename_all = "lowercase")]
+pub enum TaskKind {
+    Offsets {
+        /// The orbits of the block.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        orbits: Vec<i64>,
+    },
+    Fits {
+        /// The first days of the final table's blocks it fits, in time order.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        blocks: Vec<NaiveDate>,
+    },
+    Tables {
+        /// The first day of its table block (`blocks: [day]` in the JSON, as the
+        /// fits tasks' list).
+        #[serde(rename = "blocks", with = "one_day")]
+        block: NaiveDate,
+    },
+    Products {
+        /// The first and last day of the block, inclusive.
+        days: (NaiveDate, NaiveDate),
+        /// The indices of the tables tasks whose blocks cover its days.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        tasks: Vec<usize>,
+    },
+    Merge {
+        /// The stage whose fragments it folds.
+        merges: Stage,
+        /// The indices (in `merges`) of the tasks it folds.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        tasks: Vec<usize>,
+    },
+    Reconcile {
+        /// The indices of the merge tasks whose shards it lists against.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        tasks: Vec<usize>,
+        /// The directory of the output tree it lists (`<sc>/<name>`, and the same
+        /// under `superseded/`).
+        dir: String,
+    },
+    Fold,
+}
+
+impl TaskKind {
+    pub fn stage(&self) -> Stage {
+        match self {
+            TaskKind::Offsets { .. } => Stage::Offsets,
+            TaskKind::Fits { .. } => Stage::Fits,
+            TaskKind::Tables { .. } => Stage::Tables,
+            TaskKind::Products { .. } => Stage::Products,
+            TaskKind::Merge { .. } => Stage::Merge,
+            TaskKind::Reconcile { .. } => Stage::Reconcile,
+            TaskKind::Fold => Stage::Fold,
+        }
+    }
+}
+
+impl Task {
+    pub fn stage(&self) -> Stage {
+        self.kind.stage()
+    }
+}
+
+/// A tables task's one block as the one-element list the plan has always held.
+mod one_day {
+    use chrono::NaiveDate;
+    use serde::{de::Error, Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(d: &NaiveDate, s: S) -> Result<S::Ok, S::Error> {
+        [d].serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<NaiveDate, D::Error> {
+        match Vec::<NaiveDate>::deserialize(d)?.as_slice() {
+            [day] => Ok(*day),
+            v => Err(D::Error::custom(format!(
+                "a tables task has one block, not {}",
+                v.len()
+            ))),
+        }
+    }
 }
 
 /// The task graph of one run.
@@ -432,7 +499,7 @@ pub fn check_writes(tasks: &[Task]) -> Result<(), PipelineError> {
 impl Plan {
     /// The tasks of a stage, by index.
     pub fn stage(&self, stage: Stage) -> Vec<&Task> {
-        self.tasks.iter().filter(|t| t.stage == stage).collect()
+        self.tasks.iter().filter(|t| t.stage() == stage).collect()
     }
 
     pub fn task(&self, stage: Stage, index: usize) -> Result<&Task, PipelineError> {
@@ -537,16 +604,10 @@ mod tests {
 
     fn task(id: &str, writes: &[&str]) -> Task {
         Task {
-            stage: Stage::Products,
             index: 0,
             id: id.into(),
             instrument: Some(0),
-            orbits: Vec::new(),
-            days: None,
-            blocks: Vec::new(),
-            merges: None,
-            tasks: Vec::new(),
-            dir: None,
+            kind: TaskKind::Fold,
             l1_days: Vec::new(),
             cost: TaskCost::default(),
             reads: Vec::new(),

@@ -4,7 +4,7 @@ use super::fragments::{usage, Fragment, RunFile, TaskReport};
 use super::inputs::{orbits_of, planned_archive, set_at};
 use super::merge::{self, ShardSummary};
 use super::stages::{fits_task, tables_task, StageCtx, StageOut};
-use super::{pair, InstrumentPlan, Plan, Stage, FRAGMENT_SCHEMA};
+use super::{pair, InstrumentPlan, Plan, Stage, TaskKind, FRAGMENT_SCHEMA};
 use crate::catalogue::fragment;
 use crate::io::calstore::TableSet;
 use crate::pipeline::offsets_instrument::{load_prior, orbit_offsets_of};
@@ -14,6 +14,7 @@ use crate::pipeline::{InstrumentJob, PipelineError};
 use crate::products::dynoff;
 use crate::products::Level;
 use crate::provenance::{self, InputRef};
+use chrono::NaiveDate;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -48,12 +49,15 @@ pub fn run_task(
     how: &TaskRun,
 ) -> Result<TaskOutcome, PipelineError> {
     let task = plan.task(stage, index)?;
-    match stage {
-        Stage::Merge => {
-            return merge::merge_task(plan, task, how.merge_pause).map(TaskOutcome::Shard)
+    match &task.kind {
+        TaskKind::Merge { merges, tasks } => {
+            let pause = how.merge_pause;
+            return merge::merge_task(plan, task, (*merges, tasks), pause).map(TaskOutcome::Shard);
         }
-        Stage::Reconcile => return merge::reconcile_task(plan, task).map(TaskOutcome::Shard),
-        Stage::Fold => return merge::fold(plan).map(|r| TaskOutcome::Folded(Box::new(r))),
+        TaskKind::Reconcile { tasks, dir } => {
+            return merge::reconcile_task(plan, task, dir, tasks).map(TaskOutcome::Shard)
+        }
+        TaskKind::Fold => return merge::fold(plan).map(|r| TaskOutcome::Folded(Box::new(r))),
         _ => {}
     }
     let frag_path = plan.fragment_path(&task.id);
@@ -97,9 +101,9 @@ pub fn run_task(
         prior: &prior,
         prior_ref: &prior_ref,
     };
-    let made = match stage {
-        Stage::Offsets => {
-            let whole = orbits_of(ip, Some(&task.orbits));
+    let made = match &task.kind {
+        TaskKind::Offsets { orbits } => {
+            let whole = orbits_of(ip, Some(orbits));
             let (orbits, _, skipped) =
                 orbit_offsets_of(&job, &whole, &[], &prior, &prior_ref, how.progress)?;
             rep.orbits = orbits.len();
@@ -119,9 +123,12 @@ pub fn run_task(
                 run_files: Vec::new(),
             }
         }
-        Stage::Fits => fits_task(&cx, &mut rep)?,
-        Stage::Tables => tables_task(&cx, &mut rep)?,
-        _ => products_task(&cx, how, &mut rep)?,
+        TaskKind::Fits { blocks } => fits_task(&cx, blocks, &mut rep)?,
+        TaskKind::Tables { block } => tables_task(&cx, *block, &mut rep)?,
+        TaskKind::Products { days, tasks } => products_task(&cx, (*days, tasks), how, &mut rep)?,
+        TaskKind::Merge { .. } | TaskKind::Reconcile { .. } | TaskKind::Fold => {
+            return Err(PipelineError::Plan(format!("{}: not a work task", task.id)))
+        }
     };
     rep.seconds = t0.elapsed().as_secs_f64();
     let entries = fragment::entries_of(out, &made.files)?;
@@ -171,6 +178,7 @@ fn final_failed(plan: &Plan, ip: &InstrumentPlan) -> Result<bool, PipelineError>
 /// waits for: those of its days and a day around).
 fn products_task(
     cx: &StageCtx,
+    (days, covering): ((NaiveDate, NaiveDate), &[usize]),
     how: &TaskRun,
     rep: &mut TaskReport,
 ) -> Result<StageOut, PipelineError> {
@@ -178,8 +186,7 @@ fn products_task(
     let job = cx.job;
     let (sc, inst, out, cfg) = (ip.spacecraft, ip.instrument, &plan.out, &plan.config);
     let tables = plan.stage(Stage::Tables);
-    let frags: Vec<Fragment> = task
-        .tasks
+    let frags: Vec<Fragment> = covering
         .iter()
         .map(|&j| {
             let t = tables.get(j).ok_or_else(|| {
@@ -203,10 +210,10 @@ fn products_task(
         .first()
         .map_or(Vec::new(), |f| f.report.pre_parents.clone());
     // L2 takes the final table only whole, as `reprocess` makes it or none.
-    let has_final = plan
-        .stage(Stage::Fits)
-        .iter()
-        .any(|t| t.instrument == task.instrument && !t.blocks.is_empty());
+    let has_final = plan.stage(Stage::Fits).iter().any(|t| {
+        t.instrument == task.instrument
+            && matches!(&t.kind, TaskKind::Fits { blocks } if !blocks.is_empty())
+    });
     let fin_paths: Vec<PathBuf> = frags
         .iter()
         .flat_map(|f| f.report.final_tables.iter().cloned())
@@ -238,7 +245,7 @@ fn products_task(
             table_parents: &fin_parents,
         });
     }
-    let per_level = run_levels(job, &jobs, &ip.orbits, task.days, how.progress)?;
+    let per_level = run_levels(job, &jobs, &ip.orbits, Some(days), how.progress)?;
     let mut made = StageOut::default();
     for (lj, v) in jobs.iter().zip(per_level) {
         made.files

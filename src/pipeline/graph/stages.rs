@@ -55,7 +55,11 @@ enum FitsError {
 /// A fits task: for each of its blocks, whether it is taken as stored or fitted
 /// (`tables::plan_blocks`, as `reprocess` decides it), and the block's fit
 /// file. Returns the fit files written.
-pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut, PipelineError> {
+pub(super) fn fits_task(
+    cx: &StageCtx,
+    blocks: &[NaiveDate],
+    rep: &mut TaskReport,
+) -> Result<StageOut, PipelineError> {
     let StageCtx {
         plan,
         task,
@@ -78,8 +82,7 @@ pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut,
     let oplan = orbit_plan(ip);
     let made = (|| -> Result<Vec<FitFile>, FitsError> {
         let layout = tables::block_layout(job, &oplan, ip.limit, None).map_err(FitsError::Table)?;
-        let ks: Vec<usize> = task
-            .blocks
+        let ks: Vec<usize> = blocks
             .iter()
             .map(|d| {
                 layout.index_of(*d).ok_or_else(|| {
@@ -145,7 +148,7 @@ pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut,
                     },
                 };
                 file(
-                    task.blocks[k - a],
+                    blocks[k - a],
                     b.key,
                     layout.own_parents(&parents, k),
                     outcome,
@@ -161,7 +164,7 @@ pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut,
                 "{sc} {inst}: final table: {e} (L2pre is made; L2 is not)"
             ));
             let error = e.to_string();
-            task.blocks
+            blocks
                 .iter()
                 .map(|&d| {
                     file(
@@ -205,20 +208,20 @@ pub(super) fn fits_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut,
 /// of the final table's, of the final table: as stored, or compressed from its fit
 /// with the pins its fit and its neighbours' give at the shared edges (the fit
 /// files), as `reprocess` stores it. Returns the tables it leaves.
-pub(super) fn tables_task(cx: &StageCtx, rep: &mut TaskReport) -> Result<StageOut, PipelineError> {
+pub(super) fn tables_task(
+    cx: &StageCtx,
+    day: NaiveDate,
+    rep: &mut TaskReport,
+) -> Result<StageOut, PipelineError> {
     let StageCtx {
         plan,
-        task,
         ip,
         job,
         prior,
         prior_ref,
+        ..
     } = *cx;
     let (sc, inst, out, cfg) = (job.sc, job.inst, job.out, job.cfg);
-    let day = *task
-        .blocks
-        .first()
-        .ok_or_else(|| PipelineError::Plan(format!("{}: no table block in the plan", task.id)))?;
     let dates: Vec<NaiveDate> = ip.days.iter().map(|d| d.date).collect();
     let block = tables::table_blocks(&dates, ip.limit, cfg)?
         .into_iter()
