@@ -637,4 +637,60 @@ mod tests {
             "{e}"
         );
     }
+
+    #[test]
+    fn tasks_read_as_plans_have_always_held_them() {
+        let d = |s: &str| s.parse::<NaiveDate>().unwrap();
+        // `stage` first, as plans written before `TaskKind` hold it.
+        let text = r#"[
+            {"stage":"offsets","index":0,"id":"o","instrument":0,"orbits":[7,8]},
+            {"stage":"fits","index":0,"id":"f","instrument":0,"blocks":["2015-09-01","2015-09-15"]},
+            {"stage":"tables","index":0,"id":"t","instrument":0,"blocks":["2015-09-01"]},
+            {"stage":"products","index":0,"id":"p","instrument":0,"days":["2015-09-02","2015-09-03"],"tasks":[0,1]},
+            {"stage":"merge","index":0,"id":"m","instrument":0,"merges":"tables","tasks":[3]},
+            {"stage":"reconcile","index":0,"id":"r","instrument":null,"tasks":[0],"dir":"mms1/fgm"},
+            {"stage":"fold","index":0,"id":"fold","instrument":null}
+        ]"#;
+        let tasks: Vec<Task> = serde_json::from_str(text).unwrap();
+        let kinds: Vec<&TaskKind> = tasks.iter().map(|t| &t.kind).collect();
+        assert_eq!(
+            kinds,
+            [
+                &TaskKind::Offsets { orbits: vec![7, 8] },
+                &TaskKind::Fits {
+                    blocks: vec![d("2015-09-01"), d("2015-09-15")]
+                },
+                &TaskKind::Tables {
+                    block: d("2015-09-01")
+                },
+                &TaskKind::Products {
+                    days: (d("2015-09-02"), d("2015-09-03")),
+                    tasks: vec![0, 1]
+                },
+                &TaskKind::Merge {
+                    merges: Stage::Tables,
+                    tasks: vec![3]
+                },
+                &TaskKind::Reconcile {
+                    tasks: vec![0],
+                    dir: "mms1/fgm".into()
+                },
+                &TaskKind::Fold,
+            ]
+        );
+        let stages: Vec<Stage> = tasks.iter().map(Task::stage).collect();
+        assert_eq!(stages, Stage::ALL);
+        // Written back: the same fields, with the same values.
+        let back: Vec<serde_json::Value> =
+            serde_json::from_str(&serde_json::to_string(&tasks).unwrap()).unwrap();
+        let mut old: Vec<serde_json::Value> = serde_json::from_str(text).unwrap();
+        for v in &mut old {
+            v["cost"] = serde_json::to_value(TaskCost::default()).unwrap();
+        }
+        assert_eq!(back, old);
+        // A tables task has one block.
+        let two = r#"{"stage":"tables","index":0,"id":"t","instrument":0,"blocks":["2015-09-01","2015-09-15"]}"#;
+        let e = serde_json::from_str::<Task>(two).unwrap_err().to_string();
+        assert!(e.contains("a tables task has one block, not 2"), "{e}");
+    }
 }
