@@ -115,14 +115,14 @@ pub struct UncertainDay {
 
 impl UncertainDay {
     pub(crate) fn of(
-        level: &str,
+        level: Level,
         v: &[super::products_day::DayProduct],
         threshold_nt: f64,
     ) -> Vec<UncertainDay> {
         v.iter()
             .filter(|p| !p.skipped && p.flags.uncertain > 0)
             .map(|p| UncertainDay {
-                level: level.to_string(),
+                level: level.as_str().to_string(),
                 date: p.date,
                 samples: p.samples,
                 uncertain: p.flags.uncertain,
@@ -135,11 +135,11 @@ impl UncertainDay {
 
 impl DayOrbitFlags {
     /// The counts of the days of `v` written (not those up to date).
-    pub(crate) fn of(level: &str, v: &[super::products_day::DayProduct]) -> Vec<DayOrbitFlags> {
+    pub(crate) fn of(level: Level, v: &[super::products_day::DayProduct]) -> Vec<DayOrbitFlags> {
         v.iter()
             .filter(|p| !p.skipped)
             .map(|p| DayOrbitFlags {
-                level: level.to_string(),
+                level: level.as_str().to_string(),
                 date: p.date,
                 files: p
                     .files
@@ -176,6 +176,18 @@ pub struct Report {
     pub threads: usize,
     pub total_s: f64,
     pub errors: Vec<String>,
+}
+
+impl Report {
+    /// Close the report once its instruments, errors and removed files are in:
+    /// whether the run had nothing to do, and its time since `start`. `reprocess`,
+    /// its worker pool and the cluster's fold all end here.
+    pub fn finish(&mut self, start: Instant) {
+        self.nothing_to_do = self.errors.is_empty()
+            && self.removed_temp_files.is_empty()
+            && self.instruments.iter().all(|i| i.written() == 0);
+        self.total_s = start.elapsed().as_secs_f64();
+    }
 }
 
 /// Which part of the archive a run covers.
@@ -408,13 +420,10 @@ pub fn reprocess_with(
         let r = run.instrument(archive, (sc, inst), days, &mut report.errors);
         report.instruments.push(r);
     }
-    report.nothing_to_do = report.errors.is_empty()
-        && report.removed_temp_files.is_empty()
-        && report.instruments.iter().all(|i| i.written() == 0);
     if let Some(d) = dry {
         report.planned = Some(d.take());
     }
-    report.total_s = t_run.elapsed().as_secs_f64();
+    report.finish(t_run);
     Ok(report)
 }
 
@@ -748,18 +757,11 @@ impl Run<'_> {
                 r.vectors = v.iter().map(|p| p.samples).sum();
                 input.add_span_warnings(v);
             }
-            r.accounting.push(super::screen::SampleAccounting::of(
-                lj.level.as_str(),
-                input,
-                v,
-            ));
-            r.uncertain_days.extend(UncertainDay::of(
-                lj.level.as_str(),
-                v,
-                cfg.calibrate.sigma_flag_nt,
-            ));
-            r.orbit_flags
-                .extend(DayOrbitFlags::of(lj.level.as_str(), v));
+            r.accounting
+                .push(super::screen::SampleAccounting::of(lj.level, input, v));
+            r.uncertain_days
+                .extend(UncertainDay::of(lj.level, v, cfg.calibrate.sigma_flag_nt));
+            r.orbit_flags.extend(DayOrbitFlags::of(lj.level, v));
             for p in v {
                 if let Some(b) = &p.bmag {
                     ir.envelopes.insert(p.date, b.clone());
