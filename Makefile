@@ -52,7 +52,8 @@ release: deps
 
 lint: deps
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --all-targets -- -D warnings
+	# e2e named too: --all-targets leaves out a test target with `test = false`.
+	$(CARGO) clippy --all-targets --test e2e -- -D warnings
 
 test-rust: deps venv
 	FGMCAL_PYTHON=$(PY) $(CARGO) test

@@ -955,11 +955,12 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
         day,
         rej("outside_day", "epoch"),
         |d| {
+            let c = &mut d.columns;
             for t in [
-                &mut d.epoch,
-                &mut d.hk_epoch,
-                &mut d.sun_epoch,
-                &mut d.state_epoch,
+                &mut c.epoch,
+                &mut c.hk_epoch,
+                &mut c.sun_epoch,
+                &mut c.state_epoch,
             ] {
                 t.iter_mut()
                     .enumerate()
@@ -1283,8 +1284,9 @@ pub fn cases(day: &L1Day, good: &Path, prior: &str, truth: &Truth) -> Vec<Case> 
             let last = *d.hk_epoch.last().unwrap();
             for k in 1..=3 {
                 d.hk_epoch.push(last + 3600 * NS + k * 10 * NS);
-                d.temp_sensor.push(*d.temp_sensor.last().unwrap());
-                d.temp_electronics.push(*d.temp_electronics.last().unwrap());
+                let c = &mut d.columns;
+                c.temp_sensor.push(*c.temp_sensor.last().unwrap());
+                c.temp_electronics.push(*c.temp_electronics.last().unwrap());
             }
         },
     ));
