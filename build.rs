@@ -1,6 +1,15 @@
 // Embeds the source revision so that provenance records name the exact build.
 use std::process::Command;
 
+fn git(args: &[&str]) -> Option<String> {
+    Command::new("git")
+        .args(args)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
 fn main() {
     // A build from a source tarball, or one that must name another revision (the
     // byte-identity check of a refactor against a baseline), sets it explicitly.
@@ -9,23 +18,26 @@ fn main() {
         println!("cargo:rustc-env=FGMCAL_SOURCE_REVISION={rev}");
         return;
     }
-    let rev = Command::new("git")
-        .args(["describe", "--always", "--dirty", "--abbrev=12"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    let rev = git(&["describe", "--always", "--dirty", "--abbrev=12"])
         .unwrap_or_else(|| "unknown".to_string());
     println!("cargo:rustc-env=FGMCAL_SOURCE_REVISION={rev}");
+    // Rerun when what is built changes (the "-dirty") or the commit does. Not on
+    // `.git/index`: `git describe --dirty` rewrites it, so every cargo command
+    // after a build would rebuild the crate.
+    for p in ["src", "schemas", "build.rs", "Cargo.toml", "Cargo.lock"] {
+        println!("cargo:rerun-if-changed={p}");
+    }
     // The git directory: `.git` itself, or elsewhere in a worktree (where `.git`
-    // is a file and `.git/HEAD` does not exist, which would rerun this every build).
-    let git_dir = Command::new("git")
-        .args(["rev-parse", "--git-dir"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| ".git".to_string());
+    // is a file); the branch's ref lives in the common directory.
+    let git_dir = git(&["rev-parse", "--git-dir"]).unwrap_or_else(|| ".git".to_string());
+    let common = git(&["rev-parse", "--git-common-dir"]).unwrap_or_else(|| git_dir.clone());
     println!("cargo:rerun-if-changed={git_dir}/HEAD");
-    println!("cargo:rerun-if-changed={git_dir}/index");
+    // A missing file would count as changed on every build.
+    let packed = format!("{common}/packed-refs");
+    if std::path::Path::new(&packed).exists() {
+        println!("cargo:rerun-if-changed={packed}");
+    }
+    if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        println!("cargo:rerun-if-changed={common}/{r}");
+    }
 }
