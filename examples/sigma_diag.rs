@@ -64,6 +64,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         w,
         "t,e1,stat1,spread1,mis1,jump1,coup1,e2,stat2,spread2,mis2,jump2,coup2,eclipse,edge,ends,jumps,bz,temp"
     )?;
+    if let Ok(path) = std::env::var("SD_MISFIT") {
+        dump_misfit(&models, Path::new(&path))?;
+    }
     let mut next = i64::MIN;
     for p in walk(&tdir, "nc") {
         let d = read_truth_day(&p)?;
@@ -115,6 +118,44 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 truth[i][2],
                 m.smoothed.temp_at(fgmcal::time::Tt2000(t))
             )?;
+        }
+    }
+    Ok(())
+}
+
+/// Every block's misfit points with their thermal state: t, axis, r, σ, in eclipse,
+/// seconds since the last thermal exit (`SD_MISFIT=PATH`).
+fn dump_misfit(
+    models: &fgmcal::pipeline::tables::BlockModels,
+    path: &Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "block,t,axis,r,sigma,eclipse,since_exit_s,tau")?;
+    for (bi, b) in models.0.iter().enumerate() {
+        let m = &b.fit.model;
+        for axis in 0..2 {
+            for p in &m.misfit[axis] {
+                let ecl = m
+                    .eclipses
+                    .iter()
+                    .any(|e| e.thermal && p.t >= e.shadow.start && p.t < e.shadow.end);
+                let since = m
+                    .eclipses
+                    .iter()
+                    .filter(|e| e.thermal && e.shadow.end <= p.t)
+                    .map(|e| (p.t - e.shadow.end) as f64 / 1e9)
+                    .fold(f64::INFINITY, f64::min);
+                writeln!(
+                    w,
+                    "{bi},{},{axis},{},{},{},{},{}",
+                    p.t,
+                    p.r,
+                    p.sigma,
+                    u8::from(ecl),
+                    since,
+                    m.tau_s[axis]
+                )?;
+            }
         }
     }
     Ok(())

@@ -74,7 +74,7 @@ impl TempModel {
         let nc = self.windows.partition_point(|w| w.t_centre <= t);
         for (axis, o) in out.iter_mut().enumerate() {
             let (x, s) = self.drive_at(axis, Tt2000(t));
-            *o = self.blend(nc, t, |w| w.response(axis, &x, s));
+            *o = self.blend(nc, t, |w| w.response(axis, t, &x, s));
         }
         out
     }

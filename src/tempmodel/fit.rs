@@ -33,7 +33,13 @@ pub(crate) struct Obs {
     pub s: f64,
     /// Mean spin-axis field over the interval, nT (0 where unknown).
     pub bz: f64,
+    /// The thermal eclipse whose drive the interval feels (the last to start before
+    /// it; [`NO_ECLIPSE`]: none).
+    pub ecl: u32,
 }
+
+/// [`Obs::ecl`] of an interval before every thermal eclipse.
+pub const NO_ECLIPSE: u32 = u32::MAX;
 
 /// What the window's design holds besides A, levels and drift.
 #[derive(Clone, Copy, Debug, Default)]
@@ -47,6 +53,9 @@ pub(crate) struct Terms {
     /// Also the covariance of the parameters a prediction takes ([`ParamCov`]): the
     /// final windows' fits, whose σ the table carries.
     pub cov: bool,
+    /// Prior σ of each eclipse's own amplitude of the constant drive term, nT (0: no
+    /// per-eclipse amplitudes; [`TempModelConfig::eclipse_spread_nt`]).
+    pub eclipse_prior_nt: f64,
 }
 
 /// The covariance of the parameters that o(t) takes (A, the drive terms, the step,
@@ -64,6 +73,9 @@ pub struct ParamCov {
     /// data, whose level is fixed at 0).
     pub level: Vec<Option<usize>>,
     pub drift: Option<usize>,
+    /// Column of each eclipse's own amplitude (by [`Obs::ecl`]), and its prior σ, nT.
+    pub eclipse: Vec<(u32, usize)>,
+    pub eclipse_prior_nt: f64,
     /// N⁻¹·max(1, χ²/dof), n × n, row-major (N the penalised normal matrix: the
     /// penalty acts as a prior, so unconstrained parts keep a large variance).
     pub m: Vec<f64>,
@@ -88,6 +100,8 @@ pub(crate) struct AxisFit {
     pub a: PwLinear,
     /// Coefficients of the lagged drive terms, nT (empty: none).
     pub c: Vec<f64>,
+    /// Each eclipse's own amplitude of the constant drive term, by [`Obs::ecl`], nT.
+    pub eclipse_u: Vec<(u32, f64)>,
     /// The step term and its 1σ, nT (None: not fitted).
     pub step: Option<(f64, f64)>,
     /// The spin-axis coupling κ and its 1σ (None: not fitted).
@@ -197,6 +211,9 @@ struct Columns {
     r0: usize,
     s0: usize,
     k0: usize,
+    /// Each eclipse's own amplitude column (sorted by eclipse), and its prior weight.
+    ecol: Vec<(u32, usize)>,
+    e_prior_w: f64,
     /// Pieces with data, and the column of each one's level.
     has: Vec<bool>,
     col: Vec<Option<usize>>,
@@ -223,13 +240,29 @@ impl Columns {
         let r0 = ma;
         let s0 = r0 + mr;
         let k0 = s0 + ms;
+        // Per-eclipse amplitudes of the constant drive term, where the window fits it.
+        let mut ecol: Vec<(u32, usize)> = Vec::new();
+        if terms.eclipse_prior_nt > 0.0 && active_r.first() == Some(&0) {
+            let mut e: Vec<u32> = used
+                .iter()
+                .filter(|&&i| obs[i].ecl != NO_ECLIPSE && obs[i].x[0].abs() > 1e-9)
+                .map(|&i| obs[i].ecl)
+                .collect();
+            e.sort_unstable();
+            e.dedup();
+            ecol = e
+                .into_iter()
+                .enumerate()
+                .map(|(j, e)| (e, k0 + mk + j))
+                .collect();
+        }
         // Level columns: pieces with data, the first of them fixed at 0.
         let mut has = vec![false; n_pieces];
         for &i in used {
             has[obs[i].piece] = true;
         }
         let mut col: Vec<Option<usize>> = vec![None; n_pieces];
-        let mut np = ma + mr + ms + mk;
+        let mut np = ma + mr + ms + mk + ecol.len();
         let mut first = true;
         for p in 0..n_pieces {
             if has[p] {
@@ -254,6 +287,12 @@ impl Columns {
             r0,
             s0,
             k0,
+            e_prior_w: if ecol.is_empty() {
+                0.0
+            } else {
+                terms.eclipse_prior_nt.powi(-2)
+            },
+            ecol,
             has,
             col,
             dcol,
@@ -273,6 +312,9 @@ impl Columns {
         }
         if self.mk == 1 {
             row.push((self.k0, o.bz));
+        }
+        if let Ok(j) = self.ecol.binary_search_by_key(&o.ecl, |e| e.0) {
+            row.push((self.ecol[j].1, o.x[0]));
         }
         if let Some(c) = self.col[o.piece] {
             row.push((c, 1.0));
@@ -372,6 +414,11 @@ fn solve(
     for j in r0..r0 + mr + ms + mk {
         nm.add(j, j, cfg.response_ridge * wbar);
     }
+    // Each eclipse's amplitude is shrunk toward the window's shared one (prior 0,
+    // σ the eclipses' spread): an eclipse without data keeps the shared response.
+    for &(_, c) in &cols.ecol {
+        nm.add(c, c, cols.e_prior_w);
+    }
     if let Some(c) = cols.dcol {
         nm.add(c, c, 1e-9 * wbar);
     }
@@ -467,6 +514,7 @@ fn finish(
     for (j, &p) in active_r.iter().enumerate() {
         c[p] = x[r0 + j];
     }
+    let eclipse_u = cols.ecol.iter().map(|&(e, k)| (e, x[k])).collect();
     let param_cov = terms.cov.then(|| {
         let mut m = vec![0.0; np * np];
         for k in 0..np {
@@ -485,6 +533,8 @@ fn finish(
             step: (ms == 1).then_some(s0),
             level: col.clone(),
             drift: dcol,
+            eclipse: cols.ecol.clone(),
+            eclipse_prior_nt: terms.eclipse_prior_nt,
             m,
         }
     });
@@ -494,6 +544,7 @@ fn finish(
             coef: x[..ma].to_vec(),
         },
         c,
+        eclipse_u,
         step,
         coupling,
         levels,

@@ -107,6 +107,13 @@ pub struct TempModelConfig {
     /// Where the fit's own σ exceeds this anywhere, nT, the fit is tried again with one
     /// temperature term of the drive ([`fit_auto`]; default 0.1, 0: never).
     pub response_fallback_nt: f64,
+    /// Each thermal eclipse has its own amplitude of the constant drive term, shrunk
+    /// toward the window's shared one with this prior σ, nT at full drive (default
+    /// 0.02; 0: one shared amplitude). An eclipse with data follows them as far as
+    /// they are precise; one without keeps the shared response, and σ there the
+    /// spread. (The data cannot estimate the spread itself: an eclipse's amplitude
+    /// and o^A at its coldest T_S are nearly one parameter; §12.6.)
+    pub eclipse_spread_nt: f64,
     /// Eclipse drive terms in the cooling rate, s·(−dT_S/dt / 10⁻³ °C/s)·((T_S −
     /// T_ref)/10 °C)^q for q < this (default 2, at most 2).
     pub response_rate_terms: usize,
@@ -177,6 +184,7 @@ impl Default for TempModelConfig {
             a_penalty: 1.0,
             response_terms: 3,
             response_fallback_nt: 0.1,
+            eclipse_spread_nt: 0.02,
             response_rate_terms: 2,
             response_tau_min_s: 600.0,
             response_tau_max_s: 14_400.0,
@@ -248,6 +256,7 @@ impl TempModelConfig {
             self.edge_step_nsigma,
             self.eclipse_match_s,
             self.response_fallback_nt,
+            self.eclipse_spread_nt,
         ];
         if nonneg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return bad(
@@ -324,6 +333,11 @@ pub struct WindowFit {
     pub c: [Vec<f64>; 2],
     /// Direct step term per axis, nT (None: not kept).
     pub step: [Option<f64>; 2],
+    /// Per axis, each thermal eclipse's own amplitude of the constant drive term
+    /// where the window fitted one: (from, to, u), the eclipse's start to the next
+    /// thermal eclipse's, nT.
+    #[serde(default)]
+    pub eclipse_u: [Vec<EclipseEffect>; 2],
     /// Level per global segment (segments outside the window take the nearest one's).
     pub levels: Vec<[f64; 2]>,
     /// Drift per axis, nT/day, about `t_centre`.
@@ -342,7 +356,7 @@ impl WindowFit {
     /// lagged drive terms `x` and the shadowed fraction `s` at t.
     #[inline]
     pub fn value(&self, axis: usize, t: i64, temp: f64, seg: usize, x: &[f64], s: f64) -> f64 {
-        self.ambient(axis, t, temp, seg) + self.response(axis, x, s)
+        self.ambient(axis, t, temp, seg) + self.response(axis, t, x, s)
     }
 
     /// o^A(T) + level + drift: the window's value without the eclipse response.
@@ -359,14 +373,41 @@ impl WindowFit {
         self.levels.get(seg).map_or(0.0, |l| l[axis]) + self.drift[axis] * days
     }
 
-    /// The eclipse response H for the drive terms `x` and the shadowed fraction `s`.
+    /// The eclipse response H at t for the drive terms `x` and the shadowed
+    /// fraction `s`.
     #[inline]
-    pub fn response(&self, axis: usize, x: &[f64], s: f64) -> f64 {
+    pub fn response(&self, axis: usize, t: i64, x: &[f64], s: f64) -> f64 {
         let mut v: f64 = self.c[axis].iter().zip(x).map(|(c, x)| c * x).sum();
+        if let (Some(e), Some(&x0)) = (EclipseEffect::at(&self.eclipse_u[axis], t), x.first()) {
+            v += e.u * x0;
+        }
         if let Some(c) = self.step[axis] {
             v += c * s;
         }
         v
+    }
+}
+
+/// One thermal eclipse's own amplitude of the constant drive term in a window
+/// ([`TempModelConfig::eclipse_spread_nt`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EclipseEffect {
+    /// The eclipse's start and the next thermal eclipse's, TT2000 ns.
+    pub from: i64,
+    pub to: i64,
+    /// The amplitude beside the shared one, nT at full drive.
+    pub u: f64,
+    /// Its column in the window's covariance (None: prior only).
+    #[serde(skip)]
+    pub col: Option<usize>,
+}
+
+impl EclipseEffect {
+    /// The effect in force at t, of sorted, disjoint effects.
+    #[inline]
+    pub fn at(v: &[EclipseEffect], t: i64) -> Option<&EclipseEffect> {
+        let k = v.partition_point(|e| e.from <= t).checked_sub(1)?;
+        v.get(k).filter(|e| t < e.to)
     }
 }
 

@@ -1,7 +1,7 @@
 //! The usable observations: each dynamic offset with its orbit, its interval, T_S at
 //! its sub-points and, once τ is chosen, its interval means of the eclipse drive.
 
-use super::fit::{Obs, NSUB};
+use super::fit::{Obs, NO_ECLIPSE, NSUB};
 use super::response::{Drive, Lagged, MAX_TERMS};
 use super::thermal::Smoothed;
 use super::{sub_time, OffsetSample};
@@ -91,6 +91,7 @@ impl Observations {
                         x: [0.0; MAX_TERMS],
                         s: 0.0,
                         bz: if s.bz.is_finite() { s.bz } else { 0.0 },
+                        ecl: NO_ECLIPSE,
                     };
                     list.push((s.t, k, o));
                     spans[axis].push((a, b));
@@ -114,6 +115,18 @@ impl Observations {
             spans,
             n_unusable,
             usable,
+        }
+    }
+
+    /// Marks each observation with the thermal eclipse it follows: the last of the
+    /// sorted `eclipse_starts` at or before its time. The previous one's drive has
+    /// decayed by then (eclipses are an orbit apart, τ at most hours).
+    pub(super) fn mark_eclipses(&mut self, eclipse_starts: &[i64]) {
+        for list in &mut self.all {
+            for o in list.iter_mut() {
+                let k = eclipse_starts.partition_point(|&s| s <= o.0);
+                o.2.ecl = k.checked_sub(1).map_or(NO_ECLIPSE, |k| k as u32);
+            }
         }
     }
 

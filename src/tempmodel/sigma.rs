@@ -38,6 +38,11 @@ pub struct SigmaConfig {
     pub window_spread: f64,
     /// Half-width of the kernel of the local misfit, s (default 3600).
     pub misfit_half_s: f64,
+    /// The misfit's bias term subtracts this many squared standard errors of the
+    /// kernel's mean residual (default 1: r̄² − se² is unbiased for the squared bias;
+    /// 4, a bias counted from 2 standard errors on, left the week's eclipses
+    /// under-covered, docs/temperature-model.md §12.6).
+    pub misfit_bias_se2: f64,
     /// A jump counts whole inside its time span (default true) ...
     pub jump_span: bool,
     /// ... where that span is at least this long, s (default 600: a jump placed to a
@@ -62,6 +67,7 @@ impl Default for SigmaConfig {
             coupling_scale: 1.0,
             window_spread: 0.5,
             misfit_half_s: 3600.0,
+            misfit_bias_se2: 1.0,
             jump_span: true,
             jump_span_min_s: 600.0,
             perigee_jump_s: 3600.0,
@@ -79,6 +85,7 @@ impl SigmaConfig {
             self.coupling_scale,
             self.window_spread,
             self.misfit_half_s,
+            self.misfit_bias_se2,
             self.jump_span_min_s,
             self.perigee_jump_s,
             self.unverified_nt,
@@ -86,7 +93,7 @@ impl SigmaConfig {
         .into_iter()
         .all(ok)
         {
-            return Err("sigma: stat_scale, coupling_scale, window_spread, misfit_half_s, jump_span_min_s, perigee_jump_s, unverified_nt must be finite and ≥ 0".into());
+            return Err("sigma: stat_scale, coupling_scale, window_spread, misfit_half_s, misfit_bias_se2, jump_span_min_s, perigee_jump_s, unverified_nt must be finite and ≥ 0".into());
         }
         Ok(())
     }
@@ -132,7 +139,19 @@ impl WindowFit {
         if let Some(col) = p.drift {
             g.push((col, (t - self.t_centre) as f64 / DAY_NS));
         }
-        p.quad(&g)
+        // An eclipse's own amplitude: its column, or its prior where the window saw
+        // none of it.
+        let mut prior = 0.0;
+        if let (Some(e), Some(&x0)) = (
+            super::EclipseEffect::at(&self.eclipse_u[axis], t),
+            x.first(),
+        ) {
+            match e.col {
+                Some(col) => g.push((col, x0)),
+                None => prior = (p.eclipse_prior_nt * x0).powi(2),
+            }
+        }
+        p.quad(&g) + prior
     }
 
     /// How far o^A is held constant beyond its knots at `temp`: |end slope|·ΔT, nT.
@@ -262,7 +281,7 @@ pub(crate) fn misfit_points(m: &TempModel, obs: &[Vec<ObsPoint>; 2]) -> [Vec<Mis
 /// standard error) or an excess scatter (the weighted mean of z² − 1, less twice its
 /// own noise, √2 per interval), whichever is larger and positive, nT². Both vary
 /// continuously with the kernel, so σ has no steps where an interval enters it.
-fn local_misfit(pts: &[(f64, MisfitPoint)]) -> f64 {
+fn local_misfit(pts: &[(f64, MisfitPoint)], bias_se2: f64) -> f64 {
     let (mut sw, mut swr, mut sk, mut sk2, mut ske, mut s2) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (k, p) in pts {
         let w = k / (p.sigma * p.sigma);
@@ -280,7 +299,7 @@ fn local_misfit(pts: &[(f64, MisfitPoint)]) -> f64 {
     let n_eff = sk * sk / sk2;
     let mean = swr / sw;
     let se2 = (sk / sw) / n_eff;
-    let bias = mean * mean - 4.0 * se2;
+    let bias = mean * mean - bias_se2 * se2;
     let scatter = (ske / sk - 2.0 * (2.0 / n_eff).sqrt()) * s2 / sk;
     bias.max(scatter).max(0.0)
 }
@@ -350,7 +369,7 @@ impl TempModel {
                         .take_while(|e| e.t <= x + half)
                         .map(|p| (1.0 - (p.t - x).abs() as f64 / half.max(1) as f64, *p)),
                 );
-                term.misfit = local_misfit(&near).sqrt();
+                term.misfit = local_misfit(&near, cfg.misfit_bias_se2).sqrt();
                 let (sk, skb) = near
                     .iter()
                     .fold((0.0, 0.0), |(a, b), (k, p)| (a + k, b + k * p.bz));

@@ -22,6 +22,9 @@ pub(super) struct FitState<'a> {
     pub(super) block: usize,
     /// The orbits' starts, TT2000 ns.
     pub(super) starts: Vec<i64>,
+    /// The thermal eclipses' starts (first loss of light), sorted: [`super::fit::Obs::ecl`]
+    /// indexes them.
+    pub(super) eclipse_starts: Vec<i64>,
     pub(super) zoning: Zoning,
     pub(super) drive: Drive,
     /// Whether the model has an eclipse response (drive terms and an eclipse).
@@ -52,13 +55,21 @@ impl<'a> FitState<'a> {
         let drive = zoning.drive(cfg);
         let with_response = drive.terms > 0 && !drive.is_empty();
         let starts: Vec<i64> = orbits.iter().map(|o| o.start_tt2000_ns).collect();
-        let obs = Observations::of(
+        let mut obs = Observations::of(
             samples,
             orbits,
             &starts,
             &zoning.smoothed,
             inputs.placed_jumps,
         );
+        let mut eclipse_starts: Vec<i64> = zoning
+            .eclipses
+            .iter()
+            .filter(|e| e.thermal)
+            .map(|e| e.shadow.start)
+            .collect();
+        eclipse_starts.sort_unstable();
+        obs.mark_eclipses(&eclipse_starts);
         let resp_terms = if with_response { drive.terms } else { 0 };
         let with_coupling = cfg.coupling && samples.iter().any(|s| s.good && s.bz.is_finite());
         let terms0 = [Terms {
@@ -66,6 +77,7 @@ impl<'a> FitState<'a> {
             step: false,
             coupling: false,
             cov: false,
+            eclipse_prior_nt: 0.0,
         }; 2];
         let terms_k = [Terms {
             coupling: with_coupling,
@@ -78,6 +90,7 @@ impl<'a> FitState<'a> {
             n: orbits.len(),
             block: cfg.block_orbits,
             starts,
+            eclipse_starts,
             zoning,
             drive,
             with_response,

@@ -49,6 +49,9 @@ pub struct SynthConfig {
     pub e_tau_s: f64,
     /// Shape of Δ_i in the cooling depth u = (21 °C − T)/16 °C ∈ [0, 1].
     pub e_shape: EShape,
+    /// A factor on Δ per eclipse, in time order (missing: 1): eclipses whose
+    /// responses differ beyond what T explains.
+    pub e_scale: Vec<f64>,
     /// Amplitudes of the first and second orbital harmonics of T_eq, °C.
     pub sunlit_amp: [f64; 2],
     pub interval_s: f64,
@@ -77,6 +80,7 @@ impl Default for SynthConfig {
             e_amp: [0.5, -0.35],
             e_tau_s: 2400.0,
             e_shape: EShape::Quadratic,
+            e_scale: Vec::new(),
             sunlit_amp: [1.2, 0.5],
             interval_s: 900.0,
             hk_dt_s: 10.0,
@@ -271,7 +275,10 @@ impl SynthHistory {
             let t = cfg.t0 + (k as f64 * H_STEP_S * 1e9) as i64;
             let (temp, _, ecl) = h.true_temp(t);
             if ecl {
-                [h.true_delta(0, temp), h.true_delta(1, temp)]
+                let s = h.secs(t);
+                let k = h.eclipses.partition_point(|e| e.t0 <= s).saturating_sub(1);
+                let f = cfg.e_scale.get(k).copied().unwrap_or(1.0);
+                [f * h.true_delta(0, temp), f * h.true_delta(1, temp)]
             } else {
                 [0.0; 2]
             }

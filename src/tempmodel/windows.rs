@@ -5,7 +5,7 @@ use super::cells::{fit_window, window_range};
 use super::fit::{AxisFit, Terms};
 use super::jumps::Segments;
 use super::state::FitState;
-use super::{sigma, WindowFit};
+use super::{sigma, EclipseEffect, WindowFit};
 
 impl FitState<'_> {
     /// The windows fitted, and the centre orbits of those that could not be.
@@ -40,6 +40,7 @@ impl FitState<'_> {
         let with_step = [Terms {
             step: cfg.edge_step && self.with_response,
             cov: true,
+            eclipse_prior_nt: cfg.eclipse_spread_nt,
             ..self.terms0[0]
         }; 2];
         let f = fit_window(prep, lo, hi, &piece, np, drift, with_step, cfg).ok()?;
@@ -95,6 +96,7 @@ impl FitState<'_> {
                 sigma::WindowCov { p, seg_col }
             })
         });
+        let eclipse_u = [0, 1].map(|a| self.eclipse_effects(&f[a]));
         let [f0, f1] = f;
         Some(WindowFit {
             first_orbit: orbits[lo].number,
@@ -107,8 +109,31 @@ impl FitState<'_> {
             a: [f0.a, f1.a],
             c: [f0.c, f1.c],
             step: [f0.step.map(|x| x.0), f1.step.map(|x| x.0)],
+            eclipse_u,
             levels,
             cov,
         })
+    }
+
+    /// Every thermal eclipse's own amplitude in a window's fit (0 and no column
+    /// where the window had no data of it: the prior alone), when the fit has them.
+    fn eclipse_effects(&self, f: &AxisFit) -> Vec<EclipseEffect> {
+        let prior = f.cov.as_ref().map_or(0.0, |p| p.eclipse_prior_nt);
+        if prior <= 0.0 || f.c.is_empty() {
+            return Vec::new();
+        }
+        let st = &self.eclipse_starts;
+        let cols = f.cov.as_ref().map(|p| p.eclipse.as_slice()).unwrap_or(&[]);
+        (0..st.len())
+            .map(|k| {
+                let e = k as u32;
+                EclipseEffect {
+                    from: st[k],
+                    to: st.get(k + 1).copied().unwrap_or(i64::MAX),
+                    u: f.eclipse_u.iter().find(|x| x.0 == e).map_or(0.0, |x| x.1),
+                    col: cols.iter().find(|x| x.0 == e).map(|x| x.1),
+                }
+            })
+            .collect()
     }
 }

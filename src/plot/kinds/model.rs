@@ -69,7 +69,7 @@ pub(super) fn curve(w: &WindowFit, axis: usize, temps: &[f64], shift: f64) -> Ve
 /// The window's eclipse response H at a sample (what the model adds to o^A there).
 pub(super) fn transient(m: &TempModel, w: &WindowFit, axis: usize, r: &IntervalRow) -> f64 {
     let (x, s) = m.drive_at(axis, Tt2000(r.t_center));
-    let v = w.response(axis, &x, s);
+    let v = w.response(axis, r.t_center, &x, s);
     if v.is_finite() {
         v
     } else {
