@@ -228,40 +228,22 @@ pub struct ProvenanceSchema {
     pub types: BTreeMap<String, Vec<ProvFieldSpec>>,
 }
 
-pub fn provenance() -> &'static ProvenanceSchema {
-    static S: OnceLock<ProvenanceSchema> = OnceLock::new();
-    S.get_or_init(|| {
-        parse(
-            "provenance.json",
-            include_str!("../schemas/provenance.json"),
-        )
-    })
+/// `pub fn $name() -> &'static $ty`: schemas/$file, parsed once.
+macro_rules! schema_file {
+    ($name:ident: $ty:ty = $file:literal) => {
+        pub fn $name() -> &'static $ty {
+            static S: OnceLock<$ty> = OnceLock::new();
+            S.get_or_init(|| parse($file, include_str!(concat!("../schemas/", $file))))
+        }
+    };
 }
 
-pub fn l2() -> &'static ProductSchema {
-    static S: OnceLock<ProductSchema> = OnceLock::new();
-    S.get_or_init(|| parse("l2.json", include_str!("../schemas/l2.json")))
-}
-
-pub fn l1() -> &'static FileSchema {
-    static S: OnceLock<FileSchema> = OnceLock::new();
-    S.get_or_init(|| parse("l1.json", include_str!("../schemas/l1.json")))
-}
-
-pub fn truth() -> &'static FileSchema {
-    static S: OnceLock<FileSchema> = OnceLock::new();
-    S.get_or_init(|| parse("truth.json", include_str!("../schemas/truth.json")))
-}
-
-pub fn offsets() -> &'static FileSchema {
-    static S: OnceLock<FileSchema> = OnceLock::new();
-    S.get_or_init(|| parse("offsets.json", include_str!("../schemas/offsets.json")))
-}
-
-pub fn cal_table() -> &'static TableSchema {
-    static S: OnceLock<TableSchema> = OnceLock::new();
-    S.get_or_init(|| parse("prior_cal.json", include_str!("../schemas/prior_cal.json")))
-}
+schema_file!(provenance: ProvenanceSchema = "provenance.json");
+schema_file!(l2: ProductSchema = "l2.json");
+schema_file!(l1: FileSchema = "l1.json");
+schema_file!(truth: FileSchema = "truth.json");
+schema_file!(offsets: FileSchema = "offsets.json");
+schema_file!(cal_table: TableSchema = "prior_cal.json");
 
 #[cfg(test)]
 mod tests {

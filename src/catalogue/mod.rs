@@ -411,23 +411,7 @@ impl Catalogue {
                         })
                     }
                 };
-                let old: Option<i64> = tx
-                    .query_row(
-                        "SELECT id FROM products WHERE path=?1",
-                        [&e.file.rel],
-                        |r| r.get(0),
-                    )
-                    .optional()
-                    .map_err(sql)?;
-                if let Some(id) = old {
-                    tx.execute(
-                        "DELETE FROM edges WHERE kind IN ('input','table') AND src=?1",
-                        [id],
-                    )
-                    .map_err(sql)?;
-                    tx.execute("DELETE FROM products WHERE id=?1", [id])
-                        .map_err(sql)?;
-                }
+                self.delete_product(tx, &e.file.rel)?;
                 tx.execute(
                     "INSERT INTO products(path, kind, format, sc, instrument, day, orbit, version, current,
                        data_sha256, file_sha256, size, mtime_ns, record, software_version, software_revision,
@@ -508,12 +492,9 @@ impl Catalogue {
         Ok(())
     }
 
-    /// Remove every row of a file that is gone (inside the caller's transaction).
-    pub(crate) fn forget(
-        &self,
-        tx: &rusqlite::Transaction,
-        rel: &str,
-    ) -> Result<(), CatalogueError> {
+    /// Delete the product row at `rel` with the edges it is the source of, if
+    /// there is one (inside the caller's transaction).
+    fn delete_product(&self, tx: &rusqlite::Transaction, rel: &str) -> Result<(), CatalogueError> {
         let sql = |x| self.sql(x);
         if let Some(id) = tx
             .query_row("SELECT id FROM products WHERE path=?1", [rel], |r| {
@@ -530,6 +511,17 @@ impl Catalogue {
             tx.execute("DELETE FROM products WHERE id=?1", [id])
                 .map_err(sql)?;
         }
+        Ok(())
+    }
+
+    /// Remove every row of a file that is gone (inside the caller's transaction).
+    pub(crate) fn forget(
+        &self,
+        tx: &rusqlite::Transaction,
+        rel: &str,
+    ) -> Result<(), CatalogueError> {
+        let sql = |x| self.sql(x);
+        self.delete_product(tx, rel)?;
         tx.execute(
             "UPDATE tables SET present=0, size=NULL, mtime_ns=NULL, header=NULL WHERE path=?1",
             [rel],

@@ -317,17 +317,29 @@ pub(crate) struct RunSpec {
 }
 
 impl RunSpec {
-    /// `fgmcal reprocess` with these options, paths as given.
+    /// The canonical `fgmcal reprocess` command line of the run: these options,
+    /// paths as given.
     pub(crate) fn recorded_command(&self) -> Vec<String> {
-        recorded_command(
-            &self.l1,
-            &self.out,
-            self.config.as_deref(),
-            &self.select,
-            self.from,
-            self.to,
-            self.format.as_deref(),
-        )
+        let mut v: Vec<String> = vec!["fgmcal".into(), "reprocess".into(), "--l1".into()];
+        v.push(self.l1.display().to_string());
+        v.push("--out".into());
+        v.push(self.out.display().to_string());
+        if let Some(c) = &self.config {
+            v.push("--config".into());
+            v.push(c.display().to_string());
+        }
+        v.extend(self.select.args());
+        if let Some(d) = self.from {
+            v.extend(["--from".to_string(), d.to_string()]);
+        }
+        if let Some(d) = self.to {
+            v.extend(["--to".to_string(), d.to_string()]);
+        }
+        if let Some(f) = &self.format {
+            let x: Vec<&str> = f.iter().map(|x| x.ext()).collect();
+            v.extend(["--format".to_string(), x.join(",")]);
+        }
+        v
     }
 
     /// The configuration file with `--format` applied.
@@ -338,36 +350,4 @@ impl RunSpec {
         }
         Ok(cfg)
     }
-}
-
-/// The canonical `fgmcal reprocess` command line of a run (see [`RunSpec`]).
-pub(crate) fn recorded_command(
-    l1: &std::path::Path,
-    out: &std::path::Path,
-    config: Option<&std::path::Path>,
-    select: &Selection,
-    from: Option<chrono::NaiveDate>,
-    to: Option<chrono::NaiveDate>,
-    format: Option<&[fgmcal::io::dataset::Format]>,
-) -> Vec<String> {
-    let mut v: Vec<String> = vec!["fgmcal".into(), "reprocess".into(), "--l1".into()];
-    v.push(l1.display().to_string());
-    v.push("--out".into());
-    v.push(out.display().to_string());
-    if let Some(c) = config {
-        v.push("--config".into());
-        v.push(c.display().to_string());
-    }
-    v.extend(select.args());
-    if let Some(d) = from {
-        v.extend(["--from".to_string(), d.to_string()]);
-    }
-    if let Some(d) = to {
-        v.extend(["--to".to_string(), d.to_string()]);
-    }
-    if let Some(f) = format {
-        let x: Vec<&str> = f.iter().map(|x| x.ext()).collect();
-        v.extend(["--format".to_string(), x.join(",")]);
-    }
-    v
 }

@@ -1,8 +1,6 @@
 //! `fgmcal reprocess`: the whole chain for every spacecraft and instrument of an
 //! archive, skipping what is up to date.
 
-use chrono::NaiveDate;
-use fgmcal::io::dataset::Format;
 use fgmcal::io::lock::OutLock;
 use fgmcal::pipeline::reprocess::{reprocess_with, sweep_temp_files, Options, Progress, Report};
 use fgmcal::types::{Instrument, Spacecraft};
@@ -10,34 +8,13 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::io::{BufRead, BufReader, Read};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// L1 archive root.
-    #[arg(long)]
-    l1: PathBuf,
-    /// Output root.
-    #[arg(long)]
-    out: PathBuf,
-    /// Pipeline parameters (TOML; see `fgmcal config --print-defaults`).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
     #[command(flatten)]
-    select: crate::cli::Selection,
-    /// First UTC day to make products for, YYYY-MM-DD (the orbits overlapping the
-    /// days are processed whole; see docs/reprocess.md).
-    #[arg(long, value_name = "DATE")]
-    from: Option<NaiveDate>,
-    /// Last UTC day to make products for, YYYY-MM-DD, inclusive.
-    #[arg(long, value_name = "DATE")]
-    to: Option<NaiveDate>,
-    /// Product formats, comma-separated: nc, cdf, h5 (default: products.formats of
-    /// the configuration, nc,cdf).
-    #[arg(long, value_delimiter = ',')]
-    format: Option<Vec<Format>>,
+    spec: crate::cli::RunSpec,
     /// Parallel work (default: all cores). With several instruments, up to this many
     /// worker processes each take one instrument at a time (libnetcdf serialises the
     /// file I/O of a process); a single instrument runs on this many threads.
@@ -356,17 +333,7 @@ fn recorded_of(a: &Args) -> Vec<String> {
         Ok(j) if a.worker_of.is_some() => serde_json::from_str(&j).ok(),
         _ => None,
     }
-    .unwrap_or_else(|| {
-        crate::cli::recorded_command(
-            &a.l1,
-            &a.out,
-            a.config.as_deref(),
-            &a.select,
-            a.from,
-            a.to,
-            a.format.as_deref(),
-        )
-    })
+    .unwrap_or_else(|| a.spec.recorded_command())
 }
 
 /// The worker processes of a run over several instruments: at most `procs` at a
@@ -379,12 +346,13 @@ fn run_pool(
     bars: &Bars,
 ) -> Result<Report, String> {
     let t0 = std::time::Instant::now();
-    let lock = OutLock::take(&a.out).map_err(|e| e.to_string())?;
-    let removed = sweep_temp_files(&a.out).map_err(|e| e.to_string())?;
+    let lock = OutLock::take(&a.spec.out).map_err(|e| e.to_string())?;
+    let removed = sweep_temp_files(&a.spec.out).map_err(|e| e.to_string())?;
     // The workers join the catalogue without reconciling it: the parent does, so a
     // file a killed run renamed into place but did not register is registered now.
-    let _catalogue = fgmcal::catalogue::Session::start(&a.out, Some(&a.l1), None, "reprocess")
-        .map_err(|e| e.to_string())?;
+    let _catalogue =
+        fgmcal::catalogue::Session::start(&a.spec.out, Some(&a.spec.l1), None, "reprocess")
+            .map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
     let me = std::process::id();
     let recorded = serde_json::to_string(&recorded_of(a)).map_err(|e| e.to_string())?;
@@ -400,9 +368,9 @@ fn run_pool(
                 let mut c = Command::new(&exe);
                 c.arg("reprocess")
                     .arg("--l1")
-                    .arg(&a.l1)
+                    .arg(&a.spec.l1)
                     .arg("--out")
-                    .arg(&a.out)
+                    .arg(&a.spec.out)
                     .args(["--json", "--jobs", &threads.to_string()])
                     .env("FGMCAL_WORKER_OF", me.to_string())
                     .env("FGMCAL_RECORDED_COMMAND", &recorded)
@@ -410,13 +378,13 @@ fn run_pool(
                     .stdin(Stdio::null())
                     .stdout(Stdio::piped())
                     .stderr(Stdio::piped());
-                if let Some(p) = &a.config {
+                if let Some(p) = &a.spec.config {
                     c.arg("--config").arg(p);
                 }
-                if let Some(d) = a.from {
+                if let Some(d) = a.spec.from {
                     c.args(["--from", &d.to_string()]);
                 }
-                if let Some(d) = a.to {
+                if let Some(d) = a.spec.to {
                     c.args(["--to", &d.to_string()]);
                 }
                 if a.reread {
@@ -425,7 +393,7 @@ fn run_pool(
                 if a.no_report {
                     c.arg("--no-report");
                 }
-                if let Some(f) = &a.format {
+                if let Some(f) = &a.spec.format {
                     let v: Vec<&str> = f.iter().map(|x| x.ext()).collect();
                     c.args(["--format", &v.join(",")]);
                 }
@@ -511,8 +479,8 @@ fn run_pool(
     });
     reports.sort_by_key(|r| r.0);
     let mut report = Report {
-        from: a.from,
-        to: a.to,
+        from: a.spec.from,
+        to: a.spec.to,
         removed_temp_files: removed,
         threads,
         ..Default::default()
@@ -556,20 +524,18 @@ pub fn run(a: Args) -> i32 {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let mut cfg = match crate::cli::config::load(a.config.as_deref()) {
+    let cfg = match a.spec.config() {
         Ok(c) => c,
         Err(rc) => return rc,
     };
-    if let Some(f) = &a.format {
-        cfg.products.formats = f.clone();
-    }
     let recorded = recorded_of(&a);
-    let archive = match crate::cli::scan_archive(&a.l1) {
+    let archive = match crate::cli::scan_archive(&a.spec.l1) {
         Ok(x) => x,
         Err(rc) => return rc,
     };
     let selected = |sc: Spacecraft, inst: Instrument| {
-        a.select.matches(sc, inst) && (a.only.is_empty() || a.only.contains(&pair_name(sc, inst)))
+        a.spec.select.matches(sc, inst)
+            && (a.only.is_empty() || a.only.contains(&pair_name(sc, inst)))
     };
     let pairs: Vec<_> = archive
         .days
@@ -609,8 +575,8 @@ pub fn run(a: Args) -> i32 {
         }
         let opts = Options {
             select: &selected,
-            from: a.from,
-            to: a.to,
+            from: a.spec.from,
+            to: a.spec.to,
             worker_of: a.worker_of,
             dry_run: a.dry_run,
             reread: a.reread,
@@ -621,7 +587,7 @@ pub fn run(a: Args) -> i32 {
         // The report's figures, drawn where the models are, after each instrument.
         let figures = |d: &fgmcal::pipeline::InstrumentDone| {
             let t = std::time::Instant::now();
-            let r = fgmcal::report::draw_during_run(&a.out, d, &cfg);
+            let r = fgmcal::report::draw_during_run(&a.spec.out, d, &cfg);
             if let Ok(f) = &r {
                 tracing::info!(
                     "{} {}: report figures: {} drawn, {} kept in {:.2} s",
@@ -638,7 +604,7 @@ pub fn run(a: Args) -> i32 {
             on_instrument: (!a.no_report && !a.dry_run).then_some(&figures as _),
             ..opts
         };
-        reprocess_with(&archive, &a.out, &opts, &cfg, &|p| {
+        reprocess_with(&archive, &a.spec.out, &opts, &cfg, &|p| {
             if worker {
                 eprintln!(
                     "{EVENT}{} {} {} {} {}",
@@ -674,18 +640,18 @@ pub fn run(a: Args) -> i32 {
             software_revision: sw.revision,
             command: serde_json::to_value(&recorded).unwrap_or_default(),
             parameters: cfg.recorded_parameters(),
-            l1_root: abs(&a.l1),
-            out_root: abs(&a.out),
+            l1_root: abs(&a.spec.l1),
+            out_root: abs(&a.spec.out),
             selection: selection_text(&a),
             started_utc,
             finished_utc: fgmcal::catalogue::utc_now(),
             jobs,
             report,
         };
-        let written = record.save(&a.out).and_then(|()| {
+        let written = record.save(&a.spec.out).and_then(|()| {
             // Another run may have started since: the page waits for none.
-            let _lock = fgmcal::io::lock::OutLock::take(&a.out)?;
-            crate::cli::report::write(&a.out, Some(&archive), &a.select, &cfg)
+            let _lock = fgmcal::io::lock::OutLock::take(&a.spec.out)?;
+            crate::cli::report::write(&a.spec.out, Some(&archive), &a.spec.select, &cfg)
         });
         match written {
             Ok(o) if a.json => eprintln!(
@@ -698,7 +664,7 @@ pub fn run(a: Args) -> i32 {
                 o.seconds
             ),
             Ok(o) => crate::cli::report::print_outcome(&o),
-            Err(e) => eprintln!("warning: the run report was not written: {e} (`fgmcal report --out {}` tries again)", a.out.display()),
+            Err(e) => eprintln!("warning: the run report was not written: {e} (`fgmcal report --out {}` tries again)", a.spec.out.display()),
         }
         return i32::from(!record.report.errors.is_empty());
     }
@@ -714,13 +680,13 @@ fn abs(p: &std::path::Path) -> String {
 
 /// The run's selection in words, for its report.
 fn selection_text(a: &Args) -> String {
-    let sel = a.select.args();
+    let sel = a.spec.select.args();
     let mut s = if sel.is_empty() {
         "every spacecraft and instrument of the archive".to_string()
     } else {
         sel.join(" ")
     };
-    match (a.from, a.to) {
+    match (a.spec.from, a.spec.to) {
         (None, None) => s += ", every day",
         (f, t) => {
             s += &format!(

@@ -110,25 +110,19 @@ fn dump_netcdf(path: &Path, n: usize) -> Result<String, IoError> {
         } else {
             ext
         };
+        // The first records of a numeric variable, as Rust prints them.
+        macro_rules! first {
+            ($t:ty) => {
+                format!("{:?}", v.get_values::<$t, _>(ext.as_slice()).map_err(e)?)
+            };
+        }
         let vals = match v.vartype() {
-            T::Int(IntType::I64) => {
-                format!("{:?}", v.get_values::<i64, _>(ext.as_slice()).map_err(e)?)
-            }
-            T::Int(IntType::U32) => {
-                format!("{:?}", v.get_values::<u32, _>(ext.as_slice()).map_err(e)?)
-            }
-            T::Int(IntType::U8) => {
-                format!("{:?}", v.get_values::<u8, _>(ext.as_slice()).map_err(e)?)
-            }
-            T::Int(IntType::I32) => {
-                format!("{:?}", v.get_values::<i32, _>(ext.as_slice()).map_err(e)?)
-            }
-            T::Float(FloatType::F32) => {
-                format!("{:?}", v.get_values::<f32, _>(ext.as_slice()).map_err(e)?)
-            }
-            T::Float(FloatType::F64) => {
-                format!("{:?}", v.get_values::<f64, _>(ext.as_slice()).map_err(e)?)
-            }
+            T::Int(IntType::I64) => first!(i64),
+            T::Int(IntType::U32) => first!(u32),
+            T::Int(IntType::U8) => first!(u8),
+            T::Int(IntType::I32) => first!(i32),
+            T::Float(FloatType::F32) => first!(f32),
+            T::Float(FloatType::F64) => first!(f64),
             T::String => {
                 let mut out = Vec::new();
                 for i in 0..rec {

@@ -262,37 +262,20 @@ pub struct SchemaFile {
     pub columns: std::collections::BTreeMap<String, Owned>,
 }
 
+/// `pub fn $name(&self, k) -> Option<&[$t]>`: column `k` if it holds `Owned::$v`.
+macro_rules! column_as {
+    ($($name:ident: $v:ident($t:ty)),*) => {
+        $(pub fn $name(&self, k: &str) -> Option<&[$t]> {
+            match self.columns.get(k) {
+                Some(Owned::$v(v)) => Some(v),
+                _ => None,
+            }
+        })*
+    };
+}
+
 impl SchemaFile {
-    pub fn i64(&self, k: &str) -> Option<&[i64]> {
-        match self.columns.get(k) {
-            Some(Owned::I64(v)) => Some(v),
-            _ => None,
-        }
-    }
-    pub fn f32(&self, k: &str) -> Option<&[f32]> {
-        match self.columns.get(k) {
-            Some(Owned::F32(v)) => Some(v),
-            _ => None,
-        }
-    }
-    pub fn f64(&self, k: &str) -> Option<&[f64]> {
-        match self.columns.get(k) {
-            Some(Owned::F64(v)) => Some(v),
-            _ => None,
-        }
-    }
-    pub fn u8(&self, k: &str) -> Option<&[u8]> {
-        match self.columns.get(k) {
-            Some(Owned::U8(v)) => Some(v),
-            _ => None,
-        }
-    }
-    pub fn u32(&self, k: &str) -> Option<&[u32]> {
-        match self.columns.get(k) {
-            Some(Owned::U32(v)) => Some(v),
-            _ => None,
-        }
-    }
+    column_as!(i64: I64(i64), f32: F32(f32), f64: F64(f64), u8: U8(u8), u32: U32(u32));
     pub fn text(&self, k: &str) -> Option<&str> {
         match self.globals.get(k) {
             Some(Attr::Str(s)) => Some(s),

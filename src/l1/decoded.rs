@@ -3,7 +3,7 @@
 //! errors and warnings.
 
 use super::error::{L1Error, L1Errors, L1Rule, L1Warning, WarnRule};
-use crate::schema::VarSpec;
+use crate::schema::{FileSchema, VarSpec};
 use std::path::Path;
 
 pub(super) struct Ctx<'a> {
@@ -12,7 +12,39 @@ pub(super) struct Ctx<'a> {
     pub(super) warnings: Vec<L1Warning>,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
+    /// A collector for `file`, empty.
+    pub(super) fn new(file: &'a Path) -> Self {
+        Ctx {
+            file,
+            errors: Vec::new(),
+            warnings: Vec::new(),
+        }
+    }
+
+    /// Variables `names` of the L1 schema in order, each read by `read`; the first
+    /// one missing or unreadable fails the lot with the errors so far.
+    pub(super) fn read_named(
+        mut self,
+        names: &[&str],
+        mut read: impl FnMut(&mut Self, &FileSchema, &VarSpec) -> Option<Values>,
+    ) -> Result<Vec<Values>, L1Errors> {
+        let schema = crate::schema::l1();
+        let mut out = Vec::with_capacity(names.len());
+        for n in names {
+            match schema.var(n).and_then(|spec| read(&mut self, schema, spec)) {
+                Some(v) => out.push(v),
+                None => {
+                    if self.errors.is_empty() {
+                        self.err(n, L1Rule::MissingVariable, "not in the schema");
+                    }
+                    return Err(L1Errors(self.errors));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     pub(super) fn err(&mut self, variable: &str, rule: L1Rule, detail: impl Into<String>) {
         self.errors.push(L1Error {
             file: self.file.to_path_buf(),
@@ -20,6 +52,14 @@ impl Ctx<'_> {
             rule,
             detail: detail.into(),
         });
+    }
+    /// Variable `name`'s values cannot be read: error `e`.
+    pub(super) fn unreadable(&mut self, name: &str, e: impl std::fmt::Display) {
+        self.err(
+            name,
+            L1Rule::Unreadable,
+            format!("values cannot be read: {e}"),
+        );
     }
     pub(super) fn warn(&mut self, variable: &str, rule: WarnRule, detail: impl Into<String>) {
         self.warnings.push(L1Warning {

@@ -7,7 +7,6 @@ use super::error::{L1Error, L1Errors, L1Rule, L1Warning};
 use super::read_nc::{check_hdf5_container, decode_nc, read_var};
 use super::validate::validate;
 use super::{L1Columns, L1Day};
-use crate::schema;
 use std::io::Read;
 use std::path::Path;
 
@@ -33,11 +32,7 @@ pub fn read_day_aux(path: &Path) -> Result<L1Read, L1Errors> {
 }
 
 fn read_day_part(path: &Path, part: Part) -> Result<L1Read, L1Errors> {
-    let mut cx = Ctx {
-        file: path,
-        errors: Vec::new(),
-        warnings: Vec::new(),
-    };
+    let mut cx = Ctx::new(path);
     let fname = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -149,12 +144,7 @@ fn sniff(path: &Path) -> Container {
 /// the ephemeris, the housekeeping or the sample times alone; the full validation
 /// happens when the day is calibrated).
 fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
-    let schema = schema::l1();
-    let mut cx = Ctx {
-        file: path,
-        errors: Vec::new(),
-        warnings: Vec::new(),
-    };
+    let cx = Ctx::new(path);
     check_unambiguous(path)?;
     if sniff(path) == Container::Cdf {
         return super::read_cdf::read_some(path, names);
@@ -167,22 +157,9 @@ fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
     };
     // The values themselves are read on all cores where the layout allows.
     let fast = crate::io::h5chunks::ChunkedFile::open(path);
-    let mut out = Vec::with_capacity(names.len());
-    for n in names {
-        match schema
-            .var(n)
-            .and_then(|spec| read_var(&mut cx, &file, fast.as_ref(), schema, spec))
-        {
-            Some(v) => out.push(v),
-            None => {
-                if cx.errors.is_empty() {
-                    cx.err(n, L1Rule::MissingVariable, "not in the schema");
-                }
-                return Err(L1Errors(cx.errors));
-            }
-        }
-    }
-    Ok(out)
+    cx.read_named(names, |cx, schema, spec| {
+        read_var(cx, &file, fast.as_ref(), schema, spec)
+    })
 }
 
 fn len_mismatch(path: &Path, var: &str) -> L1Errors {

@@ -166,29 +166,9 @@ pub(super) fn decode(cx: &mut Ctx, path: &Path, part: Part) -> Result<(Header, C
 
 /// A few variables of a CDF day (see `read::read_some`).
 pub(super) fn read_some(path: &Path, names: &[&str]) -> Result<Vec<Values>, L1Errors> {
-    let schema = schema::l1();
-    let mut cx = Ctx {
-        file: path,
-        errors: Vec::new(),
-        warnings: Vec::new(),
-    };
+    let mut cx = Ctx::new(path);
     let f = open(&mut cx, path)?;
-    let mut out = Vec::with_capacity(names.len());
-    for n in names {
-        match schema
-            .var(n)
-            .and_then(|spec| read_var(&mut cx, &f, schema, spec))
-        {
-            Some(v) => out.push(v),
-            None => {
-                if cx.errors.is_empty() {
-                    cx.err(n, L1Rule::MissingVariable, "not in the schema");
-                }
-                return Err(L1Errors(cx.errors));
-            }
-        }
-    }
-    Ok(out)
+    cx.read_named(names, |cx, schema, spec| read_var(cx, &f, schema, spec))
 }
 
 fn read_var(cx: &mut Ctx, f: &CdfFile, schema: &FileSchema, spec: &VarSpec) -> Option<Values> {
@@ -320,11 +300,7 @@ fn read_var(cx: &mut Ctx, f: &CdfFile, schema: &FileSchema, spec: &VarSpec) -> O
             None
         }
         Err(e) => {
-            cx.err(
-                name,
-                L1Rule::Unreadable,
-                format!("values cannot be read: {e}"),
-            );
+            cx.unreadable(name, e);
             None
         }
     }

@@ -299,11 +299,7 @@ pub(super) fn read_var(
     match r {
         Ok(v) => Some(v),
         Err(e) => {
-            cx.err(
-                name,
-                L1Rule::Unreadable,
-                format!("values cannot be read: {e}"),
-            );
+            cx.unreadable(name, e);
             None
         }
     }

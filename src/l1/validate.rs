@@ -21,11 +21,7 @@ pub(super) fn validate(
 ) -> Result<(Vec<L1Warning>, usize), Vec<L1Error>> {
     let field = part == Part::All;
     let schema = schema::l1();
-    let mut cx = Ctx {
-        file,
-        errors: Vec::new(),
-        warnings: Vec::new(),
-    };
+    let mut cx = Ctx::new(file);
     let fill_thr = schema.limit("fill_threshold");
     let Some(bounds) = day_bounds(&mut cx, day) else {
         return Err(cx.errors);
@@ -81,30 +77,28 @@ fn day_bounds(cx: &mut Ctx, day: &L1Day) -> Option<(i64, i64)> {
 
 /// Lengths of companion series.
 fn check_lengths(cx: &mut Ctx, day: &L1Day, field: bool) {
-    if field && (day.b_123.len() != day.epoch.len() || day.range.len() != day.epoch.len()) {
-        cx.err(
+    let (n, nh, ns) = (day.epoch.len(), day.hk_epoch.len(), day.state_epoch.len());
+    let checks = [
+        (
+            field && (day.b_123.len() != n || day.range.len() != n),
             "b_123",
-            L1Rule::VariableDims,
             "b_123, range and epoch differ in length",
-        );
-    }
-    if day.temp_sensor.len() != day.hk_epoch.len()
-        || day.temp_electronics.len() != day.hk_epoch.len()
-    {
-        cx.err(
+        ),
+        (
+            day.temp_sensor.len() != nh || day.temp_electronics.len() != nh,
             "temp_sensor",
-            L1Rule::VariableDims,
             "hk series differ in length",
-        );
-    }
-    if day.pos_gse.len() != day.state_epoch.len()
-        || day.spin_axis_gse.len() != day.state_epoch.len()
-    {
-        cx.err(
+        ),
+        (
+            day.pos_gse.len() != ns || day.spin_axis_gse.len() != ns,
             "pos_gse",
-            L1Rule::VariableDims,
             "state series differ in length",
-        );
+        ),
+    ];
+    for (differ, var, what) in checks {
+        if differ {
+            cx.err(var, L1Rule::VariableDims, what);
+        }
     }
 }
 
@@ -272,18 +266,21 @@ fn check_position(cx: &mut Ctx, day: &L1Day, schema: &FileSchema, fill_thr: f64)
         f64::INFINITY,
         "km",
     );
-    if let Some(i) = day.pos_gse.iter().position(|p| {
-        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        r.is_finite() && !(rmin..=rmax).contains(&r)
-    }) {
-        let p = day.pos_gse[i];
-        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    if let Some((i, r)) = first_bad_norm(&day.pos_gse, |r| !(rmin..=rmax).contains(&r)) {
         cx.err(
             "pos_gse",
             L1Rule::OutOfBounds,
             format!("|r| = {r:.1} km at index {i}, outside [{rmin}, {rmax}] km"),
         );
     }
+}
+
+/// The first vector of `v` with a finite norm that `bad` rejects: its index and norm.
+fn first_bad_norm(v: &[[f64; 3]], bad: impl Fn(f64) -> bool) -> Option<(usize, f64)> {
+    v.iter()
+        .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
+        .enumerate()
+        .find(|&(_, n)| n.is_finite() && bad(n))
 }
 
 /// Attitude: finite, no fill, a unit vector within the tolerance.
@@ -298,12 +295,7 @@ fn check_spin_axis(cx: &mut Ctx, day: &L1Day, schema: &FileSchema, fill_thr: f64
         "",
     );
     let tol = schema.limit("unit_vector_tolerance");
-    if let Some(i) = day.spin_axis_gse.iter().position(|p| {
-        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        n.is_finite() && (n - 1.0).abs() > tol
-    }) {
-        let p = day.spin_axis_gse[i];
-        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    if let Some((i, n)) = first_bad_norm(&day.spin_axis_gse, |n| (n - 1.0).abs() > tol) {
         cx.err(
             "spin_axis_gse",
             L1Rule::SpinAxisNotUnit,

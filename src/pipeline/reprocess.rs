@@ -438,23 +438,21 @@ fn catalogue_session(
     dry: bool,
 ) -> Result<Option<crate::catalogue::Session>, PipelineError> {
     let params = Some(cfg.recorded_parameters());
-    Ok(if dry {
-        None
-    } else if opts.worker_of.is_some() {
-        Some(crate::catalogue::Session::join(
-            out,
-            Some(&archive.root),
-            params.as_ref(),
-            "reprocess",
-        )?)
+    if dry {
+        return Ok(None);
+    }
+    // A worker joins the session its parent started.
+    let open = if opts.worker_of.is_some() {
+        crate::catalogue::Session::join
     } else {
-        Some(crate::catalogue::Session::start(
-            out,
-            Some(&archive.root),
-            params.as_ref(),
-            "reprocess",
-        )?)
-    })
+        crate::catalogue::Session::start
+    };
+    Ok(Some(open(
+        out,
+        Some(&archive.root),
+        params.as_ref(),
+        "reprocess",
+    )?))
 }
 
 /// What every instrument of a run shares.

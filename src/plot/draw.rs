@@ -328,15 +328,21 @@ impl TimePanels<'_> {
 }
 
 pub fn shade(c: &mut Chart, spans: &[(f64, f64)], color: RGBColor) -> DResult<()> {
+    let y0 = c.y_range().start;
+    span_bars(c, spans, y0, color)
+}
+
+/// Rectangles over the spans (cut to the x range) from `y0` to the top of the plot area.
+fn span_bars(c: &mut Chart, spans: &[(f64, f64)], y0: f64, color: RGBColor) -> DResult<()> {
     let xr = c.x_range();
-    let yr = c.y_range();
+    let top = c.y_range().end;
     c.draw_series(
         spans
             .iter()
             .filter(|s| s.1 > xr.start && s.0 < xr.end)
             .map(|&(a, b)| {
                 Rectangle::new(
-                    [(a.max(xr.start), yr.start), (b.min(xr.end), yr.end)],
+                    [(a.max(xr.start), y0), (b.min(xr.end), top)],
                     color.filled(),
                 )
             }),
@@ -350,22 +356,8 @@ pub const UMBRA: RGBColor = RGBColor(80, 80, 80);
 
 /// Bars along the top 4 % of the plot area over the spans.
 pub fn top_bars(c: &mut Chart, spans: &[(f64, f64)]) -> DResult<()> {
-    let xr = c.x_range();
     let yr = c.y_range();
-    let y0 = yr.end - 0.04 * (yr.end - yr.start);
-    c.draw_series(
-        spans
-            .iter()
-            .filter(|s| s.1 > xr.start && s.0 < xr.end)
-            .map(|&(a, b)| {
-                Rectangle::new(
-                    [(a.max(xr.start), y0), (b.min(xr.end), yr.end)],
-                    UMBRA.filled(),
-                )
-            }),
-    )
-    .d()?;
-    Ok(())
+    span_bars(c, spans, yr.end - 0.04 * (yr.end - yr.start), UMBRA)
 }
 
 /// Dots of radius `r`, those outside the chart's ranges left out.

@@ -179,15 +179,7 @@ pub fn spintone(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     if req.truth.is_some() && !have_truth {
         notes.push("no truth file matches the products' samples".into());
     }
-    let (width, height) = kind.size();
-    Ok(Figure {
-        kind: kind.as_str().into(),
-        path,
-        width,
-        height,
-        panels,
-        notes,
-    })
+    Ok(super::kinds::figure(kind, path, panels, notes))
 }
 
 /// The averaged spectra of every day's L2pre (and L2 and truth where they match it

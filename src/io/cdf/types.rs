@@ -309,25 +309,6 @@ impl CdfValues {
             }
             _ => Vec::new(),
         };
-        let ints = |lo: i128, hi: i128| -> Result<Vec<i128>, CdfError> {
-            nums.iter()
-                .map(|n| {
-                    let i = match *n {
-                        Num::I(i) => i,
-                        Num::F(f) if f.fract() == 0.0 && f.is_finite() && f.abs() < 1.8e19 => {
-                            f as i128
-                        }
-                        Num::F(f) => {
-                            return Err(CdfError::Usage(format!("{f} is not exactly a {dt}")))
-                        }
-                    };
-                    if i < lo || i > hi {
-                        return Err(CdfError::Usage(format!("{i} does not fit in {dt}")));
-                    }
-                    Ok(i)
-                })
-                .collect()
-        };
         let floats = || -> Vec<f64> {
             nums.iter()
                 .map(|n| match *n {
@@ -337,54 +318,15 @@ impl CdfValues {
                 .collect()
         };
         Ok(match dt {
-            DataType::Int1 => {
-                CdfValues::Int1(ints(-128, 127)?.into_iter().map(|i| i as i8).collect())
-            }
-            DataType::Byte => {
-                CdfValues::Byte(ints(-128, 127)?.into_iter().map(|i| i as i8).collect())
-            }
-            DataType::Int2 => CdfValues::Int2(
-                ints(i16::MIN as i128, i16::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as i16)
-                    .collect(),
-            ),
-            DataType::Int4 => CdfValues::Int4(
-                ints(i32::MIN as i128, i32::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as i32)
-                    .collect(),
-            ),
-            DataType::Int8 => CdfValues::Int8(
-                ints(i64::MIN as i128, i64::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as i64)
-                    .collect(),
-            ),
-            DataType::TimeTt2000 => CdfValues::TimeTt2000(
-                ints(i64::MIN as i128, i64::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as i64)
-                    .collect(),
-            ),
-            DataType::Uint1 => CdfValues::Uint1(
-                ints(0, u8::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as u8)
-                    .collect(),
-            ),
-            DataType::Uint2 => CdfValues::Uint2(
-                ints(0, u16::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as u16)
-                    .collect(),
-            ),
-            DataType::Uint4 => CdfValues::Uint4(
-                ints(0, u32::MAX as i128)?
-                    .into_iter()
-                    .map(|i| i as u32)
-                    .collect(),
-            ),
+            DataType::Int1 => CdfValues::Int1(exact_ints(&nums, dt)?),
+            DataType::Byte => CdfValues::Byte(exact_ints(&nums, dt)?),
+            DataType::Int2 => CdfValues::Int2(exact_ints(&nums, dt)?),
+            DataType::Int4 => CdfValues::Int4(exact_ints(&nums, dt)?),
+            DataType::Int8 => CdfValues::Int8(exact_ints(&nums, dt)?),
+            DataType::TimeTt2000 => CdfValues::TimeTt2000(exact_ints(&nums, dt)?),
+            DataType::Uint1 => CdfValues::Uint1(exact_ints(&nums, dt)?),
+            DataType::Uint2 => CdfValues::Uint2(exact_ints(&nums, dt)?),
+            DataType::Uint4 => CdfValues::Uint4(exact_ints(&nums, dt)?),
             DataType::Real4 => CdfValues::Real4(floats().into_iter().map(|f| f as f32).collect()),
             DataType::Float => CdfValues::Float(floats().into_iter().map(|f| f as f32).collect()),
             DataType::Real8 => CdfValues::Real8(floats()),
@@ -469,6 +411,21 @@ impl CdfValues {
 enum Num {
     I(i128),
     F(f64),
+}
+
+/// `nums` as integers of `T` (the element type of `dt`): each exactly integral and
+/// in range, else an error.
+fn exact_ints<T: TryFrom<i128>>(nums: &[Num], dt: DataType) -> Result<Vec<T>, CdfError> {
+    nums.iter()
+        .map(|n| {
+            let i = match *n {
+                Num::I(i) => i,
+                Num::F(f) if f.fract() == 0.0 && f.is_finite() && f.abs() < 1.8e19 => f as i128,
+                Num::F(f) => return Err(CdfError::Usage(format!("{f} is not exactly a {dt}"))),
+            };
+            T::try_from(i).map_err(|_| CdfError::Usage(format!("{i} does not fit in {dt}")))
+        })
+        .collect()
 }
 
 impl From<&str> for CdfValues {

@@ -480,14 +480,7 @@ impl<W: Read + Write + Seek> CdfWriter<W> {
 
     fn write_at_end(&mut self, bytes: &[u8]) -> Result<u64, CdfError> {
         let off = self.pos;
-        let r = self
-            .out
-            .seek(SeekFrom::Start(off))
-            .and_then(|_| self.out.write_all(bytes));
-        if let Err(e) = r {
-            self.failed = true;
-            return Err(e.into());
-        }
+        self.patch(off, bytes)?;
         self.pos += bytes.len() as u64;
         Ok(off)
     }

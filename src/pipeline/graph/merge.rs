@@ -132,11 +132,24 @@ pub(super) fn merge_task(
         seconds: t0.elapsed().as_secs_f64(),
         cpu_s: cpu1 - cpu0,
     };
-    w.set_meta(PART, &json(&part)?)?;
+    commit_shard(w, &part, task, target, t0, cpu0)
+}
+
+/// Commit shard `w` at `path` with `part` as its report part: task `task`'s summary,
+/// timed from `t0` and `cpu0`.
+fn commit_shard(
+    w: ShardWriter,
+    part: &impl Serialize,
+    task: &Task,
+    path: PathBuf,
+    t0: Instant,
+    cpu0: f64,
+) -> Result<ShardSummary, PipelineError> {
+    w.set_meta(PART, &json(part)?)?;
     let counts = w.commit()?;
     Ok(ShardSummary {
         task: task.id.clone(),
-        path: target,
+        path,
         counts,
         seconds: t0.elapsed().as_secs_f64(),
         cpu_s: usage().0 - cpu0,
@@ -255,15 +268,7 @@ pub(super) fn reconcile_task(
     }
     part.seconds = t0.elapsed().as_secs_f64();
     part.cpu_s = usage().0 - cpu0;
-    w.set_meta(PART, &json(&part)?)?;
-    let counts = w.commit()?;
-    Ok(ShardSummary {
-        task: task.id.clone(),
-        path: target,
-        counts,
-        seconds: t0.elapsed().as_secs_f64(),
-        cpu_s: usage().0 - cpu0,
-    })
+    commit_shard(w, &part, task, target, t0, cpu0)
 }
 
 /// The report of instrument `k` from its merge tasks' parts (in stage and task

@@ -580,22 +580,40 @@ impl Plan {
     }
 
     pub fn read(path: &Path) -> Result<Plan, PipelineError> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
-        let p: Plan = serde_json::from_str(&text).map_err(|e| {
-            PipelineError::Plan(format!(
-                "{}: not a plan of this fgmcal ({e}); fix: make it again with `fgmcal plan`",
-                path.display()
-            ))
-        })?;
-        if p.schema != PLAN_SCHEMA {
-            return Err(PipelineError::Plan(format!(
-                "{}: plan schema {}, this fgmcal reads {PLAN_SCHEMA}; fix: make it again with `fgmcal plan`",
-                path.display(),
-                p.schema
-            )));
-        }
+        let fix = "make it again with `fgmcal plan`";
+        let p: Plan = read_json(path, "a plan of this fgmcal", fix)?;
+        check_schema(path, "plan", &p.schema, PLAN_SCHEMA, fix)?;
         Ok(p)
     }
+}
+
+/// The JSON file at `path`, else an error that it is not `what`, with `fix`.
+pub(super) fn read_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &str,
+    fix: &str,
+) -> Result<T, PipelineError> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| {
+        PipelineError::Plan(format!("{}: not {what} ({e}); fix: {fix}", path.display()))
+    })
+}
+
+/// An error unless the file at `path`, a `kind`, has schema `want`.
+pub(super) fn check_schema(
+    path: &Path,
+    kind: &str,
+    got: &str,
+    want: &str,
+    fix: &str,
+) -> Result<(), PipelineError> {
+    if got == want {
+        return Ok(());
+    }
+    Err(PipelineError::Plan(format!(
+        "{}: {kind} schema {got}, this fgmcal reads {want}; fix: {fix}",
+        path.display()
+    )))
 }
 
 #[cfg(test)]

@@ -84,20 +84,8 @@ impl ScreenBatch {
     }
 
     pub fn read(path: &Path) -> Result<ScreenBatch, PipelineError> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::io::IoError::io(path, e))?;
-        let b: ScreenBatch = serde_json::from_str(&text).map_err(|e| {
-            PipelineError::Plan(format!(
-                "{}: not a screening batch ({e}); fix: submit again",
-                path.display()
-            ))
-        })?;
-        if b.schema != BATCH_SCHEMA {
-            return Err(PipelineError::Plan(format!(
-                "{}: batch schema {}, this fgmcal reads {BATCH_SCHEMA}; fix: submit again",
-                path.display(),
-                b.schema
-            )));
-        }
+        let b: ScreenBatch = super::read_json(path, "a screening batch", "submit again")?;
+        super::check_schema(path, "batch", &b.schema, BATCH_SCHEMA, "submit again")?;
         Ok(b)
     }
 }

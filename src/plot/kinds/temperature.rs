@@ -115,14 +115,7 @@ impl Window<'_> {
             w.first_orbit,
             w.last_orbit
         );
-        let mut c = chart(&ca, &cap, tlo..thi, lo..hi)?;
-        mesh(
-            &mut c,
-            "T_S (°C)",
-            &format!("O{} (nT)", axis + 1),
-            &num(1),
-            &num(3),
-        )?;
+        let mut c = offset_chart(&ca, &cap, tlo..thi, lo..hi, axis)?;
         // The adiabatic curve of the centre orbit's level, far from any switch.
         let seg_c = m
             .segment_at(Tt2000(w.t_centre))
@@ -233,14 +226,7 @@ impl Window<'_> {
             axis + 1,
             j.d[axis] * 1e3
         );
-        let mut c = chart(&ca, &cap, tlo..thi, lo..hi)?;
-        mesh(
-            &mut c,
-            "T_S (°C)",
-            &format!("O{} (nT)", axis + 1),
-            &num(1),
-            &num(3),
-        )?;
+        let mut c = offset_chart(&ca, &cap, tlo..thi, lo..hi, axis)?;
         dots(&mut c, &bpts, 2, BLUE.filled())?;
         dots(&mut c, &raw, 3, ORANGE.stroke_width(1))?;
         dots(&mut c, &npts, 3, RED.filled())?;
@@ -267,6 +253,25 @@ impl Window<'_> {
 
 /// The model along [t0, t1) every 2 min as (T_S, o) with NaN breaks: ambient-branch
 /// and eclipse-branch parts, o minus `norm(t)`.
+/// A panel of offset `axis` against T_S over `x` × `y`.
+fn offset_chart<'a, 'b>(
+    ca: &'a Area<'b>,
+    cap: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    axis: usize,
+) -> DResult<Chart<'a, 'b>> {
+    let mut c = chart(ca, cap, x, y)?;
+    mesh(
+        &mut c,
+        "T_S (°C)",
+        &format!("O{} (nT)", axis + 1),
+        &num(1),
+        &num(3),
+    )?;
+    Ok(c)
+}
+
 fn trajectory(
     m: &TempModel,
     axis: usize,
