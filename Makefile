@@ -17,7 +17,7 @@ DEMO_DIR ?= build/demo
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET_DIR)/release/fgmcal
 
-.PHONY: all deps deps-browser venv build release lint test test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm bench-cluster report-screenshots
+.PHONY: all deps deps-browser venv build release lint test test-bin test-rust test-python test-e2e demo testdata clean bench-cdf bench bench-incremental bench-incremental-year accuracy test-fuzz fuzz-build test-slurm bench-cluster report-screenshots
 
 all: build
 
@@ -62,16 +62,21 @@ test-rust: deps venv
 # kill-and-resume runs, the no-op rerun and the determinism runs, about 5 min; then the
 # run report in headless Chromium after a reprocess of the test archive with one orbit
 # spoiled (tests/e2e, under a minute). CI runs them after `make test`.
-test-e2e: deps venv release deps-browser
+test-e2e: deps venv test-bin deps-browser
 	FGMCAL_PYTHON=$(PY) $(CARGO) test --test e2e
-	FGMCAL_BIN=$(abspath $(BIN)) $(PY) -m pytest -q tests/e2e
+	FGMCAL_BIN=$(abspath $(TEST_BIN)) $(PY) -m pytest -q tests/e2e
 
-# The binary and examples built as `cargo test` builds them (dev-dependency features
-# unified), so that after test-rust no dependency is compiled a second time.
-test-python: deps venv
+# The binary the tests drive: the one `cargo test` builds (dev profile, dependencies
+# at opt-level 2), with the examples so that dev-dependency features unify as under
+# `cargo test`. The Python, e2e and Slurm tests use it too, so that a clean CI
+# compiles every dependency once (a release build compiled them all again).
+TEST_BIN := $(TARGET_DIR)/debug/fgmcal
+test-bin: deps
 	$(CARGO) build --bins --examples
+
+test-python: deps venv test-bin
 	@if ls tests/python/test_*.py >/dev/null 2>&1; then \
-	  FGMCAL_BIN=$(abspath $(TARGET_DIR))/debug/fgmcal FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
+	  FGMCAL_BIN=$(abspath $(TEST_BIN)) FGMCAL_CARGO=$(CARGO) $(PY) -m pytest -q tests/python; \
 	else echo "no Python tests"; fi
 
 test: lint test-rust test-python
@@ -95,8 +100,8 @@ testdata: release
 # cluster run compared byte for byte with `reprocess`, and the fault cases
 # (scancel, SIGKILL, bad input, a lost node). Installs slurm and munge from Debian;
 # scripts/test-slurm.sh, docs/cluster.md.
-test-slurm: release
-	timeout 600 bash scripts/test-slurm.sh $(BIN)
+test-slurm: test-bin
+	timeout 600 bash scripts/test-slurm.sh $(TEST_BIN)
 
 # The mission's shape on the private one-node Slurm (root, Debian 12; not a test, not
 # in CI): 8 instruments x 64 days at 1/2 S/s in both format sets on 8, 4, 2 and 1

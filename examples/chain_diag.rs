@@ -18,8 +18,8 @@ fn rms(x: &[f64]) -> f64 {
 }
 
 fn main() {
-    let chain = truth::run_chain("chain-diag");
-    let m = truth::block_models(&chain);
+    let chain = truth::chain();
+    let m = truth::block_models(chain);
     let truth::Chain {
         root,
         cfg,

@@ -1,9 +1,9 @@
 """The run report (OUT/report/index.html) in a real browser, after a reprocess of the
 committed test archive with one orbit made bad on purpose.
 
-FGMCAL_BIN is the release binary (make test-e2e sets it). Without it the module is
-skipped; with it, a missing Chromium or chromedriver is a failure, so CI cannot pass
-without having looked at the page.
+FGMCAL_BIN is the binary to run (make test-e2e sets it to the one `cargo test`
+built). Without it the module is skipped; with it, a missing Chromium or
+chromedriver is a failure, so CI cannot pass without having looked at the page.
 """
 import json
 import os
@@ -17,7 +17,7 @@ import pytest
 
 BIN = os.environ.get("FGMCAL_BIN")
 if not BIN:
-    pytest.skip("FGMCAL_BIN is not set: the report browser test needs the release binary "
+    pytest.skip("FGMCAL_BIN is not set: the report browser test needs an fgmcal binary "
                 "(make test-e2e sets FGMCAL_BIN)", allow_module_level=True)
 
 import browser  # noqa: E402

@@ -3,6 +3,7 @@
 
 use fgmcal::sim::{read_events, read_truth_day, TruthEvents};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 pub fn testdata() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/sim1x")
@@ -120,16 +121,28 @@ pub struct Chain {
     pub off: fgmcal::pipeline::offsets_instrument::OffsetsRun,
     pub tab: fgmcal::pipeline::tables::TablesRun,
     pub truth: Truth,
+    /// [`block_models`], refitted once.
+    models: OnceLock<fgmcal::pipeline::tables::BlockModels>,
 }
 
-pub fn run_chain(tag: &str) -> Chain {
-    run_chain_at(testdata(), tag)
+/// The chain on the committed test archive, run once per test binary: the tests
+/// that take it only read it (and write products under its `out`).
+pub fn chain() -> &'static Chain {
+    static C: OnceLock<Chain> = OnceLock::new();
+    C.get_or_init(|| run_chain_at(testdata(), "chain"))
+}
+
+/// The chain on [`hard_archive`], simulated and run once per test binary (as
+/// [`chain`]).
+pub fn hard_chain() -> &'static Chain {
+    static C: OnceLock<Chain> = OnceLock::new();
+    C.get_or_init(|| run_chain_at(hard_archive("hard"), "hard-out"))
 }
 
 /// A small hard-realism archive (every item of `--realism hard`): 1x, 3 days from
 /// 2016-07-01, mms1 afg only, 0.5/1 S/s, seed 7 — three eclipses with penumbrae, long
 /// ones, prior errors, pulse jitter, waves. Simulated once per test binary under a
-/// temporary folder.
+/// temporary folder by [`hard_chain`].
 pub fn hard_archive(tag: &str) -> PathBuf {
     use fgmcal::sim::{simulate, Phase, Realism, SimConfig};
     use fgmcal::types::{Instrument, Spacecraft};
@@ -187,22 +200,25 @@ pub fn run_chain_at(root: PathBuf, tag: &str) -> Chain {
         off,
         tab,
         truth,
+        models: OnceLock::new(),
     }
 }
 
-/// The block models of the chain's final table (refitted: the tables stage keeps
-/// none; the fit is deterministic).
-pub fn block_models(c: &Chain) -> fgmcal::pipeline::tables::BlockModels {
+/// The block models of the chain's final table (refitted once per chain: the tables
+/// stage keeps none; the fit is deterministic).
+pub fn block_models(c: &Chain) -> &fgmcal::pipeline::tables::BlockModels {
     use fgmcal::types::{Instrument, Spacecraft};
-    let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
-    let job = fgmcal::pipeline::InstrumentJob::new(&c.archive, sc, inst, &c.out, &c.cfg);
-    let opts = fgmcal::pipeline::tables::TablesOptions {
-        limit: None,
-        progress: &|_, _| {},
-        extra: None,
-        reuse: false,
-        keep_models: false,
-    };
-    fgmcal::pipeline::tables::fit_blocks(&job, &c.off.plan, &c.off.orbits, &c.off.prior, &opts)
-        .unwrap()
+    c.models.get_or_init(|| {
+        let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
+        let job = fgmcal::pipeline::InstrumentJob::new(&c.archive, sc, inst, &c.out, &c.cfg);
+        let opts = fgmcal::pipeline::tables::TablesOptions {
+            limit: None,
+            progress: &|_, _| {},
+            extra: None,
+            reuse: false,
+            keep_models: false,
+        };
+        let (plan, orbits, prior) = (&c.off.plan, &c.off.orbits, &c.off.prior);
+        fgmcal::pipeline::tables::fit_blocks(&job, plan, orbits, prior, &opts).unwrap()
+    })
 }

@@ -121,8 +121,7 @@ fn check(c: &support::truth::Chain, min_samples: usize) -> Measured {
 
 #[test]
 fn final_table_holds_at_every_low_range_sample() {
-    let c = support::truth::run_chain("tables-grid");
-    let m = check(&c, 500_000);
+    let m = check(support::truth::chain(), 500_000);
     // Away from the eclipse response the model is linear between nodes but for the
     // blend of two windows: measured 4.7e-10 nT on the committed archive.
     assert!(m.flat < 1e-9, "node form - model = {} nT", m.flat);
@@ -140,8 +139,7 @@ fn final_table_holds_at_every_low_range_sample() {
 /// inside them), long eclipses, cooling spells, jumps placed to a spin.
 #[test]
 fn final_table_holds_on_a_hard_archive() {
-    let root = support::truth::hard_archive("tables-grid-hard");
-    let c = support::truth::run_chain_at(root, "tables-grid-hard-out");
+    let c = support::truth::hard_chain();
     let ecl = c.tab.model.eclipses.iter().filter(|e| e.thermal).count();
     let pen = c
         .tab
@@ -155,7 +153,7 @@ fn final_table_holds_on_a_hard_archive() {
         ecl >= 3 && pen >= 2,
         "{ecl} eclipses, {pen} with a penumbra"
     );
-    let m = check(&c, 150_000);
+    let m = check(c, 150_000);
     // Here every sample lies where the lag is curved (an eclipse a day, 12 τ ≈ 13 h,
     // and the cooling spells): measured 1.76e-5 nT (0.018 pT, beside the 10 pT
     // tolerance), before the end of a sunlit cooling spell, whose hinge inputs are

@@ -34,8 +34,8 @@ const JUMP_SIZE: f64 = 0.0051;
 
 #[test]
 fn final_table_and_l2_against_truth() {
-    let chain = truth::run_chain("chain-truth");
-    let models = truth::block_models(&chain);
+    let chain = truth::chain();
+    let models = truth::block_models(chain);
     let truth::Chain {
         archive,
         out,
@@ -183,7 +183,7 @@ fn final_table_and_l2_against_truth() {
     assert!(stretches > 0 && edge_step < 1e-4);
 
     // L2 with the final table: residual spin tone of the despun field in the ROI.
-    let job = fgmcal::pipeline::InstrumentJob::new(&archive, sc, inst, &out, &cfg);
+    let job = fgmcal::pipeline::InstrumentJob::new(archive, sc, inst, out, cfg);
     let lj = fgmcal::pipeline::products_instrument::LevelJob {
         level: Level::L2,
         table: &tab.tables,

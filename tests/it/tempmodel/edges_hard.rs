@@ -8,13 +8,12 @@ use crate::support;
 use fgmcal::sim::score::{rms, EdgeScore};
 use fgmcal::table::TableEval;
 use fgmcal::types::FieldRange;
-use support::truth::{hard_archive, load, run_chain_at};
+use support::truth::hard_chain;
 
 #[test]
 fn edge_eclipse_and_sunlit_accuracy_on_a_hard_archive() {
-    let root = hard_archive("edges-hard");
-    let c = run_chain_at(root.clone(), "edges-hard-out");
-    let truth = load(&root, "mms1", "afg");
+    let c = hard_chain();
+    let truth = &c.truth;
     let ev = &truth.events;
     let table = TableEval::new(&c.tab.tables.assembled()).unwrap();
     let mut score = EdgeScore::new(ev);
