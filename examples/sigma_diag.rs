@@ -48,13 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let _ = std::fs::remove_dir_all(&out);
     let off = run_offsets(&archive, sc, inst, &out, &cfg, None, &|_, _| {})?;
     let job = InstrumentJob::new(&archive, sc, inst, &out, &cfg);
-    let opts = TablesOptions {
-        limit: None,
-        progress: &|_, _| {},
-        extra: None,
-        reuse: false,
-        keep_models: false,
-    };
+    let opts = TablesOptions::default();
     let models = fit_blocks(&job, &off.plan, &off.orbits, &off.prior, &opts)?;
     let tdir = sim.join("truth").join(sc.to_string()).join(inst.as_str());
     let ev = read_events(&tdir.join(format!("{sc}_{inst}_truth_events.json")))?;

@@ -261,13 +261,7 @@ impl<'a> InstData<'a> {
             days: self.days,
             ..InstrumentJob::new(archive, self.sc, self.inst, products, &self.cfg)
         };
-        let opts = TablesOptions {
-            limit: None,
-            progress: &|_, _| {},
-            extra: None,
-            reuse: false,
-            keep_models: false,
-        };
+        let opts = TablesOptions::default();
         let models = fit_blocks(&job, &plan, &offs, &prior, &opts)?;
         let dev = match &self.final_table {
             Some(t) => table_deviation(t, &models, self.days)?,

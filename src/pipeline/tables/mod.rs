@@ -170,6 +170,20 @@ pub struct TablesOptions<'a> {
     pub keep_models: bool,
 }
 
+impl Default for TablesOptions<'_> {
+    /// The whole archive, no progress, offsets of the end orbits from L1, every block
+    /// fitted, no models kept.
+    fn default() -> Self {
+        TablesOptions {
+            limit: None,
+            progress: &|_, _| {},
+            extra: None,
+            reuse: false,
+            keep_models: false,
+        }
+    }
+}
+
 pub fn run_tables(
     job: &InstrumentJob,
     plan: &OrbitPlan,
@@ -177,14 +191,14 @@ pub fn run_tables(
     prior: &CalTable,
     parents: &[InputRef],
 ) -> Result<TablesRun, PipelineError> {
-    let opts = TablesOptions {
-        limit: None,
-        progress: &|_, _| {},
-        extra: None,
-        reuse: false,
-        keep_models: false,
-    };
-    run_tables_with(job, plan, offsets, prior, parents, &opts)
+    run_tables_with(
+        job,
+        plan,
+        offsets,
+        prior,
+        parents,
+        &TablesOptions::default(),
+    )
 }
 
 /// Like [`run_tables`], restricted to `opts.limit`. The table is made of blocks of

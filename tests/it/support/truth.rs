@@ -211,13 +211,7 @@ pub fn block_models(c: &Chain) -> &fgmcal::pipeline::tables::BlockModels {
     c.models.get_or_init(|| {
         let (sc, inst) = (Spacecraft::new(1).unwrap(), Instrument::Afg);
         let job = fgmcal::pipeline::InstrumentJob::new(&c.archive, sc, inst, &c.out, &c.cfg);
-        let opts = fgmcal::pipeline::tables::TablesOptions {
-            limit: None,
-            progress: &|_, _| {},
-            extra: None,
-            reuse: false,
-            keep_models: false,
-        };
+        let opts = fgmcal::pipeline::tables::TablesOptions::default();
         let (plan, orbits, prior) = (&c.off.plan, &c.off.orbits, &c.off.prior);
         fgmcal::pipeline::tables::fit_blocks(&job, plan, orbits, prior, &opts).unwrap()
     })
