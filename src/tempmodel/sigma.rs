@@ -15,6 +15,9 @@
 //! - **the local misfit**: the residuals of the good intervals against o(t), the
 //!   excess of their mean square over their own σ², in a triangular kernel of
 //!   half-width `misfit_half_s`: where the model leaves its own data, σ says so;
+//! - **an eclipse's own amplitude** (in the covariance term): its column where the
+//!   window fitted it, its prior (`eclipse_spread_nt`·x_0(t)) where the window saw
+//!   none of that eclipse;
 //! - **a jump's time**: inside the span where the data cannot tell when a jump
 //!   happened ([`super::Jump::t_lo`] … `t_hi`), the table may be off by the jump.
 //!
@@ -277,7 +280,7 @@ pub(crate) fn misfit_points(m: &TempModel, obs: &[Vec<ObsPoint>; 2]) -> [Vec<Mis
 }
 
 /// The local misfit from the intervals around a time, each with its kernel weight
-/// k: a bias (the weighted mean residual squared, less four times its squared
+/// k: a bias (the weighted mean residual squared, less `bias_se2` times its squared
 /// standard error) or an excess scatter (the weighted mean of z² − 1, less twice its
 /// own noise, √2 per interval), whichever is larger and positive, nT². Both vary
 /// continuously with the kernel, so σ has no steps where an interval enters it.
