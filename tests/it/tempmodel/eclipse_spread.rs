@@ -11,7 +11,7 @@
 //!
 //! With the spread at 0 both checks fail (the two fits are then one).
 use fgmcal::tempmodel::synth::{SynthConfig, SynthHistory};
-use fgmcal::tempmodel::{fit_auto, FitInputs, TempModel, TempModelConfig};
+use fgmcal::tempmodel::{TempModel, TempModelConfig};
 
 const H: i64 = 3_600_000_000_000;
 /// The eclipse left without data (index in time order).
@@ -39,15 +39,7 @@ fn model(h: &SynthHistory, spread: f64) -> TempModel {
         eclipse_spread_nt: spread,
         ..TempModelConfig::default()
     };
-    fit_auto(
-        &h.samples,
-        &h.hk_t,
-        &h.hk_temp,
-        &h.orbits,
-        &FitInputs::default(),
-        &cfg,
-    )
-    .unwrap()
+    super::synthetic::model_with(h, &cfg)
 }
 
 /// Per eclipse (from its start to 3 h after its end, every 60 s): rms of o − truth

@@ -16,7 +16,9 @@ fn history(seed: u64, jumps: bool) -> SynthHistory {
     SynthHistory::generate(c)
 }
 
-fn model_with(h: &SynthHistory, cfg: &TempModelConfig) -> TempModel {
+/// The model as the pipeline fits it (residual-step candidates, no spin candidates)
+/// with `cfg`.
+pub(super) fn model_with(h: &SynthHistory, cfg: &TempModelConfig) -> TempModel {
     fit_auto(
         &h.samples,
         &h.hk_t,
