@@ -21,6 +21,7 @@ pub mod schema;
 pub mod sensor;
 pub mod shadow;
 pub mod sim;
+pub mod spincal;
 pub mod table;
 pub mod tempmodel;
 pub mod time;

@@ -24,6 +24,7 @@
 
 mod basis;
 mod estimator;
+mod harmonics;
 mod intervals;
 mod row;
 mod sensor;
@@ -34,6 +35,7 @@ pub mod synth;
 pub use estimator::{
     estimate_interval, EstimatorConfig, InitialGuess, Nuisance, OffsetEstimate, SpinFit,
 };
+pub use harmonics::{interval_harmonics, HarmonicConfig, SpinHarmonics};
 pub use intervals::{make_intervals, Interval, IntervalConfig};
 pub use row::IntervalRow;
 pub use sensor::{to_sensor_offsets, SensorOffsets};

@@ -17,5 +17,6 @@ mod plot;
 mod products;
 mod provenance;
 mod sim;
+mod spincal;
 mod table;
 mod tempmodel;

@@ -1,0 +1,4 @@
+//! The in-flight spin-harmonic calibration: the harmonic equations on synthetic
+//! rotations (docs/spin-harmonics.md).
+
+mod harmonics;
