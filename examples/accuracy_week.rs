@@ -77,6 +77,9 @@ struct Figures {
     /// the true value at its edges, as the stored table must be.
     truth_block_rows_per_orbit: f64,
     l2_tone_max: f64,
+    /// The largest hourly L2 − truth line at f_s in DMPA z and at 2 f_s in x, y.
+    l2_tone_z_max: f64,
+    l2_tone2_max: f64,
     jumps_found: usize,
     jumps_true: usize,
     jump_dt_max_s: f64,
@@ -135,6 +138,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // ACC_TEMPMODEL='{"cooling_hinges_degc_s": []}' changes temperature-model parameters.
     if let Ok(j) = std::env::var("ACC_TEMPMODEL") {
         cfg.tempmodel = serde_json::from_str(&j)?;
+    }
+    // ACC_SPINCAL='{"enabled": false}' changes the in-flight calibration.
+    if let Ok(j) = std::env::var("ACC_SPINCAL") {
+        cfg.spincal = serde_json::from_str(&j)?;
     }
     // ACC_SIGMA='{"rel": 1.0}' changes how the table's σ is stored (compress.sigma).
     if let Ok(j) = std::env::var("ACC_SIGMA") {
@@ -454,7 +461,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             while k < ep.len() {
                 let h0 = ep[k] - ep[k].rem_euclid(HOUR);
                 let k1 = ep.partition_point(|&x| x < h0 + HOUR);
-                let (mut re, mut im, mut n) = ([0.0f64; 2], [0.0f64; 2], 0usize);
+                let (mut re, mut im, mut n) = ([0.0f64; 5], [0.0f64; 5], 0usize);
                 for q in k..k1 {
                     let ti = tt.partition_point(|&x| x < ep[q]);
                     if fl[q] != 0 || ti >= tt.len() || tt[ti] != ep[q] || tr[ti] != 0 {
@@ -467,19 +474,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     if !ph.is_finite() {
                         continue;
                     }
-                    for c in 0..2 {
-                        let d = (b[4 * q + c] - tb[ti][c]) as f64;
-                        re[c] += d * ph.cos();
-                        im[c] += d * ph.sin();
+                    // x, y and z at f_s; x, y at 2 f_s.
+                    for c in 0..5 {
+                        let (comp, h) = if c < 3 { (c, 1.0) } else { (c - 3, 2.0) };
+                        let d = (b[4 * q + comp] - tb[ti][comp]) as f64;
+                        re[c] += d * (h * ph).cos();
+                        im[c] += d * (h * ph).sin();
                     }
                     n += 1;
                 }
                 if n > 600 {
-                    for c in 0..2 {
+                    for c in 0..5 {
                         let amp = 2.0 * re[c].hypot(im[c]) / n as f64;
-                        if amp > f.l2_tone_max {
-                            f.l2_tone_max = amp;
-                            tone_hour = h0;
+                        match c {
+                            0 | 1 if amp > f.l2_tone_max => {
+                                f.l2_tone_max = amp;
+                                tone_hour = h0;
+                            }
+                            2 => f.l2_tone_z_max = f.l2_tone_z_max.max(amp),
+                            3 | 4 => f.l2_tone2_max = f.l2_tone2_max.max(amp),
+                            _ => {}
                         }
                     }
                 }
@@ -535,7 +549,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} (blocks {:4.1}) | L2 tone max {:5.1} pT | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | 2σ {:.1}% worst30 {:.2}σ flagged {:.2}% | {:.0} s",
+            "{:9} sunlit rms {:5.1} p99 {:5.1} max {:5.1} | exit+30min {:5.1} entry±15min {:5.1} | eclipse {:5.1} pT | rows/orbit {:4.1} (max {:2}) truth {:4.1} (blocks {:4.1}) | L2 tone max {:5.1} pT (z {:4.1}, 2f_s {:4.1}) | jumps {}/{} (worst dt {:.0} s) | edges ±{:.1} s | 2σ {:.1}% worst30 {:.2}σ flagged {:.2}% | {:.0} s",
             f.instrument,
             f.sunlit_rms * 1e3,
             f.sunlit_p99 * 1e3,
@@ -548,6 +562,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             f.truth_rows_per_orbit,
             f.truth_block_rows_per_orbit,
             f.l2_tone_max * 1e3,
+            f.l2_tone_z_max * 1e3,
+            f.l2_tone2_max * 1e3,
             f.jumps_found,
             f.jumps_true,
             f.jump_dt_max_s,

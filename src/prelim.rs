@@ -131,6 +131,7 @@ mod tests {
             range: 0,
             n_samples: 0,
             n_spins: 0,
+            harmonics: None,
         }
     }
 

@@ -49,6 +49,16 @@ pub const KEYS: &[KeyDoc] = &[
     k("estimator.min_psd_bins", "bins", "fewest independent frequency bins per background band"),
     k("estimator.line_nsigma", "sigma", "reject if the counter-rotating component at f_s (a wave line, which an offset has not) exceeds this many sigma (0: no check) ..."),
     k("estimator.line_min_nt", "nT", "... and this amplitude"),
+    // In-flight spin-harmonic calibration (src/spincal/, src/offsets/harmonics.rs).
+    k("spincal.enabled", "-", "estimate G2/G1, the orthogonality and U3a, U3b per orbit and range from the spin harmonics, and use them (false: the prior's)"),
+    k("spincal.nsigma", "sigma", "a value replaces the prior's where the orbit's estimate differs from it by more than this many sigma"),
+    k("spincal.min_intervals", "count", "fewest intervals with harmonics for an orbit's estimate of a range"),
+    k("spincal.window_orbits", "orbits", "orbits whose harmonics make one orbit's values in the final table: the orbit and its neighbours, centred (odd; the offsets stage uses the orbit alone)"),
+    k("spincal.harmonics.min_spins", "spins", "fewest whole spins for an interval's harmonics"),
+    k("spincal.harmonics.min_bperp_nt", "nT", "no harmonics where the median despun spin-plane field is below this"),
+    k("spincal.harmonics.psd_band_inner", "x line frequency", "inner edge of the background bands beside each harmonic"),
+    k("spincal.harmonics.psd_band_outer", "x line frequency", "outer edge of the background bands beside each harmonic"),
+    k("spincal.harmonics.min_psd_bins", "bins", "fewest independent frequency bins per background band"),
     // Temperature model (src/tempmodel/).
     k("tempmodel.block_orbits", "orbits", "orbits per fit window"),
     k("tempmodel.block_stride", "orbits", "orbits between window centres (<= block_orbits / 2)"),

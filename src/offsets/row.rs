@@ -19,4 +19,7 @@ pub struct IntervalRow {
     pub range: u8,
     pub n_samples: u32,
     pub n_spins: u32,
+    /// The spin harmonics of the other parameters, measured with the prior
+    /// (docs/spin-harmonics.md); None where the interval supports no estimate.
+    pub harmonics: Option<super::SpinHarmonics>,
 }

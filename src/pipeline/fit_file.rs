@@ -5,11 +5,13 @@
 //! tables task stores what `reprocess` stores for the block. Every f64 reads back
 //! bit for bit ([`Exact`]).
 
+use super::spincal_orbit::OrbitSpan;
 use super::tables::{BlockFit, BlockSpan, FitEdges};
 use super::PipelineError;
 use crate::orbit::Orbit;
 use crate::provenance::InputRef;
 use crate::shadow::Eclipse;
+use crate::spincal::Observed;
 use crate::table::coverage::SampleRun;
 use crate::tempmodel::{Jump, ModelEclipse};
 use crate::types::{Instrument, Spacecraft};
@@ -190,8 +192,20 @@ pub struct Fit {
     pub tau_s: [Exact; 2],
     pub coupling: [Exact; 2],
     pub coupling_sigma: [Exact; 2],
+    /// [`BlockFit::in_flight`] (none in a file written before it existed).
+    #[serde(default)]
+    pub in_flight: Vec<InFlightFile>,
     /// The runs of low-range samples overlapping the block's days.
     pub runs: Vec<SampleRun>,
+}
+
+/// One orbit's in-flight values in the file: G2/G1, orthogonality, U3a, U3b.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct InFlightFile {
+    pub start: i64,
+    pub end: i64,
+    pub low: Option<[Exact; 4]>,
+    pub sigma: [Exact; 4],
 }
 
 /// [`Jump`] in the file.
@@ -238,6 +252,7 @@ impl Fit {
             coupling,
             coupling_sigma,
             fit: _,
+            in_flight,
         } = f;
         Fit {
             days: span.days,
@@ -308,6 +323,15 @@ impl Fit {
             tau_s: ex2(*tau_s),
             coupling: ex2(*coupling),
             coupling_sigma: ex2(*coupling_sigma),
+            in_flight: in_flight
+                .iter()
+                .map(|o| InFlightFile {
+                    start: o.start,
+                    end: o.end,
+                    low: o.low.map(|v| v.values().map(Exact)),
+                    sigma: o.sigma.map(Exact),
+                })
+                .collect(),
             runs: runs.to_vec(),
         }
     }
@@ -364,6 +388,20 @@ impl Fit {
             coupling: f2(self.coupling),
             coupling_sigma: f2(self.coupling_sigma),
             fit: None,
+            in_flight: self
+                .in_flight
+                .iter()
+                .map(|o| OrbitSpan {
+                    start: o.start,
+                    end: o.end,
+                    low: o.low.map(|v| Observed {
+                        gain_ratio: v[0].0,
+                        orthogonality_deg: v[1].0,
+                        u3: [v[2].0, v[3].0],
+                    }),
+                    sigma: o.sigma.map(|x| x.0),
+                })
+                .collect(),
         };
         (f, self.runs.clone())
     }
@@ -537,6 +575,24 @@ mod tests {
             coupling: [1e-4, -2e-5],
             coupling_sigma: [f64::INFINITY, 3e-6],
             fit: None,
+            in_flight: vec![
+                OrbitSpan {
+                    start: start - 20_000 * S,
+                    end: start + 30_000 * S,
+                    low: None,
+                    sigma: [f64::NAN; 4],
+                },
+                OrbitSpan {
+                    start: start + 30_000 * S,
+                    end: start + 116_400 * S,
+                    low: Some(Observed {
+                        gain_ratio: 0.987_654_321_012_345_6,
+                        orthogonality_deg: 90.012_345_678_9,
+                        u3: [1.1e-3, -7.3e-4],
+                    }),
+                    sigma: [1.2e-5, 5.1e-4, 1.3e-5, f64::INFINITY],
+                },
+            ],
         }
     }
 

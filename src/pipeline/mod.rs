@@ -13,6 +13,7 @@ pub mod products_day;
 pub mod products_instrument;
 pub mod reprocess;
 pub mod screen;
+pub mod spincal_orbit;
 pub mod table_sigma;
 pub mod tables;
 
@@ -122,6 +123,8 @@ pub struct Config {
     pub anchor: OrbitAnchor,
     pub intervals: IntervalConfig,
     pub estimator: EstimatorConfig,
+    /// The in-flight spin-harmonic calibration (docs/spin-harmonics.md).
+    pub spincal: crate::spincal::SpinCalConfig,
     pub tempmodel: TempModelConfig,
     pub compress: CompressConfig,
     /// The final table's blocks of days.
@@ -257,6 +260,7 @@ impl Default for Config {
                 ..IntervalConfig::default()
             },
             estimator: EstimatorConfig::default(),
+            spincal: crate::spincal::SpinCalConfig::default(),
             tempmodel: TempModelConfig::default(),
             compress: CompressConfig::default(),
             tables: TablesConfig::default(),

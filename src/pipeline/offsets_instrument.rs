@@ -583,6 +583,7 @@ mod tests {
             range: 0,
             n_samples: 100,
             n_spins: 10,
+            harmonics: None,
         };
         OrbitOffsets {
             spacecraft: Spacecraft::ALL[0],

@@ -1,8 +1,9 @@
 //! Stage 1: dynamic spin-plane offsets of one orbit of one instrument.
 
+use super::spincal_orbit::OrbitInFlight;
 use super::{Config, PipelineError};
 use crate::calibrate::{calibrate_sample, is_fill};
-use crate::l1::{load_span_cached, DayCache, DayFile};
+use crate::l1::{load_span_cached, DayCache, DayFile, L1Span};
 use crate::offsets::{self, RejectReason};
 use crate::orbit::{self, Orbit};
 use crate::products::dynoff::{IntervalRow, OrbitOffsets};
@@ -71,6 +72,8 @@ pub fn reason_codes_text() -> String {
 pub struct OrbitOffsetsRun {
     pub offsets: OrbitOffsets,
     pub sources: Vec<PathBuf>,
+    /// The orbit's in-flight parameters (docs/spin-harmonics.md).
+    pub in_flight: OrbitInFlight,
 }
 
 /// Estimate the dynamic offsets of every interval of `orbit`; whole L1 days come
@@ -98,19 +101,7 @@ pub fn orbit_offsets(
         source: e,
     })?;
     // Spin-plane field in OMB with the prior calibration; NaN where unusable.
-    let b_omb: Vec<[f64; 3]> = span
-        .epoch
-        .iter()
-        .zip(&span.b_123)
-        .zip(&span.range)
-        .map(|((&t, b), &r)| {
-            let range = FieldRange::from_code(r).unwrap_or(FieldRange::High);
-            match eval.at(range, Tt2000(t)) {
-                Some(c) if !is_fill(b) => calibrate_sample(&c, b.map(f64::from)),
-                _ => [f64::NAN; 3],
-            }
-        })
-        .collect();
+    let b_omb = calibrate_span(&span, &eval);
     let t0 = orbit.start_tt2000_ns;
     let times = offsets::tt2000_to_seconds(&span.epoch, t0);
     let valid: Vec<bool> = b_omb.iter().map(|b| b[0].is_finite()).collect();
@@ -139,11 +130,22 @@ pub fn orbit_offsets(
         context: ctx(),
         source: e,
     })?;
+    // The intervals, with their spin harmonics measured with the prior.
     let mut rows = Vec::with_capacity(intervals.len());
     for (k, iv) in intervals.iter().enumerate() {
         let (ts, te) = (to_ns(iv.start_s), to_ns(iv.end_s));
-        let range = span.range.get(iv.samples.start).copied().unwrap_or(0);
-        let mut row = IntervalRow {
+        let s = iv.samples.clone();
+        let harmonics = match (&iv.reason, cfg.spincal.enabled) {
+            (None, true) => offsets::interval_harmonics(
+                &times[s.clone()],
+                &b_omb[s.clone()],
+                &iv.spin_boundaries,
+                &cfg.spincal.harmonics,
+            )
+            .map_err(off_err)?,
+            _ => None,
+        };
+        rows.push(IntervalRow {
             t_center: centres[k],
             t_start: ts,
             t_end: te,
@@ -155,42 +157,59 @@ pub fn orbit_offsets(
             dtemp_dt: therm.dtdt_at(Tt2000(centres[k])),
             orbit: orbit.number,
             roi: info[k].in_roi,
-            range,
-            n_samples: iv.samples.len() as u32,
+            range: span.range.get(s.start).copied().unwrap_or(0),
+            n_samples: s.len() as u32,
             n_spins: iv.n_spins() as u32,
-        };
-        if row.reason == 0 {
-            let s = iv.samples.clone();
-            let est = offsets::estimate_interval(
-                &times[s.clone()],
-                &b_omb[s],
-                &iv.spin_boundaries,
-                &cfg.estimator,
-            )
-            .map_err(off_err)?;
-            match (&est.reason, &est.fit) {
-                (Some(r), _) => row.reason = reason_code(r),
-                (None, Some(fit)) => {
-                    let r = FieldRange::from_code(range).unwrap_or(FieldRange::Low);
-                    match eval.row_params(r, Tt2000(centres[k])) {
-                        Some(p) => {
-                            let so = offsets::to_sensor_offsets(fit, &p.matrix(), p.o[0], p.o[1])
-                                .map_err(off_err)?;
-                            row.o = [so.o1_nt, so.o2_nt];
-                            row.sigma = [so.sigma_o1_nt, so.sigma_o2_nt];
-                            row.good = true;
-                        }
-                        None => row.reason = 14,
+            harmonics,
+        });
+    }
+    // The orbit's in-flight parameters; the offsets are estimated with them.
+    let mid = Tt2000(orbit.start_tt2000_ns / 2 + orbit.end_tt2000_ns / 2);
+    let in_flight = OrbitInFlight::from_rows(&rows, prior, mid, &cfg.spincal);
+    let (eval, b_omb) = match in_flight.calibration(prior) {
+        Some(cal) => {
+            let e = TableEval::new(&cal).map_err(|e| PipelineError::Table {
+                context: ctx(),
+                source: e,
+            })?;
+            let b = calibrate_span(&span, &e);
+            (e, b)
+        }
+        None => (eval, b_omb),
+    };
+    for (iv, row) in intervals.iter().zip(rows.iter_mut()) {
+        if row.reason != 0 {
+            continue;
+        }
+        let s = iv.samples.clone();
+        let est = offsets::estimate_interval(
+            &times[s.clone()],
+            &b_omb[s],
+            &iv.spin_boundaries,
+            &cfg.estimator,
+        )
+        .map_err(off_err)?;
+        match (&est.reason, &est.fit) {
+            (Some(r), _) => row.reason = reason_code(r),
+            (None, Some(fit)) => {
+                let r = FieldRange::from_code(row.range).unwrap_or(FieldRange::Low);
+                match eval.row_params(r, Tt2000(row.t_center)) {
+                    Some(p) => {
+                        let so = offsets::to_sensor_offsets(fit, &p.matrix(), p.o[0], p.o[1])
+                            .map_err(off_err)?;
+                        row.o = [so.o1_nt, so.o2_nt];
+                        row.sigma = [so.sigma_o1_nt, so.sigma_o2_nt];
+                        row.good = true;
                     }
+                    None => row.reason = 14,
                 }
-                (None, None) => row.reason = 9,
             }
+            (None, None) => row.reason = 9,
         }
         if row.good && !(row.temp_sensor.is_finite() && row.dtemp_dt.is_finite()) {
             row.good = false;
             row.reason = 13;
         }
-        rows.push(row);
     }
     Ok(OrbitOffsetsRun {
         offsets: OrbitOffsets {
@@ -209,7 +228,24 @@ pub fn orbit_offsets(
             )),
         },
         sources: span.sources,
+        in_flight,
     })
+}
+
+/// Every sample of `span` in OMB with `eval`'s calibration; NaN where unusable.
+fn calibrate_span(span: &L1Span, eval: &TableEval) -> Vec<[f64; 3]> {
+    span.epoch
+        .iter()
+        .zip(&span.b_123)
+        .zip(&span.range)
+        .map(|((&t, b), &r)| {
+            let range = FieldRange::from_code(r).unwrap_or(FieldRange::High);
+            match eval.at(range, Tt2000(t)) {
+                Some(c) if !is_fill(b) => calibrate_sample(&c, b.map(f64::from)),
+                _ => [f64::NAN; 3],
+            }
+        })
+        .collect()
 }
 
 /// Mean smoothed T_S over [t0, t1): the housekeeping points inside, or the value

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 /// The interval rows are the offsets stage's result; this product stores them.
 pub use crate::offsets::IntervalRow;
+use crate::offsets::SpinHarmonics;
 
 /// The intervals of one orbit of one instrument.
 #[derive(Clone, Debug, PartialEq)]
@@ -89,6 +90,14 @@ pub fn write(path: &Path, o: &OrbitOffsets) -> Result<(), IoError> {
         ("sigma2", f64s(|x| x.sigma[1])),
         ("temp_sensor", f64s(|x| x.temp_sensor)),
         ("dtemp_dt", f64s(|x| x.dtemp_dt)),
+        ("harm_s1", harm(r, |h| h.s[0])),
+        ("harm_s2", harm(r, |h| h.s[1])),
+        ("harm_s_sigma", harm(r, |h| h.s_sigma[0])),
+        ("harm_e31", harm(r, |h| h.ez[0])),
+        ("harm_e32", harm(r, |h| h.ez[1])),
+        ("harm_e31_sigma", harm(r, |h| h.ez_sigma[0])),
+        ("harm_e32_sigma", harm(r, |h| h.ez_sigma[1])),
+        ("harm_bperp", harm(r, |h| h.bperp_nt)),
     ];
     let cols_u8 = [
         ("good", u8s(|x| u8::from(x.good))),
@@ -171,6 +180,7 @@ pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
         get_u8("range")?,
     );
     let (ns, nsp) = (get_u32("n_samples")?, get_u32("n_spins")?);
+    let harmonics = read_harmonics(&f, n, nsp).map_err(col)?;
     let low_runs = match (
         f.i64("low_run_first"),
         f.i64("low_run_last"),
@@ -210,6 +220,7 @@ pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
             range: range[i],
             n_samples: ns[i],
             n_spins: nsp[i],
+            harmonics: harmonics[i],
         })
         .collect();
     Ok(OrbitOffsets {
@@ -223,4 +234,53 @@ pub fn read(path: &Path) -> Result<OrbitOffsets, IoError> {
         rows,
         low_runs,
     })
+}
+
+/// One harmonic value per interval, NaN where the interval has none.
+fn harm(r: &[IntervalRow], f: fn(&SpinHarmonics) -> f64) -> Vec<f64> {
+    r.iter()
+        .map(|x| x.harmonics.as_ref().map_or(f64::NAN, f))
+        .collect()
+}
+
+/// The harmonics of every interval: all None in a product of schema 1.1.0 or older
+/// (no `harm_*` variables); Err names a variable missing beside the others.
+fn read_harmonics(
+    f: &nc::SchemaFile,
+    n: usize,
+    spins: &[u32],
+) -> Result<Vec<Option<SpinHarmonics>>, &'static str> {
+    const NAMES: [&str; 8] = [
+        "harm_s1",
+        "harm_s2",
+        "harm_s_sigma",
+        "harm_e31",
+        "harm_e32",
+        "harm_e31_sigma",
+        "harm_e32_sigma",
+        "harm_bperp",
+    ];
+    let cols: Vec<Option<&[f64]>> = NAMES
+        .iter()
+        .map(|k| f.f64(k).filter(|v| v.len() == n))
+        .collect();
+    if cols.iter().all(|c| c.is_none()) {
+        return Ok(vec![None; n]);
+    }
+    let mut v: Vec<&[f64]> = Vec::with_capacity(NAMES.len());
+    for (k, c) in NAMES.iter().zip(&cols) {
+        v.push(c.ok_or(*k)?);
+    }
+    Ok((0..n)
+        .map(|i| {
+            v[0][i].is_finite().then(|| SpinHarmonics {
+                s: [v[0][i], v[1][i]],
+                s_sigma: [v[2][i], v[2][i]],
+                ez: [v[3][i], v[4][i]],
+                ez_sigma: [v[5][i], v[6][i]],
+                bperp_nt: v[7][i],
+                n_spins: spins[i] as usize,
+            })
+        })
+        .collect())
 }

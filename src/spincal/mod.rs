@@ -11,8 +11,10 @@
 //! Pure science core: parameters and harmonic estimates in, parameters out.
 
 mod combine;
+mod range;
 
 pub use combine::{combine, Combined};
+pub use range::{estimate_range, Observed, RangeEstimate, SpinCalConfig};
 
 use crate::linalg::{invert, mat_mul, Mat3};
 use crate::offsets::SpinHarmonics;

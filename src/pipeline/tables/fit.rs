@@ -94,6 +94,9 @@ pub(crate) struct BlockFit {
     pub(crate) coupling_sigma: [f64; 2],
     /// The model itself, where [`TablesOptions::keep_models`] asks for it.
     pub(crate) fit: Option<ModelFit>,
+    /// The in-flight parameters of the orbits reaching the block and of the one
+    /// before it (docs/spin-harmonics.md §6).
+    pub(crate) in_flight: Vec<crate::pipeline::spincal_orbit::OrbitSpan>,
 }
 
 /// The forced breaks of a model: every jump; a branch switch only where o(t) really
@@ -201,6 +204,18 @@ pub(super) fn fit_block(
         coupling_sigma: model.coupling_sigma,
         span: span.clone(),
         fit: keep.then_some(fit),
+        in_flight: {
+            let first = inputs
+                .in_flight
+                .iter()
+                .rposition(|o| o.start <= span.start)
+                .unwrap_or(0);
+            inputs.in_flight[first.min(inputs.in_flight.len())..]
+                .iter()
+                .filter(|o| o.start < span.end)
+                .cloned()
+                .collect()
+        },
     })
 }
 

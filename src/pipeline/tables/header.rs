@@ -6,6 +6,7 @@ use super::blocks::{context_orbits, own_parents, parent_of, BlockSpan, BLOCK_EPO
 use super::{BlockEdge, OrbitTableStats};
 use crate::io::calstore;
 use crate::orbit::Orbit;
+use crate::pipeline::spincal_orbit::OrbitSpan;
 use crate::pipeline::Config;
 use crate::provenance::InputRef;
 use crate::table::{CalRow, CalTable};
@@ -332,6 +333,53 @@ pub(super) fn sigma_text(cfg: &Config, rows: &[CalRow]) -> String {
 }
 
 /// The `method` line of a final block's header, from the parameters it was made with.
+/// Which parameters the final table determines in flight and which it takes from
+/// the prior (docs/spin-harmonics.md §6).
+pub(super) const PARAMETERS_KEY: &str = "parameters";
+pub(super) const IN_FLIGHT_KEY: &str = "in_flight";
+
+pub(super) fn parameters_text(cfg: &Config) -> String {
+    let sc = &cfg.spincal;
+    let harmonics = if sc.enabled {
+        format!(
+            "low range G2/G1 (G1, G2), orthogonality (dPhi1, dPhi2), U3a, U3b from the spin              harmonics, per orbit over {} orbits, where they differ from the prior by more              than {} sigma (in_flight line); ",
+            sc.window_orbits, sc.nsigma
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "in flight: O1 O2 (temperature model); {harmonics}dTheta1 dTheta2 as the prior's plus          the spin-axis coupling; from the prior: G3, O3, sqrt(G1*G2), dPhi1 + dPhi2{}, and          every parameter of the high range",
+        if sc.enabled {
+            ""
+        } else {
+            ", G2/G1, dPhi2 - dPhi1, U3a, U3b"
+        }
+    )
+}
+
+/// The in-flight values and their σ of the orbits reaching [start, end), JSON.
+pub(super) fn in_flight_text(
+    in_flight: &[OrbitSpan],
+    start: i64,
+    end: i64,
+) -> serde_json::Result<String> {
+    let v: Vec<serde_json::Value> = in_flight
+        .iter()
+        .filter(|o| o.end > start && o.start < end)
+        .map(|o| {
+            let fin = |x: f64| x.is_finite().then_some(x);
+            serde_json::json!({
+                "from": crate::time::Tt2000(o.start).to_string(),
+                "to": crate::time::Tt2000(o.end).to_string(),
+                "values": o.low.map(|v| v.values()),
+                "sigma": o.sigma.map(fin),
+            })
+        })
+        .collect();
+    serde_json::to_string(&v)
+}
+
 pub(super) fn method_text(cfg: &Config) -> String {
     let tm = &cfg.tempmodel;
     let hinges = if tm.cooling_hinges_degc_s.is_empty() {

@@ -6,12 +6,14 @@ use crate::l1::{read_epoch_range, read_hk, read_sun, AuxFilter, DayFile};
 use crate::orbit::Orbit;
 use crate::pipeline::offsets_orbit::orbit_offsets;
 use crate::pipeline::plan::OrbitPlan;
+use crate::pipeline::spincal_orbit::{OrbitInFlight, OrbitSpan};
 use crate::pipeline::{InstrumentJob, PipelineError};
 use crate::products::dynoff::OrbitOffsets;
 use crate::table::coverage::{sample_runs, SampleRun};
 use crate::table::CalTable;
 use crate::tempmodel::{self, OffsetSample};
 use crate::time::Tt2000;
+use crate::types::FieldRange;
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
 
@@ -201,6 +203,8 @@ pub(super) struct SpanInputs {
     pub(super) hk: BTreeMap<NaiveDate, (Vec<i64>, Vec<f32>)>,
     /// The eclipses along the ephemeris of the orbits.
     pub(super) eclipses: Vec<crate::shadow::Eclipse>,
+    /// Each read orbit's in-flight parameters, in time order.
+    pub(super) in_flight: Vec<OrbitSpan>,
 }
 
 impl SpanInputs {
@@ -260,6 +264,14 @@ impl SpanInputs {
                 .collect(),
             );
         }
+        let mut read: Vec<&OrbitOffsets> = offsets
+            .iter()
+            .chain(extra.iter())
+            .filter(|o| wanted.contains(&o.orbit))
+            .collect();
+        read.sort_by_key(|o| o.orbit_start);
+        let mut in_flight = in_flight_spans(&read, prior, cfg.spincal);
+        in_flight.sort_by_key(|o| o.start);
         let mut all: Vec<OffsetSample> = Vec::new();
         let mut groups: Vec<(i64, usize)> = Vec::new();
         for o in offsets
@@ -338,6 +350,41 @@ impl SpanInputs {
             samples,
             hk,
             eclipses,
+            in_flight,
         })
     }
+}
+
+/// Each orbit's in-flight values of the low range, from its harmonics and those of
+/// its neighbours within `cfg.window_orbits` (the parameters change slowly; one
+/// orbit alone leaves U3 with a σ of about 1e-5, docs/spin-harmonics.md §7).
+fn in_flight_spans(
+    read: &[&OrbitOffsets],
+    prior: &CalTable,
+    cfg: crate::spincal::SpinCalConfig,
+) -> Vec<OrbitSpan> {
+    let half = cfg.window_orbits.saturating_sub(1) / 2;
+    (0..read.len())
+        .map(|k| {
+            let o = read[k];
+            let nb = |q: &&&OrbitOffsets| q.orbit.abs_diff(o.orbit) as usize <= half;
+            let rows: Vec<crate::offsets::IntervalRow> = read
+                .iter()
+                .filter(nb)
+                .flat_map(|q| q.rows.iter().cloned())
+                .collect();
+            let f = OrbitInFlight::from_rows(
+                &rows,
+                prior,
+                Tt2000(o.orbit_start / 2 + o.orbit_end / 2),
+                &cfg,
+            );
+            OrbitSpan {
+                start: o.orbit_start,
+                end: o.orbit_end,
+                low: f.used(FieldRange::Low),
+                sigma: f.ranges[0].as_ref().map_or([f64::NAN; 4], |e| e.sigma),
+            }
+        })
+        .collect()
 }

@@ -2,8 +2,9 @@
 
 use super::fit::BlockFit;
 use super::header::{
-    edges_text, jumps_text, merge_parts, method_text, sigma_text, PartStats, ECLIPSES_KEY,
-    EDGES_KEY, FIT_EDGES_KEY, ORBIT_STATS_KEY, RESPONSE_KEY, SIGMA_KEY,
+    edges_text, in_flight_text, jumps_text, merge_parts, method_text, parameters_text, sigma_text,
+    PartStats, ECLIPSES_KEY, EDGES_KEY, FIT_EDGES_KEY, IN_FLIGHT_KEY, ORBIT_STATS_KEY,
+    PARAMETERS_KEY, RESPONSE_KEY, SIGMA_KEY,
 };
 use super::seam::{compress_block, BlockPart};
 use super::{BlockEdge, BlockTable, EclipseReport};
@@ -87,6 +88,14 @@ pub(super) fn store_block(
         ("offset_interpolation".into(), "linear".into()),
         parents_line,
         ("method".into(), method_text(cfg)),
+        (PARAMETERS_KEY.into(), parameters_text(cfg)),
+        (
+            IN_FLIGHT_KEY.into(),
+            json(
+                in_flight_text(&f.in_flight, s.start, s.end),
+                "in-flight values",
+            )?,
+        ),
         (calstore::RANGE_KEY.into(), range),
         ("orbits".into(), crate::orbit::orbit_list(&f.orbit_numbers)),
         ("jumps".into(), jumps_text(&jumps)),
