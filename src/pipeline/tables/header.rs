@@ -128,7 +128,7 @@ pub(super) fn block_key(
         ("parents".into(), parents_text.join(" ")),
         (
             "parameters".into(),
-            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress, "tables": cfg.tables}).to_string(),
+            serde_json::json!({"tempmodel": cfg.tempmodel, "compress": cfg.compress, "tables": cfg.tables, "spincal": cfg.spincal}).to_string(),
         ),
         ("span".into(), span_text),
         (
@@ -335,7 +335,7 @@ pub(super) fn sigma_text(cfg: &Config, rows: &[CalRow]) -> String {
 /// The `method` line of a final block's header, from the parameters it was made with.
 /// Which parameters the final table determines in flight and which it takes from
 /// the prior (docs/spin-harmonics.md §6).
-pub(super) const PARAMETERS_KEY: &str = "parameters";
+pub(super) const PARAMETERS_KEY: &str = "determined";
 pub(super) const IN_FLIGHT_KEY: &str = "in_flight";
 
 pub(super) fn parameters_text(cfg: &Config) -> String {
