@@ -14,7 +14,7 @@ pub struct SpinCalConfig {
     /// Estimate and apply the parameters (default true; false: the prior's).
     pub enabled: bool,
     /// A value replaces the base's where it differs by more than this many of its
-    /// σ (default 2).
+    /// σ (default 3: a right prior is replaced in about 3 of 1000 estimates).
     pub nsigma: f64,
     /// Fewest intervals with harmonics for an estimate (default 4).
     pub min_intervals: usize,
@@ -29,7 +29,7 @@ impl Default for SpinCalConfig {
     fn default() -> Self {
         SpinCalConfig {
             enabled: true,
-            nsigma: 2.0,
+            nsigma: 3.0,
             min_intervals: 4,
             window_orbits: 3,
             harmonics: HarmonicConfig::default(),

@@ -83,7 +83,11 @@ fn second_run_writes_nothing() {
     let mut cfg2 = cfg.clone();
     cfg2.estimator.sigma_threshold_nt *= 2.0;
     let r3 = reprocess(&archive, &out, &|_, _| true, &cfg2, &|_, _, _| {}).unwrap();
-    assert!(r3.instruments[0].products_written > 0);
+    assert!(
+        r3.instruments[0].products_written > 0,
+        "{}",
+        serde_json::to_string(&r3.instruments[0]).unwrap_or_default()
+    );
     assert_eq!(r3.instruments[0].offsets_skipped, 0);
     assert!(
         !r3.instruments[0].tables_reused,
