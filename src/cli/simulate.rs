@@ -29,9 +29,10 @@ pub struct Args {
     seed: u64,
     /// How hard the simulated sky is: easy (default), hard (every item), or a
     /// comma-separated list of prior_errors, pulse_jitter, penumbra, albedo, waves,
-    /// long_eclipses (docs/simulator.md). The easy sky's shadow has no penumbra, and
-    /// the temperature model takes its eclipse edges from the ephemeris: judge
-    /// accuracy in and after eclipses on `hard` (or at least `penumbra`).
+    /// long_eclipses, param_drift (docs/simulator.md). The easy sky's shadow has no
+    /// penumbra, and the temperature model takes its eclipse edges from the
+    /// ephemeris: judge accuracy in and after eclipses on `hard` (or at least
+    /// `penumbra`).
     #[arg(long, default_value = "easy")]
     realism: Realism,
     /// Samples per second outside the ROI.

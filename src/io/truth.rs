@@ -6,6 +6,7 @@
 use super::nc::{self, Attr, Column};
 use super::IoError;
 use crate::schema;
+use crate::sensor::CalParams;
 use crate::types::{Instrument, Spacecraft};
 use chrono::NaiveDate;
 use std::path::{Path, PathBuf};
@@ -33,6 +34,10 @@ pub struct TruthDay {
     pub hk_eclipse: Vec<u8>,
     pub o12_low: Vec<[f64; 2]>,
     pub o12_adiabatic: Vec<[f64; 2]>,
+    /// True G1 G2 G3 dTheta1 dTheta2 dPhi1 dPhi2 U3a U3b per hk time (empty in files
+    /// of schema 1.1.0); see [`TruthDay::cal`].
+    pub cal_low: Vec<[f64; 9]>,
+    pub cal_high: Vec<[f64; 9]>,
 }
 
 impl TruthDay {
@@ -53,7 +58,22 @@ impl TruthDay {
             "hk_eclipse" => Column::U8(&self.hk_eclipse),
             "o12_low" => Column::F64(self.o12_low.as_flattened()),
             "o12_adiabatic" => Column::F64(self.o12_adiabatic.as_flattened()),
+            "cal_low" => Column::F64(self.cal_low.as_flattened()),
+            "cal_high" => Column::F64(self.cal_high.as_flattened()),
             _ => return None,
+        })
+    }
+
+    /// The true sensor parameters of a range at hk sample `k` with the offsets `o`
+    /// (None past the end or in a file without them).
+    pub fn cal(&self, high: bool, k: usize, o: [f64; 3]) -> Option<CalParams> {
+        let c = if high { &self.cal_high } else { &self.cal_low }.get(k)?;
+        Some(CalParams {
+            g: [c[0], c[1], c[2]],
+            dtheta: [c[3], c[4]],
+            dphi: [c[5], c[6]],
+            u3: [c[7], c[8]],
+            o,
         })
     }
 }
@@ -106,6 +126,22 @@ pub fn read_truth_day(path: &Path) -> Result<TruthDay, IoError> {
                 .map_err(|e| err(format!("variable {}: {e}", $name)))?
         }};
     }
+    // A variable the schema marks optional may be missing (a file written before it).
+    macro_rules! get_optional {
+        ($t:ty, $name:expr) => {{
+            let optional = schema::truth().var($name).is_some_and(|v| v.optional);
+            if optional && f.variable($name).is_none() {
+                Vec::new()
+            } else {
+                get!($t, $name)
+            }
+        }};
+    }
+    let nines = |v: Vec<f64>| {
+        v.chunks_exact(9)
+            .map(|c| std::array::from_fn(|i| c[i]))
+            .collect()
+    };
     let triples = |v: Vec<f32>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let pairs = |v: Vec<f64>| v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
     let t = TruthDay {
@@ -129,6 +165,8 @@ pub fn read_truth_day(path: &Path) -> Result<TruthDay, IoError> {
         hk_eclipse: get!(u8, "hk_eclipse"),
         o12_low: pairs(get!(f64, "o12_low")),
         o12_adiabatic: pairs(get!(f64, "o12_adiabatic")),
+        cal_low: nines(get_optional!(f64, "cal_low")),
+        cal_high: nines(get_optional!(f64, "cal_high")),
     };
     let n = t.epoch.len();
     let m = t.hk_epoch.len();
@@ -137,6 +175,9 @@ pub fn read_truth_day(path: &Path) -> Result<TruthDay, IoError> {
     }
     if t.temp_sensor_true.len() != m || t.o12_low.len() != m || t.o12_adiabatic.len() != m {
         return Err(err("hk variables differ in length".into()));
+    }
+    if t.cal_low.len() != t.cal_high.len() || !(t.cal_low.is_empty() || t.cal_low.len() == m) {
+        return Err(err("cal_low/cal_high differ in length from hk_epoch".into()));
     }
     Ok(t)
 }

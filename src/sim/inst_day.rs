@@ -5,14 +5,14 @@ use super::attitude;
 use super::config::SimError;
 use super::context::Run;
 use super::inst_plan::InstPlan;
-use super::instrument;
+use super::instrument::{self, InstModel};
 use super::rng;
 use super::sc_day::ScDay;
 use super::sc_plan::ScPlan;
-use super::thermal::in_intervals;
+use super::thermal::{in_intervals, ThermalGrid};
 use super::truth::{self, TruthDay};
 use super::writer::{writer_gone, WriteJob, Writer};
-use super::{inst_id, slice, AUX_MARGIN_S, CHUNK, DAY_NS, VERSION};
+use super::{inst_id, slice, AUX_MARGIN_S, CHUNK, DAY_NS, NS, VERSION};
 use crate::l1::{self, L1Columns, L1Day, B123_FILL};
 use crate::sensor::{mat_vec, Mat3};
 use rand::Rng;
@@ -187,7 +187,6 @@ impl InstDay<'_> {
         let ts = self.times();
         let fast = &p.fast[i0..i1];
         let n = ts.len();
-        let mats: [Mat3; 2] = [m.cal_low.matrix(), m.cal_high.matrix()];
         let alpha = m.sensor1_azimuth_deg.to_radians();
         let sig = |f: bool| {
             let fs = if f {
@@ -210,6 +209,7 @@ impl InstDay<'_> {
                     run.cfg.seed,
                     &[rng::tag::NOISE, sc_n, ii, day_abs, c as u64],
                 );
+                let mut mats = Matrices::new(m, &ip.thermal);
                 let mut kp = p.pulses.partition_point(|&x| x <= ts[a]).saturating_sub(1);
                 let mut v = Vec::with_capacity(b - a);
                 for k in a..b {
@@ -234,7 +234,7 @@ impl InstDay<'_> {
                             m.offsets.o3_low_nt,
                         ]
                     };
-                    let raw = mat_vec(&mats[hi as usize], omb);
+                    let raw = mat_vec(&mats.at(t)[hi as usize], omb);
                     let sigma = if fast[k] { sig_fast } else { sig_slow };
                     let lsb = if hi { m.lsb_high_nt } else { m.lsb_low_nt };
                     let mut bq = [0f32; 3];
@@ -341,8 +341,45 @@ impl InstDay<'_> {
                 .zip(&ip.hk_o12[hk.clone()])
                 .map(|(h, o)| [o[0] + h.h[0], o[1] + h.h[1]])
                 .collect(),
-            o12_adiabatic: ip.hk_o12[hk].to_vec(),
+            o12_adiabatic: ip.hk_o12[hk.clone()].to_vec(),
+            cal_low: ip.hk_cal[hk.clone()].iter().map(|c| c[0]).collect(),
+            cal_high: ip.hk_cal[hk].iter().map(|c| c[1]).collect(),
         }
+    }
+}
+
+/// The sensor matrices of both ranges. Constant without `param_drift`; with it,
+/// rebuilt once per second from the parameters at the second's start and sensor
+/// temperature: T changes by < 0.003 °C in a second, M by < 5·10⁻⁸ (1 pT at
+/// 20 000 nT); a build per sample made the whole run ~20 % slower (docs/simulator.md).
+struct Matrices<'a> {
+    m: &'a InstModel,
+    thermal: &'a ThermalGrid,
+    sec: i64,
+    mats: [Mat3; 2],
+}
+
+impl<'a> Matrices<'a> {
+    fn new(m: &'a InstModel, thermal: &'a ThermalGrid) -> Self {
+        Matrices {
+            m,
+            thermal,
+            sec: i64::MIN,
+            mats: [m.cal_low.matrix(), m.cal_high.matrix()],
+        }
+    }
+
+    fn at(&mut self, t: i64) -> &[Mat3; 2] {
+        if self.m.param_drift.is_some() {
+            let sec = t.div_euclid(NS) * NS;
+            if sec != self.sec {
+                let temp = self.thermal.temp(sec);
+                let mat = |high| self.m.params_at(high, [0.0; 3], temp, sec).matrix();
+                self.mats = [mat(false), mat(true)];
+                self.sec = sec;
+            }
+        }
+        &self.mats
     }
 }
 

@@ -3,6 +3,7 @@
 
 use super::attitude::Manoeuvre;
 use super::context::Run;
+use super::drift::{self, ParamDrift};
 use super::instrument::{self, InstModel, Jump, JumpCause, JumpTable};
 use super::orbit::Orbit;
 use super::rng;
@@ -26,6 +27,8 @@ pub(super) struct InstPlan {
     pub(super) hk_temp_e: Vec<f32>,
     pub(super) hk_true: Vec<thermal::ThermalAt>,
     pub(super) hk_o12: Vec<[f64; 2]>,
+    /// The true nine non-offset parameters at the hk times, [low, high].
+    pub(super) hk_cal: Vec<[[f64; 9]; 2]>,
 }
 
 pub(super) fn plan_inst(
@@ -41,6 +44,10 @@ pub(super) fn plan_inst(
     let mut model = InstModel::generate(seed, sc, inst, run.t_start);
     if run.cfg.realism.prior_errors {
         model.perturb_prior(seed);
+    }
+    if run.cfg.realism.param_drift {
+        let t_ref_degc = model.thermal_sensor.t_sun;
+        model.param_drift = Some(ParamDrift::draw(seed, sc, inst, run.t_start, t_ref_degc));
     }
     let margin = (AUX_MARGIN_S * 1e9) as i64;
     let warm = run.t_start - WARMUP_DAYS * DAY_NS;
@@ -169,6 +176,14 @@ pub(super) fn plan_inst(
             [a[0] + j[0], a[1] + j[1]]
         })
         .collect();
+    let hk_cal = hk_t
+        .iter()
+        .zip(&hk_true)
+        .map(|(&t, h)| {
+            let at = |high: bool| drift::nine(&model.params_at(high, [0.0; 3], h.temp, t));
+            [at(false), at(true)]
+        })
+        .collect();
     InstPlan {
         model,
         thermal,
@@ -180,5 +195,6 @@ pub(super) fn plan_inst(
         hk_temp_e,
         hk_true,
         hk_o12,
+        hk_cal,
     }
 }

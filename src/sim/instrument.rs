@@ -2,6 +2,7 @@
 //! (adiabatic branch, eclipse branch, ageing, jumps), thermal parameters, noise,
 //! quantisation and ranging, and the prior calibration derived from them.
 
+use super::drift::ParamDrift;
 use super::rng::{self, tag};
 use super::thermal::{HystParams, ThermalParams};
 use crate::sensor::CalParams;
@@ -207,6 +208,11 @@ pub struct InstModel {
     pub prior_cal_low: Option<CalParams>,
     #[serde(default)]
     pub prior_cal_high: Option<CalParams>,
+    /// How `cal_low`/`cal_high` move with temperature and time (hard realism
+    /// `param_drift`); None: they are constant. Not written when None, so older runs'
+    /// events files keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub param_drift: Option<ParamDrift>,
 }
 
 fn round6(x: f64) -> f64 {
@@ -354,6 +360,7 @@ impl InstModel {
             prior_o_high,
             prior_cal_low: None,
             prior_cal_high: None,
+            param_drift: None,
         }
     }
 
@@ -384,11 +391,22 @@ impl InstModel {
         self.prior_cal_high = Some(draw(&self.cal_high));
     }
 
-    /// The true sensor-model parameters of a range with the given offsets.
+    /// The true sensor-model parameters of a range with the given offsets (at the
+    /// reference: see `params_at` for the drifting ones).
     pub fn params(&self, high: bool, o: [f64; 3]) -> CalParams {
         let mut p = if high { self.cal_high } else { self.cal_low };
         p.o = o;
         p
+    }
+
+    /// The true parameters of a range at sensor temperature `temp` and time `t`
+    /// (`params` moved by the drift where there is one), with the given offsets.
+    pub fn params_at(&self, high: bool, o: [f64; 3], temp: f64, t: i64) -> CalParams {
+        let p = self.params(high, o);
+        match &self.param_drift {
+            Some(d) => d.apply(&p, high, temp, t),
+            None => p,
+        }
     }
 
     /// The prior calibration's parameters (ten exact unless `perturb_prior` was

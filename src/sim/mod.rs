@@ -14,6 +14,7 @@
 pub mod attitude;
 mod config;
 mod context;
+pub mod drift;
 pub mod events;
 pub mod field;
 pub mod fluct;

@@ -26,6 +26,15 @@ pub struct Realism {
     pub waves: bool,
     /// 1x: eclipses of up to 3.5 h whose centre moves toward apogee through the run.
     pub long_eclipses: bool,
+    /// The true sensor's observable non-offset parameters (gain ratio, orthogonality,
+    /// dTheta, U3) move linearly with the sensor temperature and slowly with time
+    /// (`drift.rs`). Left out of the events file when off, so older runs keep their bytes.
+    #[serde(skip_serializing_if = "is_false")]
+    pub param_drift: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Realism {
@@ -36,18 +45,20 @@ impl Realism {
         albedo: true,
         waves: true,
         long_eclipses: true,
+        param_drift: true,
     };
     /// Item names as `--realism` takes them, in this order.
-    pub const ITEMS: [&'static str; 6] = [
+    pub const ITEMS: [&'static str; 7] = [
         "prior_errors",
         "pulse_jitter",
         "penumbra",
         "albedo",
         "waves",
         "long_eclipses",
+        "param_drift",
     ];
 
-    fn flags(&self) -> [bool; 6] {
+    fn flags(&self) -> [bool; 7] {
         [
             self.prior_errors,
             self.pulse_jitter,
@@ -55,6 +66,7 @@ impl Realism {
             self.albedo,
             self.waves,
             self.long_eclipses,
+            self.param_drift,
         ]
     }
 
@@ -66,6 +78,7 @@ impl Realism {
             "albedo" => &mut self.albedo,
             "waves" => &mut self.waves,
             "long_eclipses" => &mut self.long_eclipses,
+            "param_drift" => &mut self.param_drift,
             _ => return false,
         };
         *f = true;
@@ -132,5 +145,19 @@ mod tests {
         assert_eq!(r.to_string().parse::<Realism>().unwrap(), r);
         assert_eq!(Realism::HARD.to_string(), "hard");
         assert!("penumbra,nope".parse::<Realism>().is_err());
+        let r: Realism = "param_drift".parse().unwrap();
+        assert!(r.param_drift && !r.prior_errors && !Realism::default().param_drift);
+        // Off, the item is not written (events files of older runs keep their bytes).
+        let json = serde_json::to_string(&Realism::default()).unwrap();
+        assert!(!json.contains("param_drift"), "{json}");
+        assert_eq!(
+            serde_json::from_str::<Realism>(&json).unwrap(),
+            Realism::default()
+        );
+        let json = serde_json::to_string(&Realism::HARD).unwrap();
+        assert_eq!(
+            serde_json::from_str::<Realism>(&json).unwrap(),
+            Realism::HARD
+        );
     }
 }

@@ -24,6 +24,7 @@ pub mod tag {
     pub const PULSE: u64 = 13;
     pub const ALBEDO: u64 = 14;
     pub const WAVES: u64 = 15;
+    pub const PARAM_DRIFT: u64 = 16;
 }
 
 fn splitmix(mut z: u64) -> u64 {

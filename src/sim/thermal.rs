@@ -341,6 +341,14 @@ impl ThermalGrid {
         &self.spans
     }
 
+    /// The sensor temperature at `t`, as `at(t).temp` without the rest.
+    pub fn temp(&self, t: i64) -> f64 {
+        let x = (t - self.t0) as f64 * 1e-9 / GRID_S;
+        let k = (x.floor().max(0.0) as usize).min(self.temp.len() - 2);
+        let f = (x - k as f64).clamp(0.0, 1.0);
+        self.temp[k] + f * (self.temp[k + 1] - self.temp[k])
+    }
+
     /// The state at `t` (linear interpolation of the grid; dT/dt from the model
     /// equation at the interpolated temperature).
     pub fn at(&self, t: i64) -> ThermalAt {

@@ -2,5 +2,6 @@
 
 mod archive;
 mod determinism;
+mod drift;
 mod testdata_determinism;
 mod week;

@@ -17,6 +17,9 @@ pub struct Truth {
     pub range: Vec<u8>,
     pub active: Vec<u8>,
     pub eclipse: Vec<u8>,
+    /// The true low-range dTheta1, dTheta2 and G1, G2 at each sample (from the truth's
+    /// hk-cadence `cal_low`, the nearest hk time before the sample).
+    pub low_dtheta_g: Vec<[f64; 4]>,
     pub events: TruthEvents,
 }
 
@@ -35,10 +38,22 @@ pub fn load(root: &Path, sc: &str, inst: &str) -> Truth {
         range: vec![],
         active: vec![],
         eclipse: vec![],
+        low_dtheta_g: vec![],
         events: read_events(&dir.join(format!("{sc}_{inst}_truth_events.json"))).unwrap(),
     };
     for f in files {
         let d = read_truth_day(&f).unwrap();
+        assert_eq!(
+            d.cal_low.len(),
+            d.hk_epoch.len(),
+            "{}: no cal_low",
+            f.display()
+        );
+        t.low_dtheta_g.extend(d.epoch.iter().map(|&x| {
+            let k = d.hk_epoch.partition_point(|&h| h <= x).max(1) - 1;
+            let c = d.cal_low[k];
+            [c[3], c[4], c[0], c[1]]
+        }));
         t.epoch.extend(d.epoch);
         t.offsets.extend(d.offsets);
         t.b_dmpa.extend(d.b_dmpa);
@@ -65,26 +80,26 @@ impl Truth {
         [s[0] / n, s[1] / n]
     }
     /// The offsets the spin-tone estimator sees with the archive's prior in [t0, t1):
-    /// the true O1, O2 plus the spin-axis leak κ_i·B_z of the prior's dTheta error,
-    /// κ_i = G_i (sin θ_i − sin θ_i,prior) (0 where the prior carries the true
-    /// parameters).
+    /// the true O1, O2 plus the mean spin-axis leak κ_i·B_z of the prior's dTheta
+    /// error, κ_i = G_i (sin θ_i − sin θ_i,prior) with the true G_i, θ_i at each sample
+    /// (they drift with `param_drift`).
     pub fn apparent_offsets(&self, t0: i64, t1: i64) -> [f64; 2] {
         let o = self.mean_offsets(t0, t1);
         let im = &self.events.instrument_model;
-        let Some(p) = im.prior_cal_low else {
-            return o;
-        };
+        let p = im.prior_cal_low.unwrap_or(im.cal_low);
         let r = self.span(t0, t1);
-        let bz = self.b_dmpa[r.clone()]
-            .iter()
-            .map(|b| b[2] as f64)
-            .sum::<f64>()
-            / r.len() as f64;
-        let k = |a: usize| {
-            im.cal_low.g[a]
-                * (im.cal_low.dtheta[a].to_radians().sin() - p.dtheta[a].to_radians().sin())
+        let n = r.len() as f64;
+        let leak = |a: usize| {
+            let prior = p.dtheta[a].to_radians().sin();
+            r.clone()
+                .map(|k| {
+                    let c = self.low_dtheta_g[k];
+                    c[2 + a] * (c[a].to_radians().sin() - prior) * self.b_dmpa[k][2] as f64
+                })
+                .sum::<f64>()
+                / n
         };
-        [o[0] + k(0) * bz, o[1] + k(1) * bz]
+        [o[0] + leak(0), o[1] + leak(1)]
     }
     /// Fraction of [t0, t1) in active conditions; NaN where the span holds no
     /// sample, so that such an interval counts as neither quiet (== 0) nor active.
