@@ -278,9 +278,10 @@ impl Spun {
             out
         };
         let solved = |v: &[f64]| {
-            let mut x = nt(v);
+            let a = nt(v);
+            let mut x = a.clone();
             self.chol.solve(&mut x);
-            (nt(v), x)
+            (a, x)
         };
         let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         // Per column and component: Nᵀcol and G⁻¹Nᵀcol.
@@ -291,12 +292,16 @@ impl Spun {
         let zy: Vec<(Vec<f64>, Vec<f64>)> = y.iter().map(|v| solved(v)).collect();
         let mut s = vec![vec![0.0; m]; m];
         let mut r = vec![0.0; m];
+        // S is symmetric: the lower triangle, then mirrored.
         for j in 0..m {
             for c in 0..C {
-                for l in 0..m {
+                for l in 0..=j {
                     s[j][l] += dot(&cols[j][c], &cols[l][c]) - dot(&k[j][c].0, &k[l][c].1);
                 }
                 r[j] += dot(&cols[j][c], y[c]) - dot(&k[j][c].0, &zy[c].1);
+            }
+            for l in 0..j {
+                s[l][j] = s[j][l];
             }
         }
         let th = solve_dense(s, r)?;
