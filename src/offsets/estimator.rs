@@ -2,7 +2,7 @@
 
 use super::basis::{Cholesky, LocalBasis};
 use super::spectrum::{background_psd, Background};
-use super::{check_increasing, median, OffsetError, RejectReason};
+use super::{check_interval_inputs, median, OffsetError, RejectReason};
 use rustfft::FftPlanner;
 use serde::{Deserialize, Serialize};
 
@@ -292,15 +292,7 @@ pub fn estimate_interval(
     cfg: &EstimatorConfig,
 ) -> Result<OffsetEstimate, OffsetError> {
     cfg.validate()?;
-    if b_omb.len() != times.len() {
-        return Err(OffsetError::LengthMismatch {
-            what: "b_omb",
-            got: b_omb.len(),
-            expected: times.len(),
-        });
-    }
-    check_increasing("times", times)?;
-    check_increasing("spin_boundaries", spin_boundaries)?;
+    check_interval_inputs(times, b_omb, spin_boundaries)?;
     let iv = match Interval::of(times, b_omb, spin_boundaries, cfg) {
         Ok(iv) => iv,
         Err(Rejected(r, n_samples, n_valid, n_spins)) => {

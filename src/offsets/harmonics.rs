@@ -14,7 +14,7 @@
 
 use super::basis::{Cholesky, LocalBasis};
 use super::spectrum::background_psd;
-use super::{check_increasing, median, OffsetError};
+use super::{check_interval_inputs, median, OffsetError};
 use rustfft::FftPlanner;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -75,15 +75,7 @@ pub fn interval_harmonics(
     spin_boundaries: &[f64],
     cfg: &HarmonicConfig,
 ) -> Result<Option<SpinHarmonics>, OffsetError> {
-    if b_omb.len() != times.len() {
-        return Err(OffsetError::LengthMismatch {
-            what: "b_omb",
-            got: b_omb.len(),
-            expected: times.len(),
-        });
-    }
-    check_increasing("times", times)?;
-    check_increasing("spin_boundaries", spin_boundaries)?;
+    check_interval_inputs(times, b_omb, spin_boundaries)?;
     let Some(sp) = Spun::of(times, b_omb, spin_boundaries, cfg) else {
         return Ok(None);
     };

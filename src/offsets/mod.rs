@@ -218,6 +218,24 @@ pub(crate) fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// The checks every per-interval entry point makes on its arrays: one field per
+/// time, both time arrays finite and strictly increasing.
+pub(crate) fn check_interval_inputs(
+    times: &[f64],
+    b_omb: &[[f64; 3]],
+    spin_boundaries: &[f64],
+) -> Result<(), OffsetError> {
+    if b_omb.len() != times.len() {
+        return Err(OffsetError::LengthMismatch {
+            what: "b_omb",
+            got: b_omb.len(),
+            expected: times.len(),
+        });
+    }
+    check_increasing("times", times)?;
+    check_increasing("spin_boundaries", spin_boundaries)
+}
+
 /// Check that `t` is finite and strictly increasing.
 pub(crate) fn check_increasing(what: &'static str, t: &[f64]) -> Result<(), OffsetError> {
     for (i, w) in t.windows(2).enumerate() {

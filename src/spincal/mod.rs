@@ -89,11 +89,12 @@ fn measured_matrix(obs: [f64; 4]) -> Mat3 {
 /// given the observables `obs` measured with `cur`. The map is solved by Newton's
 /// method on the 3×3 matrices (exact for the measured E, not linearised).
 pub fn solve_step(cur: &CalParams, obs: [f64; 4]) -> Result<([f64; 4], Jac), SpinCalError> {
-    let e = measured_matrix(obs);
-    let mut m_true = mat_mul(&cur.matrix(), &e);
-    for (a, row) in m_true.iter_mut().enumerate() {
-        for (b, v) in row.iter_mut().enumerate() {
-            *v += cur.matrix()[a][b];
+    // M_true = M·(I + E_o).
+    let m = cur.matrix();
+    let mut m_true = mat_mul(&m, &measured_matrix(obs));
+    for (row, mrow) in m_true.iter_mut().zip(&m) {
+        for (v, x) in row.iter_mut().zip(mrow) {
+            *v += x;
         }
     }
     let residual = |th: [f64; 4]| -> Result<[f64; 4], SpinCalError> {
