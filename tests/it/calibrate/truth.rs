@@ -18,6 +18,7 @@ use fgmcal::table::{CalRow, CalTable, TableEval};
 use fgmcal::time::Tt2000;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 use std::path::Path;
+use support::sensor_model::{self, prior_csv};
 use support::truth;
 
 #[test]
@@ -99,20 +100,6 @@ fn true_table_gives_the_true_field_within_noise() {
     }
 }
 
-/// A prior calibration (contract §4) with one row per range.
-fn prior_csv(low: [f64; 12], high: [f64; 12]) -> String {
-    let row = |range: &str, v: [f64; 12]| {
-        let cells: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
-        format!("2016-01-01T00:00:00Z,{range},{}\n", cells.join(","))
-    };
-    format!(
-        "# sc: mms1\n# inst: afg\n# version: 1.0.0\n\
-         valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n{}{}",
-        row("low", low),
-        row("high", high)
-    )
-}
-
 /// Deterministic pseudo-random numbers in [-1, 1).
 struct Lcg(u64);
 impl Lcg {
@@ -175,7 +162,6 @@ fn sensor_model_matches_an_independent_implementation_of_the_contract() {
         ),
     ];
     let dir = support::tmpdir("sensor-model");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/sensor_model.py");
     let date = chrono::NaiveDate::from_ymd_opt(2016, 7, 2).unwrap();
     let t0 = Tt2000::from_date(date).unwrap().0;
     let ns = 1_000_000_000i64;
@@ -221,20 +207,7 @@ fn sensor_model_matches_an_independent_implementation_of_the_contract() {
                 "b_123": b_123[i].iter().map(|&x| x as f64).collect::<Vec<_>>(),
             })).collect::<Vec<_>>(),
         });
-        let (fin, fout) = (
-            dir.join(format!("in{k}.json")),
-            dir.join(format!("out{k}.json")),
-        );
-        std::fs::write(&fin, inp.to_string()).unwrap();
-        let o = support::spawn::command(support::python())
-            .arg(&script)
-            .arg(&fin)
-            .arg(&fout)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let py: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&fout).unwrap()).unwrap();
+        let py = sensor_model::run(&dir, &k.to_string(), &inp);
         let f64s = |v: &serde_json::Value| -> Vec<f64> {
             v.as_array()
                 .unwrap()

@@ -3,11 +3,10 @@
 //! that differs from it; the harmonic estimate and the parameter update, repeated,
 //! must give the truth's observable parameters (docs/spin-harmonics.md).
 
-use crate::support;
+use crate::support::{self, sensor_model};
 use fgmcal::offsets::{interval_harmonics, HarmonicConfig};
 use fgmcal::sensor::{mat_vec, CalParams};
 use fgmcal::spincal::{self, gain_ratio, moved, orthogonality_deg};
-use std::path::Path;
 
 /// One 15-min interval: 16 S/s, 45 spins of 20 s, sun pulses at 0, 20, … s.
 struct Rotation {
@@ -174,11 +173,10 @@ fn the_sigma_of_an_interval_matches_the_scatter_over_noise_realisations() {
 fn recovery_holds_with_the_independent_sensor_model() {
     let r = rotation(60.0, 0.0, 1);
     let dir = support::tmpdir("spincal-python");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/sensor_model.py");
     let sun: Vec<i64> = (0..=46).map(|k| k * 20_000_000_000i64).collect();
     let call = |k: usize, p: &CalParams, raw: &[[f64; 3]]| -> serde_json::Value {
         let inp = serde_json::json!({
-            "prior_csv": prior_csv(p),
+            "prior_csv": sensor_model::prior_csv(p.columns(), p.columns()),
             "sensor1_azimuth_deg": ALPHA_DEG,
             "sun_epoch": sun,
             "samples": r.t.iter().zip(raw).map(|(&t, b)| serde_json::json!({
@@ -187,19 +185,7 @@ fn recovery_holds_with_the_independent_sensor_model() {
                 "b_123": b,
             })).collect::<Vec<_>>(),
         });
-        let (fin, fout) = (
-            dir.join(format!("in{k}.json")),
-            dir.join(format!("out{k}.json")),
-        );
-        std::fs::write(&fin, inp.to_string()).unwrap();
-        let o = support::spawn::command(support::python())
-            .arg(&script)
-            .arg(&fin)
-            .arg(&fout)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        serde_json::from_str(&std::fs::read_to_string(&fout).unwrap()).unwrap()
+        sensor_model::run(&dir, &k.to_string(), &inp)
     };
     let mat = |v: &serde_json::Value| -> [[f64; 3]; 3] {
         let m: Vec<Vec<f64>> = serde_json::from_value(v["matrix"]["low"].clone()).unwrap();
@@ -239,17 +225,6 @@ fn recovery_holds_with_the_independent_sensor_model() {
     eprintln!("errors after 3 steps through sensor_model.py: {last:?}");
     assert!(last[0].abs() < 1e-7 && last[2].abs() < 1e-7 && last[3].abs() < 1e-7);
     assert!(last[1].abs() < 1e-7, "{last:?}");
-}
-
-fn prior_csv(p: &CalParams) -> String {
-    let cells: Vec<String> = p.columns().iter().map(|x| format!("{x:.17e}")).collect();
-    let row = |range: &str| format!("2016-01-01T00:00:00Z,{range},{}\n", cells.join(","));
-    format!(
-        "# sc: mms1\n# inst: afg\n# version: 1.0.0\n\
-         valid_from_utc,range,G1,G2,G3,dTheta1,dTheta2,dPhi1,dPhi2,U3a,U3b,O1,O2,O3\n{}{}",
-        row("low"),
-        row("high")
-    )
 }
 
 /// Deterministic pseudo-random numbers.

@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 pub mod prov;
+pub mod sensor_model;
 pub mod sim;
 pub mod spawn;
 pub mod truth;
