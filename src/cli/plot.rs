@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Figure kinds, comma-separated: week, temperature, branches, epoch, tables, spintone, edges.
+    /// Figure kinds, comma-separated: week, temperature, branches, epoch, tables, spintone, edges, spincal.
     #[arg(value_delimiter = ',', required = true)]
     kinds: Vec<Kind>,
     /// Products root of a reprocess (offsets, tables, L2pre, L2).

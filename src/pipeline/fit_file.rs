@@ -25,7 +25,7 @@ pub const FIT_SCHEMA: &str = "fgmcal/block-fit/1";
 /// shortest form that parses back to it; serde_json parses it exactly with its
 /// `float_roundtrip` feature), NaN and ±inf (which JSON has no number for) as their
 /// bits, `"0x7ff8000000000000"`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct Exact(pub f64);
 
 impl Serialize for Exact {
@@ -195,6 +195,11 @@ pub struct Fit {
     /// [`BlockFit::in_flight`] (none in a file written before it existed).
     #[serde(default)]
     pub in_flight: Vec<InFlightFile>,
+    /// [`BlockFit::temp`] and [`BlockFit::bperp`] (none in an older file).
+    #[serde(default)]
+    pub temp: Vec<Exact>,
+    #[serde(default)]
+    pub bperp: Vec<(i64, Exact)>,
     /// The runs of low-range samples overlapping the block's days.
     pub runs: Vec<SampleRun>,
 }
@@ -206,6 +211,21 @@ pub struct InFlightFile {
     pub end: i64,
     pub low: Option<[Exact; 4]>,
     pub sigma: [Exact; 4],
+    /// [`OrbitSpan::t_ref`] and [`OrbitSpan::slope`] (NaN and 0 in an older file).
+    #[serde(default = "nan_exact")]
+    pub t_ref: Exact,
+    #[serde(default)]
+    pub slope: [Exact; 4],
+    #[serde(default = "nan4")]
+    pub slope_sigma: [Exact; 4],
+}
+
+fn nan4() -> [Exact; 4] {
+    [Exact(f64::NAN); 4]
+}
+
+fn nan_exact() -> Exact {
+    Exact(f64::NAN)
 }
 
 /// [`Jump`] in the file.
@@ -253,6 +273,8 @@ impl Fit {
             coupling_sigma,
             fit: _,
             in_flight,
+            temp,
+            bperp,
         } = f;
         Fit {
             days: span.days,
@@ -330,8 +352,13 @@ impl Fit {
                     end: o.end,
                     low: o.low.map(|v| v.values().map(Exact)),
                     sigma: o.sigma.map(Exact),
+                    t_ref: Exact(o.t_ref),
+                    slope: o.slope.map(Exact),
+                    slope_sigma: o.slope_sigma.map(Exact),
                 })
                 .collect(),
+            temp: exs(temp),
+            bperp: bperp.iter().map(|&(t, b)| (t, Exact(b))).collect(),
             runs: runs.to_vec(),
         }
     }
@@ -400,8 +427,17 @@ impl Fit {
                         u3: [v[2].0, v[3].0],
                     }),
                     sigma: o.sigma.map(|x| x.0),
+                    t_ref: o.t_ref.0,
+                    slope: o.slope.map(|x| x.0),
+                    slope_sigma: o.slope_sigma.map(|x| x.0),
                 })
                 .collect(),
+            temp: if self.temp.len() == self.pt.len() {
+                fs(&self.temp)
+            } else {
+                vec![f64::NAN; self.pt.len()]
+            },
+            bperp: self.bperp.iter().map(|&(t, b)| (t, b.0)).collect(),
         };
         (f, self.runs.clone())
     }
@@ -547,7 +583,6 @@ mod tests {
                 at_end: o(end),
                 break_at: [false, true],
             },
-            pt,
             jumps: vec![Jump {
                 t: start + 40_000 * S,
                 orbit_before: 483,
@@ -575,12 +610,16 @@ mod tests {
             coupling: [1e-4, -2e-5],
             coupling_sigma: [f64::INFINITY, 3e-6],
             fit: None,
+            pt: pt.clone(),
             in_flight: vec![
                 OrbitSpan {
                     start: start - 20_000 * S,
                     end: start + 30_000 * S,
                     low: None,
                     sigma: [f64::NAN; 4],
+                    t_ref: f64::NAN,
+                    slope: [0.0; 4],
+                    slope_sigma: [f64::NAN; 4],
                 },
                 OrbitSpan {
                     start: start + 30_000 * S,
@@ -591,8 +630,18 @@ mod tests {
                         u3: [1.1e-3, -7.3e-4],
                     }),
                     sigma: [1.2e-5, 5.1e-4, 1.3e-5, f64::INFINITY],
+                    t_ref: 19.123_456_789,
+                    slope: [1.2e-5, 2.6e-4, -9.6e-6, 0.0],
+                    slope_sigma: [1.1e-6, 4.2e-5, 2.2e-6, f64::NAN],
                 },
             ],
+            temp: pt
+                .iter()
+                .map(|&t| 20.0 + ((t - start) as f64 / 3.6e12).sin())
+                .collect(),
+            bperp: (0..96)
+                .map(|k| (start + k * 900 * S, 40.0 + k as f64 / 7.0))
+                .collect(),
         }
     }
 

@@ -5,7 +5,9 @@
 //! rows of the orbit carry them.
 
 use crate::offsets::IntervalRow;
-use crate::spincal::{estimate_range, RangeEstimate, SpinCalConfig};
+use crate::spincal::{
+    estimate_range, estimate_range_in_t, InT, Observed, RangeEstimate, SpinCalConfig,
+};
 use crate::table::CalTable;
 use crate::time::Tt2000;
 use crate::types::FieldRange;
@@ -85,12 +87,80 @@ impl OrbitInFlight {
 }
 
 /// One orbit's span and its in-flight values of the low range, where any replaces
-/// the prior's.
+/// the prior's: at `t_ref` °C, and along T_S with `slope`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OrbitSpan {
     pub start: i64,
     pub end: i64,
-    pub low: Option<crate::spincal::Observed>,
+    pub low: Option<Observed>,
     /// The 1σ of the estimate's four values (NaN: none).
     pub sigma: [f64; 4],
+    /// °C: the temperature `low` holds at (NaN: at every temperature).
+    pub t_ref: f64,
+    /// d(value)/dT_S per °C of the four values (0: constant).
+    pub slope: [f64; 4],
+    /// The 1σ of the four slopes as estimated, used or not (NaN: none).
+    pub slope_sigma: [f64; 4],
+}
+
+impl OrbitSpan {
+    /// The four values in force at sensor temperature `temp` °C (at `t_ref` where
+    /// `temp` is not finite); None where the prior's hold.
+    pub fn values_at(&self, temp: f64) -> Option<[f64; 4]> {
+        let mut v = self.low?.values();
+        if temp.is_finite() && self.t_ref.is_finite() {
+            for (x, s) in v.iter_mut().zip(self.slope) {
+                *x += s * (temp - self.t_ref);
+            }
+        }
+        Some(v)
+    }
+
+    /// The orbit [start, end)'s low-range values from the harmonics of `rows` (the
+    /// orbit and its neighbours, `spincal.window_orbits`), as a line in each
+    /// interval's T_S whose slope comes from `slope_rows` (`spincal.slope_window_orbits`),
+    /// against the prior row in force at the orbit's middle.
+    pub fn of_rows(
+        rows: &[IntervalRow],
+        slope_rows: &[IntervalRow],
+        prior: &CalTable,
+        (start, end): (i64, i64),
+        cfg: &SpinCalConfig,
+    ) -> OrbitSpan {
+        let mid = Tt2000(start / 2 + end / 2);
+        let low = FieldRange::Low;
+        let est = prior
+            .row_at(low, mid)
+            .or_else(|| prior.rows_of(low).next())
+            .and_then(|base| {
+                let of = |rows: &[IntervalRow]| -> (Vec<_>, Vec<f64>) {
+                    rows.iter()
+                        .filter(|r| r.range == low.code())
+                        .filter_map(|r| r.harmonics.map(|h| (h, r.temp_sensor)))
+                        .unzip()
+                };
+                let ((hs, ts), (hl, tl)) = (of(rows), of(slope_rows));
+                let (short, long) = (
+                    InT {
+                        harmonics: &hs,
+                        temps: &ts,
+                    },
+                    InT {
+                        harmonics: &hl,
+                        temps: &tl,
+                    },
+                );
+                estimate_range_in_t(&base.params, short, long, cfg)
+            });
+        let applied = est.filter(|e| e.applied.iter().any(|&a| a));
+        OrbitSpan {
+            start,
+            end,
+            low: applied.map(|e| e.used),
+            sigma: est.map_or([f64::NAN; 4], |e| e.sigma),
+            t_ref: applied.map_or(f64::NAN, |e| e.t_ref),
+            slope: applied.map_or([0.0; 4], |e| e.used_slope()),
+            slope_sigma: est.map_or([f64::NAN; 4], |e| e.slope_sigma),
+        }
+    }
 }

@@ -405,6 +405,9 @@ pub struct TableView {
     pub table: CalTable,
     /// `1.2.0`, or `1.1.0–1.3.0 (14 blocks)` where the blocks' versions differ.
     pub version: String,
+    /// The blocks' `in_flight` header entries in time order, each orbit once (a
+    /// block whose line does not parse is left out, with a warning).
+    pub in_flight: Vec<crate::pipeline::tables::InFlightEntry>,
 }
 
 impl TableView {
@@ -416,9 +419,24 @@ impl TableView {
             (Some(a), Some(b)) => format!("{a}–{b} ({} blocks)", set.tables.len()),
             _ => "none".into(),
         };
+        let mut in_flight: Vec<crate::pipeline::tables::InFlightEntry> = Vec::new();
+        for t in &set.tables {
+            match crate::pipeline::tables::in_flight_of(&t.table) {
+                Ok(v) => in_flight.extend(v),
+                Err(e) => tracing::warn!(
+                    "{}: header line {}: {e}",
+                    t.path.display(),
+                    crate::pipeline::tables::IN_FLIGHT_KEY
+                ),
+            }
+        }
+        // Neighbouring blocks both list the orbits across their edge: the first.
+        in_flight.sort_by_key(|e| e.span().map(|s| s.0 .0));
+        in_flight.dedup_by(|b, a| a.from == b.from);
         TableView {
             table: set.assembled(),
             version,
+            in_flight,
         }
     }
 }

@@ -36,7 +36,7 @@ pub enum PlotError {
     #[error("invalid orbit list '{0}': expected N, N-M or a comma-separated list of them")]
     Orbits(String),
     #[error(
-        "unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone, edges)"
+        "unknown figure kind '{0}' (week, temperature, branches, epoch, tables, spintone, edges, spincal)"
     )]
     Kind(String),
 }
@@ -58,10 +58,12 @@ pub enum Kind {
     Spintone,
     /// Eclipse edges from the ephemeris beside those of the dT_S/dt criterion.
     Edges,
+    /// The in-flight spin-harmonic parameters against time, with σ and truth.
+    Spincal,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 7] = [
+    pub const ALL: [Kind; 8] = [
         Kind::Week,
         Kind::Temperature,
         Kind::Branches,
@@ -69,6 +71,7 @@ impl Kind {
         Kind::Tables,
         Kind::Spintone,
         Kind::Edges,
+        Kind::Spincal,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -80,6 +83,7 @@ impl Kind {
             Kind::Tables => "tables",
             Kind::Spintone => "spintone",
             Kind::Edges => "edges",
+            Kind::Spincal => "spincal",
         }
     }
 
@@ -93,6 +97,7 @@ impl Kind {
             Kind::Tables => (1600, 1000),
             Kind::Spintone => (1600, 900),
             Kind::Edges => (1600, 800),
+            Kind::Spincal => (1600, 1000),
         }
     }
 }
@@ -205,6 +210,7 @@ pub fn draw(kind: Kind, req: &PlotRequest, d: &data::InstData) -> Result<Figure,
         Kind::Tables => kinds::tables(req, d),
         Kind::Spintone => spintone::spintone(req, d),
         Kind::Edges => edges::edges(req, d),
+        Kind::Spincal => kinds::spincal(req, d),
         Kind::Branches => Err(PlotError::Kind("branches".into())),
     }
 }

@@ -13,8 +13,8 @@
 mod combine;
 mod range;
 
-pub use combine::{combine, Combined};
-pub use range::{estimate_range, Observed, RangeEstimate, SpinCalConfig};
+pub use combine::{combine, combine_in_t, combine_with_slope, Combined, CombinedInT};
+pub use range::{estimate_range, estimate_range_in_t, InT, Observed, RangeEstimate, SpinCalConfig};
 
 use crate::linalg::{invert, mat_mul, Mat3};
 use crate::offsets::SpinHarmonics;

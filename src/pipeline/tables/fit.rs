@@ -97,6 +97,11 @@ pub(crate) struct BlockFit {
     /// The in-flight parameters of the orbits reaching the block and of the one
     /// before it (docs/spin-harmonics.md §6).
     pub(crate) in_flight: Vec<crate::pipeline::spincal_orbit::OrbitSpan>,
+    /// The smoothed T_S at `pt`, °C (the in-flight values follow it).
+    pub(crate) temp: Vec<f64>,
+    /// (interval centre, RMS despun spin-plane field nT) of the intervals with
+    /// harmonics reaching the block, sorted: a row's in-flight tolerance.
+    pub(crate) bperp: Vec<(i64, f64)>,
 }
 
 /// The forced breaks of a model: every jump; a branch switch only where o(t) really
@@ -162,7 +167,15 @@ pub(super) fn fit_block(
     let [o1, o2] = model.eval(&pt);
     let sigma = model.eval_sigma(&pt);
     let [e1, e2] = model.eval(&[span.start, span.end - 1, span.end]);
+    let temp = model.smoothed.eval(&pt).0;
+    let reach = 2 * 3600 * 1_000_000_000;
+    let (b0, b1) = (
+        inputs.bperp.partition_point(|x| x.0 < span.start - reach),
+        inputs.bperp.partition_point(|x| x.0 < span.end + reach),
+    );
     Ok(BlockFit {
+        temp,
+        bperp: inputs.bperp[b0..b1].to_vec(),
         orbit_numbers: fit.orbits.iter().map(|o| o.number).collect(),
         own_orbits: fit
             .orbits

@@ -336,20 +336,28 @@ pub(super) fn sigma_text(cfg: &Config, rows: &[CalRow]) -> String {
 /// Which parameters the final table determines in flight and which it takes from
 /// the prior (docs/spin-harmonics.md §6).
 pub(super) const PARAMETERS_KEY: &str = "determined";
-pub(super) const IN_FLIGHT_KEY: &str = "in_flight";
+pub const IN_FLIGHT_KEY: &str = "in_flight";
 
 pub(super) fn parameters_text(cfg: &Config) -> String {
     let sc = &cfg.spincal;
     let harmonics = if sc.enabled {
         format!(
-            "low range G2/G1 (G1, G2), orthogonality (dPhi1, dPhi2), U3a, U3b from the spin              harmonics, per orbit over {} orbits, where they differ from the prior by more              than {} sigma (in_flight line); ",
-            sc.window_orbits, sc.nsigma
+            "low range G2/G1 (G1, G2), orthogonality (dPhi1, dPhi2), U3a, U3b from the spin \
+             harmonics over {} orbits{}, where they differ from the prior by more than {} \
+             sigma, a row where they move by more than their sigma or {} nT of field \
+             (in_flight line); ",
+            sc.window_orbits,
+            if sc.thermal { " as a line in T_S" } else { "" },
+            sc.nsigma,
+            sc.row_tolerance_nt
         )
     } else {
         String::new()
     };
     format!(
-        "in flight: O1 O2 (temperature model); {harmonics}dTheta1 dTheta2 as the prior's plus          the spin-axis coupling; from the prior: G3, O3, sqrt(G1*G2), dPhi1 + dPhi2{}, and          every parameter of the high range",
+        "in flight: O1 O2 (temperature model); {harmonics}dTheta1 dTheta2 as the prior's \
+         plus the spin-axis coupling; from the prior: G3, O3, sqrt(G1*G2), dPhi1 + dPhi2{}, \
+         and every parameter of the high range",
         if sc.enabled {
             ""
         } else {
@@ -358,23 +366,61 @@ pub(super) fn parameters_text(cfg: &Config) -> String {
     )
 }
 
+/// One orbit's entry of a final table's `in_flight` line: the low-range values in
+/// force (None: the prior's) at `t_ref_degc`, their slope along T_S and their σ
+/// (G2/G1, orthogonality °, U3a, U3b; docs/spin-harmonics.md §6).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InFlightEntry {
+    pub from: String,
+    pub to: String,
+    pub values: Option<[f64; 4]>,
+    pub sigma: [Option<f64>; 4],
+    #[serde(default)]
+    pub t_ref_degc: Option<f64>,
+    #[serde(default)]
+    pub slope_per_degc: Option<[f64; 4]>,
+    /// The 1σ of the slopes as estimated (a slope within `spincal.slope_nsigma` of
+    /// them is 0 in `slope_per_degc`).
+    #[serde(default)]
+    pub slope_sigma_per_degc: [Option<f64>; 4],
+}
+
+impl InFlightEntry {
+    /// [from, to) as TT2000 (None where a time does not parse).
+    pub fn span(&self) -> Option<(Tt2000, Tt2000)> {
+        Some((
+            Tt2000::parse_utc(&self.from).ok()?,
+            Tt2000::parse_utc(&self.to).ok()?,
+        ))
+    }
+}
+
+/// The entries of a final table's `in_flight` header line (none without one).
+pub fn in_flight_of(table: &crate::table::CalTable) -> serde_json::Result<Vec<InFlightEntry>> {
+    match table.header_value(IN_FLIGHT_KEY) {
+        Some(v) => serde_json::from_str(v),
+        None => Ok(Vec::new()),
+    }
+}
+
 /// The in-flight values and their σ of the orbits reaching [start, end), JSON.
 pub(super) fn in_flight_text(
     in_flight: &[OrbitSpan],
     start: i64,
     end: i64,
 ) -> serde_json::Result<String> {
-    let v: Vec<serde_json::Value> = in_flight
+    let fin = |x: f64| x.is_finite().then_some(x);
+    let v: Vec<InFlightEntry> = in_flight
         .iter()
         .filter(|o| o.end > start && o.start < end)
-        .map(|o| {
-            let fin = |x: f64| x.is_finite().then_some(x);
-            serde_json::json!({
-                "from": crate::time::Tt2000(o.start).to_string(),
-                "to": crate::time::Tt2000(o.end).to_string(),
-                "values": o.low.map(|v| v.values()),
-                "sigma": o.sigma.map(fin),
-            })
+        .map(|o| InFlightEntry {
+            from: Tt2000(o.start).to_string(),
+            to: Tt2000(o.end).to_string(),
+            values: o.low.map(|v| v.values()),
+            sigma: o.sigma.map(fin),
+            t_ref_degc: fin(o.t_ref),
+            slope_per_degc: o.low.map(|_| o.slope),
+            slope_sigma_per_degc: o.slope_sigma.map(fin),
         })
         .collect();
     serde_json::to_string(&v)

@@ -6,7 +6,7 @@ use crate::l1::{read_epoch_range, read_hk, read_sun, AuxFilter, DayFile};
 use crate::orbit::Orbit;
 use crate::pipeline::offsets_orbit::orbit_offsets;
 use crate::pipeline::plan::OrbitPlan;
-use crate::pipeline::spincal_orbit::{OrbitInFlight, OrbitSpan};
+use crate::pipeline::spincal_orbit::OrbitSpan;
 use crate::pipeline::{InstrumentJob, PipelineError};
 use crate::products::dynoff::OrbitOffsets;
 use crate::table::coverage::{sample_runs, SampleRun};
@@ -205,6 +205,9 @@ pub(super) struct SpanInputs {
     pub(super) eclipses: Vec<crate::shadow::Eclipse>,
     /// Each read orbit's in-flight parameters, in time order.
     pub(super) in_flight: Vec<OrbitSpan>,
+    /// (interval centre, RMS despun spin-plane field nT) of the read orbits'
+    /// low-range intervals with harmonics, sorted.
+    pub(super) bperp: Vec<(i64, f64)>,
 }
 
 impl SpanInputs {
@@ -272,6 +275,13 @@ impl SpanInputs {
         read.sort_by_key(|o| o.orbit_start);
         let mut in_flight = in_flight_spans(&read, prior, cfg.spincal);
         in_flight.sort_by_key(|o| o.start);
+        let mut bperp: Vec<(i64, f64)> = read
+            .iter()
+            .flat_map(|o| o.rows.iter())
+            .filter(|r| r.range == FieldRange::Low.code())
+            .filter_map(|r| r.harmonics.map(|h| (r.t_center, h.bperp_nt)))
+            .collect();
+        bperp.sort_by_key(|x| x.0);
         let mut all: Vec<OffsetSample> = Vec::new();
         let mut groups: Vec<(i64, usize)> = Vec::new();
         for o in offsets
@@ -351,6 +361,7 @@ impl SpanInputs {
             hk,
             eclipses,
             in_flight,
+            bperp,
         })
     }
 }
@@ -363,28 +374,25 @@ fn in_flight_spans(
     prior: &CalTable,
     cfg: crate::spincal::SpinCalConfig,
 ) -> Vec<OrbitSpan> {
-    let half = cfg.window_orbits.saturating_sub(1) / 2;
+    let within = |k: usize, n: usize| -> Vec<crate::offsets::IntervalRow> {
+        let (o, half) = (read[k], n.saturating_sub(1) / 2);
+        read.iter()
+            .filter(|q| q.orbit.abs_diff(o.orbit) as usize <= half)
+            .flat_map(|q| q.rows.iter().cloned())
+            .collect()
+    };
     (0..read.len())
         .map(|k| {
             let o = read[k];
-            let nb = |q: &&&OrbitOffsets| q.orbit.abs_diff(o.orbit) as usize <= half;
-            let rows: Vec<crate::offsets::IntervalRow> = read
-                .iter()
-                .filter(nb)
-                .flat_map(|q| q.rows.iter().cloned())
-                .collect();
-            let f = OrbitInFlight::from_rows(
+            let rows = within(k, cfg.window_orbits);
+            let slope_rows = within(k, cfg.slope_window_orbits.max(cfg.window_orbits));
+            OrbitSpan::of_rows(
                 &rows,
+                &slope_rows,
                 prior,
-                Tt2000(o.orbit_start / 2 + o.orbit_end / 2),
+                (o.orbit_start, o.orbit_end),
                 &cfg,
-            );
-            OrbitSpan {
-                start: o.orbit_start,
-                end: o.orbit_end,
-                low: f.used(FieldRange::Low),
-                sigma: f.ranges[0].as_ref().map_or([f64::NAN; 4], |e| e.sigma),
-            }
+            )
         })
         .collect()
 }

@@ -12,6 +12,7 @@
 mod blocks;
 mod fit;
 mod header;
+mod in_flight;
 mod inputs;
 mod models;
 mod reuse;
@@ -22,7 +23,10 @@ pub(crate) use blocks::{block_layout, BlockSpan};
 pub use blocks::{block_of, context_orbits, table_blocks, BLOCK_EPOCH};
 pub use fit::ModelFit;
 pub(crate) use fit::{fit_alone, BlockFit};
-pub use header::{eclipses_of, eclipses_of_set, summary_of_set, EclipseReport, ORBIT_STATS_KEY};
+pub use header::{
+    eclipses_of, eclipses_of_set, in_flight_of, summary_of_set, EclipseReport, InFlightEntry,
+    IN_FLIGHT_KEY, ORBIT_STATS_KEY,
+};
 pub(crate) use header::{key_sha256, FitEdges};
 pub use inputs::partial_orbits;
 pub use models::{fit_blocks, fit_model, BlockModel, BlockModels};

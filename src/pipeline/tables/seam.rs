@@ -4,12 +4,9 @@
 use super::fit::BlockFit;
 use super::header::FitEdges;
 use super::BlockEdge;
-use crate::pipeline::spincal_orbit::OrbitSpan;
 use crate::pipeline::table_sigma;
 use crate::pipeline::{Config, PipelineError};
-use crate::sensor::CalParams;
-use crate::spincal::Observed;
-use crate::table::compress::{self, Knot, Pin};
+use crate::table::compress::{self, Pin};
 use crate::table::coverage::SampleRun;
 use crate::table::{CalRow, CalTable};
 use crate::tempmodel;
@@ -139,7 +136,15 @@ pub(crate) fn compress_block(
         },
     )?;
     let (mut knots, mut srows) = (sr.rows.knots.clone(), sr.rows.sigma.clone());
-    in_flight_rows(&f.in_flight, prior, start, end, &mut knots, &mut srows);
+    let params = super::in_flight::InFlightRows {
+        spans: &f.in_flight,
+        prior,
+        pt: &f.pt,
+        temp: &f.temp,
+        bperp: &f.bperp,
+        cfg: &cfg.spincal,
+    }
+    .place(start, end, &mut knots, &mut srows);
     drop((t, o1, o2));
     smp.extend(own_at_pins);
     smp.sort_by_key(|x| x.0);
@@ -196,12 +201,11 @@ pub(crate) fn compress_block(
             }
         })
         .collect();
-    let base = |t: i64| in_force(&f.in_flight, prior, t);
     let rows = knots
         .iter()
         .zip(&srows)
-        .map(|(k, &sg)| {
-            let mut p = base(k.t);
+        .zip(params)
+        .map(|((k, &sg), mut p)| {
             p.o[0] = k.o[0];
             p.o[1] = k.o[1];
             // The spin-axis coupling the block's fit found, as a correction of dTheta.
@@ -221,63 +225,6 @@ pub(crate) fn compress_block(
         max_dev,
         orbit_acc,
     })
-}
-
-/// The non-offset parameters in force at `t`: the prior's row, with the in-flight
-/// values of the orbit holding `t` (docs/spin-harmonics.md §6).
-fn in_force(in_flight: &[OrbitSpan], prior: &CalTable, t: i64) -> CalParams {
-    let p = prior
-        .row_at(FieldRange::Low, Tt2000(t))
-        .or_else(|| prior.rows_of(FieldRange::Low).next())
-        .map(|r| r.params)
-        .unwrap_or(CalParams::IDENTITY);
-    match in_flight.iter().find(|o| o.start <= t && t < o.end) {
-        Some(OrbitSpan { low: Some(v), .. }) => v.apply(&p),
-        _ => p,
-    }
-}
-
-/// A row at each orbit start inside [start, end) where the parameters in force
-/// change by more than the orbit's σ (or it has none: a change to the prior), with O1, O2 and σ as the table has them there: the offsets do not move,
-/// the other parameters step with the orbit.
-fn in_flight_rows(
-    in_flight: &[OrbitSpan],
-    prior: &CalTable,
-    start: i64,
-    end: i64,
-    knots: &mut Vec<Knot>,
-    srows: &mut Vec<[f64; 2]>,
-) {
-    for o in in_flight {
-        let a = o.start;
-        if a <= start || a >= end || knots.iter().any(|k| k.t == a) {
-            continue;
-        }
-        // Where the step is within the estimate's σ, the orbit's first row takes it.
-        let (now, before) = (
-            in_force(in_flight, prior, a),
-            in_force(in_flight, prior, a - 1),
-        );
-        let (vn, vb) = (Observed::of(&now).values(), Observed::of(&before).values());
-        if !(0..4).any(|k| (vn[k] - vb[k]).abs() > o.sigma[k]) {
-            continue;
-        }
-        let Some(oa) = compress::table_at(knots, a) else {
-            continue;
-        };
-        let i = knots.partition_point(|k| k.t < a);
-        let sg = match (i.checked_sub(1), srows.get(i)) {
-            (Some(j), Some(&sb)) => {
-                let w = (a - knots[j].t) as f64 / (knots[i].t - knots[j].t) as f64;
-                let sa = srows[j];
-                [sa[0] + w * (sb[0] - sa[0]), sa[1] + w * (sb[1] - sa[1])]
-            }
-            (Some(j), None) => srows[j],
-            _ => continue,
-        };
-        knots.insert(i, Knot { t: a, o: oa });
-        srows.insert(i, sg);
-    }
 }
 
 #[cfg(test)]
@@ -327,6 +274,8 @@ mod tests {
             coupling_sigma: [0.0; 2],
             fit: None,
             in_flight: vec![],
+            temp: vec![f64::NAN; 96],
+            bperp: vec![],
         }
     }
 

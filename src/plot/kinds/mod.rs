@@ -5,12 +5,14 @@
 mod branches;
 mod epoch;
 mod model;
+mod spincal;
 mod tables;
 mod temperature;
 mod week;
 
 pub use branches::branches;
 pub use epoch::epoch;
+pub use spincal::spincal;
 pub use tables::tables;
 pub use temperature::temperature;
 pub use week::week;

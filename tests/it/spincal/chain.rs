@@ -11,14 +11,20 @@ use fgmcal::spincal::Observed;
 use fgmcal::time::Tt2000;
 use fgmcal::types::{FieldRange, Instrument, Spacecraft};
 
-/// One value per orbit cannot follow the simulator's drift with T_S (G2/G1 moves by
-/// about 1e-5 per °C, and T_S by 20 °C in an eclipse): measured 1.55e-4, 3.8e-3°,
-/// 1.35e-4 and 8.0e-5 against the orbit's mean truth, with the prior 2.0e-3, 0.080°,
-/// 5.7e-4 and 5.5e-4 off. The issue's goals (2e-5, 0.002°, 2e-5) need a model of
-/// the parameters in T_S (docs/spin-harmonics.md §8).
-const BOUND_RATIO: f64 = 2e-4;
-const BOUND_ORTH_DEG: f64 = 5e-3;
-const BOUND_U3: f64 = 1.7e-4;
+/// The final table's values against the true sensor at every housekeeping time of
+/// the orbits with in-flight values. The simulator's parameters drift with T_S
+/// (about 1e-5 per °C in G2/G1) and slowly in time; the table follows T_S with a
+/// line per orbit window, in rows that hold a value while its step leaves at most
+/// `spincal.row_tolerance_nt` (1 pT) of field error, so where the field is weak a
+/// row may lie 5e-5 from the line (G2/G1 at 40 nT). Measured on this archive: rms
+/// 5.7e-5, 1.52e-3°, 4.9e-5 and 2.9e-5, worst 2.5e-4, 6.4e-3°, 2.1e-4 and 1.3e-4,
+/// against 1.11e-4, 2.84e-3°, 9.9e-5 and 5.5e-5 rms for the orbits' values at their
+/// reference T_S held over the orbit, and a prior 2.0e-3, 0.081°, 6.5e-4 and 6.3e-4
+/// off. The bounds are the measured values and 25 %.
+const BOUND_RMS: [f64; 4] = [7.1e-5, 1.9e-3, 6.1e-5, 3.7e-5];
+const BOUND_MAX: [f64; 4] = [3.1e-4, 8e-3, 2.6e-4, 1.65e-4];
+/// The line's rms against the values held over the orbit: measured 0.51–0.54.
+const BOUND_GAIN: f64 = 0.65;
 
 /// The true low-range parameters at the truth's housekeeping times.
 fn true_params(c: &Chain) -> Vec<(i64, Observed)> {
@@ -39,62 +45,70 @@ fn true_params(c: &Chain) -> Vec<(i64, Observed)> {
     out
 }
 
-/// The final table's in-flight values per orbit against the truth's mean over the
-/// orbit (the simulator's parameters drift with T_S; the table's are one value per
-/// orbit), and the prior's distance from the same.
 #[test]
 fn the_final_table_of_a_hard_archive_carries_the_true_sensor() {
     let c = hard_chain();
     let truth = true_params(c);
     let prior = Observed::of(&c.off.prior.rows_of(FieldRange::Low).next().unwrap().params).values();
     let names = ["G2/G1", "orthogonality", "U3a", "U3b"];
-    let (mut worst, mut prior_off, mut n) = ([0.0f64; 4], [0.0f64; 4], 0);
+    // The orbits whose values are in flight, from the blocks' in_flight lines.
+    let mut spans = Vec::new();
     for t in &c.tab.tables.tables {
-        let line = t
-            .table
-            .header_value("in_flight")
-            .expect("an in_flight line");
         assert!(t
             .table
             .header_value("determined")
-            .is_some_and(|s| s.contains("U3a")));
-        let v: serde_json::Value = serde_json::from_str(line).unwrap();
-        for o in v.as_array().unwrap() {
-            let (Some(vals), Some(a), Some(b)) = (
-                o["values"].as_array(),
-                o["from"].as_str().and_then(|x| Tt2000::parse_utc(x).ok()),
-                o["to"].as_str().and_then(|x| Tt2000::parse_utc(x).ok()),
-            ) else {
-                continue;
-            };
-            let inside: Vec<[f64; 4]> = truth
-                .iter()
-                .filter(|(t, _)| *t >= a.0 && *t < b.0)
-                .map(|(_, p)| p.values())
-                .collect();
-            if inside.len() < 1000 {
-                continue; // a partial orbit at the archive's end
-            }
-            n += 1;
-            for k in 0..4 {
-                let m = inside.iter().map(|x| x[k]).sum::<f64>() / inside.len() as f64;
-                worst[k] = worst[k].max((vals[k].as_f64().unwrap() - m).abs());
-                prior_off[k] = prior_off[k].max((prior[k] - m).abs());
+            .is_some_and(|s| s.contains("U3a") && s.contains("line in T_S")));
+        for e in fgmcal::pipeline::tables::in_flight_of(&t.table).unwrap() {
+            if let Some(v) = e.values {
+                spans.push((e.span().unwrap(), v));
             }
         }
     }
-    eprintln!("{n} orbits: worst |table − orbit-mean truth| {worst:?}, prior {prior_off:?}");
-    assert!(n >= 2, "{n} orbits with in-flight values");
+    let table = c.tab.tables.assembled();
+    let (mut ss, mut worst, mut prior_off, mut n) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4], 0);
+    let mut ss_const = [0.0f64; 4];
+    for (t, p) in &truth {
+        let Some((_, at_ref)) = spans.iter().find(|((a, b), _)| a.0 <= *t && *t < b.0) else {
+            continue;
+        };
+        let Some(row) = table.row_at(FieldRange::Low, Tt2000(*t)) else {
+            continue;
+        };
+        let (v, w) = (Observed::of(&row.params).values(), p.values());
+        n += 1;
+        for k in 0..4 {
+            let e = v[k] - w[k];
+            ss[k] += e * e;
+            ss_const[k] += (at_ref[k] - w[k]).powi(2);
+            worst[k] = worst[k].max(e.abs());
+            prior_off[k] = prior_off[k].max((prior[k] - w[k]).abs());
+        }
+    }
+    let rms = ss.map(|x| (x / n.max(1) as f64).sqrt());
+    let rms_const = ss_const.map(|x| (x / n.max(1) as f64).sqrt());
+    eprintln!(
+        "{n} samples: |table − truth| rms {rms:?} worst {worst:?}; the orbits' values at \
+         their reference T_S alone: rms {rms_const:?}; prior {prior_off:?}"
+    );
+    assert!(n > 10_000, "{n} samples in orbits with in-flight values");
     // The prior is far off: the test sees the in-flight values, not the prior's.
     assert!(prior_off[0] > 4e-4 && prior_off[1] > 0.01, "{prior_off:?}");
-    let bound = [BOUND_RATIO, BOUND_ORTH_DEG, BOUND_U3, BOUND_U3];
     for k in 0..4 {
         assert!(
-            worst[k] < bound[k],
-            "{}: {:.2e} ≥ {:.1e}",
+            rms[k] < BOUND_GAIN * rms_const[k],
+            "{}: the line in T_S gives rms {:.2e}, the orbit's value {:.2e}",
             names[k],
+            rms[k],
+            rms_const[k]
+        );
+        assert!(
+            rms[k] < BOUND_RMS[k] && worst[k] < BOUND_MAX[k],
+            "{}: rms {:.2e} (bound {:.1e}), worst {:.2e} (bound {:.1e})",
+            names[k],
+            rms[k],
+            BOUND_RMS[k],
             worst[k],
-            bound[k]
+            BOUND_MAX[k]
         );
     }
 }
@@ -148,4 +162,27 @@ fn an_exact_prior_is_kept() {
     eprintln!("pulls against the exact prior: {pulls:?}");
     assert!(pulls.len() >= 8, "{} estimates", pulls.len());
     assert!(pulls.iter().all(|p| p.abs() < 3.0), "{pulls:?}");
+    // The final table's values, a line in T_S over the orbit windows, keep the
+    // prior too: no value and no slope leaves it.
+    let near = |o: &fgmcal::products::dynoff::OrbitOffsets, n: usize| -> Vec<_> {
+        off.orbits
+            .iter()
+            .filter(|q| q.orbit.abs_diff(o.orbit) as usize <= n / 2)
+            .flat_map(|q| q.rows.iter().cloned())
+            .collect()
+    };
+    for o in &off.orbits {
+        let s = fgmcal::pipeline::spincal_orbit::OrbitSpan::of_rows(
+            &near(o, cfg.spincal.window_orbits),
+            &near(o, cfg.spincal.slope_window_orbits),
+            &off.prior,
+            (o.orbit_start, o.orbit_end),
+            &cfg.spincal,
+        );
+        eprintln!(
+            "orbit {}: slopes' σ {:?}, values {:?}",
+            o.orbit, s.slope_sigma, s.low
+        );
+        assert!(s.low.is_none(), "orbit {}: {s:?}", o.orbit);
+    }
 }
