@@ -179,6 +179,9 @@ pub(crate) fn print_report(r: &Report) {
                 pen
             );
         }
+        if let Some(l) = fgmcal::pipeline::tables::in_flight_line(&i.in_flight) {
+            println!("  {l}");
+        }
         let blocks = |v: &[String]| match (v.first(), v.last()) {
             (Some(a), Some(b)) if v.len() > 1 => format!(
                 "{a} … {} ({} blocks)",

@@ -218,6 +218,8 @@ pub struct InFlightFile {
     pub slope: [Exact; 4],
     #[serde(default = "nan4")]
     pub slope_sigma: [Exact; 4],
+    #[serde(default = "nan4")]
+    pub prior: [Exact; 4],
 }
 
 fn nan4() -> [Exact; 4] {
@@ -355,6 +357,7 @@ impl Fit {
                     t_ref: Exact(o.t_ref),
                     slope: o.slope.map(Exact),
                     slope_sigma: o.slope_sigma.map(Exact),
+                    prior: o.prior.map(Exact),
                 })
                 .collect(),
             temp: exs(temp),
@@ -430,6 +433,7 @@ impl Fit {
                     t_ref: o.t_ref.0,
                     slope: o.slope.map(|x| x.0),
                     slope_sigma: o.slope_sigma.map(|x| x.0),
+                    prior: o.prior.map(|x| x.0),
                 })
                 .collect(),
             temp: if self.temp.len() == self.pt.len() {
@@ -620,6 +624,7 @@ mod tests {
                     t_ref: f64::NAN,
                     slope: [0.0; 4],
                     slope_sigma: [f64::NAN; 4],
+                    prior: [f64::NAN; 4],
                 },
                 OrbitSpan {
                     start: start + 30_000 * S,
@@ -633,6 +638,7 @@ mod tests {
                     t_ref: 19.123_456_789,
                     slope: [1.2e-5, 2.6e-4, -9.6e-6, 0.0],
                     slope_sigma: [1.1e-6, 4.2e-5, 2.2e-6, f64::NAN],
+                    prior: [0.987_7, 90.011, 1.2e-3, -7.2e-4],
                 },
             ],
             temp: pt

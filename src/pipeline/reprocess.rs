@@ -75,6 +75,9 @@ pub struct InstrumentReport {
     /// Every eclipse of the span (from the final table's fit or its header).
     #[serde(default)]
     pub eclipses: Vec<super::tables::EclipseReport>,
+    /// The in-flight parameters' change from the prior (the final table's headers).
+    #[serde(default)]
+    pub in_flight: Vec<super::tables::ParamChange>,
     pub times: StageTimes,
     pub notes: Vec<String>,
     /// The L1 files checked before the run: refused ones, warnings.
@@ -696,6 +699,7 @@ impl Run<'_> {
                 r.tables_reused = r.blocks_fitted == 0;
                 r.eclipses = tab.eclipses;
                 r.final_tables = paths_of(&tab.tables);
+                r.in_flight = super::tables::in_flight_summary_of_set(&tab.tables);
                 let (jumps, per_orbit) = super::tables::summary_of_set(&tab.tables);
                 r.jumps = jumps;
                 let table = tab.tables;

@@ -101,6 +101,8 @@ pub struct OrbitSpan {
     pub slope: [f64; 4],
     /// The 1σ of the four slopes as estimated, used or not (NaN: none).
     pub slope_sigma: [f64; 4],
+    /// The prior's four values the estimate started from (NaN: none).
+    pub prior: [f64; 4],
 }
 
 impl OrbitSpan {
@@ -161,6 +163,7 @@ impl OrbitSpan {
             t_ref: applied.map_or(f64::NAN, |e| e.t_ref),
             slope: applied.map_or([0.0; 4], |e| e.used_slope()),
             slope_sigma: est.map_or([f64::NAN; 4], |e| e.slope_sigma),
+            prior: est.map_or([f64::NAN; 4], |e| e.base.values()),
         }
     }
 }

@@ -468,6 +468,7 @@ fn instrument_section(s: &mut String, part: &InstrumentPart) {
     for n in &o.notes {
         let _ = writeln!(s, "<p>Note: {}</p>", esc(n));
     }
+    in_flight_table(s, &a, &o.in_flight);
     let _ = writeln!(s, "<h3>Orbits</h3>\n<div class=\"scroll\"><table class=\"orbits sortable\" id=\"orbits-{a}\"><caption>One row per orbit with a dynamic-offset product. Residual: rms of the good dynamic offsets about the final table; σ: the final table's largest 1σ; marks against the thresholds below.</caption>");
     s.push_str(&sort_head(&[
         "Orbit",
@@ -493,6 +494,41 @@ fn instrument_section(s: &mut String, part: &InstrumentPart) {
     s.push_str("</tbody></table></div>\n");
     figures_of(s, part);
     s.push_str("</section>\n");
+}
+
+/// The in-flight parameters' change from the prior (docs/spin-harmonics.md).
+fn in_flight_table(s: &mut String, a: &str, v: &[crate::pipeline::tables::ParamChange]) {
+    let Some(first) = v.first() else {
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "<h3>In-flight parameters</h3>\n<div class=\"scroll\"><table class=\"in-flight\" id=\"in-flight-{a}\"><caption>The final table's spin-harmonic values against the prior: in flight in {} of {} orbits; change at each orbit's reference T_S, the largest slope along T_S used, the median 1σ. The prior keeps the other parameters.</caption>",
+        first.orbits_in_flight, first.orbits
+    );
+    s.push_str(&plain_head(&[
+        "Value",
+        "Prior",
+        "Change from the prior",
+        "Largest slope (per °C)",
+        "σ (median)",
+    ]));
+    s.push_str("<tbody>\n");
+    for p in v {
+        let unit = if p.unit == "deg" { " °" } else { "" };
+        let e = |x: Option<f64>| x.map_or("–".to_string(), |x| format!("{x:+.2e}{unit}"));
+        let _ = writeln!(
+            s,
+            "<tr><th scope=\"row\">{}</th><td>{}</td><td>{} … {}</td><td>{:.2e}{unit}</td><td>{}</td></tr>",
+            esc(&p.name),
+            p.prior.map_or("–".to_string(), |x| format!("{x:.7}{unit}")),
+            e(p.change_min),
+            e(p.change_max),
+            p.slope_max_abs,
+            p.sigma_median.map_or("–".to_string(), |x| format!("{x:.2e}{unit}")),
+        );
+    }
+    s.push_str("</tbody></table></div>\n");
 }
 
 fn orbit_row(s: &mut String, a: &str, r: &OrbitRow) {

@@ -112,6 +112,8 @@ pub struct InstrumentOrbits {
     pub orbits: Vec<OrbitRow>,
     pub blocks: Vec<BlockInfo>,
     pub preliminary: Vec<BlockInfo>,
+    /// The in-flight parameters' change from the prior (the final table's headers).
+    pub in_flight: Vec<crate::pipeline::tables::ParamChange>,
     pub notes: Vec<String>,
 }
 
@@ -175,6 +177,10 @@ pub fn collect_with(
         orbits: rows,
         blocks: fin.as_ref().map(|s| blocks_of(out, s)).unwrap_or_default(),
         preliminary: pre.as_ref().map(|s| blocks_of(out, s)).unwrap_or_default(),
+        in_flight: fin
+            .as_ref()
+            .map(crate::pipeline::tables::in_flight_summary_of_set)
+            .unwrap_or_default(),
         notes,
     })
 }

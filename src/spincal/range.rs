@@ -331,7 +331,9 @@ mod tests {
         }
         // The value from a short window in T (15–25 °C), the slope from the long one:
         // the line holds over the long window's whole range.
-        let mid: Vec<usize> = (0..ts.len()).filter(|&j| (15.0..=25.0).contains(&ts[j])).collect();
+        let mid: Vec<usize> = (0..ts.len())
+            .filter(|&j| (15.0..=25.0).contains(&ts[j]))
+            .collect();
         let (hs_mid, ts_mid): (Vec<_>, Vec<f64>) = mid.iter().map(|&j| (noisy[j], ts[j])).unzip();
         let short = InT {
             harmonics: &hs_mid,

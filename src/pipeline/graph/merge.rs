@@ -352,6 +352,7 @@ fn instrument_report(
         match set_at(&plan.out, sc, inst, &final_tables) {
             Ok(set) => {
                 r.eclipses = tables::eclipses_of_set(&set);
+                r.in_flight = tables::in_flight_summary_of_set(&set);
                 let (jumps, per_orbit) = tables::summary_of_set(&set);
                 r.jumps = jumps;
                 let rows: Vec<usize> = per_orbit.iter().map(|o| o.rows).collect();

@@ -383,6 +383,9 @@ pub struct InFlightEntry {
     /// them is 0 in `slope_per_degc`).
     #[serde(default)]
     pub slope_sigma_per_degc: [Option<f64>; 4],
+    /// The prior's values the estimate started from.
+    #[serde(default)]
+    pub prior: Option<[f64; 4]>,
 }
 
 impl InFlightEntry {
@@ -421,6 +424,7 @@ pub(super) fn in_flight_text(
             t_ref_degc: fin(o.t_ref),
             slope_per_degc: o.low.map(|_| o.slope),
             slope_sigma_per_degc: o.slope_sigma.map(fin),
+            prior: o.prior.iter().all(|x| x.is_finite()).then_some(o.prior),
         })
         .collect();
     serde_json::to_string(&v)
@@ -502,4 +506,105 @@ mod tests {
         assert!(back.before_end[0].is_nan() && back.break_at == e.break_at);
         assert!(FitEdges::parse("1 2; 3 4; 5").is_none());
     }
+}
+
+/// One in-flight value's change from the prior over a final table (the run
+/// report): the value at each orbit's reference T_S against the prior it started
+/// from, the slopes used, and the σ.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ParamChange {
+    /// `G2/G1`, `orthogonality`, `U3a`, `U3b`.
+    pub name: String,
+    /// `1`, `deg`.
+    pub unit: String,
+    /// The prior's value (of the first orbit with an estimate).
+    pub prior: Option<f64>,
+    /// The smallest and largest change from the prior over the orbits in flight.
+    pub change_min: Option<f64>,
+    pub change_max: Option<f64>,
+    /// The largest |slope| along T_S used, per °C (0: none).
+    pub slope_max_abs: f64,
+    /// The median 1σ of the orbits' values.
+    pub sigma_median: Option<f64>,
+    pub orbits_in_flight: usize,
+    pub orbits: usize,
+}
+
+/// [`ParamChange`] of each value, from the blocks' `in_flight` lines (each orbit
+/// once); none where no block has the line.
+pub fn in_flight_summary_of_set(set: &calstore::TableSet) -> Vec<ParamChange> {
+    let mut entries: Vec<InFlightEntry> = set
+        .tables
+        .iter()
+        .filter_map(|t| in_flight_of(&t.table).ok())
+        .flatten()
+        .collect();
+    entries.sort_by(|a, b| a.from.cmp(&b.from));
+    entries.dedup_by(|b, a| a.from == b.from);
+    if entries.is_empty() {
+        return Vec::new();
+    }
+    let names = [
+        ("G2/G1", "1"),
+        ("orthogonality", "deg"),
+        ("U3a", "1"),
+        ("U3b", "1"),
+    ];
+    let fold = |v: &[f64], f: fn(f64, f64) -> f64| v.iter().copied().reduce(f);
+    names
+        .iter()
+        .enumerate()
+        .map(|(k, (name, unit))| {
+            let changes: Vec<f64> = entries
+                .iter()
+                .filter_map(|e| Some(e.values?[k] - e.prior?[k]))
+                .collect();
+            let mut sigmas: Vec<f64> = entries.iter().filter_map(|e| e.sigma[k]).collect();
+            sigmas.sort_by(f64::total_cmp);
+            ParamChange {
+                name: name.to_string(),
+                unit: unit.to_string(),
+                prior: entries.iter().find_map(|e| e.prior.map(|p| p[k])),
+                change_min: fold(&changes, f64::min),
+                change_max: fold(&changes, f64::max),
+                slope_max_abs: entries
+                    .iter()
+                    .filter_map(|e| e.slope_per_degc.map(|s| s[k].abs()))
+                    .fold(0.0, f64::max),
+                sigma_median: sigmas.get(sigmas.len() / 2).copied(),
+                orbits_in_flight: entries.iter().filter(|e| e.values.is_some()).count(),
+                orbits: entries.len(),
+            }
+        })
+        .collect()
+}
+
+/// One line of [`ParamChange`]s: `G2/G1 −1.2e-4…+3.0e-5 (σ 6.1e-6, slope ≤ 1.9e-5/°C); …`.
+pub fn in_flight_line(v: &[ParamChange]) -> Option<String> {
+    let first = v.first()?;
+    let parts: Vec<String> = v
+        .iter()
+        .map(|p| {
+            let range = match (p.change_min, p.change_max) {
+                (Some(a), Some(b)) => format!("{a:+.1e}…{b:+.1e}"),
+                _ => "prior kept".into(),
+            };
+            let unit = if p.unit == "deg" { "°" } else { "" };
+            let sigma = p
+                .sigma_median
+                .map_or(String::new(), |s| format!("σ {s:.1e}{unit}"));
+            let slope = if p.slope_max_abs > 0.0 {
+                format!(", slope ≤ {:.1e}{unit}/°C", p.slope_max_abs)
+            } else {
+                String::new()
+            };
+            format!("{} {range}{unit} ({sigma}{slope})", p.name)
+        })
+        .collect();
+    Some(format!(
+        "in flight in {}/{} orbits, change from the prior: {}",
+        first.orbits_in_flight,
+        first.orbits,
+        parts.join("; ")
+    ))
 }

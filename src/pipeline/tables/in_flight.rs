@@ -238,6 +238,7 @@ mod tests {
             t_ref: 20.0,
             slope: [0.0, 0.0, 1e-5, 0.0],
             slope_sigma: [1e-7; 4],
+            prior: base.values(),
         };
         let pt: Vec<i64> = (0..=600).map(|m| m * 60 * S).filter(|&t| t < end).collect();
         let temp: Vec<f64> = pt

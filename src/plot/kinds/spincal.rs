@@ -4,7 +4,8 @@
 //! final table's rows, each orbit's estimate at its reference temperature with its
 //! ±1σ (a ring where the prior's value is kept), and the simulator's true sensor
 //! when `--truth` is given, with the table's rms error and the fraction of the
-//! truth's samples within 2σ of the table.
+//! truth's samples that the orbit's estimate (its line in T_S, at the true T_S)
+//! holds within 2σ (σ of the value and of the slope).
 
 use super::{figure, orbit_text, out_path, xspans};
 use crate::pipeline::tables::InFlightEntry;
@@ -32,8 +33,8 @@ fn values_at(table: &CalTable, t: i64) -> Option<[f64; 4]> {
         .map(|r| Observed::of(&r.params).values())
 }
 
-/// The true values at the truth's hk times over [t0, t1).
-fn truth_values(req: &PlotRequest, d: &InstData, t0: i64, t1: i64) -> Vec<(i64, [f64; 4])> {
+/// The true values and T_S (°C) at the truth's hk times over [t0, t1).
+fn truth_values(req: &PlotRequest, d: &InstData, t0: i64, t1: i64) -> Vec<(i64, [f64; 4], f64)> {
     let Some(root) = req.truth else {
         return Vec::new();
     };
@@ -47,7 +48,8 @@ fn truth_values(req: &PlotRequest, d: &InstData, t0: i64, t1: i64) -> Vec<(i64, 
                 continue;
             }
             if let Some(p) = day.cal(false, k, [0.0; 3]) {
-                v.push((t, Observed::of(&p).values()));
+                let temp = day.temp_sensor_true.get(k).copied().unwrap_or(f64::NAN);
+                v.push((t, Observed::of(&p).values(), temp));
             }
         }
     }
@@ -91,11 +93,18 @@ pub fn spincal(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
         .filter(|r| r.valid_from.0 < t1)
         .map(|r| (r.valid_from.0.max(t0), Observed::of(&r.params).values()))
         .collect();
-    let sigma_at = |t: i64| {
-        entries
-            .iter()
-            .find(|(a, b, _)| *a <= t && t < *b)
-            .map(|(_, _, e)| e.sigma.map(|s| s.unwrap_or(f64::NAN)))
+    // The orbit's estimate at `temp` °C and its 1σ, of value k.
+    let estimate_at = |t: i64, temp: f64, k: usize| -> Option<(f64, f64)> {
+        let (_, _, e) = entries.iter().find(|(a, b, _)| *a <= t && t < *b)?;
+        let (v, s) = (e.values?[k], e.sigma[k]?);
+        let d = e.t_ref_degc.map_or(0.0, |r| temp - r);
+        let slope = e.slope_per_degc.map_or(0.0, |x| x[k]);
+        let ss = if slope != 0.0 {
+            e.slope_sigma_per_degc[k].unwrap_or(0.0) * d
+        } else {
+            0.0
+        };
+        Some((v + slope * d, s.hypot(ss)))
     };
     let truth = truth_values(req, d, t0, t1);
     let path = out_path(req, d, kind, &orbits);
@@ -154,37 +163,38 @@ pub fn spincal(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 .collect();
             let tv: Vec<(f64, f64)> = truth
                 .iter()
-                .filter_map(|(t, v)| Some((ax.x(*t), rel(*t, v[k])?)))
+                .filter_map(|(t, v, _)| Some((ax.x(*t), rel(*t, v[k])?)))
                 .collect();
-            // The table against the truth: rms and the 2σ fraction.
-            let (mut n, mut n2, mut ss) = (0usize, 0usize, 0.0);
-            for (t, v) in &truth {
-                let (Some(tab), Some(sg)) = (values_at(&fin.table, *t), sigma_at(*t)) else {
-                    continue;
-                };
-                let e = tab[k] - v[k];
-                n += 1;
-                ss += e * e;
-                if sg[k].is_finite() && e.abs() <= 2.0 * sg[k] {
-                    n2 += 1;
+            // The table against the truth (rms), and the estimate's 2σ coverage.
+            let (mut n, mut ss, mut ne, mut n2) = (0usize, 0.0, 0usize, 0usize);
+            for (t, v, temp) in &truth {
+                if let Some(tab) = values_at(&fin.table, *t) {
+                    n += 1;
+                    ss += (tab[k] - v[k]).powi(2);
+                }
+                if let Some((e, s)) = estimate_at(*t, *temp, k) {
+                    ne += 1;
+                    n2 += usize::from((e - v[k]).abs() <= 2.0 * s);
                 }
             }
-            let cap = if n > 0 {
-                format!(
-                    "{name} − prior; table − truth rms {:.2} ({unit}), {:.0}% within 2σ",
+            let cap = match (n, ne) {
+                (0, _) => format!("{name} − prior"),
+                (_, 0) => format!(
+                    "{name} − prior; table − truth rms {:.2} ({unit})",
+                    (ss / n as f64).sqrt() * scale
+                ),
+                _ => format!(
+                    "{name} − prior; table − truth rms {:.2} ({unit}); estimate within 2σ {:.0}%",
                     (ss / n as f64).sqrt() * scale,
-                    100.0 * n2 as f64 / n as f64
-                )
-            } else {
-                format!("{name} − prior")
+                    100.0 * n2 as f64 / ne as f64
+                ),
             };
             let (lo, hi) = robust_range(
                 steps
                     .iter()
                     .map(|p| p.1)
                     .chain(tv.iter().map(|p| p.1))
-                    .chain(marks.iter().flat_map(|m| [m.1 - m.2, m.1 + m.2]))
-                    .chain([0.0]),
+                    .chain(marks.iter().flat_map(|m| [m.1 - m.2, m.1 + m.2])),
                 0.0,
                 0.1,
                 1.0,
@@ -196,11 +206,13 @@ pub fn spincal(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
                 &format!("{name} − prior ({unit})"),
                 &num(1),
             )?;
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(x0, 0.0), (x1, 0.0)],
-                BLACK.stroke_width(1),
-            )))
-            .d()?;
+            if lo < 0.0 && hi > 0.0 {
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(x0, 0.0), (x1, 0.0)],
+                    GREY.stroke_width(1),
+                )))
+                .d()?;
+            }
             if !tv.is_empty() {
                 line(&mut c, &tv, max_dx, BLACK.stroke_width(1))?;
             }
