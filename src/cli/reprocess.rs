@@ -179,7 +179,7 @@ pub(crate) fn print_report(r: &Report) {
                 pen
             );
         }
-        if let Some(l) = fgmcal::pipeline::tables::in_flight_line(&i.in_flight) {
+        if let Some(l) = fgmcal::pipeline::in_flight_line(&i.in_flight) {
             println!("  {l}");
         }
         let blocks = |v: &[String]| match (v.first(), v.last()) {

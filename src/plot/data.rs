@@ -407,7 +407,7 @@ pub struct TableView {
     pub version: String,
     /// The blocks' `in_flight` header entries in time order, each orbit once (a
     /// block whose line does not parse is left out, with a warning).
-    pub in_flight: Vec<crate::pipeline::tables::InFlightEntry>,
+    pub in_flight: Vec<crate::pipeline::InFlightEntry>,
 }
 
 impl TableView {
@@ -419,14 +419,14 @@ impl TableView {
             (Some(a), Some(b)) => format!("{a}–{b} ({} blocks)", set.tables.len()),
             _ => "none".into(),
         };
-        let mut in_flight: Vec<crate::pipeline::tables::InFlightEntry> = Vec::new();
+        let mut in_flight: Vec<crate::pipeline::InFlightEntry> = Vec::new();
         for t in &set.tables {
-            match crate::pipeline::tables::in_flight_of(&t.table) {
+            match crate::pipeline::in_flight_of(&t.table) {
                 Ok(v) => in_flight.extend(v),
                 Err(e) => tracing::warn!(
                     "{}: header line {}: {e}",
                     t.path.display(),
-                    crate::pipeline::tables::IN_FLIGHT_KEY
+                    crate::pipeline::IN_FLIGHT_KEY
                 ),
             }
         }

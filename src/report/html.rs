@@ -497,7 +497,7 @@ fn instrument_section(s: &mut String, part: &InstrumentPart) {
 }
 
 /// The in-flight parameters' change from the prior (docs/spin-harmonics.md).
-fn in_flight_table(s: &mut String, a: &str, v: &[crate::pipeline::tables::ParamChange]) {
+fn in_flight_table(s: &mut String, a: &str, v: &[crate::pipeline::ParamChange]) {
     let Some(first) = v.first() else {
         return;
     };

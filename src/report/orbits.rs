@@ -113,7 +113,7 @@ pub struct InstrumentOrbits {
     pub blocks: Vec<BlockInfo>,
     pub preliminary: Vec<BlockInfo>,
     /// The in-flight parameters' change from the prior (the final table's headers).
-    pub in_flight: Vec<crate::pipeline::tables::ParamChange>,
+    pub in_flight: Vec<crate::pipeline::ParamChange>,
     pub notes: Vec<String>,
 }
 
@@ -179,7 +179,7 @@ pub fn collect_with(
         preliminary: pre.as_ref().map(|s| blocks_of(out, s)).unwrap_or_default(),
         in_flight: fin
             .as_ref()
-            .map(crate::pipeline::tables::in_flight_summary_of_set)
+            .map(crate::pipeline::in_flight_summary_of_set)
             .unwrap_or_default(),
         notes,
     })

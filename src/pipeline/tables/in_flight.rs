@@ -223,7 +223,7 @@ mod tests {
     }
 
     /// T_S falling 1 °C an hour over 10 h, U3a with a slope of 1e-5/°C against a
-    /// σ of 1e-6 and 50 nT (tolerance 1e-5): a row every 2 h (the step at most 1e-5
+    /// σ of 1e-6 and 50 nT (0.5 pT: tolerance 1e-5): a row every 2 h (the step at most 1e-5
     /// from the model), the offsets on the table's line through the new rows.
     #[test]
     fn rows_follow_a_value_along_the_temperature() {
@@ -246,7 +246,10 @@ mod tests {
             .map(|&t| 25.0 - t as f64 / (3600.0 * S as f64))
             .collect();
         let bperp: Vec<(i64, f64)> = (0..40).map(|k| (k * 900 * S, 50.0)).collect();
-        let cfg = SpinCalConfig::default();
+        let cfg = SpinCalConfig {
+            row_tolerance_nt: 0.0005,
+            ..SpinCalConfig::default()
+        };
         let rows = InFlightRows {
             spans: &[span],
             prior: &prior,

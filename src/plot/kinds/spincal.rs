@@ -8,7 +8,7 @@
 //! holds within 2σ (σ of the value and of the slope).
 
 use super::{figure, orbit_text, out_path, xspans};
-use crate::pipeline::tables::InFlightEntry;
+use crate::pipeline::InFlightEntry;
 use crate::plot::data::{self, InstData};
 use crate::plot::draw::*;
 use crate::plot::{Figure, Kind, PlotError, PlotRequest};
