@@ -344,10 +344,19 @@ pub(super) fn parameters_text(cfg: &Config) -> String {
         format!(
             "low range G2/G1 (G1, G2), orthogonality (dPhi1, dPhi2), U3a, U3b from the spin \
              harmonics over {} orbits{}, where they differ from the prior by more than {} \
-             sigma, a row where they move by more than their sigma or {} nT of field \
-             (in_flight line); ",
+             sigma; a new row where a value would move from its row's by more than the \
+             larger of its sigma and the step that leaves {} nT of field error at the \
+             intervals' spin-plane field (in_flight line); ",
             sc.window_orbits,
-            if sc.thermal { " as a line in T_S" } else { "" },
+            if sc.thermal {
+                format!(
+                    " as a line in T_S (slopes over {} orbits where they differ from 0 by \
+                     more than {} sigma)",
+                    sc.slope_window_orbits, sc.slope_nsigma
+                )
+            } else {
+                String::new()
+            },
             sc.nsigma,
             sc.row_tolerance_nt
         )
