@@ -477,6 +477,78 @@ mod tests {
     use super::*;
     use crate::pipeline::Config;
 
+    /// The in_flight line reads back as written (NaN as none), and the run
+    /// report's summary takes each orbit once across the blocks that list it.
+    #[test]
+    fn in_flight_entries_read_back_and_sum_up() {
+        let h = 3_600_000_000_000i64;
+        let prior = [1.001, 90.3, 1.2e-3, 6.1e-3];
+        let with = OrbitSpan {
+            start: 0,
+            end: 24 * h,
+            low: Some(crate::spincal::Observed {
+                gain_ratio: 1.001 + 1e-4,
+                orthogonality_deg: 90.3 - 0.02,
+                u3: [1.2e-3 + 3e-5, 6.1e-3],
+            }),
+            sigma: [6e-6, 4e-4, 9e-6, 9e-6],
+            t_ref: 21.5,
+            slope: [1.2e-5, 0.0, -8e-6, 0.0],
+            slope_sigma: [1e-6, 5e-5, 2e-6, 2e-6],
+            prior,
+        };
+        let without = OrbitSpan {
+            start: 24 * h,
+            end: 48 * h,
+            low: None,
+            sigma: [8e-6, f64::NAN, 1e-5, 1e-5],
+            t_ref: f64::NAN,
+            slope: [0.0; 4],
+            slope_sigma: [f64::NAN; 4],
+            prior,
+        };
+        let spans = [with, without];
+        let block = |a: i64, b: i64| calstore::StoredTable {
+            path: "x.csv".into(),
+            version: crate::types::Version(1, 0, 0),
+            sha256: String::new(),
+            table: CalTable {
+                header: vec![(
+                    IN_FLIGHT_KEY.to_string(),
+                    in_flight_text(&spans, a, b).unwrap(),
+                )],
+                rows: vec![],
+            },
+            block: None,
+        };
+        // Both blocks reach the second orbit.
+        let set = calstore::TableSet {
+            tables: vec![block(0, 30 * h), block(30 * h, 48 * h)],
+        };
+        let e = in_flight_of(&set.tables[0].table).unwrap();
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].span(), Some((Tt2000(0), Tt2000(24 * h))));
+        assert_eq!(e[0].slope_per_degc, Some(with.slope));
+        assert_eq!(e[0].t_ref_degc, Some(21.5));
+        assert_eq!(e[1].values, None);
+        assert_eq!(e[1].sigma[1], None);
+        assert_eq!(e[1].slope_per_degc, None);
+        let sum = in_flight_summary_of_set(&set);
+        assert_eq!(sum.len(), 4);
+        assert_eq!((sum[0].orbits_in_flight, sum[0].orbits), (1, 2));
+        assert!((sum[0].change_min.unwrap() - 1e-4).abs() < 1e-12);
+        assert!((sum[1].change_max.unwrap() + 0.02).abs() < 1e-9);
+        assert_eq!(sum[2].slope_max_abs, 8e-6);
+        assert_eq!(sum[1].sigma_median, Some(4e-4));
+        let line = in_flight_line(&sum).unwrap();
+        assert!(line.starts_with("in flight in 1/2 orbits"), "{line}");
+        assert!(
+            line.contains("G2/G1 +1.0e-4…+1.0e-4 (σ 8.0e-6, slope ≤ 1.2e-5/°C)"),
+            "{line}"
+        );
+        assert!(line.contains("U3b +0.0e0…+0.0e0"), "{line}");
+    }
+
     #[test]
     fn method_line_follows_the_parameters() {
         let mut cfg = Config::default();
