@@ -55,7 +55,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("spincal.min_intervals", "count", "fewest intervals with harmonics for an orbit's estimate of a range"),
     k("spincal.window_orbits", "orbits", "orbits whose harmonics make one orbit's values in the final table: the orbit and its neighbours, centred (odd; the offsets stage uses the orbit alone)"),
     k("spincal.thermal", "-", "the final table's values follow T_S: a line in T_S per orbit window (false: one value per orbit)"),
-    k("spincal.slope_window_orbits", "orbits", "orbits whose harmonics make one orbit's slopes along T_S: the nearest this many a block reads, off centre at its ends (at least window_orbits)"),
+    k("spincal.slope_window_orbits", "orbits", "orbits whose harmonics make one orbit's slopes along T_S, centred (odd; at least window_orbits)"),
     k("spincal.slope_nsigma", "sigma", "a slope along T_S is used where it differs from 0 by more than this many sigma"),
     k("spincal.min_spread_degc", "degC", "least rms spread of the intervals' T_S for a slope"),
     k("spincal.row_tolerance_nt", "nT", "a final-table row holds its values while their step leaves at most this field error at the intervals' spin-plane field (and always within the values' sigma)"),

@@ -26,10 +26,9 @@ pub struct SpinCalConfig {
     /// The final table's values follow the sensor temperature: a line in T_S per
     /// orbit window (default true; false: one value per orbit).
     pub thermal: bool,
-    /// Orbits whose harmonics make one orbit's slopes along T_S: the nearest this
-    /// many that the block reads, off centre at its ends (default 7, the
-    /// temperature model's window): a sensor's temperature coefficient holds longer
-    /// than its values, and the slope needs the spread in T_S.
+    /// Orbits whose harmonics make one orbit's slopes along T_S (default 7, the
+    /// temperature model's window; odd): a sensor's temperature coefficient holds
+    /// longer than its values, and the slope needs the spread in T_S.
     pub slope_window_orbits: usize,
     /// A slope along T_S is used where it differs from 0 by more than this many of
     /// its σ (default 3, as `nsigma`: an exact prior keeps its values).

@@ -381,22 +381,11 @@ fn in_flight_spans(
             .flat_map(|q| q.rows.iter().cloned())
             .collect()
     };
-    // The slope's window: the nearest orbits read, off centre at the span's ends (a
-    // temperature coefficient holds longer than a value does).
-    let nearest = |k: usize, n: usize| -> Vec<crate::offsets::IntervalRow> {
-        let o = read[k].orbit;
-        let mut idx: Vec<usize> = (0..read.len()).collect();
-        idx.sort_by_key(|&j| (read[j].orbit.abs_diff(o), read[j].orbit));
-        idx.truncate(n);
-        idx.iter()
-            .flat_map(|&j| read[j].rows.iter().cloned())
-            .collect()
-    };
     (0..read.len())
         .map(|k| {
             let o = read[k];
             let rows = within(k, cfg.window_orbits);
-            let slope_rows = nearest(k, cfg.slope_window_orbits.max(cfg.window_orbits));
+            let slope_rows = within(k, cfg.slope_window_orbits.max(cfg.window_orbits));
             OrbitSpan::of_rows(
                 &rows,
                 &slope_rows,
