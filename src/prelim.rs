@@ -93,8 +93,7 @@ pub fn table(
     let mut rows = Vec::new();
     for v in values {
         let base: CalParams = prior
-            .row_at(FieldRange::Low, Tt2000(v.start))
-            .or_else(|| prior.rows_of(FieldRange::Low).next())
+            .row_at_or_first(FieldRange::Low, Tt2000(v.start))
             .map(|r| r.params)
             .unwrap_or(CalParams::IDENTITY);
         let mut p = base;

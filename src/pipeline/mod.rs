@@ -95,9 +95,9 @@ pub fn screened(
     .archive
 }
 pub use tables::{
-    fit_blocks, fit_model, in_flight_line, in_flight_of, in_flight_summary_of_set, summary_of_set,
-    BlockModel, BlockModels, EclipseReport, InFlightEntry, ModelFit, ParamChange, TablesOptions,
-    IN_FLIGHT_KEY, ORBIT_STATS_KEY,
+    fit_blocks, fit_model, in_flight_line, in_flight_of_set, in_flight_summary_of_set,
+    summary_of_set, BlockModel, BlockModels, EclipseReport, InFlightEntry, ModelFit, ParamChange,
+    TablesOptions, ORBIT_STATS_KEY,
 };
 
 use crate::calibrate::CalibrateConfig;

@@ -28,10 +28,7 @@ impl OrbitInFlight {
         cfg: &SpinCalConfig,
     ) -> OrbitInFlight {
         let one = |range: FieldRange| {
-            let base = prior
-                .row_at(range, mid)
-                .or_else(|| prior.rows_of(range).next())?
-                .params;
+            let base = prior.row_at_or_first(range, mid)?.params;
             let hs: Vec<_> = rows
                 .iter()
                 .filter(|r| r.range == range.code())
@@ -131,29 +128,26 @@ impl OrbitSpan {
     ) -> OrbitSpan {
         let mid = Tt2000(start / 2 + end / 2);
         let low = FieldRange::Low;
-        let est = prior
-            .row_at(low, mid)
-            .or_else(|| prior.rows_of(low).next())
-            .and_then(|base| {
-                let of = |rows: &[IntervalRow]| -> (Vec<_>, Vec<f64>) {
-                    rows.iter()
-                        .filter(|r| r.range == low.code())
-                        .filter_map(|r| r.harmonics.map(|h| (h, r.temp_sensor)))
-                        .unzip()
-                };
-                let ((hs, ts), (hl, tl)) = (of(rows), of(slope_rows));
-                let (short, long) = (
-                    InT {
-                        harmonics: &hs,
-                        temps: &ts,
-                    },
-                    InT {
-                        harmonics: &hl,
-                        temps: &tl,
-                    },
-                );
-                estimate_range_in_t(&base.params, short, long, cfg)
-            });
+        let est = prior.row_at_or_first(low, mid).and_then(|base| {
+            let of = |rows: &[IntervalRow]| -> (Vec<_>, Vec<f64>) {
+                rows.iter()
+                    .filter(|r| r.range == low.code())
+                    .filter_map(|r| r.harmonics.map(|h| (h, r.temp_sensor)))
+                    .unzip()
+            };
+            let ((hs, ts), (hl, tl)) = (of(rows), of(slope_rows));
+            let (short, long) = (
+                InT {
+                    harmonics: &hs,
+                    temps: &ts,
+                },
+                InT {
+                    harmonics: &hl,
+                    temps: &tl,
+                },
+            );
+            estimate_range_in_t(&base.params, short, long, cfg)
+        });
         let applied = est.filter(|e| e.applied.iter().any(|&a| a));
         OrbitSpan {
             start,

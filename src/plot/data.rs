@@ -419,20 +419,10 @@ impl TableView {
             (Some(a), Some(b)) => format!("{a}–{b} ({} blocks)", set.tables.len()),
             _ => "none".into(),
         };
-        let mut in_flight: Vec<crate::pipeline::InFlightEntry> = Vec::new();
-        for t in &set.tables {
-            match crate::pipeline::in_flight_of(&t.table) {
-                Ok(v) => in_flight.extend(v),
-                Err(e) => tracing::warn!(
-                    "{}: header line {}: {e}",
-                    t.path.display(),
-                    crate::pipeline::IN_FLIGHT_KEY
-                ),
-            }
+        let (in_flight, errors) = crate::pipeline::in_flight_of_set(&set);
+        for e in errors {
+            tracing::warn!("{e}");
         }
-        // Neighbouring blocks both list the orbits across their edge: the first.
-        in_flight.sort_by_key(|e| e.span().map(|s| s.0 .0));
-        in_flight.dedup_by(|b, a| a.from == b.from);
         TableView {
             table: set.assembled(),
             version,

@@ -79,6 +79,12 @@ impl CalTable {
     pub fn row_at(&self, range: FieldRange, t: Tt2000) -> Option<&CalRow> {
         self.rows_of(range).take_while(|r| r.valid_from <= t).last()
     }
+
+    /// [`CalTable::row_at`], or the range's first row before any is in force (a
+    /// prior read as holding from its first row back); None without rows of `range`.
+    pub fn row_at_or_first(&self, range: FieldRange, t: Tt2000) -> Option<&CalRow> {
+        self.row_at(range, t).or_else(|| self.rows_of(range).next())
+    }
 }
 
 impl CalTable {

@@ -415,6 +415,26 @@ pub fn in_flight_of(table: &crate::table::CalTable) -> serde_json::Result<Vec<In
     }
 }
 
+/// The `in_flight` entries of every block of a final table, in time order, each
+/// orbit once (neighbouring blocks both list the orbits across their edge: the
+/// first block's), and one message per block whose line does not parse.
+pub fn in_flight_of_set(set: &calstore::TableSet) -> (Vec<InFlightEntry>, Vec<String>) {
+    let (mut entries, mut errors) = (Vec::new(), Vec::new());
+    for t in &set.tables {
+        match in_flight_of(&t.table) {
+            Ok(v) => entries.extend(v),
+            Err(e) => errors.push(format!(
+                "{}: header line {IN_FLIGHT_KEY}: {e}",
+                t.path.display()
+            )),
+        }
+    }
+    // A stable sort keeps the first block's entry of an orbit first.
+    entries.sort_by_key(|e| e.span().map(|s| s.0 .0));
+    entries.dedup_by(|b, a| a.from == b.from);
+    (entries, errors)
+}
+
 /// The in-flight values and their σ of the orbits reaching [start, end), JSON.
 pub(super) fn in_flight_text(
     in_flight: &[OrbitSpan],
@@ -612,16 +632,13 @@ pub struct ParamChange {
 }
 
 /// [`ParamChange`] of each value, from the blocks' `in_flight` lines (each orbit
-/// once); none where no block has the line.
+/// once, [`in_flight_of_set`]; a line that does not parse is left out with a
+/// warning); none where no block has the line.
 pub fn in_flight_summary_of_set(set: &calstore::TableSet) -> Vec<ParamChange> {
-    let mut entries: Vec<InFlightEntry> = set
-        .tables
-        .iter()
-        .filter_map(|t| in_flight_of(&t.table).ok())
-        .flatten()
-        .collect();
-    entries.sort_by(|a, b| a.from.cmp(&b.from));
-    entries.dedup_by(|b, a| a.from == b.from);
+    let (entries, errors) = in_flight_of_set(set);
+    for e in errors {
+        tracing::warn!("{e}");
+    }
     if entries.is_empty() {
         return Vec::new();
     }

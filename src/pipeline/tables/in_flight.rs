@@ -27,8 +27,7 @@ pub(super) struct InFlightRows<'a> {
 /// The prior's low-range parameters in force at `t`.
 fn prior_at(prior: &CalTable, t: i64) -> CalParams {
     prior
-        .row_at(FieldRange::Low, Tt2000(t))
-        .or_else(|| prior.rows_of(FieldRange::Low).next())
+        .row_at_or_first(FieldRange::Low, Tt2000(t))
         .map(|r| r.params)
         .unwrap_or(CalParams::IDENTITY)
 }
@@ -246,6 +245,22 @@ mod tests {
             .map(|&t| 25.0 - t as f64 / (3600.0 * S as f64))
             .collect();
         let bperp: Vec<(i64, f64)> = (0..40).map(|k| (k * 900 * S, 50.0)).collect();
+        // The table's line from (0, 1, 2) to (end − 1 s, 2, 1), σ 10 pT.
+        let two_knots = || {
+            (
+                vec![
+                    Knot {
+                        t: 0,
+                        o: [1.0, 2.0],
+                    },
+                    Knot {
+                        t: end - S,
+                        o: [2.0, 1.0],
+                    },
+                ],
+                vec![[0.01; 2]; 2],
+            )
+        };
         let cfg = SpinCalConfig {
             row_tolerance_nt: 0.0005,
             ..SpinCalConfig::default()
@@ -258,17 +273,7 @@ mod tests {
             bperp: &bperp,
             cfg: &cfg,
         };
-        let mut knots = vec![
-            Knot {
-                t: 0,
-                o: [1.0, 2.0],
-            },
-            Knot {
-                t: end - S,
-                o: [2.0, 1.0],
-            },
-        ];
-        let mut srows = vec![[0.01; 2]; 2];
+        let (mut knots, mut srows) = two_knots();
         let params = rows.place(0, end, &mut knots, &mut srows);
         assert_eq!(params.len(), knots.len());
         assert_eq!(knots.len(), srows.len());
@@ -298,17 +303,7 @@ mod tests {
             spans: &[none],
             ..rows
         };
-        let mut knots = vec![
-            Knot {
-                t: 0,
-                o: [1.0, 2.0],
-            },
-            Knot {
-                t: end - S,
-                o: [2.0, 1.0],
-            },
-        ];
-        let mut srows = vec![[0.01; 2]; 2];
+        let (mut knots, mut srows) = two_knots();
         let params = rows.place(0, end, &mut knots, &mut srows);
         assert_eq!(knots.len(), 2);
         assert_eq!(params, vec![p0, p0]);

@@ -24,8 +24,9 @@ pub use blocks::{block_of, context_orbits, table_blocks, BLOCK_EPOCH};
 pub use fit::ModelFit;
 pub(crate) use fit::{fit_alone, BlockFit};
 pub use header::{
-    eclipses_of, eclipses_of_set, in_flight_line, in_flight_of, in_flight_summary_of_set,
-    summary_of_set, EclipseReport, InFlightEntry, ParamChange, IN_FLIGHT_KEY, ORBIT_STATS_KEY,
+    eclipses_of, eclipses_of_set, in_flight_line, in_flight_of, in_flight_of_set,
+    in_flight_summary_of_set, summary_of_set, EclipseReport, InFlightEntry, ParamChange,
+    IN_FLIGHT_KEY, ORBIT_STATS_KEY,
 };
 pub(crate) use header::{key_sha256, FitEdges};
 pub use inputs::partial_orbits;

@@ -85,7 +85,12 @@ pub fn spincal(req: &PlotRequest, d: &InstData) -> Result<Figure, PlotError> {
     let (prior, _) = crate::pipeline::load_prior(req.archive, d.sc, d.inst)?;
     let ax = TimeAxis::starting(t0, t1);
     let (x0, x1) = (ax.x(t0), ax.x(t1));
-    let base = |t: i64| values_at(&prior, t).or_else(|| values_at(&prior, i64::MIN));
+    // The prior holds from its first row back, as the pipeline reads it.
+    let base = |t: i64| {
+        prior
+            .row_at_or_first(FieldRange::Low, Tt2000(t))
+            .map(|r| Observed::of(&r.params).values())
+    };
     // The final table's rows as steps, and each orbit's σ for the truth's check.
     let rows: Vec<(i64, [f64; 4])> = fin
         .table
